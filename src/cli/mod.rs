@@ -1,0 +1,36 @@
+//! Subcommands, one file each. Each returns the process exit code.
+
+mod model;
+
+use clap::{Parser, Subcommand};
+
+/// Measure how a flexible planar manipulator vibrates from video, and compare
+/// with its dynamic model.
+#[derive(Debug, Parser)]
+#[command(name = "modecap", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// The arm's dynamic model: modes, posture sweeps, decoupling, simulation.
+    #[command(subcommand)]
+    Model(model::ModelCommand),
+}
+
+/// Run a parsed command line; Ok(exit code).
+pub fn run(cli: Cli) -> anyhow::Result<i32> {
+    match cli.command {
+        Command::Model(m) => model::run(m),
+    }
+}
+
+/// Parse a comma-separated list given to a `Vec<f64>` option as one value.
+pub fn check_len(name: &str, v: &[f64], n: usize) -> anyhow::Result<()> {
+    if v.len() != n {
+        anyhow::bail!("--{name}: {} values given, the arm has {n} joints", v.len());
+    }
+    Ok(())
+}

@@ -1,0 +1,16 @@
+//! The dynamic model of the arm: n rigid links, flexible joints, planar.
+//!
+//! - [`arm`]: parameters; [`inertia`]: kinematics, Jacobians, M(q), dM/dq;
+//! - [`coriolis`]: Christoffel symbols; [`modes`]: K v = w^2 M v and damped poles;
+//! - [`sweep`]: frequencies against posture; [`decouple`]: diagonal-M postures;
+//! - [`simulate`]: the nonlinear response.
+
+pub mod arm;
+pub mod coriolis;
+pub mod decouple;
+pub mod inertia;
+pub mod modes;
+pub mod simulate;
+pub mod sweep;
+
+pub use arm::{Arm, Link};

@@ -1,0 +1,184 @@
+//! Linear modes about a posture: K v = w^2 M v (generalized symmetric
+//! eigenproblem via Cholesky, not eig(inv(M) K)), and damped modal
+//! frequencies and damping ratios from the first-order state matrix.
+
+use super::arm::Arm;
+use super::inertia::mass_matrix;
+use crate::error::{Error, Result};
+use nalgebra::{DMatrix, DVector};
+use serde::Serialize;
+
+/// One mode of the linearised arm.
+#[derive(Debug, Clone, Serialize)]
+pub struct Mode {
+    pub natural_frequency_hz: f64,
+    pub natural_frequency_rad_s: f64,
+    /// Imaginary part of the state-matrix eigenvalue / 2 pi.
+    pub damped_frequency_hz: f64,
+    /// -Re(lambda) / |lambda| of the state-matrix eigenvalue.
+    pub damping_ratio: f64,
+    /// Undamped shape, mass-normalised (v^T M v = 1), largest entry positive.
+    pub shape: Vec<f64>,
+}
+
+/// M, K, C at a posture and the modes sorted by frequency.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModalModel {
+    pub posture_deg: Vec<f64>,
+    pub mass_matrix: Vec<Vec<f64>>,
+    pub stiffness_matrix: Vec<Vec<f64>>,
+    pub damping_matrix: Vec<Vec<f64>>,
+    pub modes: Vec<Mode>,
+}
+
+/// K = diag(k_i).
+pub fn stiffness_matrix(arm: &Arm) -> DMatrix<f64> {
+    DMatrix::from_diagonal(&DVector::from_iterator(
+        arm.dof(),
+        arm.links.iter().map(|l| l.stiffness_nm_per_rad),
+    ))
+}
+
+/// C = diag(2 xi_i sqrt(M_ii(Q) K_ii)), evaluated at the posture and held
+/// constant (thesis 2.17).
+pub fn damping_matrix(arm: &Arm, m: &DMatrix<f64>) -> DMatrix<f64> {
+    DMatrix::from_diagonal(&DVector::from_iterator(
+        arm.dof(),
+        arm.links
+            .iter()
+            .enumerate()
+            .map(|(i, l)| 2.0 * l.damping_ratio * (m[(i, i)] * l.stiffness_nm_per_rad).sqrt()),
+    ))
+}
+
+fn to_rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
+    (0..m.nrows())
+        .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect())
+        .collect()
+}
+
+/// Undamped natural frequencies (rad/s, ascending) and mass-normalised shapes
+/// (columns) of K v = w^2 M v.
+pub fn undamped_modes(m: &DMatrix<f64>, k: &DMatrix<f64>) -> Result<(Vec<f64>, DMatrix<f64>)> {
+    let n = m.nrows();
+    let chol = m
+        .clone()
+        .cholesky()
+        .ok_or_else(|| Error::Numerical("inertia matrix is not positive definite".into()))?;
+    let l = chol.l();
+    let linv = l
+        .clone()
+        .try_inverse()
+        .ok_or_else(|| Error::Numerical("singular Cholesky factor".into()))?;
+    let a = &linv * k * linv.transpose();
+    let a = (&a + a.transpose()) * 0.5;
+    let eig = a.symmetric_eigen();
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&i, &j| eig.eigenvalues[i].total_cmp(&eig.eigenvalues[j]));
+    let mut freqs = Vec::with_capacity(n);
+    let mut shapes = DMatrix::zeros(n, n);
+    let linv_t = linv.transpose();
+    for (col, &i) in order.iter().enumerate() {
+        let w2 = eig.eigenvalues[i];
+        if w2 <= 0.0 {
+            return Err(Error::Numerical(format!(
+                "non-positive eigenvalue {w2} of K v = w^2 M v"
+            )));
+        }
+        freqs.push(w2.sqrt());
+        let mut v = &linv_t * eig.eigenvectors.column(i);
+        // mass-normalise (v^T M v = 1 holds already up to rounding) and fix the sign
+        let norm = (v.transpose() * m * &v)[(0, 0)].sqrt();
+        v /= norm;
+        let big = v
+            .iter()
+            .copied()
+            .fold(0.0_f64, |b, x| if x.abs() > b.abs() { x } else { b });
+        if big < 0.0 {
+            v = -v;
+        }
+        shapes.set_column(col, &v);
+    }
+    Ok((freqs, shapes))
+}
+
+/// Eigenvalues of the state matrix [[0, I], [-M^-1 K, -M^-1 C]] with positive
+/// imaginary part, ascending in |lambda|.
+pub fn damped_poles(
+    m: &DMatrix<f64>,
+    k: &DMatrix<f64>,
+    c: &DMatrix<f64>,
+) -> Result<Vec<nalgebra::Complex<f64>>> {
+    let n = m.nrows();
+    let lu = m.clone().lu();
+    let mk = lu
+        .solve(k)
+        .ok_or_else(|| Error::Numerical("singular inertia matrix".into()))?;
+    let mc = lu
+        .solve(c)
+        .ok_or_else(|| Error::Numerical("singular inertia matrix".into()))?;
+    let mut a = DMatrix::zeros(2 * n, 2 * n);
+    for i in 0..n {
+        a[(i, n + i)] = 1.0;
+        for j in 0..n {
+            a[(n + i, j)] = -mk[(i, j)];
+            a[(n + i, n + j)] = -mc[(i, j)];
+        }
+    }
+    let ev = a.complex_eigenvalues();
+    let mut poles: Vec<_> = ev.iter().copied().filter(|z| z.im > 0.0).collect();
+    poles.sort_by(|x, y| x.norm().total_cmp(&y.norm()));
+    Ok(poles)
+}
+
+/// Modes of the arm linearised about `posture_rad`.
+pub fn modal_model(arm: &Arm, posture_rad: &[f64]) -> Result<ModalModel> {
+    if posture_rad.len() != arm.dof() {
+        return Err(Error::invalid(format!(
+            "posture has {} angles, the arm has {} joints",
+            posture_rad.len(),
+            arm.dof()
+        )));
+    }
+    if posture_rad.iter().any(|v| !v.is_finite()) {
+        return Err(Error::invalid("posture angles must be finite"));
+    }
+    let m = mass_matrix(arm, posture_rad);
+    let k = stiffness_matrix(arm);
+    let c = damping_matrix(arm, &m);
+    let (freqs, shapes) = undamped_modes(&m, &k)?;
+    let poles = damped_poles(&m, &k, &c)?;
+    let mut modes = Vec::with_capacity(freqs.len());
+    for (i, w) in freqs.iter().enumerate() {
+        // pair each undamped mode with the pole nearest in |lambda|
+        let pole = poles
+            .iter()
+            .min_by(|a, b| (a.norm() - w).abs().total_cmp(&(b.norm() - w).abs()));
+        let (damped_hz, zeta) = match pole {
+            Some(p) => (p.im / std::f64::consts::TAU, -p.re / p.norm()),
+            None => (f64::NAN, f64::NAN),
+        };
+        modes.push(Mode {
+            natural_frequency_hz: w / std::f64::consts::TAU,
+            natural_frequency_rad_s: *w,
+            damped_frequency_hz: damped_hz,
+            damping_ratio: zeta,
+            shape: shapes.column(i).iter().copied().collect(),
+        });
+    }
+    Ok(ModalModel {
+        posture_deg: posture_rad.iter().map(|v| v.to_degrees()).collect(),
+        mass_matrix: to_rows(&m),
+        stiffness_matrix: to_rows(&k),
+        damping_matrix: to_rows(&c),
+        modes,
+    })
+}
+
+/// Natural frequencies only (Hz, ascending): the fast path for sweeps.
+pub fn natural_frequencies_hz(arm: &Arm, posture_rad: &[f64]) -> Result<Vec<f64>> {
+    let m = mass_matrix(arm, posture_rad);
+    let k = stiffness_matrix(arm);
+    let (f, _) = undamped_modes(&m, &k)?;
+    Ok(f.into_iter().map(|w| w / std::f64::consts::TAU).collect())
+}

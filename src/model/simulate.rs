@@ -1,0 +1,339 @@
+//! Nonlinear response about a posture:
+//! M(Q+q) q'' + c(Q+q, q') + C q' + K q = tau(t),
+//! with C = diag(2 xi_i sqrt(M_ii(Q) k_i)) held at the posture, integrated by
+//! the adaptive 8th-order Dormand-Prince method of `ode_solvers` with dense
+//! output at exactly k / rate.
+
+use super::arm::Arm;
+use super::coriolis::christoffel_from_derivatives;
+use super::inertia::{joint_positions, kinetic_energy, mass_matrix, mass_matrix_derivatives};
+use super::modes::{damping_matrix, stiffness_matrix};
+use crate::error::{Error, Result};
+use nalgebra::{DMatrix, DVector};
+use ode_solvers::{Dop853, OutputType, System};
+
+/// A sinusoidal joint torque tau_j = A sin(2 pi f t) for 0 <= t < duration,
+/// then zero (free decay), as the yoke excitation of thesis 5.2.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Torque {
+    /// Zero-based joint index.
+    pub joint: usize,
+    pub amplitude_nm: f64,
+    pub frequency_hz: f64,
+    pub duration_s: f64,
+}
+
+/// What to simulate.
+#[derive(Debug, Clone)]
+pub struct Simulation {
+    /// Posture Q (rad), the springs' rest configuration.
+    pub posture_rad: Vec<f64>,
+    /// q(0) (rad).
+    pub initial_rad: Vec<f64>,
+    /// q'(0) (rad/s).
+    pub initial_rad_s: Vec<f64>,
+    pub torque: Option<Torque>,
+    pub duration_s: f64,
+    /// Output samples at t = k / rate_hz, k = 0 .. floor(duration * rate).
+    pub rate_hz: f64,
+    /// Integrator tolerances (relative, absolute).
+    pub rtol: f64,
+    pub atol: f64,
+}
+
+impl Simulation {
+    /// Free decay from initial angles, with tolerances for 1e-8 rad accuracy.
+    pub fn free(
+        posture_rad: Vec<f64>,
+        initial_rad: Vec<f64>,
+        duration_s: f64,
+        rate_hz: f64,
+    ) -> Self {
+        let n = posture_rad.len();
+        Simulation {
+            posture_rad,
+            initial_rad,
+            initial_rad_s: vec![0.0; n],
+            torque: None,
+            duration_s,
+            rate_hz,
+            rtol: 1e-11,
+            atol: 1e-13,
+        }
+    }
+}
+
+/// Sampled response.
+#[derive(Debug, Clone)]
+pub struct Response {
+    pub time_s: Vec<f64>,
+    /// q(t), one row per sample.
+    pub q_rad: Vec<Vec<f64>>,
+    /// q'(t), one row per sample.
+    pub qd_rad_s: Vec<Vec<f64>>,
+}
+
+impl Response {
+    /// Tip position (m) of every sample, in the world frame with the base pivot at the origin.
+    pub fn tip_m(&self, arm: &Arm, posture_rad: &[f64]) -> Vec<[f64; 2]> {
+        self.q_rad
+            .iter()
+            .map(|q| {
+                let p: Vec<f64> = posture_rad.iter().zip(q).map(|(a, b)| a + b).collect();
+                *joint_positions(arm, &p).last().unwrap_or(&[0.0, 0.0])
+            })
+            .collect()
+    }
+}
+
+struct Dynamics<'a> {
+    arm: &'a Arm,
+    posture: &'a [f64],
+    k: DMatrix<f64>,
+    c: DMatrix<f64>,
+    torque: Option<Torque>,
+}
+
+impl Dynamics<'_> {
+    fn accel(&self, t: f64, q: &[f64], qd: &[f64]) -> Option<DVector<f64>> {
+        let n = q.len();
+        let p: Vec<f64> = self.posture.iter().zip(q).map(|(a, b)| a + b).collect();
+        let m = mass_matrix(self.arm, &p);
+        let g = christoffel_from_derivatives(&mass_matrix_derivatives(self.arm, &p));
+        let v = DVector::from_column_slice(qd);
+        let qv = DVector::from_column_slice(q);
+        let mut rhs = -(&self.k * &qv) - (&self.c * &v);
+        for (kk, gk) in g.iter().enumerate() {
+            rhs[kk] -= (v.transpose() * gk * &v)[(0, 0)];
+        }
+        if let Some(tq) = self.torque {
+            if t < tq.duration_s && tq.joint < n {
+                rhs[tq.joint] +=
+                    tq.amplitude_nm * (std::f64::consts::TAU * tq.frequency_hz * t).sin();
+            }
+        }
+        m.cholesky().map(|ch| ch.solve(&rhs))
+    }
+}
+
+impl System<f64, DVector<f64>> for Dynamics<'_> {
+    fn system(&self, t: f64, y: &DVector<f64>, dy: &mut DVector<f64>) {
+        let n = y.len() / 2;
+        let (q, qd) = (&y.as_slice()[..n], &y.as_slice()[n..]);
+        match self.accel(t, q, qd) {
+            Some(a) => {
+                for i in 0..n {
+                    dy[i] = qd[i];
+                    dy[n + i] = a[i];
+                }
+            }
+            None => dy.fill(f64::NAN),
+        }
+    }
+}
+
+/// Integrate from `t0` to `t1`; with `dense`, return the samples at
+/// t0, t0 + dt, ... <= t1 (t0 must be a sample time); otherwise only the end state.
+fn integrate(
+    dynamics: &Dynamics,
+    t0: f64,
+    t1: f64,
+    y0: DVector<f64>,
+    dt: Option<f64>,
+    rtol: f64,
+    atol: f64,
+) -> Result<(Vec<f64>, Vec<DVector<f64>>)> {
+    if t1 <= t0 {
+        return Ok((vec![t0], vec![y0]));
+    }
+    let out = if dt.is_some() {
+        OutputType::Dense
+    } else {
+        OutputType::Sparse
+    };
+    let mut stepper = Dop853::from_param(
+        Dynamics {
+            arm: dynamics.arm,
+            posture: dynamics.posture,
+            k: dynamics.k.clone(),
+            c: dynamics.c.clone(),
+            torque: dynamics.torque,
+        },
+        t0,
+        t1,
+        dt.unwrap_or(t1 - t0),
+        y0,
+        rtol,
+        atol,
+        0.9,
+        0.0,
+        0.333,
+        6.0,
+        t1 - t0,
+        0.0,
+        50_000_000,
+        1000,
+        out,
+    );
+    stepper
+        .integrate()
+        .map_err(|e| Error::Numerical(format!("integrator: {e:?}")))?;
+    let (x, y) = stepper.results().get();
+    if y.iter().any(|v| v.iter().any(|x| !x.is_finite())) {
+        return Err(Error::Numerical(
+            "the response diverged (inertia matrix singular or motion unbounded)".into(),
+        ));
+    }
+    Ok((x.clone(), y.clone()))
+}
+
+/// Run a simulation.
+pub fn simulate(arm: &Arm, sim: &Simulation) -> Result<Response> {
+    let n = arm.dof();
+    for (name, v) in [
+        ("posture", &sim.posture_rad),
+        ("initial angles", &sim.initial_rad),
+        ("initial velocities", &sim.initial_rad_s),
+    ] {
+        if v.len() != n {
+            return Err(Error::invalid(format!(
+                "{name}: {} values given, the arm has {n} joints",
+                v.len()
+            )));
+        }
+        if v.iter().any(|x| !x.is_finite()) {
+            return Err(Error::invalid(format!("{name}: values must be finite")));
+        }
+    }
+    if !(sim.duration_s.is_finite() && sim.duration_s > 0.0) {
+        return Err(Error::invalid(format!(
+            "duration must be positive, got {} s",
+            sim.duration_s
+        )));
+    }
+    if !(sim.rate_hz.is_finite() && sim.rate_hz > 0.0) {
+        return Err(Error::invalid(format!(
+            "rate must be positive, got {} Hz",
+            sim.rate_hz
+        )));
+    }
+    if let Some(t) = sim.torque {
+        if t.joint >= n {
+            return Err(Error::invalid(format!(
+                "torque joint {}: the arm has joints 1 to {n}",
+                t.joint + 1
+            )));
+        }
+        if !(t.amplitude_nm.is_finite() && t.frequency_hz.is_finite() && t.duration_s.is_finite())
+            || t.duration_s < 0.0
+        {
+            return Err(Error::invalid(
+                "torque values must be finite, duration >= 0",
+            ));
+        }
+    }
+    let m0 = mass_matrix(arm, &sim.posture_rad);
+    let dynamics = Dynamics {
+        arm,
+        posture: &sim.posture_rad,
+        k: stiffness_matrix(arm),
+        c: damping_matrix(arm, &m0),
+        torque: sim.torque,
+    };
+    let dt = 1.0 / sim.rate_hz;
+    let n_samples = (sim.duration_s * sim.rate_hz + 1e-9).floor() as usize + 1;
+    let t_end = (n_samples - 1) as f64 * dt;
+    let mut y0 = DVector::zeros(2 * n);
+    for i in 0..n {
+        y0[i] = sim.initial_rad[i];
+        y0[n + i] = sim.initial_rad_s[i];
+    }
+    let mut times: Vec<f64> = Vec::with_capacity(n_samples);
+    let mut states: Vec<DVector<f64>> = Vec::with_capacity(n_samples);
+    // Split at the end of the excitation (a discontinuity in tau), so that no
+    // step straddles it; dense output restarts on the sample grid.
+    let switch = sim
+        .torque
+        .map(|t| t.duration_s)
+        .filter(|&d| d > 0.0 && d < t_end);
+    match switch {
+        None => {
+            let (t, y) = integrate(&dynamics, 0.0, t_end, y0, Some(dt), sim.rtol, sim.atol)?;
+            times = t;
+            states = y;
+        }
+        Some(ts) => {
+            let k_last = (ts / dt).floor() as usize; // last sample at or before ts
+            let t_a = k_last as f64 * dt;
+            let (t, y) = integrate(&dynamics, 0.0, t_a, y0, Some(dt), sim.rtol, sim.atol)?;
+            let y_a = y
+                .last()
+                .cloned()
+                .ok_or_else(|| Error::Numerical("no output".into()))?;
+            times.extend(t);
+            states.extend(y);
+            let (_, y) = integrate(&dynamics, t_a, ts, y_a, None, sim.rtol, sim.atol)?;
+            let y_s = y
+                .last()
+                .cloned()
+                .ok_or_else(|| Error::Numerical("no output".into()))?;
+            let t_b = (k_last + 1) as f64 * dt;
+            let (_, y) = integrate(&dynamics, ts, t_b, y_s, None, sim.rtol, sim.atol)?;
+            let y_b = y
+                .last()
+                .cloned()
+                .ok_or_else(|| Error::Numerical("no output".into()))?;
+            let (t, y) = integrate(&dynamics, t_b, t_end, y_b, Some(dt), sim.rtol, sim.atol)?;
+            // the first sample of this segment is t_b itself
+            times.extend(t);
+            states.extend(y);
+            // drop the duplicate of t_a (end of segment one) if the solver emitted it twice
+            let mut k = 1;
+            while k < times.len() {
+                if (times[k] - times[k - 1]).abs() < 0.5 * dt {
+                    times.remove(k);
+                    states.remove(k);
+                } else {
+                    k += 1;
+                }
+            }
+        }
+    }
+    // Dense output times are accumulated sums of dt: snap them to k / rate.
+    let mut resp = Response {
+        time_s: Vec::with_capacity(n_samples),
+        q_rad: Vec::with_capacity(n_samples),
+        qd_rad_s: Vec::with_capacity(n_samples),
+    };
+    for (t, y) in times.iter().zip(&states) {
+        let k = (t * sim.rate_hz).round();
+        if (t * sim.rate_hz - k).abs() > 1e-6 || k as usize >= n_samples {
+            continue;
+        }
+        if resp.time_s.len() != k as usize {
+            continue;
+        }
+        resp.time_s.push(k / sim.rate_hz);
+        resp.q_rad.push(y.as_slice()[..n].to_vec());
+        resp.qd_rad_s.push(y.as_slice()[n..].to_vec());
+    }
+    if resp.time_s.len() != n_samples {
+        return Err(Error::Numerical(format!(
+            "integrator produced {} of {n_samples} samples",
+            resp.time_s.len()
+        )));
+    }
+    Ok(resp)
+}
+
+/// Total mechanical energy T + U of a state (local coordinates about `posture`).
+pub fn energy(arm: &Arm, posture_rad: &[f64], q: &[f64], qd: &[f64]) -> f64 {
+    let p: Vec<f64> = posture_rad.iter().zip(q).map(|(a, b)| a + b).collect();
+    let u: f64 = arm
+        .links
+        .iter()
+        .zip(q)
+        .map(|(l, v)| 0.5 * l.stiffness_nm_per_rad * v * v)
+        .sum();
+    kinetic_energy(arm, &p, qd) + u
+}

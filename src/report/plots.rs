@@ -1,0 +1,221 @@
+//! Line plots as self-contained SVG (plotters), for reports and sweeps.
+
+use crate::error::{Error, Result};
+use plotters::prelude::*;
+
+/// One named series of (x, y) points.
+#[derive(Debug, Clone)]
+pub struct Series {
+    pub name: String,
+    pub points: Vec<(f64, f64)>,
+}
+
+/// A vertical marker line with a label (a predicted frequency, a posture).
+#[derive(Debug, Clone)]
+pub struct Marker {
+    pub x: f64,
+    pub label: String,
+}
+
+/// What to draw.
+#[derive(Debug, Clone, Default)]
+pub struct LinePlot {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub series: Vec<Series>,
+    pub markers: Vec<Marker>,
+    pub log_y: bool,
+    pub width_px: u32,
+    pub height_px: u32,
+}
+
+const PALETTE: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(23, 190, 207),
+];
+
+fn range(vals: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in vals.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return None;
+    }
+    if hi - lo < 1e-300 {
+        let pad = if lo.abs() > 0.0 { lo.abs() * 0.05 } else { 1.0 };
+        return Some((lo - pad, hi + pad));
+    }
+    let pad = (hi - lo) * 0.05;
+    Some((lo - pad, hi + pad))
+}
+
+fn plot_err<E: std::fmt::Debug>(e: E) -> Error {
+    Error::Numerical(format!("plot: {e:?}"))
+}
+
+impl LinePlot {
+    /// Render to an SVG document.
+    pub fn to_svg(&self) -> Result<String> {
+        let (w, h) = (
+            if self.width_px == 0 {
+                720
+            } else {
+                self.width_px
+            },
+            if self.height_px == 0 {
+                360
+            } else {
+                self.height_px
+            },
+        );
+        let xs = range(
+            self.series
+                .iter()
+                .flat_map(|s| s.points.iter().map(|p| p.0))
+                .chain(self.markers.iter().map(|m| m.x)),
+        )
+        .unwrap_or((0.0, 1.0));
+        let ys_iter = self
+            .series
+            .iter()
+            .flat_map(|s| s.points.iter().map(|p| p.1));
+        let mut svg = String::new();
+        {
+            let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
+            root.fill(&WHITE).map_err(plot_err)?;
+            if self.log_y {
+                let (lo, hi) =
+                    range(ys_iter.filter(|v| *v > 0.0).map(|v| v.log10())).unwrap_or((-1.0, 0.0));
+                let mut chart = ChartBuilder::on(&root)
+                    .caption(&self.title, ("sans-serif", 16))
+                    .margin(8)
+                    .x_label_area_size(36)
+                    .y_label_area_size(64)
+                    .build_cartesian_2d(xs.0..xs.1, (10f64.powf(lo)..10f64.powf(hi)).log_scale())
+                    .map_err(plot_err)?;
+                chart
+                    .configure_mesh()
+                    .x_desc(&self.x_label)
+                    .y_desc(&self.y_label)
+                    .draw()
+                    .map_err(plot_err)?;
+                for (i, s) in self.series.iter().enumerate() {
+                    let c = PALETTE[i % PALETTE.len()];
+                    chart
+                        .draw_series(LineSeries::new(
+                            s.points.iter().copied().filter(|p| p.1 > 0.0),
+                            c.stroke_width(1),
+                        ))
+                        .map_err(plot_err)?
+                        .label(&s.name)
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c));
+                }
+                for m in &self.markers {
+                    let y0 = 10f64.powf(lo);
+                    let y1 = 10f64.powf(hi);
+                    chart
+                        .draw_series(LineSeries::new(
+                            vec![(m.x, y0), (m.x, y1)],
+                            BLACK.mix(0.5).stroke_width(1),
+                        ))
+                        .map_err(plot_err)?;
+                    chart
+                        .draw_series(std::iter::once(Text::new(
+                            m.label.clone(),
+                            (m.x, y1),
+                            ("sans-serif", 11),
+                        )))
+                        .map_err(plot_err)?;
+                }
+                if self.series.len() > 1 {
+                    chart
+                        .configure_series_labels()
+                        .background_style(WHITE.mix(0.8))
+                        .border_style(BLACK)
+                        .draw()
+                        .map_err(plot_err)?;
+                }
+            } else {
+                let ys = range(ys_iter).unwrap_or((0.0, 1.0));
+                let mut chart = ChartBuilder::on(&root)
+                    .caption(&self.title, ("sans-serif", 16))
+                    .margin(8)
+                    .x_label_area_size(36)
+                    .y_label_area_size(64)
+                    .build_cartesian_2d(xs.0..xs.1, ys.0..ys.1)
+                    .map_err(plot_err)?;
+                chart
+                    .configure_mesh()
+                    .x_desc(&self.x_label)
+                    .y_desc(&self.y_label)
+                    .draw()
+                    .map_err(plot_err)?;
+                for (i, s) in self.series.iter().enumerate() {
+                    let c = PALETTE[i % PALETTE.len()];
+                    chart
+                        .draw_series(LineSeries::new(s.points.iter().copied(), c.stroke_width(1)))
+                        .map_err(plot_err)?
+                        .label(&s.name)
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c));
+                }
+                for m in &self.markers {
+                    chart
+                        .draw_series(LineSeries::new(
+                            vec![(m.x, ys.0), (m.x, ys.1)],
+                            BLACK.mix(0.5).stroke_width(1),
+                        ))
+                        .map_err(plot_err)?;
+                    chart
+                        .draw_series(std::iter::once(Text::new(
+                            m.label.clone(),
+                            (m.x, ys.1),
+                            ("sans-serif", 11),
+                        )))
+                        .map_err(plot_err)?;
+                }
+                if self.series.len() > 1 {
+                    chart
+                        .configure_series_labels()
+                        .background_style(WHITE.mix(0.8))
+                        .border_style(BLACK)
+                        .draw()
+                        .map_err(plot_err)?;
+                }
+            }
+            root.present().map_err(plot_err)?;
+        }
+        Ok(svg)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn renders_an_svg_with_series_and_labels() {
+        let p = LinePlot {
+            title: "f against Q2".into(),
+            x_label: "Q2 (deg)".into(),
+            y_label: "f (Hz)".into(),
+            series: vec![Series {
+                name: "f1".into(),
+                points: (0..10).map(|i| (i as f64, (i * i) as f64)).collect(),
+            }],
+            markers: vec![Marker {
+                x: 4.0,
+                label: "measured".into(),
+            }],
+            ..Default::default()
+        };
+        let svg = p.to_svg().unwrap();
+        assert!(svg.starts_with("<svg") && svg.contains("Q2 (deg)") && svg.contains("measured"));
+    }
+}

@@ -1,0 +1,606 @@
+//! Rig files: one experiment setup in TOML (`calibration/*.toml`).
+//!
+//! A rig has up to three sections: `[arm]` (the dynamic model's parameters),
+//! `[camera]` (image scale, rate, lens) and `[targets]` (what the detector
+//! looks for). A command needs only the sections it uses. Unknown keys are
+//! errors (they are usually typos), and every value is validated; errors name
+//! the file and the key.
+//!
+//! ```
+//! let rig = modecap::rig::Rig::from_toml_str(r#"
+//! name = "one link"
+//! [arm]
+//! [[arm.link]]
+//! length_m = 0.277
+//! centroid_m = 0.1385
+//! mass_kg = 0.129399
+//! inertia_kg_m2 = 0.000799776
+//! joint_stiffness_nm_per_rad = 0.326
+//! joint_damping_ratio = 0.00175
+//! "#, "inline.toml").unwrap();
+//! assert_eq!(rig.arm().unwrap().links.len(), 1);
+//! ```
+
+use crate::error::{Error, Result};
+use crate::model::arm::{Arm, Link};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Polarity of the targets against the background.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Polarity {
+    /// Dark targets on a light background (the thesis's black disks).
+    #[default]
+    Dark,
+    /// Light targets on a dark background.
+    Light,
+}
+
+/// Which image channel the detector reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Channel {
+    /// Luma (ITU-R BT.601 weights) of a colour image, or the grey image itself.
+    #[default]
+    Gray,
+    Red,
+    Green,
+    Blue,
+}
+
+/// Threshold: automatic (background-relative) or a fixed grey level.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub enum Threshold {
+    /// Estimate the local background and threshold relative to it.
+    #[default]
+    Auto,
+    /// A fixed grey level 0-255 (the thesis's "contrast level").
+    Level(u8),
+}
+
+/// `[camera]`: how pixels relate to the plane of motion.
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+pub struct Camera {
+    /// Image scale at the plane of motion.
+    pub pixels_per_meter: Option<f64>,
+    /// Nominal frame rate, for sources without timestamps.
+    pub fps: Option<f64>,
+    /// Optional lens model (a file written by `modecap calibrate`), resolved
+    /// relative to the rig file's directory when relative.
+    pub distortion_file: Option<PathBuf>,
+    /// Rotation of the world x axis from the image x axis, degrees,
+    /// counter-clockwise as seen from the camera.
+    pub rotation_deg: f64,
+    /// World origin in the image, pixels (default: the base pivot).
+    pub origin_px: Option<[f64; 2]>,
+    /// Alternative to `pixels_per_meter`: two image points ...
+    pub scale_points_px: Option<[[f64; 2]; 2]>,
+    /// ... and the true distance between them.
+    pub scale_distance_m: Option<f64>,
+}
+
+impl Camera {
+    /// The image scale, from `pixels_per_meter` or from two points and their
+    /// distance.
+    pub fn scale_px_per_m(&self) -> Option<f64> {
+        if let Some(s) = self.pixels_per_meter {
+            return Some(s);
+        }
+        match (self.scale_points_px, self.scale_distance_m) {
+            (Some([a, b]), Some(d)) => Some(((a[0] - b[0]).hypot(a[1] - b[1])) / d),
+            _ => None,
+        }
+    }
+}
+
+/// `[targets]`: what the detector looks for.
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+pub struct Targets {
+    /// How many targets to keep (default with an `[arm]`: links + 1).
+    pub count: Option<usize>,
+    pub polarity: Polarity,
+    pub channel: Channel,
+    /// Physical diameter of a target disk (default 25.4 mm, the thesis's).
+    pub diameter_m: f64,
+    /// Optional expected diameter in pixels (overrides diameter_m x scale).
+    pub diameter_px: Option<f64>,
+    pub threshold: Threshold,
+    /// Region of interest `[x, y, width, height]` in pixels.
+    pub roi_px: Option<[u32; 4]>,
+    /// Optional explicit identity order (see the tracker).
+    pub order: Option<Vec<usize>>,
+}
+
+/// The default target diameter: the thesis's 1-inch disks.
+pub const DEFAULT_TARGET_DIAMETER_M: f64 = 0.0254;
+
+/// One experiment setup.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Rig {
+    /// Where the rig came from (for error messages and relative paths).
+    pub path: PathBuf,
+    pub name: String,
+    pub arm: Option<Arm>,
+    pub camera: Option<Camera>,
+    pub targets: Option<Targets>,
+}
+
+// ----- raw TOML shape ------------------------------------------------------
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRig {
+    name: Option<String>,
+    description: Option<String>,
+    arm: Option<RawArm>,
+    camera: Option<RawCamera>,
+    targets: Option<RawTargets>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawArm {
+    payload_mass_kg: Option<f64>,
+    payload_inertia_kg_m2: Option<f64>,
+    link: Option<Vec<RawLink>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawLink {
+    length_m: Option<f64>,
+    centroid_m: Option<f64>,
+    mass_kg: Option<f64>,
+    inertia_kg_m2: Option<f64>,
+    joint_stiffness_nm_per_rad: Option<f64>,
+    joint_damping_ratio: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCamera {
+    pixels_per_meter: Option<f64>,
+    fps: Option<f64>,
+    distortion_file: Option<String>,
+    rotation_deg: Option<f64>,
+    origin_px: Option<[f64; 2]>,
+    scale_points_px: Option<[[f64; 2]; 2]>,
+    scale_distance_m: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTargets {
+    count: Option<i64>,
+    polarity: Option<Polarity>,
+    channel: Option<Channel>,
+    diameter_m: Option<f64>,
+    diameter_px: Option<f64>,
+    threshold: Option<toml::Value>,
+    roi_px: Option<[i64; 4]>,
+    order: Option<Vec<i64>>,
+}
+
+struct Ctx<'a> {
+    path: &'a Path,
+}
+
+impl Ctx<'_> {
+    fn err(&self, key: impl Into<String>, message: impl Into<String>) -> Error {
+        Error::Rig {
+            path: self.path.to_path_buf(),
+            key: key.into(),
+            message: message.into(),
+        }
+    }
+
+    fn required(&self, key: &str, v: Option<f64>) -> Result<f64> {
+        let v = v.ok_or_else(|| self.err(key, "missing (required)"))?;
+        self.finite(key, v)
+    }
+
+    fn finite(&self, key: &str, v: f64) -> Result<f64> {
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(self.err(key, format!("must be a finite number, got {v}")))
+        }
+    }
+
+    fn positive(&self, key: &str, v: f64) -> Result<f64> {
+        let v = self.finite(key, v)?;
+        if v > 0.0 {
+            Ok(v)
+        } else {
+            Err(self.err(key, format!("must be positive, got {v}")))
+        }
+    }
+
+    fn non_negative(&self, key: &str, v: f64) -> Result<f64> {
+        let v = self.finite(key, v)?;
+        if v >= 0.0 {
+            Ok(v)
+        } else {
+            Err(self.err(key, format!("must not be negative, got {v}")))
+        }
+    }
+}
+
+fn line_of(text: &str, offset: usize) -> usize {
+    text[..offset.min(text.len())].matches('\n').count() + 1
+}
+
+/// Pull the key name out of serde's "unknown field `x`" / "missing field `x`".
+fn key_from_message(msg: &str) -> Option<String> {
+    let start = msg.find('`')? + 1;
+    let end = start + msg[start..].find('`')?;
+    Some(msg[start..end].to_string())
+}
+
+impl Rig {
+    /// Read and validate a rig file.
+    pub fn load(path: impl AsRef<Path>) -> Result<Rig> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Self::from_toml_str(&text, path)
+    }
+
+    /// Parse and validate rig text; `path` is used in error messages.
+    pub fn from_toml_str(text: &str, path: impl AsRef<Path>) -> Result<Rig> {
+        let path = path.as_ref();
+        let ctx = Ctx { path };
+        let raw: RawRig = toml::from_str(text).map_err(|e| {
+            let msg = e.message().replace('\n', " ");
+            let line = e.span().map(|s| line_of(text, s.start));
+            let key = key_from_message(&msg).unwrap_or_else(|| "(syntax)".to_string());
+            let message = match line {
+                Some(l) => format!("line {l}: {msg}"),
+                None => msg,
+            };
+            Error::Rig {
+                path: path.to_path_buf(),
+                key,
+                message,
+            }
+        })?;
+        let _ = raw.description;
+        let arm = raw.arm.map(|a| parse_arm(&ctx, a)).transpose()?;
+        let camera = raw.camera.map(|c| parse_camera(&ctx, c)).transpose()?;
+        let targets = raw.targets.map(|t| parse_targets(&ctx, t)).transpose()?;
+        if let (Some(arm), Some(t)) = (&arm, &targets) {
+            if let Some(c) = t.count {
+                if c != arm.links.len() + 1 {
+                    return Err(ctx.err(
+                        "targets.count",
+                        format!(
+                            "the arm has {} links, so {} targets (base pivot, joints, tip); got {c}",
+                            arm.links.len(),
+                            arm.links.len() + 1
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(Rig {
+            path: path.to_path_buf(),
+            name: raw.name.unwrap_or_else(|| {
+                path.file_stem()
+                    .map(|s| s.to_string_lossy().into_owned())
+                    .unwrap_or_default()
+            }),
+            arm,
+            camera,
+            targets,
+        })
+    }
+
+    /// The `[arm]` section, or an error naming the file.
+    pub fn arm(&self) -> Result<&Arm> {
+        self.arm.as_ref().ok_or_else(|| Error::Rig {
+            path: self.path.clone(),
+            key: "arm".into(),
+            message: "this command needs an [arm] section".into(),
+        })
+    }
+
+    /// The `[camera]` section, or an error naming the file.
+    pub fn camera(&self) -> Result<&Camera> {
+        self.camera.as_ref().ok_or_else(|| Error::Rig {
+            path: self.path.clone(),
+            key: "camera".into(),
+            message: "this command needs a [camera] section".into(),
+        })
+    }
+
+    /// The `[targets]` section, or the defaults.
+    pub fn targets_or_default(&self) -> Targets {
+        self.targets.clone().unwrap_or(Targets {
+            diameter_m: DEFAULT_TARGET_DIAMETER_M,
+            ..Targets::default()
+        })
+    }
+
+    /// How many targets to expect: `[targets] count`, else links + 1.
+    pub fn expected_target_count(&self) -> Option<usize> {
+        self.targets
+            .as_ref()
+            .and_then(|t| t.count)
+            .or_else(|| self.arm.as_ref().map(|a| a.links.len() + 1))
+    }
+
+    /// Resolve a path given in the rig relative to the rig's directory.
+    pub fn resolve(&self, p: &Path) -> PathBuf {
+        if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            self.path
+                .parent()
+                .map(|d| d.join(p))
+                .unwrap_or_else(|| p.to_path_buf())
+        }
+    }
+}
+
+fn parse_arm(ctx: &Ctx, a: RawArm) -> Result<Arm> {
+    let raw_links = a
+        .link
+        .ok_or_else(|| ctx.err("arm.link", "missing: give at least one [[arm.link]]"))?;
+    if raw_links.is_empty() {
+        return Err(ctx.err("arm.link", "at least one link is needed"));
+    }
+    let mut links = Vec::with_capacity(raw_links.len());
+    for (i, l) in raw_links.into_iter().enumerate() {
+        let k = |name: &str| format!("arm.link[{}].{name}", i + 1);
+        let length_m = ctx.positive(&k("length_m"), ctx.required(&k("length_m"), l.length_m)?)?;
+        let centroid_m = ctx.required(&k("centroid_m"), l.centroid_m)?;
+        if !(0.0..=length_m).contains(&centroid_m) {
+            return Err(ctx.err(
+                k("centroid_m"),
+                format!("must lie on the link (0 to {length_m} m), got {centroid_m}"),
+            ));
+        }
+        let mass_kg = ctx.positive(&k("mass_kg"), ctx.required(&k("mass_kg"), l.mass_kg)?)?;
+        let inertia_kg_m2 = ctx.non_negative(
+            &k("inertia_kg_m2"),
+            ctx.required(&k("inertia_kg_m2"), l.inertia_kg_m2)?,
+        )?;
+        let stiffness = ctx.positive(
+            &k("joint_stiffness_nm_per_rad"),
+            ctx.required(
+                &k("joint_stiffness_nm_per_rad"),
+                l.joint_stiffness_nm_per_rad,
+            )?,
+        )?;
+        let damping = ctx.non_negative(
+            &k("joint_damping_ratio"),
+            ctx.required(&k("joint_damping_ratio"), l.joint_damping_ratio)?,
+        )?;
+        if damping >= 1.0 {
+            return Err(ctx.err(
+                k("joint_damping_ratio"),
+                format!("must be below 1 (an underdamped joint), got {damping}"),
+            ));
+        }
+        links.push(Link {
+            length_m,
+            centroid_m,
+            mass_kg,
+            inertia_kg_m2,
+            stiffness_nm_per_rad: stiffness,
+            damping_ratio: damping,
+        });
+    }
+    let payload_mass_kg =
+        ctx.non_negative("arm.payload_mass_kg", a.payload_mass_kg.unwrap_or(0.0))?;
+    let payload_inertia_kg_m2 = ctx.non_negative(
+        "arm.payload_inertia_kg_m2",
+        a.payload_inertia_kg_m2.unwrap_or(0.0),
+    )?;
+    Ok(Arm {
+        links,
+        payload_mass_kg,
+        payload_inertia_kg_m2,
+    })
+}
+
+fn parse_camera(ctx: &Ctx, c: RawCamera) -> Result<Camera> {
+    let pixels_per_meter = c
+        .pixels_per_meter
+        .map(|v| ctx.positive("camera.pixels_per_meter", v))
+        .transpose()?;
+    let fps = c.fps.map(|v| ctx.positive("camera.fps", v)).transpose()?;
+    let rotation_deg = ctx.finite("camera.rotation_deg", c.rotation_deg.unwrap_or(0.0))?;
+    if let Some(o) = c.origin_px {
+        ctx.finite("camera.origin_px", o[0])?;
+        ctx.finite("camera.origin_px", o[1])?;
+    }
+    let scale_distance_m = c
+        .scale_distance_m
+        .map(|v| ctx.positive("camera.scale_distance_m", v))
+        .transpose()?;
+    if let Some(pts) = c.scale_points_px {
+        for p in pts.iter().flatten() {
+            ctx.finite("camera.scale_points_px", *p)?;
+        }
+        let d = (pts[0][0] - pts[1][0]).hypot(pts[0][1] - pts[1][1]);
+        if d <= 0.0 {
+            return Err(ctx.err("camera.scale_points_px", "the two points coincide"));
+        }
+    }
+    if c.scale_points_px.is_some() != scale_distance_m.is_some() {
+        return Err(ctx.err(
+            "camera.scale_points_px",
+            "give both scale_points_px and scale_distance_m, or neither",
+        ));
+    }
+    if pixels_per_meter.is_some() && scale_distance_m.is_some() {
+        return Err(ctx.err(
+            "camera.pixels_per_meter",
+            "give either pixels_per_meter or scale_points_px + scale_distance_m, not both",
+        ));
+    }
+    Ok(Camera {
+        pixels_per_meter,
+        fps,
+        distortion_file: c.distortion_file.map(PathBuf::from),
+        rotation_deg,
+        origin_px: c.origin_px,
+        scale_points_px: c.scale_points_px,
+        scale_distance_m,
+    })
+}
+
+fn parse_targets(ctx: &Ctx, t: RawTargets) -> Result<Targets> {
+    let count = match t.count {
+        None => None,
+        Some(c) if c >= 1 && c <= 10_000 => Some(c as usize),
+        Some(c) => return Err(ctx.err("targets.count", format!("must be 1 to 10000, got {c}"))),
+    };
+    let diameter_m = ctx.positive(
+        "targets.diameter_m",
+        t.diameter_m.unwrap_or(DEFAULT_TARGET_DIAMETER_M),
+    )?;
+    let diameter_px = t
+        .diameter_px
+        .map(|v| ctx.positive("targets.diameter_px", v))
+        .transpose()?;
+    let threshold = match t.threshold {
+        None => Threshold::Auto,
+        Some(toml::Value::String(s)) if s == "auto" => Threshold::Auto,
+        Some(toml::Value::Integer(i)) if (0..=255).contains(&i) => Threshold::Level(i as u8),
+        Some(v) => {
+            return Err(ctx.err(
+                "targets.threshold",
+                format!("must be \"auto\" or a grey level 0-255, got {v}"),
+            ))
+        }
+    };
+    let roi_px = match t.roi_px {
+        None => None,
+        Some(r) => {
+            if r.iter().any(|&v| !(0..=1_000_000).contains(&v)) || r[2] == 0 || r[3] == 0 {
+                return Err(ctx.err(
+                    "targets.roi_px",
+                    format!("must be [x, y, width, height] with non-negative values and a non-empty size, got {r:?}"),
+                ));
+            }
+            Some([r[0] as u32, r[1] as u32, r[2] as u32, r[3] as u32])
+        }
+    };
+    let order = match t.order {
+        None => None,
+        Some(o) => {
+            let n = o.len();
+            let mut seen = vec![false; n];
+            for &v in &o {
+                if v < 0 || v as usize >= n || seen[v as usize] {
+                    return Err(ctx.err(
+                        "targets.order",
+                        format!("must be a permutation of 0..{n}, got {o:?}"),
+                    ));
+                }
+                seen[v as usize] = true;
+            }
+            Some(o.into_iter().map(|v| v as usize).collect())
+        }
+    };
+    Ok(Targets {
+        count,
+        polarity: t.polarity.unwrap_or_default(),
+        channel: t.channel.unwrap_or_default(),
+        diameter_m,
+        diameter_px,
+        threshold,
+        roi_px,
+        order,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const LINK: &str = "[[arm.link]]\nlength_m = 0.277\ncentroid_m = 0.1385\nmass_kg = 0.129399\ninertia_kg_m2 = 0.000799776\njoint_stiffness_nm_per_rad = 0.326\njoint_damping_ratio = 0.00175\n";
+
+    fn rig(extra: &str) -> Result<Rig> {
+        Rig::from_toml_str(&format!("name = \"t\"\n[arm]\n{LINK}{extra}"), "t.toml")
+    }
+
+    #[test]
+    fn parses_a_full_rig() {
+        let r = Rig::from_toml_str(
+            &format!(
+                "name = \"t\"\n[arm]\npayload_mass_kg = 0.01\n{LINK}{LINK}\n[camera]\npixels_per_meter = 1000.0\nfps = 29.0\n[targets]\ncount = 3\npolarity = \"dark\"\nchannel = \"red\"\nthreshold = 80\nroi_px = [0, 0, 640, 480]\n"
+            ),
+            "t.toml",
+        )
+        .unwrap();
+        let arm = r.arm().unwrap();
+        assert_eq!(arm.links.len(), 2);
+        assert_eq!(arm.payload_mass_kg, 0.01);
+        assert_eq!(r.camera().unwrap().pixels_per_meter, Some(1000.0));
+        let t = r.targets.unwrap();
+        assert_eq!(t.threshold, Threshold::Level(80));
+        assert_eq!(t.channel, Channel::Red);
+        assert_eq!(t.diameter_m, DEFAULT_TARGET_DIAMETER_M);
+    }
+
+    #[test]
+    fn unknown_key_is_named() {
+        let e = rig("[camera]\npixels_per_metre = 3.0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("t.toml") && e.contains("pixels_per_metre"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn bad_values_name_the_key() {
+        let cases = [
+            (
+                "mass_kg = 0.129399",
+                "mass_kg = -1.0",
+                "arm.link[1].mass_kg",
+            ),
+            ("length_m = 0.277", "length_m = nan", "arm.link[1].length_m"),
+            (
+                "centroid_m = 0.1385",
+                "centroid_m = 0.5",
+                "arm.link[1].centroid_m",
+            ),
+            (
+                "joint_stiffness_nm_per_rad = 0.326",
+                "joint_stiffness_nm_per_rad = inf",
+                "arm.link[1].joint_stiffness_nm_per_rad",
+            ),
+            ("mass_kg = 0.129399\n", "", "arm.link[1].mass_kg"),
+        ];
+        for (from, to, key) in cases {
+            let text = format!("[arm]\n{}", LINK.replace(from, to));
+            let e = Rig::from_toml_str(&text, "bad.toml")
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("bad.toml") && e.contains(key), "{key}: {e}");
+        }
+    }
+
+    #[test]
+    fn target_count_must_match_the_arm() {
+        let e = rig("[targets]\ncount = 5\n").unwrap_err().to_string();
+        assert!(e.contains("targets.count"), "{e}");
+    }
+
+    #[test]
+    fn two_point_scale() {
+        let r = Rig::from_toml_str(
+            "[camera]\nscale_points_px = [[0.0, 0.0], [300.0, 400.0]]\nscale_distance_m = 0.5\n",
+            "c.toml",
+        )
+        .unwrap();
+        assert!((r.camera().unwrap().scale_px_per_m().unwrap() - 1000.0).abs() < 1e-12);
+        assert!(r.arm().is_err());
+    }
+}
