@@ -27,10 +27,12 @@
 
 #![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used))]
 
+pub mod detect;
 pub mod error;
 pub mod io;
 pub mod model;
 pub mod report;
 pub mod rig;
+pub mod source;
 
 pub use error::{Error, Result};
