@@ -1,0 +1,4 @@
+//! Kinematics: pixels to metres (calibration) and target positions to joint
+//! angles (posture Q and vibration q(t)).
+
+pub mod calibration;
