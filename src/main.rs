@@ -1,6 +1,8 @@
 //! The `modecap` binary: parse the command line, run, choose the exit code.
 //! The only place that prints, exits or uses `anyhow`.
 
+#![deny(clippy::unwrap_used, clippy::expect_used)]
+
 mod cli;
 
 use clap::Parser;

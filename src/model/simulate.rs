@@ -107,7 +107,9 @@ impl Dynamics<'_> {
             rhs[kk] -= (v.transpose() * gk * &v)[(0, 0)];
         }
         if let Some(tq) = self.torque {
-            if t < tq.duration_s && tq.joint < n {
+            // whether the excitation is on is decided per integration segment
+            // (never by comparing t with the switch time inside a step)
+            if tq.joint < n {
                 rhs[tq.joint] +=
                     tq.amplitude_nm * (std::f64::consts::TAU * tq.frequency_hz * t).sin();
             }
@@ -116,16 +118,23 @@ impl Dynamics<'_> {
     }
 }
 
+/// The state is (q, q', t): time rides along as a state variable, so the
+/// system is autonomous. ode_solvers 0.6.2's DOP853 tableau has c12 = 0
+/// instead of 1, which evaluates the twelfth stage of a time-dependent
+/// system at the wrong time (its error estimate then never settles and the
+/// step size collapses); carrying t in the state sidesteps that.
 impl System<f64, DVector<f64>> for Dynamics<'_> {
-    fn system(&self, t: f64, y: &DVector<f64>, dy: &mut DVector<f64>) {
-        let n = y.len() / 2;
-        let (q, qd) = (&y.as_slice()[..n], &y.as_slice()[n..]);
+    fn system(&self, _t: f64, y: &DVector<f64>, dy: &mut DVector<f64>) {
+        let n = (y.len() - 1) / 2;
+        let s = y.as_slice();
+        let (q, qd, t) = (&s[..n], &s[n..2 * n], s[2 * n]);
         match self.accel(t, q, qd) {
             Some(a) => {
                 for i in 0..n {
                     dy[i] = qd[i];
                     dy[n + i] = a[i];
                 }
+                dy[2 * n] = 1.0;
             }
             None => dy.fill(f64::NAN),
         }
@@ -134,8 +143,10 @@ impl System<f64, DVector<f64>> for Dynamics<'_> {
 
 /// Integrate from `t0` to `t1`; with `dense`, return the samples at
 /// t0, t0 + dt, ... <= t1 (t0 must be a sample time); otherwise only the end state.
+#[allow(clippy::too_many_arguments)]
 fn integrate(
     dynamics: &Dynamics,
+    forced: bool,
     t0: f64,
     t1: f64,
     y0: DVector<f64>,
@@ -157,7 +168,7 @@ fn integrate(
             posture: dynamics.posture,
             k: dynamics.k.clone(),
             c: dynamics.c.clone(),
-            torque: dynamics.torque,
+            torque: if forced { dynamics.torque } else { None },
         },
         t0,
         t1,
@@ -172,7 +183,9 @@ fn integrate(
         t1 - t0,
         0.0,
         50_000_000,
-        1000,
+        // the arm is not stiff; DOP853's stiffness test gives false alarms
+        // while the state grows from rest under a torque
+        u32::MAX,
         out,
     );
     stepper
@@ -243,13 +256,22 @@ pub fn simulate(arm: &Arm, sim: &Simulation) -> Result<Response> {
     let dt = 1.0 / sim.rate_hz;
     let n_samples = (sim.duration_s * sim.rate_hz + 1e-9).floor() as usize + 1;
     let t_end = (n_samples - 1) as f64 * dt;
-    let mut y0 = DVector::zeros(2 * n);
+    let mut y0 = DVector::zeros(2 * n + 1);
     for i in 0..n {
         y0[i] = sim.initial_rad[i];
         y0[n + i] = sim.initial_rad_s[i];
     }
+    // ode_solvers' dense output is accurate inside a step but not at the
+    // final point of a run (it re-interpolates x_end), so every dense run goes
+    // half a sample past its last sample, and states handed from one segment
+    // to the next come from sparse runs that end exactly there.
     let mut times: Vec<f64> = Vec::with_capacity(n_samples);
     let mut states: Vec<DVector<f64>> = Vec::with_capacity(n_samples);
+    let last_state = |r: (Vec<f64>, Vec<DVector<f64>>)| {
+        r.1.last()
+            .cloned()
+            .ok_or_else(|| Error::Numerical("integrator gave no output".into()))
+    };
     // Split at the end of the excitation (a discontinuity in tau), so that no
     // step straddles it; dense output restarts on the sample grid.
     let switch = sim
@@ -258,45 +280,66 @@ pub fn simulate(arm: &Arm, sim: &Simulation) -> Result<Response> {
         .filter(|&d| d > 0.0 && d < t_end);
     match switch {
         None => {
-            let (t, y) = integrate(&dynamics, 0.0, t_end, y0, Some(dt), sim.rtol, sim.atol)?;
+            let forced = sim.torque.is_some_and(|t| t.duration_s >= t_end);
+            let (t, y) = integrate(
+                &dynamics,
+                forced,
+                0.0,
+                t_end + 0.5 * dt,
+                y0,
+                Some(dt),
+                sim.rtol,
+                sim.atol,
+            )?;
             times = t;
             states = y;
         }
         Some(ts) => {
             let k_last = (ts / dt).floor() as usize; // last sample at or before ts
             let t_a = k_last as f64 * dt;
-            let (t, y) = integrate(&dynamics, 0.0, t_a, y0, Some(dt), sim.rtol, sim.atol)?;
-            let y_a = y
-                .last()
-                .cloned()
-                .ok_or_else(|| Error::Numerical("no output".into()))?;
-            times.extend(t);
-            states.extend(y);
-            let (_, y) = integrate(&dynamics, t_a, ts, y_a, None, sim.rtol, sim.atol)?;
-            let y_s = y
-                .last()
-                .cloned()
-                .ok_or_else(|| Error::Numerical("no output".into()))?;
-            let t_b = (k_last + 1) as f64 * dt;
-            let (_, y) = integrate(&dynamics, ts, t_b, y_s, None, sim.rtol, sim.atol)?;
-            let y_b = y
-                .last()
-                .cloned()
-                .ok_or_else(|| Error::Numerical("no output".into()))?;
-            let (t, y) = integrate(&dynamics, t_b, t_end, y_b, Some(dt), sim.rtol, sim.atol)?;
-            // the first sample of this segment is t_b itself
-            times.extend(t);
-            states.extend(y);
-            // drop the duplicate of t_a (end of segment one) if the solver emitted it twice
-            let mut k = 1;
-            while k < times.len() {
-                if (times[k] - times[k - 1]).abs() < 0.5 * dt {
-                    times.remove(k);
-                    states.remove(k);
-                } else {
-                    k += 1;
+            // samples before t_a from a dense run; the state at t_a itself, at
+            // the switch and at the next sample from sparse runs that end
+            // exactly there
+            let (t, y) = integrate(
+                &dynamics,
+                true,
+                0.0,
+                ts,
+                y0.clone(),
+                Some(dt),
+                sim.rtol,
+                sim.atol,
+            )?;
+            for (ti, yi) in t.into_iter().zip(y) {
+                if ti < t_a - 0.25 * dt {
+                    times.push(ti);
+                    states.push(yi);
                 }
             }
+            let y_a = last_state(integrate(
+                &dynamics, true, 0.0, t_a, y0, None, sim.rtol, sim.atol,
+            )?)?;
+            times.push(t_a);
+            states.push(y_a.clone());
+            let y_s = last_state(integrate(
+                &dynamics, true, t_a, ts, y_a, None, sim.rtol, sim.atol,
+            )?)?;
+            let t_b = (k_last + 1) as f64 * dt;
+            let y_b = last_state(integrate(
+                &dynamics, false, ts, t_b, y_s, None, sim.rtol, sim.atol,
+            )?)?;
+            let (t, y) = integrate(
+                &dynamics,
+                false,
+                t_b,
+                t_end + 0.5 * dt,
+                y_b,
+                Some(dt),
+                sim.rtol,
+                sim.atol,
+            )?;
+            times.extend(t);
+            states.extend(y);
         }
     }
     // Dense output times are accumulated sums of dt: snap them to k / rate.
@@ -315,7 +358,7 @@ pub fn simulate(arm: &Arm, sim: &Simulation) -> Result<Response> {
         }
         resp.time_s.push(k / sim.rate_hz);
         resp.q_rad.push(y.as_slice()[..n].to_vec());
-        resp.qd_rad_s.push(y.as_slice()[n..].to_vec());
+        resp.qd_rad_s.push(y.as_slice()[n..2 * n].to_vec());
     }
     if resp.time_s.len() != n_samples {
         return Err(Error::Numerical(format!(
