@@ -135,7 +135,8 @@ fn modes(a: ModesArgs) -> anyhow::Result<i32> {
     let arm = rig.arm()?;
     super::check_len("posture-deg", &a.posture_deg, arm.dof())?;
     let q: Vec<f64> = a.posture_deg.iter().map(|v| v.to_radians()).collect();
-    let mm = modal_model(arm, &q)?;
+    let mut mm = modal_model(arm, &q)?;
+    mm.posture_deg = a.posture_deg.clone(); // echo the input exactly
     if a.json {
         println!("{}", serde_json::to_string_pretty(&mm)?);
         return Ok(0);

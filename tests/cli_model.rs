@@ -1,0 +1,226 @@
+//! `modecap model ...` as a user runs it.
+
+use std::process::Command;
+
+fn modecap(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_modecap"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap()
+}
+
+fn json(args: &[&str]) -> serde_json::Value {
+    let out = modecap(args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn modes_json_has_the_documented_shape() {
+    let v = json(&[
+        "model",
+        "modes",
+        "--rig",
+        "calibration/thesis-2link.toml",
+        "--posture-deg",
+        "0,131.38",
+        "--json",
+    ]);
+    assert_eq!(v["posture_deg"].as_array().unwrap().len(), 2);
+    assert_eq!(v["mass_matrix"].as_array().unwrap().len(), 2);
+    assert!(v["stiffness_matrix"].is_array() && v["damping_matrix"].is_array());
+    let modes = v["modes"].as_array().unwrap();
+    assert_eq!(modes.len(), 2);
+    let f1 = modes[0]["natural_frequency_hz"].as_f64().unwrap();
+    let f2 = modes[1]["natural_frequency_hz"].as_f64().unwrap();
+    assert!(f1 < f2 && (f1 - 0.912).abs() < 1e-3);
+    for key in [
+        "natural_frequency_rad_s",
+        "damped_frequency_hz",
+        "damping_ratio",
+        "shape",
+    ] {
+        assert!(!modes[0][key].is_null(), "{key}");
+    }
+}
+
+#[test]
+fn negative_lists_work_with_and_without_equals() {
+    let a = json(&[
+        "model",
+        "modes",
+        "--rig",
+        "calibration/thesis-2link.toml",
+        "--posture-deg=-30,131.38",
+        "--json",
+    ]);
+    let b = json(&[
+        "model",
+        "modes",
+        "--rig",
+        "calibration/thesis-2link.toml",
+        "--posture-deg",
+        "-30,131.38",
+        "--json",
+    ]);
+    assert_eq!(a, b);
+    assert_eq!(a["posture_deg"][0].as_f64().unwrap(), -30.0);
+}
+
+#[test]
+fn sweep_writes_csv_and_svg() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("sweep.csv");
+    let out = modecap(&[
+        "model",
+        "sweep",
+        "--rig",
+        "calibration/thesis-2link.toml",
+        "--joint",
+        "2",
+        "--from-deg",
+        "0",
+        "--to-deg",
+        "180",
+        "--step-deg",
+        "1",
+        "--out",
+        csv.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next().unwrap(), "angle_deg,f1_hz,f2_hz,coupling");
+    assert_eq!(lines.count(), 181);
+    let svg = std::fs::read_to_string(dir.path().join("sweep.svg")).unwrap();
+    assert!(svg.starts_with("<svg"));
+}
+
+#[test]
+fn decouple_json_settles_appendix_v() {
+    let v = json(&[
+        "model",
+        "decouple",
+        "--rig",
+        "calibration/thesis-3link-flexible.toml",
+        "--solve-length",
+        "1",
+        "--json",
+    ]);
+    let a1 = v["length_m"].as_f64().unwrap();
+    assert!((a1 - 0.2461).abs() < 1e-3, "{a1}");
+    assert!(v["max_offdiagonal"].as_f64().unwrap() < 1e-12);
+    let v = json(&[
+        "model",
+        "decouple",
+        "--rig",
+        "calibration/thesis-2link.toml",
+        "--json",
+    ]);
+    assert!(v["length_m"].is_null());
+    let p = v["postures_deg"].as_array().unwrap();
+    assert!(p
+        .iter()
+        .any(|q| (q[1].as_f64().unwrap() - 131.384).abs() < 1e-3));
+}
+
+#[test]
+fn simulate_writes_the_documented_columns() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("sim.csv");
+    let out = modecap(&[
+        "model",
+        "simulate",
+        "--rig",
+        "calibration/thesis-2link.toml",
+        "--posture-deg",
+        "0,131.38",
+        "--initial-rad",
+        "0.05,-0.02",
+        "--torque",
+        "1,0.001,0.9,1.5",
+        "--duration-s",
+        "3",
+        "--rate-hz",
+        "30",
+        "--out",
+        csv.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let header = text.lines().next().unwrap();
+    assert_eq!(
+        header,
+        "time_s,q1_rad,q2_rad,q1_rad_s,q2_rad_s,tip_x_m,tip_y_m"
+    );
+    assert_eq!(text.lines().count(), 1 + 91);
+    let row: Vec<f64> = text
+        .lines()
+        .nth(1)
+        .unwrap()
+        .split(',')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert_eq!(row[0], 0.0);
+    assert!((row[1] - 0.05).abs() < 1e-15 && (row[2] + 0.02).abs() < 1e-15);
+}
+
+#[test]
+fn bad_rig_values_exit_nonzero_naming_file_and_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let rig = dir.path().join("bad.toml");
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/calibration/thesis-2link.toml"
+    ))
+    .unwrap()
+    .replacen("mass_kg = 0.129399", "mass_kg = -0.1", 1);
+    std::fs::write(&rig, text).unwrap();
+    let out = modecap(&[
+        "model",
+        "modes",
+        "--rig",
+        rig.to_str().unwrap(),
+        "--posture-deg",
+        "0,1",
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("bad.toml") && err.contains("arm.link[1].mass_kg"),
+        "{err}"
+    );
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    let out = modecap(&[
+        "model",
+        "modes",
+        "--rig",
+        "calibration/thesis-2link.toml",
+        "--posture-deg",
+        "0",
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("posture-deg"));
+    let out = modecap(&[
+        "model",
+        "modes",
+        "--rig",
+        "nowhere.toml",
+        "--posture-deg",
+        "0,1",
+    ]);
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("nowhere.toml"));
+}
