@@ -1,3 +1,68 @@
-//! Reports: measured vs predicted modes, as JSON, HTML and Markdown, with plots.
+//! Reports: measured vs predicted modes as JSON, Markdown and one
+//! self-contained HTML page with inline SVG plots.
 
+pub mod compare;
+pub mod html;
+pub mod markdown;
 pub mod plots;
+
+use compare::ModeComparison;
+use serde::Serialize;
+
+/// Frame accounting and timing of the recording.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct FrameStats {
+    pub read: u64,
+    pub skipped: u64,
+    pub dropped: u64,
+    pub fps_nominal: Option<f64>,
+    pub fps_measured: Option<f64>,
+}
+
+/// The report's machine-readable part (`report.json`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Report {
+    pub input: String,
+    pub rig: String,
+    pub frames: FrameStats,
+    pub posture_deg: Vec<f64>,
+    pub modes: Vec<ModeComparison>,
+    pub warnings: Vec<String>,
+    /// Spread (standard deviation) of each link's measured length, pixels.
+    pub link_length_spread_px: Vec<f64>,
+    /// Thesis-style estimates beside modecap's, per channel: plain FFT peak (Hz).
+    pub thesis_fft_peak_hz: Vec<f64>,
+    /// Thesis-style log-decrement damping ratio per channel.
+    pub thesis_log_decrement_damping: Vec<f64>,
+    /// Modal identification method and analysed segment.
+    pub method: String,
+    pub segment_s: [f64; 2],
+}
+
+/// A time series with named channels.
+#[derive(Debug, Clone, Default)]
+pub struct Channels {
+    pub time_s: Vec<f64>,
+    pub names: Vec<String>,
+    /// `values[c][k]`: channel c at time k.
+    pub values: Vec<Vec<f64>>,
+}
+
+/// Everything the HTML page draws besides the report itself.
+#[derive(Debug, Clone, Default)]
+pub struct Figures {
+    /// Measured joint angles q(t) (thesis Fig. 4.4).
+    pub angles: Option<Channels>,
+    /// The model's response from the measured initial conditions (Figs. 5.6-5.7).
+    pub simulated: Option<Channels>,
+    /// Tip traces, measured and simulated, metres (Fig. 4.6).
+    pub tip_measured_m: Vec<[f64; 2]>,
+    pub tip_simulated_m: Vec<[f64; 2]>,
+    /// Amplitude spectra per channel: (name, [(freq_hz, amplitude)]) (Figs. 5.8-5.11).
+    pub spectra: Vec<(String, Vec<(f64, f64)>)>,
+    /// Natural frequencies against one joint angle with the measured point (Fig. 2.5):
+    /// (joint number from 1, rows of (angle_deg, [f_hz]), measured angle_deg).
+    pub sweep: Option<(usize, Vec<(f64, Vec<f64>)>, f64)>,
+    /// A debug frame as PNG bytes.
+    pub thumbnail_png: Option<Vec<u8>>,
+}

@@ -1,0 +1,193 @@
+//! Match measured modes to predicted ones (by MAC and frequency) and compute
+//! the thesis's error figure (A3.4): (predicted - measured) / predicted x 100 %.
+
+use serde::Serialize;
+
+/// A measured mode as the modal stage reports it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MeasuredMode {
+    pub frequency_hz: f64,
+    pub frequency_std_hz: f64,
+    pub damping_ratio: f64,
+    pub damping_ratio_std: f64,
+    /// Real, normalised shape over the joint channels (may be empty).
+    pub shape: Vec<f64>,
+}
+
+/// A predicted mode of the model at the measured posture.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PredictedMode {
+    pub frequency_hz: f64,
+    pub damping_ratio: f64,
+    pub shape: Vec<f64>,
+}
+
+/// One row of the measured-vs-predicted table.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ModeComparison {
+    pub measured_hz: f64,
+    pub measured_std_hz: f64,
+    pub predicted_hz: f64,
+    pub error_percent: f64,
+    pub damping_ratio: f64,
+    pub damping_ratio_std: f64,
+    pub predicted_damping_ratio: f64,
+    /// Modal assurance criterion between the shapes (NaN without shapes).
+    pub mac: f64,
+    pub shape_measured: Vec<f64>,
+    pub shape_predicted: Vec<f64>,
+}
+
+/// MAC of two real shapes: (a.b)^2 / ((a.a)(b.b)); NaN if either is empty or zero.
+pub fn mac(a: &[f64], b: &[f64]) -> f64 {
+    if a.is_empty() || a.len() != b.len() {
+        return f64::NAN;
+    }
+    let ab: f64 = a.iter().zip(b).map(|(x, y)| x * y).sum();
+    let aa: f64 = a.iter().map(|x| x * x).sum();
+    let bb: f64 = b.iter().map(|x| x * x).sum();
+    if aa <= 0.0 || bb <= 0.0 {
+        return f64::NAN;
+    }
+    ab * ab / (aa * bb)
+}
+
+/// Pairing cost: frequency distance in octaves plus shape disagreement.
+fn cost(m: &MeasuredMode, p: &PredictedMode) -> f64 {
+    let df = (m.frequency_hz / p.frequency_hz).log2().abs();
+    let shape = mac(&m.shape, &p.shape);
+    df + if shape.is_finite() { 1.0 - shape } else { 0.0 }
+}
+
+/// Assign each measured mode to a distinct predicted mode minimising the total
+/// cost (exhaustive over assignments: a handful of modes). Measured modes left
+/// over (more measured than predicted) are not reported.
+pub fn match_modes(measured: &[MeasuredMode], predicted: &[PredictedMode]) -> Vec<ModeComparison> {
+    let (nm, np) = (measured.len(), predicted.len());
+    if nm == 0 || np == 0 {
+        return Vec::new();
+    }
+    let k = nm.min(np);
+    // choose, for the k measured modes with the best single pairing, the best
+    // injective map into predicted modes
+    let mut best: Option<(f64, Vec<(usize, usize)>)> = None;
+    let mut stack: Vec<(usize, usize)> = Vec::new();
+    fn search(
+        i: usize,
+        measured: &[MeasuredMode],
+        predicted: &[PredictedMode],
+        used_p: &mut Vec<bool>,
+        stack: &mut Vec<(usize, usize)>,
+        acc: f64,
+        k: usize,
+        best: &mut Option<(f64, Vec<(usize, usize)>)>,
+    ) {
+        if stack.len() == k {
+            if best.as_ref().is_none_or(|(c, _)| acc < *c) {
+                *best = Some((acc, stack.clone()));
+            }
+            return;
+        }
+        if i == measured.len() || measured.len() - i < k - stack.len() {
+            return;
+        }
+        // skip measured mode i (only possible when there are more measured than kept)
+        search(i + 1, measured, predicted, used_p, stack, acc, k, best);
+        for j in 0..predicted.len() {
+            if !used_p[j] {
+                used_p[j] = true;
+                stack.push((i, j));
+                let c = cost(&measured[i], &predicted[j]);
+                search(i + 1, measured, predicted, used_p, stack, acc + c, k, best);
+                stack.pop();
+                used_p[j] = false;
+            }
+        }
+    }
+    if nm <= 8 && np <= 8 {
+        let mut used = vec![false; np];
+        search(
+            0, measured, predicted, &mut used, &mut stack, 0.0, k, &mut best,
+        );
+    }
+    let pairs = match best {
+        Some((_, p)) => p,
+        // many modes: greedy by frequency order
+        None => (0..k).map(|i| (i, i)).collect(),
+    };
+    let mut rows: Vec<ModeComparison> = pairs
+        .into_iter()
+        .map(|(i, j)| {
+            let (m, p) = (&measured[i], &predicted[j]);
+            ModeComparison {
+                measured_hz: m.frequency_hz,
+                measured_std_hz: m.frequency_std_hz,
+                predicted_hz: p.frequency_hz,
+                error_percent: (p.frequency_hz - m.frequency_hz) / p.frequency_hz * 100.0,
+                damping_ratio: m.damping_ratio,
+                damping_ratio_std: m.damping_ratio_std,
+                predicted_damping_ratio: p.damping_ratio,
+                mac: mac(&m.shape, &p.shape),
+                shape_measured: m.shape.clone(),
+                shape_predicted: p.shape.clone(),
+            }
+        })
+        .collect();
+    rows.sort_by(|a, b| a.predicted_hz.total_cmp(&b.predicted_hz));
+    rows
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn m(f: f64, shape: &[f64]) -> MeasuredMode {
+        MeasuredMode {
+            frequency_hz: f,
+            frequency_std_hz: 1e-4,
+            damping_ratio: 0.002,
+            damping_ratio_std: 1e-5,
+            shape: shape.to_vec(),
+        }
+    }
+
+    fn p(f: f64, shape: &[f64]) -> PredictedMode {
+        PredictedMode {
+            frequency_hz: f,
+            damping_ratio: 0.00175,
+            shape: shape.to_vec(),
+        }
+    }
+
+    #[test]
+    fn thesis_error_figures() {
+        // A3.4: 5.73 vs 5.70 rad/s is 0.52 %, 9.97 vs 9.95 is 0.20 %
+        let tau = std::f64::consts::TAU;
+        let rows = match_modes(
+            &[m(9.95 / tau, &[0.0, 1.0]), m(5.70 / tau, &[1.0, 0.0])],
+            &[p(5.73 / tau, &[1.0, 0.0]), p(9.97 / tau, &[0.0, 1.0])],
+        );
+        assert_eq!(rows.len(), 2);
+        assert!((rows[0].error_percent - 0.5236).abs() < 1e-3);
+        assert!((rows[1].error_percent - 0.2006).abs() < 1e-3);
+        assert!((rows[0].mac - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn shapes_break_frequency_ties() {
+        // two close predicted modes: the shape decides
+        let rows = match_modes(
+            &[m(1.01, &[0.0, 1.0])],
+            &[p(1.0, &[1.0, 0.05]), p(1.02, &[0.05, 1.0])],
+        );
+        assert_eq!(rows.len(), 1);
+        assert_eq!(rows[0].predicted_hz, 1.02);
+    }
+
+    #[test]
+    fn mac_is_scale_and_sign_invariant() {
+        assert!((mac(&[1.0, 2.0], &[-2.0, -4.0]) - 1.0).abs() < 1e-15);
+        assert!(mac(&[1.0, 0.0], &[0.0, 1.0]).abs() < 1e-15);
+        assert!(mac(&[], &[]).is_nan());
+    }
+}

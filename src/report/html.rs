@@ -1,0 +1,327 @@
+//! `report.html`: one self-contained page (inline SVG, no network).
+
+use super::plots::{LinePlot, Marker, Series};
+use super::{Figures, Report};
+use crate::error::Result;
+use base64::Engine;
+use std::fmt::Write;
+
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// At most `max` points, evenly strided, so that pages stay light.
+fn thin<T: Copy>(v: &[T], max: usize) -> Vec<T> {
+    if v.len() <= max {
+        return v.to_vec();
+    }
+    let step = v.len().div_ceil(max);
+    v.iter().step_by(step).copied().collect()
+}
+
+fn section(out: &mut String, title: &str, svg: Result<String>) {
+    let _ = writeln!(out, "<h2>{}</h2>", esc(title));
+    match svg {
+        Ok(svg) => {
+            let _ = writeln!(out, "<div class=\"plot\">{svg}</div>");
+        }
+        Err(e) => {
+            let _ = writeln!(
+                out,
+                "<p class=\"warn\">plot unavailable: {}</p>",
+                esc(&e.to_string())
+            );
+        }
+    }
+}
+
+/// Render the page.
+pub fn render(r: &Report, fig: &Figures) -> String {
+    let mut s = String::new();
+    let _ = write!(
+        s,
+        "<!doctype html>\n<html><head><meta charset=\"utf-8\"><title>modecap report: {}</title>\n<style>\
+body{{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#222}}\
+table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #bbb;padding:4px 8px;text-align:right}}\
+th{{background:#f0f0f0}}td:first-child,th:first-child{{text-align:left}}.warn{{color:#a40}}\
+.plot svg{{max-width:100%;height:auto}}code{{background:#f4f4f4}}</style></head><body>\n",
+        esc(&r.input)
+    );
+    let _ = writeln!(s, "<h1>modecap report</h1>");
+    let _ = writeln!(
+        s,
+        "<p>input <code>{}</code><br>rig <code>{}</code><br>posture Q = ({}) deg, the equilibrium the vibration decays about<br>method: {}, segment {:.3} to {:.3} s</p>",
+        esc(&r.input),
+        esc(&r.rig),
+        r.posture_deg.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>().join(", "),
+        esc(&r.method),
+        r.segment_s[0],
+        r.segment_s[1]
+    );
+    let _ = writeln!(s, "<h2>Measured vs predicted</h2><table><tr><th>mode</th><th>measured (Hz)</th><th>&sigma; (Hz)</th><th>predicted (Hz)</th><th>error (%)</th><th>damping ratio</th><th>&sigma;</th><th>predicted damping</th><th>MAC</th></tr>");
+    for (i, m) in r.modes.iter().enumerate() {
+        let _ = writeln!(
+            s,
+            "<tr><td>{}</td><td>{:.5}</td><td>{:.2e}</td><td>{:.5}</td><td>{:+.3}</td><td>{:.5}</td><td>{:.1e}</td><td>{:.5}</td><td>{}</td></tr>",
+            i + 1,
+            m.measured_hz,
+            m.measured_std_hz,
+            m.predicted_hz,
+            m.error_percent,
+            m.damping_ratio,
+            m.damping_ratio_std,
+            m.predicted_damping_ratio,
+            if m.mac.is_finite() { format!("{:.3}", m.mac) } else { "-".into() }
+        );
+    }
+    let _ = writeln!(s, "</table><p>error = (predicted &minus; measured) / predicted &times; 100 % (thesis A3.4)</p>");
+    if !r.thesis_fft_peak_hz.is_empty() {
+        let _ = writeln!(s, "<h3>Thesis-style estimates</h3><table><tr><th>channel</th><th>plain FFT peak (Hz)</th><th>log-decrement damping</th></tr>");
+        for i in 0..r.thesis_fft_peak_hz.len() {
+            let _ = writeln!(
+                s,
+                "<tr><td>q{}</td><td>{:.4}</td><td>{}</td></tr>",
+                i + 1,
+                r.thesis_fft_peak_hz[i],
+                r.thesis_log_decrement_damping
+                    .get(i)
+                    .map_or("-".to_string(), |v| format!("{v:.5}"))
+            );
+        }
+        let _ = writeln!(s, "</table>");
+    }
+    if let Some(a) = &fig.angles {
+        let mut series: Vec<Series> = a
+            .names
+            .iter()
+            .zip(&a.values)
+            .map(|(n, v)| Series {
+                name: format!("{n} measured"),
+                points: thin(
+                    &a.time_s
+                        .iter()
+                        .copied()
+                        .zip(v.iter().copied())
+                        .collect::<Vec<_>>(),
+                    4000,
+                ),
+            })
+            .collect();
+        if let Some(sim) = &fig.simulated {
+            for (n, v) in sim.names.iter().zip(&sim.values) {
+                series.push(Series {
+                    name: format!("{n} model"),
+                    points: thin(
+                        &sim.time_s
+                            .iter()
+                            .copied()
+                            .zip(v.iter().copied())
+                            .collect::<Vec<_>>(),
+                        4000,
+                    ),
+                });
+            }
+        }
+        let title = if fig.simulated.is_some() {
+            "Joint angles: measured and simulated from the measured initial conditions"
+        } else {
+            "Joint angles"
+        };
+        section(
+            &mut s,
+            title,
+            LinePlot {
+                title: String::new(),
+                x_label: "time (s)".into(),
+                y_label: "q (rad)".into(),
+                series,
+                ..Default::default()
+            }
+            .to_svg(),
+        );
+    }
+    if !fig.tip_measured_m.is_empty() {
+        let mut series = vec![Series {
+            name: "tip measured".into(),
+            points: thin(
+                &fig.tip_measured_m
+                    .iter()
+                    .map(|p| (p[0], p[1]))
+                    .collect::<Vec<_>>(),
+                4000,
+            ),
+        }];
+        if !fig.tip_simulated_m.is_empty() {
+            series.push(Series {
+                name: "tip model".into(),
+                points: thin(
+                    &fig.tip_simulated_m
+                        .iter()
+                        .map(|p| (p[0], p[1]))
+                        .collect::<Vec<_>>(),
+                    4000,
+                ),
+            });
+        }
+        section(
+            &mut s,
+            "Tip trace",
+            LinePlot {
+                x_label: "x (m)".into(),
+                y_label: "y (m)".into(),
+                series,
+                width_px: 480,
+                height_px: 480,
+                ..Default::default()
+            }
+            .to_svg(),
+        );
+    }
+    if !fig.spectra.is_empty() {
+        let markers = r
+            .modes
+            .iter()
+            .enumerate()
+            .map(|(i, m)| Marker {
+                x: m.predicted_hz,
+                label: format!("model f{}", i + 1),
+            })
+            .collect();
+        section(
+            &mut s,
+            "Spectra (predicted frequencies marked)",
+            LinePlot {
+                x_label: "frequency (Hz)".into(),
+                y_label: "amplitude".into(),
+                series: fig
+                    .spectra
+                    .iter()
+                    .map(|(n, pts)| Series {
+                        name: n.clone(),
+                        points: thin(pts, 4000),
+                    })
+                    .collect(),
+                markers,
+                log_y: true,
+                ..Default::default()
+            }
+            .to_svg(),
+        );
+    }
+    if let Some((joint, rows, measured)) = &fig.sweep {
+        let nf = rows.first().map_or(0, |r| r.1.len());
+        section(
+            &mut s,
+            &format!("Natural frequencies against Q{joint} (measured posture marked)"),
+            LinePlot {
+                x_label: format!("Q{joint} (deg)"),
+                y_label: "natural frequency (Hz)".into(),
+                series: (0..nf.min(2))
+                    .map(|i| Series {
+                        name: format!("f{}", i + 1),
+                        points: rows.iter().map(|r| (r.0, r.1[i])).collect(),
+                    })
+                    .collect(),
+                markers: vec![Marker {
+                    x: *measured,
+                    label: "measured".into(),
+                }],
+                ..Default::default()
+            }
+            .to_svg(),
+        );
+    }
+    let f = &r.frames;
+    let _ = writeln!(
+        s,
+        "<h2>Recording</h2><table><tr><th>frames read</th><th>skipped</th><th>dropped</th><th>nominal fps</th><th>measured fps</th></tr><tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr></table>",
+        f.read,
+        f.skipped,
+        f.dropped,
+        f.fps_nominal.map_or("-".into(), |v| format!("{v:.3}")),
+        f.fps_measured.map_or("-".into(), |v| format!("{v:.3}"))
+    );
+    if !r.link_length_spread_px.is_empty() {
+        let _ = writeln!(
+            s,
+            "<p>link-length spread (standard deviation, px): {}</p>",
+            r.link_length_spread_px
+                .iter()
+                .map(|v| format!("{v:.4}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
+    if let Some(png) = &fig.thumbnail_png {
+        let b64 = base64::engine::general_purpose::STANDARD.encode(png);
+        let _ = writeln!(s, "<h2>Debug frame</h2><img alt=\"debug frame\" style=\"max-width:480px\" src=\"data:image/png;base64,{b64}\">");
+    }
+    if !r.warnings.is_empty() {
+        let _ = writeln!(s, "<h2>Warnings</h2><ul>");
+        for w in &r.warnings {
+            let _ = writeln!(s, "<li class=\"warn\">{}</li>", esc(w));
+        }
+        let _ = writeln!(s, "</ul>");
+    }
+    let _ = writeln!(
+        s,
+        "<p><small>modecap {}</small></p></body></html>",
+        env!("CARGO_PKG_VERSION")
+    );
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::report::compare::{match_modes, MeasuredMode, PredictedMode};
+    use crate::report::{Channels, FrameStats};
+
+    #[test]
+    fn page_is_self_contained_and_has_the_table() {
+        let rows = match_modes(
+            &[MeasuredMode {
+                frequency_hz: 0.906,
+                frequency_std_hz: 1e-4,
+                damping_ratio: 0.00175,
+                damping_ratio_std: 3e-5,
+                shape: vec![1.0, 0.0],
+            }],
+            &[PredictedMode {
+                frequency_hz: 0.911,
+                damping_ratio: 0.00175,
+                shape: vec![1.0, 0.01],
+            }],
+        );
+        let r = Report {
+            input: "a<b>.avi".into(),
+            rig: "thesis".into(),
+            frames: FrameStats {
+                read: 10,
+                ..Default::default()
+            },
+            posture_deg: vec![0.0, 131.38],
+            modes: rows,
+            warnings: vec!["frame 3 skipped".into()],
+            ..Default::default()
+        };
+        let fig = Figures {
+            angles: Some(Channels {
+                time_s: vec![0.0, 0.1, 0.2],
+                names: vec!["q1".into()],
+                values: vec![vec![0.0, 0.01, 0.0]],
+            }),
+            ..Default::default()
+        };
+        let html = render(&r, &fig);
+        assert!(html.contains("a&lt;b&gt;.avi") && !html.contains("a<b>"));
+        assert!(html.contains("0.90600") && html.contains("0.91100") && html.contains("+0.549"));
+        assert!(html.contains("<svg") && html.contains("frame 3 skipped"));
+        // nothing fetched from the network
+        assert!(!html.contains("src=\"http") && !html.contains("href=\"http"));
+        assert!(!html.contains("<script src") && !html.contains("<link"));
+    }
+}
