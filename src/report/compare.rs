@@ -1,7 +1,12 @@
 //! Match measured modes to predicted ones (by MAC and frequency) and compute
 //! the thesis's error figure (A3.4): (predicted - measured) / predicted x 100 %.
 
-use serde::Serialize;
+use serde::{Deserialize, Deserializer, Serialize};
+
+/// JSON has no NaN: serde_json writes it as null; read null back as NaN.
+fn nan_if_null<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
 
 /// A measured mode as the modal stage reports it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -23,16 +28,24 @@ pub struct PredictedMode {
 }
 
 /// One row of the measured-vs-predicted table.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ModeComparison {
+    #[serde(deserialize_with = "nan_if_null")]
     pub measured_hz: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub measured_std_hz: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub predicted_hz: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub error_percent: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub damping_ratio: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub damping_ratio_std: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub predicted_damping_ratio: f64,
-    /// Modal assurance criterion between the shapes (NaN without shapes).
+    /// Modal assurance criterion between the shapes (NaN, null in JSON, without shapes).
+    #[serde(deserialize_with = "nan_if_null")]
     pub mac: f64,
     pub shape_measured: Vec<f64>,
     pub shape_predicted: Vec<f64>,

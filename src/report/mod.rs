@@ -7,10 +7,10 @@ pub mod markdown;
 pub mod plots;
 
 use compare::ModeComparison;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Frame accounting and timing of the recording.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct FrameStats {
     pub read: u64,
     pub skipped: u64,
@@ -20,7 +20,8 @@ pub struct FrameStats {
 }
 
 /// The report's machine-readable part (`report.json`).
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct Report {
     pub input: String,
     pub rig: String,

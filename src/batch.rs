@@ -1,0 +1,471 @@
+//! Batch processing of many recordings: a manifest, deterministic shards
+//! for array jobs, skipping work that is already complete, a summary of
+//! every recording and mode, and merging the summaries of several shards.
+//!
+//! The manifest is CSV with a header: `input,rig` plus optional `label`,
+//! `posture_deg` (e.g. `"0,131.38"` quoted, or `0;131.38`), `from_s`, `to_s`.
+//! Relative paths are relative to the manifest's directory.
+
+use crate::error::{Error, Result};
+use crate::report::Report;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// One recording to analyse.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ManifestEntry {
+    /// 1-based line in the manifest (the header is line 1).
+    pub line: usize,
+    pub input: PathBuf,
+    pub rig: PathBuf,
+    /// Output sub-directory name: the label, or the input's file stem.
+    pub label: String,
+    /// Predict at this posture instead of the measured one.
+    pub posture_deg: Option<Vec<f64>>,
+    pub from_s: Option<f64>,
+    pub to_s: Option<f64>,
+}
+
+fn parse_list(s: &str) -> Option<Vec<f64>> {
+    let v: std::result::Result<Vec<f64>, _> = s
+        .split([',', ';', ' '])
+        .filter(|t| !t.trim().is_empty())
+        .map(|t| t.trim().parse::<f64>())
+        .collect();
+    v.ok()
+        .filter(|v| !v.is_empty() && v.iter().all(|x| x.is_finite()))
+}
+
+/// Read and validate a manifest. Errors name the file, the line and the column.
+pub fn read_manifest(path: &Path) -> Result<Vec<ManifestEntry>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    let mut rdr = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .comment(Some(b'#'))
+        .flexible(false)
+        .from_reader(text.as_bytes());
+    let headers = rdr
+        .headers()
+        .map_err(|e| Error::input(path, format!("cannot read the header: {e}")))?
+        .clone();
+    let col = |name: &str| headers.iter().position(|h| h == name);
+    let (Some(ci), Some(cr)) = (col("input"), col("rig")) else {
+        return Err(Error::input(
+            path,
+            format!(
+                "the header must name columns `input` and `rig`, got {:?}",
+                headers.iter().collect::<Vec<_>>()
+            ),
+        ));
+    };
+    for h in headers.iter() {
+        if !["input", "rig", "label", "posture_deg", "from_s", "to_s"].contains(&h) {
+            return Err(Error::input(path, format!("unknown column `{h}`")));
+        }
+    }
+    let (cl, cp, cf, ct) = (col("label"), col("posture_deg"), col("from_s"), col("to_s"));
+    let resolve = |p: &str| {
+        let p = PathBuf::from(p);
+        if p.is_absolute() {
+            p
+        } else {
+            base.join(p)
+        }
+    };
+    let mut out: Vec<ManifestEntry> = Vec::new();
+    for (i, rec) in rdr.records().enumerate() {
+        let rec = rec.map_err(|e| {
+            let line = e.position().map_or(i + 2, |p| p.line() as usize);
+            Error::input(path, format!("line {line}: {e}"))
+        })?;
+        let line = rec.position().map_or(i + 2, |p| p.line() as usize);
+        let get = |c: Option<usize>| c.and_then(|c| rec.get(c)).filter(|s| !s.is_empty());
+        let err = |m: String| Error::input(path, format!("line {line}: {m}"));
+        let input = get(Some(ci)).ok_or_else(|| err("`input` is empty".into()))?;
+        let rig = get(Some(cr)).ok_or_else(|| err("`rig` is empty".into()))?;
+        let num = |c: Option<usize>, name: &str| -> Result<Option<f64>> {
+            match get(c) {
+                None => Ok(None),
+                Some(s) => s
+                    .parse::<f64>()
+                    .ok()
+                    .filter(|v| v.is_finite() && *v >= 0.0)
+                    .map(Some)
+                    .ok_or_else(|| err(format!("`{name}` must be a time in seconds, got {s:?}"))),
+            }
+        };
+        let posture_deg = match get(cp) {
+            None => None,
+            Some(s) => Some(parse_list(s).ok_or_else(|| {
+                err(format!("`posture_deg` must be a list of angles, got {s:?}"))
+            })?),
+        };
+        let (from_s, to_s) = (num(cf, "from_s")?, num(ct, "to_s")?);
+        if let (Some(a), Some(b)) = (from_s, to_s) {
+            if b <= a {
+                return Err(err(format!("`to_s` ({b}) must be after `from_s` ({a})")));
+            }
+        }
+        let input = resolve(input);
+        let label = match get(cl) {
+            Some(l) => l.to_string(),
+            None => input
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| format!("line{line}")),
+        };
+        if label.contains(['/', '\\']) || label == "." || label == ".." {
+            return Err(err(format!("`label` {label:?} cannot be a directory name")));
+        }
+        if let Some(prev) = out.iter().find(|e| e.label == label) {
+            return Err(err(format!(
+                "label {label:?} is also used on line {}; give each recording its own `label`",
+                prev.line
+            )));
+        }
+        out.push(ManifestEntry {
+            line,
+            input,
+            rig: resolve(rig),
+            label,
+            posture_deg,
+            from_s,
+            to_s,
+        });
+    }
+    if out.is_empty() {
+        return Err(Error::input(path, "the manifest lists no recordings"));
+    }
+    Ok(out)
+}
+
+/// Parse `K/N` (1 <= K <= N).
+pub fn parse_shard(s: &str) -> Result<(usize, usize)> {
+    let bad = || {
+        Error::invalid(format!(
+            "--shard {s:?}: expected K/N with 1 <= K <= N, e.g. 2/8"
+        ))
+    };
+    let (k, n) = s.split_once('/').ok_or_else(bad)?;
+    let (k, n): (usize, usize) = (
+        k.trim().parse().map_err(|_| bad())?,
+        n.trim().parse().map_err(|_| bad())?,
+    );
+    if k == 0 || n == 0 || k > n {
+        return Err(bad());
+    }
+    Ok((k, n))
+}
+
+/// Every N-th entry starting at the K-th (1-based): a deterministic split.
+pub fn shard(entries: &[ManifestEntry], k: usize, n: usize) -> Vec<ManifestEntry> {
+    entries
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| i % n == k - 1)
+        .map(|(_, e)| e.clone())
+        .collect()
+}
+
+fn mtime(p: &Path) -> Option<std::time::SystemTime> {
+    std::fs::metadata(p).and_then(|m| m.modified()).ok()
+}
+
+/// The file whose presence marks a finished recording (written last).
+pub const COMPLETE_MARKER: &str = "report.json";
+
+/// Whether `dir` holds a finished analysis newer than the input and the rig.
+pub fn is_complete(dir: &Path, entry: &ManifestEntry) -> bool {
+    let Some(done) = mtime(&dir.join(COMPLETE_MARKER)) else {
+        return false;
+    };
+    let newest_input = if entry.input.is_dir() {
+        std::fs::read_dir(&entry.input)
+            .ok()
+            .and_then(|rd| {
+                rd.filter_map(|e| e.ok())
+                    .filter_map(|e| mtime(&e.path()))
+                    .max()
+            })
+            .or_else(|| mtime(&entry.input))
+    } else {
+        mtime(&entry.input)
+    };
+    match (newest_input, mtime(&entry.rig)) {
+        (Some(i), Some(r)) => done >= i && done >= r,
+        _ => false,
+    }
+}
+
+/// How one recording of the batch ended.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Status {
+    /// Analysed in this run.
+    Ok,
+    /// Already complete and up to date; not redone.
+    Skipped,
+    Failed,
+}
+
+/// One row of `summary.csv`: a recording and one of its modes (or none).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SummaryRow {
+    pub label: String,
+    pub input: String,
+    pub status: Status,
+    pub reason: String,
+    pub mode: Option<usize>,
+    pub measured_hz: Option<f64>,
+    pub measured_std_hz: Option<f64>,
+    pub predicted_hz: Option<f64>,
+    pub error_percent: Option<f64>,
+    pub damping_ratio: Option<f64>,
+    pub damping_ratio_std: Option<f64>,
+    pub predicted_damping_ratio: Option<f64>,
+    pub mac: Option<f64>,
+    pub warnings: usize,
+}
+
+fn finite(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
+}
+
+/// Rows for one recording: one per mode, or a single row without a mode.
+pub fn rows_for(
+    entry: &ManifestEntry,
+    status: Status,
+    reason: &str,
+    report: Option<&Report>,
+) -> Vec<SummaryRow> {
+    let base = SummaryRow {
+        label: entry.label.clone(),
+        input: entry.input.display().to_string(),
+        status,
+        reason: reason.to_string(),
+        mode: None,
+        measured_hz: None,
+        measured_std_hz: None,
+        predicted_hz: None,
+        error_percent: None,
+        damping_ratio: None,
+        damping_ratio_std: None,
+        predicted_damping_ratio: None,
+        mac: None,
+        warnings: report.map_or(0, |r| r.warnings.len()),
+    };
+    match report {
+        Some(r) if !r.modes.is_empty() => r
+            .modes
+            .iter()
+            .enumerate()
+            .map(|(i, m)| SummaryRow {
+                mode: Some(i + 1),
+                measured_hz: finite(m.measured_hz),
+                measured_std_hz: finite(m.measured_std_hz),
+                predicted_hz: finite(m.predicted_hz),
+                error_percent: finite(m.error_percent),
+                damping_ratio: finite(m.damping_ratio),
+                damping_ratio_std: finite(m.damping_ratio_std),
+                predicted_damping_ratio: finite(m.predicted_damping_ratio),
+                mac: finite(m.mac),
+                ..base.clone()
+            })
+            .collect(),
+        _ => vec![base],
+    }
+}
+
+/// Read a finished recording's report back (for skipped entries and merges).
+pub fn read_report(dir: &Path) -> Result<Report> {
+    let p = dir.join(COMPLETE_MARKER);
+    let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
+    serde_json::from_str(&text).map_err(|e| Error::input(&p, format!("not a modecap report: {e}")))
+}
+
+/// Write `summary.csv` and `summary.html` into `dir` (atomically).
+pub fn write_summary(dir: &Path, rows: &[SummaryRow]) -> Result<()> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    for r in rows {
+        w.serialize(r)
+            .map_err(|e| Error::invalid(format!("cannot write the summary: {e}")))?;
+    }
+    let bytes = w
+        .into_inner()
+        .map_err(|e| Error::invalid(format!("cannot write the summary: {e}")))?;
+    crate::io::write_atomic(&dir.join("summary.csv"), &bytes)?;
+    crate::io::write_atomic(&dir.join("summary.html"), summary_html(rows).as_bytes())
+}
+
+/// Read a `summary.csv`.
+pub fn read_summary(path: &Path) -> Result<Vec<SummaryRow>> {
+    let mut rdr = csv::Reader::from_path(path).map_err(|e| Error::input(path, e.to_string()))?;
+    rdr.deserialize()
+        .map(|r| r.map_err(|e| Error::input(path, format!("not a modecap summary: {e}"))))
+        .collect()
+}
+
+fn opt(v: Option<f64>, digits: usize) -> String {
+    v.map_or("-".into(), |x| format!("{x:.digits$}"))
+}
+
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+}
+
+/// One self-contained HTML table of every recording and mode.
+pub fn summary_html(rows: &[SummaryRow]) -> String {
+    let failed = rows.iter().filter(|r| r.status == Status::Failed).count();
+    let mut s = String::from(
+        "<!doctype html><html><head><meta charset=\"utf-8\"><title>modecap batch summary</title><style>\
+body{font-family:sans-serif;margin:2em}table{border-collapse:collapse}td,th{border:1px solid #bbb;padding:3px 7px}\
+th{background:#eee}.failed{background:#fdd}.skipped{color:#666}</style></head><body><h1>modecap batch summary</h1>",
+    );
+    s.push_str(&format!("<p>{} rows, {failed} failed</p><table><tr><th>label</th><th>status</th><th>mode</th><th>measured (Hz)</th><th>&sigma; (Hz)</th><th>predicted (Hz)</th><th>error (%)</th><th>damping</th><th>&sigma;</th><th>predicted damping</th><th>MAC</th><th>warnings</th><th>reason / input</th></tr>", rows.len()));
+    for r in rows {
+        let class = match r.status {
+            Status::Failed => "failed",
+            Status::Skipped => "skipped",
+            Status::Ok => "",
+        };
+        s.push_str(&format!(
+            "<tr class=\"{class}\"><td><a href=\"{l}/report.html\">{l}</a></td><td>{:?}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            r.status,
+            r.mode.map_or("-".into(), |m| m.to_string()),
+            opt(r.measured_hz, 5),
+            opt(r.measured_std_hz, 6),
+            opt(r.predicted_hz, 5),
+            opt(r.error_percent, 3),
+            opt(r.damping_ratio, 5),
+            opt(r.damping_ratio_std, 6),
+            opt(r.predicted_damping_ratio, 5),
+            opt(r.mac, 3),
+            r.warnings,
+            esc(if r.reason.is_empty() { &r.input } else { &r.reason }),
+            l = esc(&r.label),
+        ));
+    }
+    s.push_str("</table></body></html>\n");
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+
+    #[test]
+    fn manifest_with_optional_columns() {
+        let d = tempfile::tempdir().unwrap();
+        let m = write(
+            d.path(),
+            "m.csv",
+            "input,rig,label,posture_deg,from_s,to_s\nrun1.avi,rig.toml,,\"0,131.38\",1.5,\n/abs/run2,/r.toml,second,0;90,,20\n",
+        );
+        let e = read_manifest(&m).unwrap();
+        assert_eq!(e.len(), 2);
+        assert_eq!(e[0].label, "run1");
+        assert_eq!(e[0].input, d.path().join("run1.avi"));
+        assert_eq!(e[0].posture_deg, Some(vec![0.0, 131.38]));
+        assert_eq!((e[0].from_s, e[0].to_s), (Some(1.5), None));
+        assert_eq!(e[1].label, "second");
+        assert_eq!(e[1].input, PathBuf::from("/abs/run2"));
+        assert_eq!(e[1].posture_deg, Some(vec![0.0, 90.0]));
+        assert_eq!(e[1].line, 3);
+    }
+
+    #[test]
+    fn manifest_errors_name_the_line() {
+        let d = tempfile::tempdir().unwrap();
+        for (text, needle) in [
+            ("input,rig\n", "no recordings"),
+            ("input\nx\n", "`rig`"),
+            ("input,rig,colour\nx,y,z\n", "unknown column `colour`"),
+            ("input,rig,from_s\nx,y,abc\n", "line 2"),
+            (
+                "input,rig\nx,y\nx,z\n",
+                "label \"x\" is also used on line 2",
+            ),
+            ("input,rig,from_s,to_s\nx,y,5,2\n", "must be after"),
+        ] {
+            let m = write(d.path(), "m.csv", text);
+            let e = read_manifest(&m).unwrap_err().to_string();
+            assert!(e.contains("m.csv") && e.contains(needle), "{text:?}: {e}");
+        }
+    }
+
+    #[test]
+    fn shards_partition_the_manifest() {
+        let entries: Vec<ManifestEntry> = (0..10)
+            .map(|i| ManifestEntry {
+                line: i + 2,
+                input: format!("r{i}").into(),
+                rig: "rig".into(),
+                label: format!("r{i}"),
+                posture_deg: None,
+                from_s: None,
+                to_s: None,
+            })
+            .collect();
+        let mut seen = Vec::new();
+        for k in 1..=3 {
+            seen.extend(shard(&entries, k, 3).into_iter().map(|e| e.line));
+        }
+        seen.sort();
+        assert_eq!(seen, (2..12).collect::<Vec<_>>());
+        assert_eq!(shard(&entries, 2, 3)[0].label, "r1");
+        assert_eq!(parse_shard("2/8").unwrap(), (2, 8));
+        for bad in ["0/3", "4/3", "x", "1/0"] {
+            assert!(parse_shard(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn summary_round_trip() {
+        let d = tempfile::tempdir().unwrap();
+        let e = ManifestEntry {
+            line: 2,
+            input: "a.avi".into(),
+            rig: "r.toml".into(),
+            label: "a".into(),
+            posture_deg: None,
+            from_s: None,
+            to_s: None,
+        };
+        let mut rows = rows_for(&e, Status::Failed, "frame 3: truncated", None);
+        let report = Report {
+            modes: vec![crate::report::compare::ModeComparison {
+                measured_hz: 0.9,
+                measured_std_hz: 1e-4,
+                predicted_hz: 0.91,
+                error_percent: 1.1,
+                damping_ratio: 0.002,
+                damping_ratio_std: 1e-5,
+                predicted_damping_ratio: 0.00175,
+                mac: f64::NAN,
+                shape_measured: vec![],
+                shape_predicted: vec![],
+            }],
+            ..Default::default()
+        };
+        rows.extend(rows_for(&e, Status::Ok, "", Some(&report)));
+        write_summary(d.path(), &rows).unwrap();
+        let back = read_summary(&d.path().join("summary.csv")).unwrap();
+        assert_eq!(back, rows);
+        assert!(std::fs::read_to_string(d.path().join("summary.html"))
+            .unwrap()
+            .contains("frame 3: truncated"));
+        // a report with NaN survives JSON (null) and reads back as NaN
+        let json = serde_json::to_string(&report).unwrap();
+        let r: Report = serde_json::from_str(&json).unwrap();
+        assert!(r.modes[0].mac.is_nan() && r.modes[0].measured_hz == 0.9);
+    }
+}
