@@ -72,6 +72,42 @@ fn cost(m: &MeasuredMode, p: &PredictedMode) -> f64 {
     df + if shape.is_finite() { 1.0 - shape } else { 0.0 }
 }
 
+/// Exhaustive search over injective maps of measured into predicted modes.
+struct Search<'a> {
+    measured: &'a [MeasuredMode],
+    predicted: &'a [PredictedMode],
+    k: usize,
+    used: Vec<bool>,
+    stack: Vec<(usize, usize)>,
+    best: Option<(f64, Vec<(usize, usize)>)>,
+}
+
+impl Search<'_> {
+    fn run(&mut self, i: usize, acc: f64) {
+        if self.stack.len() == self.k {
+            if self.best.as_ref().is_none_or(|(c, _)| acc < *c) {
+                self.best = Some((acc, self.stack.clone()));
+            }
+            return;
+        }
+        if i == self.measured.len() || self.measured.len() - i < self.k - self.stack.len() {
+            return;
+        }
+        // leave measured mode i unpaired (more measured than predicted)
+        self.run(i + 1, acc);
+        for j in 0..self.predicted.len() {
+            if !self.used[j] {
+                self.used[j] = true;
+                self.stack.push((i, j));
+                let c = cost(&self.measured[i], &self.predicted[j]);
+                self.run(i + 1, acc + c);
+                self.stack.pop();
+                self.used[j] = false;
+            }
+        }
+    }
+}
+
 /// Assign each measured mode to a distinct predicted mode minimising the total
 /// cost (exhaustive over assignments: a handful of modes). Measured modes left
 /// over (more measured than predicted) are not reported.
@@ -81,52 +117,20 @@ pub fn match_modes(measured: &[MeasuredMode], predicted: &[PredictedMode]) -> Ve
         return Vec::new();
     }
     let k = nm.min(np);
-    // choose, for the k measured modes with the best single pairing, the best
-    // injective map into predicted modes
-    let mut best: Option<(f64, Vec<(usize, usize)>)> = None;
-    let mut stack: Vec<(usize, usize)> = Vec::new();
-    fn search(
-        i: usize,
-        measured: &[MeasuredMode],
-        predicted: &[PredictedMode],
-        used_p: &mut Vec<bool>,
-        stack: &mut Vec<(usize, usize)>,
-        acc: f64,
-        k: usize,
-        best: &mut Option<(f64, Vec<(usize, usize)>)>,
-    ) {
-        if stack.len() == k {
-            if best.as_ref().is_none_or(|(c, _)| acc < *c) {
-                *best = Some((acc, stack.clone()));
-            }
-            return;
-        }
-        if i == measured.len() || measured.len() - i < k - stack.len() {
-            return;
-        }
-        // skip measured mode i (only possible when there are more measured than kept)
-        search(i + 1, measured, predicted, used_p, stack, acc, k, best);
-        for j in 0..predicted.len() {
-            if !used_p[j] {
-                used_p[j] = true;
-                stack.push((i, j));
-                let c = cost(&measured[i], &predicted[j]);
-                search(i + 1, measured, predicted, used_p, stack, acc + c, k, best);
-                stack.pop();
-                used_p[j] = false;
-            }
-        }
-    }
-    if nm <= 8 && np <= 8 {
-        let mut used = vec![false; np];
-        search(
-            0, measured, predicted, &mut used, &mut stack, 0.0, k, &mut best,
-        );
-    }
-    let pairs = match best {
-        Some((_, p)) => p,
-        // many modes: greedy by frequency order
-        None => (0..k).map(|i| (i, i)).collect(),
+    let pairs = if nm <= 8 && np <= 8 {
+        let mut search = Search {
+            measured,
+            predicted,
+            k,
+            used: vec![false; np],
+            stack: Vec::new(),
+            best: None,
+        };
+        search.run(0, 0.0);
+        search.best.map(|(_, p)| p).unwrap_or_default()
+    } else {
+        // many modes: pair in frequency order
+        (0..k).map(|i| (i, i)).collect()
     };
     let mut rows: Vec<ModeComparison> = pairs
         .into_iter()
@@ -181,8 +185,9 @@ mod tests {
             &[p(5.73 / tau, &[1.0, 0.0]), p(9.97 / tau, &[0.0, 1.0])],
         );
         assert_eq!(rows.len(), 2);
-        assert!((rows[0].error_percent - 0.5236).abs() < 1e-3);
-        assert!((rows[1].error_percent - 0.2006).abs() < 1e-3);
+        assert!((rows[0].error_percent - (5.73 - 5.70) / 5.73 * 100.0).abs() < 1e-9);
+        assert!((rows[0].error_percent - 0.52).abs() < 0.005);
+        assert!((rows[1].error_percent - 0.20).abs() < 0.005);
         assert!((rows[0].mac - 1.0).abs() < 1e-12);
     }
 

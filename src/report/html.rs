@@ -211,7 +211,8 @@ th{{background:#f0f0f0}}td:first-child,th:first-child{{text-align:left}}.warn{{c
             .to_svg(),
         );
     }
-    if let Some((joint, rows, measured)) = &fig.sweep {
+    if let Some(sw) = &fig.sweep {
+        let (joint, rows, measured) = (sw.joint, &sw.rows, &sw.measured_deg);
         let nf = rows.first().map_or(0, |r| r.1.len());
         section(
             &mut s,

@@ -49,6 +49,16 @@ pub struct Channels {
     pub values: Vec<Vec<f64>>,
 }
 
+/// Natural frequencies against one joint angle, with the measured angle.
+#[derive(Debug, Clone, Default)]
+pub struct SweepFigure {
+    /// Joint number, from 1.
+    pub joint: usize,
+    /// (angle_deg, frequencies_hz)
+    pub rows: Vec<(f64, Vec<f64>)>,
+    pub measured_deg: f64,
+}
+
 /// Everything the HTML page draws besides the report itself.
 #[derive(Debug, Clone, Default)]
 pub struct Figures {
@@ -61,9 +71,8 @@ pub struct Figures {
     pub tip_simulated_m: Vec<[f64; 2]>,
     /// Amplitude spectra per channel: (name, [(freq_hz, amplitude)]) (Figs. 5.8-5.11).
     pub spectra: Vec<(String, Vec<(f64, f64)>)>,
-    /// Natural frequencies against one joint angle with the measured point (Fig. 2.5):
-    /// (joint number from 1, rows of (angle_deg, [f_hz]), measured angle_deg).
-    pub sweep: Option<(usize, Vec<(f64, Vec<f64>)>, f64)>,
+    /// Natural frequencies against one joint angle with the measured point (Fig. 2.5).
+    pub sweep: Option<SweepFigure>,
     /// A debug frame as PNG bytes.
     pub thumbnail_png: Option<Vec<u8>>,
 }
