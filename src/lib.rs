@@ -35,5 +35,6 @@ pub mod model;
 pub mod report;
 pub mod rig;
 pub mod source;
+pub mod track;
 
 pub use error::{Error, Result};

@@ -1,0 +1,211 @@
+//! Target identities.
+//!
+//! - **Reading order** (no arm): top to bottom, then left to right. Points
+//!   whose y differ by less than `row_tolerance_px` form one row, so a
+//!   slightly tilted row of dots still reads left to right.
+//! - **Chain order** (with an arm of n links and n + 1 targets): 0 = the
+//!   base pivot (the target that moves least), then each joint, then the
+//!   tip: among the orders starting at the base, the one whose consecutive
+//!   distances best match the link lengths (in pixels through the image
+//!   scale, or up to a fitted scale when there is none).
+//! - `[targets] order` overrides both: identity i is the target numbered
+//!   `order[i]` in first-frame reading order.
+//!
+//! ```
+//! use modecap::track::identity::reading_order;
+//! let pts = [[50.0, 10.0], [10.0, 12.0], [30.0, 80.0]];
+//! assert_eq!(reading_order(&pts, 5.0), vec![1, 0, 2]);
+//! ```
+
+use crate::error::{Error, Result};
+
+/// Indices of `points` (px, y down) in reading order.
+pub fn reading_order(points: &[[f64; 2]], row_tolerance_px: f64) -> Vec<usize> {
+    let mut by_y: Vec<usize> = (0..points.len()).collect();
+    by_y.sort_by(|&a, &b| points[a][1].total_cmp(&points[b][1]));
+    let mut out = Vec::with_capacity(points.len());
+    let mut row: Vec<usize> = Vec::new();
+    let mut last_y = f64::NEG_INFINITY;
+    for i in by_y {
+        if !row.is_empty() && points[i][1] - last_y > row_tolerance_px {
+            row.sort_by(|&a, &b| points[a][0].total_cmp(&points[b][0]));
+            out.append(&mut row);
+        }
+        last_y = points[i][1];
+        row.push(i);
+    }
+    row.sort_by(|&a, &b| points[a][0].total_cmp(&points[b][0]));
+    out.append(&mut row);
+    out
+}
+
+/// Apply a `[targets] order` to points numbered in reading order: returns the
+/// slot of each identity.
+pub fn apply_order(reading: &[usize], order: &[usize]) -> Result<Vec<usize>> {
+    if order.len() != reading.len() {
+        return Err(Error::invalid(format!(
+            "[targets] order lists {} targets, {} are tracked",
+            order.len(),
+            reading.len()
+        )));
+    }
+    order
+        .iter()
+        .map(|&k| {
+            reading.get(k).copied().ok_or_else(|| {
+                Error::invalid(format!("[targets] order: {k} is not a target number"))
+            })
+        })
+        .collect()
+}
+
+/// Chain order of n + 1 targets for links of `link_lengths_m`.
+///
+/// `mean_px` are the targets' mean positions, `motion_px` a measure of how
+/// much each moves (e.g. RMS distance from its mean); `scale_px_per_m` the
+/// image scale if known. Returns the target index of identity 0 (base),
+/// 1, ..., n (tip).
+pub fn chain_order(
+    mean_px: &[[f64; 2]],
+    motion_px: &[f64],
+    link_lengths_m: &[f64],
+    scale_px_per_m: Option<f64>,
+) -> Result<Vec<usize>> {
+    let n = link_lengths_m.len();
+    if mean_px.len() != n + 1 || motion_px.len() != n + 1 {
+        return Err(Error::invalid(format!(
+            "chain order: {} links need {} targets, {} are tracked",
+            n,
+            n + 1,
+            mean_px.len()
+        )));
+    }
+    // the base: least motion (ties: the first)
+    let mut base = 0;
+    for (i, m) in motion_px.iter().enumerate() {
+        if *m < motion_px[base] {
+            base = i;
+        }
+    }
+    let dist =
+        |a: usize, b: usize| (mean_px[a][0] - mean_px[b][0]).hypot(mean_px[a][1] - mean_px[b][1]);
+    let cost = |order: &[usize]| -> f64 {
+        let d: Vec<f64> = order.windows(2).map(|w| dist(w[0], w[1])).collect();
+        let s = match scale_px_per_m {
+            Some(s) => s,
+            None => {
+                let num: f64 = d.iter().zip(link_lengths_m).map(|(d, l)| d * l).sum();
+                let den: f64 = link_lengths_m.iter().map(|l| l * l).sum();
+                if den > 0.0 && num > 0.0 {
+                    num / den
+                } else {
+                    1.0
+                }
+            }
+        };
+        d.iter()
+            .zip(link_lengths_m)
+            .map(|(d, l)| (d / s - l).powi(2))
+            .sum::<f64>()
+    };
+    let rest: Vec<usize> = (0..=n).filter(|&i| i != base).collect();
+    if n <= 7 {
+        // exhaustive over the orders that start at the base
+        let mut best: Option<(f64, Vec<usize>)> = None;
+        let mut perm = rest.clone();
+        permute(&mut perm, 0, &mut |p| {
+            let mut order = Vec::with_capacity(n + 1);
+            order.push(base);
+            order.extend_from_slice(p);
+            let c = cost(&order);
+            if best.as_ref().is_none_or(|(bc, _)| c < *bc) {
+                best = Some((c, order));
+            }
+        });
+        Ok(best.map(|(_, o)| o).unwrap_or_else(|| vec![base]))
+    } else {
+        // greedy: the next target is the one at the best-matching distance
+        let scale = scale_px_per_m.unwrap_or(1.0);
+        let mut order = vec![base];
+        let mut left = rest;
+        for l in link_lengths_m {
+            let cur = order[order.len() - 1];
+            let pick = left
+                .iter()
+                .enumerate()
+                .min_by(|a, b| {
+                    let ca = if scale_px_per_m.is_some() {
+                        (dist(cur, *a.1) - l * scale).abs()
+                    } else {
+                        dist(cur, *a.1)
+                    };
+                    let cb = if scale_px_per_m.is_some() {
+                        (dist(cur, *b.1) - l * scale).abs()
+                    } else {
+                        dist(cur, *b.1)
+                    };
+                    ca.total_cmp(&cb)
+                })
+                .map(|(k, _)| k);
+            if let Some(k) = pick {
+                order.push(left.remove(k));
+            }
+        }
+        Ok(order)
+    }
+}
+
+fn permute(v: &mut Vec<usize>, k: usize, f: &mut dyn FnMut(&[usize])) {
+    if k == v.len() {
+        f(v);
+        return;
+    }
+    for i in k..v.len() {
+        v.swap(k, i);
+        permute(v, k + 1, f);
+        v.swap(k, i);
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reading_order_tolerates_a_tilted_row() {
+        // two rows of three, each tilted by 4 px
+        let pts = [
+            [100.0, 54.0],
+            [0.0, 50.0],
+            [50.0, 52.0],
+            [0.0, 150.0],
+            [100.0, 146.0],
+            [50.0, 148.0],
+        ];
+        assert_eq!(reading_order(&pts, 10.0), vec![1, 2, 0, 3, 5, 4]);
+    }
+
+    #[test]
+    fn chain_from_link_lengths_and_motion() {
+        // base at (0,0) still; links 0.3 and 0.2 m at 1000 px/m, shuffled
+        let pts = [[300.0, 200.0], [0.0, 0.0], [300.0, 0.0]];
+        let motion = [5.0, 0.01, 1.0];
+        let o = chain_order(&pts, &motion, &[0.3, 0.2], Some(1000.0)).unwrap();
+        assert_eq!(o, vec![1, 2, 0]);
+        // same without the scale
+        let o = chain_order(&pts, &motion, &[0.3, 0.2], None).unwrap();
+        assert_eq!(o, vec![1, 2, 0]);
+        assert!(chain_order(&pts, &motion, &[0.3], None).is_err());
+    }
+
+    #[test]
+    fn order_override() {
+        let reading = vec![4, 2, 0, 1, 3];
+        assert_eq!(
+            apply_order(&reading, &[2, 0, 1, 4, 3]).unwrap(),
+            vec![0, 4, 2, 3, 1]
+        );
+        assert!(apply_order(&reading, &[0, 1]).is_err());
+    }
+}

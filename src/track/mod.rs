@@ -1,0 +1,555 @@
+//! Tracking: per-frame detections in, named trajectories out.
+//!
+//! predict (constant velocity, [`predict`]) -> gated global assignment
+//! ([`assign`], never greedy) -> gaps bridged with a memory of several frames
+//! -> identities ([`identity`]: chain order with an arm, reading order
+//! without, `[targets] order` over both).
+//!
+//! Feed a [`Tracker`] the frames in order; each [`Tracker::push`] returns that
+//! frame's points by identity (flag [`PointFlag::Predicted`] for a target not
+//! seen in it). [`Tracker::finish`] returns the [`Tracks`]: gaps of up to
+//! `memory_frames` between two measurements are filled by linear
+//! interpolation ([`PointFlag::Interpolated`]), longer ones and the ends are
+//! [`PointFlag::Missing`]. A target lost for longer than the memory keeps
+//! its identity and is picked up again near where it was last seen.
+//!
+//! ```
+//! use modecap::detect::{Detection, FrameDetections};
+//! use modecap::track::{Tracker, TrackerConfig, PointFlag};
+//! let det = |x: f64, y: f64| Detection { x_px: x, y_px: y, area_px: 300.0,
+//!     diameter_px: 20.0, circularity: 1.0, contrast: 100.0 };
+//! let mut t = Tracker::new(TrackerConfig { count: Some(2), ..TrackerConfig::default() });
+//! for k in 0..5u64 {
+//!     let dx = k as f64;
+//!     // the detector lists the targets in any order; in frame 2 one is missing
+//!     let mut targets = vec![det(300.0 - dx, 100.0), det(100.0 + dx, 50.0)];
+//!     if k == 2 { targets.pop(); }
+//!     t.push(&FrameDetections { frame: k, time_s: k as f64 / 30.0, targets }).unwrap();
+//! }
+//! let tracks = t.finish().unwrap();
+//! // identity 0 is the top target (reading order); frame 2 is interpolated
+//! assert_eq!(tracks.points[0][2].flag, PointFlag::Interpolated);
+//! assert!((tracks.points[0][2].x_px - 102.0).abs() < 1e-9);
+//! assert!((tracks.points[1][4].x_px - 296.0).abs() < 1e-9);
+//! ```
+
+pub mod assign;
+pub mod identity;
+pub mod predict;
+
+use crate::detect::{Detection, FrameDetections};
+use crate::error::{Error, Result};
+use crate::rig::Rig;
+use predict::ConstantVelocity;
+use serde::Serialize;
+
+/// How a point of a track was obtained.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PointFlag {
+    /// A detection.
+    Measured,
+    /// Not detected in this frame: the motion prediction (streaming only).
+    Predicted,
+    /// Not detected: interpolated between measurements (in [`Tracks`]).
+    Interpolated,
+    /// Unknown (before the first, after the last measurement, or a gap
+    /// longer than the memory); the coordinates are NaN.
+    Missing,
+}
+
+impl PointFlag {
+    /// The lower-case name used in CSV files.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PointFlag::Measured => "measured",
+            PointFlag::Predicted => "predicted",
+            PointFlag::Interpolated => "interpolated",
+            PointFlag::Missing => "missing",
+        }
+    }
+}
+
+/// One target in one frame, image pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TrackPoint {
+    pub x_px: f64,
+    pub y_px: f64,
+    pub flag: PointFlag,
+}
+
+impl TrackPoint {
+    fn missing() -> Self {
+        TrackPoint {
+            x_px: f64::NAN,
+            y_px: f64::NAN,
+            flag: PointFlag::Missing,
+        }
+    }
+
+    /// The position, unless missing.
+    pub fn position_px(&self) -> Option<[f64; 2]> {
+        (self.flag != PointFlag::Missing).then_some([self.x_px, self.y_px])
+    }
+}
+
+/// A window where a detector may look for a target in the next frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SearchWindow {
+    pub x_px: f64,
+    pub y_px: f64,
+    pub radius_px: f64,
+}
+
+/// Tracker settings. [`TrackerConfig::from_rig`] fills them from a rig.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackerConfig {
+    /// How many targets to track (`[targets] count`, or links + 1). None:
+    /// every detection of the first non-empty frame. With more detections
+    /// than that, the roundest (then the most contrasted) are kept.
+    pub count: Option<usize>,
+    /// Largest step (px) a target may make from its prediction between two
+    /// frames. None: 0.45 x the smallest distance between two targets in the
+    /// first frame, so that a detection can never be taken for a neighbour.
+    pub gate_px: Option<f64>,
+    /// The gate grows by this fraction per frame a target has been missing ...
+    pub gate_growth_per_missed_frame: f64,
+    /// ... up to this factor.
+    pub max_gate_factor: f64,
+    /// Gaps of up to this many frames between two measurements are
+    /// interpolated.
+    pub memory_frames: u64,
+    /// Velocity gain of the alpha-beta predictor, (0, 1].
+    pub velocity_gain: f64,
+    /// With an arm: its link lengths, base first (chain-order identities).
+    pub link_lengths_m: Option<Vec<f64>>,
+    /// Image scale for the chain order (None: fitted).
+    pub scale_px_per_m: Option<f64>,
+    /// `[targets] order`: identity i = target `order[i]` in first-frame
+    /// reading order.
+    pub order: Option<Vec<usize>>,
+}
+
+impl Default for TrackerConfig {
+    fn default() -> Self {
+        TrackerConfig {
+            count: None,
+            gate_px: None,
+            gate_growth_per_missed_frame: 0.25,
+            max_gate_factor: 2.0,
+            memory_frames: 60,
+            velocity_gain: 0.5,
+            link_lengths_m: None,
+            scale_px_per_m: None,
+            order: None,
+        }
+    }
+}
+
+impl TrackerConfig {
+    /// Settings from a rig: target count, arm link lengths, image scale and
+    /// `[targets] order`.
+    pub fn from_rig(rig: &Rig) -> Self {
+        TrackerConfig {
+            count: rig.expected_target_count(),
+            link_lengths_m: rig
+                .arm
+                .as_ref()
+                .map(|a| a.links.iter().map(|l| l.length_m).collect()),
+            scale_px_per_m: rig.camera.as_ref().and_then(|c| c.scale_px_per_m()),
+            order: rig.targets.as_ref().and_then(|t| t.order.clone()),
+            ..TrackerConfig::default()
+        }
+    }
+}
+
+/// Named trajectories: `points[target][k]` is target `target` in the k-th
+/// frame received (`frames[k]`, `times_s[k]`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Tracks {
+    pub frames: Vec<u64>,
+    pub times_s: Vec<f64>,
+    pub points: Vec<Vec<TrackPoint>>,
+}
+
+impl Tracks {
+    /// Number of targets.
+    pub fn target_count(&self) -> usize {
+        self.points.len()
+    }
+
+    /// Number of frames.
+    pub fn frame_count(&self) -> usize {
+        self.frames.len()
+    }
+
+    /// All targets' positions in frame index `k` (NaN when missing).
+    pub fn positions_px(&self, k: usize) -> Vec<[f64; 2]> {
+        self.points
+            .iter()
+            .map(|t| t.get(k).map_or([f64::NAN; 2], |p| [p.x_px, p.y_px]))
+            .collect()
+    }
+
+    /// Count of points with each flag: measured, interpolated, missing.
+    pub fn flag_counts(&self) -> [usize; 3] {
+        let mut c = [0; 3];
+        for p in self.points.iter().flatten() {
+            match p.flag {
+                PointFlag::Measured => c[0] += 1,
+                PointFlag::Interpolated | PointFlag::Predicted => c[1] += 1,
+                PointFlag::Missing => c[2] += 1,
+            }
+        }
+        c
+    }
+}
+
+/// One tracked target while tracking.
+#[derive(Debug, Clone)]
+struct Slot {
+    filter: ConstantVelocity,
+    // running mean and sum of squared deviations of measured positions
+    n: u64,
+    mean: [f64; 2],
+    m2: f64,
+    first_px: [f64; 2],
+}
+
+impl Slot {
+    fn observe(&mut self, z: [f64; 2]) {
+        self.n += 1;
+        let d = [z[0] - self.mean[0], z[1] - self.mean[1]];
+        self.mean[0] += d[0] / self.n as f64;
+        self.mean[1] += d[1] / self.n as f64;
+        self.m2 += d[0] * (z[0] - self.mean[0]) + d[1] * (z[1] - self.mean[1]);
+    }
+
+    fn rms_motion_px(&self) -> f64 {
+        if self.n > 1 {
+            (self.m2 / self.n as f64).sqrt()
+        } else {
+            0.0
+        }
+    }
+}
+
+/// The streaming tracker. See the module documentation.
+#[derive(Debug, Clone)]
+pub struct Tracker {
+    cfg: TrackerConfig,
+    slots: Vec<Slot>,
+    gate_px: f64,
+    frames: Vec<u64>,
+    times_s: Vec<f64>,
+    /// per frame, per slot (empty before initialisation)
+    history: Vec<Vec<TrackPoint>>,
+    last_frame: Option<u64>,
+}
+
+impl Tracker {
+    /// A tracker with these settings.
+    pub fn new(cfg: TrackerConfig) -> Self {
+        Tracker {
+            cfg,
+            slots: Vec::new(),
+            gate_px: 0.0,
+            frames: Vec::new(),
+            times_s: Vec::new(),
+            history: Vec::new(),
+            last_frame: None,
+        }
+    }
+
+    /// Whether the targets have been found (a first frame with enough
+    /// detections).
+    pub fn is_initialised(&self) -> bool {
+        !self.slots.is_empty()
+    }
+
+    /// The gate radius (px) for a target seen in the previous frame.
+    pub fn gate_px(&self) -> f64 {
+        self.gate_px
+    }
+
+    fn slot_gate(&self, s: &Slot, frame: u64) -> f64 {
+        let missed = s.filter.frames_since(frame).saturating_sub(1) as f64;
+        self.gate_px
+            * (1.0 + self.cfg.gate_growth_per_missed_frame * missed).min(self.cfg.max_gate_factor)
+    }
+
+    /// Where to look for each target (by identity) in `frame`; None while not
+    /// initialised or when a target has been lost for longer than the
+    /// memory (search the full frame then).
+    pub fn search_windows(&self, frame: u64) -> Option<Vec<SearchWindow>> {
+        if self.slots.is_empty() {
+            return None;
+        }
+        let ids = self.identities().ok()?;
+        ids.iter()
+            .map(|&s| {
+                let slot = &self.slots[s];
+                if slot.filter.frames_since(frame) > self.cfg.memory_frames {
+                    return None;
+                }
+                let p = slot.filter.predict(frame);
+                Some(SearchWindow {
+                    x_px: p[0],
+                    y_px: p[1],
+                    radius_px: self.slot_gate(slot, frame),
+                })
+            })
+            .collect()
+    }
+
+    /// Process the next frame (frame numbers must increase). Returns the
+    /// frame's points by identity (empty until initialised).
+    pub fn push(&mut self, det: &FrameDetections) -> Result<Vec<TrackPoint>> {
+        if let Some(last) = self.last_frame {
+            if det.frame <= last {
+                return Err(Error::invalid(format!(
+                    "tracker: frame {} after frame {last}: frames must come in increasing order",
+                    det.frame
+                )));
+            }
+        }
+        for d in &det.targets {
+            if !(d.x_px.is_finite() && d.y_px.is_finite()) {
+                return Err(Error::invalid(format!(
+                    "tracker: frame {}: a detection has a non-finite position",
+                    det.frame
+                )));
+            }
+        }
+        self.last_frame = Some(det.frame);
+        self.frames.push(det.frame);
+        self.times_s.push(det.time_s);
+        let row = if self.slots.is_empty() {
+            self.try_initialise(det)
+        } else {
+            self.step(det)?
+        };
+        self.history.push(row);
+        if self.slots.is_empty() {
+            return Ok(Vec::new());
+        }
+        let ids = self.identities()?;
+        let row = &self.history[self.history.len() - 1];
+        Ok(ids.iter().map(|&s| row[s]).collect())
+    }
+
+    fn try_initialise(&mut self, det: &FrameDetections) -> Vec<TrackPoint> {
+        let want = self.cfg.count.unwrap_or(det.targets.len());
+        if want == 0 || det.targets.len() < want {
+            return Vec::new();
+        }
+        let mut chosen: Vec<&Detection> = det.targets.iter().collect();
+        if chosen.len() > want {
+            chosen.sort_by(|a, b| {
+                b.circularity
+                    .total_cmp(&a.circularity)
+                    .then(b.contrast.total_cmp(&a.contrast))
+            });
+            chosen.truncate(want);
+        }
+        let pts: Vec<[f64; 2]> = chosen.iter().map(|d| [d.x_px, d.y_px]).collect();
+        // slots in first-frame reading order
+        let tol = row_tolerance(&chosen);
+        let order = identity::reading_order(&pts, tol);
+        self.slots = order
+            .iter()
+            .map(|&i| {
+                let mut s = Slot {
+                    filter: ConstantVelocity::new(pts[i], det.frame, self.cfg.velocity_gain),
+                    n: 0,
+                    mean: [0.0, 0.0],
+                    m2: 0.0,
+                    first_px: pts[i],
+                };
+                s.observe(pts[i]);
+                s
+            })
+            .collect();
+        self.gate_px = match self.cfg.gate_px {
+            Some(g) => g,
+            None => {
+                let mut dmin = f64::INFINITY;
+                for (i, a) in pts.iter().enumerate() {
+                    for b in &pts[i + 1..] {
+                        dmin = dmin.min((a[0] - b[0]).hypot(a[1] - b[1]));
+                    }
+                }
+                if dmin.is_finite() {
+                    (0.45 * dmin).max(1.0)
+                } else {
+                    50.0
+                }
+            }
+        };
+        self.slots
+            .iter()
+            .map(|s| TrackPoint {
+                x_px: s.first_px[0],
+                y_px: s.first_px[1],
+                flag: PointFlag::Measured,
+            })
+            .collect()
+    }
+
+    fn step(&mut self, det: &FrameDetections) -> Result<Vec<TrackPoint>> {
+        let frame = det.frame;
+        let n = self.slots.len();
+        let preds: Vec<[f64; 2]> = self.slots.iter().map(|s| s.filter.predict(frame)).collect();
+        let gates: Vec<f64> = self
+            .slots
+            .iter()
+            .map(|s| self.slot_gate(s, frame))
+            .collect();
+        let gmax = gates.iter().cloned().fold(0.0, f64::max);
+        // only detections within some gate take part
+        let cand: Vec<usize> = det
+            .targets
+            .iter()
+            .enumerate()
+            .filter(|(_, d)| {
+                preds
+                    .iter()
+                    .any(|p| (d.x_px - p[0]).hypot(d.y_px - p[1]) <= gmax)
+            })
+            .map(|(j, _)| j)
+            .collect();
+        let m = cand.len();
+        let mut cost = vec![0.0; n * m];
+        for (i, p) in preds.iter().enumerate() {
+            for (jj, &j) in cand.iter().enumerate() {
+                let d = &det.targets[j];
+                cost[i * m + jj] = (d.x_px - p[0]).powi(2) + (d.y_px - p[1]).powi(2);
+            }
+        }
+        let gates_sq: Vec<f64> = gates.iter().map(|g| g * g).collect();
+        let a = assign::gated_assignment(&cost, n, m, &gates_sq)?;
+        let mut row = Vec::with_capacity(n);
+        for (i, slot) in self.slots.iter_mut().enumerate() {
+            match a[i] {
+                Some(jj) => {
+                    let d = &det.targets[cand[jj]];
+                    let z = [d.x_px, d.y_px];
+                    slot.filter.update(z, frame);
+                    slot.observe(z);
+                    row.push(TrackPoint {
+                        x_px: z[0],
+                        y_px: z[1],
+                        flag: PointFlag::Measured,
+                    });
+                }
+                None => {
+                    if slot.filter.frames_since(frame) > self.cfg.memory_frames {
+                        row.push(TrackPoint::missing());
+                    } else {
+                        row.push(TrackPoint {
+                            x_px: preds[i][0],
+                            y_px: preds[i][1],
+                            flag: PointFlag::Predicted,
+                        });
+                    }
+                }
+            }
+        }
+        Ok(row)
+    }
+
+    /// The slot of each identity, from what has been seen so far. With an
+    /// arm the base is the target that moves least, so the chain order may
+    /// change during the first frames; [`Tracker::finish`] uses all frames.
+    pub fn identities(&self) -> Result<Vec<usize>> {
+        let n = self.slots.len();
+        let reading: Vec<usize> = (0..n).collect();
+        if let Some(order) = &self.cfg.order {
+            return identity::apply_order(&reading, order);
+        }
+        match &self.cfg.link_lengths_m {
+            Some(l) if l.len() + 1 == n => {
+                let mean: Vec<[f64; 2]> = self.slots.iter().map(|s| s.mean).collect();
+                let motion: Vec<f64> = self.slots.iter().map(|s| s.rms_motion_px()).collect();
+                identity::chain_order(&mean, &motion, l, self.cfg.scale_px_per_m)
+            }
+            _ => Ok(reading),
+        }
+    }
+
+    /// End of the input: identities from all frames, gaps interpolated.
+    pub fn finish(self) -> Result<Tracks> {
+        let n = self.slots.len();
+        let ids = if n > 0 {
+            self.identities()?
+        } else {
+            Vec::new()
+        };
+        let frames = self.frames;
+        let nf = frames.len();
+        let mut points = Vec::with_capacity(n);
+        for &s in &ids {
+            let mut track: Vec<TrackPoint> = self
+                .history
+                .iter()
+                .map(|row| row.get(s).copied().unwrap_or_else(TrackPoint::missing))
+                .collect();
+            let measured: Vec<usize> = (0..nf)
+                .filter(|&k| track[k].flag == PointFlag::Measured)
+                .collect();
+            for p in track.iter_mut() {
+                if p.flag != PointFlag::Measured {
+                    *p = TrackPoint::missing();
+                }
+            }
+            for w in measured.windows(2) {
+                let (a, b) = (w[0], w[1]);
+                if b == a + 1 || frames[b] - frames[a] > self.cfg.memory_frames + 1 {
+                    continue;
+                }
+                let (pa, pb) = (track[a], track[b]);
+                let span = (frames[b] - frames[a]) as f64;
+                for k in a + 1..b {
+                    let t = (frames[k] - frames[a]) as f64 / span;
+                    track[k] = TrackPoint {
+                        x_px: pa.x_px + t * (pb.x_px - pa.x_px),
+                        y_px: pa.y_px + t * (pb.y_px - pa.y_px),
+                        flag: PointFlag::Interpolated,
+                    };
+                }
+            }
+            points.push(track);
+        }
+        Ok(Tracks {
+            frames,
+            times_s: self.times_s,
+            points,
+        })
+    }
+}
+
+/// Row tolerance for reading order: the median target diameter (at least 1 px).
+fn row_tolerance(d: &[&Detection]) -> f64 {
+    let mut v: Vec<f64> = d
+        .iter()
+        .map(|d| d.diameter_px)
+        .filter(|x| x.is_finite())
+        .collect();
+    if v.is_empty() {
+        return 1.0;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2].max(1.0)
+}
+
+/// Track a whole sequence of frames.
+pub fn track_all<'a>(
+    cfg: TrackerConfig,
+    frames: impl IntoIterator<Item = &'a FrameDetections>,
+) -> Result<Tracks> {
+    let mut t = Tracker::new(cfg);
+    for f in frames {
+        t.push(f)?;
+    }
+    t.finish()
+}
