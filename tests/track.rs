@@ -1,0 +1,438 @@
+//! Tracking, calibration and joint angles (issue 5), on synthetic detections
+//! made from the model's forward kinematics, and on the real 28-dot
+//! building-frame sequence when `../shared/real/` is present.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use modecap::detect::{Detection, FrameDetections};
+use modecap::kinematics::angles::{
+    angles_from_tracks, chain_angles_rad, interior_angle_rad, link_length_check, relative_angle_rad,
+};
+use modecap::kinematics::calibration::{CameraModel, LensModel};
+use modecap::model::inertia::joint_positions;
+use modecap::model::Arm;
+use modecap::track::{PointFlag, Tracker, TrackerConfig, Tracks};
+use rand::rngs::StdRng;
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_distr::{Distribution, Normal};
+use std::collections::HashSet;
+use std::f64::consts::PI;
+
+fn det(p: [f64; 2]) -> Detection {
+    Detection {
+        x_px: p[0],
+        y_px: p[1],
+        area_px: 450.0,
+        diameter_px: 24.0,
+        circularity: 0.98,
+        contrast: 120.0,
+    }
+}
+
+/// A 3-link thesis arm vibrating about a posture, filmed at 900 px/m
+/// (links 249 px), the camera turned by 0.3 rad.
+struct Scenario {
+    arm: Arm,
+    cam: CameraModel,
+    posture_rad: [f64; 3],
+    fps: f64,
+}
+
+impl Scenario {
+    fn new() -> Self {
+        Scenario {
+            arm: Arm::uniform(3, Arm::thesis_link()),
+            cam: CameraModel {
+                scale_px_per_m: 900.0,
+                rotation_rad: 0.3,
+                origin_px: [400.0, 700.0],
+            },
+            posture_rad: [50f64.to_radians(), -70f64.to_radians(), 100f64.to_radians()],
+            fps: 29.0,
+        }
+    }
+
+    /// Joint angles at frame f: posture + a few degrees of two modes.
+    fn angles(&self, f: u64) -> [f64; 3] {
+        let t = f as f64 / self.fps;
+        let w1 = 2.0 * PI * 0.91;
+        let w2 = 2.0 * PI * 1.59;
+        let a = 4f64.to_radians();
+        [
+            self.posture_rad[0] + a * (w1 * t).sin(),
+            self.posture_rad[1] + a * (w2 * t).cos() - 0.5 * a * (w1 * t).sin(),
+            self.posture_rad[2] + 0.7 * a * (w2 * t + 0.3).sin(),
+        ]
+    }
+
+    /// True image points (px) at frame f, base first.
+    fn image_points(&self, f: u64) -> Vec<[f64; 2]> {
+        joint_positions(&self.arm, &self.angles(f))
+            .into_iter()
+            .map(|w| self.cam.world_to_image(w))
+            .collect()
+    }
+
+    fn config(&self) -> TrackerConfig {
+        TrackerConfig {
+            count: Some(4),
+            link_lengths_m: Some(self.arm.links.iter().map(|l| l.length_m).collect()),
+            scale_px_per_m: Some(self.cam.scale_px_per_m),
+            ..TrackerConfig::default()
+        }
+    }
+}
+
+/// Every measured point of every track is the truth of its own target
+/// (within `tol_px`): no identity swap, no spurious pickup.
+fn assert_no_swap(tracks: &Tracks, truth: impl Fn(u64) -> Vec<[f64; 2]>, tol_px: f64) {
+    for (k, &f) in tracks.frames.iter().enumerate() {
+        let t = truth(f);
+        for (id, tr) in tracks.points.iter().enumerate() {
+            let p = tr[k];
+            if p.flag == PointFlag::Measured {
+                let e = (p.x_px - t[id][0]).hypot(p.y_px - t[id][1]);
+                assert!(
+                    e < tol_px,
+                    "frame {f}: target {id} is {e} px from its truth"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn identities_hold_through_occlusions_dropped_frames_lost_targets_and_clutter() {
+    let sc = Scenario::new();
+    let mut rng = StdRng::seed_from_u64(5);
+    let noise = Normal::new(0.0, 0.03).unwrap();
+    let dropped: HashSet<u64> = [40, 41, 97, 150, 151, 152].into_iter().collect();
+    let mut tracker = Tracker::new(sc.config());
+    let mut fed = 0;
+    for f in 0..300u64 {
+        if dropped.contains(&f) {
+            continue; // never delivered: the frame number jumps
+        }
+        let truth = sc.image_points(f);
+        let mut targets: Vec<Detection> = truth
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| {
+                // the tip hidden for 12 frames, joint 2 briefly lost twice
+                !((*i == 3 && (60..72).contains(&f)) || (*i == 2 && (f == 120 || f == 200)))
+            })
+            .map(|(_, p)| det([p[0] + noise.sample(&mut rng), p[1] + noise.sample(&mut rng)]))
+            .collect();
+        // clutter: a stopwatch in a corner and random blobs out of reach
+        targets.push(det([1200.0, 60.0]));
+        for _ in 0..rng.gen_range(0..3) {
+            targets.push(Detection {
+                circularity: 0.6,
+                ..det([rng.gen_range(1000.0..1280.0), rng.gen_range(600.0..960.0)])
+            });
+        }
+        // frame 230 is corrupt: nothing detected
+        if f == 230 {
+            targets.clear();
+        }
+        targets.shuffle(&mut rng);
+        let row = tracker
+            .push(&FrameDetections {
+                frame: f,
+                time_s: f as f64 / sc.fps,
+                targets,
+            })
+            .unwrap();
+        assert_eq!(row.len(), 4);
+        if f == 65 {
+            assert_eq!(row[3].flag, PointFlag::Predicted);
+        }
+        fed += 1;
+    }
+    let tracks = tracker.finish().unwrap();
+    assert_eq!(tracks.frame_count(), fed);
+    assert_eq!(tracks.target_count(), 4);
+    // chain order: identity 0 is the (still) base pivot, then joints, tip
+    assert_no_swap(&tracks, |f| sc.image_points(f), 0.2);
+    // the gaps are bridged by interpolation, nothing is left missing
+    let [measured, interpolated, missing] = tracks.flag_counts();
+    assert_eq!(missing, 0);
+    assert_eq!(interpolated, 12 + 2 + 4);
+    assert_eq!(measured, 4 * fed - interpolated);
+    // the hidden tip is interpolated linearly between frames 59 and 72 (the
+    // tip really moves 36 px off that line meanwhile: 0.4 s of a 1.6 Hz mode)
+    let k65 = tracks.frames.iter().position(|&f| f == 65).unwrap();
+    let p = tracks.points[3][k65];
+    assert_eq!(p.flag, PointFlag::Interpolated);
+    let (a, b) = (sc.image_points(59)[3], sc.image_points(72)[3]);
+    let t = 6.0 / 13.0;
+    let lin = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
+    assert!((p.x_px - lin[0]).hypot(p.y_px - lin[1]) < 0.2);
+}
+
+#[test]
+fn order_override_and_reading_order_without_an_arm() {
+    let sc = Scenario::new();
+    // first frame, by hand: the tip at y = 221, joints 1 and 2 at y = 470 and
+    // 465 (one row: within a target diameter, 24 px, so left to right), the
+    // base at y = 700
+    let first = sc.image_points(0);
+    assert!((first[1][1] - first[2][1]).abs() < 24.0 && first[1][0] < first[2][0]);
+    let reading = [3, 1, 2, 0];
+    let frames: Vec<FrameDetections> = (0..60u64)
+        .map(|f| {
+            let mut targets: Vec<Detection> = sc.image_points(f).into_iter().map(det).collect();
+            targets.reverse();
+            FrameDetections {
+                frame: f,
+                time_s: f as f64 / sc.fps,
+                targets,
+            }
+        })
+        .collect();
+    // no arm: identities in first-frame reading order
+    let cfg = TrackerConfig {
+        count: Some(4),
+        ..TrackerConfig::default()
+    };
+    let tracks = modecap::track::track_all(cfg, &frames).unwrap();
+    assert_no_swap(
+        &tracks,
+        |f| {
+            let p = sc.image_points(f);
+            reading.iter().map(|&i| p[i]).collect()
+        },
+        1e-9,
+    );
+    // an explicit order: identity i = reading-order target order[i]
+    let order = vec![2, 0, 3, 1];
+    let cfg = TrackerConfig {
+        count: Some(4),
+        order: Some(order.clone()),
+        ..sc.config()
+    };
+    let tracks = modecap::track::track_all(cfg, &frames).unwrap();
+    assert_no_swap(
+        &tracks,
+        |f| {
+            let p = sc.image_points(f);
+            order.iter().map(|&k| p[reading[k]]).collect()
+        },
+        1e-9,
+    );
+}
+
+#[test]
+fn a_grid_of_28_dots_survives_a_passing_hand_and_a_stopwatch() {
+    // 4 x 7 dots 90 px apart, swaying together (a building frame), storeys
+    // moving more; a "hand" hides a moving block of dots for 30 frames
+    let pos = |f: u64| -> Vec<[f64; 2]> {
+        let t = f as f64 / 22.67;
+        let mut v = Vec::new();
+        for r in 0..7 {
+            for c in 0..4 {
+                let sway = (7 - r) as f64 * 2.5 * (2.0 * PI * 1.7 * t).sin();
+                v.push([
+                    200.0 + 90.0 * c as f64 + sway,
+                    100.0 + 90.0 * r as f64 + 0.2 * sway,
+                ]);
+            }
+        }
+        v
+    };
+    let mut rng = StdRng::seed_from_u64(28);
+    let noise = Normal::new(0.0, 0.1).unwrap();
+    let mut tracker = Tracker::new(TrackerConfig {
+        count: Some(28),
+        ..TrackerConfig::default()
+    });
+    for f in 0..200u64 {
+        let hand = |p: &[f64; 2]| {
+            (100..130).contains(&f) && p[1] > 300.0 + 4.0 * (f - 100) as f64 && p[0] < 400.0
+        };
+        let mut targets: Vec<Detection> = pos(f)
+            .iter()
+            .filter(|p| !hand(p))
+            .map(|p| det([p[0] + noise.sample(&mut rng), p[1] + noise.sample(&mut rng)]))
+            .collect();
+        // a stopwatch: less round blobs, present from the first frame
+        for d in 0..4 {
+            targets.push(Detection {
+                circularity: 0.4,
+                ..det([700.0 + 15.0 * d as f64, 50.0])
+            });
+        }
+        targets.shuffle(&mut rng);
+        tracker
+            .push(&FrameDetections {
+                frame: f + 1,
+                time_s: f as f64 / 22.67,
+                targets,
+            })
+            .unwrap();
+    }
+    let tracks = tracker.finish().unwrap();
+    assert_eq!(tracks.target_count(), 28);
+    assert_no_swap(&tracks, |f| pos(f - 1), 1.0);
+    assert!(tracks.flag_counts()[1] > 50, "the hand hid some dots");
+}
+
+#[test]
+fn law_of_cosines_sign_in_all_four_quadrants() {
+    // link 1 from (-1, 0) to the joint at (0, 0) points along +x; link 2
+    // turned by each angle below: quadrants I, II, III, IV
+    for deg in [30.0, 120.0, -150.0, -60.0, 179.0, -179.0, 1e-3] {
+        let a = f64::to_radians(deg);
+        let next = [2.0 * a.cos(), 2.0 * a.sin()];
+        let got = relative_angle_rad([-1.0, 0.0], [0.0, 0.0], next);
+        assert!(
+            (got - a).abs() < 1e-9,
+            "{deg} deg: got {}",
+            got.to_degrees()
+        );
+        // the unsigned interior angle is the supplement
+        let interior = interior_angle_rad([-1.0, 0.0], [0.0, 0.0], next);
+        assert!((interior - (PI - a.abs())).abs() < 1e-9);
+    }
+    // hand-made triangles, one per quadrant of the second link's direction,
+    // first link not along an axis
+    let cases = [
+        ([0.0f64, 0.0f64], [3.0f64, 4.0f64], [3.0f64, 9.0f64]), // +x+y then +y: turns left
+        ([0.0, 0.0], [3.0, 4.0], [8.0, 4.0]),                   // then +x: turns right
+        ([0.0, 0.0], [-3.0, 4.0], [-3.0, -1.0]),                // then -y: turns left
+        ([0.0, 0.0], [-3.0, -4.0], [-8.0, -4.0]),               // then -x: turns right
+    ];
+    let want_sign = [1.0, -1.0, 1.0, -1.0];
+    for ((p, j, n), s) in cases.into_iter().zip(want_sign) {
+        let got = relative_angle_rad(p, j, n);
+        let u = [j[0] - p[0], j[1] - p[1]];
+        let v = [n[0] - j[0], n[1] - j[1]];
+        let atan2 = (u[0] * v[1] - u[1] * v[0]).atan2(u[0] * v[0] + u[1] * v[1]);
+        assert!(
+            (got - atan2).abs() < 1e-12 && got.signum() == s,
+            "{p:?} {j:?} {n:?}: {got}"
+        );
+    }
+    // random triangles against atan2
+    let mut rng = StdRng::seed_from_u64(4);
+    let mut worst: f64 = 0.0;
+    for _ in 0..10_000 {
+        let mut pt =
+            || -> [f64; 2] { [rng.gen_range(-500.0..500.0), rng.gen_range(-500.0..500.0)] };
+        let (p, j, n) = (pt(), pt(), pt());
+        let u = [j[0] - p[0], j[1] - p[1]];
+        let v = [n[0] - j[0], n[1] - j[1]];
+        let atan2 = (u[0] * v[1] - u[1] * v[0]).atan2(u[0] * v[0] + u[1] * v[1]);
+        let d = (relative_angle_rad(p, j, n) - atan2).abs();
+        worst = worst.max(d.min(2.0 * PI - d));
+    }
+    // acos loses precision near 0 and pi: sqrt(eps) ~ 1.5e-8 at worst
+    assert!(worst < 1e-7, "worst disagreement with atan2 {worst} rad");
+}
+
+#[test]
+fn calibration_round_trip_with_two_point_scale_and_lens() {
+    let camera = modecap::rig::Camera {
+        scale_points_px: Some([[100.0, 100.0], [100.0 + 480.0, 100.0 + 360.0]]),
+        scale_distance_m: Some(0.6),
+        rotation_deg: -12.0,
+        ..Default::default()
+    };
+    let cam = CameraModel::from_rig(&camera, [640.0, 480.0]).unwrap();
+    assert!((cam.scale_px_per_m - 1000.0).abs() < 1e-12);
+    let lens = LensModel {
+        k1: -0.2,
+        k2: 0.05,
+        p1: 0.0008,
+        p2: -0.0004,
+        ..LensModel::ideal([1280, 960], 1000.0)
+    };
+    for w in [[0.0, 0.0], [0.3, 0.2], [-0.5, 0.4], [0.6, -0.45]] {
+        let observed = lens.distort_px(cam.world_to_image(w));
+        let back = cam.image_to_world(lens.undistort_px(observed));
+        assert!(
+            (back[0] - w[0]).abs() < 1e-10 && (back[1] - w[1]).abs() < 1e-10,
+            "{w:?} -> {back:?}"
+        );
+    }
+}
+
+fn angle_rms_errors(sc: &Scenario, noise_px: f64, seed: u64) -> Vec<f64> {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let n = Normal::new(0.0, noise_px.max(1e-300)).unwrap();
+    let frames: Vec<FrameDetections> = (0..290u64)
+        .map(|f| FrameDetections {
+            frame: f,
+            time_s: f as f64 / sc.fps,
+            targets: sc
+                .image_points(f)
+                .into_iter()
+                .map(|p| {
+                    if noise_px > 0.0 {
+                        det([p[0] + n.sample(&mut rng), p[1] + n.sample(&mut rng)])
+                    } else {
+                        det(p)
+                    }
+                })
+                .collect(),
+        })
+        .collect();
+    let tracks = modecap::track::track_all(sc.config(), &frames).unwrap();
+    let base = tracks.points[0][0];
+    let cam = CameraModel {
+        origin_px: [base.x_px, base.y_px],
+        ..sc.cam
+    };
+    let ja = angles_from_tracks(&tracks, &cam, None).unwrap();
+    // Q + q(t) must be the true angles; Q the mean of the truth
+    (0..3)
+        .map(|j| {
+            let truth: Vec<f64> = tracks.frames.iter().map(|&f| sc.angles(f)[j]).collect();
+            let mean = truth.iter().sum::<f64>() / truth.len() as f64;
+            assert!((ja.posture_deg[j] - mean.to_degrees()).abs() < 1e-3 + 50.0 * noise_px);
+            let se: f64 = ja.q_rad[j]
+                .iter()
+                .zip(&truth)
+                .map(|(q, t)| (q + ja.posture_deg[j].to_radians() - t).powi(2))
+                .sum();
+            (se / truth.len() as f64).sqrt()
+        })
+        .collect()
+}
+
+#[test]
+fn joint_angles_are_exact_on_exact_data_and_within_budget_with_noise() {
+    let sc = Scenario::new();
+    let exact = angle_rms_errors(&sc, 0.0, 1);
+    for (j, e) in exact.iter().enumerate() {
+        // only rounding and acos conditioning: far below anything measurable
+        assert!(*e < 1e-10, "joint {}: RMS {e} rad on exact data", j + 1);
+    }
+    // 0.01 px centroid noise on 249 px links: about sqrt(2..6) x 0.01 / 249
+    let noisy = angle_rms_errors(&sc, 0.01, 2);
+    println!("joint-angle RMS error with 0.01 px centroid noise: {noisy:?} rad");
+    for (j, e) in noisy.iter().enumerate() {
+        assert!(*e < 2e-4 && *e > 1e-5, "joint {}: RMS {e} rad", j + 1);
+    }
+    // the chain angles of the true points agree with the model's angles
+    let p = joint_positions(&sc.arm, &sc.angles(7));
+    let a = chain_angles_rad(&p);
+    for (x, y) in a.iter().zip(sc.angles(7)) {
+        assert!((x - y).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn link_length_spread_is_small_and_a_bad_centroid_is_flagged() {
+    let sc = Scenario::new();
+    let frames: Vec<u64> = (0..100).collect();
+    let mut chain: Vec<Vec<[f64; 2]>> = frames.iter().map(|&f| sc.image_points(f)).collect();
+    chain[42][2][0] += 4.0; // joint 2 mislocated by 4 px in frame 42
+    let c = link_length_check(&frames, &chain, 1.0);
+    assert_eq!(c.jump_frames, vec![42]);
+    for (m, s) in c.mean_px.iter().zip(&c.spread_px) {
+        assert!((m - 249.3).abs() < 0.1, "{m}");
+        assert!(*s < 0.5, "{s}");
+    }
+}
