@@ -1,5 +1,7 @@
 //! Subcommands, one file each. Each returns the process exit code.
 
+#[cfg(feature = "opencv")]
+mod calibrate;
 mod model;
 
 use clap::{Parser, Subcommand};
@@ -18,12 +20,18 @@ pub enum Command {
     /// The arm's dynamic model: modes, posture sweeps, decoupling, simulation.
     #[command(subcommand)]
     Model(model::ModelCommand),
+    /// Lens distortion from checkerboard images (writes a lens file for
+    /// `[camera] distortion_file`).
+    #[cfg(feature = "opencv")]
+    Calibrate(calibrate::CalibrateArgs),
 }
 
 /// Run a parsed command line; Ok(exit code).
 pub fn run(cli: Cli) -> anyhow::Result<i32> {
     match cli.command {
         Command::Model(m) => model::run(m),
+        #[cfg(feature = "opencv")]
+        Command::Calibrate(a) => calibrate::run(a),
     }
 }
 

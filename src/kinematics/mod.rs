@@ -3,3 +3,5 @@
 
 pub mod angles;
 pub mod calibration;
+#[cfg(feature = "opencv")]
+pub mod checkerboard;
