@@ -641,3 +641,63 @@ fn similarity_residual_px(pairs: &[([f64; 2], [f64; 2])]) -> f64 {
         })
         .fold(0.0, f64::max)
 }
+
+#[test]
+fn output_files_have_the_documented_columns() {
+    use modecap::kinematics::angles::{write_angles_csv, PostureReport};
+    let sc = Scenario::new();
+    let frames: Vec<FrameDetections> = (0..30u64)
+        .map(|f| FrameDetections {
+            frame: f,
+            time_s: f as f64 / sc.fps,
+            // the tip is never seen in frame 0: its first point is missing
+            targets: sc
+                .image_points(f)
+                .into_iter()
+                .enumerate()
+                .filter(|(i, _)| !(f == 0 && *i == 3))
+                .map(|(_, p)| det(p))
+                .collect(),
+        })
+        .collect();
+    // frame 0 has only 3 of the 4 targets: the tracker waits for frame 1
+    let tracks = modecap::track::track_all(sc.config(), &frames).unwrap();
+    assert_eq!(tracks.frames.len(), 30);
+    assert!(tracks
+        .points
+        .iter()
+        .all(|t| t[0].flag == PointFlag::Missing));
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("tracks.csv");
+    modecap::track::write_tracks_csv(&p, &tracks, Some(&sc.cam), None).unwrap();
+    let text = std::fs::read_to_string(&p).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next(),
+        Some("frame,time_s,target,x_px,y_px,x_m,y_m,flag")
+    );
+    assert_eq!(lines.next(), Some("0,0.000000,0,,,,,missing"));
+    let row: Vec<&str> = lines.nth(6).unwrap().split(',').collect(); // frame 1, target 3
+    assert_eq!(row[0], "1");
+    assert_eq!(row[2], "3");
+    assert_eq!(row[7], "measured");
+    let w = joint_positions(&sc.arm, &sc.angles(1))[3];
+    assert!((row[5].parse::<f64>().unwrap() - w[0]).abs() < 1e-8);
+    assert!((row[6].parse::<f64>().unwrap() - w[1]).abs() < 1e-8);
+    assert_eq!(text.lines().count(), 1 + 30 * 4);
+
+    let ja = angles_from_tracks(&tracks, &sc.cam, None).unwrap();
+    let pa = dir.path().join("angles.csv");
+    write_angles_csv(&pa, &ja).unwrap();
+    let text = std::fs::read_to_string(&pa).unwrap();
+    assert!(text.starts_with("frame,time_s,q1_rad,q2_rad,q3_rad\n0,0.000000,,,\n1,0.034483,"));
+    let chain = modecap::kinematics::angles::chain_px_from_tracks(&tracks, None);
+    let lengths = link_length_check(&tracks.frames, &chain, 1.0);
+    let pj = dir.path().join("posture.json");
+    PostureReport::new(&ja, &lengths).write_json(&pj).unwrap();
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&pj).unwrap()).unwrap();
+    assert_eq!(v["posture_deg"].as_array().unwrap().len(), 3);
+    assert_eq!(v["link_length_spread_px"].as_array().unwrap().len(), 3);
+    assert!((v["posture_deg"][1].as_f64().unwrap() - ja.posture_deg[1]).abs() < 1e-9);
+}

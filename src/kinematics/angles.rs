@@ -276,6 +276,70 @@ pub fn angles_from_tracks(
     joint_angles(&tracks.frames, &tracks.times_s, &chain_m)
 }
 
+/// Write `angles.csv` atomically: `frame,time_s,q1_rad,...,qn_rad` (q = angle
+/// - Q; empty where unknown).
+pub fn write_angles_csv(path: &std::path::Path, angles: &JointAngles) -> Result<()> {
+    use std::io::Write;
+    crate::io::write_atomic_with(path, |w| {
+        write!(w, "frame,time_s")?;
+        for j in 0..angles.q_rad.len() {
+            write!(w, ",q{}_rad", j + 1)?;
+        }
+        writeln!(w)?;
+        for (k, (f, t)) in angles.frames.iter().zip(&angles.times_s).enumerate() {
+            write!(w, "{f},{t:.6}")?;
+            for q in &angles.q_rad {
+                let v = q[k];
+                if v.is_finite() {
+                    write!(w, ",{v:.9}")?;
+                } else {
+                    write!(w, ",")?;
+                }
+            }
+            writeln!(w)?;
+        }
+        Ok(())
+    })
+}
+
+/// The content of `posture.json`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PostureReport {
+    /// Q, degrees, base first.
+    pub posture_deg: Vec<f64>,
+    /// Standard deviation of each link's length, px (base link first).
+    pub link_length_spread_px: Vec<f64>,
+    pub link_length_mean_px: Vec<f64>,
+    /// Frames where a link length jumps (a bad centroid or a swap).
+    pub link_length_jump_frames: Vec<u64>,
+    /// Frames with every joint angle known / all frames.
+    pub frames_with_angles: usize,
+    pub frames: usize,
+}
+
+impl PostureReport {
+    pub fn new(angles: &JointAngles, lengths: &LinkLengthCheck) -> Self {
+        let known = (0..angles.frames.len())
+            .filter(|&k| angles.q_rad.iter().all(|q| q[k].is_finite()))
+            .count();
+        PostureReport {
+            posture_deg: angles.posture_deg.clone(),
+            link_length_spread_px: lengths.spread_px.clone(),
+            link_length_mean_px: lengths.mean_px.clone(),
+            link_length_jump_frames: lengths.jump_frames.clone(),
+            frames_with_angles: known,
+            frames: angles.frames.len(),
+        }
+    }
+
+    /// Write it as pretty JSON, atomically (NaN becomes null).
+    pub fn write_json(&self, path: &std::path::Path) -> Result<()> {
+        let text = serde_json::to_string_pretty(self)
+            .map_err(|e| Error::invalid(format!("posture.json: {e}")))?;
+        crate::io::write_atomic(path, format!("{text}\n").as_bytes())
+    }
+}
+
 #[cfg(test)]
 #[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
