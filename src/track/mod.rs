@@ -34,6 +34,7 @@
 //! ```
 
 pub mod assign;
+pub mod debug;
 pub mod identity;
 pub mod predict;
 
@@ -594,4 +595,78 @@ pub fn write_tracks_csv(
         }
         Ok(())
     })
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::*;
+
+    fn det(x: f64, y: f64) -> Detection {
+        Detection {
+            x_px: x,
+            y_px: y,
+            area_px: 300.0,
+            diameter_px: 20.0,
+            circularity: 1.0,
+            contrast: 100.0,
+        }
+    }
+
+    fn frame(f: u64, targets: Vec<Detection>) -> FrameDetections {
+        FrameDetections {
+            frame: f,
+            time_s: f as f64,
+            targets,
+        }
+    }
+
+    #[test]
+    fn search_windows_follow_the_prediction_and_fall_back_when_lost() {
+        let mut t = Tracker::new(TrackerConfig {
+            count: Some(2),
+            memory_frames: 5,
+            ..TrackerConfig::default()
+        });
+        assert!(t.search_windows(0).is_none());
+        for f in 0..4u64 {
+            t.push(&frame(
+                f,
+                vec![det(100.0 + 3.0 * f as f64, 100.0), det(400.0, 100.0)],
+            ))
+            .unwrap();
+        }
+        let w = t.search_windows(4).unwrap();
+        assert!((w[0].x_px - 112.0).abs() < 1e-9 && (w[0].y_px - 100.0).abs() < 1e-9);
+        assert!((w[0].radius_px - 0.45 * 300.0).abs() < 1e-9);
+        // target 1 disappears: its window grows, then it is lost
+        for f in 4..8u64 {
+            t.push(&frame(f, vec![det(100.0 + 3.0 * f as f64, 100.0)]))
+                .unwrap();
+        }
+        let w = t.search_windows(8).unwrap();
+        assert!(w[1].radius_px > 0.45 * 300.0);
+        for f in 8..12u64 {
+            t.push(&frame(f, vec![det(100.0 + 3.0 * f as f64, 100.0)]))
+                .unwrap();
+        }
+        assert!(t.search_windows(12).is_none());
+        // it comes back where it was: same identity, the long gap stays missing
+        let row = t
+            .push(&frame(12, vec![det(400.5, 100.0), det(136.0, 100.0)]))
+            .unwrap();
+        assert_eq!(row[1].flag, PointFlag::Measured);
+        assert_eq!(row[1].x_px, 400.5);
+        let tracks = t.finish().unwrap();
+        assert_eq!(tracks.points[1][6].flag, PointFlag::Missing);
+        assert_eq!(tracks.points[1][12].flag, PointFlag::Measured);
+    }
+
+    #[test]
+    fn frames_must_increase_and_positions_be_finite() {
+        let mut t = Tracker::new(TrackerConfig::default());
+        t.push(&frame(3, vec![det(1.0, 2.0)])).unwrap();
+        assert!(t.push(&frame(3, vec![det(1.0, 2.0)])).is_err());
+        assert!(t.push(&frame(4, vec![det(f64::NAN, 2.0)])).is_err());
+    }
 }
