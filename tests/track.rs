@@ -124,8 +124,13 @@ fn identities_hold_through_occlusions_dropped_frames_lost_targets_and_clutter() 
             })
             .map(|(_, p)| det([p[0] + noise.sample(&mut rng), p[1] + noise.sample(&mut rng)]))
             .collect();
-        // clutter: a stopwatch in a corner and random blobs out of reach
-        targets.push(det([1200.0, 60.0]));
+        // clutter: a still, perfectly round blob in a corner (rounder than
+        // the targets: only the chain's link lengths tell it apart) and
+        // random blobs out of reach
+        targets.push(Detection {
+            circularity: 1.0,
+            ..det([1200.0, 60.0])
+        });
         for _ in 0..rng.gen_range(0..3) {
             targets.push(Detection {
                 circularity: 0.6,
@@ -144,7 +149,8 @@ fn identities_hold_through_occlusions_dropped_frames_lost_targets_and_clutter() 
                 targets,
             })
             .unwrap();
-        assert_eq!(row.len(), 4);
+        // clutter in frame 0: the targets are chosen after 10 frames
+        assert_eq!(row.len(), if f < 9 { 0 } else { 4 });
         if f == 65 {
             assert_eq!(row[3].flag, PointFlag::Predicted);
         }

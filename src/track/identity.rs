@@ -155,6 +155,89 @@ pub fn chain_order(
     }
 }
 
+/// Among candidate points, the n + 1 whose best ordering matches the link
+/// lengths best (scale as in [`chain_order`]); None when the search would
+/// be too large (more than 200 000 orderings) or there are too few points.
+pub fn best_chain_subset(
+    points_px: &[[f64; 2]],
+    link_lengths_m: &[f64],
+    scale_px_per_m: Option<f64>,
+) -> Option<Vec<usize>> {
+    let k = points_px.len();
+    let m = link_lengths_m.len() + 1;
+    if k < m || m < 2 {
+        return None;
+    }
+    let mut work: f64 = 1.0;
+    for i in 0..m {
+        work *= (k - i) as f64; // k! / (k - m)! ordered selections
+    }
+    if work > 200_000.0 {
+        return None;
+    }
+    let mut best: Option<(f64, Vec<usize>)> = None;
+    let mut cur = Vec::with_capacity(m);
+    let mut used = vec![false; k];
+    select(
+        points_px,
+        link_lengths_m,
+        scale_px_per_m,
+        &mut cur,
+        &mut used,
+        &mut best,
+    );
+    best.map(|(_, mut v)| {
+        v.sort_unstable();
+        v
+    })
+}
+
+fn chain_cost(points: &[[f64; 2]], order: &[usize], l: &[f64], scale: Option<f64>) -> f64 {
+    let d: Vec<f64> = order
+        .windows(2)
+        .map(|w| (points[w[0]][0] - points[w[1]][0]).hypot(points[w[0]][1] - points[w[1]][1]))
+        .collect();
+    let s = match scale {
+        Some(s) => s,
+        None => {
+            let num: f64 = d.iter().zip(l).map(|(d, l)| d * l).sum();
+            let den: f64 = l.iter().map(|l| l * l).sum();
+            if den > 0.0 && num > 0.0 {
+                num / den
+            } else {
+                1.0
+            }
+        }
+    };
+    d.iter().zip(l).map(|(d, l)| (d / s - l).powi(2)).sum()
+}
+
+fn select(
+    points: &[[f64; 2]],
+    l: &[f64],
+    scale: Option<f64>,
+    cur: &mut Vec<usize>,
+    used: &mut Vec<bool>,
+    best: &mut Option<(f64, Vec<usize>)>,
+) {
+    if cur.len() == l.len() + 1 {
+        let c = chain_cost(points, cur, l, scale);
+        if best.as_ref().is_none_or(|(bc, _)| c < *bc) {
+            *best = Some((c, cur.clone()));
+        }
+        return;
+    }
+    for i in 0..points.len() {
+        if !used[i] {
+            used[i] = true;
+            cur.push(i);
+            select(points, l, scale, cur, used, best);
+            cur.pop();
+            used[i] = false;
+        }
+    }
+}
+
 fn permute(v: &mut Vec<usize>, k: usize, f: &mut dyn FnMut(&[usize])) {
     if k == v.len() {
         f(v);
@@ -197,6 +280,21 @@ mod tests {
         let o = chain_order(&pts, &motion, &[0.3, 0.2], None).unwrap();
         assert_eq!(o, vec![1, 2, 0]);
         assert!(chain_order(&pts, &motion, &[0.3], None).is_err());
+    }
+
+    #[test]
+    fn chain_subset_leaves_out_clutter() {
+        // a 2-link chain of 0.3 and 0.2 m at 1000 px/m, plus two round blobs
+        let pts = [
+            [900.0, 50.0],
+            [0.0, 0.0],
+            [300.0, 0.0],
+            [120.0, 40.0],
+            [300.0, 200.0],
+        ];
+        let s = best_chain_subset(&pts, &[0.3, 0.2], Some(1000.0)).unwrap();
+        assert_eq!(s, vec![1, 2, 4]);
+        assert!(best_chain_subset(&pts[..2], &[0.3, 0.2], None).is_none());
     }
 
     #[test]

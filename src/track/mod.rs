@@ -107,7 +107,7 @@ pub struct SearchWindow {
 pub struct TrackerConfig {
     /// How many targets to track (`[targets] count`, or links + 1). None:
     /// every detection of the first non-empty frame. With more detections
-    /// than that, the roundest (then the most contrasted) are kept.
+    /// than that, see `warmup_frames`.
     pub count: Option<usize>,
     /// Largest step (px) a target may make from its prediction between two
     /// frames. None: 0.45 x the smallest distance between two targets in the
@@ -129,6 +129,10 @@ pub struct TrackerConfig {
     /// `[targets] order`: identity i = target `order[i]` in first-frame
     /// reading order.
     pub order: Option<Vec<usize>>,
+    /// When the first frame with enough detections has more than `count`,
+    /// the targets are chosen after this many frames: those followed through
+    /// most of them (clutter comes and goes), then the roundest.
+    pub warmup_frames: usize,
 }
 
 impl Default for TrackerConfig {
@@ -143,6 +147,7 @@ impl Default for TrackerConfig {
             link_lengths_m: None,
             scale_px_per_m: None,
             order: None,
+            warmup_frames: 10,
         }
     }
 }
@@ -246,6 +251,8 @@ pub struct Tracker {
     /// per frame, per slot (empty before initialisation)
     history: Vec<Vec<TrackPoint>>,
     last_frame: Option<u64>,
+    /// frames held back while choosing among too many candidates
+    pending: Vec<FrameDetections>,
 }
 
 impl Tracker {
@@ -259,6 +266,7 @@ impl Tracker {
             times_s: Vec::new(),
             history: Vec::new(),
             last_frame: None,
+            pending: Vec::new(),
         }
     }
 
@@ -325,12 +333,32 @@ impl Tracker {
         self.last_frame = Some(det.frame);
         self.frames.push(det.frame);
         self.times_s.push(det.time_s);
-        let row = if self.slots.is_empty() {
-            self.try_initialise(det)
-        } else {
-            self.step(det)?
-        };
+        if self.slots.is_empty() {
+            let want = self.cfg.count.unwrap_or(det.targets.len());
+            if self.pending.is_empty() {
+                if want == 0 || det.targets.len() < want {
+                    self.history.push(Vec::new());
+                    return Ok(Vec::new());
+                }
+                if det.targets.len() == want {
+                    let row = self.initialise(det, det.targets.clone());
+                    self.history.push(row);
+                    return self.last_row();
+                }
+            }
+            self.pending.push(det.clone());
+            if self.pending.len() < self.cfg.warmup_frames.max(1) {
+                return Ok(Vec::new());
+            }
+            self.resolve_pending()?;
+            return self.last_row();
+        }
+        let row = self.step(det)?;
         self.history.push(row);
+        self.last_row()
+    }
+
+    fn last_row(&self) -> Result<Vec<TrackPoint>> {
         if self.slots.is_empty() {
             return Ok(Vec::new());
         }
@@ -339,23 +367,85 @@ impl Tracker {
         Ok(ids.iter().map(|&s| row[s]).collect())
     }
 
-    fn try_initialise(&mut self, det: &FrameDetections) -> Vec<TrackPoint> {
-        let want = self.cfg.count.unwrap_or(det.targets.len());
-        if want == 0 || det.targets.len() < want {
-            return Vec::new();
+    /// Choose the targets among the candidates of the first held-back frame
+    /// (followed through the others), then track the held-back frames.
+    fn resolve_pending(&mut self) -> Result<()> {
+        let pending = std::mem::take(&mut self.pending);
+        let Some(first) = pending.first() else {
+            return Ok(());
+        };
+        let want = self.cfg.count.unwrap_or(first.targets.len());
+        let pts: Vec<[f64; 2]> = first.targets.iter().map(|d| [d.x_px, d.y_px]).collect();
+        // follow each candidate within 0.45 x the median nearest-neighbour
+        // distance (clutter packed together must not shrink it)
+        let r = 0.45 * median_nn_distance(&pts).max(2.0);
+        let mut score: Vec<(usize, usize)> = (0..pts.len())
+            .map(|i| {
+                let mut pos = pts[i];
+                let mut hits = 0;
+                for f in &pending[1..] {
+                    let near = f
+                        .targets
+                        .iter()
+                        .map(|d| ([d.x_px, d.y_px], (d.x_px - pos[0]).hypot(d.y_px - pos[1])))
+                        .filter(|(_, dist)| *dist <= r)
+                        .min_by(|a, b| a.1.total_cmp(&b.1));
+                    if let Some((p, _)) = near {
+                        pos = p;
+                        hits += 1;
+                    }
+                }
+                (i, hits)
+            })
+            .collect();
+        // persistent = followed through 80 % of the frames; among those, the
+        // roundest
+        let need = (0.8 * (pending.len() - 1) as f64).floor() as usize;
+        score.sort_by(|a, b| {
+            let (da, db) = (&first.targets[a.0], &first.targets[b.0]);
+            (b.1 >= need)
+                .cmp(&(a.1 >= need))
+                .then(db.circularity.total_cmp(&da.circularity))
+                .then(b.1.cmp(&a.1))
+                .then(db.contrast.total_cmp(&da.contrast))
+        });
+        let mut chosen: Vec<Detection> = score
+            .iter()
+            .take(want)
+            .map(|(i, _)| first.targets[*i].clone())
+            .collect();
+        // with an arm: among the persistent candidates, the ones that make
+        // the chain (a static round blob is no target just for being round)
+        if let Some(l) = &self.cfg.link_lengths_m {
+            let persistent: Vec<usize> = score
+                .iter()
+                .filter(|(_, h)| *h >= need)
+                .map(|(i, _)| *i)
+                .collect();
+            if l.len() + 1 == want && persistent.len() > want {
+                let p: Vec<[f64; 2]> = persistent.iter().map(|&i| pts[i]).collect();
+                if let Some(sub) = identity::best_chain_subset(&p, l, self.cfg.scale_px_per_m) {
+                    chosen = sub
+                        .iter()
+                        .map(|&k| first.targets[persistent[k]].clone())
+                        .collect();
+                }
+            }
         }
-        let mut chosen: Vec<&Detection> = det.targets.iter().collect();
-        if chosen.len() > want {
-            chosen.sort_by(|a, b| {
-                b.circularity
-                    .total_cmp(&a.circularity)
-                    .then(b.contrast.total_cmp(&a.contrast))
-            });
-            chosen.truncate(want);
+        let row = self.initialise(first, chosen);
+        self.history.push(row);
+        for f in &pending[1..] {
+            let row = self.step(f)?;
+            self.history.push(row);
         }
+        Ok(())
+    }
+
+    fn initialise(&mut self, det: &FrameDetections, chosen: Vec<Detection>) -> Vec<TrackPoint> {
         let pts: Vec<[f64; 2]> = chosen.iter().map(|d| [d.x_px, d.y_px]).collect();
         // slots in first-frame reading order
-        let tol = row_tolerance(&chosen);
+        let refs: Vec<&Detection> = chosen.iter().collect();
+        let tol = row_tolerance(&refs);
         let order = identity::reading_order(&pts, tol);
         self.slots = order
             .iter()
@@ -374,12 +464,7 @@ impl Tracker {
         self.gate_px = match self.cfg.gate_px {
             Some(g) => g,
             None => {
-                let mut dmin = f64::INFINITY;
-                for (i, a) in pts.iter().enumerate() {
-                    for b in &pts[i + 1..] {
-                        dmin = dmin.min((a[0] - b[0]).hypot(a[1] - b[1]));
-                    }
-                }
+                let dmin = min_distance(&pts);
                 if dmin.is_finite() {
                     (0.45 * dmin).max(1.0)
                 } else {
@@ -479,7 +564,8 @@ impl Tracker {
     }
 
     /// End of the input: identities from all frames, gaps interpolated.
-    pub fn finish(self) -> Result<Tracks> {
+    pub fn finish(mut self) -> Result<Tracks> {
+        self.resolve_pending()?;
         let n = self.slots.len();
         let ids = if n > 0 {
             self.identities()?
@@ -527,6 +613,38 @@ impl Tracker {
             points,
         })
     }
+}
+
+/// Smallest distance between two points (infinite for fewer than two).
+fn min_distance(pts: &[[f64; 2]]) -> f64 {
+    let mut dmin = f64::INFINITY;
+    for (i, a) in pts.iter().enumerate() {
+        for b in &pts[i + 1..] {
+            dmin = dmin.min((a[0] - b[0]).hypot(a[1] - b[1]));
+        }
+    }
+    dmin
+}
+
+/// Median over the points of the distance to the nearest other point.
+fn median_nn_distance(pts: &[[f64; 2]]) -> f64 {
+    let mut nn: Vec<f64> = pts
+        .iter()
+        .enumerate()
+        .map(|(i, a)| {
+            pts.iter()
+                .enumerate()
+                .filter(|(j, _)| *j != i)
+                .map(|(_, b)| (a[0] - b[0]).hypot(a[1] - b[1]))
+                .fold(f64::INFINITY, f64::min)
+        })
+        .filter(|d| d.is_finite())
+        .collect();
+    if nn.is_empty() {
+        return f64::INFINITY;
+    }
+    nn.sort_by(f64::total_cmp);
+    nn[nn.len() / 2]
 }
 
 /// Row tolerance for reading order: the median target diameter (at least 1 px).
