@@ -32,6 +32,8 @@ pub mod error;
 pub mod io;
 pub mod kinematics;
 pub mod model;
+pub mod pipeline;
+pub mod progress;
 pub mod report;
 pub mod rig;
 pub mod source;

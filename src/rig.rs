@@ -454,7 +454,7 @@ fn parse_camera(ctx: &Ctx, c: RawCamera) -> Result<Camera> {
 fn parse_targets(ctx: &Ctx, t: RawTargets) -> Result<Targets> {
     let count = match t.count {
         None => None,
-        Some(c) if c >= 1 && c <= 10_000 => Some(c as usize),
+        Some(c) if (1..=10_000).contains(&c) => Some(c as usize),
         Some(c) => return Err(ctx.err("targets.count", format!("must be 1 to 10000, got {c}"))),
     };
     let diameter_m = ctx.positive(

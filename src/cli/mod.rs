@@ -1,5 +1,6 @@
 //! Subcommands, one file each. Each returns the process exit code.
 
+mod detect;
 mod model;
 
 use clap::{Parser, Subcommand};
@@ -18,12 +19,15 @@ pub enum Command {
     /// The arm's dynamic model: modes, posture sweeps, decoupling, simulation.
     #[command(subcommand)]
     Model(model::ModelCommand),
+    /// Find the targets in every frame of a video or image sequence.
+    Detect(detect::DetectArgs),
 }
 
 /// Run a parsed command line; Ok(exit code).
 pub fn run(cli: Cli) -> anyhow::Result<i32> {
     match cli.command {
         Command::Model(m) => model::run(m),
+        Command::Detect(a) => detect::run(a),
     }
 }
 

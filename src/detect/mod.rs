@@ -1,9 +1,38 @@
 //! Detection: threshold -> label -> filter -> sub-pixel centroid, per frame.
 //!
-//! (Stub: the types the rest of the pipeline agrees on. Implementation lands
-//! with the "Frames in, targets out" issue.)
+//! One step per file: [`threshold`] (fixed or background-relative level),
+//! [`label`] (8-connected run-length components with stats), [`filter`]
+//! (size, shape, contrast, ROI, count), [`centroid`] (blurred-disk least
+//! squares on the grey levels), [`debug`] (annotated PNG frames).
+//!
+//! ```
+//! use modecap::detect::Detector;
+//! use modecap::rig::Rig;
+//! let rig = Rig::from_toml_str("[camera]\npixels_per_meter = 1000.0\n[targets]\ndiameter_m = 0.02\n", "r.toml").unwrap();
+//! let det = Detector::from_rig(&rig).unwrap();
+//! let img = image::GrayImage::from_fn(64, 64, |x, y| {
+//!     let d = (x as f64 - 30.3).hypot(y as f64 - 33.6);
+//!     image::Luma([if d < 10.0 { 20 } else { 200 }])
+//! });
+//! let found = det.detect(&img);
+//! assert_eq!(found.targets.len(), 1);
+//! assert!((found.targets[0].x_px - 30.3).abs() < 0.1);
+//! ```
 
+pub mod centroid;
+pub mod debug;
+pub mod filter;
+pub mod label;
+pub mod threshold;
+
+use crate::error::{Error, Result};
+use crate::rig::{Polarity, Rig, Threshold};
+use crate::source::Frame;
+use image::GrayImage;
+use label::{Blob, Rect, Run};
 use serde::Serialize;
+
+pub use filter::Reason;
 
 /// One accepted target in one frame, in image coordinates (pixel centres at
 /// integers, y down).
@@ -22,6 +51,20 @@ pub struct Detection {
     pub contrast: f64,
 }
 
+/// A blob that was not accepted, and why.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Rejected {
+    /// Blob-moment centre.
+    pub x_px: f64,
+    pub y_px: f64,
+    pub area_px: f64,
+    pub circularity: f64,
+    pub contrast: f64,
+    pub reason: Reason,
+    /// Bounding box `[x0, y0, x1, y1]` (exclusive ends).
+    pub bbox_px: [u32; 4],
+}
+
 /// Everything detected in one frame.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct FrameDetections {
@@ -29,4 +72,392 @@ pub struct FrameDetections {
     pub frame: u64,
     pub time_s: f64,
     pub targets: Vec<Detection>,
+    /// Blobs that were not targets (only those of at least `min_area_px`).
+    pub rejected: Vec<Rejected>,
+    /// How far the accepted targets are from the expected size and shape.
+    pub summary: FrameSummary,
+}
+
+/// Per-frame summary.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct FrameSummary {
+    /// Connected components found (all sizes).
+    pub blobs: usize,
+    pub accepted: usize,
+    /// Targets expected (`[targets] count`), if given.
+    pub expected: Option<usize>,
+    /// Largest |diameter / expected diameter - 1| among accepted targets.
+    pub max_size_error: Option<f64>,
+    /// Smallest circularity among accepted targets.
+    pub min_circularity: Option<f64>,
+    /// Accepted targets whose centre comes from the blob moments (fit failed).
+    pub moment_fallbacks: usize,
+    /// Threshold noise estimate, grey levels.
+    pub noise_sigma: f64,
+}
+
+/// Settings of a [`Detector`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DetectorConfig {
+    pub polarity: Polarity,
+    pub threshold: Threshold,
+    /// Region of interest `[x, y, width, height]`.
+    pub roi_px: Option<[u32; 4]>,
+    pub filter: filter::FilterConfig,
+    /// Use the grey-level disk fit (else the background-subtracted
+    /// grey-weighted centroid).
+    pub fit: bool,
+}
+
+impl DetectorConfig {
+    /// From a rig's `[targets]` and `[camera]` sections.
+    pub fn from_rig(rig: &Rig) -> Result<Self> {
+        let t = rig.targets_or_default();
+        let scale = rig.camera.as_ref().and_then(|c| c.scale_px_per_m());
+        let expected = t.diameter_px.or(scale.map(|s| s * t.diameter_m));
+        if let Some(d) = expected {
+            if !(d.is_finite() && d >= 2.0) {
+                return Err(Error::Rig {
+                    path: rig.path.clone(),
+                    key: "targets.diameter_m".into(),
+                    message: format!(
+                        "the expected target diameter is {d:.2} px: at least 2 px is needed"
+                    ),
+                });
+            }
+        }
+        Ok(DetectorConfig {
+            polarity: t.polarity,
+            threshold: t.threshold,
+            roi_px: t.roi_px,
+            filter: filter::FilterConfig {
+                expected_diameter_px: expected,
+                count: rig.expected_target_count(),
+                ..filter::FilterConfig::default()
+            },
+            fit: true,
+        })
+    }
+}
+
+/// A detector: configuration plus nothing mutable (share it across threads).
+#[derive(Debug, Clone)]
+pub struct Detector {
+    pub config: DetectorConfig,
+}
+
+/// The full result of detecting in one image, with the intermediate data the
+/// debug renderer needs.
+#[derive(Debug, Clone)]
+pub struct Analysis {
+    pub targets: Vec<Detection>,
+    pub rejected: Vec<Rejected>,
+    pub summary: FrameSummary,
+    pub levels: threshold::Levels,
+    pub runs: Vec<Run>,
+    /// Fitted radius of each target (for drawing).
+    pub radii_px: Vec<f64>,
+}
+
+impl Detector {
+    pub fn new(config: DetectorConfig) -> Self {
+        Detector { config }
+    }
+
+    pub fn from_rig(rig: &Rig) -> Result<Self> {
+        Ok(Detector::new(DetectorConfig::from_rig(rig)?))
+    }
+
+    fn tile_px(&self) -> u32 {
+        match self.config.filter.expected_diameter_px {
+            Some(d) => ((3.0 * d).round() as u32).clamp(24, 256),
+            None => 64,
+        }
+    }
+
+    /// Detect targets in a whole frame.
+    pub fn detect_frame(&self, frame: &Frame) -> FrameDetections {
+        let a = self.detect(&frame.image);
+        FrameDetections {
+            frame: frame.frame,
+            time_s: frame.time_s,
+            targets: a.targets,
+            rejected: a.rejected,
+            summary: a.summary,
+        }
+    }
+
+    /// Detect targets in an image.
+    pub fn detect(&self, img: &GrayImage) -> Analysis {
+        let (w, h) = img.dimensions();
+        let levels = threshold::Levels::estimate(
+            img,
+            self.config.polarity,
+            self.config.threshold,
+            self.tile_px(),
+        );
+        let rect = match self.config.roi_px {
+            Some(r) => Rect::from_xywh_clipped(r, w, h),
+            None => Rect {
+                x0: 0,
+                y0: 0,
+                x1: w,
+                y1: h,
+            },
+        };
+        self.detect_in(img, levels, rect, self.config.filter.count)
+    }
+
+    /// Tracker fast path: detect only inside the given windows (each of a
+    /// few target diameters), with the background estimated per window and
+    /// no count limit. Detections found in two overlapping windows are
+    /// reported once.
+    pub fn detect_in_windows(&self, frame: &Frame, windows: &[Rect]) -> FrameDetections {
+        let img = &frame.image;
+        let (w, h) = img.dimensions();
+        let mut targets: Vec<Detection> = Vec::new();
+        let mut rejected = Vec::new();
+        let mut summary = FrameSummary::default();
+        for win in windows {
+            let r = Rect {
+                x0: win.x0.min(w),
+                y0: win.y0.min(h),
+                x1: win.x1.min(w),
+                y1: win.y1.min(h),
+            };
+            if r.is_empty() {
+                continue;
+            }
+            let sub =
+                image::imageops::crop_imm(img, r.x0, r.y0, r.x1 - r.x0, r.y1 - r.y0).to_image();
+            let tile = (r.x1 - r.x0).max(r.y1 - r.y0);
+            let levels = threshold::Levels::estimate(
+                &sub,
+                self.config.polarity,
+                self.config.threshold,
+                tile,
+            );
+            let (sw, sh) = sub.dimensions();
+            let a = self.detect_in(
+                &sub,
+                levels,
+                Rect {
+                    x0: 0,
+                    y0: 0,
+                    x1: sw,
+                    y1: sh,
+                },
+                None,
+            );
+            summary.blobs += a.summary.blobs;
+            summary.noise_sigma = summary.noise_sigma.max(a.summary.noise_sigma);
+            for mut d in a.targets {
+                d.x_px += r.x0 as f64;
+                d.y_px += r.y0 as f64;
+                if !targets
+                    .iter()
+                    .any(|t| (t.x_px - d.x_px).hypot(t.y_px - d.y_px) < 0.5)
+                {
+                    targets.push(d);
+                }
+            }
+            for mut j in a.rejected {
+                j.x_px += r.x0 as f64;
+                j.y_px += r.y0 as f64;
+                j.bbox_px = [
+                    j.bbox_px[0] + r.x0,
+                    j.bbox_px[1] + r.y0,
+                    j.bbox_px[2] + r.x0,
+                    j.bbox_px[3] + r.y0,
+                ];
+                rejected.push(j);
+            }
+        }
+        summary.accepted = targets.len();
+        self.summarise(&targets, &mut summary);
+        FrameDetections {
+            frame: frame.frame,
+            time_s: frame.time_s,
+            targets,
+            rejected,
+            summary,
+        }
+    }
+
+    fn summarise(&self, targets: &[Detection], summary: &mut FrameSummary) {
+        summary.expected = self.config.filter.count;
+        if let Some(e) = self.config.filter.expected_diameter_px {
+            summary.max_size_error = targets
+                .iter()
+                .map(|t| (t.diameter_px / e - 1.0).abs())
+                .max_by(f64::total_cmp);
+        }
+        summary.min_circularity = targets.iter().map(|t| t.circularity).min_by(f64::total_cmp);
+    }
+
+    fn detect_in(
+        &self,
+        img: &GrayImage,
+        levels: threshold::Levels,
+        rect: Rect,
+        count: Option<usize>,
+    ) -> Analysis {
+        let pol = self.config.polarity;
+        let mut runs = Vec::new();
+        label::extract_runs(img, &levels, rect, &mut runs);
+        let (labels, n) = label::label_runs(&runs);
+        let blobs = label::blob_stats(img, &runs, &labels, n);
+        let fcfg = filter::FilterConfig {
+            count,
+            ..self.config.filter.clone()
+        };
+        let mut rejected = Vec::new();
+        let mut passed: Vec<(usize, filter::Measures)> = Vec::new();
+        for (i, b) in blobs.iter().enumerate() {
+            let (cx, cy) = b.centroid();
+            let bg = levels.background_at(cx, cy);
+            let contrast_rel = match pol {
+                Polarity::Dark => (bg - b.mean_grey()) / bg.max(1.0),
+                Polarity::Light => (b.mean_grey() - bg) / (255.0 - bg).max(1.0),
+            };
+            // touching the image (or ROI) border: possibly cut off
+            let touches = b.bbox.x0 <= rect.x0
+                || b.bbox.y0 <= rect.y0
+                || b.bbox.x1 >= rect.x1
+                || b.bbox.y1 >= rect.y1;
+            let m = filter::Measures {
+                area_px: b.area as f64,
+                circularity: b.circularity(),
+                contrast: contrast_rel,
+                touches_border: touches,
+            };
+            match fcfg.check(&m) {
+                None => passed.push((i, m)),
+                Some(r) => {
+                    if (b.area as f64) >= fcfg.min_area_px {
+                        rejected.push(reject(b, &m, r, bg, pol));
+                    }
+                }
+            }
+        }
+        let keep = fcfg.select(&passed.iter().map(|(_, m)| *m).collect::<Vec<_>>());
+        // label of each pixel's run, for "foreign" pixel tests in the fit
+        let mut targets = Vec::new();
+        let mut radii = Vec::new();
+        let mut fallbacks = 0;
+        for ((i, m), k) in passed.iter().zip(keep) {
+            let b = &blobs[*i];
+            let (cx, cy) = b.centroid();
+            let bg = levels.background_at(cx, cy);
+            if !k {
+                rejected.push(reject(b, m, Reason::Surplus, bg, pol));
+                continue;
+            }
+            let r_eq = (b.area as f64 / std::f64::consts::PI).sqrt();
+            let (x, y, d) = if self.config.fit {
+                let req = centroid::FitRequest {
+                    x_px: cx,
+                    y_px: cy,
+                    radius_px: r_eq,
+                    background: bg,
+                    noise_sigma: levels.noise_sigma as f64,
+                    polarity: pol,
+                };
+                let class = |px: u32, py: u32| match pixel_label(&runs, &labels, px, py) {
+                    None => centroid::PixelClass::Background,
+                    Some(l) if l as usize == *i => centroid::PixelClass::Own,
+                    Some(_) => centroid::PixelClass::Foreign,
+                };
+                match centroid::fit_disk(img, &req, &class) {
+                    Ok(f) => (f.x_px, f.y_px, 2.0 * f.radius_px),
+                    Err(_) => {
+                        fallbacks += 1;
+                        (cx, cy, 2.0 * r_eq)
+                    }
+                }
+            } else {
+                match centroid::weighted_centroid(img, cx, cy, r_eq + 2.0, bg, pol) {
+                    Some((x, y)) => (x, y, 2.0 * r_eq),
+                    None => (cx, cy, 2.0 * r_eq),
+                }
+            };
+            radii.push(d / 2.0);
+            targets.push(Detection {
+                x_px: x,
+                y_px: y,
+                area_px: b.area as f64,
+                diameter_px: d,
+                circularity: m.circularity,
+                contrast: (m.contrast
+                    * match pol {
+                        Polarity::Dark => bg,
+                        Polarity::Light => 255.0 - bg,
+                    })
+                .max(0.0),
+            });
+        }
+        let mut summary = FrameSummary {
+            blobs: blobs.len(),
+            accepted: targets.len(),
+            moment_fallbacks: fallbacks,
+            noise_sigma: levels.noise_sigma as f64,
+            ..FrameSummary::default()
+        };
+        self.summarise(&targets, &mut summary);
+        summary.expected = count;
+        Analysis {
+            targets,
+            rejected,
+            summary,
+            levels,
+            runs,
+            radii_px: radii,
+        }
+    }
+}
+
+/// The component label of pixel (x, y), if it is foreground (binary search
+/// over the row-major runs).
+fn pixel_label(runs: &[Run], labels: &[u32], x: u32, y: u32) -> Option<u32> {
+    let i = runs.partition_point(|r| (r.y, r.x1) <= (y, x));
+    let r = runs.get(i)?;
+    (r.y == y && r.x0 <= x && x < r.x1).then(|| labels[i])
+}
+
+fn reject(b: &Blob, m: &filter::Measures, reason: Reason, bg: f64, pol: Polarity) -> Rejected {
+    let (x, y) = b.centroid();
+    Rejected {
+        x_px: x,
+        y_px: y,
+        area_px: b.area as f64,
+        circularity: m.circularity,
+        contrast: (m.contrast
+            * match pol {
+                Polarity::Dark => bg,
+                Polarity::Light => 255.0 - bg,
+            })
+        .max(0.0),
+        reason,
+        bbox_px: [b.bbox.x0, b.bbox.y0, b.bbox.x1, b.bbox.y1],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pixel_label_finds_runs() {
+        let runs = [
+            Run { y: 0, x0: 2, x1: 4 },
+            Run { y: 0, x0: 6, x1: 7 },
+            Run { y: 2, x0: 0, x1: 1 },
+        ];
+        let labels = [0, 1, 2];
+        assert_eq!(pixel_label(&runs, &labels, 3, 0), Some(0));
+        assert_eq!(pixel_label(&runs, &labels, 4, 0), None);
+        assert_eq!(pixel_label(&runs, &labels, 6, 0), Some(1));
+        assert_eq!(pixel_label(&runs, &labels, 0, 2), Some(2));
+        assert_eq!(pixel_label(&runs, &labels, 0, 1), None);
+    }
 }

@@ -44,7 +44,7 @@ pub fn sweep(
         ));
     }
     let count = ((to_deg - from_deg) / step_deg + 1e-9).floor();
-    if count < 0.0 || count > 1e7 {
+    if !(0.0..=1e7).contains(&count) {
         return Err(Error::invalid(format!(
             "a sweep from {from_deg} to {to_deg} deg in steps of {step_deg} deg is empty or too long"
         )));

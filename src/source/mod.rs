@@ -1,8 +1,34 @@
 //! Frame sources: image sequences and video files, streaming, with real
 //! frame timing.
 //!
-//! (Stub: the types the rest of the pipeline agrees on. Implementation lands
-//! with the "Frames in, targets out" issue.)
+//! [`open`] picks the source from the path: a directory or a glob pattern
+//! is an image sequence ([`images`]), any other file a video ([`video`],
+//! with the `opencv` feature). A source hands out frames one at a time as
+//! [`Pending`] work: an image sequence defers the decoding (so that the
+//! pipeline can decode in parallel), a video decodes in order. A frame that
+//! cannot be used comes back as an [`crate::Error::Frame`] naming the file,
+//! the frame and why; the caller records it and goes on.
+//!
+//! ```no_run
+//! use modecap::source::{open, FrameSource, SourceOptions};
+//! let mut src = open("frames/".as_ref(), &SourceOptions::default()).unwrap();
+//! while let Some(p) = src.next_pending() {
+//!     match p.resolve() {
+//!         Ok(frame) => println!("{} {} {}x{}", frame.frame, frame.time_s, frame.image.width(), frame.image.height()),
+//!         Err(e) => eprintln!("skipped: {e}"),
+//!     }
+//! }
+//! ```
+
+pub mod images;
+pub mod timing;
+#[cfg(feature = "opencv")]
+pub mod video;
+
+use crate::error::{Error, Result};
+use crate::rig::Channel;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
 
 /// One decoded frame as a single 8-bit channel (grey or the chosen colour channel).
 #[derive(Debug, Clone)]
@@ -13,4 +39,220 @@ pub struct Frame {
     /// Presentation time in seconds.
     pub time_s: f64,
     pub image: image::GrayImage,
+}
+
+/// How to read a source.
+#[derive(Debug, Clone)]
+pub struct SourceOptions {
+    /// Which channel becomes the grey frame.
+    pub channel: Channel,
+    /// Frame rate override (`--fps`): time = frame / fps for every source.
+    pub fps_override: Option<f64>,
+    /// Rate for sources without timing (image sequences), e.g. `[camera] fps`.
+    pub fps_default: Option<f64>,
+    /// `frame,time_s` CSV sidecar: its times win over everything else.
+    pub timestamps: Option<PathBuf>,
+    /// Largest accepted frame, pixels (refused before decoding).
+    pub max_pixels: u64,
+    /// Largest accepted width or height.
+    pub max_side_px: u32,
+}
+
+impl Default for SourceOptions {
+    fn default() -> Self {
+        SourceOptions {
+            channel: Channel::Gray,
+            fps_override: None,
+            fps_default: None,
+            timestamps: None,
+            max_pixels: 100_000_000,
+            max_side_px: 32_768,
+        }
+    }
+}
+
+/// What kind of source it is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SourceKind {
+    ImageSequence,
+    Video,
+}
+
+/// Where the frame times come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TimeSource {
+    /// The video container's presentation timestamps.
+    Container,
+    /// frame / fps with a given or default rate.
+    Rate,
+    /// The `frame,time_s` sidecar file.
+    Sidecar,
+    /// No timing known: time_s is the frame number (rate 1).
+    FrameNumber,
+}
+
+/// Facts about a source, known once it is open.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SourceInfo {
+    pub path: PathBuf,
+    pub kind: SourceKind,
+    pub width: u32,
+    pub height: u32,
+    /// Frames announced (files found, or the container's count, which can be wrong).
+    pub frames_hint: Option<u64>,
+    /// The rate used or announced, frames/s.
+    pub nominal_fps: Option<f64>,
+    pub time_source: TimeSource,
+    /// Decoder used (e.g. "image-rs", "opencv/FFMPEG").
+    pub decoder: String,
+}
+
+/// Work for one frame: either done, or a decode that may run on any thread.
+pub enum Pending {
+    Ready(Result<Frame>),
+    Decode(Box<dyn FnOnce() -> Result<Frame> + Send>),
+}
+
+impl Pending {
+    /// Decode (if needed) and return the frame or why it was skipped.
+    pub fn resolve(self) -> Result<Frame> {
+        match self {
+            Pending::Ready(r) => r,
+            Pending::Decode(f) => f(),
+        }
+    }
+}
+
+/// A stream of frames. `next_pending` is called from one thread, in order.
+pub trait FrameSource: Send {
+    fn info(&self) -> &SourceInfo;
+    /// The next frame's work, or `None` at the end.
+    fn next_pending(&mut self) -> Option<Pending>;
+    /// Notes gathered while reading (e.g. timestamps repaired), for the report.
+    fn notes(&self) -> Vec<String> {
+        Vec::new()
+    }
+}
+
+fn has_glob_chars(s: &str) -> bool {
+    s.contains(['*', '?', '['])
+}
+
+/// Open a directory / glob of images, or a video file.
+pub fn open(path: &Path, opts: &SourceOptions) -> Result<Box<dyn FrameSource>> {
+    let s = path.to_string_lossy();
+    if path.is_dir() || has_glob_chars(&s) {
+        return Ok(Box::new(images::ImageSequence::open(path, opts)?));
+    }
+    if !path.exists() {
+        return Err(Error::input(path, "no such file or directory"));
+    }
+    if images::is_image_file(path) {
+        return Ok(Box::new(images::ImageSequence::open(path, opts)?));
+    }
+    open_video(path, opts)
+}
+
+#[cfg(feature = "opencv")]
+fn open_video(path: &Path, opts: &SourceOptions) -> Result<Box<dyn FrameSource>> {
+    Ok(Box::new(video::VideoSource::open(path, opts)?))
+}
+
+#[cfg(not(feature = "opencv"))]
+fn open_video(path: &Path, _opts: &SourceOptions) -> Result<Box<dyn FrameSource>> {
+    Err(Error::input(
+        path,
+        "not an image sequence, and video files need modecap built with the `opencv` feature",
+    ))
+}
+
+/// Check a frame's dimensions before allocating for it.
+pub fn check_dimensions(
+    path: &Path,
+    frame: u64,
+    w: u32,
+    h: u32,
+    opts: &SourceOptions,
+) -> Result<()> {
+    if w == 0
+        || h == 0
+        || w > opts.max_side_px
+        || h > opts.max_side_px
+        || (w as u64) * (h as u64) > opts.max_pixels
+    {
+        return Err(Error::Frame {
+            path: path.to_path_buf(),
+            frame,
+            message: format!(
+                "refusing a {w}x{h} image (limits: {} px a side, {} px in all)",
+                opts.max_side_px, opts.max_pixels
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// Luma (BT.601, integer weights 77/150/29 that sum to 256, so a grey
+/// pixel stays exactly itself) or one channel of an RGB pixel.
+#[inline]
+pub fn channel_value(r: u8, g: u8, b: u8, ch: Channel) -> u8 {
+    match ch {
+        Channel::Gray => ((77 * r as u32 + 150 * g as u32 + 29 * b as u32 + 128) >> 8) as u8,
+        Channel::Red => r,
+        Channel::Green => g,
+        Channel::Blue => b,
+    }
+}
+
+/// Convert a decoded image to the chosen channel (16-bit images are scaled
+/// to 8 bits; alpha is ignored).
+pub fn to_channel(img: image::DynamicImage, ch: Channel) -> image::GrayImage {
+    use image::DynamicImage as D;
+    match img {
+        D::ImageLuma8(g) => g,
+        D::ImageLumaA8(_) | D::ImageLuma16(_) | D::ImageLumaA16(_) => img.to_luma8(),
+        other => {
+            let rgb = other.into_rgb8();
+            let (w, h) = rgb.dimensions();
+            let raw = rgb.as_raw();
+            let mut out = Vec::with_capacity((w * h) as usize);
+            for p in raw.chunks_exact(3) {
+                out.push(channel_value(p[0], p[1], p[2], ch));
+            }
+            image::GrayImage::from_raw(w, h, out).unwrap_or_else(|| image::GrayImage::new(w, h))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grey_stays_grey_and_channels_pick() {
+        for v in [0u8, 1, 127, 254, 255] {
+            assert_eq!(channel_value(v, v, v, Channel::Gray), v);
+        }
+        assert_eq!(channel_value(10, 20, 30, Channel::Red), 10);
+        assert_eq!(channel_value(10, 20, 30, Channel::Green), 20);
+        assert_eq!(channel_value(10, 20, 30, Channel::Blue), 30);
+        // a blue ball is dark in red
+        assert!(
+            channel_value(30, 60, 200, Channel::Red) < channel_value(30, 60, 200, Channel::Gray)
+        );
+    }
+
+    #[test]
+    fn missing_input_is_named() {
+        let e = match open(
+            Path::new("/nonexistent/clip.mp4"),
+            &SourceOptions::default(),
+        ) {
+            Err(e) => e.to_string(),
+            Ok(_) => panic!("opened a missing file"),
+        };
+        assert!(e.contains("/nonexistent/clip.mp4"), "{e}");
+    }
 }

@@ -1,0 +1,550 @@
+//! Sub-pixel centres from the grey levels.
+//!
+//! The thesis's "centre of black density" of the binary blob is biased by
+//! the threshold's staircase edge (0.07 px RMS with noise 3 and blur 1) and
+//! by link bars touching the disk (0.14 px). Here the grey levels around the
+//! blob are fitted by least squares (Levenberg-Marquardt, analytic Jacobian)
+//! with a blurred-disk model under a planar, multiplicative illumination:
+//!
+//! ```text
+//! I(x, y) = (b0 + bx (x - x̄) + by (y - ȳ)) * (1 - a E(r)),
+//! E(r) = erfc((r - R) / (sqrt(2) s)) / 2,   r = |(x, y) - (cx, cy)|
+//! ```
+//!
+//! with the centre (cx, cy), radius R, edge blur s, depth a (positive for
+//! dark disks, negative for light ones) and the background plane. Angular
+//! sectors where something dark (a link bar, another target) touches the
+//! disk are found in a ring just outside it and left out of the fit, as are
+//! pixels of other blobs; after a first fit, sectors whose residuals stay
+//! large are left out too and the fit is repeated.
+//!
+//! [`weighted_centroid`] (background-subtracted grey-weighted centroid) is
+//! the fallback when the fit fails, and the simple reference in the tests.
+
+use crate::rig::Polarity;
+use image::GrayImage;
+use nalgebra::{SMatrix, SVector};
+
+/// The fitted disk.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct DiskFit {
+    pub x_px: f64,
+    pub y_px: f64,
+    pub radius_px: f64,
+    /// Edge blur sigma (includes the pixel's own extent, about 0.29 px).
+    pub edge_sigma_px: f64,
+    /// Depth: 1 - disk level / background (dark); negative for light disks.
+    pub depth: f64,
+    /// Background grey level at the centre.
+    pub background: f64,
+    /// RMS residual of the fit, grey levels.
+    pub rms_residual: f64,
+    /// Pixels used / window pixels.
+    pub used_fraction: f64,
+    /// Number of 10-degree sectors left out (bars, neighbours).
+    pub excluded_sectors: u32,
+    pub iterations: u32,
+}
+
+/// Why a fit was not used.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FitFailure {
+    TooFewPixels,
+    Diverged,
+    Singular,
+    /// The fitted radius disagrees with the blob's size.
+    Inconsistent,
+}
+
+const SECTORS: usize = 36;
+
+/// erfc with the Numerical Recipes Chebyshev approximation (relative error
+/// below 1.2e-7 everywhere).
+pub fn erfc(x: f64) -> f64 {
+    let z = x.abs();
+    let t = 1.0 / (1.0 + 0.5 * z);
+    let r = t
+        * (-z * z - 1.265_512_23
+            + t * (1.000_023_68
+                + t * (0.374_091_96
+                    + t * (0.096_784_18
+                        + t * (-0.186_288_06
+                            + t * (0.278_868_07
+                                + t * (-1.135_203_98
+                                    + t * (1.488_515_87
+                                        + t * (-0.822_152_23 + t * 0.170_872_77)))))))))
+            .exp();
+    if x >= 0.0 {
+        r
+    } else {
+        2.0 - r
+    }
+}
+
+/// Inputs of one fit.
+#[derive(Debug, Clone)]
+pub struct FitRequest {
+    /// Initial centre and radius (from the blob's moments and area).
+    pub x_px: f64,
+    pub y_px: f64,
+    pub radius_px: f64,
+    /// Local background and noise (from the threshold's estimate).
+    pub background: f64,
+    pub noise_sigma: f64,
+    pub polarity: Polarity,
+}
+
+/// A pixel sample in the fit window.
+#[derive(Clone, Copy)]
+struct Sample {
+    x: f64,
+    y: f64,
+    v: f64,
+    sector: u8,
+    r0: f64,
+}
+
+/// What a pixel in the fit window is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PixelClass {
+    /// Not thresholded.
+    Background,
+    /// Part of the blob being fitted.
+    Own,
+    /// Part of another blob (a neighbour, a link dark enough to threshold).
+    Foreign,
+}
+
+/// Fit the blurred-disk model. `class(x, y)` says whether a pixel belongs
+/// to the blob, to another blob (left out, with a 2-pixel margin, and its
+/// angular sector too) or to neither.
+///
+/// The fitted radius must agree with the blob's equivalent radius (within
+/// 20 % + 1 px): a fit pulled away by a non-uniform surrounding (a target
+/// on a small, shaded patch) is repeated on a tighter window, and if it
+/// still disagrees the fit is refused ([`FitFailure::Inconsistent`]).
+pub fn fit_disk(
+    img: &GrayImage,
+    req: &FitRequest,
+    class: &dyn Fn(u32, u32) -> PixelClass,
+) -> Result<DiskFit, FitFailure> {
+    let r_init = req.radius_px.max(1.5);
+    let mut last = Err(FitFailure::Inconsistent);
+    for margin in [5.0_f64.max(0.35 * r_init), 3.0] {
+        let f = fit_disk_window(img, req, class, margin);
+        match f {
+            Ok(f) if (f.radius_px - r_init).abs() <= 0.2 * r_init + 1.0 => return Ok(f),
+            Ok(_) => last = Err(FitFailure::Inconsistent),
+            Err(e) => last = Err(e),
+        }
+    }
+    last
+}
+
+fn fit_disk_window(
+    img: &GrayImage,
+    req: &FitRequest,
+    class: &dyn Fn(u32, u32) -> PixelClass,
+    margin: f64,
+) -> Result<DiskFit, FitFailure> {
+    let (w, h) = img.dimensions();
+    let r_init = req.radius_px.max(1.5);
+    let reach = r_init + margin;
+    let x0 = (req.x_px - reach).floor().max(0.0) as u32;
+    let y0 = (req.y_px - reach).floor().max(0.0) as u32;
+    let x1 = ((req.x_px + reach).ceil() as i64 + 1).clamp(0, w as i64) as u32;
+    let y1 = ((req.y_px + reach).ceil() as i64 + 1).clamp(0, h as i64) as u32;
+    let (ww, wh) = ((x1 - x0) as usize, (y1 - y0) as usize);
+    // foreign pixels, dilated by 2 (their blurred edges are not background)
+    let mut foreign = vec![false; ww * wh];
+    let mut own_far = [false; SECTORS];
+    let mut foreign_near = [false; SECTORS];
+    let sector_of = |dx: f64, dy: f64| -> usize {
+        let ang = dy.atan2(dx);
+        (((ang + std::f64::consts::PI) / (2.0 * std::f64::consts::PI)) * SECTORS as f64).floor()
+            as usize
+            % SECTORS
+    };
+    for y in y0..y1 {
+        for x in x0..x1 {
+            let c = class(x, y);
+            let dx = x as f64 - req.x_px;
+            let dy = y as f64 - req.y_px;
+            let r0 = dx.hypot(dy);
+            match c {
+                PixelClass::Foreign => {
+                    let (lx, ly) = ((x - x0) as usize, (y - y0) as usize);
+                    for yy in ly.saturating_sub(2)..(ly + 3).min(wh) {
+                        for xx in lx.saturating_sub(2)..(lx + 3).min(ww) {
+                            foreign[yy * ww + xx] = true;
+                        }
+                    }
+                    if r0 <= reach + 2.0 {
+                        foreign_near[sector_of(dx, dy)] = true;
+                    }
+                }
+                PixelClass::Own if r0 > r_init + 2.0 => own_far[sector_of(dx, dy)] = true,
+                _ => {}
+            }
+        }
+    }
+    let mut all = Vec::with_capacity(ww * wh);
+    for y in y0..y1 {
+        for x in x0..x1 {
+            let dx = x as f64 - req.x_px;
+            let dy = y as f64 - req.y_px;
+            let r0 = dx.hypot(dy);
+            if r0 > reach || foreign[(y - y0) as usize * ww + (x - x0) as usize] {
+                continue;
+            }
+            all.push(Sample {
+                x: x as f64,
+                y: y as f64,
+                v: img.get_pixel(x, y)[0] as f64,
+                sector: sector_of(dx, dy) as u8,
+                r0,
+            });
+        }
+    }
+    let window = ((x1 - x0) * (y1 - y0)).max(1) as f64;
+    // sectors where the ring just outside the disk is darker (lighter) than
+    // the background: something touches the disk there
+    let sign = match req.polarity {
+        Polarity::Dark => 1.0,
+        Polarity::Light => -1.0,
+    };
+    let mut ring_sum = [0.0f64; SECTORS];
+    let mut ring_n = [0u32; SECTORS];
+    for s in &all {
+        if s.r0 > r_init + 2.5_f64.min(margin - 1.0) && s.r0 <= reach {
+            ring_sum[s.sector as usize] += s.v;
+            ring_n[s.sector as usize] += 1;
+        }
+    }
+    let mut means: Vec<f64> = (0..SECTORS)
+        .filter(|&k| ring_n[k] > 0)
+        .map(|k| ring_sum[k] / ring_n[k] as f64)
+        .collect();
+    means.sort_by(f64::total_cmp);
+    let ring_bg = if means.is_empty() {
+        req.background
+    } else {
+        // the brighter (dark targets) half of the sectors is background
+        match req.polarity {
+            Polarity::Dark => means[((means.len() * 9) / 10).min(means.len() - 1)],
+            Polarity::Light => means[means.len() / 10],
+        }
+    };
+    // the disk's depth in grey levels, from its core
+    let core: Vec<f64> = all
+        .iter()
+        .filter(|s| s.r0 < 0.5 * r_init)
+        .map(|s| s.v)
+        .collect();
+    let contrast = if core.is_empty() {
+        8.0 * req.noise_sigma
+    } else {
+        let m = core.iter().sum::<f64>() / core.len() as f64;
+        (ring_bg - m).abs().max(8.0 * req.noise_sigma)
+    };
+    let mut excluded = [false; SECTORS];
+    for k in 0..SECTORS {
+        if own_far[k] || foreign_near[k] {
+            excluded[k] = true;
+            continue;
+        }
+        if ring_n[k] == 0 {
+            continue;
+        }
+        let m = ring_sum[k] / ring_n[k] as f64;
+        let deficit = sign * (ring_bg - m);
+        let noise = req.noise_sigma / (ring_n[k] as f64).sqrt();
+        if deficit > (0.08 * contrast).max(5.0 * noise) {
+            excluded[k] = true;
+        }
+    }
+    let dilate = |ex: &[bool; SECTORS]| {
+        let mut out = *ex;
+        for k in 0..SECTORS {
+            if ex[k] {
+                out[(k + 1) % SECTORS] = true;
+                out[(k + SECTORS - 1) % SECTORS] = true;
+            }
+        }
+        out
+    };
+    let mut excl = dilate(&excluded);
+    let inner = (r_init - 3.0).max(0.0);
+    let mut fit = None;
+    for pass in 0..2 {
+        let used: Vec<Sample> = all
+            .iter()
+            .copied()
+            .filter(|s| !(excl[s.sector as usize] && s.r0 > inner))
+            .collect();
+        let f = lm_fit(&used, req, r_init)?;
+        let n_excl = excl.iter().filter(|&&e| e).count() as u32;
+        let result = DiskFit {
+            used_fraction: used.len() as f64 / window,
+            excluded_sectors: n_excl,
+            ..f
+        };
+        fit = Some(result);
+        if pass == 1 {
+            break;
+        }
+        // residual check per sector, on the edge ring
+        let mut res_sum = [0.0f64; SECTORS];
+        let mut res_n = [0u32; SECTORS];
+        for s in &used {
+            let r = (s.x - result.x_px).hypot(s.y - result.y_px);
+            if (r - result.radius_px).abs() < 3.0 * result.edge_sigma_px + 1.5 {
+                let m = model_value(&result, s.x, s.y, req.x_px, req.y_px);
+                res_sum[s.sector as usize] += sign * (m - s.v);
+                res_n[s.sector as usize] += 1;
+            }
+        }
+        let mut more = excluded;
+        let mut changed = false;
+        for k in 0..SECTORS {
+            if res_n[k] == 0 || excl[k] {
+                continue;
+            }
+            let mean = res_sum[k] / res_n[k] as f64;
+            let noise = req.noise_sigma.max(result.rms_residual) / (res_n[k] as f64).sqrt();
+            if mean > (0.03 * contrast).max(5.0 * noise) {
+                more[k] = true;
+                changed = true;
+            }
+        }
+        if !changed {
+            break;
+        }
+        excluded = more;
+        excl = dilate(&excluded);
+    }
+    fit.ok_or(FitFailure::Diverged)
+}
+
+/// Parameters: cx, cy, R, s, a, b0, bx, by (background plane about the
+/// initial centre).
+type P = SVector<f64, 8>;
+
+fn model_value(f: &DiskFit, x: f64, y: f64, _ox: f64, _oy: f64) -> f64 {
+    // the background plane is not kept in DiskFit; the residual check uses
+    // the local level, which is what matters at the edge
+    let r = (x - f.x_px).hypot(y - f.y_px);
+    let e = 0.5 * erfc((r - f.radius_px) / (std::f64::consts::SQRT_2 * f.edge_sigma_px));
+    f.background * (1.0 - f.depth * e)
+}
+
+fn eval(p: &P, s: &Sample, ox: f64, oy: f64) -> (f64, [f64; 8]) {
+    let (cx, cy, rr, sg, a, b0, bx, by) = (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7]);
+    let dx = s.x - cx;
+    let dy = s.y - cy;
+    let r = dx.hypot(dy);
+    let k = std::f64::consts::SQRT_2 * sg;
+    let u = (r - rr) / k;
+    let e = 0.5 * erfc(u);
+    let de_du = -(-u * u).exp() / std::f64::consts::PI.sqrt();
+    let bg = b0 + bx * (s.x - ox) + by * (s.y - oy);
+    let m = bg * (1.0 - a * e);
+    // dm/dr = -bg a de/du / k
+    let dm_dr = -bg * a * de_du / k;
+    let (drx, dry) = if r > 1e-9 {
+        (-dx / r, -dy / r)
+    } else {
+        (0.0, 0.0)
+    };
+    let one = 1.0 - a * e;
+    (
+        m,
+        [
+            dm_dr * drx,
+            dm_dr * dry,
+            bg * a * de_du / k,
+            bg * a * de_du * u / sg,
+            -bg * e,
+            one,
+            one * (s.x - ox),
+            one * (s.y - oy),
+        ],
+    )
+}
+
+fn lm_fit(samples: &[Sample], req: &FitRequest, r_init: f64) -> Result<DiskFit, FitFailure> {
+    if samples.len() < 30 {
+        return Err(FitFailure::TooFewPixels);
+    }
+    let (ox, oy) = (req.x_px, req.y_px);
+    let bg0 = req.background.max(1.0);
+    // initial depth from the darkest (brightest) samples near the centre
+    let inner: Vec<f64> = samples
+        .iter()
+        .filter(|s| s.r0 < 0.5 * r_init)
+        .map(|s| s.v)
+        .collect();
+    let core = if inner.is_empty() {
+        samples.iter().map(|s| s.v).sum::<f64>() / samples.len() as f64
+    } else {
+        inner.iter().sum::<f64>() / inner.len() as f64
+    };
+    let a0 = 1.0 - core / bg0;
+    let mut p = P::from_column_slice(&[ox, oy, r_init, 1.0, a0, bg0, 0.0, 0.0]);
+    let cost = |p: &P| -> f64 {
+        samples
+            .iter()
+            .map(|s| {
+                let (m, _) = eval(p, s, ox, oy);
+                (s.v - m) * (s.v - m)
+            })
+            .sum()
+    };
+    let mut c = cost(&p);
+    let mut lambda = 1e-3;
+    let mut iterations = 0;
+    for _ in 0..50 {
+        iterations += 1;
+        let mut jtj = SMatrix::<f64, 8, 8>::zeros();
+        let mut jtr = P::zeros();
+        for s in samples {
+            let (m, g) = eval(&p, s, ox, oy);
+            let gv = P::from_column_slice(&g);
+            jtj += gv * gv.transpose();
+            jtr += gv * (s.v - m);
+        }
+        let mut improved = false;
+        let mut step_norm = 0.0;
+        for _ in 0..10 {
+            let mut a = jtj;
+            for i in 0..8 {
+                a[(i, i)] += lambda * jtj[(i, i)].max(1e-12);
+            }
+            let Some(ch) = a.cholesky() else {
+                lambda *= 10.0;
+                continue;
+            };
+            let dp = ch.solve(&jtr);
+            let mut q = p + dp;
+            q[3] = q[3].clamp(0.2, 0.5 * r_init + 3.0);
+            q[2] = q[2].max(0.5);
+            let cq = cost(&q);
+            if cq.is_finite() && cq <= c {
+                step_norm = dp[0].hypot(dp[1]).max(dp[2].abs());
+                p = q;
+                c = cq;
+                lambda = (lambda * 0.3).max(1e-9);
+                improved = true;
+                break;
+            }
+            lambda *= 10.0;
+        }
+        if !improved || step_norm < 1e-7 {
+            break;
+        }
+    }
+    let dist = (p[0] - ox).hypot(p[1] - oy);
+    if !p.iter().all(|v| v.is_finite()) || dist > 0.5 * r_init + 2.0 || p[2] > 2.0 * r_init + 3.0 {
+        return Err(FitFailure::Diverged);
+    }
+    if (p[4] <= 0.0 && req.polarity == Polarity::Dark)
+        || (p[4] >= 0.0 && req.polarity == Polarity::Light)
+    {
+        return Err(FitFailure::Singular);
+    }
+    Ok(DiskFit {
+        x_px: p[0],
+        y_px: p[1],
+        radius_px: p[2],
+        edge_sigma_px: p[3],
+        depth: p[4],
+        background: p[5] + p[6] * (p[0] - ox) + p[7] * (p[1] - oy),
+        rms_residual: (c / samples.len() as f64).sqrt(),
+        used_fraction: 1.0,
+        excluded_sectors: 0,
+        iterations,
+    })
+}
+
+/// Background-subtracted grey-weighted centroid over a disk of radius
+/// `radius_px` around (x, y): weights `max(0, background - v)` for dark
+/// targets. Simple, and biased where something else dark is in the window.
+pub fn weighted_centroid(
+    img: &GrayImage,
+    x: f64,
+    y: f64,
+    radius_px: f64,
+    background: f64,
+    polarity: Polarity,
+) -> Option<(f64, f64)> {
+    let (w, h) = img.dimensions();
+    let x0 = (x - radius_px).floor().max(0.0) as u32;
+    let y0 = (y - radius_px).floor().max(0.0) as u32;
+    let x1 = ((x + radius_px).ceil() as i64 + 1).clamp(0, w as i64) as u32;
+    let y1 = ((y + radius_px).ceil() as i64 + 1).clamp(0, h as i64) as u32;
+    let (mut sw, mut sx, mut sy) = (0.0, 0.0, 0.0);
+    for yy in y0..y1 {
+        for xx in x0..x1 {
+            if (xx as f64 - x).hypot(yy as f64 - y) > radius_px {
+                continue;
+            }
+            let v = img.get_pixel(xx, yy)[0] as f64;
+            let wgt = match polarity {
+                Polarity::Dark => (background - v).max(0.0),
+                Polarity::Light => (v - background).max(0.0),
+            };
+            sw += wgt;
+            sx += wgt * xx as f64;
+            sy += wgt * yy as f64;
+        }
+    }
+    (sw > 0.0).then(|| (sx / sw, sy / sw))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn erfc_matches_known_values() {
+        // reference values (Abramowitz & Stegun table 7.1)
+        for (x, want) in [
+            (0.0, 1.0),
+            (0.5, 0.479_500_122),
+            (1.0, 0.157_299_207),
+            (2.0, 0.004_677_735),
+            (-1.0, 1.842_700_793),
+        ] {
+            assert!((erfc(x) - want).abs() < 2e-7, "erfc({x}) = {}", erfc(x));
+        }
+    }
+
+    /// A blurred disk rendered exactly from the model itself: the fit must
+    /// recover it to numerical precision (a test of the Jacobian and solver).
+    #[test]
+    fn recovers_the_model_exactly() {
+        let (cx, cy, rr, sg) = (30.37, 28.81, 11.3, 1.05);
+        let img = GrayImage::from_fn(64, 60, |x, y| {
+            let r = (x as f64 - cx).hypot(y as f64 - cy);
+            let bg = 180.0 + 0.3 * x as f64;
+            let e = 0.5 * erfc((r - rr) / (std::f64::consts::SQRT_2 * sg));
+            image::Luma([(bg * (1.0 - 0.85 * e)).round() as u8])
+        });
+        let req = FitRequest {
+            x_px: 30.0,
+            y_px: 29.0,
+            radius_px: 11.0,
+            background: 190.0,
+            noise_sigma: 1.0,
+            polarity: Polarity::Dark,
+        };
+        let f = fit_disk(&img, &req, &|_, _| PixelClass::Background).unwrap();
+        // quantisation to integers is the only error: well below 0.005 px
+        assert!(
+            (f.x_px - cx).abs() < 0.005 && (f.y_px - cy).abs() < 0.005,
+            "{f:?}"
+        );
+        assert!((f.radius_px - rr).abs() < 0.02, "{f:?}");
+        assert_eq!(f.excluded_sectors, 0);
+    }
+}

@@ -1,0 +1,409 @@
+//! Connected components (8-connected) of the foreground, as runs.
+//!
+//! The frame is scanned once: each row's foreground pixels become runs
+//! `[x0, x1)`, and runs that touch a run of the row above (8-connected:
+//! their x ranges overlap when widened by one pixel) are merged with a
+//! union-find. Only foreground runs are ever touched again, so the cost on a
+//! sparse frame (a few targets on a light background) is the single
+//! thresholding pass. `imageproc::region_labelling::connected_components`
+//! is the reference in the tests (a proptest holds the two equal).
+//!
+//! ```
+//! use modecap::detect::label::{label_runs, Run};
+//! // two runs on consecutive rows touching diagonally: one component
+//! let runs = [Run { y: 0, x0: 0, x1: 2 }, Run { y: 1, x0: 2, x1: 3 }];
+//! let (labels, n) = label_runs(&runs);
+//! assert_eq!(n, 1);
+//! assert_eq!(labels, vec![0, 0]);
+//! ```
+
+use super::threshold::Levels;
+use crate::rig::Polarity;
+use image::GrayImage;
+
+/// A horizontal run of foreground pixels `x0..x1` on row `y`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Run {
+    pub y: u32,
+    pub x0: u32,
+    pub x1: u32,
+}
+
+/// A rectangle `x0..x1, y0..y1` (exclusive ends), in pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct Rect {
+    pub x0: u32,
+    pub y0: u32,
+    pub x1: u32,
+    pub y1: u32,
+}
+
+impl Rect {
+    /// `[x, y, width, height]` clipped to a `w` x `h` image.
+    pub fn from_xywh_clipped(r: [u32; 4], w: u32, h: u32) -> Rect {
+        let x0 = r[0].min(w);
+        let y0 = r[1].min(h);
+        Rect {
+            x0,
+            y0,
+            x1: r[0].saturating_add(r[2]).min(w),
+            y1: r[1].saturating_add(r[3]).min(h),
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.x1 <= self.x0 || self.y1 <= self.y0
+    }
+}
+
+/// Extract the foreground runs of `img` inside `rect`, in row-major order.
+pub fn extract_runs(img: &GrayImage, levels: &Levels, rect: Rect, runs: &mut Vec<Run>) {
+    runs.clear();
+    if rect.is_empty() {
+        return;
+    }
+    let w = img.width();
+    let raw = img.as_raw();
+    let mut lv = Vec::with_capacity((rect.x1 - rect.x0) as usize);
+    let dark = levels.polarity == Polarity::Dark;
+    for y in rect.y0..rect.y1 {
+        let row = &raw[(y * w + rect.x0) as usize..(y * w + rect.x1) as usize];
+        levels.row_levels(y, rect.x0, rect.x1, &mut lv);
+        let mut start: Option<u32> = None;
+        for (i, (&v, &l)) in row.iter().zip(lv.iter()).enumerate() {
+            let fg = if dark { (v as i16) < l } else { (v as i16) > l };
+            match (fg, start) {
+                (true, None) => start = Some(i as u32),
+                (false, Some(s)) => {
+                    runs.push(Run {
+                        y,
+                        x0: rect.x0 + s,
+                        x1: rect.x0 + i as u32,
+                    });
+                    start = None;
+                }
+                _ => {}
+            }
+        }
+        if let Some(s) = start {
+            runs.push(Run {
+                y,
+                x0: rect.x0 + s,
+                x1: rect.x1,
+            });
+        }
+    }
+}
+
+fn find(parent: &mut [u32], mut i: u32) -> u32 {
+    while parent[i as usize] != i {
+        let p = parent[i as usize];
+        parent[i as usize] = parent[p as usize];
+        i = p;
+    }
+    i
+}
+
+/// Label runs (row-major order) into 8-connected components. Returns the
+/// component of each run, numbered 0.. in order of first appearance, and the
+/// number of components.
+pub fn label_runs(runs: &[Run]) -> (Vec<u32>, usize) {
+    let n = runs.len();
+    let mut parent: Vec<u32> = (0..n as u32).collect();
+    // start of the previous row's runs and of the current row's runs
+    let mut prev_start = 0usize;
+    let mut cur_start = 0usize;
+    for i in 0..n {
+        let r = runs[i];
+        if i > 0 && runs[i - 1].y != r.y {
+            // a new row begins
+            if runs[i - 1].y + 1 == r.y {
+                prev_start = cur_start;
+            } else {
+                prev_start = i;
+            }
+            cur_start = i;
+        }
+        // runs of the previous row are prev_start..cur_start
+        let mut j = prev_start;
+        while j < cur_start {
+            let p = runs[j];
+            if p.x1 < r.x0 {
+                // p ends left of r (not even diagonally touching): later r's
+                // on this row start further right, so skip it for them too
+                prev_start = j + 1;
+                j += 1;
+                continue;
+            }
+            if p.x0 > r.x1 {
+                break;
+            }
+            let a = find(&mut parent, i as u32);
+            let b = find(&mut parent, j as u32);
+            if a != b {
+                let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+                parent[hi as usize] = lo;
+            }
+            j += 1;
+        }
+    }
+    let mut labels = vec![0u32; n];
+    let mut remap = vec![u32::MAX; n];
+    let mut count = 0u32;
+    for (i, label) in labels.iter_mut().enumerate() {
+        let root = find(&mut parent, i as u32) as usize;
+        if remap[root] == u32::MAX {
+            remap[root] = count;
+            count += 1;
+        }
+        *label = remap[root];
+    }
+    (labels, count as usize)
+}
+
+/// Per-component statistics, accumulated over its runs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Blob {
+    pub area: u64,
+    /// Bounding box (exclusive ends).
+    pub bbox: Rect,
+    /// Sums of x, y, x^2, y^2, xy over the pixel centres.
+    pub sx: f64,
+    pub sy: f64,
+    pub sxx: f64,
+    pub syy: f64,
+    pub sxy: f64,
+    /// Sum of grey levels over the blob's pixels.
+    pub grey_sum: f64,
+    /// Indices of its runs in the run list.
+    pub runs: Vec<u32>,
+}
+
+impl Blob {
+    pub fn centroid(&self) -> (f64, f64) {
+        let a = self.area as f64;
+        (self.sx / a, self.sy / a)
+    }
+
+    /// Central second moments (pixel centres, plus 1/12 for the pixel's own
+    /// extent): (mu_xx, mu_yy, mu_xy) per unit area.
+    pub fn covariance(&self) -> (f64, f64, f64) {
+        let a = self.area as f64;
+        let (cx, cy) = self.centroid();
+        (
+            self.sxx / a - cx * cx + 1.0 / 12.0,
+            self.syy / a - cy * cy + 1.0 / 12.0,
+            self.sxy / a - cx * cy,
+        )
+    }
+
+    /// Moment circularity: A^2 / (2 pi J), J the polar moment about the
+    /// centroid. 1 for a disk (the shape of least J for its area), below 1
+    /// for ellipses (2ab/(a^2+b^2)), rings, and disks with a bar attached.
+    pub fn circularity(&self) -> f64 {
+        let (xx, yy, _) = self.covariance();
+        let a = self.area as f64;
+        let j = a * (xx + yy);
+        if j <= 0.0 {
+            return 0.0;
+        }
+        (a * a / (2.0 * std::f64::consts::PI * j)).min(1.0)
+    }
+
+    pub fn mean_grey(&self) -> f64 {
+        self.grey_sum / self.area as f64
+    }
+}
+
+/// Statistics of every component.
+pub fn blob_stats(img: &GrayImage, runs: &[Run], labels: &[u32], n: usize) -> Vec<Blob> {
+    let mut blobs: Vec<Blob> = (0..n)
+        .map(|_| Blob {
+            area: 0,
+            bbox: Rect {
+                x0: u32::MAX,
+                y0: u32::MAX,
+                x1: 0,
+                y1: 0,
+            },
+            sx: 0.0,
+            sy: 0.0,
+            sxx: 0.0,
+            syy: 0.0,
+            sxy: 0.0,
+            grey_sum: 0.0,
+            runs: Vec::new(),
+        })
+        .collect();
+    let w = img.width() as usize;
+    let raw = img.as_raw();
+    for (i, (r, &l)) in runs.iter().zip(labels).enumerate() {
+        let b = &mut blobs[l as usize];
+        let len = (r.x1 - r.x0) as f64;
+        let (a, z) = (r.x0 as f64, r.x1 as f64 - 1.0);
+        // sum of x and x^2 for x = a..=z
+        let sx = len * (a + z) / 2.0;
+        let sxx = (z * (z + 1.0) * (2.0 * z + 1.0) - (a - 1.0) * a * (2.0 * a - 1.0)) / 6.0;
+        let y = r.y as f64;
+        b.area += (r.x1 - r.x0) as u64;
+        b.sx += sx;
+        b.sy += len * y;
+        b.sxx += sxx;
+        b.syy += len * y * y;
+        b.sxy += sx * y;
+        let row = &raw[r.y as usize * w + r.x0 as usize..r.y as usize * w + r.x1 as usize];
+        b.grey_sum += row.iter().map(|&v| v as u32).sum::<u32>() as f64;
+        b.bbox.x0 = b.bbox.x0.min(r.x0);
+        b.bbox.x1 = b.bbox.x1.max(r.x1);
+        b.bbox.y0 = b.bbox.y0.min(r.y);
+        b.bbox.y1 = b.bbox.y1.max(r.y + 1);
+        b.runs.push(i as u32);
+    }
+    blobs
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rig::Threshold;
+    use imageproc::region_labelling::{connected_components, Connectivity};
+    use proptest::prelude::*;
+
+    /// Label image from runs (0 = background, components 1..).
+    fn label_image(w: u32, h: u32, runs: &[Run], labels: &[u32]) -> Vec<u32> {
+        let mut out = vec![0u32; (w * h) as usize];
+        for (r, &l) in runs.iter().zip(labels) {
+            for x in r.x0..r.x1 {
+                out[(r.y * w + x) as usize] = l + 1;
+            }
+        }
+        out
+    }
+
+    /// Renumber a label image in order of first appearance (raster order).
+    fn canonical(v: &[u32]) -> Vec<u32> {
+        let mut map = std::collections::HashMap::new();
+        v.iter()
+            .map(|&l| {
+                if l == 0 {
+                    0
+                } else {
+                    let n = map.len() as u32 + 1;
+                    *map.entry(l).or_insert(n)
+                }
+            })
+            .collect()
+    }
+
+    fn binary(w: u32, h: u32, bits: &[bool]) -> GrayImage {
+        GrayImage::from_fn(w, h, |x, y| {
+            image::Luma([if bits[(y * w + x) as usize] { 0 } else { 255 }])
+        })
+    }
+
+    fn rle_labels(img: &GrayImage) -> Vec<u32> {
+        let lv = Levels::estimate(img, Polarity::Dark, Threshold::Level(128), 16);
+        let mut runs = Vec::new();
+        let (w, h) = img.dimensions();
+        extract_runs(
+            img,
+            &lv,
+            Rect {
+                x0: 0,
+                y0: 0,
+                x1: w,
+                y1: h,
+            },
+            &mut runs,
+        );
+        let (labels, _) = label_runs(&runs);
+        canonical(&label_image(w, h, &runs, &labels))
+    }
+
+    fn reference_labels(img: &GrayImage) -> Vec<u32> {
+        // imageproc labels non-background pixels: make foreground non-zero
+        let inv = GrayImage::from_fn(img.width(), img.height(), |x, y| {
+            image::Luma([if img.get_pixel(x, y)[0] < 128 { 1 } else { 0 }])
+        });
+        let l = connected_components(&inv, Connectivity::Eight, image::Luma([0u8]));
+        canonical(&l.pixels().map(|p| p[0]).collect::<Vec<_>>())
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(256))]
+        #[test]
+        fn rle_matches_imageproc(w in 1u32..40, h in 1u32..30, density in 0.05f64..0.7, seed in any::<u64>()) {
+            use rand::{Rng, SeedableRng};
+            let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+            let bits: Vec<bool> = (0..w * h).map(|_| rng.gen_bool(density)).collect();
+            let img = binary(w, h, &bits);
+            prop_assert_eq!(rle_labels(&img), reference_labels(&img));
+        }
+
+        #[test]
+        fn stats_match_pixel_sums(w in 1u32..30, h in 1u32..30, seed in any::<u64>()) {
+            use rand::{Rng, SeedableRng};
+            let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+            let img = GrayImage::from_fn(w, h, |_, _| image::Luma([rng.gen()]));
+            let lv = Levels::estimate(&img, Polarity::Dark, Threshold::Level(100), 16);
+            let mut runs = Vec::new();
+            extract_runs(&img, &lv, Rect { x0: 0, y0: 0, x1: w, y1: h }, &mut runs);
+            let (labels, n) = label_runs(&runs);
+            let blobs = blob_stats(&img, &runs, &labels, n);
+            let lab = label_image(w, h, &runs, &labels);
+            for (k, b) in blobs.iter().enumerate() {
+                let mut area = 0u64;
+                let (mut sx, mut sy, mut sxx, mut syy, mut sxy, mut g) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+                for y in 0..h {
+                    for x in 0..w {
+                        if lab[(y * w + x) as usize] == k as u32 + 1 {
+                            let (xf, yf) = (x as f64, y as f64);
+                            area += 1;
+                            sx += xf; sy += yf; sxx += xf * xf; syy += yf * yf; sxy += xf * yf;
+                            g += img.get_pixel(x, y)[0] as f64;
+                        }
+                    }
+                }
+                prop_assert_eq!(b.area, area);
+                prop_assert!((b.sx - sx).abs() < 1e-9 && (b.sy - sy).abs() < 1e-9);
+                prop_assert!((b.sxx - sxx).abs() < 1e-6 && (b.syy - syy).abs() < 1e-6 && (b.sxy - sxy).abs() < 1e-6);
+                prop_assert!((b.grey_sum - g).abs() < 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn disk_circularity_is_near_one_and_a_bar_is_not() {
+        let disk = GrayImage::from_fn(40, 40, |x, y| {
+            let d = (x as f64 - 20.0).hypot(y as f64 - 20.0);
+            image::Luma([if d < 10.0 { 0 } else { 255 }])
+        });
+        let bar = GrayImage::from_fn(40, 40, |x, y| {
+            image::Luma([if (5..35).contains(&x) && (18..22).contains(&y) {
+                0
+            } else {
+                255
+            }])
+        });
+        let circ = |img: &GrayImage| {
+            let lv = Levels::estimate(img, Polarity::Dark, Threshold::Level(128), 16);
+            let mut runs = Vec::new();
+            extract_runs(
+                img,
+                &lv,
+                Rect {
+                    x0: 0,
+                    y0: 0,
+                    x1: 40,
+                    y1: 40,
+                },
+                &mut runs,
+            );
+            let (labels, n) = label_runs(&runs);
+            assert_eq!(n, 1);
+            blob_stats(img, &runs, &labels, n)[0].circularity()
+        };
+        assert!(circ(&disk) > 0.98, "{}", circ(&disk));
+        assert!(circ(&bar) < 0.5, "{}", circ(&bar));
+    }
+}

@@ -1,0 +1,365 @@
+//! Threshold: which pixels may belong to a target.
+//!
+//! Two modes. A fixed grey level (the thesis's "contrast level"), or
+//! automatic: the background is estimated locally, per tile, as the tile's
+//! 90th percentile for dark targets (10th for light ones): the surface the
+//! targets sit on, even where it is only a patch around each target in a
+//! darker scene, and robust while targets cover less than 90 % of a tile.
+//! The noise comes from the tiles' median absolute deviation, and a pixel is foreground when
+//! it is darker (lighter, for `light` targets) than its local background by
+//! half the available span (background to black, or to white) and by at
+//! least six noise sigmas. Otsu's global split does not work for small dark
+//! targets under uneven light (it splits the background into its lit and
+//! shaded halves); a local, background-relative level does.
+//!
+//! The result is a [`Levels`] map that yields, per row, the per-pixel
+//! threshold, so that the labeller can extract runs of foreground pixels
+//! without materialising a mask.
+//!
+//! ```
+//! use image::GrayImage;
+//! use modecap::detect::threshold::Levels;
+//! use modecap::rig::{Polarity, Threshold};
+//! let mut img = GrayImage::from_pixel(64, 64, image::Luma([200]));
+//! img.put_pixel(10, 10, image::Luma([20]));
+//! let lv = Levels::estimate(&img, Polarity::Dark, Threshold::Auto, 32);
+//! assert!(lv.is_foreground(20, 10, 10));
+//! assert!(!lv.is_foreground(200, 30, 30));
+//! ```
+
+use crate::rig::{Polarity, Threshold};
+use image::GrayImage;
+
+/// Per-tile background, noise and threshold levels.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Levels {
+    pub polarity: Polarity,
+    /// Tile size in pixels (the grid of tile centres).
+    pub tile_px: u32,
+    pub tiles_x: u32,
+    pub tiles_y: u32,
+    /// Background grey level per tile (row-major), at the tile centres.
+    pub background: Vec<f32>,
+    /// Threshold level per tile (row-major). Fixed mode: all equal.
+    pub level: Vec<f32>,
+    /// Robust noise sigma, grey levels.
+    pub noise_sigma: f32,
+    /// Fixed level (no interpolation needed).
+    pub fixed: Option<u8>,
+}
+
+/// Fraction of the span between the background and black (dark targets) or
+/// white (light targets) at which the automatic threshold sits.
+pub const AUTO_SPAN_FRACTION: f32 = 0.5;
+/// Minimum distance of the automatic threshold from the background, in noise
+/// sigmas.
+pub const AUTO_NOISE_SIGMAS: f32 = 6.0;
+
+/// Quantile of the background: the surface the targets sit on.
+pub const BACKGROUND_QUANTILE: f64 = 0.9;
+
+fn quantile_of_hist(hist: &[u32; 256], n: u32, q: f64) -> u8 {
+    let want = ((n as f64 * q).ceil() as u32).clamp(1, n.max(1));
+    let mut acc = 0;
+    for (v, &c) in hist.iter().enumerate() {
+        acc += c;
+        if acc >= want {
+            return v as u8;
+        }
+    }
+    255
+}
+
+fn median_of_hist(hist: &[u32; 256], n: u32) -> (u8, f32) {
+    let half = n.div_ceil(2);
+    let mut acc = 0;
+    let mut med = 0u8;
+    for (v, &c) in hist.iter().enumerate() {
+        acc += c;
+        if acc >= half {
+            med = v as u8;
+            break;
+        }
+    }
+    // median absolute deviation from the histogram
+    let mut dev = [0u32; 256];
+    for (v, &c) in hist.iter().enumerate() {
+        dev[(v as i32 - med as i32).unsigned_abs() as usize] += c;
+    }
+    let mut acc = 0;
+    let mut mad = 0.0;
+    for (d, &c) in dev.iter().enumerate() {
+        acc += c;
+        if acc >= half {
+            mad = d as f32;
+            break;
+        }
+    }
+    (med, mad)
+}
+
+impl Levels {
+    /// Estimate the levels of `img`. `tile_px` is the background tile size
+    /// (use a few target diameters).
+    pub fn estimate(
+        img: &GrayImage,
+        polarity: Polarity,
+        threshold: Threshold,
+        tile_px: u32,
+    ) -> Self {
+        let tile_px = tile_px.max(8);
+        let (w, h) = img.dimensions();
+        let tiles_x = w.div_ceil(tile_px).max(1);
+        let tiles_y = h.div_ceil(tile_px).max(1);
+        let n_tiles = (tiles_x * tiles_y) as usize;
+        let mut background = vec![0f32; n_tiles];
+        let mut mads = Vec::with_capacity(n_tiles);
+        let raw = img.as_raw();
+        for ty in 0..tiles_y {
+            for tx in 0..tiles_x {
+                let mut hist = [0u32; 256];
+                let x0 = tx * tile_px;
+                let x1 = (x0 + tile_px).min(w);
+                let y0 = ty * tile_px;
+                let y1 = (y0 + tile_px).min(h);
+                for y in y0..y1 {
+                    let row = &raw[(y * w) as usize..(y * w + w) as usize];
+                    for &v in &row[x0 as usize..x1 as usize] {
+                        hist[v as usize] += 1;
+                    }
+                }
+                let n = (x1 - x0) * (y1 - y0);
+                let (_, mad) = median_of_hist(&hist, n);
+                let q = match polarity {
+                    Polarity::Dark => BACKGROUND_QUANTILE,
+                    Polarity::Light => 1.0 - BACKGROUND_QUANTILE,
+                };
+                background[(ty * tiles_x + tx) as usize] = quantile_of_hist(&hist, n, q) as f32;
+                mads.push(mad);
+            }
+        }
+        mads.sort_by(f32::total_cmp);
+        let noise_sigma = (1.4826 * mads.get(mads.len() / 2).copied().unwrap_or(0.0)).max(0.5);
+        let (level, fixed) = match threshold {
+            Threshold::Level(l) => (vec![l as f32; n_tiles], Some(l)),
+            Threshold::Auto => {
+                let level = background
+                    .iter()
+                    .map(|&b| match polarity {
+                        Polarity::Dark => {
+                            let d = (AUTO_SPAN_FRACTION * b).max(AUTO_NOISE_SIGMAS * noise_sigma);
+                            b - d
+                        }
+                        Polarity::Light => {
+                            let d = (AUTO_SPAN_FRACTION * (255.0 - b))
+                                .max(AUTO_NOISE_SIGMAS * noise_sigma);
+                            b + d
+                        }
+                    })
+                    .collect();
+                (level, None)
+            }
+        };
+        Levels {
+            polarity,
+            tile_px,
+            tiles_x,
+            tiles_y,
+            background,
+            level,
+            noise_sigma,
+            fixed,
+        }
+    }
+
+    /// Bilinear interpolation of a per-tile map at pixel (x, y): first along
+    /// y at the two tile columns, then along x (the same arithmetic as
+    /// [`Levels::row_levels`], so both agree bit for bit).
+    fn interp(&self, map: &[f32], x: f32, y: f32) -> f32 {
+        let t = self.tile_px as f32;
+        let gy = ((y + 0.5) / t - 0.5).clamp(0.0, (self.tiles_y - 1) as f32);
+        let iy = (gy.floor() as u32).min(self.tiles_y.saturating_sub(2));
+        let fy = gy - iy as f32;
+        let iy1 = (iy + 1).min(self.tiles_y - 1);
+        let gx = ((x + 0.5) / t - 0.5).clamp(0.0, (self.tiles_x - 1) as f32);
+        let ix = (gx.floor() as u32).min(self.tiles_x.saturating_sub(2));
+        let fx = gx - ix as f32;
+        let ix1 = (ix + 1).min(self.tiles_x - 1);
+        let col = |i: u32| {
+            map[(iy * self.tiles_x + i) as usize] * (1.0 - fy)
+                + map[(iy1 * self.tiles_x + i) as usize] * fy
+        };
+        col(ix) * (1.0 - fx) + col(ix1) * fx
+    }
+
+    /// Local background grey level at (x, y).
+    pub fn background_at(&self, x: f64, y: f64) -> f64 {
+        self.interp(&self.background, x as f32, y as f32) as f64
+    }
+
+    /// Threshold level at (x, y).
+    pub fn level_at(&self, x: u32, y: u32) -> f32 {
+        match self.fixed {
+            Some(l) => l as f32,
+            None => self.interp(&self.level, x as f32, y as f32),
+        }
+    }
+
+    /// Is grey value `v` at (x, y) foreground?
+    pub fn is_foreground(&self, v: u8, x: u32, y: u32) -> bool {
+        let l = self.level_at(x, y);
+        match self.polarity {
+            Polarity::Dark => (v as f32) < l,
+            Polarity::Light => (v as f32) > l,
+        }
+    }
+
+    /// Fill `out[x - x0]` for x in x0..x1 of row y with an integer level such
+    /// that a pixel is foreground iff `v < out` (dark) or `v > out` (light),
+    /// with the comparison done on integers: dark uses ceil(level), light
+    /// floor(level), equivalent to the float comparison for integer v.
+    pub fn row_levels(&self, y: u32, x0: u32, x1: u32, out: &mut Vec<i16>) {
+        out.clear();
+        let conv = |l: f32| -> i16 {
+            match self.polarity {
+                Polarity::Dark => l.ceil().clamp(-1.0, 256.0) as i16,
+                Polarity::Light => l.floor().clamp(-1.0, 256.0) as i16,
+            }
+        };
+        if let Some(l) = self.fixed {
+            out.resize((x1 - x0) as usize, l as i16);
+            return;
+        }
+        // interpolate along y at every tile column, then along x
+        let t = self.tile_px as f32;
+        let gy = ((y as f32 + 0.5) / t - 0.5).clamp(0.0, (self.tiles_y - 1) as f32);
+        let iy = (gy.floor() as u32).min(self.tiles_y.saturating_sub(2));
+        let fy = gy - iy as f32;
+        let iy1 = (iy + 1).min(self.tiles_y - 1);
+        let col: Vec<f32> = (0..self.tiles_x)
+            .map(|i| {
+                self.level[(iy * self.tiles_x + i) as usize] * (1.0 - fy)
+                    + self.level[(iy1 * self.tiles_x + i) as usize] * fy
+            })
+            .collect();
+        for x in x0..x1 {
+            let gx = ((x as f32 + 0.5) / t - 0.5).clamp(0.0, (self.tiles_x - 1) as f32);
+            let ix = (gx.floor() as u32).min(self.tiles_x.saturating_sub(2));
+            let fx = gx - ix as f32;
+            let ix1 = (ix + 1).min(self.tiles_x - 1) as usize;
+            let l = col[ix as usize] * (1.0 - fx) + col[ix1] * fx;
+            out.push(conv(l));
+        }
+    }
+
+    /// The binary mask (true = foreground), for debug output and tests.
+    pub fn mask(&self, img: &GrayImage) -> Vec<bool> {
+        let (w, h) = img.dimensions();
+        let mut out = Vec::with_capacity((w * h) as usize);
+        let mut lv = Vec::new();
+        for y in 0..h {
+            self.row_levels(y, 0, w, &mut lv);
+            for x in 0..w {
+                let v = img.get_pixel(x, y)[0] as i16;
+                out.push(match self.polarity {
+                    Polarity::Dark => v < lv[x as usize],
+                    Polarity::Light => v > lv[x as usize],
+                });
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Otsu's level, as the reference the issue measured against.
+    fn otsu(img: &GrayImage) -> u8 {
+        let mut hist = [0f64; 256];
+        for p in img.pixels() {
+            hist[p[0] as usize] += 1.0;
+        }
+        let n: f64 = hist.iter().sum();
+        let total: f64 = hist.iter().enumerate().map(|(i, c)| i as f64 * c).sum();
+        let (mut wb, mut sb, mut best, mut lvl) = (0.0, 0.0, -1.0, 0u8);
+        for (t, &c) in hist.iter().enumerate() {
+            wb += c;
+            if wb == 0.0 || wb == n {
+                continue;
+            }
+            sb += t as f64 * c;
+            let mb = sb / wb;
+            let mf = (total - sb) / (n - wb);
+            let v = wb * (n - wb) * (mb - mf).powi(2);
+            if v > best {
+                best = v;
+                lvl = t as u8;
+            }
+        }
+        lvl
+    }
+
+    /// Small dark disks on a background lit from the left (220) to the right (120).
+    fn uneven() -> (GrayImage, Vec<(u32, u32)>) {
+        let (w, h) = (240u32, 120u32);
+        let centres = vec![(30, 30), (120, 60), (210, 90)];
+        let img = GrayImage::from_fn(w, h, |x, y| {
+            let bg = 220.0 - 100.0 * x as f64 / w as f64;
+            let inside = centres
+                .iter()
+                .any(|&(cx, cy)| (x as f64 - cx as f64).hypot(y as f64 - cy as f64) < 5.0);
+            image::Luma([if inside { (0.15 * bg) as u8 } else { bg as u8 }])
+        });
+        (img, centres)
+    }
+
+    #[test]
+    fn otsu_splits_the_background_but_auto_finds_the_targets() {
+        let (img, centres) = uneven();
+        let o = otsu(&img);
+        let fg_otsu = img.pixels().filter(|p| p[0] <= o).count();
+        // Otsu marks a large part of the shaded background (the targets are ~240 px)
+        assert!(fg_otsu > 2000, "otsu level {o}: {fg_otsu} px");
+        let lv = Levels::estimate(&img, Polarity::Dark, Threshold::Auto, 32);
+        let mask = lv.mask(&img);
+        let n = mask.iter().filter(|&&m| m).count();
+        let disk_px = img.pixels().filter(|p| p[0] < 50).count();
+        assert_eq!(n, disk_px);
+        for (cx, cy) in centres {
+            assert!(mask[(cy * img.width() + cx) as usize]);
+        }
+    }
+
+    #[test]
+    fn light_polarity_and_fixed_level() {
+        let mut img = GrayImage::from_pixel(40, 40, image::Luma([30]));
+        img.put_pixel(5, 5, image::Luma([220]));
+        let lv = Levels::estimate(&img, Polarity::Light, Threshold::Auto, 16);
+        assert!(lv.is_foreground(220, 5, 5));
+        assert!(!lv.is_foreground(40, 5, 5));
+        let lv = Levels::estimate(&img, Polarity::Dark, Threshold::Level(100), 16);
+        assert!(lv.is_foreground(99, 0, 0) && !lv.is_foreground(100, 0, 0));
+    }
+
+    proptest! {
+        /// The integer row levels agree with the float comparison.
+        #[test]
+        fn row_levels_match_pointwise(seed in 0u64..1000, light in any::<bool>()) {
+            use rand::{Rng, SeedableRng};
+            let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+            let img = GrayImage::from_fn(50, 37, |_, _| image::Luma([rng.gen()]));
+            let pol = if light { Polarity::Light } else { Polarity::Dark };
+            let lv = Levels::estimate(&img, pol, Threshold::Auto, 16);
+            let mask = lv.mask(&img);
+            for y in 0..37 {
+                for x in 0..50 {
+                    let v = img.get_pixel(x, y)[0];
+                    prop_assert_eq!(mask[(y * 50 + x) as usize], lv.is_foreground(v, x, y));
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,271 @@
+//! Streaming detection: frames flow from a [`FrameSource`] through a
+//! [`Detector`] on a rayon pool, and come out in frame order.
+//!
+//! At most `2 x threads` frames are in flight (read but not yet delivered),
+//! so memory is flat in the length of the recording. Image sequences are
+//! decoded on the workers; videos are decoded in order by the calling
+//! thread while the workers detect. Each frame's result depends on that
+//! frame only, and results are delivered in reading order, so the output
+//! is the same (byte for byte) with any number of threads.
+//!
+//! ```
+//! use modecap::detect::Detector;
+//! use modecap::pipeline::{run_detection, FrameOutcome, PipelineOptions};
+//! use modecap::progress::Silent;
+//! use modecap::rig::Rig;
+//! let dir = tempfile::tempdir().unwrap();
+//! for i in 0..3u32 {
+//!     let img = image::GrayImage::from_fn(48, 48, |x, y| {
+//!         let d = (x as f64 - 20.0 - i as f64).hypot(y as f64 - 24.0);
+//!         image::Luma([if d < 8.0 { 20 } else { 200 }])
+//!     });
+//!     img.save(dir.path().join(format!("f{i}.png"))).unwrap();
+//! }
+//! let rig = Rig::from_toml_str("[targets]\ndiameter_px = 16.0\n", "r.toml").unwrap();
+//! let det = Detector::from_rig(&rig).unwrap();
+//! let opts = modecap::source::SourceOptions { fps_default: Some(10.0), ..Default::default() };
+//! let mut src = modecap::source::open(dir.path(), &opts).unwrap();
+//! let mut xs = Vec::new();
+//! let stats = run_detection(src.as_mut(), &det, &PipelineOptions::default(), &Silent, &mut |o| {
+//!     if let FrameOutcome::Detected(d) = o { xs.push(d.targets[0].x_px); }
+//!     Ok(())
+//! }).unwrap();
+//! assert_eq!(stats.frames_detected, 3);
+//! assert!(xs.windows(2).all(|w| w[1] > w[0]));
+//! ```
+
+use crate::detect::{debug, Detector, FrameDetections};
+use crate::error::{Error, Result};
+use crate::progress::Progress;
+use crate::source::timing::TimingReport;
+use crate::source::{FrameSource, Pending, SourceInfo};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+/// Where and how often to write debug frames.
+#[derive(Debug, Clone)]
+pub struct DebugFrames {
+    pub dir: PathBuf,
+    /// Every N-th frame read (1 = all).
+    pub every: u64,
+}
+
+/// Pipeline settings.
+#[derive(Debug, Clone)]
+pub struct PipelineOptions {
+    /// Worker threads (1 = everything on the calling thread).
+    pub threads: usize,
+    pub debug: Option<DebugFrames>,
+}
+
+impl Default for PipelineOptions {
+    fn default() -> Self {
+        PipelineOptions {
+            threads: 1,
+            debug: None,
+        }
+    }
+}
+
+/// A frame that was not used, and why.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SkippedFrame {
+    pub frame: Option<u64>,
+    pub file: Option<PathBuf>,
+    pub reason: String,
+}
+
+/// What happened to one frame, delivered in reading order.
+#[derive(Debug, Clone)]
+pub enum FrameOutcome {
+    Detected(FrameDetections),
+    Skipped(SkippedFrame),
+}
+
+/// Totals of a run.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunStats {
+    pub source: SourceInfo,
+    /// Frames handed out by the source (decoded or not).
+    pub frames_read: u64,
+    pub frames_detected: u64,
+    pub frames_skipped: u64,
+    pub skipped: Vec<SkippedFrame>,
+    pub timing: TimingReport,
+    pub debug_frames_written: u64,
+    pub notes: Vec<String>,
+    pub cancelled: bool,
+}
+
+type WorkResult = Result<(FrameDetections, bool)>;
+
+fn work(p: Pending, detector: &Detector, debug: Option<&DebugFrames>, seq: u64) -> WorkResult {
+    let frame = p.resolve()?;
+    let write_debug = debug.is_some_and(|d| seq % d.every.max(1) == 0);
+    if let (true, Some(d)) = (write_debug, debug) {
+        let a = detector.detect(&frame.image);
+        let img = debug::render(&frame.image, &a);
+        let path = d.dir.join(format!("frame_{:06}.png", frame.frame));
+        let mut bytes = Vec::new();
+        img.write_to(
+            &mut std::io::Cursor::new(&mut bytes),
+            image::ImageFormat::Png,
+        )
+        .map_err(|e| Error::input(&path, format!("cannot encode the debug frame: {e}")))?;
+        crate::io::write_atomic(&path, &bytes)?;
+        Ok((
+            FrameDetections {
+                frame: frame.frame,
+                time_s: frame.time_s,
+                targets: a.targets,
+                rejected: a.rejected,
+                summary: a.summary,
+            },
+            true,
+        ))
+    } else {
+        Ok((detector.detect_frame(&frame), false))
+    }
+}
+
+struct Collector<'a> {
+    stats: RunStats,
+    times: Vec<(u64, f64)>,
+    sink: &'a mut dyn FnMut(FrameOutcome) -> Result<()>,
+    progress: &'a dyn Progress,
+}
+
+impl Collector<'_> {
+    fn emit(&mut self, r: WorkResult) -> Result<()> {
+        self.progress.advance(1);
+        match r {
+            Ok((d, dbg)) => {
+                self.stats.frames_detected += 1;
+                self.stats.debug_frames_written += dbg as u64;
+                self.times.push((d.frame, d.time_s));
+                (self.sink)(FrameOutcome::Detected(d))
+            }
+            Err(Error::Frame {
+                path,
+                frame,
+                message,
+            }) => {
+                let s = SkippedFrame {
+                    frame: Some(frame),
+                    file: Some(path),
+                    reason: message,
+                };
+                self.progress
+                    .note(&format!("skipped frame {frame}: {}", s.reason));
+                self.stats.frames_skipped += 1;
+                self.stats.skipped.push(s.clone());
+                (self.sink)(FrameOutcome::Skipped(s))
+            }
+            Err(e) => Err(e),
+        }
+    }
+}
+
+/// Run detection over a whole source, delivering each frame's outcome to
+/// `sink` in reading order.
+pub fn run_detection(
+    source: &mut dyn FrameSource,
+    detector: &Detector,
+    opts: &PipelineOptions,
+    progress: &dyn Progress,
+    sink: &mut dyn FnMut(FrameOutcome) -> Result<()>,
+) -> Result<RunStats> {
+    let info = source.info().clone();
+    progress.start(info.frames_hint);
+    let mut c = Collector {
+        stats: RunStats {
+            source: info.clone(),
+            frames_read: 0,
+            frames_detected: 0,
+            frames_skipped: 0,
+            skipped: Vec::new(),
+            timing: TimingReport::default(),
+            debug_frames_written: 0,
+            notes: Vec::new(),
+            cancelled: false,
+        },
+        times: Vec::new(),
+        sink,
+        progress,
+    };
+    let debug = opts.debug.as_ref();
+    if opts.threads <= 1 {
+        let mut seq = 0u64;
+        while let Some(p) = source.next_pending() {
+            if progress.cancelled() {
+                c.stats.cancelled = true;
+                break;
+            }
+            c.stats.frames_read += 1;
+            let r = work(p, detector, debug, seq);
+            seq += 1;
+            c.emit(r)?;
+        }
+    } else {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(opts.threads)
+            .build()
+            .map_err(|e| Error::invalid(format!("cannot start {} threads: {e}", opts.threads)))?;
+        let max_in_flight = 2 * opts.threads;
+        let (tx, rx) = std::sync::mpsc::channel::<(u64, WorkResult)>();
+        let mut result: Result<()> = Ok(());
+        pool.in_place_scope(|s| {
+            let mut seq = 0u64;
+            let mut next_emit = 0u64;
+            let mut buffer: BTreeMap<u64, WorkResult> = BTreeMap::new();
+            let mut exhausted = false;
+            loop {
+                while !exhausted && seq - next_emit < max_in_flight as u64 {
+                    if progress.cancelled() {
+                        c.stats.cancelled = true;
+                        exhausted = true;
+                        break;
+                    }
+                    match source.next_pending() {
+                        Some(p) => {
+                            c.stats.frames_read += 1;
+                            let tx = tx.clone();
+                            let k = seq;
+                            s.spawn(move |_| {
+                                let r = work(p, detector, debug, k);
+                                let _ = tx.send((k, r));
+                            });
+                            seq += 1;
+                        }
+                        None => exhausted = true,
+                    }
+                }
+                if next_emit == seq {
+                    break;
+                }
+                let Ok((k, r)) = rx.recv() else {
+                    result = Err(Error::invalid("a detection worker stopped unexpectedly"));
+                    break;
+                };
+                buffer.insert(k, r);
+                while let Some(r) = buffer.remove(&next_emit) {
+                    next_emit += 1;
+                    if result.is_ok() {
+                        result = c.emit(r);
+                    }
+                }
+                if result.is_err() {
+                    // stop reading; let the frames in flight finish
+                    exhausted = true;
+                }
+            }
+        });
+        result?;
+    }
+    progress.finish();
+    let mut stats = c.stats;
+    stats.timing = TimingReport::from_times(c.times, info.nominal_fps);
+    stats.notes = source.notes();
+    Ok(stats)
+}

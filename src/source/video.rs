@@ -1,0 +1,229 @@
+//! Video files through OpenCV's `VideoCapture` (FFmpeg backend): AVI
+//! (MJPG), MP4/MOV (H.264, mp4v), MKV.
+//!
+//! Frame times come from the container (`CAP_PROP_POS_MSEC` after each
+//! read), not from n / fps. Two quirks are handled:
+//! - with H.264 and B-frames, `CAP_PROP_POS_MSEC` returns 0 for the last
+//!   frames (the decoder is being flushed): a time of 0 after the first frame
+//!   is replaced by the previous time plus the nominal period, and the
+//!   report says how many times were repaired;
+//! - frames come back as 3-channel BGR even from grey files: the chosen
+//!   channel (or BT.601 luma, which leaves grey exactly grey) is taken.
+//!
+//! Why OpenCV and not `ffmpeg-next`: OpenCV is already a dependency of the
+//! default feature (calibration), and its timestamps, with the repair above,
+//! are exact on the fixtures; `ffmpeg-next` would add a second native
+//! binding for the same decoder.
+
+use super::{
+    channel_value, check_dimensions, Frame, FrameSource, Pending, SourceInfo, SourceKind,
+    SourceOptions, TimeSource,
+};
+use crate::error::{Error, Result};
+use crate::rig::Channel;
+use opencv::core::{Mat, MatTraitConst, MatTraitConstManual};
+use opencv::videoio::{self, VideoCapture, VideoCaptureTrait, VideoCaptureTraitConst};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// A video file being decoded in order.
+pub struct VideoSource {
+    info: SourceInfo,
+    cap: VideoCapture,
+    path: PathBuf,
+    index: u64,
+    last_time_s: Option<f64>,
+    repaired: u64,
+    fps: Option<f64>,
+    override_fps: Option<f64>,
+    sidecar: Option<BTreeMap<u64, f64>>,
+    channel: Channel,
+    done: bool,
+    mat: Mat,
+}
+
+// VideoCapture is used from one thread at a time (the pipeline's reader).
+unsafe impl Send for VideoSource {}
+
+fn cv(path: &Path, e: opencv::Error) -> Error {
+    Error::input(path, format!("opencv: {e}"))
+}
+
+impl VideoSource {
+    pub fn open(path: &Path, opts: &SourceOptions) -> Result<Self> {
+        let cap = VideoCapture::from_file(path, videoio::CAP_ANY).map_err(|e| cv(path, e))?;
+        if !cap.is_opened().map_err(|e| cv(path, e))? {
+            return Err(Error::input(
+                path,
+                "cannot open as a video (unknown format or corrupt file)",
+            ));
+        }
+        let w = cap
+            .get(videoio::CAP_PROP_FRAME_WIDTH)
+            .map_err(|e| cv(path, e))?;
+        let h = cap
+            .get(videoio::CAP_PROP_FRAME_HEIGHT)
+            .map_err(|e| cv(path, e))?;
+        let fps = cap.get(videoio::CAP_PROP_FPS).map_err(|e| cv(path, e))?;
+        let count = cap
+            .get(videoio::CAP_PROP_FRAME_COUNT)
+            .map_err(|e| cv(path, e))?;
+        let backend = cap.get_backend_name().unwrap_or_else(|_| "unknown".into());
+        let (w, h) = (w.max(0.0) as u32, h.max(0.0) as u32);
+        check_dimensions(path, 0, w, h, opts).map_err(|e| Error::input(path, e.to_string()))?;
+        let container_fps = (fps.is_finite() && fps > 0.0).then_some(fps);
+        let sidecar = opts
+            .timestamps
+            .as_ref()
+            .map(|p| super::timing::read_sidecar(p))
+            .transpose()?;
+        let time_source = if sidecar.is_some() {
+            TimeSource::Sidecar
+        } else if opts.fps_override.is_some() {
+            TimeSource::Rate
+        } else {
+            TimeSource::Container
+        };
+        let nominal = opts.fps_override.or(container_fps).or(opts.fps_default);
+        Ok(VideoSource {
+            info: SourceInfo {
+                path: path.to_path_buf(),
+                kind: SourceKind::Video,
+                width: w,
+                height: h,
+                frames_hint: (count.is_finite() && count > 0.0).then_some(count as u64),
+                nominal_fps: nominal,
+                time_source,
+                decoder: format!("opencv/{backend}"),
+            },
+            cap,
+            path: path.to_path_buf(),
+            index: 0,
+            last_time_s: None,
+            repaired: 0,
+            fps: container_fps.or(opts.fps_default),
+            override_fps: opts.fps_override,
+            sidecar,
+            channel: opts.channel,
+            done: false,
+            mat: Mat::default(),
+        })
+    }
+
+    fn convert(&self, frame: u64) -> Result<image::GrayImage> {
+        let m = &self.mat;
+        let ferr = |msg: String| Error::Frame {
+            path: self.path.clone(),
+            frame,
+            message: msg,
+        };
+        let (w, h) = (m.cols().max(0) as u32, m.rows().max(0) as u32);
+        if (w, h) != (self.info.width, self.info.height) {
+            return Err(ferr(format!(
+                "size {w}x{h} differs from the video's {}x{}",
+                self.info.width, self.info.height
+            )));
+        }
+        let ch = m.channels() as usize;
+        if m.depth() != opencv::core::CV_8U {
+            return Err(ferr("not an 8-bit frame".into()));
+        }
+        let mut out = Vec::with_capacity((w * h) as usize);
+        for y in 0..h as i32 {
+            let row = m.row(y).map_err(|e| ferr(e.to_string()))?;
+            let bytes = row.data_bytes().map_err(|e| ferr(e.to_string()))?;
+            let row_bytes = &bytes[..(w as usize * ch).min(bytes.len())];
+            match ch {
+                1 => out.extend_from_slice(row_bytes),
+                3 | 4 => {
+                    for p in row_bytes.chunks_exact(ch) {
+                        // OpenCV is BGR(A)
+                        out.push(channel_value(p[2], p[1], p[0], self.channel));
+                    }
+                }
+                n => return Err(ferr(format!("{n}-channel frames are not supported"))),
+            }
+        }
+        image::GrayImage::from_raw(w, h, out).ok_or_else(|| ferr("short frame buffer".into()))
+    }
+}
+
+impl FrameSource for VideoSource {
+    fn info(&self) -> &SourceInfo {
+        &self.info
+    }
+
+    fn notes(&self) -> Vec<String> {
+        let mut n = Vec::new();
+        if self.repaired > 0 {
+            n.push(format!(
+                "{} container timestamps read as 0 (decoder flush at the end of an H.264 stream) were replaced by the previous time + 1/fps",
+                self.repaired
+            ));
+        }
+        n
+    }
+
+    fn next_pending(&mut self) -> Option<Pending> {
+        if self.done {
+            return None;
+        }
+        let ok = match self.cap.read(&mut self.mat) {
+            Ok(ok) => ok,
+            Err(e) => {
+                self.done = true;
+                let frame = self.index;
+                return Some(Pending::Ready(Err(Error::Frame {
+                    path: self.path.clone(),
+                    frame,
+                    message: format!("decoder error, reading stopped: {e}"),
+                })));
+            }
+        };
+        if !ok || self.mat.empty() {
+            self.done = true;
+            return None;
+        }
+        let frame = self.index;
+        self.index += 1;
+        let pos_ms = self.cap.get(videoio::CAP_PROP_POS_MSEC).unwrap_or(f64::NAN);
+        let container = if pos_ms.is_finite() {
+            pos_ms / 1000.0
+        } else {
+            f64::NAN
+        };
+        let mut t = container;
+        if let Some(prev) = self.last_time_s {
+            if t.is_nan() || t <= 0.0 {
+                // the B-frame flush quirk (or no timestamp at all)
+                t = prev + self.fps.map(|f| 1.0 / f).unwrap_or(0.0);
+                self.repaired += 1;
+            }
+        } else if !t.is_finite() {
+            t = 0.0;
+        }
+        self.last_time_s = Some(t);
+        let time_s = if let Some(sc) = &self.sidecar {
+            match sc.get(&frame) {
+                Some(&s) => s,
+                None => {
+                    return Some(Pending::Ready(Err(Error::Frame {
+                        path: self.path.clone(),
+                        frame,
+                        message: "no time for this frame in the timestamps file".into(),
+                    })))
+                }
+            }
+        } else if let Some(f) = self.override_fps {
+            frame as f64 / f
+        } else {
+            t
+        };
+        let r = self.convert(frame).map(|image| Frame {
+            frame,
+            time_s,
+            image,
+        });
+        Some(Pending::Ready(r))
+    }
+}
