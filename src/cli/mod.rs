@@ -2,6 +2,7 @@
 
 #[cfg(feature = "opencv")]
 mod calibrate;
+mod detect;
 mod model;
 
 use clap::{Parser, Subcommand};
@@ -20,6 +21,8 @@ pub enum Command {
     /// The arm's dynamic model: modes, posture sweeps, decoupling, simulation.
     #[command(subcommand)]
     Model(model::ModelCommand),
+    /// Find the targets in every frame of a video or image sequence.
+    Detect(detect::DetectArgs),
     /// Lens distortion from checkerboard images (writes a lens file for
     /// `[camera] distortion_file`).
     #[cfg(feature = "opencv")]
@@ -30,6 +33,7 @@ pub enum Command {
 pub fn run(cli: Cli) -> anyhow::Result<i32> {
     match cli.command {
         Command::Model(m) => model::run(m),
+        Command::Detect(a) => detect::run(a),
         #[cfg(feature = "opencv")]
         Command::Calibrate(a) => calibrate::run(a),
     }
