@@ -11,6 +11,7 @@
 //!   -> modal       spectrum, decay segment, pencil + least squares, sigma, shapes
 //!   -> report      measured vs predicted (JSON, HTML, Markdown, plots)
 //! model (M, C, K, modes, sweep, decouple, simulate) is used by report and synth
+//! synth (simulate + render = the digital twin) -> frames + exact truth for tests
 //! ```
 //!
 //! # Conventions (used everywhere)
@@ -35,5 +36,6 @@ pub mod model;
 pub mod report;
 pub mod rig;
 pub mod source;
+pub mod synth;
 
 pub use error::{Error, Result};

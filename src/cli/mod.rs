@@ -1,6 +1,7 @@
 //! Subcommands, one file each. Each returns the process exit code.
 
 mod model;
+mod synth;
 
 use clap::{Parser, Subcommand};
 
@@ -18,12 +19,15 @@ pub enum Command {
     /// The arm's dynamic model: modes, posture sweeps, decoupling, simulation.
     #[command(subcommand)]
     Model(model::ModelCommand),
+    /// A synthetic lab recording of the arm (frames + exact truth): the digital twin.
+    Synth(synth::SynthArgs),
 }
 
 /// Run a parsed command line; Ok(exit code).
 pub fn run(cli: Cli) -> anyhow::Result<i32> {
     match cli.command {
         Command::Model(m) => model::run(m),
+        Command::Synth(a) => synth::run(a),
     }
 }
 

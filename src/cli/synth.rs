@@ -1,0 +1,178 @@
+//! `modecap synth ...`: a synthetic lab recording with exact truth.
+
+use anyhow::Context;
+use clap::Args;
+use modecap::rig::Rig;
+use modecap::synth::{generate, SynthSpec};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+#[derive(Debug, Args)]
+pub struct SynthArgs {
+    /// Rig file with an [arm] section ([camera] and [targets] optional).
+    #[arg(long)]
+    pub rig: PathBuf,
+    /// Posture Q, degrees, comma-separated (base first).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        required = true
+    )]
+    pub posture_deg: Vec<f64>,
+    /// q(0), rad, comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        required = true
+    )]
+    pub initial_rad: Vec<f64>,
+    /// q'(0), rad/s, comma-separated (default zero).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub initial_rad_s: Option<Vec<f64>>,
+    /// Joint torque J,AMP_NM,FREQ_HZ,DURATION_S (J counts from 1), then free decay.
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub torque: Option<Vec<f64>>,
+    #[arg(long)]
+    pub duration_s: f64,
+    /// Frame rate; frame k is exposed at t = k / F (default: the rig's [camera] fps).
+    #[arg(long)]
+    pub fps: Option<f64>,
+    /// Frame size WxH in pixels.
+    #[arg(long, default_value = "640x480")]
+    pub size: String,
+    /// Sensor noise sigma, grey levels.
+    #[arg(long, default_value_t = 0.0)]
+    pub noise: f64,
+    /// Optics blur (Gaussian sigma), pixels.
+    #[arg(long, default_value_t = 0.0)]
+    pub blur: f64,
+    /// Illumination gradient: total fractional change of the light across the frame.
+    #[arg(long, default_value_t = 0.0)]
+    pub gradient: f64,
+    /// Write the frames as JPEG of this quality (1-100) instead of PNG.
+    #[arg(long)]
+    pub jpeg_quality: Option<u8>,
+    /// Probability that a frame is dropped (never frame 0).
+    #[arg(long, default_value_t = 0.0)]
+    pub drop_fraction: f64,
+    /// Distractors that are not targets (cycling: dark blob, faint smudge, small speck).
+    #[arg(long, default_value_t = 0)]
+    pub distractors: usize,
+    /// Motion blur: exposure as a fraction of the frame interval (0 = none).
+    #[arg(long, default_value_t = 0.0)]
+    pub motion_blur: f64,
+    /// Draw the targets only, without link bars.
+    #[arg(long)]
+    pub no_links: bool,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Also write an MJPG AVI (dropped frames repeat the previous one).
+    #[arg(long)]
+    pub video: Option<PathBuf>,
+    /// Output directory (frames/, truth.csv, truth_angles.csv, truth.json).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+fn parse_size(s: &str) -> anyhow::Result<(u32, u32)> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .with_context(|| format!("--size {s}: expected WxH, e.g. 640x480"))?;
+    let w: u32 = w
+        .trim()
+        .parse()
+        .with_context(|| format!("--size {s}: bad width"))?;
+    let h: u32 = h
+        .trim()
+        .parse()
+        .with_context(|| format!("--size {s}: bad height"))?;
+    Ok((w, h))
+}
+
+pub fn run(a: SynthArgs) -> anyhow::Result<i32> {
+    let rig = Rig::load(&a.rig)?;
+    let arm = rig.arm()?;
+    let n = arm.dof();
+    super::check_len("posture-deg", &a.posture_deg, n)?;
+    super::check_len("initial-rad", &a.initial_rad, n)?;
+    let qd0 = a.initial_rad_s.clone().unwrap_or_else(|| vec![0.0; n]);
+    super::check_len("initial-rad-s", &qd0, n)?;
+    let torque = a
+        .torque
+        .as_deref()
+        .map(super::model::parse_torque)
+        .transpose()?;
+    let fps = match a.fps.or(rig.camera.as_ref().and_then(|c| c.fps)) {
+        Some(f) => f,
+        None => anyhow::bail!("--fps is needed (the rig's [camera] gives no fps)"),
+    };
+    let (w, h) = parse_size(&a.size)?;
+    let mut spec = SynthSpec::new(
+        a.posture_deg.iter().map(|v| v.to_radians()).collect(),
+        a.initial_rad.clone(),
+        a.duration_s,
+        fps,
+    );
+    spec.initial_rad_s = qd0;
+    spec.torque = torque;
+    spec.width_px = w;
+    spec.height_px = h;
+    spec.noise_grey = a.noise;
+    spec.blur_px = a.blur;
+    spec.gradient = a.gradient;
+    spec.jpeg_quality = a.jpeg_quality;
+    spec.drop_fraction = a.drop_fraction;
+    spec.distractors = a.distractors;
+    spec.motion_blur = a.motion_blur;
+    spec.draw_links = !a.no_links;
+    spec.seed = a.seed;
+    spec.video = a.video.clone();
+
+    let bar = if std::io::stderr().is_terminal() {
+        let b = indicatif::ProgressBar::new(0);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{msg} [{bar:40}] {pos}/{len} frames ({per_sec}, {eta})",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+        );
+        b.set_message("rendering");
+        b
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let progress = |done: u64, total: u64| {
+        if bar.length() != Some(total) {
+            bar.set_length(total);
+        }
+        bar.set_position(bar.position().max(done));
+    };
+    let s = generate(&rig, &spec, &a.out, &progress).context("synth failed")?;
+    bar.finish_and_clear();
+    eprintln!(
+        "wrote {} frames ({} dropped) of {}x{} to {}; camera {:.3} px/m, origin ({:.2}, {:.2}) px, rotation {:.3} deg; target diameter {:.2} px",
+        s.frames_written,
+        s.dropped_frames.len(),
+        w,
+        h,
+        s.out_dir.join("frames").display(),
+        s.camera.scale_px_per_m,
+        s.camera.origin_px[0],
+        s.camera.origin_px[1],
+        s.camera.rotation_rad.to_degrees(),
+        2.0 * s.disk_radius_px,
+    );
+    if let Some(v) = &s.video {
+        eprintln!("wrote the video {}", v.display());
+    }
+    if s.targets_outside_frame > 0 {
+        eprintln!(
+            "warning: {} target disks (frame x target) are not wholly inside the image",
+            s.targets_outside_frame
+        );
+    }
+    Ok(0)
+}

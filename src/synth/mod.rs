@@ -1,0 +1,529 @@
+//! The digital twin: synthetic lab recordings of the arm with exact truth.
+//!
+//! [`generate`] simulates the nonlinear model at the rig's parameters
+//! ([`scenario`]), films it from above ([`render`]) and writes:
+//!
+//! - `DIR/frames/frame_000000.png ...` (`.jpg` with a JPEG quality): one file
+//!   per recorded frame, numbered by frame; dropped frames leave gaps;
+//! - optionally an MJPG `.avi` (feature `opencv`), where a dropped frame is a
+//!   repeat of the previous one, as an analog capture card writes it;
+//! - `DIR/truth.csv`: `frame,time_s,target,x_px,y_px` for every recorded
+//!   frame (target 0 = base pivot, then each joint, the tip last);
+//! - `DIR/truth_angles.csv`: `frame,time_s,q1_rad,...`, the simulated local
+//!   joint angles at every frame time (dropped or not);
+//! - `DIR/truth.json`: posture, the model's modes, the camera, the spec.
+//!
+//! Every file is written atomically. Output is a function of the rig and the
+//! spec alone: every frame's noise has its own seed, so the thread count does
+//! not change a byte.
+//!
+//! ```no_run
+//! use modecap::rig::Rig;
+//! use modecap::synth::{generate, SynthSpec};
+//! let rig = Rig::load("calibration/thesis-2link.toml")?;
+//! let mut spec = SynthSpec::new(vec![0.0, 131.38f64.to_radians()], vec![0.05, 0.03], 4.0, 29.0);
+//! spec.noise_grey = 2.0;
+//! let summary = generate(&rig, &spec, std::path::Path::new("/tmp/twin"), &|_, _| {})?;
+//! assert_eq!(summary.frames_written + summary.dropped_frames.len(), summary.frame_count);
+//! # Ok::<(), modecap::Error>(())
+//! ```
+
+pub mod render;
+pub mod scenario;
+
+use crate::error::{Error, Result};
+use crate::io::{write_atomic, write_atomic_with};
+use crate::kinematics::calibration::CameraModel;
+use crate::model::modes::{modal_model, ModalModel};
+use crate::model::simulate::Torque;
+use crate::rig::Rig;
+use image::GrayImage;
+use rayon::prelude::*;
+use render::{Distractor, Palette, RenderParams, Renderer};
+use scenario::{stream_seed, Scenario, Stream};
+use serde::Serialize;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// What to record.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SynthSpec {
+    /// Posture Q (rad), base first.
+    pub posture_rad: Vec<f64>,
+    /// q(0) (rad).
+    pub initial_rad: Vec<f64>,
+    /// q'(0) (rad/s).
+    pub initial_rad_s: Vec<f64>,
+    /// Optional sinusoidal joint torque (then free decay).
+    pub torque: Option<Torque>,
+    pub duration_s: f64,
+    /// Frame k is exposed at t = k / fps.
+    pub fps: f64,
+    pub width_px: u32,
+    pub height_px: u32,
+    /// Sensor noise sigma, grey levels.
+    pub noise_grey: f64,
+    /// Optics blur sigma, pixels.
+    pub blur_px: f64,
+    /// Total fractional change of the illumination across the frame.
+    pub gradient: f64,
+    /// Write frames as JPEG of this quality (1-100) instead of PNG.
+    pub jpeg_quality: Option<u8>,
+    /// Probability that a frame (other than frame 0) is dropped.
+    pub drop_fraction: f64,
+    /// Number of distractors (cycling blob, smudge, speck).
+    pub distractors: usize,
+    /// Exposure time as a fraction of the frame interval (0 = no motion blur).
+    pub motion_blur: f64,
+    pub seed: u64,
+    /// Also write an MJPG AVI here (feature `opencv`).
+    pub video: Option<PathBuf>,
+    /// Grey levels of background, links and disks.
+    pub palette: Palette,
+    /// Draw the links (off: targets only).
+    pub draw_links: bool,
+}
+
+impl SynthSpec {
+    /// A clean recording (no noise, blur, gradient, drops or distractors),
+    /// 640x480, seed 0, free decay from `initial_rad` at rest.
+    pub fn new(posture_rad: Vec<f64>, initial_rad: Vec<f64>, duration_s: f64, fps: f64) -> Self {
+        let n = posture_rad.len();
+        SynthSpec {
+            posture_rad,
+            initial_rad,
+            initial_rad_s: vec![0.0; n],
+            torque: None,
+            duration_s,
+            fps,
+            width_px: 640,
+            height_px: 480,
+            noise_grey: 0.0,
+            blur_px: 0.0,
+            gradient: 0.0,
+            jpeg_quality: None,
+            drop_fraction: 0.0,
+            distractors: 0,
+            motion_blur: 0.0,
+            seed: 0,
+            video: None,
+            palette: Palette::default(),
+            draw_links: true,
+        }
+    }
+
+    /// Check every value; errors name the option.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |name: &str, msg: String| Err(Error::invalid(format!("{name}: {msg}")));
+        if !(self.duration_s.is_finite() && self.duration_s > 0.0) {
+            return bad(
+                "duration",
+                format!("must be positive, got {} s", self.duration_s),
+            );
+        }
+        if !(self.fps.is_finite() && self.fps > 0.0) {
+            return bad("fps", format!("must be positive, got {}", self.fps));
+        }
+        if !(16..=16384).contains(&self.width_px) || !(16..=16384).contains(&self.height_px) {
+            return bad(
+                "size",
+                format!(
+                    "width and height must be 16 to 16384 px, got {}x{}",
+                    self.width_px, self.height_px
+                ),
+            );
+        }
+        if !(self.noise_grey.is_finite() && self.noise_grey >= 0.0) {
+            return bad(
+                "noise",
+                format!("must be >= 0 grey levels, got {}", self.noise_grey),
+            );
+        }
+        if !(self.blur_px.is_finite() && (0.0..=50.0).contains(&self.blur_px)) {
+            return bad("blur", format!("must be 0 to 50 px, got {}", self.blur_px));
+        }
+        if !(self.gradient.is_finite() && (0.0..1.9).contains(&self.gradient)) {
+            return bad(
+                "gradient",
+                format!(
+                    "must be 0 to 1.9 (a fraction of the light), got {}",
+                    self.gradient
+                ),
+            );
+        }
+        if let Some(q) = self.jpeg_quality {
+            if !(1..=100).contains(&q) {
+                return bad("jpeg-quality", format!("must be 1 to 100, got {q}"));
+            }
+        }
+        if !(self.drop_fraction.is_finite() && (0.0..1.0).contains(&self.drop_fraction)) {
+            return bad(
+                "drop-fraction",
+                format!("must be 0 to below 1, got {}", self.drop_fraction),
+            );
+        }
+        if self.distractors > 60 {
+            return bad(
+                "distractors",
+                format!("at most 60, got {}", self.distractors),
+            );
+        }
+        if !(self.motion_blur.is_finite() && (0.0..=1.0).contains(&self.motion_blur)) {
+            return bad(
+                "motion-blur",
+                format!(
+                    "must be 0 to 1 (a fraction of the frame interval), got {}",
+                    self.motion_blur
+                ),
+            );
+        }
+        let frames = self.duration_s * self.fps;
+        if frames > 10_000_000.0 {
+            return bad("duration", format!("{frames:.0} frames is too many"));
+        }
+        Ok(())
+    }
+
+    /// File extension of the frames.
+    pub fn frame_extension(&self) -> &'static str {
+        if self.jpeg_quality.is_some() {
+            "jpg"
+        } else {
+            "png"
+        }
+    }
+}
+
+/// The path of frame `frame` under `out_dir`.
+pub fn frame_path(out_dir: &Path, frame: u64, extension: &str) -> PathBuf {
+    out_dir
+        .join("frames")
+        .join(format!("frame_{frame:06}.{extension}"))
+}
+
+/// What [`generate`] did.
+#[derive(Debug, Clone, Serialize)]
+pub struct SynthSummary {
+    pub out_dir: PathBuf,
+    /// Simulated frames (recorded + dropped).
+    pub frame_count: usize,
+    /// Frame files written.
+    pub frames_written: usize,
+    pub dropped_frames: Vec<u64>,
+    pub camera: CameraModel,
+    pub disk_radius_px: f64,
+    /// (frame, target) pairs whose disk is not wholly inside the image: the
+    /// truth still lists them, a detector cannot see them whole.
+    pub targets_outside_frame: usize,
+    pub distractors: Vec<Distractor>,
+    pub video: Option<PathBuf>,
+}
+
+#[derive(Serialize)]
+struct TruthJson<'a> {
+    generator: String,
+    conventions: &'static str,
+    rig_name: &'a str,
+    rig_path: &'a Path,
+    arm: &'a crate::model::Arm,
+    posture_rad: &'a [f64],
+    posture_deg: Vec<f64>,
+    /// The linearised model at the posture: M, K, C, natural frequencies,
+    /// damping ratios and mass-normalised shapes.
+    model: &'a ModalModel,
+    camera: &'a CameraModel,
+    width_px: u32,
+    height_px: u32,
+    target_count: usize,
+    target_diameter_px: f64,
+    frame_count: usize,
+    frames_pattern: String,
+    dropped_frames: &'a [u64],
+    targets_outside_frame: usize,
+    gradient_angle_rad: f64,
+    distractors: &'a [Distractor],
+    motion_blur_samples: usize,
+    video: Option<&'a Path>,
+    spec: &'a SynthSpec,
+}
+
+const CONVENTIONS: &str = "pixel centres at integer coordinates, pixel (0,0) covers [-0.5,0.5)^2, \
+x right, y down in the image; world metres, x right, y up as seen from the camera; \
+target 0 = base pivot, then each joint, the tip last; q = local relative joint angles about the posture";
+
+/// Frames rendered together: bounds memory while keeping the video in order.
+const CHUNK_FRAMES: usize = 64;
+
+/// Generate a recording into `out_dir`. `progress(done, total)` is called
+/// after every rendered frame, from any thread.
+pub fn generate(
+    rig: &Rig,
+    spec: &SynthSpec,
+    out_dir: &Path,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> Result<SynthSummary> {
+    let sc = scenario::build(rig, spec)?;
+    let arm = rig.arm()?;
+    let modes = modal_model(arm, &spec.posture_rad)?;
+    #[cfg(not(feature = "opencv"))]
+    if let Some(v) = &spec.video {
+        return Err(Error::input(
+            v,
+            "writing a video needs the `opencv` feature (this build has none)",
+        ));
+    }
+    let frames_dir = out_dir.join("frames");
+    std::fs::create_dir_all(&frames_dir).map_err(|e| Error::io(&frames_dir, e))?;
+
+    let renderer = Renderer::new(RenderParams {
+        width_px: spec.width_px,
+        height_px: spec.height_px,
+        disk_radius_px: sc.disk_radius_px,
+        palette: spec.palette,
+        draw_links: spec.draw_links,
+        gradient: spec.gradient,
+        gradient_angle_rad: sc.gradient_angle_rad,
+        blur_px: spec.blur_px,
+        noise_grey: spec.noise_grey,
+        distractors: sc.distractors.clone(),
+    });
+
+    let total = sc.targets_px.len();
+    let dropped: std::collections::HashSet<u64> = sc.dropped.iter().copied().collect();
+    let ext = spec.frame_extension();
+    let done = AtomicU64::new(0);
+    #[cfg(feature = "opencv")]
+    let mut video = match &spec.video {
+        Some(p) => Some(video::AviWriter::create(
+            p,
+            spec.fps,
+            spec.width_px,
+            spec.height_px,
+        )?),
+        None => None,
+    };
+    #[cfg(feature = "opencv")]
+    let mut last_video_frame: Option<GrayImage> = None;
+
+    for start in (0..total).step_by(CHUNK_FRAMES) {
+        let end = (start + CHUNK_FRAMES).min(total);
+        let keep_images = spec.video.is_some();
+        let rendered: Vec<Result<Option<GrayImage>>> = (start..end)
+            .into_par_iter()
+            .map(|k| {
+                let frame = k as u64;
+                if dropped.contains(&frame) {
+                    progress(done.fetch_add(1, Ordering::Relaxed) + 1, total as u64);
+                    return Ok(None);
+                }
+                let img = render_frame(&renderer, &sc, k, spec.seed);
+                let path = frame_path(out_dir, frame, ext);
+                let bytes = encode(&img, spec.jpeg_quality, &path)?;
+                write_atomic(&path, &bytes)?;
+                progress(done.fetch_add(1, Ordering::Relaxed) + 1, total as u64);
+                Ok(if keep_images { Some(img) } else { None })
+            })
+            .collect();
+        #[cfg(feature = "opencv")]
+        for r in rendered {
+            let img = r?;
+            if let Some(v) = video.as_mut() {
+                // a dropped frame repeats the previous one (frame 0 is never dropped)
+                if let Some(img) = img {
+                    last_video_frame = Some(img);
+                }
+                if let Some(img) = &last_video_frame {
+                    v.write(img)?;
+                }
+            }
+        }
+        #[cfg(not(feature = "opencv"))]
+        for r in rendered {
+            r?;
+        }
+    }
+    #[cfg(feature = "opencv")]
+    if let Some(v) = video {
+        v.finish()?;
+    }
+
+    write_truth(rig, spec, &sc, out_dir)?;
+    let json = TruthJson {
+        generator: format!("modecap {} synth", env!("CARGO_PKG_VERSION")),
+        conventions: CONVENTIONS,
+        rig_name: &rig.name,
+        rig_path: &rig.path,
+        arm,
+        posture_rad: &spec.posture_rad,
+        posture_deg: spec.posture_rad.iter().map(|v| v.to_degrees()).collect(),
+        model: &modes,
+        camera: &sc.camera,
+        width_px: spec.width_px,
+        height_px: spec.height_px,
+        target_count: arm.dof() + 1,
+        target_diameter_px: 2.0 * sc.disk_radius_px,
+        frame_count: total,
+        frames_pattern: format!("frames/frame_{{frame:06}}.{ext}"),
+        dropped_frames: &sc.dropped,
+        targets_outside_frame: sc.targets_outside_frame,
+        gradient_angle_rad: sc.gradient_angle_rad,
+        distractors: &sc.distractors,
+        motion_blur_samples: 2 * sc.exposure_half_substeps + 1,
+        video: spec.video.as_deref(),
+        spec,
+    };
+    let text = serde_json::to_string_pretty(&json)
+        .map_err(|e| Error::invalid(format!("truth.json: {e}")))?;
+    write_atomic(&out_dir.join("truth.json"), text.as_bytes())?;
+
+    Ok(SynthSummary {
+        out_dir: out_dir.to_path_buf(),
+        frame_count: total,
+        frames_written: total - sc.dropped.len(),
+        dropped_frames: sc.dropped.clone(),
+        camera: sc.camera,
+        disk_radius_px: sc.disk_radius_px,
+        targets_outside_frame: sc.targets_outside_frame,
+        distractors: sc.distractors.clone(),
+        video: spec.video.clone(),
+    })
+}
+
+/// Render frame `k` of a scenario (noise seeded by the spec's seed and `k`).
+pub fn render_frame(renderer: &Renderer, sc: &Scenario, k: usize, seed: u64) -> GrayImage {
+    let poses = sc.exposure_poses(k);
+    renderer.render(&poses, stream_seed(seed, Stream::Noise, k as u64))
+}
+
+fn encode(img: &GrayImage, jpeg_quality: Option<u8>, path: &Path) -> Result<Vec<u8>> {
+    let mut bytes = Vec::new();
+    let r = match jpeg_quality {
+        Some(q) => {
+            image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, q).encode_image(img)
+        }
+        None => img.write_with_encoder(image::codecs::png::PngEncoder::new(&mut bytes)),
+    };
+    r.map_err(|e| Error::input(path, format!("encoding failed: {e}")))?;
+    Ok(bytes)
+}
+
+fn write_truth(rig: &Rig, spec: &SynthSpec, sc: &Scenario, out_dir: &Path) -> Result<()> {
+    let _ = rig;
+    let dropped: std::collections::HashSet<u64> = sc.dropped.iter().copied().collect();
+    let resp = &sc.response;
+    write_atomic_with(&out_dir.join("truth.csv"), |w| {
+        writeln!(w, "frame,time_s,target,x_px,y_px")?;
+        for (k, pose) in sc.targets_px.iter().enumerate() {
+            if dropped.contains(&(k as u64)) {
+                continue;
+            }
+            let t = resp.time_s.get(k).copied().unwrap_or(k as f64 / spec.fps);
+            for (j, p) in pose.iter().enumerate() {
+                writeln!(w, "{k},{t},{j},{},{}", p[0], p[1])?;
+            }
+        }
+        Ok(())
+    })?;
+    write_atomic_with(&out_dir.join("truth_angles.csv"), |w| {
+        write!(w, "frame,time_s")?;
+        for i in 1..=spec.posture_rad.len() {
+            write!(w, ",q{i}_rad")?;
+        }
+        writeln!(w)?;
+        for (k, (t, q)) in resp.time_s.iter().zip(&resp.q_rad).enumerate() {
+            write!(w, "{k},{t}")?;
+            for v in q {
+                write!(w, ",{v}")?;
+            }
+            writeln!(w)?;
+        }
+        Ok(())
+    })
+}
+
+#[cfg(feature = "opencv")]
+mod video {
+    use crate::error::{Error, Result};
+    use image::GrayImage;
+    use opencv::core::{Mat, Size};
+    use opencv::prelude::*;
+    use opencv::{imgproc, videoio};
+    use std::path::{Path, PathBuf};
+
+    /// An MJPG AVI written under a temporary name and renamed when finished.
+    pub struct AviWriter {
+        writer: videoio::VideoWriter,
+        tmp: PathBuf,
+        path: PathBuf,
+        bgr: Mat,
+    }
+
+    fn cv(path: &Path, e: opencv::Error) -> Error {
+        Error::input(path, format!("opencv: {e}"))
+    }
+
+    impl AviWriter {
+        pub fn create(path: &Path, fps: f64, w: u32, h: u32) -> Result<AviWriter> {
+            if let Some(dir) = path.parent() {
+                if !dir.as_os_str().is_empty() {
+                    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+                }
+            }
+            let name = path
+                .file_name()
+                .map(|f| f.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "video".into());
+            let tmp = path.with_file_name(format!(".{name}.tmp-{}.avi", std::process::id()));
+            let fourcc =
+                videoio::VideoWriter::fourcc('M', 'J', 'P', 'G').map_err(|e| cv(path, e))?;
+            let mut writer = videoio::VideoWriter::new(
+                tmp.as_os_str(),
+                fourcc,
+                fps,
+                Size::new(w as i32, h as i32),
+                true,
+            )
+            .map_err(|e| cv(path, e))?;
+            if !writer.is_opened().map_err(|e| cv(path, e))? {
+                return Err(Error::input(
+                    path,
+                    "opencv could not open an MJPG AVI writer",
+                ));
+            }
+            let _ = writer.set(videoio::VIDEOWRITER_PROP_QUALITY, 90.0);
+            Ok(AviWriter {
+                writer,
+                tmp,
+                path: path.to_path_buf(),
+                bgr: Mat::default(),
+            })
+        }
+
+        pub fn write(&mut self, img: &GrayImage) -> Result<()> {
+            let grey =
+                Mat::new_rows_cols_with_data(img.height() as i32, img.width() as i32, img.as_raw())
+                    .map_err(|e| cv(&self.path, e))?;
+            imgproc::cvt_color(&grey, &mut self.bgr, imgproc::COLOR_GRAY2BGR, 0)
+                .map_err(|e| cv(&self.path, e))?;
+            self.writer.write(&self.bgr).map_err(|e| cv(&self.path, e))
+        }
+
+        pub fn finish(mut self) -> Result<()> {
+            self.writer.release().map_err(|e| cv(&self.path, e))?;
+            let f = std::fs::File::open(&self.tmp).map_err(|e| Error::io(&self.tmp, e))?;
+            f.sync_all().map_err(|e| Error::io(&self.tmp, e))?;
+            std::fs::rename(&self.tmp, &self.path).map_err(|e| {
+                let _ = std::fs::remove_file(&self.tmp);
+                Error::io(&self.path, e)
+            })
+        }
+    }
+
+    impl Drop for AviWriter {
+        fn drop(&mut self) {
+            let _ = self.writer.release();
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}

@@ -1,0 +1,731 @@
+//! Rendering one frame of the digital twin.
+//!
+//! The image model, in the order light goes through it:
+//!
+//! 1. **Reflectance** of the scene (0-255 grey levels under uniform light):
+//!    the lit background, static distractors, the links as lighter grey bars
+//!    from target centre to target centre, and the dark target disks on top.
+//!    Disks are anti-aliased *exactly*: each pixel gets the area of the disk
+//!    inside its square (analytic, [`disk_coverage`]), so the grey-level
+//!    centroid of an isolated disk is its true centre.
+//! 2. **Illumination**: an optional linear gradient multiplies the
+//!    reflectance (`1 +- gradient / 2` from one side of the frame to the other).
+//! 3. **Optics**: a separable Gaussian blur (`blur_px` = sigma, clamp-to-edge).
+//! 4. **Sensor**: additive Gaussian noise (`noise_grey` = sigma in grey levels),
+//!    then rounding to 8 bits with clipping to 0-255.
+//!
+//! Pixel centres are at integer coordinates, pixel (i, j) covers
+//! [i - 0.5, i + 0.5) x [j - 0.5, j + 0.5), y points down (see the crate
+//! docs and [`crate::kinematics::calibration`]).
+//!
+//! Only the arm moves, so the blurred static scene is computed once; each frame
+//! re-renders and re-blurs only the rectangle around the arm (blur is linear
+//! and local, so this is exactly the full-frame result), then adds noise.
+
+use image::GrayImage;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::Serialize;
+
+/// Grey levels (reflectance under uniform light, 0-255) of the scene.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Palette {
+    /// The lit table top.
+    pub background_grey: f32,
+    /// The links (aluminium bars, lighter than the targets).
+    pub link_grey: f32,
+    /// The black target disks.
+    pub disk_grey: f32,
+    /// Width of a link bar as a fraction of the target diameter.
+    pub link_width_frac: f64,
+}
+
+impl Default for Palette {
+    fn default() -> Self {
+        Palette {
+            background_grey: 200.0,
+            link_grey: 150.0,
+            disk_grey: 30.0,
+            link_width_frac: 0.45,
+        }
+    }
+}
+
+/// The kind of a distractor (something dark that is not a target).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DistractorKind {
+    /// A large dark ellipse, as dark as a target but several times its area.
+    Blob,
+    /// A faint, soft-edged darkening (a stain on the table, a shadow).
+    Smudge,
+    /// A small dark speck, a fraction of a target's area.
+    Speck,
+}
+
+/// A static distractor, placed away from every target at every frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Distractor {
+    pub kind: DistractorKind,
+    pub x_px: f64,
+    pub y_px: f64,
+    /// Semi-axes of the ellipse.
+    pub semi_major_px: f64,
+    pub semi_minor_px: f64,
+    pub angle_rad: f64,
+    /// Grey level at the centre (Blob, Speck) or darkening depth (Smudge).
+    pub grey: f32,
+}
+
+impl Distractor {
+    /// Radius of a circle that holds the whole distractor, its soft edge included.
+    pub fn extent_px(&self) -> f64 {
+        match self.kind {
+            DistractorKind::Smudge => 2.5 * self.semi_major_px,
+            _ => self.semi_major_px + 1.0,
+        }
+    }
+}
+
+/// Everything about the image that does not change from frame to frame.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RenderParams {
+    pub width_px: u32,
+    pub height_px: u32,
+    pub disk_radius_px: f64,
+    pub palette: Palette,
+    /// Draw link bars between consecutive targets.
+    pub draw_links: bool,
+    /// Total fractional change of the illumination across the frame (0 = uniform).
+    pub gradient: f64,
+    /// Direction of increasing light, radians from the image x axis (y down).
+    pub gradient_angle_rad: f64,
+    /// Optics: Gaussian sigma in pixels (0 = sharp).
+    pub blur_px: f64,
+    /// Sensor noise sigma in grey levels (0 = none).
+    pub noise_grey: f64,
+    pub distractors: Vec<Distractor>,
+}
+
+/// Area of the disk (centre `c`, radius `r`) inside the pixel square
+/// centred on (`px`, `py`): exact, by integrating the chord lengths.
+///
+/// ```
+/// use modecap::synth::render::disk_coverage;
+/// assert!((disk_coverage(0.0, 0.0, [0.0, 0.0], 5.0) - 1.0).abs() < 1e-12);
+/// assert!(disk_coverage(9.0, 0.0, [0.0, 0.0], 5.0) == 0.0);
+/// // a pixel half covered by a huge disk whose edge passes through its centre
+/// assert!((disk_coverage(1000.0, 0.0, [0.0, 0.0], 1000.0) - 0.5).abs() < 1e-6);
+/// ```
+pub fn disk_coverage(px: f64, py: f64, c: [f64; 2], r: f64) -> f64 {
+    let x0 = px - 0.5 - c[0];
+    let x1 = px + 0.5 - c[0];
+    let y0 = py - 0.5 - c[1];
+    let y1 = py + 0.5 - c[1];
+    if x1 <= -r || x0 >= r || y1 <= -r || y0 >= r {
+        return 0.0;
+    }
+    // fully inside: the farthest corner is inside the circle
+    let fx = x0.abs().max(x1.abs());
+    let fy = y0.abs().max(y1.abs());
+    if fx * fx + fy * fy <= r * r {
+        return 1.0;
+    }
+    (below_integral(x0, x1, y1, r) - below_integral(x0, x1, y0, r)).clamp(0.0, 1.0)
+}
+
+/// int_0^x sqrt(r^2 - t^2) dt for |x| <= r.
+fn half_chord_antiderivative(x: f64, r: f64) -> f64 {
+    let x = x.clamp(-r, r);
+    0.5 * (x * (r * r - x * x).max(0.0).sqrt() + r * r * (x / r).asin())
+}
+
+/// Area of the disk (centred at 0, radius r) with a <= x <= b and y <= yl.
+fn below_integral(a: f64, b: f64, yl: f64, r: f64) -> f64 {
+    let a = a.max(-r);
+    let b = b.min(r);
+    if b <= a {
+        return 0.0;
+    }
+    if yl >= r {
+        // the whole chord: 2 h(x)
+        return 2.0 * (half_chord_antiderivative(b, r) - half_chord_antiderivative(a, r));
+    }
+    if yl <= -r {
+        return 0.0;
+    }
+    // h(x) = sqrt(r^2 - x^2); xs where h(xs) = |yl|
+    let xs = (r * r - yl * yl).max(0.0).sqrt();
+    let g = |x: f64| half_chord_antiderivative(x, r);
+    // on |x| < xs the chord is cut by the line: length yl + h(x)
+    let inner = |lo: f64, hi: f64| -> f64 {
+        let lo = lo.max(-xs);
+        let hi = hi.min(xs);
+        if hi <= lo {
+            0.0
+        } else {
+            yl * (hi - lo) + g(hi) - g(lo)
+        }
+    };
+    let mut area = inner(a, b);
+    if yl > 0.0 {
+        // on |x| >= xs the whole chord lies below the line: 2 h(x)
+        let outer = |lo: f64, hi: f64| -> f64 {
+            if hi <= lo {
+                0.0
+            } else {
+                2.0 * (g(hi) - g(lo))
+            }
+        };
+        area += outer(a, b.min(-xs)) + outer(a.max(xs), b);
+    }
+    area
+}
+
+/// An axis-aligned pixel rectangle, half-open: [x0, x1) x [y0, y1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Rect {
+    pub x0: usize,
+    pub y0: usize,
+    pub x1: usize,
+    pub y1: usize,
+}
+
+impl Rect {
+    fn width(&self) -> usize {
+        self.x1 - self.x0
+    }
+    fn height(&self) -> usize {
+        self.y1 - self.y0
+    }
+    fn is_empty(&self) -> bool {
+        self.x1 <= self.x0 || self.y1 <= self.y0
+    }
+}
+
+/// The pixel rectangle holding [xmin, xmax] x [ymin, ymax] grown by `margin`,
+/// clipped to the image.
+fn rect_around(
+    xmin: f64,
+    xmax: f64,
+    ymin: f64,
+    ymax: f64,
+    margin: f64,
+    w: usize,
+    h: usize,
+) -> Rect {
+    let clip = |v: f64, n: usize| -> usize {
+        if v.is_nan() || v <= 0.0 {
+            0
+        } else if v >= n as f64 {
+            n
+        } else {
+            v as usize
+        }
+    };
+    Rect {
+        x0: clip((xmin - margin).floor(), w),
+        y0: clip((ymin - margin).floor(), h),
+        x1: clip((xmax + margin).ceil() + 1.0, w),
+        y1: clip((ymax + margin).ceil() + 1.0, h),
+    }
+}
+
+/// A float image restricted to a rectangle of the full frame.
+struct Patch {
+    rect: Rect,
+    data: Vec<f32>,
+}
+
+impl Patch {
+    fn stride(&self) -> usize {
+        self.rect.width()
+    }
+}
+
+/// Gaussian kernel, radius ceil(4 sigma), normalised to sum 1.
+fn gaussian_kernel(sigma: f64) -> Vec<f32> {
+    if sigma <= 0.0 {
+        return vec![1.0];
+    }
+    let radius = (4.0 * sigma).ceil() as i64;
+    let mut k: Vec<f64> = (-radius..=radius)
+        .map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp())
+        .collect();
+    let s: f64 = k.iter().sum();
+    for v in &mut k {
+        *v /= s;
+    }
+    k.into_iter().map(|v| v as f32).collect()
+}
+
+/// Blur `patch` in place with clamp-to-edge at the patch borders. Callers
+/// make the patch extend a kernel radius beyond the pixels they keep, or to
+/// the image border (where clamping is the image's own edge rule).
+fn blur_patch(patch: &mut Patch, kernel: &[f32], scratch: &mut Vec<f32>) {
+    if kernel.len() <= 1 || patch.rect.is_empty() {
+        return;
+    }
+    let w = patch.rect.width();
+    let h = patch.rect.height();
+    let r = kernel.len() / 2;
+    scratch.clear();
+    scratch.resize(w * h, 0.0);
+    // horizontal: data -> scratch
+    for y in 0..h {
+        let row = &patch.data[y * w..(y + 1) * w];
+        let out = &mut scratch[y * w..(y + 1) * w];
+        for (x, o) in out.iter_mut().enumerate() {
+            let mut acc = 0.0f32;
+            if x >= r && x + r < w {
+                let src = &row[x - r..=x + r];
+                for (kv, sv) in kernel.iter().zip(src) {
+                    acc += kv * sv;
+                }
+            } else {
+                for (i, kv) in kernel.iter().enumerate() {
+                    let xi = (x + i).saturating_sub(r).min(w - 1);
+                    acc += kv * row[xi];
+                }
+            }
+            *o = acc;
+        }
+    }
+    // vertical: scratch -> data
+    for y in 0..h {
+        let out = &mut patch.data[y * w..(y + 1) * w];
+        out.fill(0.0);
+        for (i, kv) in kernel.iter().enumerate() {
+            let yi = (y + i).saturating_sub(r).min(h - 1);
+            let src = &scratch[yi * w..(yi + 1) * w];
+            for (o, s) in out.iter_mut().zip(src) {
+                *o += kv * s;
+            }
+        }
+    }
+}
+
+/// The static part of the scene and the per-frame renderer.
+#[derive(Debug, Clone)]
+pub struct Renderer {
+    params: RenderParams,
+    /// Reflectance of the static scene (background + distractors), full frame.
+    static_reflectance: Vec<f32>,
+    /// Illumination factor per pixel (1 without a gradient).
+    illumination: Vec<f32>,
+    /// Blurred radiance of the static scene.
+    static_blurred: Vec<f32>,
+    kernel: Vec<f32>,
+}
+
+/// One pose of the arm in the image: target centres, base pivot first.
+pub type Pose = [[f64; 2]];
+
+impl Renderer {
+    /// Precompute the static scene.
+    pub fn new(params: RenderParams) -> Renderer {
+        let w = params.width_px as usize;
+        let h = params.height_px as usize;
+        let bg = params.palette.background_grey;
+        let mut refl = vec![bg; w * h];
+        for d in &params.distractors {
+            paint_distractor(&mut refl, w, h, d);
+        }
+        let illumination = illumination_field(&params);
+        let kernel = gaussian_kernel(params.blur_px);
+        let mut full = Patch {
+            rect: Rect {
+                x0: 0,
+                y0: 0,
+                x1: w,
+                y1: h,
+            },
+            data: refl.iter().zip(&illumination).map(|(r, l)| r * l).collect(),
+        };
+        let mut scratch = Vec::new();
+        blur_patch(&mut full, &kernel, &mut scratch);
+        Renderer {
+            params,
+            static_reflectance: refl,
+            illumination,
+            static_blurred: full.data,
+            kernel,
+        }
+    }
+
+    pub fn params(&self) -> &RenderParams {
+        &self.params
+    }
+
+    /// Render the noise-free radiance (float grey levels, before noise and
+    /// quantisation) of a frame whose exposure saw the arm in `poses` (one
+    /// pose: a sharp frame; several: motion blur, their average).
+    pub fn radiance(&self, poses: &[&Pose]) -> Vec<f32> {
+        let w = self.params.width_px as usize;
+        let h = self.params.height_px as usize;
+        let mut out = self.static_blurred.clone();
+        if poses.is_empty() || w == 0 || h == 0 {
+            return out;
+        }
+        let r_disk = self.params.disk_radius_px;
+        let (mut xmin, mut xmax, mut ymin, mut ymax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+        for pose in poses {
+            for p in pose.iter() {
+                xmin = xmin.min(p[0]);
+                xmax = xmax.max(p[0]);
+                ymin = ymin.min(p[1]);
+                ymax = ymax.max(p[1]);
+            }
+        }
+        if !(xmin.is_finite() && xmax.is_finite() && ymin.is_finite() && ymax.is_finite()) {
+            return out;
+        }
+        let kr = (self.kernel.len() / 2) as f64;
+        let keep = rect_around(xmin, xmax, ymin, ymax, r_disk + 2.0 + kr, w, h);
+        if keep.is_empty() {
+            return out;
+        }
+        let work = rect_around(xmin, xmax, ymin, ymax, r_disk + 2.0 + 2.0 * kr, w, h);
+        let mut patch = Patch {
+            rect: work,
+            data: Vec::with_capacity(work.width() * work.height()),
+        };
+        for y in work.y0..work.y1 {
+            patch
+                .data
+                .extend_from_slice(&self.static_reflectance[y * w + work.x0..y * w + work.x1]);
+        }
+        if poses.len() == 1 {
+            self.paint_arm(&mut patch, poses[0]);
+        } else {
+            let base = patch.data.clone();
+            let mut acc = vec![0.0f32; base.len()];
+            for pose in poses {
+                patch.data.copy_from_slice(&base);
+                self.paint_arm(&mut patch, pose);
+                for (a, v) in acc.iter_mut().zip(&patch.data) {
+                    *a += v;
+                }
+            }
+            let inv = 1.0 / poses.len() as f32;
+            for (d, a) in patch.data.iter_mut().zip(&acc) {
+                *d = a * inv;
+            }
+        }
+        let stride = patch.stride();
+        for (yy, y) in (work.y0..work.y1).enumerate() {
+            let row = &mut patch.data[yy * stride..(yy + 1) * stride];
+            let ill = &self.illumination[y * w + work.x0..y * w + work.x1];
+            for (v, l) in row.iter_mut().zip(ill) {
+                *v *= l;
+            }
+        }
+        let mut scratch = Vec::new();
+        blur_patch(&mut patch, &self.kernel, &mut scratch);
+        for y in keep.y0..keep.y1 {
+            let src_row = (y - work.y0) * stride;
+            let src = &patch.data[src_row + keep.x0 - work.x0..src_row + keep.x1 - work.x0];
+            out[y * w + keep.x0..y * w + keep.x1].copy_from_slice(src);
+        }
+        out
+    }
+
+    /// Render a frame: radiance, then sensor noise from `noise_seed` and
+    /// 8-bit quantisation.
+    pub fn render(&self, poses: &[&Pose], noise_seed: u64) -> GrayImage {
+        let radiance = self.radiance(poses);
+        quantise(
+            &radiance,
+            self.params.width_px,
+            self.params.height_px,
+            self.params.noise_grey,
+            noise_seed,
+        )
+    }
+
+    fn paint_arm(&self, patch: &mut Patch, pose: &Pose) {
+        let pal = &self.params.palette;
+        let r = self.params.disk_radius_px;
+        if self.params.draw_links {
+            let half_w = 0.5 * pal.link_width_frac * 2.0 * r;
+            for seg in pose.windows(2) {
+                paint_bar(patch, seg[0], seg[1], half_w, pal.link_grey);
+            }
+        }
+        for p in pose.iter() {
+            paint_disk(patch, *p, r, pal.disk_grey);
+        }
+    }
+}
+
+/// Add sensor noise (sigma `noise_grey`, from a generator seeded with `seed`)
+/// and quantise to 8 bits (round half up, clip to 0-255).
+pub fn quantise(radiance: &[f32], w: u32, h: u32, noise_grey: f64, seed: u64) -> GrayImage {
+    let mut buf = vec![0u8; radiance.len()];
+    if noise_grey > 0.0 {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let s = noise_grey as f32;
+        for (o, v) in buf.iter_mut().zip(radiance) {
+            let n: f32 = StandardNormal.sample(&mut rng);
+            *o = (v + s * n + 0.5).clamp(0.0, 255.0) as u8;
+        }
+    } else {
+        for (o, v) in buf.iter_mut().zip(radiance) {
+            *o = (v + 0.5).clamp(0.0, 255.0) as u8;
+        }
+    }
+    GrayImage::from_raw(w, h, buf).unwrap_or_else(|| GrayImage::new(w, h))
+}
+
+/// Composite a disk of grey `grey` over the patch with exact area coverage.
+fn paint_disk(patch: &mut Patch, c: [f64; 2], r: f64, grey: f32) {
+    let rect = patch.rect;
+    let stride = patch.stride();
+    let x0 = ((c[0] - r - 1.0).floor().max(rect.x0 as f64)) as usize;
+    let x1 = ((c[0] + r + 2.0).ceil().min(rect.x1 as f64)).max(x0 as f64) as usize;
+    let y0 = ((c[1] - r - 1.0).floor().max(rect.y0 as f64)) as usize;
+    let y1 = ((c[1] + r + 2.0).ceil().min(rect.y1 as f64)).max(y0 as f64) as usize;
+    for y in y0..y1 {
+        let row = (y - rect.y0) * stride;
+        for x in x0..x1 {
+            let cov = disk_coverage(x as f64, y as f64, c, r) as f32;
+            if cov > 0.0 {
+                let v = &mut patch.data[row + x - rect.x0];
+                *v += (grey - *v) * cov;
+            }
+        }
+    }
+}
+
+/// Composite a bar (a rectangle from `a` to `b`, half-width `half_w`) with
+/// coverage from the signed distance to its edge (a one-pixel ramp).
+fn paint_bar(patch: &mut Patch, a: [f64; 2], b: [f64; 2], half_w: f64, grey: f32) {
+    let rect = patch.rect;
+    let stride = patch.stride();
+    let d = [b[0] - a[0], b[1] - a[1]];
+    let len = d[0].hypot(d[1]);
+    if len.is_nan() || len <= 1e-9 {
+        return;
+    }
+    let u = [d[0] / len, d[1] / len];
+    let m = half_w + 1.0;
+    let x0 = ((a[0].min(b[0]) - m).floor().max(rect.x0 as f64)) as usize;
+    let x1 = ((a[0].max(b[0]) + m).ceil() + 1.0)
+        .min(rect.x1 as f64)
+        .max(x0 as f64) as usize;
+    let y0 = ((a[1].min(b[1]) - m).floor().max(rect.y0 as f64)) as usize;
+    let y1 = ((a[1].max(b[1]) + m).ceil() + 1.0)
+        .min(rect.y1 as f64)
+        .max(y0 as f64) as usize;
+    for y in y0..y1 {
+        let row = (y - rect.y0) * stride;
+        let ry = y as f64 - a[1];
+        for x in x0..x1 {
+            let rx = x as f64 - a[0];
+            let along = rx * u[0] + ry * u[1];
+            let across = (-rx * u[1] + ry * u[0]).abs();
+            // signed distance to the rectangle [0, len] x [-half_w, half_w]
+            let dx = (-along).max(along - len);
+            let dy = across - half_w;
+            let sd = if dx > 0.0 && dy > 0.0 {
+                dx.hypot(dy)
+            } else {
+                dx.max(dy)
+            };
+            let cov = (0.5 - sd).clamp(0.0, 1.0) as f32;
+            if cov > 0.0 {
+                let v = &mut patch.data[row + x - rect.x0];
+                *v += (grey - *v) * cov;
+            }
+        }
+    }
+}
+
+fn paint_distractor(refl: &mut [f32], w: usize, h: usize, d: &Distractor) {
+    let ext = d.extent_px();
+    let rect = rect_around(d.x_px, d.x_px, d.y_px, d.y_px, ext + 1.0, w, h);
+    let (s, c) = d.angle_rad.sin_cos();
+    for y in rect.y0..rect.y1 {
+        for x in rect.x0..rect.x1 {
+            let rx = x as f64 - d.x_px;
+            let ry = y as f64 - d.y_px;
+            let u = (c * rx + s * ry) / d.semi_major_px;
+            let v = (-s * rx + c * ry) / d.semi_minor_px;
+            let rho = (u * u + v * v).sqrt();
+            let v_ref = &mut refl[y * w + x];
+            match d.kind {
+                DistractorKind::Smudge => {
+                    // a soft Gaussian darkening of depth `grey` grey levels
+                    let depth = d.grey * (-0.5 * (2.0 * rho) * (2.0 * rho)).exp() as f32;
+                    *v_ref = (*v_ref - depth).max(0.0);
+                }
+                _ => {
+                    // a hard-edged ellipse, one-pixel ramp in normalised radius
+                    let edge = (rho - 1.0) * d.semi_minor_px;
+                    let cov = (0.5 - edge).clamp(0.0, 1.0) as f32;
+                    *v_ref += (d.grey - *v_ref) * cov;
+                }
+            }
+        }
+    }
+}
+
+fn illumination_field(p: &RenderParams) -> Vec<f32> {
+    let w = p.width_px as usize;
+    let h = p.height_px as usize;
+    if p.gradient == 0.0 || w == 0 || h == 0 {
+        return vec![1.0; w * h];
+    }
+    let (uy, ux) = p.gradient_angle_rad.sin_cos();
+    let cx = 0.5 * (w as f64 - 1.0);
+    let cy = 0.5 * (h as f64 - 1.0);
+    // half the frame's extent along u, so that the field spans 1 +- gradient/2
+    let half = 0.5 * (ux.abs() * (w as f64 - 1.0) + uy.abs() * (h as f64 - 1.0));
+    let scale = if half > 0.0 {
+        0.5 * p.gradient / half
+    } else {
+        0.0
+    };
+    let mut out = Vec::with_capacity(w * h);
+    for y in 0..h {
+        for x in 0..w {
+            let t = (x as f64 - cx) * ux + (y as f64 - cy) * uy;
+            out.push((1.0 + scale * t) as f32);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Naive reference: coverage by 400 x 400 supersampling.
+    fn coverage_supersampled(px: f64, py: f64, c: [f64; 2], r: f64) -> f64 {
+        let n = 400;
+        let mut inside = 0usize;
+        for i in 0..n {
+            for j in 0..n {
+                let x = px - 0.5 + (i as f64 + 0.5) / n as f64;
+                let y = py - 0.5 + (j as f64 + 0.5) / n as f64;
+                if (x - c[0]).powi(2) + (y - c[1]).powi(2) < r * r {
+                    inside += 1;
+                }
+            }
+        }
+        inside as f64 / (n * n) as f64
+    }
+
+    #[test]
+    fn analytic_coverage_matches_supersampling() {
+        let c = [0.3, -0.2];
+        let r = 3.7;
+        for (px, py) in [
+            (3.0, 0.0),
+            (2.0, 2.0),
+            (-4.0, 1.0),
+            (0.0, -4.0),
+            (-3.0, -3.0),
+            (1.0, 3.0),
+        ] {
+            let a = disk_coverage(px, py, c, r);
+            let s = coverage_supersampled(px, py, c, r);
+            // supersampling error ~ edge length / n: < 0.005 at n = 400
+            assert!((a - s).abs() < 0.005, "({px},{py}): {a} vs {s}");
+        }
+    }
+
+    #[test]
+    fn coverage_sums_to_disk_area() {
+        for (c, r) in [
+            ([0.25, 0.4], 12.7),
+            ([-0.49, 0.01], 0.8),
+            ([3.1, -2.6], 5.5),
+        ] {
+            let mut sum = 0.0;
+            for y in -20..=20 {
+                for x in -20..=20 {
+                    sum += disk_coverage(x as f64, y as f64, c, r);
+                }
+            }
+            let area = std::f64::consts::PI * r * r;
+            assert!((sum - area).abs() < 1e-9 * area, "{sum} vs {area}");
+        }
+    }
+
+    #[test]
+    fn blur_preserves_a_constant() {
+        let mut p = Patch {
+            rect: Rect {
+                x0: 0,
+                y0: 0,
+                x1: 13,
+                y1: 9,
+            },
+            data: vec![100.0; 13 * 9],
+        };
+        let mut s = Vec::new();
+        blur_patch(&mut p, &gaussian_kernel(1.3), &mut s);
+        assert!(p.data.iter().all(|v| (v - 100.0).abs() < 1e-3));
+    }
+
+    fn params(w: u32, h: u32) -> RenderParams {
+        RenderParams {
+            width_px: w,
+            height_px: h,
+            disk_radius_px: 12.7,
+            palette: Palette::default(),
+            draw_links: true,
+            gradient: 0.2,
+            gradient_angle_rad: 0.5,
+            blur_px: 1.2,
+            noise_grey: 0.0,
+            distractors: vec![],
+        }
+    }
+
+    #[test]
+    fn roi_render_equals_full_frame_render() {
+        // The renderer re-blurs only a rectangle around the arm; compare
+        // with blurring the whole sharp frame.
+        let p = params(160, 120);
+        let r = Renderer::new(p.clone());
+        let pose = [[40.3, 60.2], [90.7, 55.1], [110.2, 20.9]];
+        let fast = r.radiance(&[&pose]);
+        let w = 160usize;
+        let mut patch = Patch {
+            rect: Rect {
+                x0: 0,
+                y0: 0,
+                x1: 160,
+                y1: 120,
+            },
+            data: r.static_reflectance.clone(),
+        };
+        r.paint_arm(&mut patch, &pose);
+        for (v, l) in patch.data.iter_mut().zip(&r.illumination) {
+            *v *= l;
+        }
+        let mut s = Vec::new();
+        blur_patch(&mut patch, &r.kernel, &mut s);
+        let max = fast
+            .iter()
+            .zip(&patch.data)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(max < 1e-3, "max difference {max}");
+        assert_eq!(fast.len(), w * 120);
+    }
+
+    #[test]
+    fn gradient_spans_the_requested_fraction() {
+        let mut p = params(100, 50);
+        p.gradient = 0.3;
+        p.gradient_angle_rad = 0.0;
+        let f = illumination_field(&p);
+        let max = f.iter().copied().fold(f32::MIN, f32::max);
+        let min = f.iter().copied().fold(f32::MAX, f32::min);
+        assert!((max - 1.15).abs() < 1e-5 && (min - 0.85).abs() < 1e-5);
+    }
+}

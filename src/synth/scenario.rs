@@ -1,0 +1,404 @@
+//! The scenario of a synthetic recording: what the arm does and where the
+//! camera sees it. Simulates the nonlinear model at the rig's parameters,
+//! maps every target (base pivot, joints, tip) to pixels through
+//! [`CameraModel`], picks the dropped frames and places the distractors.
+
+use super::render::{Distractor, DistractorKind};
+use super::SynthSpec;
+use crate::error::{Error, Result};
+use crate::kinematics::calibration::CameraModel;
+use crate::model::inertia::joint_positions;
+use crate::model::simulate::{simulate, Response, Simulation};
+use crate::model::Arm;
+use crate::rig::Rig;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Fraction of the frame the arm's motion envelope fills when the rig gives
+/// no scale.
+pub const DEFAULT_FILL: f64 = 0.8;
+
+/// Sub-steps per frame interval used to sample the exposure for motion blur.
+pub const MOTION_SUBSTEPS: usize = 16;
+
+/// Independent random streams derived from the one seed.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Stream {
+    Drops = 1,
+    Scene = 2,
+    Noise = 3,
+}
+
+/// SplitMix64 finaliser: decorrelates nearby seeds.
+pub(crate) fn mix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The seed of one stream (and, for noise, one frame): independent of the
+/// order or the thread in which frames are rendered.
+pub(crate) fn stream_seed(seed: u64, stream: Stream, frame: u64) -> u64 {
+    mix(mix(seed ^ mix(stream as u64)) ^ frame)
+}
+
+/// Everything decided before rendering.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    pub camera: CameraModel,
+    pub disk_radius_px: f64,
+    /// The simulated response at the frame rate: sample k is frame k.
+    pub response: Response,
+    /// Target centres in pixels per frame (base pivot, joints, tip).
+    pub targets_px: Vec<Vec<[f64; 2]>>,
+    /// Frame numbers the "capture card" dropped (never frame 0).
+    pub dropped: Vec<u64>,
+    pub distractors: Vec<Distractor>,
+    pub gradient_angle_rad: f64,
+    /// With motion blur: target centres at `MOTION_SUBSTEPS` sub-steps per
+    /// frame interval (sample k * MOTION_SUBSTEPS is frame k).
+    pub substep_targets_px: Option<Vec<Vec<[f64; 2]>>>,
+    /// Half-width of the exposure in sub-steps (exposure = 2 n + 1 samples).
+    pub exposure_half_substeps: usize,
+    /// Number of (frame, target) pairs whose disk is not wholly inside the image.
+    pub targets_outside_frame: usize,
+}
+
+impl Scenario {
+    /// The poses the exposure of frame `k` sees (one without motion blur).
+    pub fn exposure_poses(&self, k: usize) -> Vec<&[[f64; 2]]> {
+        match &self.substep_targets_px {
+            Some(sub) if !sub.is_empty() => {
+                let n = self.exposure_half_substeps as i64;
+                let centre = (k * MOTION_SUBSTEPS) as i64;
+                let last = sub.len() as i64 - 1;
+                (-n..=n)
+                    .map(|j| {
+                        // before t = 0 the arm is held at q(0); past the end it
+                        // is clamped to the last sample
+                        let i = (centre + j).clamp(0, last) as usize;
+                        sub[i].as_slice()
+                    })
+                    .collect()
+            }
+            _ => self
+                .targets_px
+                .get(k)
+                .map(|p| vec![p.as_slice()])
+                .unwrap_or_default(),
+        }
+    }
+}
+
+/// The simulation `spec` asks for, at `rate_hz`.
+pub fn simulation_for(spec: &SynthSpec, rate_hz: f64) -> Simulation {
+    let mut sim = Simulation::free(
+        spec.posture_rad.clone(),
+        spec.initial_rad.clone(),
+        spec.duration_s,
+        rate_hz,
+    );
+    sim.initial_rad_s = spec.initial_rad_s.clone();
+    sim.torque = spec.torque;
+    sim
+}
+
+fn world_points(arm: &Arm, posture: &[f64], resp: &Response) -> Vec<Vec<[f64; 2]>> {
+    resp.q_rad
+        .iter()
+        .map(|q| {
+            let p: Vec<f64> = posture.iter().zip(q).map(|(a, b)| a + b).collect();
+            joint_positions(arm, &p)
+        })
+        .collect()
+}
+
+/// Build the camera: the rig's scale (or one that makes the motion envelope
+/// fill [`DEFAULT_FILL`] of the frame), the rig's rotation, and the rig's
+/// origin (or one that centres the envelope).
+fn camera_for(
+    rig: &Rig,
+    spec: &SynthSpec,
+    world: &[Vec<[f64; 2]>],
+    diameter_m: f64,
+) -> Result<CameraModel> {
+    let cam = rig.camera.clone().unwrap_or_default();
+    let rotation_rad = cam.rotation_deg.to_radians();
+    let w = spec.width_px as f64;
+    let h = spec.height_px as f64;
+    let bbox = |c: &CameraModel| -> [f64; 4] {
+        let mut b = [f64::MAX, f64::MIN, f64::MAX, f64::MIN];
+        for pose in world {
+            for p in pose {
+                let q = c.world_to_image(*p);
+                b[0] = b[0].min(q[0]);
+                b[1] = b[1].max(q[0]);
+                b[2] = b[2].min(q[1]);
+                b[3] = b[3].max(q[1]);
+            }
+        }
+        b
+    };
+    let scale_px_per_m = match cam.scale_px_per_m() {
+        Some(s) => s,
+        None => {
+            let unit = CameraModel {
+                scale_px_per_m: 1.0,
+                rotation_rad,
+                origin_px: [0.0, 0.0],
+            };
+            let b = bbox(&unit);
+            let bw = b[1] - b[0] + diameter_m;
+            let bh = b[3] - b[2] + diameter_m;
+            DEFAULT_FILL * (w / bw).min(h / bh)
+        }
+    };
+    if !(scale_px_per_m.is_finite() && scale_px_per_m > 0.0) {
+        return Err(Error::invalid(format!(
+            "cannot choose an image scale (got {scale_px_per_m} px/m)"
+        )));
+    }
+    let origin_px = match cam.origin_px {
+        Some(o) => o,
+        None => {
+            let c0 = CameraModel {
+                scale_px_per_m,
+                rotation_rad,
+                origin_px: [0.0, 0.0],
+            };
+            let b = bbox(&c0);
+            [
+                0.5 * (w - 1.0) - 0.5 * (b[0] + b[1]),
+                0.5 * (h - 1.0) - 0.5 * (b[2] + b[3]),
+            ]
+        }
+    };
+    Ok(CameraModel {
+        scale_px_per_m,
+        rotation_rad,
+        origin_px,
+    })
+}
+
+fn to_pixels(cam: &CameraModel, world: &[Vec<[f64; 2]>]) -> Vec<Vec<[f64; 2]>> {
+    world
+        .iter()
+        .map(|pose| pose.iter().map(|p| cam.world_to_image(*p)).collect())
+        .collect()
+}
+
+fn point_segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    let d = [b[0] - a[0], b[1] - a[1]];
+    let l2 = d[0] * d[0] + d[1] * d[1];
+    let t = if l2 > 0.0 {
+        (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (p[0] - a[0] - t * d[0]).hypot(p[1] - a[1] - t * d[1])
+}
+
+/// Place `n` distractors (blob, smudge, speck, blob, ...) where none comes
+/// within `clearance_px` (plus its own extent) of the arm, links included, at
+/// any frame.
+fn place_distractors(
+    n: usize,
+    rng: &mut ChaCha8Rng,
+    spec: &SynthSpec,
+    targets_px: &[Vec<[f64; 2]>],
+    r_disk: f64,
+) -> Result<Vec<Distractor>> {
+    let w = spec.width_px as f64;
+    let h = spec.height_px as f64;
+    let clearance = r_disk + 3.0 * spec.blur_px + 4.0;
+    let disk_grey = spec.palette.disk_grey;
+    // thin the envelope: every segment of every frame is too many for
+    // thousands of tries on long recordings, and consecutive frames overlap
+    let step = (targets_px.len() / 2000).max(1);
+    let segments: Vec<([f64; 2], [f64; 2])> = targets_px
+        .iter()
+        .step_by(step)
+        .chain(targets_px.last())
+        .flat_map(|pose| {
+            let mut s: Vec<([f64; 2], [f64; 2])> = pose.windows(2).map(|w| (w[0], w[1])).collect();
+            if pose.len() == 1 {
+                s.push((pose[0], pose[0]));
+            }
+            s
+        })
+        .collect();
+    let mut out: Vec<Distractor> = Vec::with_capacity(n);
+    for i in 0..n {
+        let kind = match i % 3 {
+            0 => DistractorKind::Blob,
+            1 => DistractorKind::Smudge,
+            _ => DistractorKind::Speck,
+        };
+        let (a, b, grey) = match kind {
+            DistractorKind::Blob => (
+                r_disk * rng.gen_range(2.2..3.0),
+                r_disk * rng.gen_range(1.3..1.9),
+                disk_grey + 5.0,
+            ),
+            DistractorKind::Smudge => (
+                r_disk * rng.gen_range(2.5..4.0),
+                r_disk * rng.gen_range(1.5..2.5),
+                rng.gen_range(12.0..25.0),
+            ),
+            DistractorKind::Speck => {
+                let s = (r_disk * rng.gen_range(0.12..0.22)).max(1.0);
+                (s, s * rng.gen_range(0.7..1.0), disk_grey + 10.0)
+            }
+        };
+        let angle_rad = rng.gen_range(0.0..std::f64::consts::PI);
+        let mut placed = None;
+        for _ in 0..4000 {
+            let proto = Distractor {
+                kind,
+                x_px: 0.0,
+                y_px: 0.0,
+                semi_major_px: a,
+                semi_minor_px: b,
+                angle_rad,
+                grey,
+            };
+            let ext = proto.extent_px();
+            if 2.0 * ext + 4.0 >= w.min(h) {
+                break;
+            }
+            let x = rng.gen_range(ext + 2.0..w - ext - 2.0);
+            let y = rng.gen_range(ext + 2.0..h - ext - 2.0);
+            let far_from_arm = segments
+                .iter()
+                .all(|(p, q)| point_segment_distance([x, y], *p, *q) > ext + clearance);
+            let far_from_others = out
+                .iter()
+                .all(|o| (o.x_px - x).hypot(o.y_px - y) > o.extent_px() + ext + 2.0);
+            if far_from_arm && far_from_others {
+                placed = Some(Distractor {
+                    x_px: x,
+                    y_px: y,
+                    ..proto
+                });
+                break;
+            }
+        }
+        match placed {
+            Some(d) => out.push(d),
+            None => {
+                return Err(Error::invalid(format!(
+                    "no room for distractor {} ({kind:?}) away from the arm in a {}x{} frame; \
+                     ask for fewer distractors or a larger frame",
+                    i + 1,
+                    spec.width_px,
+                    spec.height_px
+                )))
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Decide everything about the recording that `spec` describes.
+pub fn build(rig: &Rig, spec: &SynthSpec) -> Result<Scenario> {
+    spec.validate()?;
+    let arm = rig.arm()?;
+    let n = arm.dof();
+    for (name, v) in [
+        ("posture", &spec.posture_rad),
+        ("initial angles", &spec.initial_rad),
+        ("initial velocities", &spec.initial_rad_s),
+    ] {
+        if v.len() != n {
+            return Err(Error::invalid(format!(
+                "{name}: {} values given, the arm has {n} joints",
+                v.len()
+            )));
+        }
+    }
+    let response = simulate(arm, &simulation_for(spec, spec.fps))?;
+    let world = world_points(arm, &spec.posture_rad, &response);
+    let targets = rig.targets_or_default();
+    let camera = camera_for(rig, spec, &world, targets.diameter_m)?;
+    let disk_radius_px = 0.5
+        * targets
+            .diameter_px
+            .unwrap_or(targets.diameter_m * camera.scale_px_per_m);
+    let targets_px = to_pixels(&camera, &world);
+
+    let exposure_half_substeps = (spec.motion_blur * MOTION_SUBSTEPS as f64 / 2.0).round() as usize;
+    let substep_targets_px = if exposure_half_substeps > 0 {
+        let sub = simulate(
+            arm,
+            &simulation_for(spec, spec.fps * MOTION_SUBSTEPS as f64),
+        )?;
+        Some(to_pixels(
+            &camera,
+            &world_points(arm, &spec.posture_rad, &sub),
+        ))
+    } else {
+        None
+    };
+
+    let mut drops = ChaCha8Rng::seed_from_u64(stream_seed(spec.seed, Stream::Drops, 0));
+    let dropped: Vec<u64> = (1..targets_px.len() as u64)
+        .filter(|_| spec.drop_fraction > 0.0 && drops.gen::<f64>() < spec.drop_fraction)
+        .collect();
+
+    let mut scene = ChaCha8Rng::seed_from_u64(stream_seed(spec.seed, Stream::Scene, 0));
+    let gradient_angle_rad = scene.gen_range(0.0..std::f64::consts::TAU);
+    let distractors = place_distractors(
+        spec.distractors,
+        &mut scene,
+        spec,
+        &targets_px,
+        disk_radius_px,
+    )?;
+
+    let (w, h) = (spec.width_px as f64, spec.height_px as f64);
+    let targets_outside_frame = targets_px
+        .iter()
+        .flatten()
+        .filter(|p| {
+            p[0] - disk_radius_px < -0.5
+                || p[1] - disk_radius_px < -0.5
+                || p[0] + disk_radius_px > w - 0.5
+                || p[1] + disk_radius_px > h - 0.5
+        })
+        .count();
+
+    Ok(Scenario {
+        camera,
+        disk_radius_px,
+        response,
+        targets_px,
+        dropped,
+        distractors,
+        gradient_angle_rad,
+        substep_targets_px,
+        exposure_half_substeps,
+        targets_outside_frame,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stream_seeds_differ() {
+        let a = stream_seed(7, Stream::Noise, 0);
+        let b = stream_seed(7, Stream::Noise, 1);
+        let c = stream_seed(8, Stream::Noise, 0);
+        let d = stream_seed(7, Stream::Drops, 0);
+        assert!(a != b && a != c && a != d && b != c);
+    }
+
+    #[test]
+    fn segment_distance() {
+        assert!((point_segment_distance([0.0, 1.0], [-1.0, 0.0], [1.0, 0.0]) - 1.0).abs() < 1e-12);
+        assert!((point_segment_distance([3.0, 4.0], [0.0, 0.0], [0.0, 0.0]) - 5.0).abs() < 1e-12);
+        assert!((point_segment_distance([2.0, 0.0], [-1.0, 0.0], [1.0, 0.0]) - 1.0).abs() < 1e-12);
+    }
+}
