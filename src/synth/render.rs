@@ -64,6 +64,9 @@ pub enum DistractorKind {
     Speck,
 }
 
+/// A smudge reaches this many semi-axes from its centre (and no further).
+const SMUDGE_EXTENT: f64 = 1.6;
+
 /// A static distractor, placed away from every target at every frame.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Distractor {
@@ -82,7 +85,7 @@ impl Distractor {
     /// Radius of a circle that holds the whole distractor, its soft edge included.
     pub fn extent_px(&self) -> f64 {
         match self.kind {
-            DistractorKind::Smudge => 2.5 * self.semi_major_px,
+            DistractorKind::Smudge => SMUDGE_EXTENT * self.semi_major_px,
             _ => self.semi_major_px + 1.0,
         }
     }
@@ -557,8 +560,11 @@ fn paint_distractor(refl: &mut [f32], w: usize, h: usize, d: &Distractor) {
             match d.kind {
                 DistractorKind::Smudge => {
                     // a soft Gaussian darkening of depth `grey` grey levels
-                    let depth = d.grey * (-0.5 * (2.0 * rho) * (2.0 * rho)).exp() as f32;
-                    *v_ref = (*v_ref - depth).max(0.0);
+                    // (sigma = semi-axis / 2), shifted to reach exactly zero
+                    // at the extent so that nothing leaks beyond it
+                    let floor = (-2.0 * SMUDGE_EXTENT * SMUDGE_EXTENT).exp();
+                    let g = ((-2.0 * rho * rho).exp() - floor).max(0.0) / (1.0 - floor);
+                    *v_ref = (*v_ref - d.grey * g as f32).max(0.0);
                 }
                 _ => {
                     // a hard-edged ellipse, one-pixel ramp in normalised radius
@@ -651,6 +657,27 @@ mod tests {
             }
             let area = std::f64::consts::PI * r * r;
             assert!((sum - area).abs() < 1e-9 * area, "{sum} vs {area}");
+        }
+    }
+
+    #[test]
+    fn coverage_first_moment_is_the_centre() {
+        for c in [[0.25, 0.4], [-0.45, 0.1], [0.0, -0.33]] {
+            let r = 12.7;
+            let (mut s, mut sx, mut sy) = (0.0, 0.0, 0.0);
+            for y in -20..=20 {
+                for x in -20..=20 {
+                    let v = disk_coverage(x as f64, y as f64, c, r);
+                    s += v;
+                    sx += v * x as f64;
+                    sy += v * y as f64;
+                }
+            }
+            let e = (sx / s - c[0]).abs().max((sy / s - c[1]).abs());
+            // Box sampling is exact in area, not in first moment: an edge
+            // pixel's partial area has its own centroid off the pixel centre.
+            // For r = 12.7 px those offsets leave ~3e-4 px (measured).
+            assert!(e < 1e-3, "{c:?}: moment error {e}");
         }
     }
 

@@ -242,8 +242,8 @@ fn place_distractors(
                 disk_grey + 5.0,
             ),
             DistractorKind::Smudge => (
-                r_disk * rng.gen_range(2.5..4.0),
-                r_disk * rng.gen_range(1.5..2.5),
+                r_disk * rng.gen_range(2.0..3.2),
+                r_disk * rng.gen_range(1.3..2.0),
                 rng.gen_range(12.0..25.0),
             ),
             DistractorKind::Speck => {

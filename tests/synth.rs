@@ -1,0 +1,513 @@
+//! The digital twin (issue 3): exact truth, gaps only where frames were
+//! dropped, determinism for a seed and across thread counts.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use modecap::kinematics::calibration::CameraModel;
+use modecap::model::inertia::joint_positions;
+use modecap::model::simulate::{simulate, Simulation};
+use modecap::rig::Rig;
+use modecap::synth::render::{Palette, RenderParams, Renderer};
+use modecap::synth::{generate, SynthSpec};
+use std::collections::BTreeSet;
+use std::path::Path;
+
+const RIG_2LINK: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/calibration/thesis-2link.toml");
+
+fn rig() -> Rig {
+    Rig::load(RIG_2LINK).unwrap()
+}
+
+fn decoupling_spec(duration_s: f64) -> SynthSpec {
+    let mut s = SynthSpec::new(
+        vec![0.0, 131.38f64.to_radians()],
+        vec![0.05, 0.03],
+        duration_s,
+        29.0,
+    );
+    // 1000 px/m: the arm spans about 280 x 210 px plus its motion
+    s.width_px = 400;
+    s.height_px = 320;
+    s
+}
+
+fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap().split(',').map(String::from).collect();
+    let rows = lines
+        .map(|l| l.split(',').map(|v| v.parse::<f64>().unwrap()).collect())
+        .collect();
+    (header, rows)
+}
+
+fn truth_json(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("truth.json")).unwrap()).unwrap()
+}
+
+fn frame_numbers(dir: &Path, ext: &str) -> BTreeSet<u64> {
+    std::fs::read_dir(dir.join("frames"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .map(|n| {
+            let stem = n
+                .strip_prefix("frame_")
+                .and_then(|s| s.strip_suffix(&format!(".{ext}")))
+                .unwrap_or_else(|| panic!("unexpected file {n}"));
+            assert_eq!(stem.len(), 6, "{n}");
+            stem.parse().unwrap()
+        })
+        .collect()
+}
+
+/// Grey-level centroid of the darkening (background - value) in a window.
+fn dark_centroid(img: &image::GrayImage, bg: f64, c: [f64; 2], half: i64) -> [f64; 2] {
+    let (mut s, mut sx, mut sy) = (0.0, 0.0, 0.0);
+    for y in (c[1].round() as i64 - half)..=(c[1].round() as i64 + half) {
+        for x in (c[0].round() as i64 - half)..=(c[0].round() as i64 + half) {
+            if x < 0 || y < 0 || x >= img.width() as i64 || y >= img.height() as i64 {
+                continue;
+            }
+            let wgt = bg - img.get_pixel(x as u32, y as u32)[0] as f64;
+            s += wgt;
+            sx += wgt * x as f64;
+            sy += wgt * y as f64;
+        }
+    }
+    [sx / s, sy / s]
+}
+
+#[test]
+fn isolated_disk_centroid_equals_truth_at_fractional_positions() {
+    // Exact area coverage: the centroid of the 8-bit, noise-free disk is its
+    // centre. Bound 0.005 px (issue 3); the 8-bit rounding of ~90 edge pixels
+    // of a 170-level disk moves it by ~3e-4 px.
+    for blur_px in [0.0, 1.0] {
+        let params = RenderParams {
+            width_px: 64,
+            height_px: 64,
+            disk_radius_px: 12.7,
+            palette: Palette::default(),
+            draw_links: false,
+            gradient: 0.0,
+            gradient_angle_rad: 0.0,
+            blur_px,
+            noise_grey: 0.0,
+            distractors: vec![],
+        };
+        let bg = params.palette.background_grey as f64;
+        let r = Renderer::new(params);
+        let mut worst: f64 = 0.0;
+        let mut worst_float: f64 = 0.0;
+        for dx in [-0.45, -0.3, -0.125, 0.0, 0.1, 0.25, 0.375, 0.5] {
+            for dy in [-0.4, -0.2, 0.0, 0.15, 0.33, 0.45] {
+                let c = [31.0 + dx, 32.0 + dy];
+                let img = r.render(&[&[c]], 1);
+                let m = dark_centroid(&img, bg, c, 20);
+                let e = (m[0] - c[0]).abs().max((m[1] - c[1]).abs());
+                worst = worst.max(e);
+                assert!(e < 0.005, "blur {blur_px}: centre {c:?} -> centroid {m:?}");
+                // before quantisation: exact areas leave only the box-sampling
+                // bias of the edge pixels (~4e-4 px measured at r = 12.7 px)
+                let f = r.radiance(&[&[c]]);
+                let (mut s, mut sx, mut sy) = (0.0, 0.0, 0.0);
+                for (i, v) in f.iter().enumerate() {
+                    let wgt = bg - *v as f64;
+                    s += wgt;
+                    sx += wgt * (i % 64) as f64;
+                    sy += wgt * (i / 64) as f64;
+                }
+                let ef = (sx / s - c[0]).abs().max((sy / s - c[1]).abs());
+                worst_float = worst_float.max(ef);
+                assert!(ef < 1e-3, "blur {blur_px}: float centroid off by {ef}");
+            }
+        }
+        eprintln!("blur {blur_px}: worst centroid error {worst:.2e} px (8-bit), {worst_float:.2e} px (float)");
+    }
+}
+
+#[test]
+fn recorded_disks_centroids_equal_truth_csv() {
+    // Through the whole path (simulation, camera, PNG file): targets only,
+    // blurred, no noise; every disk's centroid equals its truth.csv row.
+    let dir = tempfile::tempdir().unwrap();
+    let mut spec = decoupling_spec(0.2);
+    spec.draw_links = false;
+    spec.blur_px = 0.8;
+    generate(&rig(), &spec, dir.path(), &|_, _| {}).unwrap();
+    let (_, rows) = read_csv(&dir.path().join("truth.csv"));
+    assert_eq!(rows.len(), 6 * 3);
+    let bg = spec.palette.background_grey as f64;
+    for row in rows {
+        let img = image::open(
+            dir.path()
+                .join(format!("frames/frame_{:06}.png", row[0] as u64)),
+        )
+        .unwrap()
+        .to_luma8();
+        let c = [row[3], row[4]];
+        let m = dark_centroid(&img, bg, c, 20);
+        assert!(
+            (m[0] - c[0]).abs() < 0.005 && (m[1] - c[1]).abs() < 0.005,
+            "frame {} target {}: truth {c:?}, centroid {m:?}",
+            row[0],
+            row[2]
+        );
+    }
+}
+
+#[test]
+fn truth_angles_equal_model_simulate_and_truth_csv_is_their_kinematics() {
+    let rig = rig();
+    let arm = rig.arm().unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let mut spec = decoupling_spec(0.8);
+    spec.initial_rad_s = vec![0.02, -0.05];
+    // (a --torque case belongs here too, but `model::simulate` currently
+    // fails with StiffnessDetected whenever a torque is given)
+    generate(&rig, &spec, dir.path(), &|_, _| {}).unwrap();
+
+    // the same inputs, built the way `modecap model simulate` builds them
+    let mut sim = Simulation::free(
+        spec.posture_rad.clone(),
+        vec![0.05, 0.03],
+        spec.duration_s,
+        29.0,
+    );
+    sim.initial_rad_s = vec![0.02, -0.05];
+    sim.torque = spec.torque;
+    let resp = simulate(arm, &sim).unwrap();
+
+    let (header, angles) = read_csv(&dir.path().join("truth_angles.csv"));
+    assert_eq!(header, ["frame", "time_s", "q1_rad", "q2_rad"]);
+    assert_eq!(angles.len(), resp.time_s.len());
+    for (k, row) in angles.iter().enumerate() {
+        assert_eq!(row[0], k as f64);
+        assert!((row[1] - k as f64 / 29.0).abs() < 1e-12);
+        for j in 0..2 {
+            // 1e-9 rad (issue 3); the CSV holds shortest round-trip decimals
+            assert!(
+                (row[2 + j] - resp.q_rad[k][j]).abs() < 1e-9,
+                "frame {k} q{}",
+                j + 1
+            );
+        }
+    }
+
+    // truth.csv = forward kinematics of truth_angles through the camera, at the rig's scale
+    let json = truth_json(dir.path());
+    let cam = &json["camera"];
+    assert_eq!(cam["scale_px_per_m"].as_f64().unwrap(), 1000.0);
+    let camera = CameraModel {
+        scale_px_per_m: 1000.0,
+        rotation_rad: cam["rotation_rad"].as_f64().unwrap(),
+        origin_px: [
+            cam["origin_px"][0].as_f64().unwrap(),
+            cam["origin_px"][1].as_f64().unwrap(),
+        ],
+    };
+    let (header, pts) = read_csv(&dir.path().join("truth.csv"));
+    assert_eq!(header, ["frame", "time_s", "target", "x_px", "y_px"]);
+    assert_eq!(pts.len(), 3 * angles.len());
+    for row in &pts {
+        let k = row[0] as usize;
+        let p: Vec<f64> = spec
+            .posture_rad
+            .iter()
+            .zip(&angles[k][2..])
+            .map(|(a, b)| a + b)
+            .collect();
+        let w = joint_positions(arm, &p)[row[2] as usize];
+        let px = camera.world_to_image(w);
+        assert!((px[0] - row[3]).abs() < 1e-9 && (px[1] - row[4]).abs() < 1e-9);
+        assert_eq!(row[1], angles[k][1]);
+    }
+    // the default camera centres the arm's motion in the frame
+    let (xs, ys): (Vec<f64>, Vec<f64>) = pts.iter().map(|r| (r[3], r[4])).unzip();
+    let mid_x = 0.5
+        * (xs.iter().cloned().fold(f64::MAX, f64::min)
+            + xs.iter().cloned().fold(f64::MIN, f64::max));
+    let mid_y = 0.5
+        * (ys.iter().cloned().fold(f64::MAX, f64::min)
+            + ys.iter().cloned().fold(f64::MIN, f64::max));
+    assert!((mid_x - 199.5).abs() < 1e-6 && (mid_y - 159.5).abs() < 1e-6);
+    // and the modes are in truth.json (thesis: 0.911 Hz and 1.59 Hz)
+    let modes = json["model"]["modes"].as_array().unwrap();
+    assert!((modes[0]["natural_frequency_hz"].as_f64().unwrap() - 0.911).abs() < 0.002);
+    assert!((modes[1]["natural_frequency_hz"].as_f64().unwrap() - 1.587).abs() < 0.005);
+    assert!(modes[0]["damping_ratio"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn rig_camera_rotation_origin_and_scale_are_used() {
+    let text = std::fs::read_to_string(RIG_2LINK).unwrap().replace(
+        "pixels_per_meter = 1000.0",
+        "pixels_per_meter = 800.0\nrotation_deg = 30.0\norigin_px = [150.25, 260.5]",
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let rig_path = dir.path().join("rig.toml");
+    std::fs::write(&rig_path, text).unwrap();
+    let rig = Rig::load(&rig_path).unwrap();
+    let arm = rig.arm().unwrap().clone();
+    let mut spec = decoupling_spec(0.1);
+    spec.draw_links = false;
+    let out = dir.path().join("out");
+    let s = generate(&rig, &spec, &out, &|_, _| {}).unwrap();
+    let camera = CameraModel {
+        scale_px_per_m: 800.0,
+        rotation_rad: 30f64.to_radians(),
+        origin_px: [150.25, 260.5],
+    };
+    assert_eq!(s.camera, camera);
+    assert!((s.disk_radius_px - 0.5 * 0.0254 * 800.0).abs() < 1e-12);
+    let (_, angles) = read_csv(&out.join("truth_angles.csv"));
+    let (_, pts) = read_csv(&out.join("truth.csv"));
+    for row in &pts {
+        let a = &angles[row[0] as usize];
+        let p = [spec.posture_rad[0] + a[2], spec.posture_rad[1] + a[3]];
+        let px = camera.world_to_image(joint_positions(&arm, &p)[row[2] as usize]);
+        assert!((px[0] - row[3]).abs() < 1e-9 && (px[1] - row[4]).abs() < 1e-9);
+    }
+    // target 0 is the base pivot, at the origin
+    assert!((pts[0][3] - 150.25).abs() < 1e-12 && (pts[0][4] - 260.5).abs() < 1e-12);
+}
+
+#[test]
+fn dropped_frames_leave_gaps_in_the_numbering_and_truth_csv_only() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut spec = decoupling_spec(1.0);
+    spec.drop_fraction = 0.25;
+    spec.seed = 11;
+    #[cfg(feature = "opencv")]
+    {
+        spec.video = Some(dir.path().join("rec.avi"));
+    }
+    let s = generate(&rig(), &spec, dir.path(), &|_, _| {}).unwrap();
+    let all: BTreeSet<u64> = (0..30).collect();
+    assert_eq!(s.frame_count, 30);
+    let dropped: BTreeSet<u64> = s.dropped_frames.iter().copied().collect();
+    assert!(dropped.len() >= 3 && dropped.len() <= 15, "{dropped:?}");
+    assert!(!dropped.contains(&0));
+    let json = truth_json(dir.path());
+    let json_dropped: BTreeSet<u64> = json["dropped_frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    assert_eq!(json_dropped, dropped);
+    let recorded: BTreeSet<u64> = all.difference(&dropped).copied().collect();
+    assert_eq!(frame_numbers(dir.path(), "png"), recorded);
+    let (_, pts) = read_csv(&dir.path().join("truth.csv"));
+    let csv_frames: BTreeSet<u64> = pts.iter().map(|r| r[0] as u64).collect();
+    assert_eq!(csv_frames, recorded);
+    for f in &recorded {
+        let rows: Vec<_> = pts.iter().filter(|r| r[0] as u64 == *f).collect();
+        assert_eq!(rows.len(), 3);
+        assert!((rows[0][1] - *f as f64 / 29.0).abs() < 1e-12);
+        assert_eq!(
+            rows.iter().map(|r| r[2] as usize).collect::<Vec<_>>(),
+            [0, 1, 2]
+        );
+    }
+    let (_, angles) = read_csv(&dir.path().join("truth_angles.csv"));
+    let angle_frames: BTreeSet<u64> = angles.iter().map(|r| r[0] as u64).collect();
+    assert_eq!(angle_frames, all, "truth_angles.csv has every frame");
+
+    #[cfg(feature = "opencv")]
+    {
+        use opencv::prelude::*;
+        use opencv::videoio;
+        // the video has every frame; a dropped one repeats its predecessor
+        let mut cap = videoio::VideoCapture::from_file(
+            dir.path().join("rec.avi").to_str().unwrap(),
+            videoio::CAP_ANY,
+        )
+        .unwrap();
+        let mut frames: Vec<Vec<u8>> = Vec::new();
+        loop {
+            let mut m = opencv::core::Mat::default();
+            if !cap.read(&mut m).unwrap() || m.empty() {
+                break;
+            }
+            frames.push(m.data_bytes().unwrap().to_vec());
+        }
+        assert_eq!(frames.len(), 30);
+        for k in 1..30u64 {
+            let same = frames[k as usize] == frames[k as usize - 1];
+            assert_eq!(same, dropped.contains(&k), "video frame {k}");
+        }
+    }
+}
+
+fn all_files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out = Vec::new();
+    for sub in ["", "frames"] {
+        for e in std::fs::read_dir(dir.join(sub)).unwrap() {
+            let e = e.unwrap();
+            if e.file_type().unwrap().is_file() {
+                out.push((
+                    format!("{sub}/{}", e.file_name().to_string_lossy()),
+                    std::fs::read(e.path()).unwrap(),
+                ));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn deterministic_for_a_seed_and_across_thread_counts() {
+    let rig = rig();
+    let mut spec = decoupling_spec(0.5);
+    spec.noise_grey = 3.0;
+    spec.blur_px = 0.7;
+    spec.gradient = 0.25;
+    spec.drop_fraction = 0.2;
+    spec.distractors = 3;
+    spec.seed = 42;
+    let run = |threads: usize, spec: &SynthSpec| {
+        let dir = tempfile::tempdir().unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| generate(&rig, spec, dir.path(), &|_, _| {}))
+            .unwrap();
+        all_files(dir.path())
+    };
+    let one = run(1, &spec);
+    let two = run(2, &spec);
+    let three = run(3, &spec);
+    assert!(one.len() > 10);
+    // truth.json holds the spec, nothing machine- or run-specific
+    assert!(
+        one == two && two == three,
+        "output depends on the thread count"
+    );
+    spec.seed = 43;
+    let other = run(2, &spec);
+    let frames_differ = one
+        .iter()
+        .zip(&other)
+        .any(|(a, b)| a.0 == b.0 && a.0.starts_with("frames/") && a.1 != b.1);
+    assert!(frames_differ, "the seed changes nothing");
+}
+
+#[test]
+fn distractors_never_touch_a_target() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut spec = decoupling_spec(1.0);
+    spec.width_px = 480;
+    spec.height_px = 400;
+    spec.distractors = 6;
+    spec.seed = 5;
+    spec.blur_px = 1.0;
+    let s = generate(&rig(), &spec, dir.path(), &|_, _| {}).unwrap();
+    assert_eq!(s.distractors.len(), 6);
+    let (_, pts) = read_csv(&dir.path().join("truth.csv"));
+    for d in &s.distractors {
+        for row in &pts {
+            let dist = (d.x_px - row[3]).hypot(d.y_px - row[4]);
+            assert!(
+                dist > d.extent_px() + s.disk_radius_px + 3.0,
+                "{d:?} vs {row:?}"
+            );
+        }
+    }
+    // the distractors are in the picture: a frame differs from a clean one
+    let mut clean = spec.clone();
+    clean.distractors = 0;
+    let dir2 = tempfile::tempdir().unwrap();
+    generate(&rig(), &clean, dir2.path(), &|_, _| {}).unwrap();
+    let a = std::fs::read(dir.path().join("frames/frame_000000.png")).unwrap();
+    let b = std::fs::read(dir2.path().join("frames/frame_000000.png")).unwrap();
+    assert_ne!(a, b);
+}
+
+#[test]
+fn jpeg_frames_and_bad_specs() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut spec = decoupling_spec(0.1);
+    spec.jpeg_quality = Some(80);
+    spec.noise_grey = 2.0;
+    generate(&rig(), &spec, dir.path(), &|_, _| {}).unwrap();
+    assert_eq!(frame_numbers(dir.path(), "jpg"), (0..3).collect());
+    let img = image::open(dir.path().join("frames/frame_000002.jpg")).unwrap();
+    assert_eq!((img.width(), img.height()), (400, 320));
+
+    let bad = |f: &dyn Fn(&mut SynthSpec), word: &str| {
+        let mut s = decoupling_spec(0.1);
+        f(&mut s);
+        let e = generate(&rig(), &s, dir.path(), &|_, _| {})
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(word), "{word}: {e}");
+    };
+    bad(&|s| s.posture_rad = vec![0.0], "posture");
+    bad(&|s| s.fps = 0.0, "fps");
+    bad(&|s| s.noise_grey = -1.0, "noise");
+    bad(&|s| s.drop_fraction = 1.0, "drop-fraction");
+    bad(&|s| s.jpeg_quality = Some(0), "jpeg-quality");
+    bad(&|s| s.gradient = f64::NAN, "gradient");
+    bad(
+        &|s| {
+            s.width_px = 64;
+            s.height_px = 64;
+            s.distractors = 1;
+        },
+        "distractor",
+    );
+}
+
+#[test]
+fn cli_writes_frames_and_truth() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("rec");
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_modecap"))
+        .args([
+            "synth",
+            "--rig",
+            RIG_2LINK,
+            "--posture-deg",
+            "0,131.38",
+            "--initial-rad",
+            "0.05,-0.03",
+            "--duration-s",
+            "0.1",
+            "--fps",
+            "30",
+            "--size",
+            "400x320",
+            "--noise",
+            "1.5",
+            "--out",
+        ])
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    assert_eq!(frame_numbers(&out, "png"), (0..4).collect());
+    for f in ["truth.csv", "truth_angles.csv", "truth.json"] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    let (_, angles) = read_csv(&out.join("truth_angles.csv"));
+    assert_eq!(angles[0][3], -0.03);
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_modecap"))
+        .args([
+            "synth",
+            "--rig",
+            RIG_2LINK,
+            "--posture-deg",
+            "0",
+            "--initial-rad",
+            "0",
+        ])
+        .args(["--duration-s", "1", "--fps", "30", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!status.status.success());
+    assert!(String::from_utf8_lossy(&status.stderr).contains("posture-deg"));
+}
