@@ -28,6 +28,7 @@
 //! # Ok::<(), modecap::Error>(())
 //! ```
 
+pub mod noise;
 pub mod render;
 pub mod scenario;
 
@@ -276,18 +277,7 @@ pub fn generate(
     let frames_dir = out_dir.join("frames");
     std::fs::create_dir_all(&frames_dir).map_err(|e| Error::io(&frames_dir, e))?;
 
-    let renderer = Renderer::new(RenderParams {
-        width_px: spec.width_px,
-        height_px: spec.height_px,
-        disk_radius_px: sc.disk_radius_px,
-        palette: spec.palette,
-        draw_links: spec.draw_links,
-        gradient: spec.gradient,
-        gradient_angle_rad: sc.gradient_angle_rad,
-        blur_px: spec.blur_px,
-        noise_grey: spec.noise_grey,
-        distractors: sc.distractors.clone(),
-    });
+    let renderer = renderer_for(spec, &sc);
 
     let total = sc.targets_px.len();
     let dropped: std::collections::HashSet<u64> = sc.dropped.iter().copied().collect();
@@ -387,6 +377,22 @@ pub fn generate(
         targets_outside_frame: sc.targets_outside_frame,
         distractors: sc.distractors.clone(),
         video: spec.video.clone(),
+    })
+}
+
+/// The renderer of a scenario (its static scene precomputed).
+pub fn renderer_for(spec: &SynthSpec, sc: &Scenario) -> Renderer {
+    Renderer::new(RenderParams {
+        width_px: spec.width_px,
+        height_px: spec.height_px,
+        disk_radius_px: sc.disk_radius_px,
+        palette: spec.palette,
+        draw_links: spec.draw_links,
+        gradient: spec.gradient,
+        gradient_angle_rad: sc.gradient_angle_rad,
+        blur_px: spec.blur_px,
+        noise_grey: spec.noise_grey,
+        distractors: sc.distractors.clone(),
     })
 }
 

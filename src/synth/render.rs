@@ -23,9 +23,6 @@
 //! and local, so this is exactly the full-frame result), then adds noise.
 
 use image::GrayImage;
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
 
 /// Grey levels (reflectance under uniform light, 0-255) of the scene.
@@ -279,20 +276,23 @@ fn blur_patch(patch: &mut Patch, kernel: &[f32], scratch: &mut Vec<f32>) {
     for y in 0..h {
         let row = &patch.data[y * w..(y + 1) * w];
         let out = &mut scratch[y * w..(y + 1) * w];
-        for (x, o) in out.iter_mut().enumerate() {
-            let mut acc = 0.0f32;
-            if x >= r && x + r < w {
-                let src = &row[x - r..=x + r];
-                for (kv, sv) in kernel.iter().zip(src) {
-                    acc += kv * sv;
-                }
-            } else {
-                for (i, kv) in kernel.iter().enumerate() {
-                    let xi = (x + i).saturating_sub(r).min(w - 1);
-                    acc += kv * row[xi];
+        if w > 2 * r {
+            // interior: one shifted, scaled row per tap (vectorises)
+            let inner = &mut out[r..w - r];
+            inner.fill(0.0);
+            for (i, kv) in kernel.iter().enumerate() {
+                for (o, sv) in inner.iter_mut().zip(&row[i..i + w - 2 * r]) {
+                    *o += kv * sv;
                 }
             }
-            *o = acc;
+        }
+        for x in (0..r.min(w)).chain((w.saturating_sub(r)).max(r.min(w))..w) {
+            let mut acc = 0.0f32;
+            for (i, kv) in kernel.iter().enumerate() {
+                let xi = (x + i).saturating_sub(r).min(w - 1);
+                acc += kv * row[xi];
+            }
+            out[x] = acc;
         }
     }
     // vertical: scratch -> data
@@ -467,12 +467,7 @@ impl Renderer {
 pub fn quantise(radiance: &[f32], w: u32, h: u32, noise_grey: f64, seed: u64) -> GrayImage {
     let mut buf = vec![0u8; radiance.len()];
     if noise_grey > 0.0 {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let s = noise_grey as f32;
-        for (o, v) in buf.iter_mut().zip(radiance) {
-            let n: f32 = StandardNormal.sample(&mut rng);
-            *o = (v + s * n + 0.5).clamp(0.0, 255.0) as u8;
-        }
+        super::noise::add_noise_and_quantise(radiance, &mut buf, noise_grey as f32, seed);
     } else {
         for (o, v) in buf.iter_mut().zip(radiance) {
             *o = (v + 0.5).clamp(0.0, 255.0) as u8;
@@ -524,7 +519,15 @@ fn paint_bar(patch: &mut Patch, a: [f64; 2], b: [f64; 2], half_w: f64, grey: f32
     for y in y0..y1 {
         let row = (y - rect.y0) * stride;
         let ry = y as f64 - a[1];
-        for x in x0..x1 {
+        // on this row only |across| <= m can be covered: an x interval
+        let (mut xa, mut xb) = (x0, x1);
+        if u[1].abs() > 1e-6 {
+            let c0 = a[0] + ry * u[0] / u[1];
+            let half = m / u[1].abs();
+            xa = xa.max((c0 - half).floor().max(0.0) as usize);
+            xb = xb.min(((c0 + half).ceil() + 1.0).max(0.0) as usize);
+        }
+        for x in xa..xb.max(xa) {
             let rx = x as f64 - a[0];
             let along = rx * u[0] + ry * u[1];
             let across = (-rx * u[1] + ry * u[0]).abs();
@@ -679,6 +682,59 @@ mod tests {
             // For r = 12.7 px those offsets leave ~3e-4 px (measured).
             assert!(e < 1e-3, "{c:?}: moment error {e}");
         }
+    }
+
+    #[test]
+    fn blur_equals_naive_clamped_convolution() {
+        let (w, h) = (23usize, 17usize);
+        let data: Vec<f32> = (0..w * h).map(|i| ((i * 37) % 101) as f32).collect();
+        let k = gaussian_kernel(1.1);
+        let r = (k.len() / 2) as i64;
+        let mut p = Patch {
+            rect: Rect {
+                x0: 0,
+                y0: 0,
+                x1: w,
+                y1: h,
+            },
+            data: data.clone(),
+        };
+        let mut s = Vec::new();
+        blur_patch(&mut p, &k, &mut s);
+        for y in 0..h as i64 {
+            for x in 0..w as i64 {
+                let mut acc = 0.0f64;
+                for (j, kj) in k.iter().enumerate() {
+                    for (i, ki) in k.iter().enumerate() {
+                        let xx = (x + i as i64 - r).clamp(0, w as i64 - 1) as usize;
+                        let yy = (y + j as i64 - r).clamp(0, h as i64 - 1) as usize;
+                        acc += (*ki as f64) * (*kj as f64) * data[yy * w + xx] as f64;
+                    }
+                }
+                let got = p.data[y as usize * w + x as usize] as f64;
+                assert!((got - acc).abs() < 1e-3, "({x},{y}): {got} vs {acc}");
+            }
+        }
+    }
+
+    #[test]
+    fn bar_area_is_its_rectangle() {
+        // a diagonal bar well inside the patch: covered area = length x width
+        // (the one-pixel ramp is symmetric about the edge)
+        let mut p = Patch {
+            rect: Rect {
+                x0: 0,
+                y0: 0,
+                x1: 120,
+                y1: 100,
+            },
+            data: vec![0.0; 120 * 100],
+        };
+        let (a, b) = ([20.3, 80.6], [95.1, 15.2]);
+        paint_bar(&mut p, a, b, 5.7, 1.0);
+        let area: f64 = p.data.iter().map(|v| *v as f64).sum();
+        let expect = (b[0] - a[0]).hypot(b[1] - a[1]) * 2.0 * 5.7;
+        assert!((area - expect).abs() < 0.01 * expect, "{area} vs {expect}");
     }
 
     #[test]
