@@ -11,6 +11,7 @@
 //!   -> modal       spectrum, decay segment, pencil + least squares, sigma, shapes
 //!   -> report      measured vs predicted (JSON, HTML, Markdown, plots)
 //! model (M, C, K, modes, sweep, decouple, simulate) is used by report and synth
+//! synth (simulate + render = the digital twin) -> frames + exact truth for tests
 //! ```
 //!
 //! # Conventions (used everywhere)
@@ -37,6 +38,7 @@ pub mod progress;
 pub mod report;
 pub mod rig;
 pub mod source;
+pub mod synth;
 pub mod track;
 
 pub use error::{Error, Result};

@@ -4,6 +4,7 @@
 mod calibrate;
 mod detect;
 mod model;
+mod synth;
 
 use clap::{Parser, Subcommand};
 
@@ -27,6 +28,8 @@ pub enum Command {
     /// `[camera] distortion_file`).
     #[cfg(feature = "opencv")]
     Calibrate(calibrate::CalibrateArgs),
+    /// A synthetic lab recording of the arm (frames + exact truth): the digital twin.
+    Synth(synth::SynthArgs),
 }
 
 /// Run a parsed command line; Ok(exit code).
@@ -36,6 +39,7 @@ pub fn run(cli: Cli) -> anyhow::Result<i32> {
         Command::Detect(a) => detect::run(a),
         #[cfg(feature = "opencv")]
         Command::Calibrate(a) => calibrate::run(a),
+        Command::Synth(a) => synth::run(a),
     }
 }
 
