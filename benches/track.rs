@@ -51,6 +51,8 @@ fn bench(c: &mut Criterion) {
             frame: f,
             time_s: f as f64 / 22.67,
             targets: grid(f),
+            rejected: Vec::new(),
+            summary: Default::default(),
         })
         .collect();
     c.bench_function("tracker 1000 frames x 28 dots + 8 clutter", |b| {

@@ -147,6 +147,8 @@ fn identities_hold_through_occlusions_dropped_frames_lost_targets_and_clutter() 
                 frame: f,
                 time_s: f as f64 / sc.fps,
                 targets,
+                rejected: Vec::new(),
+                summary: Default::default(),
             })
             .unwrap();
         // clutter in frame 0: the targets are chosen after 10 frames
@@ -194,6 +196,8 @@ fn order_override_and_reading_order_without_an_arm() {
                 frame: f,
                 time_s: f as f64 / sc.fps,
                 targets,
+                rejected: Vec::new(),
+                summary: Default::default(),
             }
         })
         .collect();
@@ -275,6 +279,8 @@ fn a_grid_of_28_dots_survives_a_passing_hand_and_a_stopwatch() {
                 frame: f + 1,
                 time_s: f as f64 / 22.67,
                 targets,
+                rejected: Vec::new(),
+                summary: Default::default(),
             })
             .unwrap();
     }
@@ -382,6 +388,8 @@ fn angle_rms_errors(sc: &Scenario, noise_px: f64, seed: u64) -> Vec<f64> {
                     }
                 })
                 .collect(),
+            rejected: Vec::new(),
+            summary: Default::default(),
         })
         .collect();
     let tracks = modecap::track::track_all(sc.config(), &frames).unwrap();
@@ -664,6 +672,8 @@ fn output_files_have_the_documented_columns() {
                 .filter(|(i, _)| !(f == 0 && *i == 3))
                 .map(|(_, p)| det(p))
                 .collect(),
+            rejected: Vec::new(),
+            summary: Default::default(),
         })
         .collect();
     // frame 0 has only 3 of the 4 targets: the tracker waits for frame 1

@@ -24,7 +24,8 @@
 //!     // the detector lists the targets in any order; in frame 2 one is missing
 //!     let mut targets = vec![det(300.0 - dx, 100.0), det(100.0 + dx, 50.0)];
 //!     if k == 2 { targets.pop(); }
-//!     t.push(&FrameDetections { frame: k, time_s: k as f64 / 30.0, targets }).unwrap();
+//!     t.push(&FrameDetections { frame: k, time_s: k as f64 / 30.0, targets,
+//!         rejected: Vec::new(), summary: Default::default() }).unwrap();
 //! }
 //! let tracks = t.finish().unwrap();
 //! // identity 0 is the top target (reading order); frame 2 is interpolated
@@ -736,6 +737,8 @@ mod tests {
             frame: f,
             time_s: f as f64,
             targets,
+            rejected: Vec::new(),
+            summary: Default::default(),
         }
     }
 
