@@ -1,6 +1,10 @@
 //! Subcommands, one file each. Each returns the process exit code.
 
+#[cfg(feature = "opencv")]
+mod calibrate;
+mod detect;
 mod model;
+mod synth;
 
 use clap::{Parser, Subcommand};
 
@@ -18,12 +22,24 @@ pub enum Command {
     /// The arm's dynamic model: modes, posture sweeps, decoupling, simulation.
     #[command(subcommand)]
     Model(model::ModelCommand),
+    /// Find the targets in every frame of a video or image sequence.
+    Detect(detect::DetectArgs),
+    /// Lens distortion from checkerboard images (writes a lens file for
+    /// `[camera] distortion_file`).
+    #[cfg(feature = "opencv")]
+    Calibrate(calibrate::CalibrateArgs),
+    /// A synthetic lab recording of the arm (frames + exact truth): the digital twin.
+    Synth(synth::SynthArgs),
 }
 
 /// Run a parsed command line; Ok(exit code).
 pub fn run(cli: Cli) -> anyhow::Result<i32> {
     match cli.command {
         Command::Model(m) => model::run(m),
+        Command::Detect(a) => detect::run(a),
+        #[cfg(feature = "opencv")]
+        Command::Calibrate(a) => calibrate::run(a),
+        Command::Synth(a) => synth::run(a),
     }
 }
 
