@@ -31,6 +31,7 @@ pub mod detect;
 pub mod error;
 pub mod io;
 pub mod kinematics;
+pub mod modal;
 pub mod model;
 pub mod report;
 pub mod rig;

@@ -1,5 +1,6 @@
 //! Subcommands, one file each. Each returns the process exit code.
 
+mod modal;
 mod model;
 
 use clap::{Parser, Subcommand};
@@ -18,12 +19,15 @@ pub enum Command {
     /// The arm's dynamic model: modes, posture sweeps, decoupling, simulation.
     #[command(subcommand)]
     Model(model::ModelCommand),
+    /// Modal identification of a record: frequencies, damping, shapes, offsets.
+    Modal(modal::ModalArgs),
 }
 
 /// Run a parsed command line; Ok(exit code).
 pub fn run(cli: Cli) -> anyhow::Result<i32> {
     match cli.command {
         Command::Model(m) => model::run(m),
+        Command::Modal(a) => modal::run(a),
     }
 }
 

@@ -1,0 +1,146 @@
+//! `modecap modal FILE.csv ...`: frequencies, damping ratios, shapes.
+
+use clap::Args;
+use modecap::modal::records::{read_record, ReadOptions};
+use modecap::modal::{identify, ModalOptions};
+use std::path::PathBuf;
+
+#[derive(Debug, Args)]
+pub struct ModalArgs {
+    /// CSV or TSV record with a header (modecap, tracks.csv, Tracker export).
+    pub file: PathBuf,
+    /// Signal columns, comma-separated (default: every q*_rad column);
+    /// `x` also matches Tracker's `x_{1}`.
+    #[arg(long, value_delimiter = ',')]
+    pub columns: Option<Vec<String>>,
+    /// Time column (default: time_s, else t).
+    #[arg(long)]
+    pub time_column: Option<String>,
+    /// Number of modes (default: every significant non-harmonic line).
+    #[arg(long)]
+    pub modes: Option<usize>,
+    /// Analyse from this time, s (default: the detected free-decay start).
+    #[arg(long, allow_hyphen_values = true)]
+    pub from_s: Option<f64>,
+    /// Analyse up to this time, s (default: the end).
+    #[arg(long, allow_hyphen_values = true)]
+    pub to_s: Option<f64>,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(a: ModalArgs) -> anyhow::Result<i32> {
+    if let (Some(f), Some(t)) = (a.from_s, a.to_s) {
+        if t <= f {
+            anyhow::bail!("--to-s {t} must be after --from-s {f}");
+        }
+    }
+    if a.modes == Some(0) {
+        anyhow::bail!("--modes must be at least 1");
+    }
+    let rec = read_record(
+        &a.file,
+        &ReadOptions {
+            columns: a.columns,
+            time_column: a.time_column,
+        },
+    )?;
+    let opts = ModalOptions {
+        modes: a.modes,
+        from_s: a.from_s,
+        to_s: a.to_s,
+        ..ModalOptions::default()
+    };
+    let r = identify(&rec, &opts)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+        return Ok(0);
+    }
+    println!("{}", a.file.display());
+    println!(
+        "segment {:.3} .. {:.3} s, {:.2} samples/s, {} samples ({} missing), {} channel(s)",
+        r.segment_s[0],
+        r.segment_s[1],
+        r.rate_hz,
+        r.samples,
+        r.missing_samples,
+        r.channels.len()
+    );
+    println!("method: {}", r.method);
+    println!();
+    println!(
+        "{:>4} {:>12} {:>10} {:>10} {:>11} {:>10} {:>10} {:>8} {:>10} {:>10} {:>10}",
+        "mode",
+        "freq_hz",
+        "std_hz",
+        "crlb_hz",
+        "damping",
+        "std",
+        "crlb",
+        "Q",
+        "fft_hz",
+        "logdec",
+        "period_s"
+    );
+    for (i, m) in r.modes.iter().enumerate() {
+        let opt = |v: Option<f64>, p: usize| v.map_or("-".to_string(), |x| format!("{x:.p$}"));
+        println!(
+            "{:>4} {:>12.6} {:>10.2e} {:>10.2e} {:>11.6} {:>10.2e} {:>10.2e} {:>8.1} {:>10} {:>10} {:>10.5}",
+            i + 1,
+            m.frequency_hz,
+            m.frequency_std_hz,
+            m.crlb_frequency_hz,
+            m.damping_ratio,
+            m.damping_ratio_std,
+            m.crlb_damping_ratio,
+            m.quality_factor,
+            opt(m.thesis_fft_peak_hz, 4),
+            opt(m.thesis_damping_ratio, 6),
+            m.period_s
+        );
+    }
+    println!("(fft_hz, logdec: the thesis' plain FFT peak and log decrement of sampled peaks)");
+    println!();
+    println!("shapes (complex amplitude / reference channel: magnitude, phase deg)");
+    for (i, m) in r.modes.iter().enumerate() {
+        let cells: Vec<String> = m
+            .shape
+            .iter()
+            .zip(&r.channels)
+            .map(|(z, c)| {
+                format!(
+                    "{c} {:.3} {:+.1}",
+                    z[0].hypot(z[1]),
+                    z[1].atan2(z[0]).to_degrees()
+                )
+            })
+            .collect();
+        println!(
+            "  mode {}: amplitude {:.4e} ({}): {}",
+            i + 1,
+            m.amplitude,
+            m.reference_channel,
+            cells.join(", ")
+        );
+    }
+    println!();
+    println!("channel offsets (equilibrium), residual std, noise std:");
+    for ((o, rs), ns) in r.offsets.iter().zip(&r.residual_std).zip(&r.noise_std) {
+        println!(
+            "  {:<16} {:>14.6e} +- {:.1e}   residual {:.2e}   noise {:.2e}",
+            o.channel, o.value, o.std, rs, ns
+        );
+    }
+    if !r.harmonics.is_empty() {
+        println!();
+        println!("harmonics:");
+        for h in &r.harmonics {
+            println!(
+                "  {:>10.5} Hz  {:<10} amplitude {:.3e} ({})",
+                h.freq_hz, h.label, h.amplitude, h.channel
+            );
+        }
+    }
+    Ok(0)
+}

@@ -1,0 +1,658 @@
+//! Modal identification from measured time records: natural frequencies,
+//! damping ratios, mode shapes and per-channel equilibrium offsets, each
+//! with a standard deviation and the Cramer-Rao bound beside it.
+//!
+//! The steps, one file each:
+//! - [`records`]: read CSV/TSV (modecap, long-format tracks, Tracker);
+//! - [`spectrum`]: Hann, zero-padded FFT, interpolated peaks, harmonic
+//!   labels, Welch, Lomb-Scargle;
+//! - [`segment`]: where the free decay starts;
+//! - [`pencil`]: matrix pencil for starting poles;
+//! - [`fit`]: joint nonlinear least squares of damped sinusoids with
+//!   shared poles and per-channel amplitudes, phases and offsets;
+//! - [`uncertainty`]: sigma from the covariance, CRLB from the noise;
+//! - [`shapes`]: complex mode shapes and MAC;
+//! - [`logdec`]: the thesis' logarithmic decrement (corrected), for comparison;
+//! - [`planner`]: record length for a target accuracy.
+//!
+//! ```no_run
+//! use modecap::modal::{identify, records::{read_record, ReadOptions}, ModalOptions};
+//! let rec = read_record("q.csv".as_ref(), &ReadOptions::default())?;
+//! let res = identify(&rec, &ModalOptions::default())?;
+//! for m in &res.modes {
+//!     println!("{} Hz +- {}, xi {}", m.frequency_hz, m.frequency_std_hz, m.damping_ratio);
+//! }
+//! let posture: Vec<f64> = res.offsets.iter().map(|o| o.value).collect();
+//! # Ok::<(), modecap::Error>(())
+//! ```
+
+pub mod fit;
+pub mod logdec;
+pub mod pencil;
+pub mod planner;
+pub mod records;
+pub mod segment;
+pub mod shapes;
+pub mod spectrum;
+pub mod uncertainty;
+
+use crate::error::{Error, Result};
+use pencil::Pole;
+use records::Record;
+use rustfft::num_complex::Complex64;
+use serde::Serialize;
+use spectrum::{Harmonic, SpectrumAnalyzer};
+
+/// What to identify.
+#[derive(Debug, Clone)]
+pub struct ModalOptions {
+    /// Number of modes; None: every significant spectral line that is not
+    /// a harmonic or combination of stronger ones (up to `max_modes`).
+    pub modes: Option<usize>,
+    /// Analyse from this time (s); None: the detected free-decay start.
+    pub from_s: Option<f64>,
+    /// Analyse up to this time (s); None: the end of the record.
+    pub to_s: Option<f64>,
+    pub max_modes: usize,
+    /// Also fit strong harmonic lines (e.g. 2 f1) as extra damped
+    /// sinusoids, so they do not end up in the residual.
+    pub fit_harmonics: bool,
+}
+
+impl Default for ModalOptions {
+    fn default() -> Self {
+        ModalOptions {
+            modes: None,
+            from_s: None,
+            to_s: None,
+            max_modes: 4,
+            fit_harmonics: true,
+        }
+    }
+}
+
+/// One identified mode.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModeEstimate {
+    /// Undamped natural frequency |lambda| / 2 pi.
+    pub frequency_hz: f64,
+    pub frequency_std_hz: f64,
+    pub damping_ratio: f64,
+    pub damping_ratio_std: f64,
+    /// Cramer-Rao bound (std) of the natural frequency.
+    pub crlb_frequency_hz: f64,
+    pub crlb_damping_ratio: f64,
+    /// Largest channel amplitude of the mode at the segment start
+    /// (units of that channel, `reference_channel`).
+    pub amplitude: f64,
+    /// Complex amplitude of every channel, divided by the reference
+    /// channel's: [re, im] per channel, in channel order.
+    pub shape: Vec<[f64; 2]>,
+    pub reference_channel: String,
+    /// Imaginary part of the pole / 2 pi.
+    pub damped_frequency_hz: f64,
+    pub decay_per_s: f64,
+    /// 1 / frequency_hz and its std.
+    pub period_s: f64,
+    pub period_std_s: f64,
+    /// Q = 1 / (2 xi).
+    pub quality_factor: f64,
+    /// Interpolated peak of the Hann-windowed, zero-padded spectrum.
+    pub spectrum_peak_hz: f64,
+    /// The thesis' estimates on the same segment and channel: largest bin
+    /// of the plain FFT, and the log decrement of sampled peaks
+    /// (averaged over 25, 35, 50 cycles, corrected formula).
+    pub thesis_fft_peak_hz: Option<f64>,
+    pub thesis_damping_ratio: Option<f64>,
+    /// The log decrement from parabola-interpolated peaks.
+    pub logdec_interpolated_damping_ratio: Option<f64>,
+}
+
+/// A channel's equilibrium (the constant the decay settles to).
+#[derive(Debug, Clone, Serialize)]
+pub struct Offset {
+    pub channel: String,
+    pub value: f64,
+    pub std: f64,
+}
+
+/// The identification of one record.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModalResult {
+    /// Sorted by frequency.
+    pub modes: Vec<ModeEstimate>,
+    pub method: String,
+    pub segment_s: [f64; 2],
+    /// Spectral lines explained as harmonics or combinations of the modes.
+    pub harmonics: Vec<Harmonic>,
+    pub channels: Vec<String>,
+    /// Per channel, in channel order.
+    pub offsets: Vec<Offset>,
+    /// Residual std of the fit, per channel.
+    pub residual_std: Vec<f64>,
+    /// Noise std estimated without the model (differences), per channel.
+    pub noise_std: Vec<f64>,
+    /// Finite samples used (all channels).
+    pub samples: usize,
+    /// 1 / median sample interval.
+    pub rate_hz: f64,
+    /// Samples missing from the uniform grid in the segment (dropped
+    /// frames, empty cells), all channels.
+    pub missing_samples: usize,
+    pub iterations: usize,
+}
+
+/// Linear interpolation of (t, y) (NaN skipped) onto `grid`.
+pub fn resample(time_s: &[f64], y: &[f64], grid: &[f64]) -> Vec<f64> {
+    let pts: Vec<(f64, f64)> = time_s
+        .iter()
+        .zip(y)
+        .filter(|(_, v)| v.is_finite())
+        .map(|(&t, &v)| (t, v))
+        .collect();
+    if pts.is_empty() {
+        return vec![0.0; grid.len()];
+    }
+    let mut j = 0;
+    grid.iter()
+        .map(|&g| {
+            while j + 1 < pts.len() && pts[j + 1].0 < g {
+                j += 1;
+            }
+            if g <= pts[0].0 {
+                return pts[0].1;
+            }
+            if j + 1 >= pts.len() {
+                return pts[pts.len() - 1].1;
+            }
+            let (a, b) = (pts[j], pts[j + 1]);
+            a.1 + (b.1 - a.1) * (g - a.0) / (b.0 - a.0)
+        })
+        .collect()
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
+struct Lines {
+    fundamentals: Vec<spectrum::Peak>,
+    harmonics: Vec<Harmonic>,
+    spectra: Vec<spectrum::Spectrum>,
+}
+
+/// Spectral lines of uniformly resampled channels: per-channel Hann
+/// spectra, normalised to their largest line and combined by maximum.
+fn lines(
+    grid_ch: &[Vec<f64>],
+    names: &[String],
+    rate_hz: f64,
+    duration_s: f64,
+    want: Option<usize>,
+    max_modes: usize,
+) -> Lines {
+    let n = grid_ch.first().map(|c| c.len()).unwrap_or(0);
+    let mut an = SpectrumAnalyzer::new(n, 8);
+    let spectra: Vec<_> = grid_ch
+        .iter()
+        .map(|c| an.amplitude(c, rate_hz, true))
+        .collect();
+    let len = spectra.first().map(|s| s.amplitude.len()).unwrap_or(0);
+    let lo_bin = 3usize.min(len); // skip DC leakage
+    let mut comb = spectrum::Spectrum {
+        freq_hz: spectra
+            .first()
+            .map(|s| s.freq_hz.clone())
+            .unwrap_or_default(),
+        amplitude: vec![0.0; len],
+    };
+    let mut owner = vec![0usize; len];
+    for (c, s) in spectra.iter().enumerate() {
+        let top = s.amplitude[lo_bin.min(len)..]
+            .iter()
+            .cloned()
+            .fold(0.0, f64::max)
+            .max(1e-300);
+        for ((cv, ow), &sv) in comb.amplitude[lo_bin..]
+            .iter_mut()
+            .zip(owner[lo_bin..].iter_mut())
+            .zip(&s.amplitude[lo_bin..])
+        {
+            if sv / top > *cv {
+                *cv = sv / top;
+                *ow = c;
+            }
+        }
+    }
+    let lobe_hz = 2.0 / duration_s.max(1e-9);
+    // significance: well above the combined spectrum's median level
+    let floor = median(comb.amplitude[lo_bin.min(len)..].to_vec());
+    let peaks: Vec<_> = spectrum::find_peaks(&comb, 0.01, 1.5 * lobe_hz, 16)
+        .into_iter()
+        .filter(|p| p.amplitude > 20.0 * floor && p.freq_hz > 1.5 * lobe_hz)
+        .collect();
+    let limit = want.unwrap_or(max_modes);
+    let mut fundamentals: Vec<spectrum::Peak> = Vec::new();
+    let mut harmonics = Vec::new();
+    let mut accepted: Vec<spectrum::Peak> = Vec::new();
+    for p in peaks {
+        // near a much stronger line: its sidelobe, or the spread of a line
+        // whose frequency drifts with amplitude; not a mode
+        if accepted.iter().any(|q| {
+            (q.freq_hz - p.freq_hz).abs() < 5.0 * lobe_hz && p.amplitude < 0.1 * q.amplitude
+        }) {
+            continue;
+        }
+        accepted.push(p.clone());
+        let mut f: Vec<f64> = fundamentals.iter().map(|q| q.freq_hz).collect();
+        f.sort_by(|a, b| a.total_cmp(b));
+        let k = ((p.freq_hz / comb.freq_hz.get(1).copied().unwrap_or(1.0)).round() as usize)
+            .min(len.saturating_sub(1));
+        let ch = names.get(owner[k]).cloned().unwrap_or_default();
+        let amp = spectra[owner[k]].amplitude[k];
+        match spectrum::harmonic_label(p.freq_hz, &f, 0.5 * lobe_hz) {
+            Some(label) => harmonics.push(Harmonic {
+                freq_hz: p.freq_hz,
+                amplitude: amp,
+                label,
+                channel: ch,
+            }),
+            None if fundamentals.len() < limit => fundamentals.push(p),
+            None => {}
+        }
+    }
+    Lines {
+        fundamentals,
+        harmonics,
+        spectra,
+    }
+}
+
+/// Starting poles: the matrix pencil on a decimated uniform grid, each
+/// spectral line matched to the nearest pencil pole; a line without a
+/// match starts at its interpolated frequency with xi = 0.005.
+fn start_poles(grid_ch: &[Vec<f64>], dt_s: f64, targets_hz: &[f64], lobe_hz: f64) -> Vec<Pole> {
+    let f_max = targets_hz.iter().cloned().fold(0.0, f64::max);
+    let n = grid_ch.first().map(|c| c.len()).unwrap_or(0);
+    let rate = 1.0 / dt_s;
+    let by_alias = ((rate / (6.0 * f_max.max(1e-9))).floor() as usize).max(1);
+    let by_size = n.div_ceil(450).max(1);
+    // decimate (starting values only, aliasing of noise is harmless) but
+    // keep >= 6 samples per period of the fastest line; truncate the rest
+    let d = by_alias.min(by_size);
+    let dec: Vec<Vec<f64>> = grid_ch
+        .iter()
+        .map(|c| c.iter().step_by(d).take(450).copied().collect())
+        .collect();
+    let order = 2 * targets_hz.len() + 1 + 6;
+    let found = pencil::matrix_pencil(&dec, dt_s * d as f64, order).unwrap_or_default();
+    targets_hz
+        .iter()
+        .map(|&f| {
+            found
+                .iter()
+                .filter(|p| {
+                    let xi = p.damping_ratio();
+                    (p.natural_frequency_hz() - f).abs() < lobe_hz.max(0.02 * f)
+                        && xi > -0.01
+                        && xi < 0.2
+                })
+                .min_by(|a, b| {
+                    (a.natural_frequency_hz() - f)
+                        .abs()
+                        .total_cmp(&(b.natural_frequency_hz() - f).abs())
+                })
+                .copied()
+                .map(|p| Pole {
+                    decay_per_s: p.decay_per_s.max(0.0),
+                    ..p
+                })
+                .unwrap_or_else(|| Pole::from_modal(f, 0.005))
+        })
+        .collect()
+}
+
+fn nearest(peaks: &[spectrum::Peak], f: f64) -> f64 {
+    peaks
+        .iter()
+        .map(|p| p.freq_hz)
+        .min_by(|a, b| (a - f).abs().total_cmp(&(b - f).abs()))
+        .unwrap_or(f64::NAN)
+}
+
+/// If two fitted components sit within `min_sep_hz` of each other, the
+/// indices of the components to keep (the stronger of each close pair).
+fn merged(f: &fit::Fit, n_modes: usize, n_harm: usize, min_sep_hz: f64) -> Option<Vec<usize>> {
+    let n = n_modes + n_harm;
+    let energy = |k: usize| -> f64 {
+        f.coeffs
+            .iter()
+            .zip(&f.residual_std)
+            .map(|(c, s)| (c[k].0.powi(2) + c[k].1.powi(2)) / s.max(1e-300).powi(2))
+            .sum()
+    };
+    let hz: Vec<f64> = f.poles.iter().map(|p| p.natural_frequency_hz()).collect();
+    let mut drop = vec![false; n];
+    for i in 0..n {
+        for j in i + 1..n {
+            if !drop[i] && !drop[j] && (hz[i] - hz[j]).abs() < min_sep_hz {
+                if energy(i) >= energy(j) {
+                    drop[j] = true;
+                } else {
+                    drop[i] = true;
+                }
+            }
+        }
+    }
+    if drop.iter().any(|&d| d) && drop[..n_modes].iter().any(|&d| !d) {
+        Some((0..n).filter(|&k| !drop[k]).collect())
+    } else {
+        None
+    }
+}
+
+/// Identify the modes of `record` (all its channels jointly).
+pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
+    record.validate()?;
+    let src = &record.source;
+    let t = &record.time_s;
+    if t.len() < 16 {
+        return Err(Error::input(
+            src,
+            format!(
+                "{} samples: too short to analyse (need at least 16)",
+                t.len()
+            ),
+        ));
+    }
+    let dt = median(t.windows(2).map(|w| w[1] - w[0]).collect());
+    let rate_hz = 1.0 / dt;
+    let names: Vec<String> = record.channels.iter().map(|c| c.name.clone()).collect();
+    let uniform = |a: f64, b: f64| -> Vec<f64> {
+        let m = ((b - a) / dt).floor() as usize + 1;
+        (0..m).map(|i| a + i as f64 * dt).collect()
+    };
+    let to_grid = |rec: &Record, grid: &[f64]| -> Vec<Vec<f64>> {
+        rec.channels
+            .iter()
+            .map(|c| resample(&rec.time_s, &c.values, grid))
+            .collect()
+    };
+
+    // segment
+    let t_end = opts.to_s.unwrap_or(t[t.len() - 1]).min(t[t.len() - 1]);
+    let t_begin = match opts.from_s {
+        Some(a) => a.max(t[0]),
+        None => {
+            let whole = record.slice(t[0], t_end);
+            let g = uniform(whole.time_s[0], *whole.time_s.last().unwrap_or(&t_end));
+            let gc = to_grid(&whole, &g);
+            let l = lines(&gc, &names, rate_hz, g.len() as f64 * dt, Some(1), 1);
+            match l.fundamentals.first() {
+                Some(p) => {
+                    let chans: Vec<&[f64]> = gc.iter().map(|c| c.as_slice()).collect();
+                    segment::free_decay_start(&g, &chans, p.freq_hz)
+                }
+                None => t[0],
+            }
+        }
+    };
+    let seg = record.slice(t_begin, t_end);
+    if seg.time_s.len() < 16 {
+        return Err(Error::input(
+            src,
+            format!(
+                "segment {t_begin:.3} .. {t_end:.3} s holds {} samples: too short to analyse",
+                seg.time_s.len()
+            ),
+        ));
+    }
+    let a = seg.time_s[0];
+    let b = seg.time_s[seg.time_s.len() - 1];
+    let duration = b - a + dt;
+    let grid = uniform(a, b);
+    let grid_ch = to_grid(&seg, &grid);
+    let l = lines(
+        &grid_ch,
+        &names,
+        rate_hz,
+        duration,
+        opts.modes,
+        opts.max_modes,
+    );
+    if l.fundamentals.is_empty() {
+        return Err(Error::input(
+            src,
+            format!("no spectral line above the noise in {a:.3} .. {b:.3} s"),
+        ));
+    }
+    let n_modes = l.fundamentals.len();
+    let mut targets0: Vec<f64> = l.fundamentals.iter().map(|p| p.freq_hz).collect();
+    let lobe_hz = 2.0 / duration;
+    let mut n_harm = 0;
+    if opts.fit_harmonics {
+        for h in l.harmonics.iter().filter(|h| {
+            // strong enough to matter in the residual
+            let c = names.iter().position(|n| n == &h.channel).unwrap_or(0);
+            let top = l.spectra[c]
+                .amplitude
+                .iter()
+                .skip(3)
+                .cloned()
+                .fold(0.0, f64::max);
+            h.amplitude > 0.02 * top
+        }) {
+            if n_harm < 4
+                && targets0
+                    .iter()
+                    .all(|f| (f - h.freq_hz).abs() > 1.5 * lobe_hz)
+            {
+                targets0.push(h.freq_hz);
+                n_harm += 1;
+            }
+        }
+    }
+    let start = start_poles(&grid_ch, dt, &targets0, lobe_hz);
+
+    let chans: Vec<&[f64]> = seg.channels.iter().map(|c| c.values.as_slice()).collect();
+    let np = fit::n_params(start.len(), chans.len());
+    let finite: usize = chans
+        .iter()
+        .map(|c| c.iter().filter(|v| v.is_finite()).count())
+        .sum();
+    if finite < np + 10 {
+        return Err(Error::input(
+            src,
+            format!("{finite} samples for {np} parameters: too short to analyse"),
+        ));
+    }
+    let (fitted, n_fit_harm) = match fit::fit_damped_sinusoids(&seg.time_s, &chans, &start, a) {
+        Ok(f) => (f, n_harm),
+        Err(_) if n_harm > 0 => (
+            fit::fit_damped_sinusoids(&seg.time_s, &chans, &start[..n_modes], a)?,
+            0,
+        ),
+        Err(e) => return Err(e),
+    };
+    // two components on one line (a drifting frequency): keep the stronger
+    let (fitted, n_modes, n_fit_harm) = match merged(&fitted, n_modes, n_fit_harm, 1.0 / duration) {
+        Some(keep) => {
+            let st: Vec<Pole> = keep.iter().map(|&k| fitted.poles[k]).collect();
+            let nm = keep.iter().filter(|&&k| k < n_modes).count();
+            let f2 = fit::fit_damped_sinusoids(&seg.time_s, &chans, &st, a)?;
+            (f2, nm, st.len() - nm)
+        }
+        None => (fitted, n_modes, n_fit_harm),
+    };
+    let targets: Vec<f64> = fitted
+        .poles
+        .iter()
+        .map(|p| p.natural_frequency_hz())
+        .collect();
+    let n_comp = n_modes + n_fit_harm;
+    let np = fit::n_params(n_comp, chans.len());
+    let noise: Vec<f64> = seg
+        .channels
+        .iter()
+        .enumerate()
+        .map(|(c, ch)| {
+            uncertainty::channel_noise_std(&seg.time_s, &ch.values, dt)
+                .unwrap_or(fitted.residual_std[c])
+                .max(1e-300)
+        })
+        .collect();
+    let obs = fit::Obs::new(&seg.time_s, &chans, a);
+    let mut params = Vec::with_capacity(np);
+    for p in &fitted.poles {
+        params.push(p.decay_per_s);
+        params.push(p.omega_rad_s);
+    }
+    for c in 0..chans.len() {
+        params.push(fitted.offsets[c]);
+        for k in 0..n_comp {
+            params.push(fitted.coeffs[c][k].0);
+            params.push(fitted.coeffs[c][k].1);
+        }
+    }
+    let crlb = uncertainty::crlb_covariance(&obs, &params, n_comp, &noise)?;
+    let cov = &fitted.covariance;
+
+    let mut modes = Vec::new();
+    for k in 0..n_modes {
+        let pole = fitted.poles[k];
+        let (sf, sx) = uncertainty::modal_std(
+            &pole,
+            cov[(2 * k, 2 * k)],
+            cov[(2 * k, 2 * k + 1)],
+            cov[(2 * k + 1, 2 * k + 1)],
+        );
+        let (cf, cx) = uncertainty::modal_std(
+            &pole,
+            crlb[(2 * k, 2 * k)],
+            crlb[(2 * k, 2 * k + 1)],
+            crlb[(2 * k + 1, 2 * k + 1)],
+        );
+        let amps: Vec<Complex64> = (0..chans.len())
+            .map(|c| shapes::complex_amplitude(fitted.coeffs[c][k].0, fitted.coeffs[c][k].1))
+            .collect();
+        // reference: the channel where the mode is largest relative to noise
+        let rc = (0..chans.len())
+            .max_by(|&i, &j| (amps[i].norm() / noise[i]).total_cmp(&(amps[j].norm() / noise[j])))
+            .unwrap_or(0);
+        let shape: Vec<[f64; 2]> = if amps[rc].norm() > 0.0 {
+            amps.iter()
+                .map(|z| z / amps[rc])
+                .map(|z| [z.re, z.im])
+                .collect()
+        } else {
+            amps.iter().map(|_| [0.0, 0.0]).collect()
+        };
+        let f = pole.natural_frequency_hz();
+        let xi = pole.damping_ratio();
+        // thesis-style estimates on the reference channel
+        let fft_peak =
+            spectrum::plain_fft_peak(&grid_ch[rc], rate_hz, 0.7 * f, 1.3 * f).map(|p| p.freq_hz);
+        let others: Vec<f64> = targets
+            .iter()
+            .copied()
+            .filter(|g| (g - targets[k]).abs() > 1e-12)
+            .collect();
+        let half_band = others
+            .iter()
+            .map(|g| 0.5 * (g - f).abs())
+            .fold(0.3 * f, f64::min)
+            .max(lobe_hz);
+        // one line: the raw signal, as the thesis did; several: isolate this
+        // one by a band-pass and drop the filter's edge transients
+        let (sig, edge_s) = if n_comp == 1 {
+            (grid_ch[rc].clone(), 0.0)
+        } else {
+            (
+                spectrum::bandpass(&grid_ch[rc], rate_hz, f - half_band, f + half_band),
+                1.5 / f,
+            )
+        };
+        let pk = |interp: bool| {
+            let p: Vec<(f64, f64)> = logdec::peaks(&grid, &sig, f, interp)
+                .into_iter()
+                .filter(|p| p.0 >= a + edge_s && p.0 <= b - edge_s)
+                .collect();
+            logdec::thesis_damping(&p)
+        };
+        let (thesis_xi, interp_xi) = (pk(false), pk(true));
+        modes.push(ModeEstimate {
+            frequency_hz: f,
+            frequency_std_hz: sf,
+            damping_ratio: xi,
+            damping_ratio_std: sx,
+            crlb_frequency_hz: cf,
+            crlb_damping_ratio: cx,
+            amplitude: amps[rc].norm(),
+            shape,
+            reference_channel: names[rc].clone(),
+            damped_frequency_hz: pole.omega_rad_s / (2.0 * std::f64::consts::PI),
+            decay_per_s: pole.decay_per_s,
+            period_s: 1.0 / f,
+            period_std_s: sf / (f * f),
+            quality_factor: if xi > 0.0 { 0.5 / xi } else { f64::INFINITY },
+            spectrum_peak_hz: nearest(&l.fundamentals, f),
+            thesis_fft_peak_hz: fft_peak,
+            thesis_damping_ratio: thesis_xi,
+            logdec_interpolated_damping_ratio: interp_xi,
+        });
+    }
+    modes.sort_by(|x, y| x.frequency_hz.total_cmp(&y.frequency_hz));
+    let mut harmonics = l.harmonics.clone();
+    for pole in &fitted.poles[n_modes..] {
+        // refine the fitted harmonic lines' frequencies
+        let fh = pole.omega_rad_s / (2.0 * std::f64::consts::PI);
+        if let Some(hh) = harmonics
+            .iter_mut()
+            .min_by(|x, y| (x.freq_hz - fh).abs().total_cmp(&(y.freq_hz - fh).abs()))
+        {
+            if (hh.freq_hz - fh).abs() < lobe_hz {
+                hh.freq_hz = fh;
+            }
+        }
+    }
+
+    harmonics.sort_by(|x, y| x.freq_hz.total_cmp(&y.freq_hz));
+    let offsets = (0..chans.len())
+        .map(|c| {
+            let i = fit::n_params(n_comp, c);
+            Offset {
+                channel: names[c].clone(),
+                value: fitted.offsets[c],
+                std: cov[(i, i)].max(0.0).sqrt(),
+            }
+        })
+        .collect();
+    let missing = grid.len() * chans.len() - finite.min(grid.len() * chans.len());
+    Ok(ModalResult {
+        modes,
+        method: format!(
+            "matrix pencil start + joint nonlinear least squares ({} damped sinusoids{}, shared poles, per-channel amplitude/phase/offset, {} channels)",
+            n_comp,
+            if n_fit_harm > 0 {
+                format!(" incl. {n_fit_harm} harmonic line(s)")
+            } else {
+                String::new()
+            },
+            chans.len()
+        ),
+        segment_s: [a, b],
+        harmonics,
+        channels: names,
+        offsets,
+        residual_std: fitted.residual_std.clone(),
+        noise_std: noise,
+        samples: finite,
+        rate_hz,
+        missing_samples: missing,
+        iterations: fitted.iterations,
+    })
+}

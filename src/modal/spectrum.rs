@@ -1,0 +1,408 @@
+//! Spectra: linear detrend, Hann window, zero-padded FFT (planned once,
+//! reused), log-parabolic (Gaussian) peak interpolation, labelling of
+//! harmonics, super-harmonics and combination tones, Welch PSD, and the
+//! Lomb-Scargle periodogram for non-uniform sample times.
+
+use rustfft::num_complex::Complex64;
+use rustfft::{Fft, FftPlanner};
+use serde::Serialize;
+use std::f64::consts::PI;
+use std::sync::Arc;
+
+/// Remove the least-squares line through (t, y); NaNs are ignored (and kept).
+pub fn detrend(time_s: &[f64], y: &[f64]) -> Vec<f64> {
+    let (mut n, mut st, mut sy) = (0.0, 0.0, 0.0);
+    for (&t, &v) in time_s.iter().zip(y) {
+        if v.is_finite() {
+            n += 1.0;
+            st += t;
+            sy += v;
+        }
+    }
+    if n < 2.0 {
+        return y.to_vec();
+    }
+    let (mt, my) = (st / n, sy / n);
+    let (mut stt, mut sty) = (0.0, 0.0);
+    for (&t, &v) in time_s.iter().zip(y) {
+        if v.is_finite() {
+            stt += (t - mt) * (t - mt);
+            sty += (t - mt) * (v - my);
+        }
+    }
+    let slope = if stt > 0.0 { sty / stt } else { 0.0 };
+    time_s
+        .iter()
+        .zip(y)
+        .map(|(&t, &v)| v - my - slope * (t - mt))
+        .collect()
+}
+
+/// The Hann window of length n (periodic = false: symmetric).
+pub fn hann(n: usize) -> Vec<f64> {
+    if n < 2 {
+        return vec![1.0; n];
+    }
+    (0..n)
+        .map(|i| 0.5 - 0.5 * (2.0 * PI * i as f64 / (n - 1) as f64).cos())
+        .collect()
+}
+
+/// One-sided amplitude spectrum on a uniform frequency grid.
+#[derive(Debug, Clone, Serialize)]
+pub struct Spectrum {
+    pub freq_hz: Vec<f64>,
+    /// Amplitude of a sinusoid at that frequency (window gain corrected).
+    pub amplitude: Vec<f64>,
+}
+
+/// A spectral peak.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Peak {
+    pub freq_hz: f64,
+    pub amplitude: f64,
+}
+
+/// A zero-padded FFT of a fixed length, planned once; reuse it for
+/// every channel.
+pub struct SpectrumAnalyzer {
+    n_fft: usize,
+    fft: Arc<dyn Fft<f64>>,
+    buf: Vec<Complex64>,
+    scratch: Vec<Complex64>,
+}
+
+impl SpectrumAnalyzer {
+    /// An analyser for signals of up to `n_samples`, zero-padded by at least `pad`.
+    pub fn new(n_samples: usize, pad: usize) -> Self {
+        let n_fft = (n_samples.max(2) * pad.max(1)).next_power_of_two();
+        let fft = FftPlanner::new().plan_fft_forward(n_fft);
+        let scratch = vec![Complex64::new(0.0, 0.0); fft.get_inplace_scratch_len()];
+        SpectrumAnalyzer {
+            n_fft,
+            fft,
+            buf: vec![Complex64::new(0.0, 0.0); n_fft],
+            scratch,
+        }
+    }
+
+    pub fn n_fft(&self) -> usize {
+        self.n_fft
+    }
+
+    /// Amplitude spectrum of uniformly sampled `y` (NaNs count as zero) at
+    /// `rate_hz`, after removing a line, with a Hann window if `window`.
+    pub fn amplitude(&mut self, y: &[f64], rate_hz: f64, window: bool) -> Spectrum {
+        let n = y.len().min(self.n_fft);
+        let t: Vec<f64> = (0..n).map(|i| i as f64).collect();
+        let d = detrend(&t, &y[..n]);
+        let w = if window { hann(n) } else { vec![1.0; n] };
+        let gain: f64 = w.iter().sum::<f64>().max(1e-300);
+        for b in self.buf.iter_mut() {
+            *b = Complex64::new(0.0, 0.0);
+        }
+        for i in 0..n {
+            let v = if d[i].is_finite() { d[i] } else { 0.0 };
+            self.buf[i] = Complex64::new(v * w[i], 0.0);
+        }
+        self.fft
+            .process_with_scratch(&mut self.buf, &mut self.scratch);
+        let half = self.n_fft / 2 + 1;
+        let df = rate_hz / self.n_fft as f64;
+        Spectrum {
+            freq_hz: (0..half).map(|k| k as f64 * df).collect(),
+            amplitude: (0..half).map(|k| 2.0 * self.buf[k].norm() / gain).collect(),
+        }
+    }
+}
+
+/// Local maxima of `s` above `min_fraction` of the largest, at least
+/// `min_sep_hz` apart (the stronger kept), each refined by a parabola
+/// through the log amplitudes of the three bins (exact for a Gaussian
+/// main lobe, a few 1e-4 bins for a Hann lobe zero-padded 4x or more).
+/// Sorted by amplitude, largest first.
+pub fn find_peaks(s: &Spectrum, min_fraction: f64, min_sep_hz: f64, max_peaks: usize) -> Vec<Peak> {
+    let a = &s.amplitude;
+    if a.len() < 3 {
+        return Vec::new();
+    }
+    let top = a[1..].iter().cloned().fold(0.0, f64::max);
+    let mut cand: Vec<Peak> = Vec::new();
+    for k in 1..a.len() - 1 {
+        if a[k] > a[k - 1] && a[k] >= a[k + 1] && a[k] >= min_fraction * top && a[k] > 0.0 {
+            cand.push(interpolate(s, k));
+        }
+    }
+    cand.sort_by(|x, y| y.amplitude.total_cmp(&x.amplitude));
+    let mut out: Vec<Peak> = Vec::new();
+    for p in cand {
+        if out
+            .iter()
+            .all(|q| (q.freq_hz - p.freq_hz).abs() >= min_sep_hz)
+        {
+            out.push(p);
+            if out.len() >= max_peaks {
+                break;
+            }
+        }
+    }
+    out
+}
+
+/// Log-parabolic interpolation of bin `k`.
+pub fn interpolate(s: &Spectrum, k: usize) -> Peak {
+    let a = &s.amplitude;
+    if k == 0 || k + 1 >= a.len() || a[k - 1] <= 0.0 || a[k + 1] <= 0.0 {
+        return Peak {
+            freq_hz: s.freq_hz[k],
+            amplitude: a[k],
+        };
+    }
+    let (l, c, r) = (a[k - 1].ln(), a[k].ln(), a[k + 1].ln());
+    let den = l - 2.0 * c + r;
+    let p = if den < 0.0 { 0.5 * (l - r) / den } else { 0.0 };
+    let p = p.clamp(-0.5, 0.5);
+    Peak {
+        freq_hz: s.freq_hz[k] + p * 0.5 * (s.freq_hz[k + 1] - s.freq_hz[k - 1]),
+        amplitude: (c - 0.25 * (l - r) * p).exp(),
+    }
+}
+
+/// The plain FFT peak the thesis read: largest bin of the un-windowed,
+/// un-padded FFT, no interpolation, within `[lo_hz, hi_hz]`.
+pub fn plain_fft_peak(y: &[f64], rate_hz: f64, lo_hz: f64, hi_hz: f64) -> Option<Peak> {
+    let n = y.len();
+    let fft = FftPlanner::new().plan_fft_forward(n.max(2));
+    let t: Vec<f64> = (0..n).map(|i| i as f64).collect();
+    let d = detrend(&t, y);
+    let mut buf: Vec<Complex64> = d
+        .iter()
+        .map(|&v| Complex64::new(if v.is_finite() { v } else { 0.0 }, 0.0))
+        .collect();
+    buf.resize(n.max(2), Complex64::new(0.0, 0.0));
+    fft.process(&mut buf);
+    let df = rate_hz / n as f64;
+    (1..n / 2)
+        .filter(|&k| {
+            let f = k as f64 * df;
+            f >= lo_hz && f <= hi_hz
+        })
+        .map(|k| Peak {
+            freq_hz: k as f64 * df,
+            amplitude: 2.0 * buf[k].norm() / n as f64,
+        })
+        .max_by(|a, b| a.amplitude.total_cmp(&b.amplitude))
+}
+
+/// A spectral line explained by others: `k x f_i`, `f_i + f_j` or `f_i - f_j`.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Harmonic {
+    pub freq_hz: f64,
+    pub amplitude: f64,
+    /// e.g. "2 x f1" (super-harmonic of mode 1), "f1 + f2".
+    pub label: String,
+    /// Channel where the line is strongest.
+    pub channel: String,
+}
+
+/// Label `p` against the fundamentals `f` (Hz, in mode order): returns the
+/// label if `p` lies within `tol_hz` of a multiple (2..=4) or a sum or
+/// difference of two of them.
+pub fn harmonic_label(p_hz: f64, f: &[f64], tol_hz: f64) -> Option<String> {
+    let mut best: Option<(f64, String)> = None;
+    let mut consider = |v: f64, label: String| {
+        let e = (p_hz - v).abs();
+        if e <= tol_hz && best.as_ref().is_none_or(|b| e < b.0) {
+            best = Some((e, label));
+        }
+    };
+    for (i, &fi) in f.iter().enumerate() {
+        for k in 2..=4 {
+            consider(k as f64 * fi, format!("{k} x f{}", i + 1));
+        }
+        for (j, &fj) in f.iter().enumerate().skip(i + 1) {
+            consider(fi + fj, format!("f{} + f{}", i + 1, j + 1));
+            consider(
+                (fi - fj).abs(),
+                format!("f{} - f{}", j.max(i) + 1, i.min(j) + 1),
+            );
+        }
+    }
+    best.map(|b| b.1)
+}
+
+/// Welch PSD (units^2 / Hz): Hann segments of `seg_len` samples, 50 %
+/// overlap, averaged periodograms, one-sided.
+pub fn welch_psd(y: &[f64], rate_hz: f64, seg_len: usize) -> Spectrum {
+    let seg = seg_len.clamp(2, y.len().max(2));
+    let step = (seg / 2).max(1);
+    let fft = FftPlanner::new().plan_fft_forward(seg);
+    let w = hann(seg);
+    let u: f64 = w.iter().map(|v| v * v).sum();
+    let half = seg / 2 + 1;
+    let mut acc = vec![0.0; half];
+    let mut count = 0usize;
+    let mut start = 0;
+    let mut buf = vec![Complex64::new(0.0, 0.0); seg];
+    while start + seg <= y.len() {
+        let t: Vec<f64> = (0..seg).map(|i| i as f64).collect();
+        let d = detrend(&t, &y[start..start + seg]);
+        for i in 0..seg {
+            let v = if d[i].is_finite() { d[i] } else { 0.0 };
+            buf[i] = Complex64::new(v * w[i], 0.0);
+        }
+        fft.process(&mut buf);
+        for k in 0..half {
+            let s = if k == 0 || (seg % 2 == 0 && k == seg / 2) {
+                1.0
+            } else {
+                2.0
+            };
+            acc[k] += s * buf[k].norm_sqr() / (rate_hz * u);
+        }
+        count += 1;
+        start += step;
+    }
+    let c = count.max(1) as f64;
+    Spectrum {
+        freq_hz: (0..half).map(|k| k as f64 * rate_hz / seg as f64).collect(),
+        amplitude: acc.into_iter().map(|v| v / c).collect(),
+    }
+}
+
+/// Lomb-Scargle periodogram of (t, y) (NaNs skipped) on `freq_hz`, returned
+/// as the amplitude of the best-fitting sinusoid at each frequency (the
+/// least-squares spectrum), so peaks compare with [`SpectrumAnalyzer`].
+pub fn lomb_scargle(time_s: &[f64], y: &[f64], freq_hz: &[f64]) -> Spectrum {
+    let pts: Vec<(f64, f64)> = time_s
+        .iter()
+        .zip(y)
+        .filter(|(_, v)| v.is_finite())
+        .map(|(&t, &v)| (t, v))
+        .collect();
+    let n = pts.len().max(1) as f64;
+    let mean = pts.iter().map(|p| p.1).sum::<f64>() / n;
+    let amplitude = freq_hz
+        .iter()
+        .map(|&f| {
+            let w = 2.0 * PI * f;
+            if w <= 0.0 {
+                return 0.0;
+            }
+            let (s2, c2) = pts.iter().fold((0.0, 0.0), |(s, c), p| {
+                (s + (2.0 * w * p.0).sin(), c + (2.0 * w * p.0).cos())
+            });
+            let tau = s2.atan2(c2) / (2.0 * w);
+            let (mut yc, mut ys, mut cc, mut ss) = (0.0, 0.0, 0.0, 0.0);
+            for p in &pts {
+                let arg = w * (p.0 - tau);
+                let (s, c) = arg.sin_cos();
+                let v = p.1 - mean;
+                yc += v * c;
+                ys += v * s;
+                cc += c * c;
+                ss += s * s;
+            }
+            let a = if cc > 0.0 { yc / cc } else { 0.0 };
+            let b = if ss > 0.0 { ys / ss } else { 0.0 };
+            (a * a + b * b).sqrt()
+        })
+        .collect();
+    Spectrum {
+        freq_hz: freq_hz.to_vec(),
+        amplitude,
+    }
+}
+
+/// Keep only the band `[lo_hz, hi_hz]` of uniformly sampled `y` (mean
+/// removed, NaN as zero): FFT, zero the other bins, inverse FFT.
+pub fn bandpass(y: &[f64], rate_hz: f64, lo_hz: f64, hi_hz: f64) -> Vec<f64> {
+    let n = y.len();
+    if n < 4 {
+        return y.to_vec();
+    }
+    let finite: Vec<f64> = y.iter().copied().filter(|v| v.is_finite()).collect();
+    let mean = finite.iter().sum::<f64>() / finite.len().max(1) as f64;
+    let mut planner = FftPlanner::new();
+    let fwd = planner.plan_fft_forward(n);
+    let inv = planner.plan_fft_inverse(n);
+    let mut buf: Vec<Complex64> = y
+        .iter()
+        .map(|&v| Complex64::new(if v.is_finite() { v - mean } else { 0.0 }, 0.0))
+        .collect();
+    fwd.process(&mut buf);
+    let df = rate_hz / n as f64;
+    for (k, b) in buf.iter_mut().enumerate() {
+        let f = (if k <= n / 2 { k } else { n - k }) as f64 * df;
+        if f < lo_hz || f > hi_hz {
+            *b = Complex64::new(0.0, 0.0);
+        }
+    }
+    inv.process(&mut buf);
+    buf.iter().map(|c| c.re / n as f64).collect()
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::*;
+
+    fn sine(n: usize, rate: f64, f: f64, a: f64) -> Vec<f64> {
+        (0..n)
+            .map(|i| a * (2.0 * PI * f * i as f64 / rate + 0.3).cos() + 0.01 * i as f64 / n as f64)
+            .collect()
+    }
+
+    #[test]
+    fn interpolated_peak_is_far_finer_than_a_bin() {
+        let (n, rate, f) = (1200, 30.0, 0.9123);
+        let mut an = SpectrumAnalyzer::new(n, 8);
+        let s = an.amplitude(&sine(n, rate, f, 0.05), rate, true);
+        let p = find_peaks(&s, 0.1, 0.1, 3);
+        assert_eq!(p.len(), 1);
+        let bin = rate / n as f64;
+        // Gaussian interpolation of a Hann lobe zero-padded 8x: < 1e-3 bin
+        assert!((p[0].freq_hz - f).abs() < 1e-3 * bin, "{:?}", p[0]);
+        assert!((p[0].amplitude - 0.05).abs() < 0.05 * 0.005, "{:?}", p[0]);
+        let plain = plain_fft_peak(&sine(n, rate, f, 0.05), rate, 0.1, 5.0).unwrap();
+        assert!((plain.freq_hz - f).abs() <= 0.5 * bin + 1e-12);
+    }
+
+    #[test]
+    fn harmonics_are_labelled() {
+        let f = [0.91, 1.58];
+        assert_eq!(harmonic_label(1.821, &f, 0.01).as_deref(), Some("2 x f1"));
+        assert_eq!(harmonic_label(2.49, &f, 0.01).as_deref(), Some("f1 + f2"));
+        assert_eq!(harmonic_label(0.67, &f, 0.01).as_deref(), Some("f2 - f1"));
+        assert_eq!(harmonic_label(1.2, &f, 0.01), None);
+    }
+
+    #[test]
+    fn welch_integrates_to_the_variance() {
+        let (n, rate) = (4096, 50.0);
+        let y = sine(n, rate, 3.0, 1.0);
+        let p = welch_psd(&y, rate, 512);
+        let df = p.freq_hz[1];
+        let total: f64 = p.amplitude.iter().sum::<f64>() * df;
+        // a unit sinusoid has variance 0.5; Hann leakage is inside the sum
+        assert!((total - 0.5).abs() < 0.02, "{total}");
+    }
+
+    #[test]
+    fn lomb_scargle_finds_a_line_in_dropped_samples() {
+        let rate = 30.0;
+        let t: Vec<f64> = (0..900)
+            .filter(|i| i % 7 != 3)
+            .map(|i| i as f64 / rate)
+            .collect();
+        let y: Vec<f64> = t
+            .iter()
+            .map(|&t| 0.2 * (2.0 * PI * 1.3 * t).sin())
+            .collect();
+        let grid: Vec<f64> = (1..400).map(|k| k as f64 * 0.01).collect();
+        let s = lomb_scargle(&t, &y, &grid);
+        let p = find_peaks(&s, 0.2, 0.1, 1);
+        assert!((p[0].freq_hz - 1.3).abs() < 0.002, "{:?}", p);
+        assert!((p[0].amplitude - 0.2).abs() < 0.01, "{:?}", p);
+    }
+}
