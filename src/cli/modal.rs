@@ -142,5 +142,9 @@ pub fn run(a: ModalArgs) -> anyhow::Result<i32> {
             );
         }
     }
+    for w in &r.warnings {
+        println!();
+        println!("warning: {w}");
+    }
     Ok(0)
 }

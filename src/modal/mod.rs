@@ -140,6 +140,8 @@ pub struct ModalResult {
     /// frames, empty cells), all channels.
     pub missing_samples: usize,
     pub iterations: usize,
+    /// What the analyst should know (model inadequacy, weak modes).
+    pub warnings: Vec<String>,
 }
 
 /// Linear interpolation of (t, y) (NaN skipped) onto `grid`.
@@ -236,8 +238,8 @@ fn lines(
         .filter(|p| p.amplitude > 20.0 * floor && p.freq_hz > 1.5 * lobe_hz)
         .collect();
     let limit = want.unwrap_or(max_modes);
+    let tol = 0.5 * lobe_hz;
     let mut fundamentals: Vec<spectrum::Peak> = Vec::new();
-    let mut harmonics = Vec::new();
     let mut accepted: Vec<spectrum::Peak> = Vec::new();
     for p in peaks {
         // near a much stronger line: its sidelobe, or the spread of a line
@@ -248,21 +250,33 @@ fn lines(
             continue;
         }
         accepted.push(p.clone());
-        let mut f: Vec<f64> = fundamentals.iter().map(|q| q.freq_hz).collect();
-        f.sort_by(|a, b| a.total_cmp(b));
-        let k = ((p.freq_hz / comb.freq_hz.get(1).copied().unwrap_or(1.0)).round() as usize)
-            .min(len.saturating_sub(1));
-        let ch = names.get(owner[k]).cloned().unwrap_or_default();
-        let amp = spectra[owner[k]].amplitude[k];
-        match spectrum::harmonic_label(p.freq_hz, &f, 0.5 * lobe_hz) {
-            Some(label) => harmonics.push(Harmonic {
+        let f: Vec<f64> = fundamentals.iter().map(|q| q.freq_hz).collect();
+        if spectrum::harmonic_label(p.freq_hz, &f, tol).is_some() {
+            continue;
+        }
+        // a stronger line already taken may be this one's super-harmonic
+        // (a channel that only shows 2 f1): demote it
+        fundamentals.retain(|q| !(2..=4).any(|k| (q.freq_hz - k as f64 * p.freq_hz).abs() <= tol));
+        if fundamentals.len() < limit {
+            fundamentals.push(p);
+        }
+    }
+    fundamentals.sort_by(|a, b| a.freq_hz.total_cmp(&b.freq_hz));
+    let f: Vec<f64> = fundamentals.iter().map(|q| q.freq_hz).collect();
+    let mut harmonics = Vec::new();
+    for p in &accepted {
+        if f.iter().any(|&g| (g - p.freq_hz).abs() < 1e-12) {
+            continue;
+        }
+        if let Some(label) = spectrum::harmonic_label(p.freq_hz, &f, tol) {
+            let k = ((p.freq_hz / comb.freq_hz.get(1).copied().unwrap_or(1.0)).round() as usize)
+                .min(len.saturating_sub(1));
+            harmonics.push(Harmonic {
                 freq_hz: p.freq_hz,
-                amplitude: amp,
+                amplitude: spectra[owner[k]].amplitude[k],
                 label,
-                channel: ch,
-            }),
-            None if fundamentals.len() < limit => fundamentals.push(p),
-            None => {}
+                channel: names.get(owner[k]).cloned().unwrap_or_default(),
+            });
         }
     }
     Lines {
@@ -631,6 +645,25 @@ pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
             }
         })
         .collect();
+    let mut warnings = Vec::new();
+    for (c, name) in names.iter().enumerate() {
+        let ratio = fitted.residual_std[c] / noise[c];
+        if ratio > 2.0 {
+            warnings.push(format!(
+                "{name}: residual std {:.2e} is {ratio:.1} x the noise std {:.2e}: the sum of damped sinusoids does not explain the record (drifting frequency, nonlinear damping, unmodelled lines); the std values assume white residuals and understate the uncertainty",
+                fitted.residual_std[c], noise[c]
+            ));
+        }
+    }
+    for (i, m) in modes.iter().enumerate() {
+        if m.damping_ratio <= 0.0 {
+            warnings.push(format!(
+                "mode {}: damping ratio {:.2e} <= 0 (growing or undamped over the segment)",
+                i + 1,
+                m.damping_ratio
+            ));
+        }
+    }
     let missing = grid.len() * chans.len() - finite.min(grid.len() * chans.len());
     Ok(ModalResult {
         modes,
@@ -654,5 +687,6 @@ pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
         rate_hz,
         missing_samples: missing,
         iterations: fitted.iterations,
+        warnings,
     })
 }

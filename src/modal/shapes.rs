@@ -72,6 +72,9 @@ mod tests {
         let n = normalise(&v);
         assert!((n[0] - Complex64::new(1.0, 0.0)).norm() < 1e-12);
         assert!((n[1] - Complex64::new(-0.5, 0.0)).norm() < 1e-12);
-        assert_eq!(mac_matrix(std::slice::from_ref(&u), &[u.clone(), v]).len(), 1);
+        assert_eq!(
+            mac_matrix(std::slice::from_ref(&u), &[u.clone(), v]).len(),
+            1
+        );
     }
 }
