@@ -33,6 +33,7 @@ pub mod detect;
 pub mod error;
 pub mod io;
 pub mod kinematics;
+pub mod modal;
 pub mod model;
 pub mod pipeline;
 pub mod progress;

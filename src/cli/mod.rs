@@ -3,6 +3,7 @@
 #[cfg(feature = "opencv")]
 mod calibrate;
 mod detect;
+mod modal;
 mod model;
 mod synth;
 
@@ -30,6 +31,8 @@ pub enum Command {
     Calibrate(calibrate::CalibrateArgs),
     /// A synthetic lab recording of the arm (frames + exact truth): the digital twin.
     Synth(synth::SynthArgs),
+    /// Modal identification of a record: frequencies, damping, shapes, offsets.
+    Modal(modal::ModalArgs),
 }
 
 /// Run a parsed command line; Ok(exit code).
@@ -40,6 +43,7 @@ pub fn run(cli: Cli) -> anyhow::Result<i32> {
         #[cfg(feature = "opencv")]
         Command::Calibrate(a) => calibrate::run(a),
         Command::Synth(a) => synth::run(a),
+        Command::Modal(a) => modal::run(a),
     }
 }
 
