@@ -511,3 +511,61 @@ fn cli_writes_frames_and_truth() {
     assert!(!status.status.success());
     assert!(String::from_utf8_lossy(&status.stderr).contains("posture-deg"));
 }
+
+#[test]
+fn motion_blur_is_centred_on_the_frame_time() {
+    // The exposure (here the whole frame interval) is centred on t = k / fps
+    // and sampled at MOTION_SUBSTEPS per frame interval. The centroid of each
+    // smeared disk must be the mean of the disk centres over those samples
+    // (computed here from an independent simulation at the sub-step rate) to
+    // 0.01 px (8-bit rounding ~3e-3 px). An exposure starting at the frame
+    // time instead would be off by about v e / 2, over 1 px for the tip.
+    let rig = rig();
+    let arm = rig.arm().unwrap().clone();
+    let dir = tempfile::tempdir().unwrap();
+    let mut spec = decoupling_spec(0.5);
+    spec.initial_rad = vec![0.1, 0.1];
+    spec.draw_links = false;
+    spec.motion_blur = 1.0;
+    let summary = generate(&rig, &spec, dir.path(), &|_, _| {}).unwrap();
+    let m = modecap::synth::scenario::MOTION_SUBSTEPS;
+    let sim = Simulation::free(
+        spec.posture_rad.clone(),
+        spec.initial_rad.clone(),
+        0.5,
+        29.0 * m as f64,
+    );
+    let sub = simulate(&arm, &sim).unwrap();
+    let (_, rows) = read_csv(&dir.path().join("truth.csv"));
+    let bg = spec.palette.background_grey as f64;
+    let (mut worst, mut worst_mid) = (0.0f64, 0.0f64);
+    for row in rows.iter().filter(|r| r[0] >= 1.0 && r[0] <= 13.0) {
+        let k = row[0] as usize;
+        let target = row[2] as usize;
+        let n = m / 2; // motion_blur 1.0: 2 n + 1 samples over one frame interval
+        let mut mean = [0.0, 0.0];
+        for i in k * m - n..=k * m + n {
+            let p: Vec<f64> = spec
+                .posture_rad
+                .iter()
+                .zip(&sub.q_rad[i])
+                .map(|(a, b)| a + b)
+                .collect();
+            let px = summary
+                .camera
+                .world_to_image(joint_positions(&arm, &p)[target]);
+            mean[0] += px[0] / (2 * n + 1) as f64;
+            mean[1] += px[1] / (2 * n + 1) as f64;
+        }
+        let name = format!("frames/frame_{k:06}.png");
+        let img = image::open(dir.path().join(&name)).unwrap().to_luma8();
+        let c = dark_centroid(&img, bg, [row[3], row[4]], 24);
+        worst = worst.max((c[0] - mean[0]).hypot(c[1] - mean[1]));
+        worst_mid = worst_mid.max((c[0] - row[3]).hypot(c[1] - row[4]));
+    }
+    eprintln!("motion blur: centroid vs exposure mean {worst:.4} px, vs frame-time truth {worst_mid:.3} px");
+    assert!(
+        worst < 0.01,
+        "smeared centroid {worst} px from the exposure mean"
+    );
+}
