@@ -398,7 +398,7 @@ fn deterministic_for_a_seed_and_across_thread_counts() {
 #[test]
 fn distractors_never_touch_a_target() {
     let dir = tempfile::tempdir().unwrap();
-    let mut spec = decoupling_spec(1.0);
+    let mut spec = decoupling_spec(0.5);
     spec.width_px = 480;
     spec.height_px = 400;
     spec.distractors = 6;
@@ -568,4 +568,35 @@ fn motion_blur_is_centred_on_the_frame_time() {
         worst < 0.01,
         "smeared centroid {worst} px from the exposure mean"
     );
+}
+
+#[test]
+fn without_a_rig_scale_the_motion_fills_80_percent_and_a_spec_scale_overrides() {
+    let text = std::fs::read_to_string(RIG_2LINK).unwrap();
+    let cut = text.find("[camera]").unwrap();
+    let end = text.find("[targets]").unwrap();
+    let no_camera = format!("{}{}", &text[..cut], &text[end..]);
+    let dir = tempfile::tempdir().unwrap();
+    let rig_path = dir.path().join("rig.toml");
+    std::fs::write(&rig_path, no_camera).unwrap();
+    let bare = Rig::load(&rig_path).unwrap();
+    assert!(bare.camera.is_none());
+    let mut spec = decoupling_spec(1.0);
+    spec.draw_links = false;
+    let out = dir.path().join("fill");
+    let s = generate(&bare, &spec, &out, &|_, _| {}).unwrap();
+    let (_, pts) = read_csv(&out.join("truth.csv"));
+    let span = |i: usize| {
+        let v = pts.iter().map(|r| r[i]);
+        v.clone().fold(f64::MIN, f64::max) - v.fold(f64::MAX, f64::min)
+    };
+    let d = 2.0 * s.disk_radius_px;
+    let fill = ((span(3) + d) / 400.0).max((span(4) + d) / 320.0);
+    assert!((fill - 0.8).abs() < 1e-9, "fills {fill}");
+    assert!((s.disk_radius_px - 0.5 * 0.0254 * s.camera.scale_px_per_m).abs() < 1e-12);
+
+    spec.scale_px_per_m = Some(500.0);
+    let s = generate(&rig(), &spec, &dir.path().join("override"), &|_, _| {}).unwrap();
+    assert_eq!(s.camera.scale_px_per_m, 500.0);
+    assert!((s.disk_radius_px - 6.35).abs() < 1e-12);
 }

@@ -66,8 +66,15 @@ pub struct SynthArgs {
     /// Draw the targets only, without link bars.
     #[arg(long)]
     pub no_links: bool,
+    /// Image scale, px/m (default: the rig's [camera] pixels_per_meter; with
+    /// none, the motion fills 80 % of the frame).
+    #[arg(long)]
+    pub pixels_per_meter: Option<f64>,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Rendering threads (default: all cores); the output does not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
     /// Also write an MJPG AVI (dropped frames repeat the previous one).
     #[arg(long)]
     pub video: Option<PathBuf>,
@@ -128,6 +135,7 @@ pub fn run(a: SynthArgs) -> anyhow::Result<i32> {
     spec.motion_blur = a.motion_blur;
     spec.draw_links = !a.no_links;
     spec.seed = a.seed;
+    spec.scale_px_per_m = a.pixels_per_meter;
     spec.video = a.video.clone();
 
     let bar = if std::io::stderr().is_terminal() {
@@ -150,7 +158,16 @@ pub fn run(a: SynthArgs) -> anyhow::Result<i32> {
         }
         bar.set_position(bar.position().max(done));
     };
-    let s = generate(&rig, &spec, &a.out, &progress).context("synth failed")?;
+    let s = match a.threads {
+        Some(0) => anyhow::bail!("--threads must be at least 1"),
+        Some(t) => rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build()
+            .context("cannot start the rendering threads")?
+            .install(|| generate(&rig, &spec, &a.out, &progress)),
+        None => generate(&rig, &spec, &a.out, &progress),
+    }
+    .context("synth failed")?;
     bar.finish_and_clear();
     eprintln!(
         "wrote {} frames ({} dropped) of {}x{} to {}; camera {:.3} px/m, origin ({:.2}, {:.2}) px, rotation {:.3} deg; target diameter {:.2} px",

@@ -80,6 +80,9 @@ pub struct SynthSpec {
     pub seed: u64,
     /// Also write an MJPG AVI here (feature `opencv`).
     pub video: Option<PathBuf>,
+    /// Image scale overriding the rig's `[camera]` one (px/m); with neither,
+    /// the scale makes the motion fill 80 % of the frame.
+    pub scale_px_per_m: Option<f64>,
     /// Grey levels of background, links and disks.
     pub palette: Palette,
     /// Draw the links (off: targets only).
@@ -109,6 +112,7 @@ impl SynthSpec {
             motion_blur: 0.0,
             seed: 0,
             video: None,
+            scale_px_per_m: None,
             palette: Palette::default(),
             draw_links: true,
         }
@@ -178,6 +182,11 @@ impl SynthSpec {
                     self.motion_blur
                 ),
             );
+        }
+        if let Some(v) = self.scale_px_per_m {
+            if !(v.is_finite() && v > 0.0) {
+                return bad("pixels-per-meter", format!("must be positive, got {v}"));
+            }
         }
         let frames = self.duration_s * self.fps;
         if frames > 10_000_000.0 {

@@ -114,7 +114,7 @@ fn world_points(arm: &Arm, posture: &[f64], resp: &Response) -> Vec<Vec<[f64; 2]
         .collect()
 }
 
-/// Build the camera: the rig's scale (or one that makes the motion envelope
+/// Build the camera: the spec's or the rig's scale (or one that makes the motion envelope
 /// fill [`DEFAULT_FILL`] of the frame), the rig's rotation, and the rig's
 /// origin (or one that centres the envelope).
 fn camera_for(
@@ -140,7 +140,7 @@ fn camera_for(
         }
         b
     };
-    let scale_px_per_m = match cam.scale_px_per_m() {
+    let scale_px_per_m = match spec.scale_px_per_m.or(cam.scale_px_per_m()) {
         Some(s) => s,
         None => {
             let unit = CameraModel {
