@@ -398,7 +398,7 @@ fn deterministic_for_a_seed_and_across_thread_counts() {
 #[test]
 fn distractors_never_touch_a_target() {
     let dir = tempfile::tempdir().unwrap();
-    let mut spec = decoupling_spec(1.0);
+    let mut spec = decoupling_spec(0.5);
     spec.width_px = 480;
     spec.height_px = 400;
     spec.distractors = 6;
@@ -510,4 +510,93 @@ fn cli_writes_frames_and_truth() {
         .unwrap();
     assert!(!status.status.success());
     assert!(String::from_utf8_lossy(&status.stderr).contains("posture-deg"));
+}
+
+#[test]
+fn motion_blur_is_centred_on_the_frame_time() {
+    // The exposure (here the whole frame interval) is centred on t = k / fps
+    // and sampled at MOTION_SUBSTEPS per frame interval. The centroid of each
+    // smeared disk must be the mean of the disk centres over those samples
+    // (computed here from an independent simulation at the sub-step rate) to
+    // 0.01 px (8-bit rounding ~3e-3 px). An exposure starting at the frame
+    // time instead would be off by about v e / 2, over 1 px for the tip.
+    let rig = rig();
+    let arm = rig.arm().unwrap().clone();
+    let dir = tempfile::tempdir().unwrap();
+    let mut spec = decoupling_spec(0.5);
+    spec.initial_rad = vec![0.1, 0.1];
+    spec.draw_links = false;
+    spec.motion_blur = 1.0;
+    let summary = generate(&rig, &spec, dir.path(), &|_, _| {}).unwrap();
+    let m = modecap::synth::scenario::MOTION_SUBSTEPS;
+    let sim = Simulation::free(
+        spec.posture_rad.clone(),
+        spec.initial_rad.clone(),
+        0.5,
+        29.0 * m as f64,
+    );
+    let sub = simulate(&arm, &sim).unwrap();
+    let (_, rows) = read_csv(&dir.path().join("truth.csv"));
+    let bg = spec.palette.background_grey as f64;
+    let (mut worst, mut worst_mid) = (0.0f64, 0.0f64);
+    for row in rows.iter().filter(|r| r[0] >= 1.0 && r[0] <= 13.0) {
+        let k = row[0] as usize;
+        let target = row[2] as usize;
+        let n = m / 2; // motion_blur 1.0: 2 n + 1 samples over one frame interval
+        let mut mean = [0.0, 0.0];
+        for i in k * m - n..=k * m + n {
+            let p: Vec<f64> = spec
+                .posture_rad
+                .iter()
+                .zip(&sub.q_rad[i])
+                .map(|(a, b)| a + b)
+                .collect();
+            let px = summary
+                .camera
+                .world_to_image(joint_positions(&arm, &p)[target]);
+            mean[0] += px[0] / (2 * n + 1) as f64;
+            mean[1] += px[1] / (2 * n + 1) as f64;
+        }
+        let name = format!("frames/frame_{k:06}.png");
+        let img = image::open(dir.path().join(&name)).unwrap().to_luma8();
+        let c = dark_centroid(&img, bg, [row[3], row[4]], 24);
+        worst = worst.max((c[0] - mean[0]).hypot(c[1] - mean[1]));
+        worst_mid = worst_mid.max((c[0] - row[3]).hypot(c[1] - row[4]));
+    }
+    eprintln!("motion blur: centroid vs exposure mean {worst:.4} px, vs frame-time truth {worst_mid:.3} px");
+    assert!(
+        worst < 0.01,
+        "smeared centroid {worst} px from the exposure mean"
+    );
+}
+
+#[test]
+fn without_a_rig_scale_the_motion_fills_80_percent_and_a_spec_scale_overrides() {
+    let text = std::fs::read_to_string(RIG_2LINK).unwrap();
+    let cut = text.find("[camera]").unwrap();
+    let end = text.find("[targets]").unwrap();
+    let no_camera = format!("{}{}", &text[..cut], &text[end..]);
+    let dir = tempfile::tempdir().unwrap();
+    let rig_path = dir.path().join("rig.toml");
+    std::fs::write(&rig_path, no_camera).unwrap();
+    let bare = Rig::load(&rig_path).unwrap();
+    assert!(bare.camera.is_none());
+    let mut spec = decoupling_spec(1.0);
+    spec.draw_links = false;
+    let out = dir.path().join("fill");
+    let s = generate(&bare, &spec, &out, &|_, _| {}).unwrap();
+    let (_, pts) = read_csv(&out.join("truth.csv"));
+    let span = |i: usize| {
+        let v = pts.iter().map(|r| r[i]);
+        v.clone().fold(f64::MIN, f64::max) - v.fold(f64::MAX, f64::min)
+    };
+    let d = 2.0 * s.disk_radius_px;
+    let fill = ((span(3) + d) / 400.0).max((span(4) + d) / 320.0);
+    assert!((fill - 0.8).abs() < 1e-9, "fills {fill}");
+    assert!((s.disk_radius_px - 0.5 * 0.0254 * s.camera.scale_px_per_m).abs() < 1e-12);
+
+    spec.scale_px_per_m = Some(500.0);
+    let s = generate(&rig(), &spec, &dir.path().join("override"), &|_, _| {}).unwrap();
+    assert_eq!(s.camera.scale_px_per_m, 500.0);
+    assert!((s.disk_radius_px - 6.35).abs() < 1e-12);
 }
