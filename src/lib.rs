@@ -28,6 +28,7 @@
 
 #![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used))]
 
+pub mod analyze;
 pub mod batch;
 pub mod detect;
 pub mod error;

@@ -1,5 +1,7 @@
 //! `modecap model ...` as a user runs it.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::process::Command;
 
 fn modecap(args: &[&str]) -> std::process::Output {

@@ -1,6 +1,8 @@
 //! The arm model against the thesis table (REFERENCE.md) and against
 //! invariants computed independently of the model's own formulas.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use modecap::model::coriolis::{coriolis_force, coriolis_matrix};
 use modecap::model::decouple::{decouple, two_link_decoupling_q2};
 use modecap::model::inertia::{joint_positions, mass_matrix, mass_matrix_derivatives};

@@ -1,10 +1,14 @@
 //! Subcommands, one file each. Each returns the process exit code.
 
+mod analyze;
+mod batch;
 #[cfg(feature = "opencv")]
 mod calibrate;
+mod demo;
 mod detect;
 mod modal;
 mod model;
+mod progress;
 mod synth;
 
 use clap::{Parser, Subcommand};
@@ -23,6 +27,12 @@ pub enum Command {
     /// The arm's dynamic model: modes, posture sweeps, decoupling, simulation.
     #[command(subcommand)]
     Model(model::ModelCommand),
+    /// A recording to a report: detect, track, joint angles, modes, model comparison.
+    Analyze(analyze::AnalyzeArgs),
+    /// Analyse every recording of a manifest (or merge batch summaries).
+    Batch(batch::BatchArgs),
+    /// Record a digital twin of the thesis arm and analyse it.
+    Demo(demo::DemoArgs),
     /// Find the targets in every frame of a video or image sequence.
     Detect(detect::DetectArgs),
     /// Lens distortion from checkerboard images (writes a lens file for
@@ -39,6 +49,9 @@ pub enum Command {
 pub fn run(cli: Cli) -> anyhow::Result<i32> {
     match cli.command {
         Command::Model(m) => model::run(m),
+        Command::Analyze(a) => analyze::run(a),
+        Command::Batch(a) => batch::run(a),
+        Command::Demo(a) => demo::run(a),
         Command::Detect(a) => detect::run(a),
         #[cfg(feature = "opencv")]
         Command::Calibrate(a) => calibrate::run(a),

@@ -1,0 +1,130 @@
+//! `modecap batch MANIFEST.csv --out DIR [--jobs N] [--force] [--shard K/N]`
+//! and `modecap batch --merge DIR... --out DIR`.
+
+use super::progress::TermProgress;
+use clap::Args;
+use modecap::analyze::{analyze, AnalyzeOptions};
+use modecap::batch::{
+    is_complete, parse_shard, read_manifest, read_report, read_summary, rows_for, shard,
+    write_summary, Status, SummaryRow, COMPLETE_MARKER,
+};
+use rayon::prelude::*;
+use std::path::PathBuf;
+
+#[derive(Debug, Args)]
+pub struct BatchArgs {
+    /// CSV manifest: input,rig[,label,posture_deg,from_s,to_s].
+    #[arg(required_unless_present = "merge")]
+    pub manifest: Option<PathBuf>,
+    /// Output directory: one sub-directory per recording, plus summary.csv/html.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Recordings analysed at once (default 1; frames are parallel within one).
+    #[arg(long, default_value_t = 1)]
+    pub jobs: usize,
+    /// Redo recordings whose outputs are complete and up to date.
+    #[arg(long)]
+    pub force: bool,
+    /// Only every N-th recording, starting at the K-th: K/N (for array jobs).
+    #[arg(long)]
+    pub shard: Option<String>,
+    /// Merge the summaries of these batch output directories into --out.
+    #[arg(long, num_args = 1.., conflicts_with_all = ["manifest", "shard", "force"])]
+    pub merge: Option<Vec<PathBuf>>,
+    /// No progress bars.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+pub fn run(a: BatchArgs) -> anyhow::Result<i32> {
+    if let Some(dirs) = &a.merge {
+        let mut rows: Vec<SummaryRow> = Vec::new();
+        for d in dirs {
+            rows.extend(read_summary(&d.join("summary.csv"))?);
+        }
+        write_summary(&a.out, &rows)?;
+        let failed = rows.iter().filter(|r| r.status == Status::Failed).count();
+        println!(
+            "merged {} summaries ({} rows, {failed} failed) into {}",
+            dirs.len(),
+            rows.len(),
+            a.out.join("summary.csv").display()
+        );
+        return Ok(if failed > 0 { 1 } else { 0 });
+    }
+    let manifest = a
+        .manifest
+        .as_ref()
+        .ok_or_else(|| anyhow::anyhow!("give a manifest, or --merge DIR..."))?;
+    let mut entries = read_manifest(manifest)?;
+    if let Some(s) = &a.shard {
+        let (k, n) = parse_shard(s)?;
+        entries = shard(&entries, k, n);
+    }
+    if a.jobs == 0 {
+        anyhow::bail!("--jobs must be at least 1");
+    }
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let jobs = a.jobs.min(entries.len().max(1));
+    // never more worker threads than cores: frames share what recordings leave
+    let frame_threads = (cores / jobs).max(1);
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs).build()?;
+    std::fs::create_dir_all(&a.out)?;
+    let results: Vec<Vec<SummaryRow>> = pool.install(|| {
+        entries
+            .par_iter()
+            .map(|e| {
+                let dir = a.out.join(&e.label);
+                if !a.force && is_complete(&dir, e) {
+                    return match read_report(&dir) {
+                        Ok(r) => rows_for(e, Status::Skipped, "up to date", Some(&r)),
+                        Err(err) => rows_for(e, Status::Failed, &err.to_string(), None),
+                    };
+                }
+                // a stale marker must not survive a failed re-run
+                let _ = std::fs::remove_file(dir.join(COMPLETE_MARKER));
+                let opts = AnalyzeOptions {
+                    input: e.input.clone(),
+                    rig: e.rig.clone(),
+                    out_dir: dir.clone(),
+                    threads: frame_threads,
+                    from_s: e.from_s,
+                    to_s: e.to_s,
+                    posture_deg: e.posture_deg.clone(),
+                    ..AnalyzeOptions::default()
+                };
+                let progress = TermProgress::new(&e.label, a.quiet || jobs > 1);
+                match analyze(&opts, &progress) {
+                    Ok(out) => rows_for(e, Status::Ok, "", Some(&out.report)),
+                    Err(err) => {
+                        let reason = err.to_string();
+                        eprintln!("{}: failed: {reason}", e.label);
+                        rows_for(e, Status::Failed, &reason, None)
+                    }
+                }
+            })
+            .collect()
+    });
+    let rows: Vec<SummaryRow> = results.into_iter().flatten().collect();
+    write_summary(&a.out, &rows)?;
+    let count = |s: Status| {
+        let mut labels: Vec<&str> = rows
+            .iter()
+            .filter(|r| r.status == s)
+            .map(|r| r.label.as_str())
+            .collect();
+        labels.dedup();
+        labels.len()
+    };
+    let (ok, skipped, failed) = (
+        count(Status::Ok),
+        count(Status::Skipped),
+        count(Status::Failed),
+    );
+    println!(
+        "{} recordings: {ok} analysed, {skipped} up to date, {failed} failed; summary: {}",
+        entries.len(),
+        a.out.join("summary.html").display()
+    );
+    Ok(if failed > 0 { 1 } else { 0 })
+}
