@@ -1,0 +1,217 @@
+//! `analyze` and `batch` end to end on digital-twin recordings made here.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use modecap::rig::Rig;
+use modecap::synth::{generate, SynthSpec};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+const RIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/calibration/thesis-2link.toml");
+
+fn twin(dir: &Path, seed: u64, drop: f64) -> (PathBuf, serde_json::Value) {
+    let rig = Rig::load(RIG).unwrap();
+    let q2 = modecap::model::decouple::two_link_decoupling_q2(rig.arm().unwrap()).unwrap();
+    // at the rig's nominal 29 frames/s: an image sequence carries no timing of its own
+    let mut spec = SynthSpec::new(vec![0.0, q2], vec![0.02, 0.015], 10.0, 29.0);
+    spec.noise_grey = 2.0;
+    spec.blur_px = 0.8;
+    spec.gradient = 0.2;
+    spec.distractors = 2;
+    spec.drop_fraction = drop;
+    spec.seed = seed;
+    generate(&rig, &spec, dir, &|_, _| {}).unwrap();
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("truth.json")).unwrap()).unwrap();
+    (dir.join("frames"), truth)
+}
+
+fn modecap(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_modecap"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn read_json(p: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+}
+
+#[test]
+fn analyze_a_twin_recording_end_to_end() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (frames, truth) = twin(&tmp.path().join("rec"), 3, 0.02);
+    let out = tmp.path().join("out");
+    let debug = tmp.path().join("debug");
+    let o = modecap(&[
+        "analyze",
+        frames.to_str().unwrap(),
+        "--rig",
+        RIG,
+        "--out",
+        out.to_str().unwrap(),
+        "--debug-frames",
+        debug.to_str().unwrap(),
+        "--debug-every",
+        "100",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("report.html"), "{stdout}");
+    for f in [
+        "tracks.csv",
+        "angles.csv",
+        "posture.json",
+        "modes.json",
+        "report.json",
+        "report.html",
+        "report.md",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    // nothing half-written left behind
+    assert!(std::fs::read_dir(&out).unwrap().all(|e| !e
+        .unwrap()
+        .file_name()
+        .to_string_lossy()
+        .contains(".tmp-")));
+    let r = read_json(&out.join("report.json"));
+    let modes = r["modes"].as_array().unwrap();
+    assert_eq!(modes.len(), 2);
+    let tmodes = truth["model"]["modes"].as_array().unwrap();
+    for (m, t) in modes.iter().zip(tmodes) {
+        let f_true = t["natural_frequency_hz"].as_f64().unwrap();
+        let f = m["measured_hz"].as_f64().unwrap();
+        let p = m["predicted_hz"].as_f64().unwrap();
+        // 10 s at 30 frames/s with 0.02 rad motion: well inside 1e-3
+        assert!(
+            ((f - f_true) / f_true).abs() < 1e-3,
+            "measured {f} vs truth {f_true}"
+        );
+        assert!(
+            ((p - f_true) / f_true).abs() < 1e-3,
+            "predicted {p} vs truth {f_true}"
+        );
+        assert!(m["mac"].as_f64().unwrap() > 0.99);
+        let z = m["damping_ratio"].as_f64().unwrap();
+        assert!(z > 0.0 && z < 0.01, "{z}");
+    }
+    let q = r["posture_deg"].as_array().unwrap();
+    let q_true = truth["posture_deg"].as_array().unwrap();
+    for (a, b) in q.iter().zip(q_true) {
+        assert!(
+            (a.as_f64().unwrap() - b.as_f64().unwrap()).abs() < 0.05,
+            "{a} vs {b}"
+        );
+    }
+    let frames = &r["frames"];
+    let dropped = truth["dropped_frames"].as_array().unwrap().len() as u64;
+    assert_eq!(frames["dropped"].as_u64().unwrap(), dropped);
+    assert_eq!(frames["read"].as_u64().unwrap(), 291 - dropped);
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(html.contains("<svg") && html.contains("data:image/png;base64,"));
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("| mode | measured (Hz)"));
+    // angles.csv has a row per frame read
+    let angles = std::fs::read_to_string(out.join("angles.csv")).unwrap();
+    assert_eq!(angles.lines().next().unwrap(), "frame,time_s,q1_rad,q2_rad");
+    assert_eq!(angles.lines().count() as u64, 1 + 291 - dropped);
+    assert!(debug.read_dir().unwrap().count() >= 2);
+}
+
+#[test]
+fn batch_goes_on_past_a_bad_recording_and_skips_finished_work() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (frames, _) = twin(&tmp.path().join("rec"), 5, 0.0);
+    let empty = tmp.path().join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let manifest = tmp.path().join("m.csv");
+    std::fs::write(
+        &manifest,
+        format!(
+            "input,rig,label\n{},{RIG},good\n{},{RIG},bad\n",
+            frames.display(),
+            empty.display()
+        ),
+    )
+    .unwrap();
+    let out = tmp.path().join("batch");
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "batch",
+            manifest.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        modecap(&args)
+    };
+    let o = run(&[]);
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let summary = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    assert!(
+        summary.contains("good,") && summary.contains(",ok,"),
+        "{summary}"
+    );
+    let bad: Vec<&str> = summary.lines().filter(|l| l.starts_with("bad,")).collect();
+    assert_eq!(bad.len(), 1);
+    assert!(
+        bad[0].contains("failed") && bad[0].contains("empty"),
+        "{}",
+        bad[0]
+    );
+    assert!(out.join("good/report.json").is_file() && !out.join("bad/report.json").exists());
+    let stamp = std::fs::metadata(out.join("good/report.json"))
+        .unwrap()
+        .modified()
+        .unwrap();
+    // a re-run does not redo the finished recording
+    let o = run(&[]);
+    assert_eq!(o.status.code(), Some(1));
+    let summary = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    assert!(
+        summary
+            .lines()
+            .any(|l| l.starts_with("good,") && l.contains(",skipped,")),
+        "{summary}"
+    );
+    assert_eq!(
+        std::fs::metadata(out.join("good/report.json"))
+            .unwrap()
+            .modified()
+            .unwrap(),
+        stamp
+    );
+    // shards split the manifest, and their summaries merge
+    let s1 = tmp.path().join("s1");
+    let s2 = tmp.path().join("s2");
+    for (k, d) in [("1/2", &s1), ("2/2", &s2)] {
+        modecap(&[
+            "batch",
+            manifest.to_str().unwrap(),
+            "--out",
+            d.to_str().unwrap(),
+            "--shard",
+            k,
+        ]);
+    }
+    assert!(s1.join("good").is_dir() && !s1.join("bad").exists());
+    assert!(s2.join("bad").is_dir() && !s2.join("good").exists());
+    let merged = tmp.path().join("merged");
+    let o = modecap(&[
+        "batch",
+        "--merge",
+        s1.to_str().unwrap(),
+        s2.to_str().unwrap(),
+        "--out",
+        merged.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let m = std::fs::read_to_string(merged.join("summary.csv")).unwrap();
+    assert!(m.contains("good,") && m.contains("bad,"));
+}
