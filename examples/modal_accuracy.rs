@@ -104,6 +104,10 @@ fn std(v: &[f64]) -> f64 {
     (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
 }
 
+fn rms(v: &[f64]) -> f64 {
+    (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt()
+}
+
 fn cover(z: &[f64]) -> f64 {
     z.iter().filter(|z| z.abs() <= 2.5).count() as f64 / z.len() as f64
 }
@@ -257,6 +261,85 @@ log decrement (sampled peaks) damping error 95th pct {:.1}%, (interpolated peaks
             pct(&a.thesis_f_err, 1.0),
             100.0 * pct(&a.thesis_x_err, 0.95),
             100.0 * pct(&a.interp_x_err, 0.95),
+        );
+    }
+
+    println!();
+    println!(
+        "# Thesis conditions, one mode excited at a time as in the thesis (no band-pass needed):"
+    );
+    println!(
+        "# 0.05 rad, noise 1.5e-4 rad, 30 frames/s, 40 s; {} seeds per mode",
+        5 * seeds
+    );
+    for (k, &(f, xi)) in [(0.906f64, 0.00175f64), (1.58, 0.00175)].iter().enumerate() {
+        let (mut ef, mut ex, mut zf, mut zx, mut tf, mut tx, mut ix, mut crf, mut crx) = (
+            vec![],
+            vec![],
+            vec![],
+            vec![],
+            vec![],
+            vec![],
+            vec![],
+            vec![],
+            vec![],
+        );
+        for s in 0..5 * seeds {
+            let mut rng = rand::rngs::StdRng::seed_from_u64(90_000 + 1000 * k as u64 + s);
+            let nd = Normal::new(0.0, 1.5e-4).unwrap();
+            let ph = rng.gen_range(0.0..2.0 * PI);
+            let wn = 2.0 * PI * f;
+            let wd = wn * (1.0 - xi * xi).sqrt();
+            let t: Vec<f64> = (0..1200).map(|i| i as f64 / 30.0).collect();
+            let y: Vec<f64> = t
+                .iter()
+                .map(|&t| 0.05 * (-xi * wn * t).exp() * (wd * t + ph).cos() + nd.sample(&mut rng))
+                .collect();
+            let rec = Record::new(
+                "thesis.csv",
+                t,
+                vec![Channel {
+                    name: "q_rad".into(),
+                    values: y,
+                }],
+            );
+            let r = identify(
+                &rec,
+                &ModalOptions {
+                    modes: Some(1),
+                    ..ModalOptions::default()
+                },
+            )
+            .unwrap();
+            let m = &r.modes[0];
+            ef.push((m.frequency_hz - f) / f);
+            ex.push((m.damping_ratio - xi) / xi);
+            zf.push((m.frequency_hz - f) / m.frequency_std_hz);
+            zx.push((m.damping_ratio - xi) / m.damping_ratio_std);
+            crf.push(m.crlb_frequency_hz / f);
+            crx.push(m.crlb_damping_ratio / xi);
+            if let Some(v) = m.thesis_fft_peak_hz {
+                tf.push((v - f) / f);
+            }
+            if let Some(v) = m.thesis_damping_ratio {
+                tx.push((v - xi) / xi);
+            }
+            if let Some(v) = m.logdec_interpolated_damping_ratio {
+                ix.push((v - xi) / xi);
+            }
+        }
+        println!(
+            "  mode {} ({f} Hz): ours: frequency error rms {:.2e} (CRLB {:.2e}), damping error rms {:.2}% (CRLB {:.2}%), coverage {:.0}%/{:.0}% | thesis: FFT peak error rms {:.2e}, log decrement (sampled peaks) rms {:.1}%, (interpolated peaks) rms {:.1}%",
+            k + 1,
+            rms(&ef),
+            pct(&crf, 0.5),
+            100.0 * rms(&ex),
+            100.0 * pct(&crx, 0.5),
+            100.0 * cover(&zf),
+            100.0 * cover(&zx),
+            rms(&tf),
+            100.0 * rms(&tx),
+            100.0 * rms(&ix),
         );
     }
 
