@@ -505,3 +505,37 @@ fn random_phases_do_not_break_the_start() {
         }
     }
 }
+
+#[test]
+fn heavily_gapped_record_and_the_result_helpers() {
+    // 30 % of the frames missing: lines found on the resampled grid, the
+    // fit on the actual times
+    let tr = thesis_truth();
+    let rec = synth(&tr, 20.0, 25.0, 1.5e-4, 0.3, 8);
+    let q: Vec<(&str, &[f64])> = rec
+        .channels
+        .iter()
+        .map(|c| (c.name.as_str(), c.values.as_slice()))
+        .collect();
+    let r = modecap::modal::identify_channels("gappy", &rec.time_s, &q, &ModalOptions::default())
+        .unwrap();
+    assert_eq!(r.modes.len(), 2);
+    for (k, m) in r.modes.iter().enumerate() {
+        assert!((m.frequency_hz - tr.modes[k].0).abs() < 4.0 * m.frequency_std_hz);
+    }
+    assert!((r.offset("q2_rad").unwrap().value - 2.293).abs() < 1e-4);
+    assert_eq!(r.offset_values().len(), 2);
+    let macs = r.mac_against(&[vec![0.05, 0.02], vec![-0.012, 0.04]]);
+    assert!(macs[0][0] > 0.999 && macs[1][1] > 0.999 && macs[0][1] < 0.5);
+    // an empty channel is an error naming the file and the channel
+    let empty = vec![f64::NAN; rec.time_s.len()];
+    let e = modecap::modal::identify_channels(
+        "gappy",
+        &rec.time_s,
+        &[("q1_rad", &rec.channels[0].values), ("q3_rad", &empty)],
+        &ModalOptions::default(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("gappy") && e.contains("q3_rad"), "{e}");
+}

@@ -144,6 +144,76 @@ pub struct ModalResult {
     pub warnings: Vec<String>,
 }
 
+impl ModeEstimate {
+    /// The shape as complex numbers, in channel order (for [`shapes::mac`]).
+    pub fn shape_complex(&self) -> Vec<Complex64> {
+        self.shape
+            .iter()
+            .map(|z| Complex64::new(z[0], z[1]))
+            .collect()
+    }
+}
+
+impl ModalResult {
+    /// Natural frequencies (Hz), ascending.
+    pub fn frequencies_hz(&self) -> Vec<f64> {
+        self.modes.iter().map(|m| m.frequency_hz).collect()
+    }
+    /// Damping ratios, in mode order.
+    pub fn damping_ratios(&self) -> Vec<f64> {
+        self.modes.iter().map(|m| m.damping_ratio).collect()
+    }
+    /// The equilibrium of every channel, in channel order (for joint-angle
+    /// channels: the measured posture, rad).
+    pub fn offset_values(&self) -> Vec<f64> {
+        self.offsets.iter().map(|o| o.value).collect()
+    }
+    /// The equilibrium of the channel named `name`.
+    pub fn offset(&self, name: &str) -> Option<&Offset> {
+        self.offsets.iter().find(|o| o.channel == name)
+    }
+    /// MAC of every identified mode against every one of `reference` (e.g.
+    /// the model's real mode shapes restricted to the measured channels):
+    /// rows = identified modes, columns = reference shapes.
+    pub fn mac_against(&self, reference: &[Vec<f64>]) -> Vec<Vec<f64>> {
+        self.modes
+            .iter()
+            .map(|m| {
+                let u = m.shape_complex();
+                reference
+                    .iter()
+                    .map(|r| {
+                        let v: Vec<Complex64> = r.iter().map(|&x| Complex64::new(x, 0.0)).collect();
+                        shapes::mac(&u, &v)
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+}
+
+/// Identify from in-memory channels sampled at `time_s` (e.g. joint angles
+/// q1, q2 from the kinematics stage); `source` names them in errors.
+pub fn identify_channels(
+    source: &str,
+    time_s: &[f64],
+    channels: &[(&str, &[f64])],
+    opts: &ModalOptions,
+) -> Result<ModalResult> {
+    let rec = Record::new(
+        source,
+        time_s.to_vec(),
+        channels
+            .iter()
+            .map(|(name, v)| records::Channel {
+                name: name.to_string(),
+                values: v.to_vec(),
+            })
+            .collect(),
+    );
+    identify(&rec, opts)
+}
+
 /// Linear interpolation of (t, y) (NaN skipped) onto `grid`.
 pub fn resample(time_s: &[f64], y: &[f64], grid: &[f64]) -> Vec<f64> {
     let pts: Vec<(f64, f64)> = time_s
@@ -187,22 +257,29 @@ struct Lines {
     spectra: Vec<spectrum::Spectrum>,
 }
 
-/// Spectral lines of uniformly resampled channels: per-channel Hann
-/// spectra, normalised to their largest line and combined by maximum.
+/// Amplitude spectra of the channels: Hann-windowed, zero-padded (8x)
+/// FFT of the record linearly resampled onto its median-interval grid.
+/// (With random dropped frames this beats a Lomb-Scargle spectrum of the
+/// raw samples, whose leakage floor from the random sampling is ~5 % of a
+/// line at 30 % missing; [`spectrum::lomb_scargle`] stays available.)
+fn spectra(grid_ch: &[Vec<f64>], rate_hz: f64) -> Vec<spectrum::Spectrum> {
+    let n = grid_ch.first().map(|c| c.len()).unwrap_or(0);
+    let mut an = SpectrumAnalyzer::new(n, 8);
+    grid_ch
+        .iter()
+        .map(|c| an.amplitude(c, rate_hz, true))
+        .collect()
+}
+
+/// Spectral lines: per-channel spectra normalised to their largest line
+/// and combined by maximum.
 fn lines(
-    grid_ch: &[Vec<f64>],
+    spectra: Vec<spectrum::Spectrum>,
     names: &[String],
-    rate_hz: f64,
     duration_s: f64,
     want: Option<usize>,
     max_modes: usize,
 ) -> Lines {
-    let n = grid_ch.first().map(|c| c.len()).unwrap_or(0);
-    let mut an = SpectrumAnalyzer::new(n, 8);
-    let spectra: Vec<_> = grid_ch
-        .iter()
-        .map(|c| an.amplitude(c, rate_hz, true))
-        .collect();
     let len = spectra.first().map(|s| s.amplitude.len()).unwrap_or(0);
     let lo_bin = 3usize.min(len); // skip DC leakage
     let mut comb = spectrum::Spectrum {
@@ -405,7 +482,8 @@ pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
             let whole = record.slice(t[0], t_end);
             let g = uniform(whole.time_s[0], *whole.time_s.last().unwrap_or(&t_end));
             let gc = to_grid(&whole, &g);
-            let l = lines(&gc, &names, rate_hz, g.len() as f64 * dt, Some(1), 1);
+            let sp = spectra(&gc, rate_hz);
+            let l = lines(sp, &names, g.len() as f64 * dt, Some(1), 1);
             match l.fundamentals.first() {
                 Some(p) => {
                     let chans: Vec<&[f64]> = gc.iter().map(|c| c.as_slice()).collect();
@@ -430,14 +508,20 @@ pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
     let duration = b - a + dt;
     let grid = uniform(a, b);
     let grid_ch = to_grid(&seg, &grid);
-    let l = lines(
-        &grid_ch,
-        &names,
-        rate_hz,
-        duration,
-        opts.modes,
-        opts.max_modes,
-    );
+    for c in &seg.channels {
+        let k = c.values.iter().filter(|v| v.is_finite()).count();
+        if k < 16 {
+            return Err(Error::input(
+                src,
+                format!(
+                    "channel `{}` has {k} values in {a:.3} .. {b:.3} s: too short to analyse",
+                    c.name
+                ),
+            ));
+        }
+    }
+    let sp = spectra(&grid_ch, rate_hz);
+    let l = lines(sp, &names, duration, opts.modes, opts.max_modes);
     if l.fundamentals.is_empty() {
         return Err(Error::input(
             src,

@@ -303,8 +303,11 @@ pub fn lomb_scargle(time_s: &[f64], y: &[f64], freq_hz: &[f64]) -> Spectrum {
                 cc += c * c;
                 ss += s * s;
             }
-            let a = if cc > 0.0 { yc / cc } else { 0.0 };
-            let b = if ss > 0.0 { ys / ss } else { 0.0 };
+            // a quadrature that the samples cannot see (e.g. sin at the
+            // Nyquist frequency of a uniform grid) carries no amplitude
+            let eps = 1e-6 * pts.len() as f64;
+            let a = if cc > eps { yc / cc } else { 0.0 };
+            let b = if ss > eps { ys / ss } else { 0.0 };
             (a * a + b * b).sqrt()
         })
         .collect();
