@@ -358,8 +358,22 @@ fn cli_json_has_the_issue_fields_sorted_by_frequency() {
     assert!(v["harmonics"].is_array());
     assert!((v["offsets"][1]["value"].as_f64().unwrap() - 2.293).abs() < 1e-4);
 
-    // the table
-    let out = modecap(&["modal", p.to_str().unwrap(), "--modes", "1"]);
+    // the table, and the spectrum plot
+    let svg = dir.path().join("spectrum.svg");
+    let out = modecap(&[
+        "modal",
+        p.to_str().unwrap(),
+        "--modes",
+        "1",
+        "--plot",
+        svg.to_str().unwrap(),
+    ]);
+    let doc = std::fs::read_to_string(&svg).unwrap();
+    assert!(
+        doc.starts_with("<svg") && doc.contains("f1 0.91"),
+        "{}",
+        &doc[..200.min(doc.len())]
+    );
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("freq_hz") && text.contains(" 0.91"), "{text}");

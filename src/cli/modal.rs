@@ -1,8 +1,12 @@
 //! `modecap modal FILE.csv ...`: frequencies, damping ratios, shapes.
 
 use clap::Args;
+use modecap::io::write_atomic;
+use modecap::modal::records::Record;
 use modecap::modal::records::{read_record, ReadOptions};
-use modecap::modal::{identify, ModalOptions};
+use modecap::modal::spectrum::SpectrumAnalyzer;
+use modecap::modal::{identify, resample, ModalOptions, ModalResult};
+use modecap::report::plots::{LinePlot, Marker, Series};
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
@@ -28,6 +32,73 @@ pub struct ModalArgs {
     /// Print one JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Write the segment's spectrum (Hann, zero-padded, per channel, log
+    /// scale) with the modes and harmonics marked, as SVG.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+}
+
+/// The SVG spectrum of the analysed segment, modes and harmonics marked.
+fn plot_spectrum(rec: &Record, r: &ModalResult, path: &std::path::Path) -> anyhow::Result<()> {
+    let seg = rec.slice(r.segment_s[0], r.segment_s[1]);
+    let dt = 1.0 / r.rate_hz;
+    let n = ((r.segment_s[1] - r.segment_s[0]) / dt).floor() as usize + 1;
+    let grid: Vec<f64> = (0..n).map(|i| r.segment_s[0] + i as f64 * dt).collect();
+    let mut an = SpectrumAnalyzer::new(n, 8);
+    let f_top = r
+        .modes
+        .iter()
+        .map(|m| m.frequency_hz)
+        .chain(r.harmonics.iter().map(|h| h.freq_hz))
+        .fold(0.0, f64::max);
+    let f_max = (1.5 * f_top).clamp(0.0, 0.5 * r.rate_hz).max(1e-3);
+    let series = seg
+        .channels
+        .iter()
+        .map(|c| {
+            let y = resample(&seg.time_s, &c.values, &grid);
+            let s = an.amplitude(&y, r.rate_hz, true);
+            Series {
+                name: c.name.clone(),
+                points: s
+                    .freq_hz
+                    .iter()
+                    .zip(&s.amplitude)
+                    .filter(|(f, _)| **f > 0.0 && **f <= f_max)
+                    .map(|(f, a)| (*f, *a))
+                    .collect(),
+            }
+        })
+        .collect();
+    let mut markers: Vec<Marker> = r
+        .modes
+        .iter()
+        .enumerate()
+        .map(|(i, m)| Marker {
+            x: m.frequency_hz,
+            label: format!("f{} {:.4} Hz", i + 1, m.frequency_hz),
+        })
+        .collect();
+    markers.extend(r.harmonics.iter().map(|h| Marker {
+        x: h.freq_hz,
+        label: h.label.clone(),
+    }));
+    let plot = LinePlot {
+        title: format!(
+            "{}: spectrum {:.2} .. {:.2} s",
+            rec.source.display(),
+            r.segment_s[0],
+            r.segment_s[1]
+        ),
+        x_label: "frequency (Hz)".into(),
+        y_label: "amplitude".into(),
+        series,
+        markers,
+        log_y: true,
+        ..LinePlot::default()
+    };
+    write_atomic(path, plot.to_svg()?.as_bytes())?;
+    Ok(())
 }
 
 pub fn run(a: ModalArgs) -> anyhow::Result<i32> {
@@ -53,6 +124,9 @@ pub fn run(a: ModalArgs) -> anyhow::Result<i32> {
         ..ModalOptions::default()
     };
     let r = identify(&rec, &opts)?;
+    if let Some(p) = &a.plot {
+        plot_spectrum(&rec, &r, p)?;
+    }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&r)?);
         return Ok(0);
