@@ -194,7 +194,12 @@ fn fit_disk_window(
             let dx = x as f64 - req.x_px;
             let dy = y as f64 - req.y_px;
             let r0 = dx.hypot(dy);
-            if r0 > reach || foreign[(y - y0) as usize * ww + (x - x0) as usize] {
+            // the deep interior says little about the centre: keep a ring of
+            // 4.5 px inside the edge (enough for the depth)
+            if r0 > reach
+                || r0 < r_init - 4.5
+                || foreign[(y - y0) as usize * ww + (x - x0) as usize]
+            {
                 continue;
             }
             all.push(Sample {
@@ -238,7 +243,7 @@ fn fit_disk_window(
     // the disk's depth in grey levels, from its core
     let core: Vec<f64> = all
         .iter()
-        .filter(|s| s.r0 < 0.5 * r_init)
+        .filter(|s| s.r0 < (r_init - 3.0).max(0.5 * r_init))
         .map(|s| s.v)
         .collect();
     let contrast = if core.is_empty() {
@@ -381,7 +386,7 @@ fn lm_fit(samples: &[Sample], req: &FitRequest, r_init: f64) -> Result<DiskFit, 
     // initial depth from the darkest (brightest) samples near the centre
     let inner: Vec<f64> = samples
         .iter()
-        .filter(|s| s.r0 < 0.5 * r_init)
+        .filter(|s| s.r0 < (r_init - 3.0).max(0.5 * r_init))
         .map(|s| s.v)
         .collect();
     let core = if inner.is_empty() {
@@ -391,28 +396,35 @@ fn lm_fit(samples: &[Sample], req: &FitRequest, r_init: f64) -> Result<DiskFit, 
     };
     let a0 = 1.0 - core / bg0;
     let mut p = P::from_column_slice(&[ox, oy, r_init, 1.0, a0, bg0, 0.0, 0.0]);
-    let cost = |p: &P| -> f64 {
-        samples
-            .iter()
-            .map(|s| {
-                let (m, _) = eval(p, s, ox, oy);
-                (s.v - m) * (s.v - m)
-            })
-            .sum()
-    };
-    let mut c = cost(&p);
-    let mut lambda = 1e-3;
-    let mut iterations = 0;
-    for _ in 0..50 {
-        iterations += 1;
+    // cost and normal equations at p, in one pass (the Jacobian of an
+    // accepted trial is the next iteration's)
+    let normal = |p: &P| -> (f64, SMatrix<f64, 8, 8>, P) {
         let mut jtj = SMatrix::<f64, 8, 8>::zeros();
         let mut jtr = P::zeros();
+        let mut c = 0.0;
         for s in samples {
-            let (m, g) = eval(&p, s, ox, oy);
-            let gv = P::from_column_slice(&g);
-            jtj += gv * gv.transpose();
-            jtr += gv * (s.v - m);
+            let (m, g) = eval(p, s, ox, oy);
+            let r = s.v - m;
+            c += r * r;
+            for i in 0..8 {
+                jtr[i] += g[i] * r;
+                for j in i..8 {
+                    jtj[(i, j)] += g[i] * g[j];
+                }
+            }
         }
+        for i in 0..8 {
+            for j in 0..i {
+                jtj[(i, j)] = jtj[(j, i)];
+            }
+        }
+        (c, jtj, jtr)
+    };
+    let (mut c, mut jtj, mut jtr) = normal(&p);
+    let mut lambda = 1e-3;
+    let mut iterations = 0;
+    for _ in 0..40 {
+        iterations += 1;
         let mut improved = false;
         let mut step_norm = 0.0;
         for _ in 0..10 {
@@ -428,18 +440,21 @@ fn lm_fit(samples: &[Sample], req: &FitRequest, r_init: f64) -> Result<DiskFit, 
             let mut q = p + dp;
             q[3] = q[3].clamp(0.2, 0.5 * r_init + 3.0);
             q[2] = q[2].max(0.5);
-            let cq = cost(&q);
+            let (cq, jq, rq) = normal(&q);
             if cq.is_finite() && cq <= c {
                 step_norm = dp[0].hypot(dp[1]).max(dp[2].abs());
                 p = q;
                 c = cq;
+                jtj = jq;
+                jtr = rq;
                 lambda = (lambda * 0.3).max(1e-9);
                 improved = true;
                 break;
             }
             lambda *= 10.0;
         }
-        if !improved || step_norm < 1e-7 {
+        // 1e-5 px: three orders below the accuracy sought
+        if !improved || step_norm < 1e-5 {
             break;
         }
     }

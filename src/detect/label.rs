@@ -57,29 +57,109 @@ impl Rect {
 }
 
 /// Extract the foreground runs of `img` inside `rect`, in row-major order.
+///
+/// Fast path: each row is scanned in chunks of 32 pixels against a bound on
+/// the row's levels (a branch-free fold the compiler vectorises); only
+/// chunks holding a candidate pixel are tested pixel by pixel against the
+/// exact level. [`extract_runs_naive`] is the reference.
 pub fn extract_runs(img: &GrayImage, levels: &Levels, rect: Rect, runs: &mut Vec<Run>) {
     runs.clear();
     if rect.is_empty() {
         return;
     }
+    const CHUNK: usize = 32;
     let w = img.width();
     let raw = img.as_raw();
-    let mut lv = Vec::with_capacity((rect.x1 - rect.x0) as usize);
     let dark = levels.polarity == Polarity::Dark;
+    let mut col = Vec::with_capacity(levels.tiles_x as usize);
     for y in rect.y0..rect.y1 {
         let row = &raw[(y * w + rect.x0) as usize..(y * w + rect.x1) as usize];
-        levels.row_levels(y, rect.x0, rect.x1, &mut lv);
+        levels.row_columns(y, &mut col);
+        let bound = levels.row_bound(&col);
+        // candidates: v < bound (dark) or v > bound (light)
+        let (lo, hi) = if dark {
+            if bound <= 0 {
+                continue;
+            }
+            (0u8, (bound - 1).min(255) as u8)
+        } else {
+            if bound >= 255 {
+                continue;
+            }
+            ((bound + 1).max(0) as u8, 255u8)
+        };
         let mut start: Option<u32> = None;
-        for (i, (&v, &l)) in row.iter().zip(lv.iter()).enumerate() {
-            let fg = if dark { (v as i16) < l } else { (v as i16) > l };
-            match (fg, start) {
-                (true, None) => start = Some(i as u32),
-                (false, Some(s)) => {
+        let mut x = 0usize;
+        while x < row.len() {
+            let end = (x + CHUNK).min(row.len());
+            let chunk = &row[x..end];
+            let any = chunk
+                .iter()
+                .fold(false, |a, &v| a | ((v >= lo) & (v <= hi)));
+            if !any {
+                if let Some(s) = start.take() {
                     runs.push(Run {
                         y,
                         x0: rect.x0 + s,
-                        x1: rect.x0 + i as u32,
+                        x1: rect.x0 + x as u32,
                     });
+                }
+                x = end;
+                continue;
+            }
+            for (k, &v) in chunk.iter().enumerate() {
+                let i = x + k;
+                let fg = (v >= lo) & (v <= hi) && {
+                    let l = levels.level_in_row(&col, rect.x0 + i as u32);
+                    if dark {
+                        (v as i16) < l
+                    } else {
+                        (v as i16) > l
+                    }
+                };
+                match (fg, start) {
+                    (true, None) => start = Some(i as u32),
+                    (false, Some(s)) => {
+                        runs.push(Run {
+                            y,
+                            x0: rect.x0 + s,
+                            x1: rect.x0 + i as u32,
+                        });
+                        start = None;
+                    }
+                    _ => {}
+                }
+            }
+            x = end;
+        }
+        if let Some(s) = start {
+            runs.push(Run {
+                y,
+                x0: rect.x0 + s,
+                x1: rect.x1,
+            });
+        }
+    }
+}
+
+/// Reference for [`extract_runs`]: every pixel against its exact level.
+pub fn extract_runs_naive(img: &GrayImage, levels: &Levels, rect: Rect, runs: &mut Vec<Run>) {
+    runs.clear();
+    let mut lv = Vec::new();
+    for y in rect.y0..rect.y1 {
+        levels.row_levels(y, rect.x0, rect.x1, &mut lv);
+        let mut start: Option<u32> = None;
+        for x in rect.x0..rect.x1 {
+            let v = img.get_pixel(x, y)[0] as i16;
+            let l = lv[(x - rect.x0) as usize];
+            let fg = match levels.polarity {
+                Polarity::Dark => v < l,
+                Polarity::Light => v > l,
+            };
+            match (fg, start) {
+                (true, None) => start = Some(x),
+                (false, Some(s)) => {
+                    runs.push(Run { y, x0: s, x1: x });
                     start = None;
                 }
                 _ => {}
@@ -88,7 +168,7 @@ pub fn extract_runs(img: &GrayImage, levels: &Levels, rect: Rect, runs: &mut Vec
         if let Some(s) = start {
             runs.push(Run {
                 y,
-                x0: rect.x0 + s,
+                x0: s,
                 x1: rect.x1,
             });
         }
@@ -330,14 +410,39 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(256))]
+        // a fixed seed: the same cases on every run
+        #![proptest_config(ProptestConfig { cases: 256, rng_seed: proptest::test_runner::RngSeed::Fixed(4), ..ProptestConfig::default() })]
+        // sizes from 2: imageproc 0.25's connected_components panics on a
+        // 1 x 1 foreground image (its union-find is sized from the
+        // background-free count); that case is pinned below by hand
         #[test]
-        fn rle_matches_imageproc(w in 1u32..40, h in 1u32..30, density in 0.05f64..0.7, seed in any::<u64>()) {
+        fn rle_matches_imageproc(w in 2u32..40, h in 2u32..30, density in 0.05f64..0.7, seed in any::<u64>()) {
             use rand::{Rng, SeedableRng};
             let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
             let bits: Vec<bool> = (0..w * h).map(|_| rng.gen_bool(density)).collect();
             let img = binary(w, h, &bits);
             prop_assert_eq!(rle_labels(&img), reference_labels(&img));
+        }
+
+        /// The chunked fast path equals the pixel-by-pixel reference, on
+        /// smooth backgrounds with gradients, both polarities, any ROI.
+        #[test]
+        fn fast_runs_match_naive(w in 1u32..120, h in 1u32..20, seed in any::<u64>(), light in any::<bool>(), fixed in any::<bool>(), rx in 0u32..20, rw in 1u32..120) {
+            use rand::{Rng, SeedableRng};
+            let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+            let g: f64 = rng.gen_range(-1.5..1.5);
+            let img = GrayImage::from_fn(w, h, |x, _| {
+                let base = 128.0 + g * x as f64 + rng.gen_range(-90.0..90.0) * (rng.gen_bool(0.2) as u8 as f64);
+                image::Luma([base.clamp(0.0, 255.0) as u8])
+            });
+            let pol = if light { Polarity::Light } else { Polarity::Dark };
+            let th = if fixed { Threshold::Level(rng.gen()) } else { Threshold::Auto };
+            let lv = Levels::estimate(&img, pol, th, 16);
+            let rect = Rect::from_xywh_clipped([rx, 0, rw, h], w, h);
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            extract_runs(&img, &lv, rect, &mut a);
+            extract_runs_naive(&img, &lv, rect, &mut b);
+            prop_assert_eq!(a, b);
         }
 
         #[test]
@@ -370,6 +475,14 @@ mod tests {
                 prop_assert!((b.grey_sum - g).abs() < 1e-9);
             }
         }
+    }
+
+    #[test]
+    fn single_pixel_and_empty_images() {
+        let one = binary(1, 1, &[true]);
+        assert_eq!(rle_labels(&one), vec![1]);
+        let none = binary(3, 2, &[false; 6]);
+        assert_eq!(rle_labels(&none), vec![0; 6]);
     }
 
     #[test]
