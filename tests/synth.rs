@@ -600,3 +600,67 @@ fn without_a_rig_scale_the_motion_fills_80_percent_and_a_spec_scale_overrides() 
     assert_eq!(s.camera.scale_px_per_m, 500.0);
     assert!((s.disk_radius_px - 6.35).abs() < 1e-12);
 }
+
+#[test]
+fn lossless_formats_hold_the_same_pixels_and_timestamps_list_recorded_frames() {
+    use modecap::synth::FrameFormat;
+    let mut spec = decoupling_spec(0.2);
+    spec.noise_grey = 2.5;
+    spec.blur_px = 0.6;
+    spec.drop_fraction = 0.3;
+    spec.seed = 3;
+    let mut frames = Vec::new();
+    for format in [FrameFormat::Png, FrameFormat::Bmp, FrameFormat::Tiff] {
+        let dir = tempfile::tempdir().unwrap();
+        spec.format = format;
+        let s = generate(&rig(), &spec, dir.path(), &|_, _| {}).unwrap();
+        let ext = format.extension();
+        let recorded = frame_numbers(dir.path(), ext);
+        let (header, ts) = read_csv(&dir.path().join("timestamps.csv"));
+        assert_eq!(header, ["frame", "time_s"]);
+        let listed: BTreeSet<u64> = ts.iter().map(|r| r[0] as u64).collect();
+        assert_eq!(listed, recorded);
+        assert_eq!(recorded.len() + s.dropped_frames.len(), s.frame_count);
+        for r in &ts {
+            assert_eq!(r[1], r[0] / 29.0);
+        }
+        let k = *recorded.iter().last().unwrap();
+        let img = image::open(dir.path().join(format!("frames/frame_{k:06}.{ext}")))
+            .unwrap()
+            .to_luma8();
+        frames.push(img.into_raw());
+    }
+    assert!(frames[0] == frames[1] && frames[1] == frames[2]);
+}
+
+#[cfg(feature = "opencv")]
+#[test]
+fn mp4_video_has_every_frame() {
+    use opencv::prelude::*;
+    use opencv::videoio;
+    let dir = tempfile::tempdir().unwrap();
+    let mut spec = decoupling_spec(0.3);
+    spec.video = Some(dir.path().join("rec.mp4"));
+    spec.drop_fraction = 0.2;
+    spec.seed = 2;
+    let s = generate(&rig(), &spec, dir.path(), &|_, _| {}).unwrap();
+    assert!(matches!(
+        s.video_codec.as_deref(),
+        Some("avc1") | Some("mp4v")
+    ));
+    let mut cap = videoio::VideoCapture::from_file(
+        dir.path().join("rec.mp4").to_str().unwrap(),
+        videoio::CAP_ANY,
+    )
+    .unwrap();
+    let mut n = 0;
+    loop {
+        let mut m = opencv::core::Mat::default();
+        if !cap.read(&mut m).unwrap() || m.empty() {
+            break;
+        }
+        assert_eq!((m.cols(), m.rows()), (400, 320));
+        n += 1;
+    }
+    assert_eq!(n, s.frame_count);
+}

@@ -3,7 +3,7 @@
 use anyhow::Context;
 use clap::Args;
 use modecap::rig::Rig;
-use modecap::synth::{generate, SynthSpec};
+use modecap::synth::{generate, FrameFormat, SynthSpec};
 use std::io::IsTerminal;
 use std::path::PathBuf;
 
@@ -51,7 +51,10 @@ pub struct SynthArgs {
     /// Illumination gradient: total fractional change of the light across the frame.
     #[arg(long, default_value_t = 0.0)]
     pub gradient: f64,
-    /// Write the frames as JPEG of this quality (1-100) instead of PNG.
+    /// Frame file format: png, bmp (the thesis's DIB), tif or jpg.
+    #[arg(long, default_value = "png")]
+    pub format: String,
+    /// JPEG quality 1-100 (implies --format jpg; default 90 for jpg).
     #[arg(long)]
     pub jpeg_quality: Option<u8>,
     /// Probability that a frame is dropped (never frame 0).
@@ -75,7 +78,8 @@ pub struct SynthArgs {
     /// Rendering threads (default: all cores); the output does not depend on it.
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Also write an MJPG AVI (dropped frames repeat the previous one).
+    /// Also write a video: .avi/.mkv (MJPG) or .mp4/.mov (H.264, else MPEG-4);
+    /// a dropped frame repeats the previous one.
     #[arg(long)]
     pub video: Option<PathBuf>,
     /// Output directory (frames/, truth.csv, truth_angles.csv, truth.json).
@@ -130,6 +134,19 @@ pub fn run(a: SynthArgs) -> anyhow::Result<i32> {
     spec.blur_px = a.blur;
     spec.gradient = a.gradient;
     spec.jpeg_quality = a.jpeg_quality;
+    spec.format = match a.format.to_ascii_lowercase().as_str() {
+        "png" => FrameFormat::Png,
+        "bmp" | "dib" => FrameFormat::Bmp,
+        "tif" | "tiff" => FrameFormat::Tiff,
+        "jpg" | "jpeg" => FrameFormat::Jpeg,
+        f => anyhow::bail!("--format {f}: use png, bmp, tif or jpg"),
+    };
+    if a.jpeg_quality.is_some() && spec.format != FrameFormat::Jpeg && a.format != "png" {
+        anyhow::bail!(
+            "--jpeg-quality writes JPEG frames; it cannot go with --format {}",
+            a.format
+        );
+    }
     spec.drop_fraction = a.drop_fraction;
     spec.distractors = a.distractors;
     spec.motion_blur = a.motion_blur;
@@ -183,7 +200,11 @@ pub fn run(a: SynthArgs) -> anyhow::Result<i32> {
         2.0 * s.disk_radius_px,
     );
     if let Some(v) = &s.video {
-        eprintln!("wrote the video {}", v.display());
+        eprintln!(
+            "wrote the video {} ({})",
+            v.display(),
+            s.video_codec.as_deref().unwrap_or("?")
+        );
     }
     if s.targets_outside_frame > 0 {
         eprintln!(

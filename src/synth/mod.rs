@@ -3,10 +3,14 @@
 //! [`generate`] simulates the nonlinear model at the rig's parameters
 //! ([`scenario`]), films it from above ([`render`]) and writes:
 //!
-//! - `DIR/frames/frame_000000.png ...` (`.jpg` with a JPEG quality): one file
+//! - `DIR/frames/frame_000000.png ...` (or `.bmp`, `.tif`, `.jpg`): one file
 //!   per recorded frame, numbered by frame; dropped frames leave gaps;
-//! - optionally an MJPG `.avi` (feature `opencv`), where a dropped frame is a
-//!   repeat of the previous one, as an analog capture card writes it;
+//! - optionally a video (feature `opencv`): MJPG `.avi`/`.mkv`, or
+//!   `.mp4`/`.mov` (H.264 when opencv's backend has it, else MPEG-4 part 2);
+//!   a dropped frame is a repeat of the previous one, as an analog capture
+//!   card writes it;
+//! - `DIR/timestamps.csv`: `frame,time_s` of every recorded frame (a timing
+//!   sidecar);
 //! - `DIR/truth.csv`: `frame,time_s,target,x_px,y_px` for every recorded
 //!   frame (target 0 = base pivot, then each joint, the tip last);
 //! - `DIR/truth_angles.csv`: `frame,time_s,q1_rad,...`, the simulated local
@@ -47,6 +51,35 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
+/// File format of the frame images.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum FrameFormat {
+    /// 8-bit grey PNG (lossless).
+    #[default]
+    Png,
+    /// 8-bit grey BMP (the thesis's DIB files).
+    Bmp,
+    /// 8-bit grey TIFF.
+    Tiff,
+    /// Baseline JPEG at `SynthSpec::jpeg_quality` (default 90).
+    Jpeg,
+}
+
+impl FrameFormat {
+    pub fn extension(self) -> &'static str {
+        match self {
+            FrameFormat::Png => "png",
+            FrameFormat::Bmp => "bmp",
+            FrameFormat::Tiff => "tif",
+            FrameFormat::Jpeg => "jpg",
+        }
+    }
+}
+
+/// JPEG quality when the format is JPEG and no quality is given.
+pub const DEFAULT_JPEG_QUALITY: u8 = 90;
+
 /// What to record.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SynthSpec {
@@ -69,7 +102,9 @@ pub struct SynthSpec {
     pub blur_px: f64,
     /// Total fractional change of the illumination across the frame.
     pub gradient: f64,
-    /// Write frames as JPEG of this quality (1-100) instead of PNG.
+    /// Frame file format (a JPEG quality alone also selects JPEG).
+    pub format: FrameFormat,
+    /// JPEG quality 1-100: selects JPEG frames whatever `format` says.
     pub jpeg_quality: Option<u8>,
     /// Probability that a frame (other than frame 0) is dropped.
     pub drop_fraction: f64,
@@ -106,6 +141,7 @@ impl SynthSpec {
             noise_grey: 0.0,
             blur_px: 0.0,
             gradient: 0.0,
+            format: FrameFormat::Png,
             jpeg_quality: None,
             drop_fraction: 0.0,
             distractors: 0,
@@ -195,13 +231,18 @@ impl SynthSpec {
         Ok(())
     }
 
+    /// The frame format in effect: JPEG when a quality is given.
+    pub fn frame_format(&self) -> FrameFormat {
+        if self.jpeg_quality.is_some() {
+            FrameFormat::Jpeg
+        } else {
+            self.format
+        }
+    }
+
     /// File extension of the frames.
     pub fn frame_extension(&self) -> &'static str {
-        if self.jpeg_quality.is_some() {
-            "jpg"
-        } else {
-            "png"
-        }
+        self.frame_format().extension()
     }
 }
 
@@ -228,6 +269,8 @@ pub struct SynthSummary {
     pub targets_outside_frame: usize,
     pub distractors: Vec<Distractor>,
     pub video: Option<PathBuf>,
+    /// The fourcc the video was written with.
+    pub video_codec: Option<String>,
 }
 
 #[derive(Serialize)]
@@ -255,6 +298,8 @@ struct TruthJson<'a> {
     distractors: &'a [Distractor],
     motion_blur_samples: usize,
     video: Option<&'a Path>,
+    /// The fourcc the video was written with (MJPG, avc1, mp4v).
+    video_codec: Option<&'a str>,
     spec: &'a SynthSpec,
 }
 
@@ -294,7 +339,7 @@ pub fn generate(
     let done = AtomicU64::new(0);
     #[cfg(feature = "opencv")]
     let mut video = match &spec.video {
-        Some(p) => Some(video::AviWriter::create(
+        Some(p) => Some(video::Video::create(
             p,
             spec.fps,
             spec.width_px,
@@ -318,7 +363,7 @@ pub fn generate(
                 }
                 let img = render_frame(&renderer, &sc, k, spec.seed);
                 let path = frame_path(out_dir, frame, ext);
-                let bytes = encode(&img, spec.jpeg_quality, &path)?;
+                let bytes = encode(&img, spec, &path)?;
                 write_atomic(&path, &bytes)?;
                 progress(done.fetch_add(1, Ordering::Relaxed) + 1, total as u64);
                 Ok(if keep_images { Some(img) } else { None })
@@ -342,8 +387,11 @@ pub fn generate(
             r?;
         }
     }
+    #[allow(unused_mut)]
+    let mut video_codec: Option<String> = None;
     #[cfg(feature = "opencv")]
     if let Some(v) = video {
+        video_codec = Some(v.codec.clone());
         v.finish()?;
     }
 
@@ -370,6 +418,7 @@ pub fn generate(
         distractors: &sc.distractors,
         motion_blur_samples: 2 * sc.exposure_half_substeps + 1,
         video: spec.video.as_deref(),
+        video_codec: video_codec.as_deref(),
         spec,
     };
     let text = serde_json::to_string_pretty(&json)
@@ -386,6 +435,7 @@ pub fn generate(
         targets_outside_frame: sc.targets_outside_frame,
         distractors: sc.distractors.clone(),
         video: spec.video.clone(),
+        video_codec,
     })
 }
 
@@ -411,13 +461,19 @@ pub fn render_frame(renderer: &Renderer, sc: &Scenario, k: usize, seed: u64) -> 
     renderer.render(&poses, stream_seed(seed, Stream::Noise, k as u64))
 }
 
-fn encode(img: &GrayImage, jpeg_quality: Option<u8>, path: &Path) -> Result<Vec<u8>> {
+fn encode(img: &GrayImage, spec: &SynthSpec, path: &Path) -> Result<Vec<u8>> {
+    use image::codecs::{bmp::BmpEncoder, jpeg::JpegEncoder, png::PngEncoder, tiff::TiffEncoder};
     let mut bytes = Vec::new();
-    let r = match jpeg_quality {
-        Some(q) => {
-            image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, q).encode_image(img)
+    let r = match spec.frame_format() {
+        FrameFormat::Jpeg => {
+            let q = spec.jpeg_quality.unwrap_or(DEFAULT_JPEG_QUALITY);
+            JpegEncoder::new_with_quality(&mut bytes, q).encode_image(img)
         }
-        None => img.write_with_encoder(image::codecs::png::PngEncoder::new(&mut bytes)),
+        FrameFormat::Png => img.write_with_encoder(PngEncoder::new(&mut bytes)),
+        FrameFormat::Bmp => img.write_with_encoder(BmpEncoder::new(&mut bytes)),
+        FrameFormat::Tiff => {
+            img.write_with_encoder(TiffEncoder::new(std::io::Cursor::new(&mut bytes)))
+        }
     };
     r.map_err(|e| Error::input(path, format!("encoding failed: {e}")))?;
     Ok(bytes)
@@ -436,6 +492,16 @@ fn write_truth(rig: &Rig, spec: &SynthSpec, sc: &Scenario, out_dir: &Path) -> Re
             let t = resp.time_s.get(k).copied().unwrap_or(k as f64 / spec.fps);
             for (j, p) in pose.iter().enumerate() {
                 writeln!(w, "{k},{t},{j},{},{}", p[0], p[1])?;
+            }
+        }
+        Ok(())
+    })?;
+    write_atomic_with(&out_dir.join("timestamps.csv"), |w| {
+        writeln!(w, "frame,time_s")?;
+        for k in 0..sc.targets_px.len() {
+            if !dropped.contains(&(k as u64)) {
+                let t = resp.time_s.get(k).copied().unwrap_or(k as f64 / spec.fps);
+                writeln!(w, "{k},{t}")?;
             }
         }
         Ok(())
@@ -466,9 +532,11 @@ mod video {
     use opencv::{imgproc, videoio};
     use std::path::{Path, PathBuf};
 
-    /// An MJPG AVI written under a temporary name and renamed when finished.
-    pub struct AviWriter {
+    /// A video written under a temporary name and renamed when finished.
+    pub struct Video {
         writer: videoio::VideoWriter,
+        /// The fourcc in use.
+        pub codec: String,
         tmp: PathBuf,
         path: PathBuf,
         bgr: Mat,
@@ -478,8 +546,28 @@ mod video {
         Error::input(path, format!("opencv: {e}"))
     }
 
-    impl AviWriter {
-        pub fn create(path: &Path, fps: f64, w: u32, h: u32) -> Result<AviWriter> {
+    /// Codecs to try for a file extension, best first.
+    fn codecs_for(path: &Path) -> Result<(String, &'static [[char; 4]])> {
+        let ext = path
+            .extension()
+            .map(|e| e.to_string_lossy().to_ascii_lowercase())
+            .unwrap_or_default();
+        let c: &'static [[char; 4]] = match ext.as_str() {
+            "avi" | "mkv" => &[['M', 'J', 'P', 'G']],
+            "mp4" | "mov" | "m4v" => &[['a', 'v', 'c', '1'], ['m', 'p', '4', 'v']],
+            _ => {
+                return Err(Error::input(
+                    path,
+                    "unknown video extension: use .avi or .mkv (MJPG), .mp4 or .mov (H.264, else MPEG-4)",
+                ))
+            }
+        };
+        Ok((ext, c))
+    }
+
+    impl Video {
+        pub fn create(path: &Path, fps: f64, w: u32, h: u32) -> Result<Video> {
+            let (ext, codecs) = codecs_for(path)?;
             if let Some(dir) = path.parent() {
                 if !dir.as_os_str().is_empty() {
                     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
@@ -489,30 +577,36 @@ mod video {
                 .file_name()
                 .map(|f| f.to_string_lossy().into_owned())
                 .unwrap_or_else(|| "video".into());
-            let tmp = path.with_file_name(format!(".{name}.tmp-{}.avi", std::process::id()));
-            let fourcc =
-                videoio::VideoWriter::fourcc('M', 'J', 'P', 'G').map_err(|e| cv(path, e))?;
-            let mut writer = videoio::VideoWriter::new(
-                tmp.as_os_str(),
-                fourcc,
-                fps,
-                Size::new(w as i32, h as i32),
-                true,
-            )
-            .map_err(|e| cv(path, e))?;
-            if !writer.is_opened().map_err(|e| cv(path, e))? {
-                return Err(Error::input(
-                    path,
-                    "opencv could not open an MJPG AVI writer",
-                ));
+            let tmp = path.with_file_name(format!(".{name}.tmp-{}.{ext}", std::process::id()));
+            for c in codecs {
+                let fourcc = videoio::VideoWriter::fourcc(c[0], c[1], c[2], c[3])
+                    .map_err(|e| cv(path, e))?;
+                // a codec the backend lacks fails to open: try the next one
+                let writer = videoio::VideoWriter::new(
+                    tmp.as_os_str(),
+                    fourcc,
+                    fps,
+                    Size::new(w as i32, h as i32),
+                    true,
+                );
+                if let Ok(mut writer) = writer {
+                    if writer.is_opened().unwrap_or(false) {
+                        let _ = writer.set(videoio::VIDEOWRITER_PROP_QUALITY, 90.0);
+                        return Ok(Video {
+                            writer,
+                            codec: c.iter().collect(),
+                            tmp,
+                            path: path.to_path_buf(),
+                            bgr: Mat::default(),
+                        });
+                    }
+                }
+                let _ = std::fs::remove_file(&tmp);
             }
-            let _ = writer.set(videoio::VIDEOWRITER_PROP_QUALITY, 90.0);
-            Ok(AviWriter {
-                writer,
-                tmp,
-                path: path.to_path_buf(),
-                bgr: Mat::default(),
-            })
+            Err(Error::input(
+                path,
+                format!("opencv could not open a video writer for .{ext}"),
+            ))
         }
 
         pub fn write(&mut self, img: &GrayImage) -> Result<()> {
@@ -535,7 +629,7 @@ mod video {
         }
     }
 
-    impl Drop for AviWriter {
+    impl Drop for Video {
         fn drop(&mut self) {
             let _ = self.writer.release();
             let _ = std::fs::remove_file(&self.tmp);
