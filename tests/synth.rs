@@ -366,6 +366,7 @@ fn deterministic_for_a_seed_and_across_thread_counts() {
     spec.gradient = 0.25;
     spec.drop_fraction = 0.2;
     spec.distractors = 3;
+    spec.occlusions = 1;
     spec.seed = 42;
     let run = |threads: usize, spec: &SynthSpec| {
         let dir = tempfile::tempdir().unwrap();
@@ -663,4 +664,46 @@ fn mp4_video_has_every_frame() {
         n += 1;
     }
     assert_eq!(n, s.frame_count);
+}
+
+#[test]
+fn occlusions_hide_their_targets_during_their_windows_only() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut spec = decoupling_spec(2.0);
+    spec.occlusions = 3;
+    spec.blur_px = 0.8;
+    spec.seed = 9;
+    let s = generate(&rig(), &spec, dir.path(), &|_, _| {}).unwrap();
+    assert_eq!(s.occluders.len(), 3);
+    let json = truth_json(dir.path());
+    assert_eq!(json["occluders"].as_array().unwrap().len(), 3);
+    let (_, pts) = read_csv(&dir.path().join("truth.csv"));
+    assert_eq!(pts.len(), 3 * 59, "truth.csv lists hidden targets too");
+    let mut hidden_seen = 0;
+    for row in &pts {
+        let k = row[0] as u64;
+        let target = row[2] as usize;
+        let img = image::open(dir.path().join(format!("frames/frame_{k:06}.png")))
+            .unwrap()
+            .to_luma8();
+        let v = img.get_pixel(row[3].round() as u32, row[4].round() as u32)[0];
+        let hidden = s
+            .occluders
+            .iter()
+            .any(|o| o.active_at(k) && o.hides_targets.contains(&target));
+        if hidden {
+            hidden_seen += 1;
+            assert!(v > 150, "frame {k} target {target}: hidden, yet grey {v}");
+        } else if !s.occluders.iter().any(|o| o.active_at(k)) {
+            assert!(v < 40, "frame {k} target {target}: visible, yet grey {v}");
+        }
+    }
+    assert!(hidden_seen >= 12, "{hidden_seen}");
+    for (i, o) in s.occluders.iter().enumerate() {
+        assert!(o.first_frame >= 1 && o.last_frame - o.first_frame + 1 >= 4);
+        assert!(o.hides_targets.contains(&o.target));
+        if i > 0 {
+            assert!(o.first_frame > s.occluders[i - 1].last_frame + 1);
+        }
+    }
 }

@@ -63,6 +63,9 @@ pub struct SynthArgs {
     /// Distractors that are not targets (cycling: dark blob, faint smudge, small speck).
     #[arg(long, default_value_t = 0)]
     pub distractors: usize,
+    /// Occlusion events: a hand hides a target for 4-12 frames (listed in truth.json).
+    #[arg(long, default_value_t = 0)]
+    pub occlusions: usize,
     /// Motion blur: exposure as a fraction of the frame interval (0 = none).
     #[arg(long, default_value_t = 0.0)]
     pub motion_blur: f64,
@@ -149,6 +152,7 @@ pub fn run(a: SynthArgs) -> anyhow::Result<i32> {
     }
     spec.drop_fraction = a.drop_fraction;
     spec.distractors = a.distractors;
+    spec.occlusions = a.occlusions;
     spec.motion_blur = a.motion_blur;
     spec.draw_links = !a.no_links;
     spec.seed = a.seed;

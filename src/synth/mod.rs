@@ -44,7 +44,7 @@ use crate::model::simulate::Torque;
 use crate::rig::Rig;
 use image::GrayImage;
 use rayon::prelude::*;
-use render::{Distractor, Palette, RenderParams, Renderer};
+use render::{Distractor, Occluder, Palette, RenderParams, Renderer};
 use scenario::{stream_seed, Scenario, Stream};
 use serde::Serialize;
 use std::io::Write;
@@ -110,6 +110,8 @@ pub struct SynthSpec {
     pub drop_fraction: f64,
     /// Number of distractors (cycling blob, smudge, speck).
     pub distractors: usize,
+    /// Number of occlusion events (a hand over a target for 4-12 frames).
+    pub occlusions: usize,
     /// Exposure time as a fraction of the frame interval (0 = no motion blur).
     pub motion_blur: f64,
     pub seed: u64,
@@ -145,6 +147,7 @@ impl SynthSpec {
             jpeg_quality: None,
             drop_fraction: 0.0,
             distractors: 0,
+            occlusions: 0,
             motion_blur: 0.0,
             seed: 0,
             video: None,
@@ -202,6 +205,12 @@ impl SynthSpec {
             return bad(
                 "drop-fraction",
                 format!("must be 0 to below 1, got {}", self.drop_fraction),
+            );
+        }
+        if self.occlusions > 1000 {
+            return bad(
+                "occlusions",
+                format!("at most 1000, got {}", self.occlusions),
             );
         }
         if self.distractors > 60 {
@@ -268,6 +277,7 @@ pub struct SynthSummary {
     /// truth still lists them, a detector cannot see them whole.
     pub targets_outside_frame: usize,
     pub distractors: Vec<Distractor>,
+    pub occluders: Vec<Occluder>,
     pub video: Option<PathBuf>,
     /// The fourcc the video was written with.
     pub video_codec: Option<String>,
@@ -296,6 +306,7 @@ struct TruthJson<'a> {
     targets_outside_frame: usize,
     gradient_angle_rad: f64,
     distractors: &'a [Distractor],
+    occluders: &'a [Occluder],
     motion_blur_samples: usize,
     video: Option<&'a Path>,
     /// The fourcc the video was written with (MJPG, avc1, mp4v).
@@ -416,6 +427,7 @@ pub fn generate(
         targets_outside_frame: sc.targets_outside_frame,
         gradient_angle_rad: sc.gradient_angle_rad,
         distractors: &sc.distractors,
+        occluders: &sc.occluders,
         motion_blur_samples: 2 * sc.exposure_half_substeps + 1,
         video: spec.video.as_deref(),
         video_codec: video_codec.as_deref(),
@@ -434,6 +446,7 @@ pub fn generate(
         disk_radius_px: sc.disk_radius_px,
         targets_outside_frame: sc.targets_outside_frame,
         distractors: sc.distractors.clone(),
+        occluders: sc.occluders.clone(),
         video: spec.video.clone(),
         video_codec,
     })
@@ -458,7 +471,12 @@ pub fn renderer_for(spec: &SynthSpec, sc: &Scenario) -> Renderer {
 /// Render frame `k` of a scenario (noise seeded by the spec's seed and `k`).
 pub fn render_frame(renderer: &Renderer, sc: &Scenario, k: usize, seed: u64) -> GrayImage {
     let poses = sc.exposure_poses(k);
-    renderer.render(&poses, stream_seed(seed, Stream::Noise, k as u64))
+    let occluders = sc.occluders_at(k);
+    renderer.render_with(
+        &poses,
+        &occluders,
+        stream_seed(seed, Stream::Noise, k as u64),
+    )
 }
 
 fn encode(img: &GrayImage, spec: &SynthSpec, path: &Path) -> Result<Vec<u8>> {

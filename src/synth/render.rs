@@ -88,6 +88,30 @@ impl Distractor {
     }
 }
 
+/// Something opaque between the camera and the arm for a few frames (a hand,
+/// a tool): a disk of grey `grey`, lighter than the targets, drawn over the
+/// arm, so that the targets under it are hidden.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Occluder {
+    pub x_px: f64,
+    pub y_px: f64,
+    pub radius_px: f64,
+    pub grey: f32,
+    /// First and last frame (inclusive) it is there.
+    pub first_frame: u64,
+    pub last_frame: u64,
+    /// The target it was placed over.
+    pub target: usize,
+    /// Every target whose disk it covers wholly at every frame of its window.
+    pub hides_targets: Vec<usize>,
+}
+
+impl Occluder {
+    pub fn active_at(&self, frame: u64) -> bool {
+        (self.first_frame..=self.last_frame).contains(&frame)
+    }
+}
+
 /// Everything about the image that does not change from frame to frame.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RenderParams {
@@ -365,6 +389,11 @@ impl Renderer {
     /// quantisation) of a frame whose exposure saw the arm in `poses` (one
     /// pose: a sharp frame; several: motion blur, their average).
     pub fn radiance(&self, poses: &[&Pose]) -> Vec<f32> {
+        self.radiance_with(poses, &[])
+    }
+
+    /// [`Renderer::radiance`] with occluders in front of the arm.
+    pub fn radiance_with(&self, poses: &[&Pose], occluders: &[Occluder]) -> Vec<f32> {
         let w = self.params.width_px as usize;
         let h = self.params.height_px as usize;
         let mut out = self.static_blurred.clone();
@@ -380,6 +409,14 @@ impl Renderer {
                 ymin = ymin.min(p[1]);
                 ymax = ymax.max(p[1]);
             }
+        }
+        for o in occluders {
+            // grow the box so that the occluder (radius + ramp) fits in it
+            let g = (o.radius_px + 1.0 - r_disk).max(0.0);
+            xmin = xmin.min(o.x_px - g);
+            xmax = xmax.max(o.x_px + g);
+            ymin = ymin.min(o.y_px - g);
+            ymax = ymax.max(o.y_px + g);
         }
         if !(xmin.is_finite() && xmax.is_finite() && ymin.is_finite() && ymax.is_finite()) {
             return out;
@@ -416,6 +453,9 @@ impl Renderer {
                 *d = a * inv;
             }
         }
+        for o in occluders {
+            paint_occluder(&mut patch, o);
+        }
         let stride = patch.stride();
         for (yy, y) in (work.y0..work.y1).enumerate() {
             let row = &mut patch.data[yy * stride..(yy + 1) * stride];
@@ -437,7 +477,17 @@ impl Renderer {
     /// Render a frame: radiance, then sensor noise from `noise_seed` and
     /// 8-bit quantisation.
     pub fn render(&self, poses: &[&Pose], noise_seed: u64) -> GrayImage {
-        let radiance = self.radiance(poses);
+        self.render_with(poses, &[], noise_seed)
+    }
+
+    /// [`Renderer::render`] with occluders in front of the arm.
+    pub fn render_with(
+        &self,
+        poses: &[&Pose],
+        occluders: &[Occluder],
+        noise_seed: u64,
+    ) -> GrayImage {
+        let radiance = self.radiance_with(poses, occluders);
         quantise(
             &radiance,
             self.params.width_px,
@@ -543,6 +593,26 @@ fn paint_bar(patch: &mut Patch, a: [f64; 2], b: [f64; 2], half_w: f64, grey: f32
             if cov > 0.0 {
                 let v = &mut patch.data[row + x - rect.x0];
                 *v += (grey - *v) * cov;
+            }
+        }
+    }
+}
+
+fn paint_occluder(patch: &mut Patch, o: &Occluder) {
+    let rect = patch.rect;
+    let stride = patch.stride();
+    let r = o.radius_px;
+    let x0 = ((o.x_px - r - 1.0).floor().max(rect.x0 as f64)) as usize;
+    let x1 = ((o.x_px + r + 2.0).ceil().min(rect.x1 as f64)).max(x0 as f64) as usize;
+    let y0 = ((o.y_px - r - 1.0).floor().max(rect.y0 as f64)) as usize;
+    let y1 = ((o.y_px + r + 2.0).ceil().min(rect.y1 as f64)).max(y0 as f64) as usize;
+    for y in y0..y1 {
+        let row = (y - rect.y0) * stride;
+        for x in x0..x1 {
+            let cov = disk_coverage(x as f64, y as f64, [o.x_px, o.y_px], r) as f32;
+            if cov > 0.0 {
+                let v = &mut patch.data[row + x - rect.x0];
+                *v += (o.grey - *v) * cov;
             }
         }
     }

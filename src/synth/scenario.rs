@@ -3,7 +3,7 @@
 //! maps every target (base pivot, joints, tip) to pixels through
 //! [`CameraModel`], picks the dropped frames and places the distractors.
 
-use super::render::{Distractor, DistractorKind};
+use super::render::{Distractor, DistractorKind, Occluder};
 use super::SynthSpec;
 use crate::error::{Error, Result};
 use crate::kinematics::calibration::CameraModel;
@@ -27,6 +27,7 @@ pub(crate) enum Stream {
     Drops = 1,
     Scene = 2,
     Noise = 3,
+    Occlusions = 4,
 }
 
 /// SplitMix64 finaliser: decorrelates nearby seeds.
@@ -55,6 +56,8 @@ pub struct Scenario {
     /// Frame numbers the "capture card" dropped (never frame 0).
     pub dropped: Vec<u64>,
     pub distractors: Vec<Distractor>,
+    /// Occlusion events (a hand over a target for a few frames).
+    pub occluders: Vec<Occluder>,
     pub gradient_angle_rad: f64,
     /// With motion blur: target centres at `MOTION_SUBSTEPS` sub-steps per
     /// frame interval (sample k * MOTION_SUBSTEPS is frame k).
@@ -66,6 +69,15 @@ pub struct Scenario {
 }
 
 impl Scenario {
+    /// The occluders in front of the arm at frame `k`.
+    pub fn occluders_at(&self, k: usize) -> Vec<Occluder> {
+        self.occluders
+            .iter()
+            .filter(|o| o.active_at(k as u64))
+            .cloned()
+            .collect()
+    }
+
     /// The poses the exposure of frame `k` sees (one without motion blur).
     pub fn exposure_poses(&self, k: usize) -> Vec<&[[f64; 2]]> {
         match &self.substep_targets_px {
@@ -300,6 +312,88 @@ fn place_distractors(
     Ok(out)
 }
 
+/// Place `n` occlusion events: each hides one target (chosen at random) for
+/// 4 to 12 frames, never frame 0, never overlapping another event in time.
+fn place_occluders(
+    n: usize,
+    rng: &mut ChaCha8Rng,
+    targets_px: &[Vec<[f64; 2]>],
+    r_disk: f64,
+    grey: f32,
+) -> Result<Vec<Occluder>> {
+    let frames = targets_px.len();
+    let count = targets_px.first().map_or(0, |p| p.len());
+    let mut out: Vec<Occluder> = Vec::with_capacity(n);
+    if n == 0 {
+        return Ok(out);
+    }
+    if count == 0 || frames < 8 {
+        return Err(Error::invalid(format!(
+            "occlusions: the recording is too short ({frames} frames) to hide a target"
+        )));
+    }
+    for i in 0..n {
+        let mut placed = None;
+        for _ in 0..200 {
+            let len = rng.gen_range(4..=12usize).min(frames - 2);
+            let first = rng.gen_range(1..frames - len);
+            let last = first + len - 1;
+            // one event at a time, with a frame of daylight between events
+            if out
+                .iter()
+                .any(|o| first as u64 <= o.last_frame + 1 && o.first_frame <= last as u64 + 1)
+            {
+                continue;
+            }
+            let target = rng.gen_range(0..count);
+            let window = &targets_px[first..=last];
+            let (mut xmin, mut xmax, mut ymin, mut ymax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+            for pose in window {
+                let p = pose[target];
+                xmin = xmin.min(p[0]);
+                xmax = xmax.max(p[0]);
+                ymin = ymin.min(p[1]);
+                ymax = ymax.max(p[1]);
+            }
+            let c = [0.5 * (xmin + xmax), 0.5 * (ymin + ymax)];
+            let reach = window
+                .iter()
+                .map(|pose| (pose[target][0] - c[0]).hypot(pose[target][1] - c[1]))
+                .fold(0.0, f64::max);
+            let radius_px = 1.6 * r_disk + reach + 3.0;
+            let hides_targets = (0..count)
+                .filter(|&j| {
+                    window.iter().all(|pose| {
+                        (pose[j][0] - c[0]).hypot(pose[j][1] - c[1]) + r_disk + 1.0 <= radius_px
+                    })
+                })
+                .collect();
+            placed = Some(Occluder {
+                x_px: c[0],
+                y_px: c[1],
+                radius_px,
+                grey,
+                first_frame: first as u64,
+                last_frame: last as u64,
+                target,
+                hides_targets,
+            });
+            break;
+        }
+        match placed {
+            Some(o) => out.push(o),
+            None => {
+                return Err(Error::invalid(format!(
+                    "occlusions: no room in time for event {} in {frames} frames; ask for fewer",
+                    i + 1
+                )))
+            }
+        }
+    }
+    out.sort_by_key(|o| o.first_frame);
+    Ok(out)
+}
+
 /// Decide everything about the recording that `spec` describes.
 pub fn build(rig: &Rig, spec: &SynthSpec) -> Result<Scenario> {
     spec.validate()?;
@@ -356,6 +450,17 @@ pub fn build(rig: &Rig, spec: &SynthSpec) -> Result<Scenario> {
         disk_radius_px,
     )?;
 
+    let mut occ = ChaCha8Rng::seed_from_u64(stream_seed(spec.seed, Stream::Occlusions, 0));
+    // a hand: lighter than the targets and the links, darker than the table
+    let hand_grey = 0.5 * (spec.palette.link_grey + spec.palette.background_grey);
+    let occluders = place_occluders(
+        spec.occlusions,
+        &mut occ,
+        &targets_px,
+        disk_radius_px,
+        hand_grey,
+    )?;
+
     let (w, h) = (spec.width_px as f64, spec.height_px as f64);
     let targets_outside_frame = targets_px
         .iter()
@@ -375,6 +480,7 @@ pub fn build(rig: &Rig, spec: &SynthSpec) -> Result<Scenario> {
         targets_px,
         dropped,
         distractors,
+        occluders,
         gradient_angle_rad,
         substep_targets_px,
         exposure_half_substeps,
