@@ -139,8 +139,11 @@ pub struct RenderParams {
 /// use modecap::synth::render::disk_coverage;
 /// assert!((disk_coverage(0.0, 0.0, [0.0, 0.0], 5.0) - 1.0).abs() < 1e-12);
 /// assert!(disk_coverage(9.0, 0.0, [0.0, 0.0], 5.0) == 0.0);
-/// // a pixel half covered by a huge disk whose edge passes through its centre
-/// assert!((disk_coverage(1000.0, 0.0, [0.0, 0.0], 1000.0) - 0.5).abs() < 1e-6);
+/// // a huge disk whose edge passes through the pixel centre: half the pixel,
+/// // less the sliver the curved edge cuts off, 1 / (24 r) to first order
+/// let r = 1000.0;
+/// let expect = 0.5 - 1.0 / (24.0 * r);
+/// assert!((disk_coverage(r, 0.0, [0.0, 0.0], r) - expect).abs() < 1e-9);
 /// ```
 pub fn disk_coverage(px: f64, py: f64, c: [f64; 2], r: f64) -> f64 {
     let x0 = px - 0.5 - c[0];
@@ -162,7 +165,10 @@ pub fn disk_coverage(px: f64, py: f64, c: [f64; 2], r: f64) -> f64 {
 /// int_0^x sqrt(r^2 - t^2) dt for |x| <= r.
 fn half_chord_antiderivative(x: f64, r: f64) -> f64 {
     let x = x.clamp(-r, r);
-    0.5 * (x * (r * r - x * x).max(0.0).sqrt() + r * r * (x / r).asin())
+    // (r - x)(r + x) and atan2 stay accurate near |x| = r, where
+    // r^2 - x^2 and asin(x / r) lose digits
+    let s = ((r - x) * (r + x)).max(0.0).sqrt();
+    0.5 * (x * s + r * r * x.atan2(s))
 }
 
 /// Area of the disk (centred at 0, radius r) with a <= x <= b and y <= yl.
