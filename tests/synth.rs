@@ -707,3 +707,37 @@ fn occlusions_hide_their_targets_during_their_windows_only() {
         }
     }
 }
+
+#[test]
+fn interlaced_fields_are_a_quarter_frame_before_and_after_the_frame_time() {
+    use modecap::synth::scenario::{self, MOTION_SUBSTEPS};
+    use modecap::synth::{render_frame, renderer_for};
+    let rig = rig();
+    let mut spec = decoupling_spec(0.4);
+    spec.initial_rad = vec![0.1, 0.1];
+    spec.interlace = true;
+    spec.blur_px = 0.8;
+    let sc = scenario::build(&rig, &spec).unwrap();
+    let r = renderer_for(&spec, &sc);
+    let q = (MOTION_SUBSTEPS / 4) as i64;
+    let w = spec.width_px as usize;
+    for k in [3usize, 7] {
+        let frame = render_frame(&r, &sc, k, spec.seed).into_raw();
+        let even = r.render(&sc.exposure_poses_at(k, -q), 0).into_raw();
+        let odd = r.render(&sc.exposure_poses_at(k, q), 0).into_raw();
+        let progressive = r.render(&sc.exposure_poses(k), 0).into_raw();
+        for (y, row) in frame.chunks_exact(w).enumerate() {
+            let field = if y % 2 == 0 { &even } else { &odd };
+            assert_eq!(row, &field[y * w..(y + 1) * w], "frame {k} row {y}");
+        }
+        assert_ne!(frame, progressive, "no combing at frame {k}");
+    }
+    // the truth stays at the frame time, between the fields
+    let (a, b) = (
+        &sc.exposure_poses_at(5, -q)[0],
+        &sc.exposure_poses_at(5, q)[0],
+    );
+    let t = &sc.targets_px[5];
+    let mid = [0.5 * (a[2][0] + b[2][0]), 0.5 * (a[2][1] + b[2][1])];
+    assert!((mid[0] - t[2][0]).hypot(mid[1] - t[2][1]) < 0.5);
+}

@@ -69,6 +69,10 @@ pub struct SynthArgs {
     /// Motion blur: exposure as a fraction of the frame interval (0 = none).
     #[arg(long, default_value_t = 0.0)]
     pub motion_blur: f64,
+    /// Interlaced analog video: even rows a field a quarter frame interval
+    /// before the frame time, odd rows a quarter after (combing on motion).
+    #[arg(long)]
+    pub interlace: bool,
     /// Draw the targets only, without link bars.
     #[arg(long)]
     pub no_links: bool,
@@ -154,6 +158,7 @@ pub fn run(a: SynthArgs) -> anyhow::Result<i32> {
     spec.distractors = a.distractors;
     spec.occlusions = a.occlusions;
     spec.motion_blur = a.motion_blur;
+    spec.interlace = a.interlace;
     spec.draw_links = !a.no_links;
     spec.seed = a.seed;
     spec.scale_px_per_m = a.pixels_per_meter;

@@ -114,6 +114,9 @@ pub struct SynthSpec {
     pub occlusions: usize,
     /// Exposure time as a fraction of the frame interval (0 = no motion blur).
     pub motion_blur: f64,
+    /// Interlaced analog video: even rows are a field exposed a quarter frame
+    /// interval before the frame time, odd rows a quarter after.
+    pub interlace: bool,
     pub seed: u64,
     /// Also write an MJPG AVI here (feature `opencv`).
     pub video: Option<PathBuf>,
@@ -149,6 +152,7 @@ impl SynthSpec {
             distractors: 0,
             occlusions: 0,
             motion_blur: 0.0,
+            interlace: false,
             seed: 0,
             video: None,
             scale_px_per_m: None,
@@ -470,8 +474,17 @@ pub fn renderer_for(spec: &SynthSpec, sc: &Scenario) -> Renderer {
 
 /// Render frame `k` of a scenario (noise seeded by the spec's seed and `k`).
 pub fn render_frame(renderer: &Renderer, sc: &Scenario, k: usize, seed: u64) -> GrayImage {
-    let poses = sc.exposure_poses(k);
     let occluders = sc.occluders_at(k);
+    if sc.interlace {
+        let q = (scenario::MOTION_SUBSTEPS / 4) as i64;
+        return renderer.render_interlaced(
+            &sc.exposure_poses_at(k, -q),
+            &sc.exposure_poses_at(k, q),
+            &occluders,
+            stream_seed(seed, Stream::Noise, k as u64),
+        );
+    }
+    let poses = sc.exposure_poses(k);
     renderer.render_with(
         &poses,
         &occluders,

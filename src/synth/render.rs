@@ -503,6 +503,38 @@ impl Renderer {
         )
     }
 
+    /// An interlaced frame: even rows (0, 2, ...) from the exposure of
+    /// `even_poses`, odd rows from `odd_poses` (the two video fields), then
+    /// noise and quantisation.
+    pub fn render_interlaced(
+        &self,
+        even_poses: &[&Pose],
+        odd_poses: &[&Pose],
+        occluders: &[Occluder],
+        noise_seed: u64,
+    ) -> GrayImage {
+        let w = self.params.width_px as usize;
+        let mut radiance = self.radiance_with(even_poses, occluders);
+        let odd = self.radiance_with(odd_poses, occluders);
+        if w > 0 {
+            for (dst, src) in radiance
+                .chunks_exact_mut(w)
+                .zip(odd.chunks_exact(w))
+                .skip(1)
+                .step_by(2)
+            {
+                dst.copy_from_slice(src);
+            }
+        }
+        quantise(
+            &radiance,
+            self.params.width_px,
+            self.params.height_px,
+            self.params.noise_grey,
+            noise_seed,
+        )
+    }
+
     fn paint_arm(&self, patch: &mut Patch, pose: &Pose) {
         let pal = &self.params.palette;
         let r = self.params.disk_radius_px;

@@ -64,6 +64,8 @@ pub struct Scenario {
     pub substep_targets_px: Option<Vec<Vec<[f64; 2]>>>,
     /// Half-width of the exposure in sub-steps (exposure = 2 n + 1 samples).
     pub exposure_half_substeps: usize,
+    /// Interlaced fields at -+ MOTION_SUBSTEPS / 4 sub-steps.
+    pub interlace: bool,
     /// Number of (frame, target) pairs whose disk is not wholly inside the image.
     pub targets_outside_frame: usize,
 }
@@ -80,10 +82,16 @@ impl Scenario {
 
     /// The poses the exposure of frame `k` sees (one without motion blur).
     pub fn exposure_poses(&self, k: usize) -> Vec<&[[f64; 2]]> {
+        self.exposure_poses_at(k, 0)
+    }
+
+    /// The poses seen by an exposure centred `offset` sub-steps
+    /// (1 / (fps MOTION_SUBSTEPS) s each) after the time of frame `k`.
+    pub fn exposure_poses_at(&self, k: usize, offset: i64) -> Vec<&[[f64; 2]]> {
         match &self.substep_targets_px {
             Some(sub) if !sub.is_empty() => {
                 let n = self.exposure_half_substeps as i64;
-                let centre = (k * MOTION_SUBSTEPS) as i64;
+                let centre = (k * MOTION_SUBSTEPS) as i64 + offset;
                 let last = sub.len() as i64 - 1;
                 (-n..=n)
                     .map(|j| {
@@ -422,7 +430,7 @@ pub fn build(rig: &Rig, spec: &SynthSpec) -> Result<Scenario> {
     let targets_px = to_pixels(&camera, &world);
 
     let exposure_half_substeps = (spec.motion_blur * MOTION_SUBSTEPS as f64 / 2.0).round() as usize;
-    let substep_targets_px = if exposure_half_substeps > 0 {
+    let substep_targets_px = if exposure_half_substeps > 0 || spec.interlace {
         let sub = simulate(
             arm,
             &simulation_for(spec, spec.fps * MOTION_SUBSTEPS as f64),
@@ -484,6 +492,7 @@ pub fn build(rig: &Rig, spec: &SynthSpec) -> Result<Scenario> {
         gradient_angle_rad,
         substep_targets_px,
         exposure_half_substeps,
+        interlace: spec.interlace,
         targets_outside_frame,
     })
 }
