@@ -366,6 +366,7 @@ fn deterministic_for_a_seed_and_across_thread_counts() {
     spec.gradient = 0.25;
     spec.drop_fraction = 0.2;
     spec.distractors = 3;
+    spec.occlusions = 1;
     spec.seed = 42;
     let run = |threads: usize, spec: &SynthSpec| {
         let dir = tempfile::tempdir().unwrap();
@@ -599,4 +600,144 @@ fn without_a_rig_scale_the_motion_fills_80_percent_and_a_spec_scale_overrides() 
     let s = generate(&rig(), &spec, &dir.path().join("override"), &|_, _| {}).unwrap();
     assert_eq!(s.camera.scale_px_per_m, 500.0);
     assert!((s.disk_radius_px - 6.35).abs() < 1e-12);
+}
+
+#[test]
+fn lossless_formats_hold_the_same_pixels_and_timestamps_list_recorded_frames() {
+    use modecap::synth::FrameFormat;
+    let mut spec = decoupling_spec(0.2);
+    spec.noise_grey = 2.5;
+    spec.blur_px = 0.6;
+    spec.drop_fraction = 0.3;
+    spec.seed = 3;
+    let mut frames = Vec::new();
+    for format in [FrameFormat::Png, FrameFormat::Bmp, FrameFormat::Tiff] {
+        let dir = tempfile::tempdir().unwrap();
+        spec.format = format;
+        let s = generate(&rig(), &spec, dir.path(), &|_, _| {}).unwrap();
+        let ext = format.extension();
+        let recorded = frame_numbers(dir.path(), ext);
+        let (header, ts) = read_csv(&dir.path().join("timestamps.csv"));
+        assert_eq!(header, ["frame", "time_s"]);
+        let listed: BTreeSet<u64> = ts.iter().map(|r| r[0] as u64).collect();
+        assert_eq!(listed, recorded);
+        assert_eq!(recorded.len() + s.dropped_frames.len(), s.frame_count);
+        for r in &ts {
+            assert_eq!(r[1], r[0] / 29.0);
+        }
+        let k = *recorded.iter().last().unwrap();
+        let img = image::open(dir.path().join(format!("frames/frame_{k:06}.{ext}")))
+            .unwrap()
+            .to_luma8();
+        frames.push(img.into_raw());
+    }
+    assert!(frames[0] == frames[1] && frames[1] == frames[2]);
+}
+
+#[cfg(feature = "opencv")]
+#[test]
+fn mp4_video_has_every_frame() {
+    use opencv::prelude::*;
+    use opencv::videoio;
+    let dir = tempfile::tempdir().unwrap();
+    let mut spec = decoupling_spec(0.3);
+    spec.video = Some(dir.path().join("rec.mp4"));
+    spec.drop_fraction = 0.2;
+    spec.seed = 2;
+    let s = generate(&rig(), &spec, dir.path(), &|_, _| {}).unwrap();
+    assert!(matches!(
+        s.video_codec.as_deref(),
+        Some("avc1") | Some("mp4v")
+    ));
+    let mut cap = videoio::VideoCapture::from_file(
+        dir.path().join("rec.mp4").to_str().unwrap(),
+        videoio::CAP_ANY,
+    )
+    .unwrap();
+    let mut n = 0;
+    loop {
+        let mut m = opencv::core::Mat::default();
+        if !cap.read(&mut m).unwrap() || m.empty() {
+            break;
+        }
+        assert_eq!((m.cols(), m.rows()), (400, 320));
+        n += 1;
+    }
+    assert_eq!(n, s.frame_count);
+}
+
+#[test]
+fn occlusions_hide_their_targets_during_their_windows_only() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut spec = decoupling_spec(2.0);
+    spec.occlusions = 3;
+    spec.blur_px = 0.8;
+    spec.seed = 9;
+    let s = generate(&rig(), &spec, dir.path(), &|_, _| {}).unwrap();
+    assert_eq!(s.occluders.len(), 3);
+    let json = truth_json(dir.path());
+    assert_eq!(json["occluders"].as_array().unwrap().len(), 3);
+    let (_, pts) = read_csv(&dir.path().join("truth.csv"));
+    assert_eq!(pts.len(), 3 * 59, "truth.csv lists hidden targets too");
+    let mut hidden_seen = 0;
+    for row in &pts {
+        let k = row[0] as u64;
+        let target = row[2] as usize;
+        let img = image::open(dir.path().join(format!("frames/frame_{k:06}.png")))
+            .unwrap()
+            .to_luma8();
+        let v = img.get_pixel(row[3].round() as u32, row[4].round() as u32)[0];
+        let hidden = s
+            .occluders
+            .iter()
+            .any(|o| o.active_at(k) && o.hides_targets.contains(&target));
+        if hidden {
+            hidden_seen += 1;
+            assert!(v > 150, "frame {k} target {target}: hidden, yet grey {v}");
+        } else if !s.occluders.iter().any(|o| o.active_at(k)) {
+            assert!(v < 40, "frame {k} target {target}: visible, yet grey {v}");
+        }
+    }
+    assert!(hidden_seen >= 12, "{hidden_seen}");
+    for (i, o) in s.occluders.iter().enumerate() {
+        assert!(o.first_frame >= 1 && o.last_frame - o.first_frame + 1 >= 4);
+        assert!(o.hides_targets.contains(&o.target));
+        if i > 0 {
+            assert!(o.first_frame > s.occluders[i - 1].last_frame + 1);
+        }
+    }
+}
+
+#[test]
+fn interlaced_fields_are_a_quarter_frame_before_and_after_the_frame_time() {
+    use modecap::synth::scenario::{self, MOTION_SUBSTEPS};
+    use modecap::synth::{render_frame, renderer_for};
+    let rig = rig();
+    let mut spec = decoupling_spec(0.4);
+    spec.initial_rad = vec![0.1, 0.1];
+    spec.interlace = true;
+    spec.blur_px = 0.8;
+    let sc = scenario::build(&rig, &spec).unwrap();
+    let r = renderer_for(&spec, &sc);
+    let q = (MOTION_SUBSTEPS / 4) as i64;
+    let w = spec.width_px as usize;
+    for k in [3usize, 7] {
+        let frame = render_frame(&r, &sc, k, spec.seed).into_raw();
+        let even = r.render(&sc.exposure_poses_at(k, -q), 0).into_raw();
+        let odd = r.render(&sc.exposure_poses_at(k, q), 0).into_raw();
+        let progressive = r.render(&sc.exposure_poses(k), 0).into_raw();
+        for (y, row) in frame.chunks_exact(w).enumerate() {
+            let field = if y % 2 == 0 { &even } else { &odd };
+            assert_eq!(row, &field[y * w..(y + 1) * w], "frame {k} row {y}");
+        }
+        assert_ne!(frame, progressive, "no combing at frame {k}");
+    }
+    // the truth stays at the frame time, between the fields
+    let (a, b) = (
+        &sc.exposure_poses_at(5, -q)[0],
+        &sc.exposure_poses_at(5, q)[0],
+    );
+    let t = &sc.targets_px[5];
+    let mid = [0.5 * (a[2][0] + b[2][0]), 0.5 * (a[2][1] + b[2][1])];
+    assert!((mid[0] - t[2][0]).hypot(mid[1] - t[2][1]) < 0.5);
 }
