@@ -5,6 +5,7 @@ mod calibrate;
 mod detect;
 mod model;
 mod synth;
+mod track;
 
 use clap::{Parser, Subcommand};
 
@@ -30,6 +31,8 @@ pub enum Command {
     Calibrate(calibrate::CalibrateArgs),
     /// A synthetic lab recording of the arm (frames + exact truth): the digital twin.
     Synth(synth::SynthArgs),
+    /// Named trajectories of the targets and, with an [arm], joint angles.
+    Track(track::TrackArgs),
 }
 
 /// Run a parsed command line; Ok(exit code).
@@ -40,6 +43,7 @@ pub fn run(cli: Cli) -> anyhow::Result<i32> {
         #[cfg(feature = "opencv")]
         Command::Calibrate(a) => calibrate::run(a),
         Command::Synth(a) => synth::run(a),
+        Command::Track(a) => track::run(a),
     }
 }
 
