@@ -10,6 +10,7 @@ mod modal;
 mod model;
 mod progress;
 mod synth;
+mod track;
 
 use clap::{Parser, Subcommand};
 
@@ -43,6 +44,8 @@ pub enum Command {
     Synth(synth::SynthArgs),
     /// Modal identification of a record: frequencies, damping, shapes, offsets.
     Modal(modal::ModalArgs),
+    /// Named trajectories of the targets and, with an [arm], joint angles.
+    Track(track::TrackArgs),
 }
 
 /// Run a parsed command line; Ok(exit code).
@@ -57,6 +60,7 @@ pub fn run(cli: Cli) -> anyhow::Result<i32> {
         Command::Calibrate(a) => calibrate::run(a),
         Command::Synth(a) => synth::run(a),
         Command::Modal(a) => modal::run(a),
+        Command::Track(a) => track::run(a),
     }
 }
 
