@@ -553,3 +553,54 @@ fn heavily_gapped_record_and_the_result_helpers() {
     .to_string();
     assert!(e.contains("gappy") && e.contains("q3_rad"), "{e}");
 }
+
+#[test]
+fn degenerate_inputs_give_errors_or_results_never_panics() {
+    let tr = thesis_truth();
+    let rec = synth(&tr, 20.0, 30.0, 1e-4, 0.0, 21);
+    // a window outside the record
+    for (from, to) in [
+        (Some(50.0), None),
+        (None, Some(-5.0)),
+        (Some(10.0), Some(5.0)),
+    ] {
+        let o = ModalOptions {
+            from_s: from,
+            to_s: to,
+            ..ModalOptions::default()
+        };
+        let e = identify(&rec, &o).unwrap_err().to_string();
+        assert!(e.contains("synthetic.csv"), "{e}");
+    }
+    // a constant channel (a target that does not move) next to a live one
+    let mut r2 = rec.clone();
+    r2.channels[1].values = vec![0.5; r2.time_s.len()];
+    match identify(&r2, &ModalOptions::default()) {
+        Ok(r) => {
+            assert!(r.modes.iter().all(|m| m.frequency_hz.is_finite()));
+            assert!((r.offsets[1].value - 0.5).abs() < 1e-9);
+        }
+        Err(e) => panic!("constant channel: {e}"),
+    }
+    // pure noise: no line, an error
+    let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+    let nd = Normal::new(0.0, 1.0).unwrap();
+    let noise = Record::new(
+        "noise.csv",
+        (0..600).map(|i| i as f64 / 30.0).collect(),
+        vec![Channel {
+            name: "q1_rad".into(),
+            values: (0..600).map(|_| nd.sample(&mut rng)).collect(),
+        }],
+    );
+    if let Ok(r) = identify(&noise, &ModalOptions::default()) {
+        assert!(r.modes.iter().all(|m| m.frequency_hz.is_finite()));
+    }
+    // time going backwards
+    let mut r3 = rec.clone();
+    r3.time_s[10] = r3.time_s[9];
+    let e = identify(&r3, &ModalOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("not strictly increasing"), "{e}");
+}

@@ -151,6 +151,11 @@ pub fn linear_coefficients(obs: &Obs, poles: &[Pole], n_chan: usize) -> Result<V
             }
             b[r] = obs.y[i];
         }
+        if !(a.iter().all(|v| v.is_finite()) && b.iter().all(|v| v.is_finite())) {
+            return Err(Error::Numerical(
+                "linear coefficients: non-finite basis (a pole out of range)".into(),
+            ));
+        }
         let x = a
             .svd(true, true)
             .solve(&b, 1e-12)
@@ -219,6 +224,10 @@ fn levenberg_marquardt(
                 .zip(delta.iter())
                 .map(|(p, d)| p + d)
                 .collect();
+            if trial.iter().any(|v| !v.is_finite()) {
+                lambda *= 10.0;
+                continue;
+            }
             // decay may go slightly negative in noise; omega must stay positive
             if (0..n).any(|k| trial[2 * k + 1] <= 0.0) {
                 lambda *= 10.0;
@@ -274,6 +283,27 @@ fn residual_std(obs: &Obs, params: &[f64], n: usize, n_chan: usize) -> (Vec<f64>
     (sd, cnt)
 }
 
+/// Channel weights 1 / sigma_c; a channel fitted exactly (a constant, a
+/// noise-free signal) gets its sigma floored at 1e-6 of the largest, so a
+/// weight stays finite.
+fn weights(sd: &[f64]) -> Vec<f64> {
+    let top = sd
+        .iter()
+        .cloned()
+        .filter(|v| v.is_finite())
+        .fold(0.0, f64::max);
+    let floor = (1e-6 * top).max(1e-300);
+    sd.iter()
+        .map(|s| {
+            if s.is_finite() {
+                1.0 / s.max(floor)
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
 /// Fit `start` poles (and everything linear) to the channels.
 pub fn fit_damped_sinusoids(
     time_s: &[f64],
@@ -294,11 +324,11 @@ pub fn fit_damped_sinusoids(
     let p0 = linear_coefficients(&obs, start, n_chan)?;
     // pass 1: equal weights scaled by the first residual level
     let (sd0, _) = residual_std(&obs, &p0, n, n_chan);
-    let w0: Vec<f64> = sd0.iter().map(|s| 1.0 / s.max(1e-300)).collect();
+    let w0 = weights(&sd0);
     let (p1, _, it1) = levenberg_marquardt(&obs, p0, n, n_chan, &w0)?;
     // pass 2: weights from the converged residuals
     let (sd1, _) = residual_std(&obs, &p1, n, n_chan);
-    let w1: Vec<f64> = sd1.iter().map(|s| 1.0 / s.max(1e-300)).collect();
+    let w1 = weights(&sd1);
     let (p, j, it2) = levenberg_marquardt(&obs, p1, n, n_chan, &w1)?;
     let (sd, samples) = residual_std(&obs, &p, n, n_chan);
     // covariance: s^2 (J_w^T J_w)^-1 with s^2 the weighted residual variance
@@ -338,6 +368,11 @@ pub fn fit_damped_sinusoids(
 /// Inverse of a symmetric positive (semi)definite matrix, by Cholesky with
 /// Jacobi scaling (the columns differ by orders of magnitude).
 pub fn invert_spd(a: &DMatrix<f64>) -> Result<DMatrix<f64>> {
+    if a.iter().any(|v| !v.is_finite()) {
+        return Err(Error::Numerical(
+            "covariance: non-finite information matrix".into(),
+        ));
+    }
     let n = a.nrows();
     let d: Vec<f64> = (0..n).map(|i| a[(i, i)].max(1e-300).sqrt()).collect();
     let mut s = a.clone();

@@ -407,6 +407,11 @@ fn start_poles(grid_ch: &[Vec<f64>], dt_s: f64, targets_hz: &[f64], lobe_hz: f64
         .collect()
 }
 
+/// A numerical failure, with the file and segment it happened on.
+fn in_file(src: &std::path::Path, a: f64, b: f64, e: Error) -> Error {
+    Error::input(src, format!("segment {a:.3} .. {b:.3} s: {e}"))
+}
+
 fn nearest(peaks: &[spectrum::Peak], f: f64) -> f64 {
     peaks
         .iter()
@@ -476,11 +481,25 @@ pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
 
     // segment
     let t_end = opts.to_s.unwrap_or(t[t.len() - 1]).min(t[t.len() - 1]);
+    let window_ok = opts.from_s.is_none_or(|f| f < t_end) && t_end > t[0];
+    if !window_ok {
+        return Err(Error::input(
+            src,
+            format!(
+                "the analysis window {} .. {} s does not overlap the record {:.3} .. {:.3} s",
+                opts.from_s.map_or("start".to_string(), |v| format!("{v}")),
+                opts.to_s.map_or("end".to_string(), |v| format!("{v}")),
+                t[0],
+                t[t.len() - 1]
+            ),
+        ));
+    }
     let t_begin = match opts.from_s {
         Some(a) => a.max(t[0]),
         None => {
             let whole = record.slice(t[0], t_end);
-            let g = uniform(whole.time_s[0], *whole.time_s.last().unwrap_or(&t_end));
+            let w0 = whole.time_s.first().copied().unwrap_or(t[0]);
+            let g = uniform(w0, *whole.time_s.last().unwrap_or(&t_end));
             let gc = to_grid(&whole, &g);
             let sp = spectra(&gc, rate_hz);
             let l = lines(sp, &names, g.len() as f64 * dt, Some(1), 1);
@@ -571,17 +590,19 @@ pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
     let (fitted, n_fit_harm) = match fit::fit_damped_sinusoids(&seg.time_s, &chans, &start, a) {
         Ok(f) => (f, n_harm),
         Err(_) if n_harm > 0 => (
-            fit::fit_damped_sinusoids(&seg.time_s, &chans, &start[..n_modes], a)?,
+            fit::fit_damped_sinusoids(&seg.time_s, &chans, &start[..n_modes], a)
+                .map_err(|e| in_file(src, a, b, e))?,
             0,
         ),
-        Err(e) => return Err(e),
+        Err(e) => return Err(in_file(src, a, b, e)),
     };
     // two components on one line (a drifting frequency): keep the stronger
     let (fitted, n_modes, n_fit_harm) = match merged(&fitted, n_modes, n_fit_harm, 1.0 / duration) {
         Some(keep) => {
             let st: Vec<Pole> = keep.iter().map(|&k| fitted.poles[k]).collect();
             let nm = keep.iter().filter(|&&k| k < n_modes).count();
-            let f2 = fit::fit_damped_sinusoids(&seg.time_s, &chans, &st, a)?;
+            let f2 = fit::fit_damped_sinusoids(&seg.time_s, &chans, &st, a)
+                .map_err(|e| in_file(src, a, b, e))?;
             (f2, nm, st.len() - nm)
         }
         None => (fitted, n_modes, n_fit_harm),
@@ -600,8 +621,14 @@ pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
         .map(|(c, ch)| {
             uncertainty::channel_noise_std(&seg.time_s, &ch.values, dt)
                 .unwrap_or(fitted.residual_std[c])
-                .max(1e-300)
         })
+        .collect();
+    // a noise-free channel (a constant): floor its noise so the Fisher
+    // matrix stays finite
+    let top = noise.iter().cloned().fold(0.0, f64::max);
+    let noise: Vec<f64> = noise
+        .iter()
+        .map(|v| v.max(1e-6 * top).max(1e-300))
         .collect();
     let obs = fit::Obs::new(&seg.time_s, &chans, a);
     let mut params = Vec::with_capacity(np);
@@ -616,7 +643,8 @@ pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
             params.push(fitted.coeffs[c][k].1);
         }
     }
-    let crlb = uncertainty::crlb_covariance(&obs, &params, n_comp, &noise)?;
+    let crlb = uncertainty::crlb_covariance(&obs, &params, n_comp, &noise)
+        .map_err(|e| in_file(src, a, b, e))?;
     let cov = &fitted.covariance;
 
     let mut modes = Vec::new();

@@ -53,6 +53,9 @@ pub fn matrix_pencil(channels: &[Vec<f64>], dt_s: f64, order: usize) -> Result<V
             "matrix pencil: {n} samples are too few for order {order}"
         )));
     }
+    if channels.iter().any(|c| c.iter().any(|v| !v.is_finite())) {
+        return Err(Error::Numerical("matrix pencil: non-finite samples".into()));
+    }
     let l = (n / 3).max(order + 1);
     let rows = n - l;
     let mut y = DMatrix::<f64>::zeros(rows * channels.len(), l + 1);
@@ -64,6 +67,9 @@ pub fn matrix_pencil(channels: &[Vec<f64>], dt_s: f64, order: usize) -> Result<V
         }
     }
     let gram = y.transpose() * &y;
+    if gram.iter().any(|v| !v.is_finite()) {
+        return Err(Error::Numerical("matrix pencil: overflow".into()));
+    }
     let eig = gram.symmetric_eigen();
     let mut idx: Vec<usize> = (0..eig.eigenvalues.len()).collect();
     idx.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
@@ -78,6 +84,9 @@ pub fn matrix_pencil(channels: &[Vec<f64>], dt_s: f64, order: usize) -> Result<V
         .pseudo_inverse(1e-12)
         .map_err(|e| Error::Numerical(format!("matrix pencil: {e}")))?;
     let a = p * v2;
+    if a.iter().any(|v| !v.is_finite()) {
+        return Err(Error::Numerical("matrix pencil: singular subspace".into()));
+    }
     let z = a.complex_eigenvalues();
     let mut poles = Vec::new();
     for zk in z.iter() {
