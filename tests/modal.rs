@@ -596,6 +596,27 @@ fn degenerate_inputs_give_errors_or_results_never_panics() {
     if let Ok(r) = identify(&noise, &ModalOptions::default()) {
         assert!(r.modes.iter().all(|m| m.frequency_hz.is_finite()));
     }
+    // more modes asked for than there are
+    let one = Truth {
+        modes: vec![(1.2, 0.003)],
+        amp: vec![vec![0.05]],
+        phase: vec![0.0],
+        offset: vec![0.0],
+    };
+    let r1 = identify(
+        &synth(&one, 20.0, 30.0, 1e-4, 0.0, 4),
+        &ModalOptions {
+            modes: Some(3),
+            ..ModalOptions::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(r1.modes.len(), 1);
+    assert!(
+        r1.warnings.iter().any(|w| w.contains("3 modes asked for")),
+        "{:?}",
+        r1.warnings
+    );
     // time going backwards
     let mut r3 = rec.clone();
     r3.time_s[10] = r3.time_s[9];

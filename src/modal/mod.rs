@@ -15,6 +15,24 @@
 //! - [`logdec`]: the thesis' logarithmic decrement (corrected), for comparison;
 //! - [`planner`]: record length for a target accuracy.
 //!
+//! # What the numbers mean
+//!
+//! - `frequency_hz` is the undamped natural frequency |lambda| / 2 pi of
+//!   the fitted pole lambda = -xi w_n + i w_n sqrt(1 - xi^2);
+//!   `damped_frequency_hz` is Im(lambda) / 2 pi.
+//! - `*_std` come from the fit's covariance s^2 (J^T W J)^-1 with s^2 the
+//!   weighted residual variance (delta method to f_n and xi). `crlb_*` is
+//!   the inverse Fisher matrix of the same model with the noise estimated
+//!   *without* the model (high-order differences). With white noise and a
+//!   right model the two agree (sigma / CRLB = 1.00-1.02 over the issue's
+//!   grid, 2.5-sigma coverage 98.5 %); when the residual exceeds the noise
+//!   (drifting frequency, nonlinear damping) sigma grows beyond the CRLB and
+//!   `warnings` says that the white-residual sigma understates the error.
+//! - `offsets` are the per-channel constants the decay settles to: for
+//!   joint-angle channels, the measured posture.
+//! - `shape` is each channel's complex amplitude divided by the reference
+//!   channel's (the one with the best amplitude-to-noise ratio).
+//!
 //! ```no_run
 //! use modecap::modal::{identify, records::{read_record, ReadOptions}, ModalOptions};
 //! let rec = read_record("q.csv".as_ref(), &ReadOptions::default())?;
@@ -764,6 +782,14 @@ pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
             warnings.push(format!(
                 "{name}: residual std {:.2e} is {ratio:.1} x the noise std {:.2e}: the sum of damped sinusoids does not explain the record (drifting frequency, nonlinear damping, unmodelled lines); the std values assume white residuals and understate the uncertainty",
                 fitted.residual_std[c], noise[c]
+            ));
+        }
+    }
+    if let Some(want) = opts.modes {
+        if modes.len() < want {
+            warnings.push(format!(
+                "{want} modes asked for, {} spectral line(s) above the noise that are not harmonics",
+                modes.len()
             ));
         }
     }
