@@ -83,6 +83,7 @@ struct Acc {
     thesis_f_err: Vec<f64>,
     thesis_x_err: Vec<f64>,
     interp_x_err: Vec<f64>,
+    power_ratio: Vec<f64>,
 }
 
 fn pct(v: &[f64], p: f64) -> f64 {
@@ -134,6 +135,7 @@ fn run_case(c: &Case, seeds: u64, acc: &mut Acc, base_seed: u64) {
                 .push(m.frequency_std_hz / m.crlb_frequency_hz);
             acc.x_crlb_ratio
                 .push(m.damping_ratio_std / m.crlb_damping_ratio);
+            acc.power_ratio.push(m.residual_power_ratio);
             if let Some(f) = m.thesis_fft_peak_hz {
                 acc.thesis_f_err.push((f - F_HZ[k]) / F_HZ[k]);
             }
@@ -219,6 +221,7 @@ fn main() {
                             dst.thesis_f_err.extend(&src.thesis_f_err);
                             dst.thesis_x_err.extend(&src.thesis_x_err);
                             dst.interp_x_err.extend(&src.interp_x_err);
+                            dst.power_ratio.extend(&src.power_ratio);
                         }
                     }
                 }
@@ -252,6 +255,13 @@ sd(z) frequency {:.2}, damping {:.2} (honest: 1); median sigma/CRLB {:.2}, {:.2}
             std(&a.x_z),
             pct(&a.f_crlb_ratio, 0.5),
             pct(&a.x_crlb_ratio, 0.5),
+        );
+        println!(
+            "{:>12}  residual power ratio at the modes (white = 1): median {:.2}, 95th pct {:.2}, max {:.2}",
+            "",
+            pct(&a.power_ratio, 0.5),
+            pct(&a.power_ratio, 0.95),
+            pct(&a.power_ratio, 1.0),
         );
         println!(
             "{:>12}  thesis-style: plain FFT peak frequency error 95th pct {:.2e}, max {:.2e}; \
@@ -360,8 +370,8 @@ log decrement (sampled peaks) damping error 95th pct {:.1}%, (interpolated peaks
         return;
     }
     println!(
-        "{:>5} {:>15} | {:>9} {:>9} {:>7} | {:>7} {:>7} {:>7} | {:>9} {:>7} | {:>8} {:>7} | {:>5} {:>9}",
-        "file", "segment_s", "T_authors", "T_ours", "err", "Q_auth", "Q_ours", "err", "T_fft", "err", "Q_logdec", "err", "modes", "resid/noise"
+        "{:>5} {:>15} | {:>9} {:>9} {:>7} | {:>7} {:>7} {:>7} | {:>9} {:>7} | {:>8} {:>7} | {:>5} {:>9} {:>9}",
+        "file", "segment_s", "T_authors", "T_ours", "err", "Q_auth", "Q_ours", "err", "T_fft", "err", "Q_logdec", "err", "modes", "resid/noise", "psd_ratio"
     );
     for (f, t_auth, q_auth) in files {
         let p = format!("{real_dir}/{f}.txt");
@@ -383,7 +393,7 @@ log decrement (sampled peaks) damping error 95th pct {:.1}%, (interpolated peaks
                 let t_fft = m.thesis_fft_peak_hz.map_or(f64::NAN, |f| 1.0 / f);
                 let q_ld = m.thesis_damping_ratio.map_or(f64::NAN, |x| 0.5 / x);
                 println!(
-                    "{:>5} {:>7.2}..{:>6.2} | {:>9.3} {:>9.4} {:>6.2}% | {:>7.1} {:>7.1} {:>6.1}% | {:>9.4} {:>6.2}% | {:>8.1} {:>6.1}% | {:>5} {:>9.1}",
+                    "{:>5} {:>7.2}..{:>6.2} | {:>9.3} {:>9.4} {:>6.2}% | {:>7.1} {:>7.1} {:>6.1}% | {:>9.4} {:>6.2}% | {:>8.1} {:>6.1}% | {:>5} {:>9.1} {:>9.1}",
                     f,
                     r.segment_s[0],
                     r.segment_s[1],
@@ -399,6 +409,7 @@ log decrement (sampled peaks) damping error 95th pct {:.1}%, (interpolated peaks
                     100.0 * (q_ld / q_auth - 1.0),
                     r.modes.len(),
                     r.residual_std[0] / r.noise_std[0],
+                    m.residual_power_ratio,
                 );
             }
             Err(e) => println!("{f}: error: {e}"),

@@ -95,6 +95,12 @@ fn two_modes_two_channels_frequencies_damping_offsets_and_shapes() {
         let rf = m.frequency_std_hz / m.crlb_frequency_hz;
         assert!(rf > 0.9 && rf < 1.1, "sigma / CRLB = {rf}");
         assert!((m.quality_factor - 0.5 / m.damping_ratio).abs() < 1e-9);
+        // white residual: no excess power at the mode
+        assert!(
+            m.residual_power_ratio > 0.3 && m.residual_power_ratio < 3.0,
+            "{}",
+            m.residual_power_ratio
+        );
         // shape against the truth
         let truth: Vec<Complex64> = tr.amp[k].iter().map(|&a| Complex64::new(a, 0.0)).collect();
         let got: Vec<Complex64> = m.shape.iter().map(|z| Complex64::new(z[0], z[1])).collect();
@@ -490,6 +496,11 @@ fn real_tracker_exports_match_the_authors_periods_and_q() {
         );
         // a pendulum's period drifts with amplitude: the fit says so
         assert!(!r.warnings.is_empty());
+        assert!(
+            m.residual_power_ratio > 3.0,
+            "{f}: {}",
+            m.residual_power_ratio
+        );
     }
 }
 

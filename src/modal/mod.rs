@@ -124,6 +124,13 @@ pub struct ModeEstimate {
     pub thesis_damping_ratio: Option<f64>,
     /// The log decrement from parabola-interpolated peaks.
     pub logdec_interpolated_damping_ratio: Option<f64>,
+    /// Residual power near this mode's frequency (Welch PSD of the
+    /// reference channel's residual within +-2 main lobes) over the
+    /// residual's mean power: about 1 when the residual is white, as the
+    /// std values assume; well above 1 when the model misses something at
+    /// this frequency (a drifting frequency), and then the std values are
+    /// too small by about its square root.
+    pub residual_power_ratio: f64,
 }
 
 /// A channel's equilibrium (the constant the decay settles to).
@@ -663,6 +670,17 @@ pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
     }
     let crlb = uncertainty::crlb_covariance(&obs, &params, n_comp, &noise)
         .map_err(|e| in_file(src, a, b, e))?;
+    // residuals on the uniform grid, per channel (for the colour check)
+    let (model_vals, _) = fit::model_and_jacobian(&obs, &params, n_comp, chans.len(), false);
+    let resid_grid: Vec<Vec<f64>> = (0..chans.len())
+        .map(|c| {
+            let (tt, rr): (Vec<f64>, Vec<f64>) = (0..obs.len())
+                .filter(|&i| obs.chan[i] == c)
+                .map(|i| (obs.tau[i] + a, obs.y[i] - model_vals[i]))
+                .unzip();
+            resample(&tt, &rr, &grid)
+        })
+        .collect();
     let cov = &fitted.covariance;
 
     let mut modes = Vec::new();
@@ -728,6 +746,27 @@ pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
             logdec::thesis_damping(&p)
         };
         let (thesis_xi, interp_xi) = (pk(false), pk(true));
+        let power_ratio = {
+            // segments of a quarter of the record: 7 averages, lobes 4x wider
+            let seg_len = (grid.len() / 4).max(16);
+            let psd = spectrum::welch_psd(&resid_grid[rc], rate_hz, seg_len);
+            let df = psd.freq_hz.get(1).copied().unwrap_or(1.0);
+            let half = 2.0 * 2.0 * rate_hz / seg_len as f64;
+            let near: Vec<f64> = psd
+                .freq_hz
+                .iter()
+                .zip(&psd.amplitude)
+                .filter(|(g, _)| (**g - f).abs() <= half.max(df))
+                .map(|(_, p)| *p)
+                .collect();
+            let mean = psd.amplitude.iter().skip(1).sum::<f64>()
+                / (psd.amplitude.len().saturating_sub(1)).max(1) as f64;
+            if near.is_empty() || mean <= 0.0 {
+                f64::NAN
+            } else {
+                near.iter().sum::<f64>() / near.len() as f64 / mean
+            }
+        };
         modes.push(ModeEstimate {
             frequency_hz: f,
             frequency_std_hz: sf,
@@ -747,6 +786,7 @@ pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
             thesis_fft_peak_hz: fft_peak,
             thesis_damping_ratio: thesis_xi,
             logdec_interpolated_damping_ratio: interp_xi,
+            residual_power_ratio: power_ratio,
         });
     }
     modes.sort_by(|x, y| x.frequency_hz.total_cmp(&y.frequency_hz));
@@ -794,6 +834,15 @@ pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
         }
     }
     for (i, m) in modes.iter().enumerate() {
+        if m.residual_power_ratio > 3.0 {
+            warnings.push(format!(
+                "mode {}: the residual near {:.4} Hz is {:.0} x its mean power (not white): its std values are too small by roughly {:.0}x",
+                i + 1,
+                m.frequency_hz,
+                m.residual_power_ratio,
+                m.residual_power_ratio.sqrt()
+            ));
+        }
         if m.damping_ratio <= 0.0 {
             warnings.push(format!(
                 "mode {}: damping ratio {:.2e} <= 0 (growing or undamped over the segment)",
