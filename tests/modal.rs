@@ -95,6 +95,12 @@ fn two_modes_two_channels_frequencies_damping_offsets_and_shapes() {
         let rf = m.frequency_std_hz / m.crlb_frequency_hz;
         assert!(rf > 0.9 && rf < 1.1, "sigma / CRLB = {rf}");
         assert!((m.quality_factor - 0.5 / m.damping_ratio).abs() < 1e-9);
+        // white residual: no excess power at the mode
+        assert!(
+            m.residual_power_ratio > 0.3 && m.residual_power_ratio < 3.0,
+            "{}",
+            m.residual_power_ratio
+        );
         // shape against the truth
         let truth: Vec<Complex64> = tr.amp[k].iter().map(|&a| Complex64::new(a, 0.0)).collect();
         let got: Vec<Complex64> = m.shape.iter().map(|z| Complex64::new(z[0], z[1])).collect();
@@ -490,6 +496,11 @@ fn real_tracker_exports_match_the_authors_periods_and_q() {
         );
         // a pendulum's period drifts with amplitude: the fit says so
         assert!(!r.warnings.is_empty());
+        assert!(
+            m.residual_power_ratio > 3.0,
+            "{f}: {}",
+            m.residual_power_ratio
+        );
     }
 }
 
@@ -552,4 +563,76 @@ fn heavily_gapped_record_and_the_result_helpers() {
     .unwrap_err()
     .to_string();
     assert!(e.contains("gappy") && e.contains("q3_rad"), "{e}");
+}
+
+#[test]
+fn degenerate_inputs_give_errors_or_results_never_panics() {
+    let tr = thesis_truth();
+    let rec = synth(&tr, 20.0, 30.0, 1e-4, 0.0, 21);
+    // a window outside the record
+    for (from, to) in [
+        (Some(50.0), None),
+        (None, Some(-5.0)),
+        (Some(10.0), Some(5.0)),
+    ] {
+        let o = ModalOptions {
+            from_s: from,
+            to_s: to,
+            ..ModalOptions::default()
+        };
+        let e = identify(&rec, &o).unwrap_err().to_string();
+        assert!(e.contains("synthetic.csv"), "{e}");
+    }
+    // a constant channel (a target that does not move) next to a live one
+    let mut r2 = rec.clone();
+    r2.channels[1].values = vec![0.5; r2.time_s.len()];
+    match identify(&r2, &ModalOptions::default()) {
+        Ok(r) => {
+            assert!(r.modes.iter().all(|m| m.frequency_hz.is_finite()));
+            assert!((r.offsets[1].value - 0.5).abs() < 1e-9);
+        }
+        Err(e) => panic!("constant channel: {e}"),
+    }
+    // pure noise: no line, an error
+    let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+    let nd = Normal::new(0.0, 1.0).unwrap();
+    let noise = Record::new(
+        "noise.csv",
+        (0..600).map(|i| i as f64 / 30.0).collect(),
+        vec![Channel {
+            name: "q1_rad".into(),
+            values: (0..600).map(|_| nd.sample(&mut rng)).collect(),
+        }],
+    );
+    if let Ok(r) = identify(&noise, &ModalOptions::default()) {
+        assert!(r.modes.iter().all(|m| m.frequency_hz.is_finite()));
+    }
+    // more modes asked for than there are
+    let one = Truth {
+        modes: vec![(1.2, 0.003)],
+        amp: vec![vec![0.05]],
+        phase: vec![0.0],
+        offset: vec![0.0],
+    };
+    let r1 = identify(
+        &synth(&one, 20.0, 30.0, 1e-4, 0.0, 4),
+        &ModalOptions {
+            modes: Some(3),
+            ..ModalOptions::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(r1.modes.len(), 1);
+    assert!(
+        r1.warnings.iter().any(|w| w.contains("3 modes asked for")),
+        "{:?}",
+        r1.warnings
+    );
+    // time going backwards
+    let mut r3 = rec.clone();
+    r3.time_s[10] = r3.time_s[9];
+    let e = identify(&r3, &ModalOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("not strictly increasing"), "{e}");
 }

@@ -15,6 +15,24 @@
 //! - [`logdec`]: the thesis' logarithmic decrement (corrected), for comparison;
 //! - [`planner`]: record length for a target accuracy.
 //!
+//! # What the numbers mean
+//!
+//! - `frequency_hz` is the undamped natural frequency |lambda| / 2 pi of
+//!   the fitted pole lambda = -xi w_n + i w_n sqrt(1 - xi^2);
+//!   `damped_frequency_hz` is Im(lambda) / 2 pi.
+//! - `*_std` come from the fit's covariance s^2 (J^T W J)^-1 with s^2 the
+//!   weighted residual variance (delta method to f_n and xi). `crlb_*` is
+//!   the inverse Fisher matrix of the same model with the noise estimated
+//!   *without* the model (high-order differences). With white noise and a
+//!   right model the two agree (sigma / CRLB = 1.00-1.02 over the issue's
+//!   grid, 2.5-sigma coverage 98.5 %); when the residual exceeds the noise
+//!   (drifting frequency, nonlinear damping) sigma grows beyond the CRLB and
+//!   `warnings` says that the white-residual sigma understates the error.
+//! - `offsets` are the per-channel constants the decay settles to: for
+//!   joint-angle channels, the measured posture.
+//! - `shape` is each channel's complex amplitude divided by the reference
+//!   channel's (the one with the best amplitude-to-noise ratio).
+//!
 //! ```no_run
 //! use modecap::modal::{identify, records::{read_record, ReadOptions}, ModalOptions};
 //! let rec = read_record("q.csv".as_ref(), &ReadOptions::default())?;
@@ -106,6 +124,13 @@ pub struct ModeEstimate {
     pub thesis_damping_ratio: Option<f64>,
     /// The log decrement from parabola-interpolated peaks.
     pub logdec_interpolated_damping_ratio: Option<f64>,
+    /// Residual power near this mode's frequency (Welch PSD of the
+    /// reference channel's residual within +-2 main lobes) over the
+    /// residual's mean power: about 1 when the residual is white, as the
+    /// std values assume; well above 1 when the model misses something at
+    /// this frequency (a drifting frequency), and then the std values are
+    /// too small by about its square root.
+    pub residual_power_ratio: f64,
 }
 
 /// A channel's equilibrium (the constant the decay settles to).
@@ -407,6 +432,11 @@ fn start_poles(grid_ch: &[Vec<f64>], dt_s: f64, targets_hz: &[f64], lobe_hz: f64
         .collect()
 }
 
+/// A numerical failure, with the file and segment it happened on.
+fn in_file(src: &std::path::Path, a: f64, b: f64, e: Error) -> Error {
+    Error::input(src, format!("segment {a:.3} .. {b:.3} s: {e}"))
+}
+
 fn nearest(peaks: &[spectrum::Peak], f: f64) -> f64 {
     peaks
         .iter()
@@ -476,11 +506,25 @@ pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
 
     // segment
     let t_end = opts.to_s.unwrap_or(t[t.len() - 1]).min(t[t.len() - 1]);
+    let window_ok = opts.from_s.is_none_or(|f| f < t_end) && t_end > t[0];
+    if !window_ok {
+        return Err(Error::input(
+            src,
+            format!(
+                "the analysis window {} .. {} s does not overlap the record {:.3} .. {:.3} s",
+                opts.from_s.map_or("start".to_string(), |v| format!("{v}")),
+                opts.to_s.map_or("end".to_string(), |v| format!("{v}")),
+                t[0],
+                t[t.len() - 1]
+            ),
+        ));
+    }
     let t_begin = match opts.from_s {
         Some(a) => a.max(t[0]),
         None => {
             let whole = record.slice(t[0], t_end);
-            let g = uniform(whole.time_s[0], *whole.time_s.last().unwrap_or(&t_end));
+            let w0 = whole.time_s.first().copied().unwrap_or(t[0]);
+            let g = uniform(w0, *whole.time_s.last().unwrap_or(&t_end));
             let gc = to_grid(&whole, &g);
             let sp = spectra(&gc, rate_hz);
             let l = lines(sp, &names, g.len() as f64 * dt, Some(1), 1);
@@ -571,17 +615,19 @@ pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
     let (fitted, n_fit_harm) = match fit::fit_damped_sinusoids(&seg.time_s, &chans, &start, a) {
         Ok(f) => (f, n_harm),
         Err(_) if n_harm > 0 => (
-            fit::fit_damped_sinusoids(&seg.time_s, &chans, &start[..n_modes], a)?,
+            fit::fit_damped_sinusoids(&seg.time_s, &chans, &start[..n_modes], a)
+                .map_err(|e| in_file(src, a, b, e))?,
             0,
         ),
-        Err(e) => return Err(e),
+        Err(e) => return Err(in_file(src, a, b, e)),
     };
     // two components on one line (a drifting frequency): keep the stronger
     let (fitted, n_modes, n_fit_harm) = match merged(&fitted, n_modes, n_fit_harm, 1.0 / duration) {
         Some(keep) => {
             let st: Vec<Pole> = keep.iter().map(|&k| fitted.poles[k]).collect();
             let nm = keep.iter().filter(|&&k| k < n_modes).count();
-            let f2 = fit::fit_damped_sinusoids(&seg.time_s, &chans, &st, a)?;
+            let f2 = fit::fit_damped_sinusoids(&seg.time_s, &chans, &st, a)
+                .map_err(|e| in_file(src, a, b, e))?;
             (f2, nm, st.len() - nm)
         }
         None => (fitted, n_modes, n_fit_harm),
@@ -600,8 +646,14 @@ pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
         .map(|(c, ch)| {
             uncertainty::channel_noise_std(&seg.time_s, &ch.values, dt)
                 .unwrap_or(fitted.residual_std[c])
-                .max(1e-300)
         })
+        .collect();
+    // a noise-free channel (a constant): floor its noise so the Fisher
+    // matrix stays finite
+    let top = noise.iter().cloned().fold(0.0, f64::max);
+    let noise: Vec<f64> = noise
+        .iter()
+        .map(|v| v.max(1e-6 * top).max(1e-300))
         .collect();
     let obs = fit::Obs::new(&seg.time_s, &chans, a);
     let mut params = Vec::with_capacity(np);
@@ -616,7 +668,19 @@ pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
             params.push(fitted.coeffs[c][k].1);
         }
     }
-    let crlb = uncertainty::crlb_covariance(&obs, &params, n_comp, &noise)?;
+    let crlb = uncertainty::crlb_covariance(&obs, &params, n_comp, &noise)
+        .map_err(|e| in_file(src, a, b, e))?;
+    // residuals on the uniform grid, per channel (for the colour check)
+    let (model_vals, _) = fit::model_and_jacobian(&obs, &params, n_comp, chans.len(), false);
+    let resid_grid: Vec<Vec<f64>> = (0..chans.len())
+        .map(|c| {
+            let (tt, rr): (Vec<f64>, Vec<f64>) = (0..obs.len())
+                .filter(|&i| obs.chan[i] == c)
+                .map(|i| (obs.tau[i] + a, obs.y[i] - model_vals[i]))
+                .unzip();
+            resample(&tt, &rr, &grid)
+        })
+        .collect();
     let cov = &fitted.covariance;
 
     let mut modes = Vec::new();
@@ -682,6 +746,27 @@ pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
             logdec::thesis_damping(&p)
         };
         let (thesis_xi, interp_xi) = (pk(false), pk(true));
+        let power_ratio = {
+            // segments of a quarter of the record: 7 averages, lobes 4x wider
+            let seg_len = (grid.len() / 4).max(16);
+            let psd = spectrum::welch_psd(&resid_grid[rc], rate_hz, seg_len);
+            let df = psd.freq_hz.get(1).copied().unwrap_or(1.0);
+            let half = 2.0 * 2.0 * rate_hz / seg_len as f64;
+            let near: Vec<f64> = psd
+                .freq_hz
+                .iter()
+                .zip(&psd.amplitude)
+                .filter(|(g, _)| (**g - f).abs() <= half.max(df))
+                .map(|(_, p)| *p)
+                .collect();
+            let mean = psd.amplitude.iter().skip(1).sum::<f64>()
+                / (psd.amplitude.len().saturating_sub(1)).max(1) as f64;
+            if near.is_empty() || mean <= 0.0 {
+                f64::NAN
+            } else {
+                near.iter().sum::<f64>() / near.len() as f64 / mean
+            }
+        };
         modes.push(ModeEstimate {
             frequency_hz: f,
             frequency_std_hz: sf,
@@ -701,6 +786,7 @@ pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
             thesis_fft_peak_hz: fft_peak,
             thesis_damping_ratio: thesis_xi,
             logdec_interpolated_damping_ratio: interp_xi,
+            residual_power_ratio: power_ratio,
         });
     }
     modes.sort_by(|x, y| x.frequency_hz.total_cmp(&y.frequency_hz));
@@ -739,7 +825,24 @@ pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
             ));
         }
     }
+    if let Some(want) = opts.modes {
+        if modes.len() < want {
+            warnings.push(format!(
+                "{want} modes asked for, {} spectral line(s) above the noise that are not harmonics",
+                modes.len()
+            ));
+        }
+    }
     for (i, m) in modes.iter().enumerate() {
+        if m.residual_power_ratio > 3.0 {
+            warnings.push(format!(
+                "mode {}: the residual near {:.4} Hz is {:.0} x its mean power (not white): its std values are too small by roughly {:.0}x",
+                i + 1,
+                m.frequency_hz,
+                m.residual_power_ratio,
+                m.residual_power_ratio.sqrt()
+            ));
+        }
         if m.damping_ratio <= 0.0 {
             warnings.push(format!(
                 "mode {}: damping ratio {:.2e} <= 0 (growing or undamped over the segment)",
