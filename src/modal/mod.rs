@@ -333,14 +333,44 @@ fn lines(
         }
     }
     let lobe_hz = 2.0 / duration_s.max(1e-9);
-    // significance: well above the combined spectrum's median level
-    let floor = median(comb.amplitude[lo_bin.min(len)..].to_vec());
-    let peaks: Vec<_> = spectrum::find_peaks(&comb, 0.01, 1.5 * lobe_hz, 16)
-        .into_iter()
-        .filter(|p| p.amplitude > 20.0 * floor && p.freq_hz > 1.5 * lobe_hz)
-        .collect();
+    // Peaks per channel (each normalised to its own largest line), then the
+    // union: two modes that dominate different channels stay apart even
+    // when their lobes overlap in a short record (thesis arm, 4 s: 0.91 and
+    // 1.59 Hz are 1.35 lobes apart).
+    let mut peaks: Vec<spectrum::Peak> = Vec::new();
+    for s in &spectra {
+        let top = s.amplitude[lo_bin.min(len)..]
+            .iter()
+            .cloned()
+            .fold(0.0, f64::max)
+            .max(1e-300);
+        let norm = spectrum::Spectrum {
+            freq_hz: s.freq_hz.clone(),
+            amplitude: s.amplitude.iter().map(|a| a / top).collect(),
+        };
+        let floor = median(norm.amplitude[lo_bin.min(len)..].to_vec());
+        for p in spectrum::find_peaks(&norm, 0.01, 1.5 * lobe_hz, 16) {
+            if !(p.amplitude > 20.0 * floor && p.freq_hz > 1.5 * lobe_hz) {
+                continue;
+            }
+            match peaks
+                .iter_mut()
+                .find(|q| (q.freq_hz - p.freq_hz).abs() < 0.5 * lobe_hz)
+            {
+                Some(q) if q.amplitude >= p.amplitude => {}
+                Some(q) => *q = p,
+                None => peaks.push(p),
+            }
+        }
+    }
+    peaks.sort_by(|a, b| b.amplitude.total_cmp(&a.amplitude));
+    peaks.truncate(16);
     let limit = want.unwrap_or(max_modes);
-    let tol = 0.5 * lobe_hz;
+    // Interpolated peaks are good to a small fraction of a bin, so a line is
+    // a harmonic only if it falls within 0.2 of a lobe (0.4 / T) of one: a
+    // looser test takes the thesis arm's f2 = 1.586 Hz for 2 f1 = 1.824 Hz
+    // in a 4 s record.
+    let tol = 0.2 * lobe_hz;
     let mut fundamentals: Vec<spectrum::Peak> = Vec::new();
     let mut accepted: Vec<spectrum::Peak> = Vec::new();
     for p in peaks {

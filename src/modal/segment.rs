@@ -33,6 +33,7 @@ pub fn free_decay_start(time_s: &[f64], channels: &[&[f64]], freq_hz: f64) -> f6
     // moving mean by two pointers
     let (mut lo, mut hi, mut acc) = (0usize, 0usize, 0.0);
     let mut best = (f64::NEG_INFINITY, t0);
+    let mut first: Option<f64> = None;
     for i in 0..n {
         while hi < n && time_s[hi] <= time_s[i] + half_s {
             acc += e[hi];
@@ -47,6 +48,9 @@ pub fn free_decay_start(time_s: &[f64], channels: &[&[f64]], freq_hz: f64) -> f6
             continue;
         }
         let m = acc / (hi - lo) as f64;
+        if first.is_none() {
+            first = Some(m);
+        }
         if m > best.0 {
             best = (m, time_s[i]);
         }
@@ -54,8 +58,11 @@ pub fn free_decay_start(time_s: &[f64], channels: &[&[f64]], freq_hz: f64) -> f6
     if !best.0.is_finite() {
         return t0;
     }
-    // maximum within the first window: already free at the start
-    if best.1 - t0 <= half_s * 1.01 {
+    // maximum within the first window, or an envelope that starts near its
+    // maximum (a release from rest: two modes beating make the envelope
+    // wander, it does not build up): already free at the start
+    let starts_high = first.is_some_and(|m| m >= 0.5 * best.0);
+    if best.1 - t0 <= half_s * 1.01 || starts_high {
         t0
     } else {
         best.1 + half_s
@@ -67,6 +74,34 @@ pub fn free_decay_start(time_s: &[f64], channels: &[&[f64]], freq_hz: f64) -> f6
 mod tests {
     use super::*;
     use std::f64::consts::PI;
+
+    #[test]
+    fn two_beating_modes_released_from_rest_start_free() {
+        // the thesis arm released from rest: q1 at 0.91 Hz, q2 at 1.59 Hz,
+        // 4 s; the envelope wanders but never builds up
+        let t: Vec<f64> = (0..116).map(|i| i as f64 / 29.0).collect();
+        let decay = |t: f64| (-0.0175 * 2.0 * PI * t).exp();
+        let q1: Vec<f64> = t.iter().map(|&t| 0.05 * decay(t) * (2.0 * PI * 0.912 * t).cos()).collect();
+        let q2: Vec<f64> = t.iter().map(|&t| 0.03 * decay(t) * (2.0 * PI * 1.586 * t).cos()).collect();
+        assert_eq!(free_decay_start(&t, &[&q1, &q2], 0.912), 0.0);
+        // the same from the bundled twin recording's true angles (0.05 and
+        // 0.03 rad with the nonlinear terms): the first 4 s, 116 frames
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/fixtures/twin-2link-decoupled/truth_angles.csv"
+        ))
+        .unwrap();
+        let rows: Vec<Vec<f64>> = text
+            .lines()
+            .skip(1)
+            .take(116)
+            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+            .collect();
+        let t: Vec<f64> = rows.iter().map(|r| r[1]).collect();
+        let q1: Vec<f64> = rows.iter().map(|r| r[2]).collect();
+        let q2: Vec<f64> = rows.iter().map(|r| r[3]).collect();
+        assert_eq!(free_decay_start(&t, &[&q1, &q2], 0.912), 0.0);
+    }
 
     #[test]
     fn finds_the_end_of_a_forced_build_up() {

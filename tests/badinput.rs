@@ -1,0 +1,291 @@
+//! Robustness (issue 8): bad input never panics, never yields a silent wrong
+//! number, never loses a result. Each case builds its own input from the
+//! bundled fixture and checks the exit status, the message and what was written.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+const RIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/calibration/thesis-2link.toml");
+const FIXTURE: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/fixtures/twin-2link-decoupled/frames"
+);
+
+fn modecap(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_modecap"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// A copy of the fixture's first `n` frames.
+fn copy_frames(dst: &Path, n: usize) -> Vec<PathBuf> {
+    std::fs::create_dir_all(dst).unwrap();
+    let mut src: Vec<PathBuf> = std::fs::read_dir(FIXTURE)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    src.sort();
+    src.into_iter()
+        .take(n)
+        .map(|p| {
+            let d = dst.join(p.file_name().unwrap());
+            std::fs::copy(&p, &d).unwrap();
+            d
+        })
+        .collect()
+}
+
+fn analyze(input: &Path, out: &Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "analyze",
+        input.to_str().unwrap(),
+        "--rig",
+        RIG,
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ];
+    args.extend_from_slice(extra);
+    modecap(&args)
+}
+
+fn report(out: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap()
+}
+
+fn warnings(out: &Path) -> Vec<String> {
+    report(out)["warnings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|w| w.as_str().unwrap().to_string())
+        .collect()
+}
+
+#[test]
+fn missing_and_empty_inputs_are_fatal_and_named() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let missing = tmp.path().join("no-such-recording");
+    let o = analyze(&missing, &out, &[]);
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(e.contains("no-such-recording"), "{e}");
+    assert_eq!(e.trim().lines().count(), 1, "{e}");
+    assert!(!out.join("report.json").exists());
+    let empty = tmp.path().join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let o = analyze(&empty, &out, &[]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("empty"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!out.join("report.json").exists());
+}
+
+#[test]
+fn unreadable_or_impossible_rigs_name_the_key() {
+    let tmp = tempfile::tempdir().unwrap();
+    let frames = tmp.path().join("f");
+    copy_frames(&frames, 30);
+    let text = std::fs::read_to_string(RIG).unwrap();
+    for (from, to, key) in [
+        (
+            "pixels_per_meter = 1000.0",
+            "pixels_per_meter = -3.0",
+            "camera.pixels_per_meter",
+        ),
+        (
+            "joint_stiffness_nm_per_rad = 0.326",
+            "joint_stiffness_nm_per_rad = nan",
+            "arm.link[1].joint_stiffness_nm_per_rad",
+        ),
+        (
+            "diameter_m = 0.0254",
+            "diameter_m = 0.0254\ncolour = \"red\"",
+            "colour",
+        ),
+    ] {
+        let rig = tmp.path().join("rig.toml");
+        std::fs::write(&rig, text.replacen(from, to, 1)).unwrap();
+        let out = tmp.path().join("out");
+        let o = modecap(&[
+            "analyze",
+            frames.to_str().unwrap(),
+            "--rig",
+            rig.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(!o.status.success());
+        let e = stderr(&o);
+        assert!(e.contains("rig.toml") && e.contains(key), "{key}: {e}");
+        assert!(!out.join("report.json").exists());
+    }
+}
+
+#[test]
+fn a_record_too_short_to_analyse_is_an_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let frames = tmp.path().join("f");
+    copy_frames(&frames, 5);
+    let out = tmp.path().join("out");
+    let o = analyze(&frames, &out, &[]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("too short") || stderr(&o).contains("frames"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!out.join("report.json").exists());
+}
+
+#[test]
+fn corrupt_and_wrong_size_frames_are_skipped_named_and_survived() {
+    let tmp = tempfile::tempdir().unwrap();
+    let frames = tmp.path().join("f");
+    let files = copy_frames(&frames, 120);
+    // truncate one JPEG to a third, replace another by a smaller image
+    let bytes = std::fs::read(&files[40]).unwrap();
+    std::fs::write(&files[40], &bytes[..bytes.len() / 3]).unwrap();
+    image::GrayImage::new(320, 240).save(&files[70]).unwrap();
+    let out = tmp.path().join("out");
+    let o = analyze(&frames, &out, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r = report(&out);
+    assert_eq!(r["frames"]["skipped"].as_u64().unwrap(), 2);
+    let w = warnings(&out).join("\n");
+    let name40 = files[40]
+        .file_name()
+        .unwrap()
+        .to_string_lossy()
+        .into_owned();
+    let name70 = files[70]
+        .file_name()
+        .unwrap()
+        .to_string_lossy()
+        .into_owned();
+    assert!(w.contains(&name40) && w.contains(&name70), "{w}");
+    assert!(r["modes"].as_array().unwrap().len() == 2);
+}
+
+#[test]
+fn timestamps_going_backwards_are_reported() {
+    let tmp = tempfile::tempdir().unwrap();
+    let frames = tmp.path().join("f");
+    copy_frames(&frames, 120);
+    let mut ts = String::from("frame,time_s\n");
+    for k in 0..120 {
+        let t = if k == 60 {
+            59.0 / 29.0 - 0.01
+        } else {
+            k as f64 / 29.0
+        };
+        ts.push_str(&format!("{k},{t}\n"));
+    }
+    let sidecar = tmp.path().join("ts.csv");
+    std::fs::write(&sidecar, ts).unwrap();
+    let out = tmp.path().join("out");
+    let o = analyze(&frames, &out, &["--timestamps", sidecar.to_str().unwrap()]);
+    // either analysed with a warning naming the frame, or refused naming it: never silent
+    if o.status.success() {
+        let w = warnings(&out).join("\n");
+        assert!(
+            w.contains("60") && (w.contains("backward") || w.contains("monoton")),
+            "{w}"
+        );
+    } else {
+        let e = stderr(&o);
+        assert!(e.contains("60") && e.contains("ts.csv"), "{e}");
+    }
+}
+
+#[cfg(feature = "opencv")]
+#[test]
+fn a_video_cut_in_half_is_analysed_as_far_as_it_decodes() {
+    use modecap::rig::Rig;
+    use modecap::synth::{generate, SynthSpec};
+    let tmp = tempfile::tempdir().unwrap();
+    let rig = Rig::load(RIG).unwrap();
+    let mut spec = SynthSpec::new(
+        vec![0.0, 131.38f64.to_radians()],
+        vec![0.02, 0.015],
+        8.0,
+        29.0,
+    );
+    spec.noise_grey = 2.0;
+    let avi = tmp.path().join("rec.avi");
+    spec.video = Some(avi.clone());
+    generate(&rig, &spec, &tmp.path().join("rec"), &|_, _| {}).unwrap();
+    let bytes = std::fs::read(&avi).unwrap();
+    let cut = tmp.path().join("cut.avi");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let out = tmp.path().join("out");
+    let o = analyze(&cut, &out, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r = report(&out);
+    let read = r["frames"]["read"].as_u64().unwrap();
+    assert!(read > 60 && read < 200, "read {read} of 233");
+    assert_eq!(r["modes"].as_array().unwrap().len(), 2);
+}
+
+#[test]
+fn hidden_targets_are_bridged_and_identities_stay_right() {
+    use modecap::rig::Rig;
+    use modecap::synth::{generate, SynthSpec};
+    let tmp = tempfile::tempdir().unwrap();
+    let rig = Rig::load(RIG).unwrap();
+    let mut spec = SynthSpec::new(
+        vec![0.0, 131.38f64.to_radians()],
+        vec![0.02, 0.015],
+        8.0,
+        29.0,
+    );
+    spec.noise_grey = 2.0;
+    spec.occlusions = 3;
+    spec.distractors = 3;
+    spec.seed = 11;
+    let rec = tmp.path().join("rec");
+    generate(&rig, &spec, &rec, &|_, _| {}).unwrap();
+    let out = tmp.path().join("out");
+    let o = analyze(&rec.join("frames"), &out, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let w = warnings(&out).join("\n");
+    assert!(w.contains("bridged"), "{w}");
+    // every measured point lies on its own truth (no identity swap)
+    let truth = std::fs::read_to_string(rec.join("truth.csv")).unwrap();
+    let mut t = std::collections::HashMap::new();
+    for l in truth.lines().skip(1) {
+        let v: Vec<&str> = l.split(',').collect();
+        t.insert(
+            (v[0].to_string(), v[2].to_string()),
+            (v[3].parse::<f64>().unwrap(), v[4].parse::<f64>().unwrap()),
+        );
+    }
+    let tracks = std::fs::read_to_string(out.join("tracks.csv")).unwrap();
+    let mut checked = 0;
+    for l in tracks.lines().skip(1) {
+        let v: Vec<&str> = l.split(',').collect();
+        if v.last() != Some(&"measured") {
+            continue;
+        }
+        let (x, y): (f64, f64) = (v[3].parse().unwrap(), v[4].parse().unwrap());
+        let (tx, ty) = t[&(v[0].to_string(), v[2].to_string())];
+        assert!(
+            (x - tx).hypot(y - ty) < 1.0,
+            "frame {} target {}",
+            v[0],
+            v[2]
+        );
+        checked += 1;
+    }
+    assert!(checked > 600);
+}
