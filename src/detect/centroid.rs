@@ -167,11 +167,14 @@ fn fit_disk_window(
     };
     for y in y0..y1 {
         for x in x0..x1 {
-            let c = class(x, y);
             let dx = x as f64 - req.x_px;
             let dy = y as f64 - req.y_px;
-            let r0 = dx.hypot(dy);
-            match c {
+            let r0 = (dx * dx + dy * dy).sqrt();
+            // only pixels that can matter: within 3 px of the samples
+            if r0 > reach + 3.0 || r0 < r_init - 7.5 {
+                continue;
+            }
+            match class(x, y) {
                 PixelClass::Foreign => {
                     let (lx, ly) = ((x - x0) as usize, (y - y0) as usize);
                     for yy in ly.saturating_sub(2)..(ly + 3).min(wh) {
@@ -193,7 +196,7 @@ fn fit_disk_window(
         for x in x0..x1 {
             let dx = x as f64 - req.x_px;
             let dy = y as f64 - req.y_px;
-            let r0 = dx.hypot(dy);
+            let r0 = (dx * dx + dy * dy).sqrt();
             // the deep interior says little about the centre: keep a ring of
             // 4.5 px inside the edge (enough for the depth)
             if r0 > reach
@@ -347,7 +350,7 @@ fn eval(p: &P, s: &Sample, ox: f64, oy: f64) -> (f64, [f64; 8]) {
     let (cx, cy, rr, sg, a, b0, bx, by) = (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7]);
     let dx = s.x - cx;
     let dy = s.y - cy;
-    let r = dx.hypot(dy);
+    let r = (dx * dx + dy * dy).sqrt();
     let k = std::f64::consts::SQRT_2 * sg;
     let u = (r - rr) / k;
     let e = 0.5 * erfc(u);

@@ -58,7 +58,7 @@ impl Rect {
 
 /// Extract the foreground runs of `img` inside `rect`, in row-major order.
 ///
-/// Fast path: each row is scanned in chunks of 32 pixels against a bound on
+/// Fast path: each row is scanned in chunks of 64 pixels against a bound on
 /// the row's levels (a branch-free fold the compiler vectorises); only
 /// chunks holding a candidate pixel are tested pixel by pixel against the
 /// exact level. [`extract_runs_naive`] is the reference.
@@ -67,7 +67,7 @@ pub fn extract_runs(img: &GrayImage, levels: &Levels, rect: Rect, runs: &mut Vec
     if rect.is_empty() {
         return;
     }
-    const CHUNK: usize = 32;
+    const CHUNK: usize = 64;
     let w = img.width();
     let raw = img.as_raw();
     let dark = levels.polarity == Polarity::Dark;
@@ -93,9 +93,12 @@ pub fn extract_runs(img: &GrayImage, levels: &Levels, rect: Rect, runs: &mut Vec
         while x < row.len() {
             let end = (x + CHUNK).min(row.len());
             let chunk = &row[x..end];
-            let any = chunk
-                .iter()
-                .fold(false, |a, &v| a | ((v >= lo) & (v <= hi)));
+            // branch-free folds the compiler vectorises (one per polarity)
+            let any = if dark {
+                chunk.iter().fold(false, |a, &v| a | (v <= hi))
+            } else {
+                chunk.iter().fold(false, |a, &v| a | (v >= lo))
+            };
             if !any {
                 if let Some(s) = start.take() {
                     runs.push(Run {

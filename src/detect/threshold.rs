@@ -115,7 +115,9 @@ impl Levels {
         let mut background = vec![0f32; n_tiles];
         let mut mads = Vec::with_capacity(n_tiles);
         let raw = img.as_raw();
-        let step = if tile_px >= 48 {
+        let step = if tile_px >= 64 {
+            4
+        } else if tile_px >= 48 {
             3
         } else if tile_px >= 24 {
             2
@@ -129,8 +131,8 @@ impl Levels {
                 let x1 = (x0 + tile_px).min(w);
                 let y0 = ty * tile_px;
                 let y1 = (y0 + tile_px).min(h);
-                // every 2nd or 3rd row and column: a quarter or a ninth of
-                // the cost, and still hundreds of samples per tile
+                // every 2nd to 4th row and column (by tile size): still
+                // hundreds of samples per tile at a fraction of the cost
                 let mut n = 0;
                 for y in (y0..y1).step_by(step) {
                     let row = &raw[(y * w) as usize..(y * w + w) as usize];
