@@ -819,6 +819,12 @@ mod video {
         assert_eq!(stats.timing.non_monotonic, 0);
         assert_eq!(stats.timing.duplicates, 0);
         assert_eq!(stats.timing.dropped_frames, 0);
+        // opencv reported 0 for the last frames' times: repaired, and said
+        assert!(
+            stats.notes.iter().any(|n| n.contains("read as 0")),
+            "{:?}",
+            stats.notes
+        );
         // --fps override replaces the container times
         let opts = SourceOptions {
             fps_override: Some(10.0),
@@ -875,4 +881,151 @@ fn real_building_frame_finds_the_28_dots() {
             d.summary
         );
     }
+}
+
+// ----- the CLI -------------------------------------------------------------------
+
+fn modecap() -> std::process::Command {
+    std::process::Command::new(env!("CARGO_BIN_EXE_modecap"))
+}
+
+#[test]
+fn cli_detect_writes_csv_json_and_debug_frames_identically_for_any_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let frames = dir.path().join("frames");
+    std::fs::create_dir(&frames).unwrap();
+    for i in [0u32, 1, 2, 4, 5, 6, 7] {
+        let (img, _, _) = moving_disk(i, 120, 90);
+        img.save(frames.join(format!("img_{i:04}.png"))).unwrap();
+    }
+    std::fs::write(frames.join("img_0003.png"), b"garbage").unwrap();
+    let rig = dir.path().join("rig.toml");
+    std::fs::write(
+        &rig,
+        "[camera]\nfps = 25.0\n[targets]\ncount = 1\ndiameter_px = 20.0\n",
+    )
+    .unwrap();
+    // both runs write debug frames (the JSON counts them)
+    let run = |threads: &str, out: &str, debug: bool| {
+        let mut c = modecap();
+        c.arg("detect")
+            .arg(&frames)
+            .arg("--rig")
+            .arg(&rig)
+            .arg("--out")
+            .arg(dir.path().join(out))
+            .args(["--threads", threads]);
+        if debug {
+            c.arg("--debug-frames")
+                .arg(dir.path().join("dbg"))
+                .args(["--debug-every", "2"]);
+        }
+        let o = c.output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    let err = run("1", "one", true);
+    assert!(
+        err.contains("8 frames read") && err.contains("1 skipped"),
+        "{err}"
+    );
+    run("3", "three", true);
+    for f in ["detections.csv", "frames.csv", "detect.json"] {
+        let a = std::fs::read(dir.path().join("one").join(f)).unwrap();
+        let b = std::fs::read(dir.path().join("three").join(f)).unwrap();
+        assert!(a == b, "{f} differs between --threads 1 and 3");
+    }
+    let csv = std::fs::read_to_string(dir.path().join("one/detections.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert!(lines
+        .next()
+        .unwrap()
+        .starts_with("frame,time_s,target,x_px,y_px,area_px"));
+    assert_eq!(lines.count(), 7);
+    let frames_csv = std::fs::read_to_string(dir.path().join("one/frames.csv")).unwrap();
+    assert!(
+        frames_csv.lines().any(|l| l.starts_with("3,,skipped")),
+        "{frames_csv}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("one/detect.json")).unwrap())
+            .unwrap();
+    assert_eq!(json["frames_read"], 8);
+    assert_eq!(json["frames_skipped"], 1);
+    assert_eq!(json["timing"]["dropped_frames"], 1); // frame 3 is missing from the detected ones
+    assert!(json["skipped"][0]["file"]
+        .as_str()
+        .unwrap()
+        .ends_with("img_0003.png"));
+    // debug frames: every 2nd frame read (read indices 0, 2, 4, 6 are frames
+    // 0, 2, 4, 6; frame 3, read index 3, is the corrupt one)
+    let dbg: Vec<_> = std::fs::read_dir(dir.path().join("dbg"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(dbg.len(), 4, "{dbg:?}");
+    for f in [0, 2, 4, 6] {
+        assert!(dir.path().join(format!("dbg/frame_{f:06}.png")).exists());
+    }
+}
+
+#[test]
+fn cli_detect_names_a_missing_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let rig = dir.path().join("rig.toml");
+    std::fs::write(&rig, "[targets]\ndiameter_px = 20.0\n").unwrap();
+    let o = modecap()
+        .arg("detect")
+        .arg(dir.path().join("missing.mp4"))
+        .arg("--rig")
+        .arg(&rig)
+        .arg("--out")
+        .arg(dir.path().join("out"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("missing.mp4"), "{err}");
+    assert!(!dir.path().join("out/detections.csv").exists());
+}
+
+#[cfg(feature = "opencv")]
+#[test]
+fn real_pendulum_video_container_times_and_the_ball_in_red() {
+    let Some(real) = common::real_data() else {
+        return;
+    };
+    let p = real.join("pendulum-video/film1_vga.mp4");
+    let rig = Rig::from_toml_str(
+        "[targets]\ncount = 1\nchannel = \"red\"\ndiameter_px = 57.0\n",
+        "p.toml",
+    )
+    .unwrap();
+    let det = Detector::from_rig(&rig).unwrap();
+    let opts = SourceOptions {
+        channel: modecap::rig::Channel::Red,
+        ..SourceOptions::default()
+    };
+    let mut src = source::open(&p, &opts).unwrap();
+    let fps = src.info().nominal_fps.unwrap();
+    assert_eq!(src.info().frames_hint, Some(1535));
+    let mut times = Vec::new();
+    // the first 300 frames (the whole clip takes too long in a debug build;
+    // its end-of-stream timestamp repair is pinned by the H.264 fixture test
+    // and was seen on this file with the CLI: "2 container timestamps read as 0")
+    while let Some(pending) = src.next_pending() {
+        let f = pending.resolve().unwrap();
+        if f.frame % 50 == 0 {
+            let d = det.detect_frame(&f);
+            assert_eq!(d.targets.len(), 1, "frame {}", f.frame);
+        }
+        times.push((f.frame, f.time_s));
+        if times.len() == 300 {
+            break;
+        }
+    }
+    assert!(times.windows(2).all(|w| w[1].1 > w[0].1));
+    let r = modecap::source::timing::TimingReport::from_times(times, Some(fps));
+    assert_eq!(r.dropped_frames, 0);
+    assert!((r.measured_fps.unwrap() - fps).abs() < 0.01, "{r:?}");
 }

@@ -128,20 +128,31 @@ impl VideoSource {
         if m.depth() != opencv::core::CV_8U {
             return Err(ferr("not an 8-bit frame".into()));
         }
+        if !(1..=4).contains(&ch) || ch == 2 {
+            return Err(ferr(format!("{ch}-channel frames are not supported")));
+        }
         let mut out = Vec::with_capacity((w * h) as usize);
-        for y in 0..h as i32 {
-            let row = m.row(y).map_err(|e| ferr(e.to_string()))?;
-            let bytes = row.data_bytes().map_err(|e| ferr(e.to_string()))?;
-            let row_bytes = &bytes[..(w as usize * ch).min(bytes.len())];
-            match ch {
-                1 => out.extend_from_slice(row_bytes),
-                3 | 4 => {
-                    for p in row_bytes.chunks_exact(ch) {
-                        // OpenCV is BGR(A)
-                        out.push(channel_value(p[2], p[1], p[0], self.channel));
-                    }
-                }
-                n => return Err(ferr(format!("{n}-channel frames are not supported"))),
+        let mut push_row = |row_bytes: &[u8]| match ch {
+            1 => out.extend_from_slice(row_bytes),
+            // OpenCV is BGR(A)
+            _ => out.extend(
+                row_bytes
+                    .chunks_exact(ch)
+                    .map(|p| channel_value(p[2], p[1], p[0], self.channel)),
+            ),
+        };
+        let row_len = w as usize * ch;
+        if m.is_continuous() {
+            // one buffer for the whole frame
+            let bytes = m.data_bytes().map_err(|e| ferr(e.to_string()))?;
+            for row in bytes.chunks_exact(row_len).take(h as usize) {
+                push_row(row);
+            }
+        } else {
+            for y in 0..h as i32 {
+                let row = m.row(y).map_err(|e| ferr(e.to_string()))?;
+                let bytes = row.data_bytes().map_err(|e| ferr(e.to_string()))?;
+                push_row(&bytes[..row_len.min(bytes.len())]);
             }
         }
         image::GrayImage::from_raw(w, h, out).ok_or_else(|| ferr("short frame buffer".into()))
