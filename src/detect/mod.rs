@@ -78,6 +78,24 @@ pub struct FrameDetections {
     pub summary: FrameSummary,
 }
 
+impl FrameDetections {
+    /// Detections without rejected blobs or a summary (for tests and for
+    /// code that builds detections by other means).
+    pub fn new(frame: u64, time_s: f64, targets: Vec<Detection>) -> Self {
+        let summary = FrameSummary {
+            accepted: targets.len(),
+            ..FrameSummary::default()
+        };
+        FrameDetections {
+            frame,
+            time_s,
+            targets,
+            rejected: Vec::new(),
+            summary,
+        }
+    }
+}
+
 /// Per-frame summary.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
 pub struct FrameSummary {
