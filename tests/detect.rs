@@ -748,28 +748,34 @@ mod video {
     }
 
     #[test]
-    fn mjpg_avi_through_opencv() {
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("clip.avi");
-        let fourcc = VideoWriter::fourcc('M', 'J', 'P', 'G').unwrap();
-        let mut wr =
-            VideoWriter::new(p.to_str().unwrap(), fourcc, 25.0, Size::new(120, 90), true).unwrap();
-        assert!(wr.is_opened().unwrap());
-        for i in 0..6u32 {
-            let (img, _, _) = moving_disk(i, 120, 90);
-            wr.write(&to_mat(&img)).unwrap();
+    fn mjpg_avi_and_mp4v_through_opencv() {
+        for (cc, name, tol) in [
+            (['M', 'J', 'P', 'G'], "clip.avi", 0.1),
+            (['m', 'p', '4', 'v'], "clip.mp4", 0.15),
+        ] {
+            let dir = tempfile::tempdir().unwrap();
+            let p = dir.path().join(name);
+            let fourcc = VideoWriter::fourcc(cc[0], cc[1], cc[2], cc[3]).unwrap();
+            let mut wr =
+                VideoWriter::new(p.to_str().unwrap(), fourcc, 25.0, Size::new(120, 90), true)
+                    .unwrap();
+            assert!(wr.is_opened().unwrap(), "{name}");
+            for i in 0..6u32 {
+                let (img, _, _) = moving_disk(i, 120, 90);
+                wr.write(&to_mat(&img)).unwrap();
+            }
+            wr.release().unwrap();
+            let (out, stats) = run_all(&p, &SourceOptions::default(), 2);
+            assert_eq!(stats.frames_detected, 6, "{name}");
+            assert_eq!(stats.source.kind, modecap::source::SourceKind::Video);
+            check_positions(&out, tol, &[0, 1, 2, 3, 4, 5]);
+            assert!(
+                (stats.timing.measured_fps.unwrap() - 25.0).abs() < 1e-6,
+                "{name}: {:?}",
+                stats.timing
+            );
+            assert_eq!(stats.timing.dropped_frames, 0);
         }
-        wr.release().unwrap();
-        let (out, stats) = run_all(&p, &SourceOptions::default(), 2);
-        assert_eq!(stats.frames_detected, 6);
-        assert_eq!(stats.source.kind, modecap::source::SourceKind::Video);
-        check_positions(&out, 0.1, &[0, 1, 2, 3, 4, 5]);
-        assert!(
-            (stats.timing.measured_fps.unwrap() - 25.0).abs() < 1e-6,
-            "{:?}",
-            stats.timing
-        );
-        assert_eq!(stats.timing.dropped_frames, 0);
     }
 
     fn ffmpeg_available() -> bool {
@@ -834,6 +840,39 @@ mod video {
         if let FrameOutcome::Detected(d) = &out[5] {
             assert!((d.time_s - 0.5).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn h264_mkv_through_ffmpeg() {
+        if !ffmpeg_available() {
+            eprintln!("skipping: ffmpeg not on PATH");
+            return;
+        }
+        let dir = tempfile::tempdir().unwrap();
+        for i in 0..8u32 {
+            let (img, _, _) = moving_disk(i, 128, 96);
+            img.save(dir.path().join(format!("f{i:03}.png"))).unwrap();
+        }
+        let mkv = dir.path().join("clip.mkv");
+        let st = std::process::Command::new("ffmpeg")
+            .args(["-loglevel", "error", "-y", "-framerate", "24", "-i"])
+            .arg(dir.path().join("f%03d.png"))
+            .args(["-c:v", "libx264", "-crf", "12", "-pix_fmt", "yuv420p"])
+            .arg(&mkv)
+            .status()
+            .unwrap();
+        assert!(st.success());
+        let (out, stats) = run_all(&mkv, &SourceOptions::default(), 1);
+        assert_eq!(stats.frames_detected, 8);
+        check_positions(&out, 0.1, &(0..8).collect::<Vec<_>>());
+        // Matroska stores times in milliseconds: over 7 steps (0.29 s) the
+        // mean rate can be off by 1 ms / 0.29 s = 0.35 %, i.e. 0.08 frames/s
+        assert!(
+            (stats.timing.measured_fps.unwrap() - 24.0).abs() < 0.085,
+            "{:?}",
+            stats.timing
+        );
+        assert_eq!(stats.timing.dropped_frames, 0);
     }
 
     #[test]
