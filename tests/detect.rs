@@ -493,13 +493,31 @@ fn check_positions(out: &[FrameOutcome], tol: f64, frames: &[u32]) {
 }
 
 #[test]
-fn image_sequences_png_bmp_tiff_jpeg() {
-    for (ext, tol) in [("png", 0.02), ("bmp", 0.02), ("tif", 0.02), ("jpg", 0.1)] {
+fn image_sequences_png_bmp_dib_tiff_jpeg() {
+    // 0.02 px for the lossless formats (noise 1 grey level), 0.1 px for JPEG
+    for (ext, tol) in [
+        ("png", 0.02),
+        ("bmp", 0.02),
+        ("dib", 0.02),
+        ("tif", 0.02),
+        ("jpg", 0.1),
+    ] {
         let dir = tempfile::tempdir().unwrap();
         for i in 0..4u32 {
             let (img, _, _) = moving_disk(i, 120, 90);
-            img.save(dir.path().join(format!("cam_{i:03}.{ext}")))
+            let p = dir.path().join(format!("cam_{i:03}.{ext}"));
+            if ext == "dib" {
+                // a DIB file is a BMP under another name (the thesis's frames)
+                let mut bytes = Vec::new();
+                img.write_to(
+                    &mut std::io::Cursor::new(&mut bytes),
+                    image::ImageFormat::Bmp,
+                )
                 .unwrap();
+                std::fs::write(&p, bytes).unwrap();
+            } else {
+                img.save(&p).unwrap();
+            }
         }
         let opts = SourceOptions {
             fps_default: Some(25.0),
