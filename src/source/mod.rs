@@ -136,6 +136,60 @@ pub trait FrameSource: Send {
     }
 }
 
+/// Frames from any iterator (rendered frames, a camera, a test), with
+/// the frame size of the first frame and an optional nominal rate.
+///
+/// ```
+/// use modecap::source::{Frame, FrameSource, IterSource};
+/// let frames = (0..3u64).map(|i| Frame { frame: i, time_s: i as f64 / 10.0, image: image::GrayImage::new(8, 8) });
+/// let mut src = IterSource::new(frames, 8, 8, Some(10.0));
+/// assert_eq!(src.next_pending().unwrap().resolve().unwrap().frame, 0);
+/// ```
+pub struct IterSource<I> {
+    info: SourceInfo,
+    iter: I,
+}
+
+impl<I: Iterator<Item = Frame> + Send> IterSource<I> {
+    pub fn new(iter: I, width: u32, height: u32, nominal_fps: Option<f64>) -> Self {
+        IterSource {
+            info: SourceInfo {
+                path: PathBuf::from("(frames in memory)"),
+                kind: SourceKind::ImageSequence,
+                width,
+                height,
+                frames_hint: None,
+                nominal_fps,
+                time_source: TimeSource::Rate,
+                decoder: "none".into(),
+            },
+            iter,
+        }
+    }
+}
+
+impl<I: Iterator<Item = Frame> + Send> FrameSource for IterSource<I> {
+    fn info(&self) -> &SourceInfo {
+        &self.info
+    }
+
+    fn next_pending(&mut self) -> Option<Pending> {
+        let f = self.iter.next()?;
+        let (w, h) = f.image.dimensions();
+        if (w, h) != (self.info.width, self.info.height) {
+            return Some(Pending::Ready(Err(Error::Frame {
+                path: self.info.path.clone(),
+                frame: f.frame,
+                message: format!(
+                    "size {w}x{h} differs from the source's {}x{}",
+                    self.info.width, self.info.height
+                ),
+            })));
+        }
+        Some(Pending::Ready(Ok(f)))
+    }
+}
+
 fn has_glob_chars(s: &str) -> bool {
     s.contains(['*', '?', '['])
 }
