@@ -154,12 +154,7 @@ fn subpixel_rms_with_bars_noise_blur_and_gradient() {
     assert!(r < 0.015, "RMS {r:.4} px");
 
     // the thesis's binary "centre of black density" on the same frame is far worse
-    let binary = modecap::detect::DetectorConfig {
-        fit: false,
-        ..det.config.clone()
-    };
-    let mut lv = a.levels.clone();
-    lv.fixed = None;
+    let lv = &a.levels;
     let blob_centres: Vec<modecap::detect::Detection> = {
         let mask = lv.mask(&img);
         sc.disks
@@ -194,7 +189,16 @@ fn subpixel_rms_with_bars_noise_blur_and_gradient() {
         rb > 2.0 * r,
         "the binary centroid ({rb:.4}) should be much worse than the fit ({r:.4})"
     );
-    let _ = binary;
+    // and so is the background-subtracted grey-weighted centroid (fit = false)
+    let weighted = Detector::new(modecap::detect::DetectorConfig {
+        fit: false,
+        ..det.config.clone()
+    })
+    .detect(&img);
+    assert_eq!(weighted.targets.len(), sc.disks.len());
+    let rw = rms(&match_errors(&sc.disks, &weighted.targets));
+    eprintln!("grey-weighted centroid on the same frame: {rw:.4} px");
+    assert!(rw > 2.0 * r, "weighted {rw:.4} vs fit {r:.4}");
 }
 
 /// Pixel locking: for uniformly random true positions the estimates'

@@ -307,7 +307,7 @@ fn fit_disk_window(
         for s in &used {
             let r = (s.x - result.x_px).hypot(s.y - result.y_px);
             if (r - result.radius_px).abs() < 3.0 * result.edge_sigma_px + 1.5 {
-                let m = model_value(&result, s.x, s.y, req.x_px, req.y_px);
+                let m = model_value(&result, s.x, s.y);
                 res_sum[s.sector as usize] += sign * (m - s.v);
                 res_n[s.sector as usize] += 1;
             }
@@ -338,7 +338,7 @@ fn fit_disk_window(
 /// initial centre).
 type P = SVector<f64, 8>;
 
-fn model_value(f: &DiskFit, x: f64, y: f64, _ox: f64, _oy: f64) -> f64 {
+fn model_value(f: &DiskFit, x: f64, y: f64) -> f64 {
     // the background plane is not kept in DiskFit; the residual check uses
     // the local level, which is what matters at the edge
     let r = (x - f.x_px).hypot(y - f.y_px);
