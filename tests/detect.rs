@@ -154,12 +154,7 @@ fn subpixel_rms_with_bars_noise_blur_and_gradient() {
     assert!(r < 0.015, "RMS {r:.4} px");
 
     // the thesis's binary "centre of black density" on the same frame is far worse
-    let binary = modecap::detect::DetectorConfig {
-        fit: false,
-        ..det.config.clone()
-    };
-    let mut lv = a.levels.clone();
-    lv.fixed = None;
+    let lv = &a.levels;
     let blob_centres: Vec<modecap::detect::Detection> = {
         let mask = lv.mask(&img);
         sc.disks
@@ -194,7 +189,16 @@ fn subpixel_rms_with_bars_noise_blur_and_gradient() {
         rb > 2.0 * r,
         "the binary centroid ({rb:.4}) should be much worse than the fit ({r:.4})"
     );
-    let _ = binary;
+    // and so is the background-subtracted grey-weighted centroid (fit = false)
+    let weighted = Detector::new(modecap::detect::DetectorConfig {
+        fit: false,
+        ..det.config.clone()
+    })
+    .detect(&img);
+    assert_eq!(weighted.targets.len(), sc.disks.len());
+    let rw = rms(&match_errors(&sc.disks, &weighted.targets));
+    eprintln!("grey-weighted centroid on the same frame: {rw:.4} px");
+    assert!(rw > 2.0 * r, "weighted {rw:.4} vs fit {r:.4}");
 }
 
 /// Pixel locking: for uniformly random true positions the estimates'
@@ -493,13 +497,31 @@ fn check_positions(out: &[FrameOutcome], tol: f64, frames: &[u32]) {
 }
 
 #[test]
-fn image_sequences_png_bmp_tiff_jpeg() {
-    for (ext, tol) in [("png", 0.02), ("bmp", 0.02), ("tif", 0.02), ("jpg", 0.1)] {
+fn image_sequences_png_bmp_dib_tiff_jpeg() {
+    // 0.02 px for the lossless formats (noise 1 grey level), 0.1 px for JPEG
+    for (ext, tol) in [
+        ("png", 0.02),
+        ("bmp", 0.02),
+        ("dib", 0.02),
+        ("tif", 0.02),
+        ("jpg", 0.1),
+    ] {
         let dir = tempfile::tempdir().unwrap();
         for i in 0..4u32 {
             let (img, _, _) = moving_disk(i, 120, 90);
-            img.save(dir.path().join(format!("cam_{i:03}.{ext}")))
+            let p = dir.path().join(format!("cam_{i:03}.{ext}"));
+            if ext == "dib" {
+                // a DIB file is a BMP under another name (the thesis's frames)
+                let mut bytes = Vec::new();
+                img.write_to(
+                    &mut std::io::Cursor::new(&mut bytes),
+                    image::ImageFormat::Bmp,
+                )
                 .unwrap();
+                std::fs::write(&p, bytes).unwrap();
+            } else {
+                img.save(&p).unwrap();
+            }
         }
         let opts = SourceOptions {
             fps_default: Some(25.0),
@@ -748,28 +770,34 @@ mod video {
     }
 
     #[test]
-    fn mjpg_avi_through_opencv() {
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("clip.avi");
-        let fourcc = VideoWriter::fourcc('M', 'J', 'P', 'G').unwrap();
-        let mut wr =
-            VideoWriter::new(p.to_str().unwrap(), fourcc, 25.0, Size::new(120, 90), true).unwrap();
-        assert!(wr.is_opened().unwrap());
-        for i in 0..6u32 {
-            let (img, _, _) = moving_disk(i, 120, 90);
-            wr.write(&to_mat(&img)).unwrap();
+    fn mjpg_avi_and_mp4v_through_opencv() {
+        for (cc, name, tol) in [
+            (['M', 'J', 'P', 'G'], "clip.avi", 0.1),
+            (['m', 'p', '4', 'v'], "clip.mp4", 0.15),
+        ] {
+            let dir = tempfile::tempdir().unwrap();
+            let p = dir.path().join(name);
+            let fourcc = VideoWriter::fourcc(cc[0], cc[1], cc[2], cc[3]).unwrap();
+            let mut wr =
+                VideoWriter::new(p.to_str().unwrap(), fourcc, 25.0, Size::new(120, 90), true)
+                    .unwrap();
+            assert!(wr.is_opened().unwrap(), "{name}");
+            for i in 0..6u32 {
+                let (img, _, _) = moving_disk(i, 120, 90);
+                wr.write(&to_mat(&img)).unwrap();
+            }
+            wr.release().unwrap();
+            let (out, stats) = run_all(&p, &SourceOptions::default(), 2);
+            assert_eq!(stats.frames_detected, 6, "{name}");
+            assert_eq!(stats.source.kind, modecap::source::SourceKind::Video);
+            check_positions(&out, tol, &[0, 1, 2, 3, 4, 5]);
+            assert!(
+                (stats.timing.measured_fps.unwrap() - 25.0).abs() < 1e-6,
+                "{name}: {:?}",
+                stats.timing
+            );
+            assert_eq!(stats.timing.dropped_frames, 0);
         }
-        wr.release().unwrap();
-        let (out, stats) = run_all(&p, &SourceOptions::default(), 2);
-        assert_eq!(stats.frames_detected, 6);
-        assert_eq!(stats.source.kind, modecap::source::SourceKind::Video);
-        check_positions(&out, 0.1, &[0, 1, 2, 3, 4, 5]);
-        assert!(
-            (stats.timing.measured_fps.unwrap() - 25.0).abs() < 1e-6,
-            "{:?}",
-            stats.timing
-        );
-        assert_eq!(stats.timing.dropped_frames, 0);
     }
 
     fn ffmpeg_available() -> bool {
@@ -819,6 +847,12 @@ mod video {
         assert_eq!(stats.timing.non_monotonic, 0);
         assert_eq!(stats.timing.duplicates, 0);
         assert_eq!(stats.timing.dropped_frames, 0);
+        // opencv reported 0 for the last frames' times: repaired, and said
+        assert!(
+            stats.notes.iter().any(|n| n.contains("read as 0")),
+            "{:?}",
+            stats.notes
+        );
         // --fps override replaces the container times
         let opts = SourceOptions {
             fps_override: Some(10.0),
@@ -828,6 +862,39 @@ mod video {
         if let FrameOutcome::Detected(d) = &out[5] {
             assert!((d.time_s - 0.5).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn h264_mkv_through_ffmpeg() {
+        if !ffmpeg_available() {
+            eprintln!("skipping: ffmpeg not on PATH");
+            return;
+        }
+        let dir = tempfile::tempdir().unwrap();
+        for i in 0..8u32 {
+            let (img, _, _) = moving_disk(i, 128, 96);
+            img.save(dir.path().join(format!("f{i:03}.png"))).unwrap();
+        }
+        let mkv = dir.path().join("clip.mkv");
+        let st = std::process::Command::new("ffmpeg")
+            .args(["-loglevel", "error", "-y", "-framerate", "24", "-i"])
+            .arg(dir.path().join("f%03d.png"))
+            .args(["-c:v", "libx264", "-crf", "12", "-pix_fmt", "yuv420p"])
+            .arg(&mkv)
+            .status()
+            .unwrap();
+        assert!(st.success());
+        let (out, stats) = run_all(&mkv, &SourceOptions::default(), 1);
+        assert_eq!(stats.frames_detected, 8);
+        check_positions(&out, 0.1, &(0..8).collect::<Vec<_>>());
+        // Matroska stores times in milliseconds: over 7 steps (0.29 s) the
+        // mean rate can be off by 1 ms / 0.29 s = 0.35 %, i.e. 0.08 frames/s
+        assert!(
+            (stats.timing.measured_fps.unwrap() - 24.0).abs() < 0.085,
+            "{:?}",
+            stats.timing
+        );
+        assert_eq!(stats.timing.dropped_frames, 0);
     }
 
     #[test]
@@ -875,4 +942,151 @@ fn real_building_frame_finds_the_28_dots() {
             d.summary
         );
     }
+}
+
+// ----- the CLI -------------------------------------------------------------------
+
+fn modecap() -> std::process::Command {
+    std::process::Command::new(env!("CARGO_BIN_EXE_modecap"))
+}
+
+#[test]
+fn cli_detect_writes_csv_json_and_debug_frames_identically_for_any_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let frames = dir.path().join("frames");
+    std::fs::create_dir(&frames).unwrap();
+    for i in [0u32, 1, 2, 4, 5, 6, 7] {
+        let (img, _, _) = moving_disk(i, 120, 90);
+        img.save(frames.join(format!("img_{i:04}.png"))).unwrap();
+    }
+    std::fs::write(frames.join("img_0003.png"), b"garbage").unwrap();
+    let rig = dir.path().join("rig.toml");
+    std::fs::write(
+        &rig,
+        "[camera]\nfps = 25.0\n[targets]\ncount = 1\ndiameter_px = 20.0\n",
+    )
+    .unwrap();
+    // both runs write debug frames (the JSON counts them)
+    let run = |threads: &str, out: &str, debug: bool| {
+        let mut c = modecap();
+        c.arg("detect")
+            .arg(&frames)
+            .arg("--rig")
+            .arg(&rig)
+            .arg("--out")
+            .arg(dir.path().join(out))
+            .args(["--threads", threads]);
+        if debug {
+            c.arg("--debug-frames")
+                .arg(dir.path().join("dbg"))
+                .args(["--debug-every", "2"]);
+        }
+        let o = c.output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    let err = run("1", "one", true);
+    assert!(
+        err.contains("8 frames read") && err.contains("1 skipped"),
+        "{err}"
+    );
+    run("3", "three", true);
+    for f in ["detections.csv", "frames.csv", "detect.json"] {
+        let a = std::fs::read(dir.path().join("one").join(f)).unwrap();
+        let b = std::fs::read(dir.path().join("three").join(f)).unwrap();
+        assert!(a == b, "{f} differs between --threads 1 and 3");
+    }
+    let csv = std::fs::read_to_string(dir.path().join("one/detections.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert!(lines
+        .next()
+        .unwrap()
+        .starts_with("frame,time_s,target,x_px,y_px,area_px"));
+    assert_eq!(lines.count(), 7);
+    let frames_csv = std::fs::read_to_string(dir.path().join("one/frames.csv")).unwrap();
+    assert!(
+        frames_csv.lines().any(|l| l.starts_with("3,,skipped")),
+        "{frames_csv}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("one/detect.json")).unwrap())
+            .unwrap();
+    assert_eq!(json["frames_read"], 8);
+    assert_eq!(json["frames_skipped"], 1);
+    assert_eq!(json["timing"]["dropped_frames"], 1); // frame 3 is missing from the detected ones
+    assert!(json["skipped"][0]["file"]
+        .as_str()
+        .unwrap()
+        .ends_with("img_0003.png"));
+    // debug frames: every 2nd frame read (read indices 0, 2, 4, 6 are frames
+    // 0, 2, 4, 6; frame 3, read index 3, is the corrupt one)
+    let dbg: Vec<_> = std::fs::read_dir(dir.path().join("dbg"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(dbg.len(), 4, "{dbg:?}");
+    for f in [0, 2, 4, 6] {
+        assert!(dir.path().join(format!("dbg/frame_{f:06}.png")).exists());
+    }
+}
+
+#[test]
+fn cli_detect_names_a_missing_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let rig = dir.path().join("rig.toml");
+    std::fs::write(&rig, "[targets]\ndiameter_px = 20.0\n").unwrap();
+    let o = modecap()
+        .arg("detect")
+        .arg(dir.path().join("missing.mp4"))
+        .arg("--rig")
+        .arg(&rig)
+        .arg("--out")
+        .arg(dir.path().join("out"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("missing.mp4"), "{err}");
+    assert!(!dir.path().join("out/detections.csv").exists());
+}
+
+#[cfg(feature = "opencv")]
+#[test]
+fn real_pendulum_video_container_times_and_the_ball_in_red() {
+    let Some(real) = common::real_data() else {
+        return;
+    };
+    let p = real.join("pendulum-video/film1_vga.mp4");
+    let rig = Rig::from_toml_str(
+        "[targets]\ncount = 1\nchannel = \"red\"\ndiameter_px = 57.0\n",
+        "p.toml",
+    )
+    .unwrap();
+    let det = Detector::from_rig(&rig).unwrap();
+    let opts = SourceOptions {
+        channel: modecap::rig::Channel::Red,
+        ..SourceOptions::default()
+    };
+    let mut src = source::open(&p, &opts).unwrap();
+    let fps = src.info().nominal_fps.unwrap();
+    assert_eq!(src.info().frames_hint, Some(1535));
+    let mut times = Vec::new();
+    // the first 300 frames (the whole clip takes too long in a debug build;
+    // its end-of-stream timestamp repair is pinned by the H.264 fixture test
+    // and was seen on this file with the CLI: "2 container timestamps read as 0")
+    while let Some(pending) = src.next_pending() {
+        let f = pending.resolve().unwrap();
+        if f.frame % 50 == 0 {
+            let d = det.detect_frame(&f);
+            assert_eq!(d.targets.len(), 1, "frame {}", f.frame);
+        }
+        times.push((f.frame, f.time_s));
+        if times.len() == 300 {
+            break;
+        }
+    }
+    assert!(times.windows(2).all(|w| w[1].1 > w[0].1));
+    let r = modecap::source::timing::TimingReport::from_times(times, Some(fps));
+    assert_eq!(r.dropped_frames, 0);
+    assert!((r.measured_fps.unwrap() - fps).abs() < 0.01, "{r:?}");
 }
