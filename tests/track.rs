@@ -717,3 +717,181 @@ fn output_files_have_the_documented_columns() {
     assert_eq!(v["link_length_spread_px"].as_array().unwrap().len(), 3);
     assert!((v["posture_deg"][1].as_f64().unwrap() - ja.posture_deg[1]).abs() < 1e-9);
 }
+
+/// Read `truth_angles.csv`: frame -> q (rad).
+fn read_truth_angles(path: &std::path::Path) -> std::collections::HashMap<u64, Vec<f64>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let v: Vec<&str> = l.split(',').collect();
+            (
+                v[0].parse().unwrap(),
+                v[2..].iter().map(|x| x.parse().unwrap()).collect(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn digital_twin_joint_angles_within_2e_4_rad_through_drops_and_distractors() {
+    use modecap::detect::Detector;
+    use modecap::pipeline::{run_detection, FrameOutcome, PipelineOptions};
+    use modecap::synth::{generate, SynthSpec};
+    // the thesis 2-link arm at 900 px/m: links of 249 px
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/calibration/thesis-2link.toml"
+    ))
+    .unwrap()
+    .replace("pixels_per_meter = 1000.0", "pixels_per_meter = 900.0");
+    let rig = modecap::rig::Rig::from_toml_str(&text, "thesis-2link-900.toml").unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let posture = vec![20f64.to_radians(), 131.38f64.to_radians()];
+    let mut spec = SynthSpec::new(posture.clone(), vec![0.05, 0.03], 1.2, 29.0);
+    spec.width_px = 480;
+    spec.height_px = 360;
+    spec.noise_grey = 2.0;
+    spec.blur_px = 0.7;
+    spec.drop_fraction = 0.1;
+    spec.distractors = 3;
+    spec.seed = 11;
+    let summary = generate(&rig, &spec, dir.path(), &|_, _| {}).unwrap();
+    assert!(!summary.dropped_frames.is_empty());
+    let detector = Detector::from_rig(&rig).unwrap();
+    let mut src = modecap::source::open(
+        &dir.path().join("frames"),
+        &modecap::source::SourceOptions {
+            fps_default: Some(29.0),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let mut tracker = Tracker::new(TrackerConfig::from_rig(&rig));
+    run_detection(
+        src.as_mut(),
+        &detector,
+        &PipelineOptions {
+            threads: 2,
+            debug: None,
+        },
+        &modecap::progress::Silent,
+        &mut |o| match o {
+            FrameOutcome::Detected(d) => tracker.push(&d).map(|_| ()),
+            FrameOutcome::Skipped(_) => Ok(()),
+        },
+    )
+    .unwrap();
+    let tracks = tracker.finish().unwrap();
+    assert_eq!(tracks.frame_count(), summary.frames_written);
+    let ja = angles_from_tracks(&tracks, &summary.camera, None).unwrap();
+    let truth = read_truth_angles(&dir.path().join("truth_angles.csv"));
+    let mut rms = Vec::new();
+    for j in 0..2 {
+        let q_m = ja.posture_deg[j].to_radians();
+        let se: f64 = tracks
+            .frames
+            .iter()
+            .enumerate()
+            .map(|(k, f)| (q_m + ja.q_rad[j][k] - posture[j] - truth[f][j]).powi(2))
+            .sum();
+        rms.push((se / tracks.frame_count() as f64).sqrt());
+    }
+    println!("digital twin joint-angle RMS error: {rms:?} rad");
+    // the target
+    assert!(rms.iter().all(|e| *e < 2e-4), "{rms:?}");
+}
+
+/// The real 28-dot building-frame sequence (582 JPEGs of 1300 x 2046): a
+/// hand shakes the frame so hard that the top storey moves up to 119 px
+/// between frames, 80 % of the 149 px dot spacing. Every track must be
+/// measured in every frame and never jump to a neighbour. The reference:
+/// the storeys never overlap and the dots of a storey keep their left-right
+/// order, so sorting each frame's detections into 4 rows of 7 (top to
+/// bottom, left to right) names them independently of any tracking.
+///
+/// Runs in release builds only (`cargo test --release --test track real`):
+/// unoptimised detection of 1.5 G pixels takes about 15 minutes.
+#[test]
+fn real_building_frame_28_tracks_hold_through_all_582_frames() {
+    use modecap::detect::Detector;
+    use modecap::pipeline::{run_detection, FrameOutcome, PipelineOptions};
+    let dir = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/real"))
+        .join("building-frame");
+    if !dir.is_dir() {
+        println!("skipped: {} is not present", dir.display());
+        return;
+    }
+    if cfg!(debug_assertions) {
+        println!(
+            "skipped in a debug build (about 15 min unoptimised): cargo test --release --test track real"
+        );
+        return;
+    }
+    let rig = modecap::rig::Rig::from_toml_str(
+        "[camera]\nfps = 22.67\n[targets]\ncount = 28\ndiameter_px = 20.0\n",
+        "building-frame.toml",
+    )
+    .unwrap();
+    let detector = Detector::from_rig(&rig).unwrap();
+    let mut src = modecap::source::open(
+        &dir,
+        &modecap::source::SourceOptions {
+            fps_default: Some(22.67),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let mut tracker = Tracker::new(TrackerConfig::from_rig(&rig));
+    let mut reference: Vec<Vec<[f64; 2]>> = Vec::new();
+    run_detection(
+        src.as_mut(),
+        &detector,
+        &PipelineOptions {
+            threads: 2,
+            debug: None,
+        },
+        &modecap::progress::Silent,
+        &mut |o| match o {
+            FrameOutcome::Detected(d) => {
+                let mut p: Vec<[f64; 2]> = d.targets.iter().map(|t| [t.x_px, t.y_px]).collect();
+                p.sort_by(|a, b| a[1].total_cmp(&b[1]));
+                for row in p.chunks_mut(7) {
+                    row.sort_by(|a, b| a[0].total_cmp(&b[0]));
+                }
+                reference.push(p);
+                tracker.push(&d).map(|_| ())
+            }
+            FrameOutcome::Skipped(s) => panic!("skipped {s:?}"),
+        },
+    )
+    .unwrap();
+    let tracks = tracker.finish().unwrap();
+    assert_eq!(tracks.frame_count(), 582);
+    assert_eq!(tracks.target_count(), 28);
+    assert_eq!(
+        tracks.flag_counts(),
+        [582 * 28, 0, 0],
+        "every dot measured in every frame"
+    );
+    let mut max_step: f64 = 0.0;
+    for k in 0..582 {
+        assert_eq!(reference[k].len(), 28, "frame index {k}");
+        let p = tracks.positions_px(k);
+        for (id, (a, b)) in p.iter().zip(&reference[k]).enumerate() {
+            assert!(
+                (a[0] - b[0]).hypot(a[1] - b[1]) < 1e-9,
+                "frame {}: track {id} jumped",
+                tracks.frames[k]
+            );
+        }
+        if k > 0 {
+            let q = tracks.positions_px(k - 1);
+            for (a, b) in p.iter().zip(&q) {
+                max_step = max_step.max((a[0] - b[0]).hypot(a[1] - b[1]));
+            }
+        }
+    }
+    println!("building frame: 28 tracks x 582 frames, largest step {max_step:.1} px");
+    assert!(max_step > 100.0, "the sequence is as violent as described");
+}

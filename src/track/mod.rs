@@ -247,6 +247,8 @@ pub struct Tracker {
     cfg: TrackerConfig,
     slots: Vec<Slot>,
     gate_px: f64,
+    /// median distance from a target to its nearest neighbour, first frame
+    spacing_px: f64,
     frames: Vec<u64>,
     times_s: Vec<f64>,
     /// per frame, per slot (empty before initialisation)
@@ -263,6 +265,7 @@ impl Tracker {
             cfg,
             slots: Vec::new(),
             gate_px: 0.0,
+            spacing_px: 0.0,
             frames: Vec::new(),
             times_s: Vec::new(),
             history: Vec::new(),
@@ -462,6 +465,7 @@ impl Tracker {
                 s
             })
             .collect();
+        self.spacing_px = median_nn_distance(&pts);
         self.gate_px = match self.cfg.gate_px {
             Some(g) => g,
             None => {
@@ -483,10 +487,78 @@ impl Tracker {
             .collect()
     }
 
+    /// Predictions by neighbourhood consensus. Targets on one structure move
+    /// together: a building frame shaken by hand moves its top storey by 80 %
+    /// of the dot spacing between two frames, in any direction, so that no
+    /// per-target gate can separate a target from its neighbour. Each
+    /// target's displacement is chosen among hypotheses (its constant-velocity
+    /// prediction, and the offsets to the detections within 0.95 spacing of
+    /// it or of its 4 nearest neighbours) as the translation that brings its
+    /// neighbourhood (targets within 6.5 spacings) closest to detections, each
+    /// term clipped at 0.3 spacing. A shift by one spacing (the alias of a
+    /// regular row of dots) leaves the end of the row without a detection,
+    /// so it loses to the true displacement.
+    fn consensus_predictions(&self, frame: u64, det: &FrameDetections) -> Vec<[f64; 2]> {
+        let n = self.slots.len();
+        let last: Vec<[f64; 2]> = self.slots.iter().map(|s| s.filter.position_px).collect();
+        let cv: Vec<[f64; 2]> = self.slots.iter().map(|s| s.filter.predict(frame)).collect();
+        let s = self.spacing_px;
+        if !(s.is_finite() && s > 0.0) || n < 2 || det.targets.is_empty() {
+            return cv;
+        }
+        let d: Vec<[f64; 2]> = det.targets.iter().map(|t| [t.x_px, t.y_px]).collect();
+        let dist2 = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2);
+        let reach2 = (0.95 * s).powi(2);
+        // each slot's own hypotheses: displacement vectors
+        let own: Vec<Vec<[f64; 2]>> = (0..n)
+            .map(|i| {
+                let mut h = vec![[cv[i][0] - last[i][0], cv[i][1] - last[i][1]]];
+                for p in &d {
+                    if dist2(*p, last[i]) <= reach2 || dist2(*p, cv[i]) <= reach2 {
+                        h.push([p[0] - last[i][0], p[1] - last[i][1]]);
+                    }
+                }
+                h
+            })
+            .collect();
+        let clip2 = (0.3 * s).powi(2);
+        let hood2 = (6.5 * s).powi(2);
+        (0..n)
+            .map(|i| {
+                let mut by_dist: Vec<(f64, usize)> =
+                    (0..n).map(|j| (dist2(last[i], last[j]), j)).collect();
+                by_dist.sort_by(|a, b| a.0.total_cmp(&b.0));
+                let hood: Vec<usize> = by_dist
+                    .iter()
+                    .filter(|(d2, _)| *d2 <= hood2)
+                    .map(|(_, j)| *j)
+                    .collect();
+                let v0 = own[i][0];
+                let mut best = (f64::INFINITY, f64::INFINITY, v0);
+                for &(_, k) in by_dist.iter().take(5) {
+                    for v in &own[k] {
+                        let cost: f64 = hood
+                            .iter()
+                            .map(|&j| {
+                                let q = [last[j][0] + v[0], last[j][1] + v[1]];
+                                d.iter().map(|p| dist2(*p, q)).fold(clip2, f64::min)
+                            })
+                            .sum();
+                        let tie = dist2(*v, v0);
+                        if cost < best.0 - 1e-9 || (cost <= best.0 + 1e-9 && tie < best.1) {
+                            best = (cost, tie, *v);
+                        }
+                    }
+                }
+                [last[i][0] + best.2[0], last[i][1] + best.2[1]]
+            })
+            .collect()
+    }
+
     fn step(&mut self, det: &FrameDetections) -> Result<Vec<TrackPoint>> {
         let frame = det.frame;
         let n = self.slots.len();
-        let preds: Vec<[f64; 2]> = self.slots.iter().map(|s| s.filter.predict(frame)).collect();
+        let preds = self.consensus_predictions(frame, det);
         let gates: Vec<f64> = self
             .slots
             .iter()
