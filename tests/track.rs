@@ -875,10 +875,10 @@ fn real_building_frame_28_tracks_hold_through_all_582_frames() {
         "every dot measured in every frame"
     );
     let mut max_step: f64 = 0.0;
-    for k in 0..582 {
-        assert_eq!(reference[k].len(), 28, "frame index {k}");
+    for (k, want) in reference.iter().enumerate() {
+        assert_eq!(want.len(), 28, "frame index {k}");
         let p = tracks.positions_px(k);
-        for (id, (a, b)) in p.iter().zip(&reference[k]).enumerate() {
+        for (id, (a, b)) in p.iter().zip(want).enumerate() {
             assert!(
                 (a[0] - b[0]).hypot(a[1] - b[1]) < 1e-9,
                 "frame {}: track {id} jumped",
