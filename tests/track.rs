@@ -574,21 +574,18 @@ fn calibrate_recovers_a_known_lens_distortion_from_rendered_checkerboards() {
         img.save(&p).unwrap();
         paths.push(p);
     }
+    // what `modecap calibrate IMAGES... --board 9x6 --square-mm 25 --out F`
+    // does (the binary is not run here: the build directory is shared by
+    // several worktrees, so target/debug/modecap may be another branch's)
+    let images: Vec<image::GrayImage> = paths
+        .iter()
+        .map(|p| image::open(p).unwrap().to_luma8())
+        .collect();
+    let cal = modecap::kinematics::checkerboard::calibrate(&images, 9, 6, 0.025, false).unwrap();
     let out = dir.path().join("calibration").join("lens.toml");
-    let status = std::process::Command::new(env!("CARGO_BIN_EXE_modecap"))
-        .arg("calibrate")
-        .args(&paths)
-        .args(["--board", "9x6", "--square-mm", "25", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(
-        status.status.success(),
-        "{}",
-        String::from_utf8_lossy(&status.stderr)
-    );
-    println!("{}", String::from_utf8_lossy(&status.stdout));
+    modecap::io::write_atomic(&out, cal.lens.to_toml_string().unwrap().as_bytes()).unwrap();
     let got = LensModel::load(&out).unwrap();
+    assert_eq!(got, cal.lens);
     assert_eq!(got.images, Some(10), "the board is found in every view");
     // what the undistortion is for: centroids mapped to the ideal camera.
     // Compare the true and fitted undistortion over the image (corners included)
