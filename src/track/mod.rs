@@ -291,9 +291,11 @@ impl Tracker {
             * (1.0 + self.cfg.gate_growth_per_missed_frame * missed).min(self.cfg.max_gate_factor)
     }
 
-    /// Where to look for each target (by identity) in `frame`; None while not
-    /// initialised or when a target has been lost for longer than the
-    /// memory (search the full frame then).
+    /// Where to look for each target (by identity) in `frame`: a window of
+    /// the gate radius around its constant-velocity prediction. None while
+    /// not initialised or when some target was missed in the last frame
+    /// (search the full frame then). For smooth motion (an arm vibrating);
+    /// a structure shaken by more than the gate per frame needs full frames.
     pub fn search_windows(&self, frame: u64) -> Option<Vec<SearchWindow>> {
         if self.slots.is_empty() {
             return None;
@@ -302,7 +304,10 @@ impl Tracker {
         ids.iter()
             .map(|&s| {
                 let slot = &self.slots[s];
-                if slot.filter.frames_since(frame) > self.cfg.memory_frames {
+                if self
+                    .last_frame
+                    .is_some_and(|lf| slot.filter.last_frame < lf)
+                {
                     return None;
                 }
                 let p = slot.filter.predict(frame);
@@ -832,18 +837,14 @@ mod tests {
         let w = t.search_windows(4).unwrap();
         assert!((w[0].x_px - 112.0).abs() < 1e-9 && (w[0].y_px - 100.0).abs() < 1e-9);
         assert!((w[0].radius_px - 0.45 * 300.0).abs() < 1e-9);
-        // target 1 disappears: its window grows, then it is lost
-        for f in 4..8u64 {
+        // a dropped frame (4) is no miss: windows are still offered for 5
+        assert!(t.search_windows(5).is_some());
+        // target 1 disappears: full frames until it is back
+        for f in 4..12u64 {
             t.push(&frame(f, vec![det(100.0 + 3.0 * f as f64, 100.0)]))
                 .unwrap();
+            assert!(t.search_windows(f + 1).is_none());
         }
-        let w = t.search_windows(8).unwrap();
-        assert!(w[1].radius_px > 0.45 * 300.0);
-        for f in 8..12u64 {
-            t.push(&frame(f, vec![det(100.0 + 3.0 * f as f64, 100.0)]))
-                .unwrap();
-        }
-        assert!(t.search_windows(12).is_none());
         // it comes back where it was: same identity, the long gap stays missing
         let row = t
             .push(&frame(12, vec![det(400.5, 100.0), det(136.0, 100.0)]))
