@@ -447,6 +447,13 @@ fn jpeg_frames_and_bad_specs() {
         assert!(e.contains(word), "{word}: {e}");
     };
     bad(&|s| s.posture_rad = vec![0.0], "posture");
+    bad(
+        &|s| {
+            s.width_px = 16000;
+            s.height_px = 16000;
+        },
+        "size",
+    );
     bad(&|s| s.fps = 0.0, "fps");
     bad(&|s| s.noise_grey = -1.0, "noise");
     bad(&|s| s.drop_fraction = 1.0, "drop-fraction");

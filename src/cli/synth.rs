@@ -34,6 +34,7 @@ pub struct SynthArgs {
     /// Joint torque J,AMP_NM,FREQ_HZ,DURATION_S (J counts from 1), then free decay.
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub torque: Option<Vec<f64>>,
+    /// Length of the recording, seconds (frames at k / F for k / F <= T).
     #[arg(long)]
     pub duration_s: f64,
     /// Frame rate; frame k is exposed at t = k / F (default: the rig's [camera] fps).
@@ -80,6 +81,8 @@ pub struct SynthArgs {
     /// none, the motion fills 80 % of the frame).
     #[arg(long)]
     pub pixels_per_meter: Option<f64>,
+    /// Seed of everything random (noise, drops, distractors, occlusions,
+    /// gradient direction): the same seed gives the same bytes.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Rendering threads (default: all cores); the output does not depend on it.
@@ -89,7 +92,7 @@ pub struct SynthArgs {
     /// a dropped frame repeats the previous one.
     #[arg(long)]
     pub video: Option<PathBuf>,
-    /// Output directory (frames/, truth.csv, truth_angles.csv, truth.json).
+    /// Output directory (frames/, truth.csv, truth_angles.csv, timestamps.csv, truth.json).
     #[arg(long)]
     pub out: PathBuf,
 }

@@ -17,6 +17,14 @@
 //!   joint angles at every frame time (dropped or not);
 //! - `DIR/truth.json`: posture, the model's modes, the camera, the spec.
 //!
+//! Realism, each optional and off by default ([`SynthSpec::new`] is a clean
+//! recording): sensor noise, optics blur, an illumination gradient, JPEG,
+//! dropped frames, distractors (dark blob, faint smudge, small speck, never
+//! near the arm), occlusions (a hand over a target for a few frames), motion
+//! blur (exposure centred on the frame time) and interlacing (two fields a
+//! quarter frame interval either side of the frame time). The truth is always
+//! the target centres at the frame time.
+//!
 //! Every file is written atomically. Output is a function of the rig and the
 //! spec alone: every frame's noise has its own seed, so the thread count does
 //! not change a byte.
@@ -76,6 +84,10 @@ impl FrameFormat {
         }
     }
 }
+
+/// Largest frame rendered (pixels): a few float copies of it stay in memory
+/// per rendering thread.
+pub const MAX_PIXELS: u64 = 40_000_000;
 
 /// JPEG quality when the format is JPEG and no quality is given.
 pub const DEFAULT_JPEG_QUALITY: u8 = 90;
@@ -178,6 +190,16 @@ impl SynthSpec {
                 "size",
                 format!(
                     "width and height must be 16 to 16384 px, got {}x{}",
+                    self.width_px, self.height_px
+                ),
+            );
+        }
+        let pixels = self.width_px as u64 * self.height_px as u64;
+        if pixels > MAX_PIXELS {
+            return bad(
+                "size",
+                format!(
+                    "{}x{} is {pixels} pixels; at most {MAX_PIXELS} (8K UHD and a bit)",
                     self.width_px, self.height_px
                 ),
             );
