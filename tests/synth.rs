@@ -748,3 +748,92 @@ fn interlaced_fields_are_a_quarter_frame_before_and_after_the_frame_time() {
     let mid = [0.5 * (a[2][0] + b[2][0]), 0.5 * (a[2][1] + b[2][1])];
     assert!((mid[0] - t[2][0]).hypot(mid[1] - t[2][1]) < 0.5);
 }
+
+#[test]
+fn committed_fixture_is_consistent_and_its_targets_are_where_truth_says() {
+    // fixtures/twin-2link-decoupled (scripts/make-fixtures): files agree with
+    // each other, and a naive thresholded grey centroid around each truth
+    // position lands on it. Measured RMS 0.084 px, nearly all of it a pull
+    // of 0.04-0.1 px towards the links that touch each disk (the mean error
+    // of every target points along its links): the bias a detector must
+    // remove (issue 4), not an error of the truth. Bound 0.1 px.
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/twin-2link-decoupled");
+    let json = truth_json(&dir);
+    let dropped: BTreeSet<u64> = json["dropped_frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    let n = json["frame_count"].as_u64().unwrap();
+    let recorded: BTreeSet<u64> = (0..n).filter(|k| !dropped.contains(k)).collect();
+    assert_eq!(frame_numbers(&dir, "jpg"), recorded);
+    let (_, ts) = read_csv(&dir.join("timestamps.csv"));
+    assert_eq!(
+        ts.iter().map(|r| r[0] as u64).collect::<BTreeSet<_>>(),
+        recorded
+    );
+    let (_, angles) = read_csv(&dir.join("truth_angles.csv"));
+    assert_eq!(angles.len() as u64, n);
+    let (_, pts) = read_csv(&dir.join("truth.csv"));
+    assert_eq!(pts.len(), 3 * recorded.len());
+    let rig = rig();
+    let arm = rig.arm().unwrap();
+    let cam = &json["camera"];
+    let camera = CameraModel {
+        scale_px_per_m: cam["scale_px_per_m"].as_f64().unwrap(),
+        rotation_rad: cam["rotation_rad"].as_f64().unwrap(),
+        origin_px: [
+            cam["origin_px"][0].as_f64().unwrap(),
+            cam["origin_px"][1].as_f64().unwrap(),
+        ],
+    };
+    let posture = [0.0, 131.38f64.to_radians()];
+    let (mut sum2, mut count) = (0.0, 0usize);
+    let mut last_frame = u64::MAX;
+    let mut bias = [[0.0f64; 2]; 3];
+    let mut img = image::GrayImage::new(1, 1);
+    for row in &pts {
+        let k = row[0] as u64;
+        let a = &angles[k as usize];
+        let p = [posture[0] + a[2], posture[1] + a[3]];
+        let px = camera.world_to_image(joint_positions(arm, &p)[row[2] as usize]);
+        assert!((px[0] - row[3]).abs() < 1e-9 && (px[1] - row[4]).abs() < 1e-9);
+        if k != last_frame {
+            img = image::open(dir.join(format!("frames/frame_{k:06}.jpg")))
+                .unwrap()
+                .to_luma8();
+            last_frame = k;
+        }
+        // thresholded grey centroid: weights (90 - v) for v < 90 (disks are
+        // ~30, links ~150, the table ~200) within 16 px of the truth
+        let (mut s, mut sx, mut sy) = (0.0, 0.0, 0.0);
+        let (cx, cy) = (row[3].round() as i64, row[4].round() as i64);
+        for y in cy - 16..=cy + 16 {
+            for x in cx - 16..=cx + 16 {
+                let v = img.get_pixel(x as u32, y as u32)[0] as f64;
+                if v < 90.0 {
+                    s += 90.0 - v;
+                    sx += (90.0 - v) * x as f64;
+                    sy += (90.0 - v) * y as f64;
+                }
+            }
+        }
+        let e2 = (sx / s - row[3]).powi(2) + (sy / s - row[4]).powi(2);
+        assert!(
+            e2.sqrt() < 0.5,
+            "frame {k} target {}: {}",
+            row[2],
+            e2.sqrt()
+        );
+        sum2 += e2;
+        count += 1;
+        let t = row[2] as usize;
+        bias[t][0] += (sx / s - row[3]) / recorded.len() as f64;
+        bias[t][1] += (sy / s - row[4]) / recorded.len() as f64;
+    }
+    eprintln!("fixture: mean centroid - truth per target {bias:?}");
+    let rms = (sum2 / count as f64).sqrt();
+    eprintln!("fixture: naive thresholded centroid RMS error {rms:.4} px over {count} targets");
+    assert!(rms < 0.1, "RMS {rms}");
+}
