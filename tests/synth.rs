@@ -282,7 +282,17 @@ fn dropped_frames_leave_gaps_in_the_numbering_and_truth_csv_only() {
     {
         spec.video = Some(dir.path().join("rec.avi"));
     }
-    let s = generate(&rig(), &spec, dir.path(), &|_, _| {}).unwrap();
+    let calls = std::sync::atomic::AtomicU64::new(0);
+    let max_done = std::sync::atomic::AtomicU64::new(0);
+    let progress = |done: u64, total: u64| {
+        assert_eq!(total, 30);
+        calls.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        max_done.fetch_max(done, std::sync::atomic::Ordering::Relaxed);
+    };
+    let s = generate(&rig(), &spec, dir.path(), &progress).unwrap();
+    // progress: once per frame, dropped ones included, up to the total
+    assert_eq!(calls.into_inner(), 30);
+    assert_eq!(max_done.into_inner(), 30);
     let all: BTreeSet<u64> = (0..30).collect();
     assert_eq!(s.frame_count, 30);
     let dropped: BTreeSet<u64> = s.dropped_frames.iter().copied().collect();
@@ -493,9 +503,13 @@ fn cli_writes_frames_and_truth() {
             "--out",
         ])
         .arg(&out)
-        .status()
+        .output()
         .unwrap();
-    assert!(status.success());
+    assert!(
+        status.status.success(),
+        "{}",
+        String::from_utf8_lossy(&status.stderr)
+    );
     assert_eq!(frame_numbers(&out, "png"), (0..4).collect());
     for f in ["truth.csv", "truth_angles.csv", "truth.json"] {
         assert!(out.join(f).is_file(), "{f}");
