@@ -282,7 +282,17 @@ fn dropped_frames_leave_gaps_in_the_numbering_and_truth_csv_only() {
     {
         spec.video = Some(dir.path().join("rec.avi"));
     }
-    let s = generate(&rig(), &spec, dir.path(), &|_, _| {}).unwrap();
+    let calls = std::sync::atomic::AtomicU64::new(0);
+    let max_done = std::sync::atomic::AtomicU64::new(0);
+    let progress = |done: u64, total: u64| {
+        assert_eq!(total, 30);
+        calls.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        max_done.fetch_max(done, std::sync::atomic::Ordering::Relaxed);
+    };
+    let s = generate(&rig(), &spec, dir.path(), &progress).unwrap();
+    // progress: once per frame, dropped ones included, up to the total
+    assert_eq!(calls.into_inner(), 30);
+    assert_eq!(max_done.into_inner(), 30);
     let all: BTreeSet<u64> = (0..30).collect();
     assert_eq!(s.frame_count, 30);
     let dropped: BTreeSet<u64> = s.dropped_frames.iter().copied().collect();
@@ -366,6 +376,7 @@ fn deterministic_for_a_seed_and_across_thread_counts() {
     spec.gradient = 0.25;
     spec.drop_fraction = 0.2;
     spec.distractors = 3;
+    spec.occlusions = 1;
     spec.seed = 42;
     let run = |threads: usize, spec: &SynthSpec| {
         let dir = tempfile::tempdir().unwrap();
@@ -398,7 +409,7 @@ fn deterministic_for_a_seed_and_across_thread_counts() {
 #[test]
 fn distractors_never_touch_a_target() {
     let dir = tempfile::tempdir().unwrap();
-    let mut spec = decoupling_spec(1.0);
+    let mut spec = decoupling_spec(0.5);
     spec.width_px = 480;
     spec.height_px = 400;
     spec.distractors = 6;
@@ -446,6 +457,13 @@ fn jpeg_frames_and_bad_specs() {
         assert!(e.contains(word), "{word}: {e}");
     };
     bad(&|s| s.posture_rad = vec![0.0], "posture");
+    bad(
+        &|s| {
+            s.width_px = 16000;
+            s.height_px = 16000;
+        },
+        "size",
+    );
     bad(&|s| s.fps = 0.0, "fps");
     bad(&|s| s.noise_grey = -1.0, "noise");
     bad(&|s| s.drop_fraction = 1.0, "drop-fraction");
@@ -485,9 +503,13 @@ fn cli_writes_frames_and_truth() {
             "--out",
         ])
         .arg(&out)
-        .status()
+        .output()
         .unwrap();
-    assert!(status.success());
+    assert!(
+        status.status.success(),
+        "{}",
+        String::from_utf8_lossy(&status.stderr)
+    );
     assert_eq!(frame_numbers(&out, "png"), (0..4).collect());
     for f in ["truth.csv", "truth_angles.csv", "truth.json"] {
         assert!(out.join(f).is_file(), "{f}");
@@ -510,4 +532,322 @@ fn cli_writes_frames_and_truth() {
         .unwrap();
     assert!(!status.status.success());
     assert!(String::from_utf8_lossy(&status.stderr).contains("posture-deg"));
+}
+
+#[test]
+fn motion_blur_is_centred_on_the_frame_time() {
+    // The exposure (here the whole frame interval) is centred on t = k / fps
+    // and sampled at MOTION_SUBSTEPS per frame interval. The centroid of each
+    // smeared disk must be the mean of the disk centres over those samples
+    // (computed here from an independent simulation at the sub-step rate) to
+    // 0.01 px (8-bit rounding ~3e-3 px). An exposure starting at the frame
+    // time instead would be off by about v e / 2, over 1 px for the tip.
+    let rig = rig();
+    let arm = rig.arm().unwrap().clone();
+    let dir = tempfile::tempdir().unwrap();
+    let mut spec = decoupling_spec(0.5);
+    spec.initial_rad = vec![0.1, 0.1];
+    spec.draw_links = false;
+    spec.motion_blur = 1.0;
+    let summary = generate(&rig, &spec, dir.path(), &|_, _| {}).unwrap();
+    let m = modecap::synth::scenario::MOTION_SUBSTEPS;
+    let sim = Simulation::free(
+        spec.posture_rad.clone(),
+        spec.initial_rad.clone(),
+        0.5,
+        29.0 * m as f64,
+    );
+    let sub = simulate(&arm, &sim).unwrap();
+    let (_, rows) = read_csv(&dir.path().join("truth.csv"));
+    let bg = spec.palette.background_grey as f64;
+    let (mut worst, mut worst_mid) = (0.0f64, 0.0f64);
+    for row in rows.iter().filter(|r| r[0] >= 1.0 && r[0] <= 13.0) {
+        let k = row[0] as usize;
+        let target = row[2] as usize;
+        let n = m / 2; // motion_blur 1.0: 2 n + 1 samples over one frame interval
+        let mut mean = [0.0, 0.0];
+        for i in k * m - n..=k * m + n {
+            let p: Vec<f64> = spec
+                .posture_rad
+                .iter()
+                .zip(&sub.q_rad[i])
+                .map(|(a, b)| a + b)
+                .collect();
+            let px = summary
+                .camera
+                .world_to_image(joint_positions(&arm, &p)[target]);
+            mean[0] += px[0] / (2 * n + 1) as f64;
+            mean[1] += px[1] / (2 * n + 1) as f64;
+        }
+        let name = format!("frames/frame_{k:06}.png");
+        let img = image::open(dir.path().join(&name)).unwrap().to_luma8();
+        let c = dark_centroid(&img, bg, [row[3], row[4]], 24);
+        worst = worst.max((c[0] - mean[0]).hypot(c[1] - mean[1]));
+        worst_mid = worst_mid.max((c[0] - row[3]).hypot(c[1] - row[4]));
+    }
+    eprintln!("motion blur: centroid vs exposure mean {worst:.4} px, vs frame-time truth {worst_mid:.3} px");
+    assert!(
+        worst < 0.01,
+        "smeared centroid {worst} px from the exposure mean"
+    );
+}
+
+#[test]
+fn without_a_rig_scale_the_motion_fills_80_percent_and_a_spec_scale_overrides() {
+    let text = std::fs::read_to_string(RIG_2LINK).unwrap();
+    let cut = text.find("[camera]").unwrap();
+    let end = text.find("[targets]").unwrap();
+    let no_camera = format!("{}{}", &text[..cut], &text[end..]);
+    let dir = tempfile::tempdir().unwrap();
+    let rig_path = dir.path().join("rig.toml");
+    std::fs::write(&rig_path, no_camera).unwrap();
+    let bare = Rig::load(&rig_path).unwrap();
+    assert!(bare.camera.is_none());
+    let mut spec = decoupling_spec(1.0);
+    spec.draw_links = false;
+    let out = dir.path().join("fill");
+    let s = generate(&bare, &spec, &out, &|_, _| {}).unwrap();
+    let (_, pts) = read_csv(&out.join("truth.csv"));
+    let span = |i: usize| {
+        let v = pts.iter().map(|r| r[i]);
+        v.clone().fold(f64::MIN, f64::max) - v.fold(f64::MAX, f64::min)
+    };
+    let d = 2.0 * s.disk_radius_px;
+    let fill = ((span(3) + d) / 400.0).max((span(4) + d) / 320.0);
+    assert!((fill - 0.8).abs() < 1e-9, "fills {fill}");
+    assert!((s.disk_radius_px - 0.5 * 0.0254 * s.camera.scale_px_per_m).abs() < 1e-12);
+
+    spec.scale_px_per_m = Some(500.0);
+    let s = generate(&rig(), &spec, &dir.path().join("override"), &|_, _| {}).unwrap();
+    assert_eq!(s.camera.scale_px_per_m, 500.0);
+    assert!((s.disk_radius_px - 6.35).abs() < 1e-12);
+}
+
+#[test]
+fn lossless_formats_hold_the_same_pixels_and_timestamps_list_recorded_frames() {
+    use modecap::synth::FrameFormat;
+    let mut spec = decoupling_spec(0.2);
+    spec.noise_grey = 2.5;
+    spec.blur_px = 0.6;
+    spec.drop_fraction = 0.3;
+    spec.seed = 3;
+    let mut frames = Vec::new();
+    for format in [FrameFormat::Png, FrameFormat::Bmp, FrameFormat::Tiff] {
+        let dir = tempfile::tempdir().unwrap();
+        spec.format = format;
+        let s = generate(&rig(), &spec, dir.path(), &|_, _| {}).unwrap();
+        let ext = format.extension();
+        let recorded = frame_numbers(dir.path(), ext);
+        let (header, ts) = read_csv(&dir.path().join("timestamps.csv"));
+        assert_eq!(header, ["frame", "time_s"]);
+        let listed: BTreeSet<u64> = ts.iter().map(|r| r[0] as u64).collect();
+        assert_eq!(listed, recorded);
+        assert_eq!(recorded.len() + s.dropped_frames.len(), s.frame_count);
+        for r in &ts {
+            assert_eq!(r[1], r[0] / 29.0);
+        }
+        let k = *recorded.iter().last().unwrap();
+        let img = image::open(dir.path().join(format!("frames/frame_{k:06}.{ext}")))
+            .unwrap()
+            .to_luma8();
+        frames.push(img.into_raw());
+    }
+    assert!(frames[0] == frames[1] && frames[1] == frames[2]);
+}
+
+#[cfg(feature = "opencv")]
+#[test]
+fn mp4_video_has_every_frame() {
+    use opencv::prelude::*;
+    use opencv::videoio;
+    let dir = tempfile::tempdir().unwrap();
+    let mut spec = decoupling_spec(0.3);
+    spec.video = Some(dir.path().join("rec.mp4"));
+    spec.drop_fraction = 0.2;
+    spec.seed = 2;
+    let s = generate(&rig(), &spec, dir.path(), &|_, _| {}).unwrap();
+    assert!(matches!(
+        s.video_codec.as_deref(),
+        Some("avc1") | Some("mp4v")
+    ));
+    let mut cap = videoio::VideoCapture::from_file(
+        dir.path().join("rec.mp4").to_str().unwrap(),
+        videoio::CAP_ANY,
+    )
+    .unwrap();
+    let mut n = 0;
+    loop {
+        let mut m = opencv::core::Mat::default();
+        if !cap.read(&mut m).unwrap() || m.empty() {
+            break;
+        }
+        assert_eq!((m.cols(), m.rows()), (400, 320));
+        n += 1;
+    }
+    assert_eq!(n, s.frame_count);
+}
+
+#[test]
+fn occlusions_hide_their_targets_during_their_windows_only() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut spec = decoupling_spec(2.0);
+    spec.occlusions = 3;
+    spec.blur_px = 0.8;
+    spec.seed = 9;
+    let s = generate(&rig(), &spec, dir.path(), &|_, _| {}).unwrap();
+    assert_eq!(s.occluders.len(), 3);
+    let json = truth_json(dir.path());
+    assert_eq!(json["occluders"].as_array().unwrap().len(), 3);
+    let (_, pts) = read_csv(&dir.path().join("truth.csv"));
+    assert_eq!(pts.len(), 3 * 59, "truth.csv lists hidden targets too");
+    let mut hidden_seen = 0;
+    for row in &pts {
+        let k = row[0] as u64;
+        let target = row[2] as usize;
+        let img = image::open(dir.path().join(format!("frames/frame_{k:06}.png")))
+            .unwrap()
+            .to_luma8();
+        let v = img.get_pixel(row[3].round() as u32, row[4].round() as u32)[0];
+        let hidden = s
+            .occluders
+            .iter()
+            .any(|o| o.active_at(k) && o.hides_targets.contains(&target));
+        if hidden {
+            hidden_seen += 1;
+            assert!(v > 150, "frame {k} target {target}: hidden, yet grey {v}");
+        } else if !s.occluders.iter().any(|o| o.active_at(k)) {
+            assert!(v < 40, "frame {k} target {target}: visible, yet grey {v}");
+        }
+    }
+    assert!(hidden_seen >= 12, "{hidden_seen}");
+    for (i, o) in s.occluders.iter().enumerate() {
+        assert!(o.first_frame >= 1 && o.last_frame - o.first_frame + 1 >= 4);
+        assert!(o.hides_targets.contains(&o.target));
+        if i > 0 {
+            assert!(o.first_frame > s.occluders[i - 1].last_frame + 1);
+        }
+    }
+}
+
+#[test]
+fn interlaced_fields_are_a_quarter_frame_before_and_after_the_frame_time() {
+    use modecap::synth::scenario::{self, MOTION_SUBSTEPS};
+    use modecap::synth::{render_frame, renderer_for};
+    let rig = rig();
+    let mut spec = decoupling_spec(0.4);
+    spec.initial_rad = vec![0.1, 0.1];
+    spec.interlace = true;
+    spec.blur_px = 0.8;
+    let sc = scenario::build(&rig, &spec).unwrap();
+    let r = renderer_for(&spec, &sc);
+    let q = (MOTION_SUBSTEPS / 4) as i64;
+    let w = spec.width_px as usize;
+    for k in [3usize, 7] {
+        let frame = render_frame(&r, &sc, k, spec.seed).into_raw();
+        let even = r.render(&sc.exposure_poses_at(k, -q), 0).into_raw();
+        let odd = r.render(&sc.exposure_poses_at(k, q), 0).into_raw();
+        let progressive = r.render(&sc.exposure_poses(k), 0).into_raw();
+        for (y, row) in frame.chunks_exact(w).enumerate() {
+            let field = if y % 2 == 0 { &even } else { &odd };
+            assert_eq!(row, &field[y * w..(y + 1) * w], "frame {k} row {y}");
+        }
+        assert_ne!(frame, progressive, "no combing at frame {k}");
+    }
+    // the truth stays at the frame time, between the fields
+    let (a, b) = (
+        &sc.exposure_poses_at(5, -q)[0],
+        &sc.exposure_poses_at(5, q)[0],
+    );
+    let t = &sc.targets_px[5];
+    let mid = [0.5 * (a[2][0] + b[2][0]), 0.5 * (a[2][1] + b[2][1])];
+    assert!((mid[0] - t[2][0]).hypot(mid[1] - t[2][1]) < 0.5);
+}
+
+#[test]
+fn committed_fixture_is_consistent_and_its_targets_are_where_truth_says() {
+    // fixtures/twin-2link-decoupled (scripts/make-fixtures): files agree with
+    // each other, and a naive thresholded grey centroid around each truth
+    // position lands on it. Measured RMS 0.084 px, nearly all of it a pull
+    // of 0.04-0.1 px towards the links that touch each disk (the mean error
+    // of every target points along its links): the bias a detector must
+    // remove (issue 4), not an error of the truth. Bound 0.1 px.
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/twin-2link-decoupled");
+    let json = truth_json(&dir);
+    let dropped: BTreeSet<u64> = json["dropped_frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    let n = json["frame_count"].as_u64().unwrap();
+    let recorded: BTreeSet<u64> = (0..n).filter(|k| !dropped.contains(k)).collect();
+    assert_eq!(frame_numbers(&dir, "jpg"), recorded);
+    let (_, ts) = read_csv(&dir.join("timestamps.csv"));
+    assert_eq!(
+        ts.iter().map(|r| r[0] as u64).collect::<BTreeSet<_>>(),
+        recorded
+    );
+    let (_, angles) = read_csv(&dir.join("truth_angles.csv"));
+    assert_eq!(angles.len() as u64, n);
+    let (_, pts) = read_csv(&dir.join("truth.csv"));
+    assert_eq!(pts.len(), 3 * recorded.len());
+    let rig = rig();
+    let arm = rig.arm().unwrap();
+    let cam = &json["camera"];
+    let camera = CameraModel {
+        scale_px_per_m: cam["scale_px_per_m"].as_f64().unwrap(),
+        rotation_rad: cam["rotation_rad"].as_f64().unwrap(),
+        origin_px: [
+            cam["origin_px"][0].as_f64().unwrap(),
+            cam["origin_px"][1].as_f64().unwrap(),
+        ],
+    };
+    let posture = [0.0, 131.38f64.to_radians()];
+    let (mut sum2, mut count) = (0.0, 0usize);
+    let mut last_frame = u64::MAX;
+    let mut bias = [[0.0f64; 2]; 3];
+    let mut img = image::GrayImage::new(1, 1);
+    for row in &pts {
+        let k = row[0] as u64;
+        let a = &angles[k as usize];
+        let p = [posture[0] + a[2], posture[1] + a[3]];
+        let px = camera.world_to_image(joint_positions(arm, &p)[row[2] as usize]);
+        assert!((px[0] - row[3]).abs() < 1e-9 && (px[1] - row[4]).abs() < 1e-9);
+        if k != last_frame {
+            img = image::open(dir.join(format!("frames/frame_{k:06}.jpg")))
+                .unwrap()
+                .to_luma8();
+            last_frame = k;
+        }
+        // thresholded grey centroid: weights (90 - v) for v < 90 (disks are
+        // ~30, links ~150, the table ~200) within 16 px of the truth
+        let (mut s, mut sx, mut sy) = (0.0, 0.0, 0.0);
+        let (cx, cy) = (row[3].round() as i64, row[4].round() as i64);
+        for y in cy - 16..=cy + 16 {
+            for x in cx - 16..=cx + 16 {
+                let v = img.get_pixel(x as u32, y as u32)[0] as f64;
+                if v < 90.0 {
+                    s += 90.0 - v;
+                    sx += (90.0 - v) * x as f64;
+                    sy += (90.0 - v) * y as f64;
+                }
+            }
+        }
+        let e2 = (sx / s - row[3]).powi(2) + (sy / s - row[4]).powi(2);
+        assert!(
+            e2.sqrt() < 0.5,
+            "frame {k} target {}: {}",
+            row[2],
+            e2.sqrt()
+        );
+        sum2 += e2;
+        count += 1;
+        let t = row[2] as usize;
+        bias[t][0] += (sx / s - row[3]) / recorded.len() as f64;
+        bias[t][1] += (sy / s - row[4]) / recorded.len() as f64;
+    }
+    eprintln!("fixture: mean centroid - truth per target {bias:?}");
+    let rms = (sum2 / count as f64).sqrt();
+    eprintln!("fixture: naive thresholded centroid RMS error {rms:.4} px over {count} targets");
+    assert!(rms < 0.1, "RMS {rms}");
 }

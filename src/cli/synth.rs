@@ -3,7 +3,7 @@
 use anyhow::Context;
 use clap::Args;
 use modecap::rig::Rig;
-use modecap::synth::{generate, SynthSpec};
+use modecap::synth::{generate, FrameFormat, SynthSpec};
 use std::io::IsTerminal;
 use std::path::PathBuf;
 
@@ -34,6 +34,7 @@ pub struct SynthArgs {
     /// Joint torque J,AMP_NM,FREQ_HZ,DURATION_S (J counts from 1), then free decay.
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub torque: Option<Vec<f64>>,
+    /// Length of the recording, seconds (frames at k / F for k / F <= T).
     #[arg(long)]
     pub duration_s: f64,
     /// Frame rate; frame k is exposed at t = k / F (default: the rig's [camera] fps).
@@ -51,7 +52,10 @@ pub struct SynthArgs {
     /// Illumination gradient: total fractional change of the light across the frame.
     #[arg(long, default_value_t = 0.0)]
     pub gradient: f64,
-    /// Write the frames as JPEG of this quality (1-100) instead of PNG.
+    /// Frame file format: png, bmp (the thesis's DIB), tif or jpg.
+    #[arg(long, default_value = "png")]
+    pub format: String,
+    /// JPEG quality 1-100 (implies --format jpg; default 90 for jpg).
     #[arg(long)]
     pub jpeg_quality: Option<u8>,
     /// Probability that a frame is dropped (never frame 0).
@@ -60,18 +64,35 @@ pub struct SynthArgs {
     /// Distractors that are not targets (cycling: dark blob, faint smudge, small speck).
     #[arg(long, default_value_t = 0)]
     pub distractors: usize,
+    /// Occlusion events: a hand hides a target for 4-12 frames (listed in truth.json).
+    #[arg(long, default_value_t = 0)]
+    pub occlusions: usize,
     /// Motion blur: exposure as a fraction of the frame interval (0 = none).
     #[arg(long, default_value_t = 0.0)]
     pub motion_blur: f64,
+    /// Interlaced analog video: even rows a field a quarter frame interval
+    /// before the frame time, odd rows a quarter after (combing on motion).
+    #[arg(long)]
+    pub interlace: bool,
     /// Draw the targets only, without link bars.
     #[arg(long)]
     pub no_links: bool,
+    /// Image scale, px/m (default: the rig's [camera] pixels_per_meter; with
+    /// none, the motion fills 80 % of the frame).
+    #[arg(long)]
+    pub pixels_per_meter: Option<f64>,
+    /// Seed of everything random (noise, drops, distractors, occlusions,
+    /// gradient direction): the same seed gives the same bytes.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Also write an MJPG AVI (dropped frames repeat the previous one).
+    /// Rendering threads (default: all cores); the output does not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Also write a video: .avi/.mkv (MJPG) or .mp4/.mov (H.264, else MPEG-4);
+    /// a dropped frame repeats the previous one.
     #[arg(long)]
     pub video: Option<PathBuf>,
-    /// Output directory (frames/, truth.csv, truth_angles.csv, truth.json).
+    /// Output directory (frames/, truth.csv, truth_angles.csv, timestamps.csv, truth.json).
     #[arg(long)]
     pub out: PathBuf,
 }
@@ -123,11 +144,27 @@ pub fn run(a: SynthArgs) -> anyhow::Result<i32> {
     spec.blur_px = a.blur;
     spec.gradient = a.gradient;
     spec.jpeg_quality = a.jpeg_quality;
+    spec.format = match a.format.to_ascii_lowercase().as_str() {
+        "png" => FrameFormat::Png,
+        "bmp" | "dib" => FrameFormat::Bmp,
+        "tif" | "tiff" => FrameFormat::Tiff,
+        "jpg" | "jpeg" => FrameFormat::Jpeg,
+        f => anyhow::bail!("--format {f}: use png, bmp, tif or jpg"),
+    };
+    if a.jpeg_quality.is_some() && spec.format != FrameFormat::Jpeg && a.format != "png" {
+        anyhow::bail!(
+            "--jpeg-quality writes JPEG frames; it cannot go with --format {}",
+            a.format
+        );
+    }
     spec.drop_fraction = a.drop_fraction;
     spec.distractors = a.distractors;
+    spec.occlusions = a.occlusions;
     spec.motion_blur = a.motion_blur;
+    spec.interlace = a.interlace;
     spec.draw_links = !a.no_links;
     spec.seed = a.seed;
+    spec.scale_px_per_m = a.pixels_per_meter;
     spec.video = a.video.clone();
 
     let bar = if std::io::stderr().is_terminal() {
@@ -150,7 +187,16 @@ pub fn run(a: SynthArgs) -> anyhow::Result<i32> {
         }
         bar.set_position(bar.position().max(done));
     };
-    let s = generate(&rig, &spec, &a.out, &progress).context("synth failed")?;
+    let s = match a.threads {
+        Some(0) => anyhow::bail!("--threads must be at least 1"),
+        Some(t) => rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build()
+            .context("cannot start the rendering threads")?
+            .install(|| generate(&rig, &spec, &a.out, &progress)),
+        None => generate(&rig, &spec, &a.out, &progress),
+    }
+    .context("synth failed")?;
     bar.finish_and_clear();
     eprintln!(
         "wrote {} frames ({} dropped) of {}x{} to {}; camera {:.3} px/m, origin ({:.2}, {:.2}) px, rotation {:.3} deg; target diameter {:.2} px",
@@ -166,7 +212,11 @@ pub fn run(a: SynthArgs) -> anyhow::Result<i32> {
         2.0 * s.disk_radius_px,
     );
     if let Some(v) = &s.video {
-        eprintln!("wrote the video {}", v.display());
+        eprintln!(
+            "wrote the video {} ({})",
+            v.display(),
+            s.video_codec.as_deref().unwrap_or("?")
+        );
     }
     if s.targets_outside_frame > 0 {
         eprintln!(
