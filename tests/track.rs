@@ -731,7 +731,7 @@ fn read_truth_angles(path: &std::path::Path) -> std::collections::HashMap<u64, V
 }
 
 #[test]
-fn digital_twin_joint_angles_within_2e_4_rad_through_drops_and_distractors() {
+fn digital_twin_joint_angles_within_2e_4_rad_through_drops_distractors_and_a_hand() {
     use modecap::detect::Detector;
     use modecap::pipeline::{run_detection, FrameOutcome, PipelineOptions};
     use modecap::synth::{generate, SynthSpec};
@@ -752,6 +752,7 @@ fn digital_twin_joint_angles_within_2e_4_rad_through_drops_and_distractors() {
     spec.blur_px = 0.7;
     spec.drop_fraction = 0.1;
     spec.distractors = 3;
+    spec.occlusions = 2;
     spec.seed = 11;
     let summary = generate(&rig, &spec, dir.path(), &|_, _| {}).unwrap();
     assert!(!summary.dropped_frames.is_empty());
@@ -783,18 +784,57 @@ fn digital_twin_joint_angles_within_2e_4_rad_through_drops_and_distractors() {
     assert_eq!(tracks.frame_count(), summary.frames_written);
     let ja = angles_from_tracks(&tracks, &summary.camera, None).unwrap();
     let truth = read_truth_angles(&dir.path().join("truth_angles.csv"));
+    // no identity swap: every measured point sits on its own target's truth
+    let truth_px: std::collections::HashMap<(u64, usize), [f64; 2]> =
+        std::fs::read_to_string(dir.path().join("truth.csv"))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| {
+                let v: Vec<&str> = l.split(',').collect();
+                (
+                    (v[0].parse().unwrap(), v[2].parse().unwrap()),
+                    [v[3].parse().unwrap(), v[4].parse().unwrap()],
+                )
+            })
+            .collect();
+    assert_no_swap(
+        &tracks,
+        |f| (0..3).map(|t| truth_px[&(f, t)]).collect(),
+        0.5,
+    );
+    // the hand hid targets: those frames are interpolated, not measured
+    let [_, interpolated, missing] = tracks.flag_counts();
+    assert!(
+        interpolated >= 4 && missing == 0,
+        "{:?}",
+        tracks.flag_counts()
+    );
+    // angle error over the frames where all three targets were measured
+    let all_measured: Vec<usize> = (0..tracks.frame_count())
+        .filter(|&k| {
+            tracks
+                .points
+                .iter()
+                .all(|t| t[k].flag == PointFlag::Measured)
+        })
+        .collect();
     let mut rms = Vec::new();
     for j in 0..2 {
         let q_m = ja.posture_deg[j].to_radians();
-        let se: f64 = tracks
-            .frames
+        let se: f64 = all_measured
             .iter()
-            .enumerate()
-            .map(|(k, f)| (q_m + ja.q_rad[j][k] - posture[j] - truth[f][j]).powi(2))
+            .map(|&k| {
+                let f = tracks.frames[k];
+                (q_m + ja.q_rad[j][k] - posture[j] - truth[&f][j]).powi(2)
+            })
             .sum();
-        rms.push((se / tracks.frame_count() as f64).sqrt());
+        rms.push((se / all_measured.len() as f64).sqrt());
     }
-    println!("digital twin joint-angle RMS error: {rms:?} rad");
+    println!(
+        "digital twin joint-angle RMS error: {rms:?} rad over {} frames ({interpolated} points interpolated)",
+        all_measured.len()
+    );
     // the target
     assert!(rms.iter().all(|e| *e < 2e-4), "{rms:?}");
 }

@@ -163,6 +163,64 @@ pub fn best_chain_subset(
     link_lengths_m: &[f64],
     scale_px_per_m: Option<f64>,
 ) -> Option<Vec<usize>> {
+    best_chain_subset_order(points_px, link_lengths_m, scale_px_per_m).map(|mut v| {
+        v.sort_unstable();
+        v
+    })
+}
+
+/// How well `points_px` (exactly n + 1 of them) can form the chain: the
+/// largest relative link-length error of their best ordering (scale as in
+/// [`chain_order`]). None for a wrong count or a search too large.
+pub fn chain_fit_error(
+    points_px: &[[f64; 2]],
+    link_lengths_m: &[f64],
+    scale_px_per_m: Option<f64>,
+) -> Option<f64> {
+    if points_px.len() != link_lengths_m.len() + 1 {
+        return None;
+    }
+    let sub = best_chain_subset_order(points_px, link_lengths_m, scale_px_per_m)?;
+    let d: Vec<f64> = sub
+        .windows(2)
+        .map(|w| {
+            (points_px[w[0]][0] - points_px[w[1]][0]).hypot(points_px[w[0]][1] - points_px[w[1]][1])
+        })
+        .collect();
+    let s = scale_px_per_m.unwrap_or_else(|| {
+        let num: f64 = d.iter().zip(link_lengths_m).map(|(d, l)| d * l).sum();
+        let den: f64 = link_lengths_m.iter().map(|l| l * l).sum();
+        if den > 0.0 && num > 0.0 {
+            num / den
+        } else {
+            1.0
+        }
+    });
+    Some(
+        d.iter()
+            .zip(link_lengths_m)
+            .map(|(d, l)| ((d / s - l) / l).abs())
+            .fold(0.0, f64::max),
+    )
+}
+
+/// The best ordering (a chain) of exactly n + 1 points for these links.
+pub fn best_chain_order(
+    points_px: &[[f64; 2]],
+    link_lengths_m: &[f64],
+    scale_px_per_m: Option<f64>,
+) -> Option<Vec<usize>> {
+    if points_px.len() != link_lengths_m.len() + 1 {
+        return None;
+    }
+    best_chain_subset_order(points_px, link_lengths_m, scale_px_per_m)
+}
+
+fn best_chain_subset_order(
+    points_px: &[[f64; 2]],
+    link_lengths_m: &[f64],
+    scale_px_per_m: Option<f64>,
+) -> Option<Vec<usize>> {
     let k = points_px.len();
     let m = link_lengths_m.len() + 1;
     if k < m || m < 2 {
@@ -170,7 +228,7 @@ pub fn best_chain_subset(
     }
     let mut work: f64 = 1.0;
     for i in 0..m {
-        work *= (k - i) as f64; // k! / (k - m)! ordered selections
+        work *= (k - i) as f64;
     }
     if work > 200_000.0 {
         return None;
@@ -186,10 +244,7 @@ pub fn best_chain_subset(
         &mut used,
         &mut best,
     );
-    best.map(|(_, mut v)| {
-        v.sort_unstable();
-        v
-    })
+    best.map(|(_, v)| v)
 }
 
 fn chain_cost(points: &[[f64; 2]], order: &[usize], l: &[f64], scale: Option<f64>) -> f64 {
@@ -295,6 +350,10 @@ mod tests {
         let s = best_chain_subset(&pts, &[0.3, 0.2], Some(1000.0)).unwrap();
         assert_eq!(s, vec![1, 2, 4]);
         assert!(best_chain_subset(&pts[..2], &[0.3, 0.2], None).is_none());
+        let good = [pts[1], pts[2], pts[4]];
+        assert!(chain_fit_error(&good, &[0.3, 0.2], Some(1000.0)).unwrap() < 1e-12);
+        let bad = [pts[1], pts[2], pts[0]];
+        assert!(chain_fit_error(&bad, &[0.3, 0.2], Some(1000.0)).unwrap() > 0.1);
     }
 
     #[test]

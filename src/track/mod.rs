@@ -249,6 +249,8 @@ pub struct Tracker {
     gate_px: f64,
     /// median distance from a target to its nearest neighbour, first frame
     spacing_px: f64,
+    /// with an arm: the links as slot pairs and their first-frame lengths
+    links: Vec<(usize, usize, f64)>,
     frames: Vec<u64>,
     times_s: Vec<f64>,
     /// per frame, per slot (empty before initialisation)
@@ -266,6 +268,7 @@ impl Tracker {
             slots: Vec::new(),
             gate_px: 0.0,
             spacing_px: 0.0,
+            links: Vec::new(),
             frames: Vec::new(),
             times_s: Vec::new(),
             history: Vec::new(),
@@ -349,7 +352,7 @@ impl Tracker {
                     self.history.push(Vec::new());
                     return Ok(Vec::new());
                 }
-                if det.targets.len() == want {
+                if det.targets.len() == want && self.fits_the_chain(&det.targets) {
                     let row = self.initialise(det, det.targets.clone());
                     self.history.push(row);
                     return self.last_row();
@@ -365,6 +368,19 @@ impl Tracker {
         let row = self.step(det)?;
         self.history.push(row);
         self.last_row()
+    }
+
+    /// With an arm: do these detections make the chain (every link within
+    /// 10 % of its length)? A hidden target and a stray blob in the first
+    /// frame would otherwise start a wrong track. Without an arm: yes.
+    fn fits_the_chain(&self, d: &[Detection]) -> bool {
+        match &self.cfg.link_lengths_m {
+            Some(l) if l.len() + 1 == d.len() => {
+                let p: Vec<[f64; 2]> = d.iter().map(|t| [t.x_px, t.y_px]).collect();
+                identity::chain_fit_error(&p, l, self.cfg.scale_px_per_m).is_none_or(|e| e < 0.1)
+            }
+            _ => true,
+        }
     }
 
     fn last_row(&self) -> Result<Vec<TrackPoint>> {
@@ -471,6 +487,21 @@ impl Tracker {
             })
             .collect();
         self.spacing_px = median_nn_distance(&pts);
+        // with an arm: which slots the links join (best chain ordering of the
+        // first frame), and how long they are
+        self.links.clear();
+        if let Some(l) = &self.cfg.link_lengths_m {
+            let slot_pts: Vec<[f64; 2]> = order.iter().map(|&i| pts[i]).collect();
+            if l.len() + 1 == slot_pts.len() {
+                if let Some(o) = identity::best_chain_order(&slot_pts, l, self.cfg.scale_px_per_m) {
+                    for w in o.windows(2) {
+                        let (a, b) = (slot_pts[w[0]], slot_pts[w[1]]);
+                        self.links
+                            .push((w[0], w[1], (a[0] - b[0]).hypot(a[1] - b[1])));
+                    }
+                }
+            }
+        }
         self.gate_px = match self.cfg.gate_px {
             Some(g) => g,
             None => {
@@ -560,6 +591,46 @@ impl Tracker {
             .collect()
     }
 
+    /// The links are rigid: a matched pair of linked targets whose distance
+    /// is off its first-frame length by more than max(5 px, 5 %) holds a
+    /// wrong detection (a stray blob taken for a hidden target). The target
+    /// with the most such links (then the larger assignment cost) is left
+    /// unmatched, until no link is broken.
+    fn enforce_links(
+        &self,
+        a: &mut [Option<usize>],
+        cost: &[f64],
+        m: usize,
+        cand: &[usize],
+        det: &FrameDetections,
+    ) {
+        if self.links.is_empty() {
+            return;
+        }
+        loop {
+            let mut broken = vec![0usize; a.len()];
+            for &(i, j, len) in &self.links {
+                if let (Some(ai), Some(aj)) = (a[i], a[j]) {
+                    let (p, q) = (&det.targets[cand[ai]], &det.targets[cand[aj]]);
+                    let d = (p.x_px - q.x_px).hypot(p.y_px - q.y_px);
+                    if (d - len).abs() > (0.05 * len).max(5.0) {
+                        broken[i] += 1;
+                        broken[j] += 1;
+                    }
+                }
+            }
+            let worst = (0..a.len()).filter(|&i| broken[i] > 0).max_by(|&x, &y| {
+                let cx = a[x].map_or(0.0, |j| cost[x * m + j]);
+                let cy = a[y].map_or(0.0, |j| cost[y * m + j]);
+                broken[x].cmp(&broken[y]).then(cx.total_cmp(&cy))
+            });
+            match worst {
+                Some(i) => a[i] = None,
+                None => return,
+            }
+        }
+    }
+
     fn step(&mut self, det: &FrameDetections) -> Result<Vec<TrackPoint>> {
         let frame = det.frame;
         let n = self.slots.len();
@@ -591,7 +662,8 @@ impl Tracker {
             }
         }
         let gates_sq: Vec<f64> = gates.iter().map(|g| g * g).collect();
-        let a = assign::gated_assignment(&cost, n, m, &gates_sq)?;
+        let mut a = assign::gated_assignment(&cost, n, m, &gates_sq)?;
+        self.enforce_links(&mut a, &cost, m, &cand, det);
         let mut row = Vec::with_capacity(n);
         for (i, slot) in self.slots.iter_mut().enumerate() {
             match a[i] {
