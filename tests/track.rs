@@ -703,7 +703,8 @@ fn output_files_have_the_documented_columns() {
     let pa = dir.path().join("angles.csv");
     write_angles_csv(&pa, &ja).unwrap();
     let text = std::fs::read_to_string(&pa).unwrap();
-    assert!(text.starts_with("frame,time_s,q1_rad,q2_rad,q3_rad\n0,0.000000,,,\n1,0.034483,"));
+    assert!(text
+        .starts_with("frame,time_s,q1_rad,q2_rad,q3_rad,flag\n0,0.000000,,,,missing\n1,0.034483,"));
     let chain = modecap::kinematics::angles::chain_px_from_tracks(&tracks, None);
     let lengths = link_length_check(&tracks.frames, &chain, 1.0);
     let pj = dir.path().join("posture.json");

@@ -8,7 +8,7 @@
 //!
 //! Writes, atomically: `DIR/tracks.csv` (`frame,time_s,target,x_px,y_px`
 //! [`,x_m,y_m` when the rig gives a scale]`,flag`), and with an `[arm]`
-//! `DIR/angles.csv` (`frame,time_s,q1_rad,...`) and `DIR/posture.json`
+//! `DIR/angles.csv` (`frame,time_s,q1_rad,...,flag`) and `DIR/posture.json`
 //! (`posture_deg`, `link_length_spread_px`, ...). World coordinates and
 //! angles use the undistorted centroids when `[camera] distortion_file` is
 //! given; the world origin is `[camera] origin_px`, else the base pivot

@@ -116,6 +116,9 @@ pub struct JointAngles {
     pub posture_deg: Vec<f64>,
     /// `q_rad[joint][k]` = angle - Q.
     pub q_rad: Vec<Vec<f64>>,
+    /// Frames whose angles use an interpolated point (set by
+    /// [`angles_from_tracks`]; all false from [`joint_angles`]).
+    pub interpolated: Vec<bool>,
 }
 
 /// Joint angles from chain points per frame (`chain_m[k]` = the n + 1 world
@@ -175,6 +178,7 @@ pub fn joint_angles(
         angle_rad,
         posture_deg,
         q_rad,
+        interpolated: vec![false; frames.len()],
     })
 }
 
@@ -273,11 +277,19 @@ pub fn angles_from_tracks(
         .into_iter()
         .map(|c| c.into_iter().map(|p| camera.image_to_world(p)).collect())
         .collect();
-    joint_angles(&tracks.frames, &tracks.times_s, &chain_m)
+    let mut ja = joint_angles(&tracks.frames, &tracks.times_s, &chain_m)?;
+    for (k, f) in ja.interpolated.iter_mut().enumerate() {
+        *f = tracks.points.iter().any(|t| {
+            t.get(k)
+                .is_some_and(|p| p.flag == crate::track::PointFlag::Interpolated)
+        });
+    }
+    Ok(ja)
 }
 
-/// Write `angles.csv` atomically: `frame,time_s,q1_rad,...,qn_rad` (q = angle
-/// - Q; empty where unknown).
+/// Write `angles.csv` atomically: `frame,time_s,q1_rad,...,qn_rad,flag` (q =
+/// angle - Q; empty where unknown; flag `measured`, or `interpolated` when a
+/// target of the frame was interpolated across a gap, or `missing`).
 pub fn write_angles_csv(path: &std::path::Path, angles: &JointAngles) -> Result<()> {
     use std::io::Write;
     crate::io::write_atomic_with(path, |w| {
@@ -285,7 +297,7 @@ pub fn write_angles_csv(path: &std::path::Path, angles: &JointAngles) -> Result<
         for j in 0..angles.q_rad.len() {
             write!(w, ",q{}_rad", j + 1)?;
         }
-        writeln!(w)?;
+        writeln!(w, ",flag")?;
         for (k, (f, t)) in angles.frames.iter().zip(&angles.times_s).enumerate() {
             write!(w, "{f},{t:.6}")?;
             for q in &angles.q_rad {
@@ -296,7 +308,14 @@ pub fn write_angles_csv(path: &std::path::Path, angles: &JointAngles) -> Result<
                     write!(w, ",")?;
                 }
             }
-            writeln!(w)?;
+            let flag = if angles.q_rad.iter().any(|q| !q[k].is_finite()) {
+                "missing"
+            } else if angles.interpolated.get(k).copied().unwrap_or(false) {
+                "interpolated"
+            } else {
+                "measured"
+            };
+            writeln!(w, ",{flag}")?;
         }
         Ok(())
     })
