@@ -112,7 +112,8 @@ pub struct JointAngles {
     pub times_s: Vec<f64>,
     /// `angle_rad[joint][k]`: the unwrapped angle (NaN where unknown).
     pub angle_rad: Vec<Vec<f64>>,
-    /// Q: the mean of each joint's angle, degrees, in (-180, 180].
+    /// Q: the mean of each joint's angle, degrees, in (-180, 180] (over the
+    /// measured frames when some are interpolated).
     pub posture_deg: Vec<f64>,
     /// `q_rad[joint][k]` = angle - Q.
     pub q_rad: Vec<Vec<f64>>,
