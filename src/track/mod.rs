@@ -247,6 +247,10 @@ pub struct Tracker {
     cfg: TrackerConfig,
     slots: Vec<Slot>,
     gate_px: f64,
+    /// median distance from a target to its nearest neighbour, first frame
+    spacing_px: f64,
+    /// with an arm: the links as slot pairs and their first-frame lengths
+    links: Vec<(usize, usize, f64)>,
     frames: Vec<u64>,
     times_s: Vec<f64>,
     /// per frame, per slot (empty before initialisation)
@@ -263,6 +267,8 @@ impl Tracker {
             cfg,
             slots: Vec::new(),
             gate_px: 0.0,
+            spacing_px: 0.0,
+            links: Vec::new(),
             frames: Vec::new(),
             times_s: Vec::new(),
             history: Vec::new(),
@@ -288,9 +294,11 @@ impl Tracker {
             * (1.0 + self.cfg.gate_growth_per_missed_frame * missed).min(self.cfg.max_gate_factor)
     }
 
-    /// Where to look for each target (by identity) in `frame`; None while not
-    /// initialised or when a target has been lost for longer than the
-    /// memory (search the full frame then).
+    /// Where to look for each target (by identity) in `frame`: a window of
+    /// the gate radius around its constant-velocity prediction. None while
+    /// not initialised or when some target was missed in the last frame
+    /// (search the full frame then). For smooth motion (an arm vibrating);
+    /// a structure shaken by more than the gate per frame needs full frames.
     pub fn search_windows(&self, frame: u64) -> Option<Vec<SearchWindow>> {
         if self.slots.is_empty() {
             return None;
@@ -299,7 +307,10 @@ impl Tracker {
         ids.iter()
             .map(|&s| {
                 let slot = &self.slots[s];
-                if slot.filter.frames_since(frame) > self.cfg.memory_frames {
+                if self
+                    .last_frame
+                    .is_some_and(|lf| slot.filter.last_frame < lf)
+                {
                     return None;
                 }
                 let p = slot.filter.predict(frame);
@@ -341,7 +352,7 @@ impl Tracker {
                     self.history.push(Vec::new());
                     return Ok(Vec::new());
                 }
-                if det.targets.len() == want {
+                if det.targets.len() == want && self.fits_the_chain(&det.targets) {
                     let row = self.initialise(det, det.targets.clone());
                     self.history.push(row);
                     return self.last_row();
@@ -357,6 +368,19 @@ impl Tracker {
         let row = self.step(det)?;
         self.history.push(row);
         self.last_row()
+    }
+
+    /// With an arm: do these detections make the chain (every link within
+    /// 10 % of its length)? A hidden target and a stray blob in the first
+    /// frame would otherwise start a wrong track. Without an arm: yes.
+    fn fits_the_chain(&self, d: &[Detection]) -> bool {
+        match &self.cfg.link_lengths_m {
+            Some(l) if l.len() + 1 == d.len() => {
+                let p: Vec<[f64; 2]> = d.iter().map(|t| [t.x_px, t.y_px]).collect();
+                identity::chain_fit_error(&p, l, self.cfg.scale_px_per_m).is_none_or(|e| e < 0.1)
+            }
+            _ => true,
+        }
     }
 
     fn last_row(&self) -> Result<Vec<TrackPoint>> {
@@ -462,6 +486,22 @@ impl Tracker {
                 s
             })
             .collect();
+        self.spacing_px = median_nn_distance(&pts);
+        // with an arm: which slots the links join (best chain ordering of the
+        // first frame), and how long they are
+        self.links.clear();
+        if let Some(l) = &self.cfg.link_lengths_m {
+            let slot_pts: Vec<[f64; 2]> = order.iter().map(|&i| pts[i]).collect();
+            if l.len() + 1 == slot_pts.len() {
+                if let Some(o) = identity::best_chain_order(&slot_pts, l, self.cfg.scale_px_per_m) {
+                    for w in o.windows(2) {
+                        let (a, b) = (slot_pts[w[0]], slot_pts[w[1]]);
+                        self.links
+                            .push((w[0], w[1], (a[0] - b[0]).hypot(a[1] - b[1])));
+                    }
+                }
+            }
+        }
         self.gate_px = match self.cfg.gate_px {
             Some(g) => g,
             None => {
@@ -483,10 +523,118 @@ impl Tracker {
             .collect()
     }
 
+    /// Predictions by neighbourhood consensus. Targets on one structure move
+    /// together: a building frame shaken by hand moves its top storey by 80 %
+    /// of the dot spacing between two frames, in any direction, so that no
+    /// per-target gate can separate a target from its neighbour. Each
+    /// target's displacement is chosen among hypotheses (its constant-velocity
+    /// prediction, and the offsets to the detections within 0.95 spacing of
+    /// it or of its 4 nearest neighbours) as the translation that brings its
+    /// neighbourhood (targets within 6.5 spacings) closest to detections, each
+    /// term clipped at 0.3 spacing. A shift by one spacing (the alias of a
+    /// regular row of dots) leaves the end of the row without a detection,
+    /// so it loses to the true displacement.
+    fn consensus_predictions(&self, frame: u64, det: &FrameDetections) -> Vec<[f64; 2]> {
+        let n = self.slots.len();
+        let last: Vec<[f64; 2]> = self.slots.iter().map(|s| s.filter.position_px).collect();
+        let cv: Vec<[f64; 2]> = self.slots.iter().map(|s| s.filter.predict(frame)).collect();
+        let s = self.spacing_px;
+        if !(s.is_finite() && s > 0.0) || n < 2 || det.targets.is_empty() {
+            return cv;
+        }
+        let d: Vec<[f64; 2]> = det.targets.iter().map(|t| [t.x_px, t.y_px]).collect();
+        let dist2 = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2);
+        let reach2 = (0.95 * s).powi(2);
+        // each slot's own hypotheses: displacement vectors
+        let own: Vec<Vec<[f64; 2]>> = (0..n)
+            .map(|i| {
+                let mut h = vec![[cv[i][0] - last[i][0], cv[i][1] - last[i][1]]];
+                for p in &d {
+                    if dist2(*p, last[i]) <= reach2 || dist2(*p, cv[i]) <= reach2 {
+                        h.push([p[0] - last[i][0], p[1] - last[i][1]]);
+                    }
+                }
+                h
+            })
+            .collect();
+        let clip2 = (0.3 * s).powi(2);
+        let hood2 = (6.5 * s).powi(2);
+        (0..n)
+            .map(|i| {
+                let mut by_dist: Vec<(f64, usize)> =
+                    (0..n).map(|j| (dist2(last[i], last[j]), j)).collect();
+                by_dist.sort_by(|a, b| a.0.total_cmp(&b.0));
+                let hood: Vec<usize> = by_dist
+                    .iter()
+                    .filter(|(d2, _)| *d2 <= hood2)
+                    .map(|(_, j)| *j)
+                    .collect();
+                let v0 = own[i][0];
+                let mut best = (f64::INFINITY, f64::INFINITY, v0);
+                for &(_, k) in by_dist.iter().take(5) {
+                    for v in &own[k] {
+                        let cost: f64 = hood
+                            .iter()
+                            .map(|&j| {
+                                let q = [last[j][0] + v[0], last[j][1] + v[1]];
+                                d.iter().map(|p| dist2(*p, q)).fold(clip2, f64::min)
+                            })
+                            .sum();
+                        let tie = dist2(*v, v0);
+                        if cost < best.0 - 1e-9 || (cost <= best.0 + 1e-9 && tie < best.1) {
+                            best = (cost, tie, *v);
+                        }
+                    }
+                }
+                [last[i][0] + best.2[0], last[i][1] + best.2[1]]
+            })
+            .collect()
+    }
+
+    /// The links are rigid: a matched pair of linked targets whose distance
+    /// is off its first-frame length by more than max(5 px, 5 %) holds a
+    /// wrong detection (a stray blob taken for a hidden target). The target
+    /// with the most such links (then the larger assignment cost) is left
+    /// unmatched, until no link is broken.
+    fn enforce_links(
+        &self,
+        a: &mut [Option<usize>],
+        cost: &[f64],
+        m: usize,
+        cand: &[usize],
+        det: &FrameDetections,
+    ) {
+        if self.links.is_empty() {
+            return;
+        }
+        loop {
+            let mut broken = vec![0usize; a.len()];
+            for &(i, j, len) in &self.links {
+                if let (Some(ai), Some(aj)) = (a[i], a[j]) {
+                    let (p, q) = (&det.targets[cand[ai]], &det.targets[cand[aj]]);
+                    let d = (p.x_px - q.x_px).hypot(p.y_px - q.y_px);
+                    if (d - len).abs() > (0.05 * len).max(5.0) {
+                        broken[i] += 1;
+                        broken[j] += 1;
+                    }
+                }
+            }
+            let worst = (0..a.len()).filter(|&i| broken[i] > 0).max_by(|&x, &y| {
+                let cx = a[x].map_or(0.0, |j| cost[x * m + j]);
+                let cy = a[y].map_or(0.0, |j| cost[y * m + j]);
+                broken[x].cmp(&broken[y]).then(cx.total_cmp(&cy))
+            });
+            match worst {
+                Some(i) => a[i] = None,
+                None => return,
+            }
+        }
+    }
+
     fn step(&mut self, det: &FrameDetections) -> Result<Vec<TrackPoint>> {
         let frame = det.frame;
         let n = self.slots.len();
-        let preds: Vec<[f64; 2]> = self.slots.iter().map(|s| s.filter.predict(frame)).collect();
+        let preds = self.consensus_predictions(frame, det);
         let gates: Vec<f64> = self
             .slots
             .iter()
@@ -514,7 +662,8 @@ impl Tracker {
             }
         }
         let gates_sq: Vec<f64> = gates.iter().map(|g| g * g).collect();
-        let a = assign::gated_assignment(&cost, n, m, &gates_sq)?;
+        let mut a = assign::gated_assignment(&cost, n, m, &gates_sq)?;
+        self.enforce_links(&mut a, &cost, m, &cand, det);
         let mut row = Vec::with_capacity(n);
         for (i, slot) in self.slots.iter_mut().enumerate() {
             match a[i] {
@@ -760,18 +909,14 @@ mod tests {
         let w = t.search_windows(4).unwrap();
         assert!((w[0].x_px - 112.0).abs() < 1e-9 && (w[0].y_px - 100.0).abs() < 1e-9);
         assert!((w[0].radius_px - 0.45 * 300.0).abs() < 1e-9);
-        // target 1 disappears: its window grows, then it is lost
-        for f in 4..8u64 {
+        // a dropped frame (4) is no miss: windows are still offered for 5
+        assert!(t.search_windows(5).is_some());
+        // target 1 disappears: full frames until it is back
+        for f in 4..12u64 {
             t.push(&frame(f, vec![det(100.0 + 3.0 * f as f64, 100.0)]))
                 .unwrap();
+            assert!(t.search_windows(f + 1).is_none());
         }
-        let w = t.search_windows(8).unwrap();
-        assert!(w[1].radius_px > 0.45 * 300.0);
-        for f in 8..12u64 {
-            t.push(&frame(f, vec![det(100.0 + 3.0 * f as f64, 100.0)]))
-                .unwrap();
-        }
-        assert!(t.search_windows(12).is_none());
         // it comes back where it was: same identity, the long gap stays missing
         let row = t
             .push(&frame(12, vec![det(400.5, 100.0), det(136.0, 100.0)]))
