@@ -122,17 +122,64 @@ fn identify_angles(
     opts: &AnalyzeOptions,
     n_modes: usize,
     source: &Path,
+    warnings: &mut Vec<String>,
 ) -> Result<Measured> {
+    // samples whose time does not move forward cannot be placed in time:
+    // leave them out of the fit and say which
+    let mut keep = vec![true; angles.times_s.len()];
+    let mut last = f64::NEG_INFINITY;
+    let mut backwards = Vec::new();
+    for (k, &t) in angles.times_s.iter().enumerate() {
+        if t.is_finite() && t > last {
+            last = t;
+        } else {
+            keep[k] = false;
+            backwards.push(angles.frames.get(k).copied().unwrap_or(k as u64));
+        }
+    }
+    if !backwards.is_empty() {
+        warnings.push(format!(
+            "{} frame(s) whose time goes backwards or repeats were left out of the modal fit: frames {:?}",
+            backwards.len(),
+            &backwards[..backwards.len().min(20)]
+        ));
+    }
+    let pick = |v: &[f64]| -> Vec<f64> {
+        v.iter()
+            .zip(&keep)
+            .filter(|(_, k)| **k)
+            .map(|(x, _)| *x)
+            .collect()
+    };
+    let interpolated: Vec<bool> = angles
+        .interpolated
+        .iter()
+        .zip(&keep)
+        .filter(|(_, k)| **k)
+        .map(|(x, _)| *x)
+        .collect();
     let record = Record {
         source: source.to_path_buf(),
-        time_s: angles.times_s.clone(),
+        time_s: pick(&angles.times_s),
         channels: angles
             .q_rad
             .iter()
             .enumerate()
             .map(|(j, q)| Channel {
                 name: format!("q{}_rad", j + 1),
-                values: q.clone(),
+                // bridged (interpolated) points are a guess, not a
+                // measurement: the fit runs on the measured samples only
+                values: pick(q)
+                    .into_iter()
+                    .enumerate()
+                    .map(|(k, v)| {
+                        if interpolated.get(k).copied().unwrap_or(false) {
+                            f64::NAN
+                        } else {
+                            v
+                        }
+                    })
+                    .collect(),
             })
             .collect(),
     };
@@ -294,7 +341,20 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
     }
 
     // ---- modal identification ------------------------------------------------
-    let measured = identify_angles(&angles, opts, n, &opts.input)?;
+    let timing = &stats.timing;
+    if timing.dropped_frames > 0 {
+        warnings.push(format!(
+            "{} dropped frame(s) (gaps in the frame numbers); the fit uses the real sample times",
+            timing.dropped_frames
+        ));
+    }
+    if timing.duplicates > 0 || timing.non_monotonic > 0 {
+        warnings.push(format!(
+            "timestamps: {} repeated and {} going backwards",
+            timing.duplicates, timing.non_monotonic
+        ));
+    }
+    let measured = identify_angles(&angles, opts, n, &opts.input, &mut warnings)?;
     let modal_json = serde_json::to_string_pretty(&measured.modal)
         .map_err(|e| Error::invalid(format!("modes.json: {e}")))?;
     crate::io::write_atomic(
@@ -489,7 +549,6 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
     }
 
     // ---- the report ---------------------------------------------------------------
-    let timing = &stats.timing;
     let report = Report {
         input: opts.input.display().to_string(),
         rig: opts.rig.display().to_string(),
@@ -523,9 +582,6 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
         method: measured.modal.method.clone(),
         segment_s: seg,
     };
-    if timing.dropped_frames > 0 {
-        // keep the report's own warning list complete
-    }
     let md = crate::report::markdown::render(&report);
     crate::io::write_atomic(&opts.out_dir.join("report.md"), md.as_bytes())?;
     let html = crate::report::html::render(&report, &fig);

@@ -81,8 +81,14 @@ mod tests {
         // 4 s; the envelope wanders but never builds up
         let t: Vec<f64> = (0..116).map(|i| i as f64 / 29.0).collect();
         let decay = |t: f64| (-0.0175 * 2.0 * PI * t).exp();
-        let q1: Vec<f64> = t.iter().map(|&t| 0.05 * decay(t) * (2.0 * PI * 0.912 * t).cos()).collect();
-        let q2: Vec<f64> = t.iter().map(|&t| 0.03 * decay(t) * (2.0 * PI * 1.586 * t).cos()).collect();
+        let q1: Vec<f64> = t
+            .iter()
+            .map(|&t| 0.05 * decay(t) * (2.0 * PI * 0.912 * t).cos())
+            .collect();
+        let q2: Vec<f64> = t
+            .iter()
+            .map(|&t| 0.03 * decay(t) * (2.0 * PI * 1.586 * t).cos())
+            .collect();
         assert_eq!(free_decay_start(&t, &[&q1, &q2], 0.912), 0.0);
         // the same from the bundled twin recording's true angles (0.05 and
         // 0.03 rad with the nonlinear terms): the first 4 s, 116 frames

@@ -217,6 +217,16 @@ fn header_dimensions(p: &Path) -> Result<(u32, u32)> {
         .map_err(|e| Error::input(p, e.to_string()))
 }
 
+/// A JPEG (SOI marker first) without an EOI marker (FF D9) near its end.
+fn jpeg_is_truncated(bytes: &[u8]) -> bool {
+    if !bytes.starts_with(&[0xFF, 0xD8]) {
+        return false;
+    }
+    // some writers pad after EOI; look in the last 64 bytes
+    let tail = &bytes[bytes.len().saturating_sub(64)..];
+    !tail.windows(2).any(|w| w == [0xFF, 0xD9])
+}
+
 /// Decode one file into the chosen channel, checking its size first.
 pub fn decode_file(
     p: &Path,
@@ -229,7 +239,16 @@ pub fn decode_file(
         frame,
         message: m,
     };
-    let (w, h) = header_dimensions(p).map_err(|e| ferr(format!("cannot read: {e}")))?;
+    // one read of the file: header, truncation check and decode from memory
+    let bytes = std::fs::read(p).map_err(|e| ferr(format!("cannot read: {e}")))?;
+    let reader = || {
+        image::ImageReader::new(std::io::Cursor::new(&bytes[..]))
+            .with_guessed_format()
+            .map_err(|e| ferr(e.to_string()))
+    };
+    let (w, h) = reader()?
+        .into_dimensions()
+        .map_err(|e| ferr(format!("cannot read: {e}")))?;
     check_dimensions(p, frame, w, h, opts)?;
     if let Some((ew, eh)) = expect {
         if (w, h) != (ew, eh) {
@@ -238,10 +257,14 @@ pub fn decode_file(
             )));
         }
     }
-    let mut r = image::ImageReader::open(p)
-        .map_err(|e| ferr(e.to_string()))?
-        .with_guessed_format()
-        .map_err(|e| ferr(e.to_string()))?;
+    if jpeg_is_truncated(&bytes) {
+        // the JPEG decoder fills a cut-off image with grey and says nothing:
+        // that would be a silently wrong frame
+        return Err(ferr(
+            "truncated JPEG (no end-of-image marker): the file was cut off".into(),
+        ));
+    }
+    let mut r = reader()?;
     let mut limits = image::Limits::default();
     limits.max_image_width = Some(opts.max_side_px);
     limits.max_image_height = Some(opts.max_side_px);
@@ -313,5 +336,32 @@ mod tests {
                 .map(PathBuf::from)
                 .collect::<Vec<_>>()
         );
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod truncation_tests {
+    use super::*;
+
+    #[test]
+    fn a_cut_off_jpeg_is_a_skipped_frame_not_a_grey_one() {
+        let dir = tempfile::tempdir().unwrap();
+        let img = image::GrayImage::from_fn(64, 48, |x, y| image::Luma([(x * 3 + y) as u8]));
+        let p = dir.path().join("frame_000001.jpg");
+        img.save(&p).unwrap();
+        let whole = std::fs::read(&p).unwrap();
+        assert!(!jpeg_is_truncated(&whole));
+        assert!(decode_file(&p, 1, Some((64, 48)), &SourceOptions::default()).is_ok());
+        std::fs::write(&p, &whole[..whole.len() * 2 / 3]).unwrap();
+        let e = decode_file(&p, 1, Some((64, 48)), &SourceOptions::default()).unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.contains("frame_000001.jpg")
+                && msg.contains("frame 1")
+                && msg.contains("truncated"),
+            "{msg}"
+        );
+        assert!(!jpeg_is_truncated(b"\\x89PNG not a jpeg"));
     }
 }
