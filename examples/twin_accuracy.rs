@@ -2,6 +2,8 @@
 //! Run with `scripts/twin-accuracy` (release build). Prints one line per case
 //! and the worst figure against each target.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // a measurement script: failing loudly is right
+
 use modecap::analyze::{analyze, AnalyzeOptions};
 use modecap::modal::records::{read_record, ReadOptions};
 use modecap::modal::{identify, ModalOptions};
