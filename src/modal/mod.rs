@@ -561,7 +561,15 @@ pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
             match l.fundamentals.first() {
                 Some(p) => {
                     let chans: Vec<&[f64]> = gc.iter().map(|c| c.as_slice()).collect();
-                    segment::free_decay_start(&g, &chans, p.freq_hz)
+                    let start = segment::free_decay_start(&g, &chans, p.freq_hz);
+                    // a "free decay" of fewer than ten periods of the dominant
+                    // line is no decay to analyse (hand excitation that never
+                    // stops, a record that ends at its loudest): use it all
+                    if t_end - start < 10.0 / p.freq_hz {
+                        w0
+                    } else {
+                        start
+                    }
                 }
                 None => t[0],
             }
