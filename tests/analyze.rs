@@ -114,7 +114,10 @@ fn analyze_a_twin_recording_end_to_end() {
     assert!(md.contains("| mode | measured (Hz)"));
     // angles.csv has a row per frame read
     let angles = std::fs::read_to_string(out.join("angles.csv")).unwrap();
-    assert_eq!(angles.lines().next().unwrap(), "frame,time_s,q1_rad,q2_rad");
+    assert_eq!(
+        angles.lines().next().unwrap(),
+        "frame,time_s,q1_rad,q2_rad,flag"
+    );
     assert_eq!(angles.lines().count() as u64, 1 + 291 - dropped);
     assert!(debug.read_dir().unwrap().count() >= 2);
 }

@@ -289,3 +289,106 @@ fn hidden_targets_are_bridged_and_identities_stay_right() {
     }
     assert!(checked > 600);
 }
+
+#[test]
+fn a_target_leaving_the_frame_is_bridged_or_reported_never_swapped() {
+    use modecap::rig::Rig;
+    use modecap::synth::{generate, SynthSpec};
+    let tmp = tempfile::tempdir().unwrap();
+    // the tip sits 208 px above the base pivot: with the pivot at y = 212 px
+    // the tip disk crosses the top edge of the frame as the arm swings
+    let text = std::fs::read_to_string(RIG).unwrap().replacen(
+        "pixels_per_meter = 1000.0",
+        "pixels_per_meter = 1000.0\norigin_px = [200.0, 212.0]",
+        1,
+    );
+    let rig_path = tmp.path().join("edge.toml");
+    std::fs::write(&rig_path, text).unwrap();
+    let rig = Rig::load(&rig_path).unwrap();
+    let mut spec = SynthSpec::new(
+        vec![0.0, 131.38f64.to_radians()],
+        vec![-0.08, 0.0],
+        8.0,
+        29.0,
+    );
+    spec.noise_grey = 2.0;
+    let rec = tmp.path().join("rec");
+    let summary = generate(&rig, &spec, &rec, &|_, _| {}).unwrap();
+    assert!(
+        summary.targets_outside_frame > 0,
+        "the tip never left the frame"
+    );
+    let out = tmp.path().join("out");
+    let o = modecap(&[
+        "analyze",
+        rec.join("frames").to_str().unwrap(),
+        "--rig",
+        rig_path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    if o.status.success() {
+        // never silent: the cut-off disk is bridged, missing, or its biased
+        // centre shows as a jumping link length
+        let w = warnings(&out).join("\n");
+        assert!(w.contains("bridged") || w.contains("missing") || w.contains("link length jumps"), "{w}");
+    } else {
+        // refusing is acceptable only with a message that says why
+        let e = stderr(&o);
+        assert!(e.contains("frame") || e.contains("target"), "{e}");
+        assert!(!out.join("report.json").exists());
+    }
+    // wherever the tip was measured, it is the tip
+    if let Ok(tracks) = std::fs::read_to_string(out.join("tracks.csv")) {
+        let truth = std::fs::read_to_string(rec.join("truth.csv")).unwrap();
+        let mut t = std::collections::HashMap::new();
+        for l in truth.lines().skip(1) {
+            let v: Vec<&str> = l.split(',').collect();
+            t.insert(
+                (v[0].to_string(), v[2].to_string()),
+                (v[3].parse::<f64>().unwrap(), v[4].parse::<f64>().unwrap()),
+            );
+        }
+        for l in tracks.lines().skip(1) {
+            let v: Vec<&str> = l.split(',').collect();
+            if v.last() != Some(&"measured") {
+                continue;
+            }
+            let (x, y): (f64, f64) = (v[3].parse().unwrap(), v[4].parse().unwrap());
+            let (tx, ty) = t[&(v[0].to_string(), v[2].to_string())];
+            // a disk cut by the frame edge has a biased centre, but not by a link length
+            assert!(
+                (x - tx).hypot(y - ty) < 15.0,
+                "frame {} target {}",
+                v[0],
+                v[2]
+            );
+        }
+    }
+}
+
+#[test]
+fn a_stray_time_value_in_a_record_is_refused_not_allocated() {
+    // found by fuzzing (scripts/fuzz, csv_record): one time of 3.4e12 s among
+    // samples 1/29 s apart asked for a 1e14-point grid
+    let tmp = tempfile::tempdir().unwrap();
+    let mut text = String::from("frame,time_s,q1_rad,q2_rad\n");
+    for k in 0..40 {
+        let t = if k == 20 { 3.448e12 } else { k as f64 / 29.0 };
+        text.push_str(&format!(
+            "{k},{t},{},{}\n",
+            0.05 * (k as f64 * 0.2).cos(),
+            0.03 * (k as f64 * 0.35).cos()
+        ));
+    }
+    let p = tmp.path().join("stray.csv");
+    std::fs::write(&p, text).unwrap();
+    let o = modecap(&["modal", p.to_str().unwrap()]);
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(
+        e.contains("stray.csv") && e.trim().lines().count() == 1,
+        "{e}"
+    );
+}

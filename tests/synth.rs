@@ -163,8 +163,13 @@ fn truth_angles_equal_model_simulate_and_truth_csv_is_their_kinematics() {
     let dir = tempfile::tempdir().unwrap();
     let mut spec = decoupling_spec(0.8);
     spec.initial_rad_s = vec![0.02, -0.05];
-    // (a --torque case belongs here too, but `model::simulate` currently
-    // fails with StiffnessDetected whenever a torque is given)
+    // a yoke torque on joint 2 for the first 0.3 s, then free decay
+    spec.torque = Some(modecap::model::simulate::Torque {
+        joint: 1,
+        amplitude_nm: 0.002,
+        frequency_hz: 1.59,
+        duration_s: 0.3,
+    });
     generate(&rig, &spec, dir.path(), &|_, _| {}).unwrap();
 
     // the same inputs, built the way `modecap model simulate` builds them

@@ -523,9 +523,24 @@ pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
     let dt = median(t.windows(2).map(|w| w[1] - w[0]).collect());
     let rate_hz = 1.0 / dt;
     let names: Vec<String> = record.channels.iter().map(|c| c.name.clone()).collect();
-    let uniform = |a: f64, b: f64| -> Vec<f64> {
-        let m = ((b - a) / dt).floor() as usize + 1;
-        (0..m).map(|i| a + i as f64 * dt).collect()
+    // the median-interval grid; a record mostly made of gaps (a stray time
+    // far from the rest) would ask for an absurd grid: refuse it instead
+    let max_grid = 8 * t.len() + 1024;
+    let uniform = |a: f64, b: f64| -> Result<Vec<f64>> {
+        let span = ((b - a) / dt).floor();
+        if !(span.is_finite() && span >= 0.0 && (span as usize) < max_grid) {
+            return Err(Error::input(
+                src,
+                format!(
+                    "{} samples spread over {:.6e} s with a median interval of {dt:.3e} s: \
+                     the record is mostly gaps (a stray time value?)",
+                    t.len(),
+                    b - a
+                ),
+            ));
+        }
+        let m = span as usize + 1;
+        Ok((0..m).map(|i| a + i as f64 * dt).collect())
     };
     let to_grid = |rec: &Record, grid: &[f64]| -> Vec<Vec<f64>> {
         rec.channels
@@ -554,7 +569,7 @@ pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
         None => {
             let whole = record.slice(t[0], t_end);
             let w0 = whole.time_s.first().copied().unwrap_or(t[0]);
-            let g = uniform(w0, *whole.time_s.last().unwrap_or(&t_end));
+            let g = uniform(w0, *whole.time_s.last().unwrap_or(&t_end))?;
             let gc = to_grid(&whole, &g);
             let sp = spectra(&gc, rate_hz);
             let l = lines(sp, &names, g.len() as f64 * dt, Some(1), 1);
@@ -588,7 +603,7 @@ pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
     let a = seg.time_s[0];
     let b = seg.time_s[seg.time_s.len() - 1];
     let duration = b - a + dt;
-    let grid = uniform(a, b);
+    let grid = uniform(a, b)?;
     let grid_ch = to_grid(&seg, &grid);
     for c in &seg.channels {
         let k = c.values.iter().filter(|v| v.is_finite()).count();
