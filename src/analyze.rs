@@ -436,7 +436,7 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
     // the model's response from the measured state at the segment start
     let init: Option<Vec<(f64, f64)>> = q_about_eq
         .iter()
-        .map(|q| local_state(t, q, seg[0], 2.5 / rate))
+        .map(|q| local_state(t, q, seg[0], 5.5 / rate))
         .collect();
     match init {
         Some(init) => {

@@ -110,6 +110,11 @@ fn analyze_a_twin_recording_end_to_end() {
     assert_eq!(frames["read"].as_u64().unwrap(), 291 - dropped);
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
     assert!(html.contains("<svg") && html.contains("data:image/png;base64,"));
+    // the model's response from the measured initial conditions is overlaid
+    assert!(
+        html.contains("q1 model") && html.contains("tip model"),
+        "no simulated overlay"
+    );
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(md.contains("| mode | measured (Hz)"));
     // angles.csv has a row per frame read

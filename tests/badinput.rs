@@ -332,7 +332,10 @@ fn a_target_leaving_the_frame_is_bridged_or_reported_never_swapped() {
         // never silent: the cut-off disk is bridged, missing, or its biased
         // centre shows as a jumping link length
         let w = warnings(&out).join("\n");
-        assert!(w.contains("bridged") || w.contains("missing") || w.contains("link length jumps"), "{w}");
+        assert!(
+            w.contains("bridged") || w.contains("missing") || w.contains("link length jumps"),
+            "{w}"
+        );
     } else {
         // refusing is acceptable only with a message that says why
         let e = stderr(&o);

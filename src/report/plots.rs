@@ -104,6 +104,7 @@ impl LinePlot {
                     .configure_mesh()
                     .x_desc(&self.x_label)
                     .y_desc(&self.y_label)
+                    .y_label_formatter(&|v| format!("{v:.0e}"))
                     .draw()
                     .map_err(plot_err)?;
                 for (i, s) in self.series.iter().enumerate() {
