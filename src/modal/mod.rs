@@ -333,11 +333,17 @@ fn lines(
         }
     }
     let lobe_hz = 2.0 / duration_s.max(1e-9);
-    // Peaks per channel (each normalised to its own largest line), then the
-    // union: two modes that dominate different channels stay apart even
-    // when their lobes overlap in a short record (thesis arm, 4 s: 0.91 and
-    // 1.59 Hz are 1.35 lobes apart).
-    let mut peaks: Vec<spectrum::Peak> = Vec::new();
+    // significance: well above the combined spectrum's median level
+    let floor = median(comb.amplitude[lo_bin.min(len)..].to_vec());
+    let significant = |p: &spectrum::Peak| p.amplitude > 20.0 * floor && p.freq_hz > 1.5 * lobe_hz;
+    let mut peaks: Vec<spectrum::Peak> = spectrum::find_peaks(&comb, 0.01, 1.5 * lobe_hz, 16)
+        .into_iter()
+        .filter(|p| significant(p))
+        .collect();
+    // Plus each channel's own strong lines (at least 0.2 of its largest): two
+    // modes that dominate different channels stay apart even when their lobes
+    // merge in the combined spectrum of a short record (thesis arm, 4 s:
+    // 0.91 and 1.59 Hz are 1.35 lobes apart).
     for s in &spectra {
         let top = s.amplitude[lo_bin.min(len)..]
             .iter()
@@ -348,18 +354,13 @@ fn lines(
             freq_hz: s.freq_hz.clone(),
             amplitude: s.amplitude.iter().map(|a| a / top).collect(),
         };
-        let floor = median(norm.amplitude[lo_bin.min(len)..].to_vec());
-        for p in spectrum::find_peaks(&norm, 0.01, 1.5 * lobe_hz, 16) {
-            if !(p.amplitude > 20.0 * floor && p.freq_hz > 1.5 * lobe_hz) {
-                continue;
-            }
-            match peaks
-                .iter_mut()
-                .find(|q| (q.freq_hz - p.freq_hz).abs() < 0.5 * lobe_hz)
+        for p in spectrum::find_peaks(&norm, 0.2, 1.5 * lobe_hz, 8) {
+            if significant(&p)
+                && !peaks
+                    .iter()
+                    .any(|q| (q.freq_hz - p.freq_hz).abs() < 0.5 * lobe_hz)
             {
-                Some(q) if q.amplitude >= p.amplitude => {}
-                Some(q) => *q = p,
-                None => peaks.push(p),
+                peaks.push(p);
             }
         }
     }
@@ -869,6 +870,25 @@ pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
         })
         .collect();
     let mut warnings = Vec::new();
+    // A line strong enough to be picked (>= 1 % of the strongest in the
+    // spectrum of the resampled grid) whose fitted amplitude on the real
+    // samples is a hundred times below the strongest mode was an artifact of
+    // the resampling (a gap filled across): not a mode.
+    if opts.modes.is_none() && modes.len() > 1 {
+        let strongest = modes.iter().map(|m| m.amplitude.abs()).fold(0.0, f64::max);
+        let before = modes.len();
+        let (kept, dropped): (Vec<ModeEstimate>, Vec<ModeEstimate>) = modes
+            .into_iter()
+            .partition(|m| m.amplitude.abs() >= 0.01 * strongest);
+        modes = kept;
+        for m in &dropped {
+            warnings.push(format!(
+                "a spectral line at {:.4} Hz has a fitted amplitude of {:.2e}, under 1 % of the strongest mode's: an artifact of gaps in the record, not a mode",
+                m.frequency_hz, m.amplitude
+            ));
+        }
+        debug_assert!(modes.len() + dropped.len() == before);
+    }
     for (c, name) in names.iter().enumerate() {
         let ratio = fitted.residual_std[c] / noise[c];
         if ratio > 2.0 {
