@@ -223,3 +223,37 @@ fn batch_goes_on_past_a_bad_recording_and_skips_finished_work() {
     let m = std::fs::read_to_string(merged.join("summary.csv")).unwrap();
     assert!(m.contains("good,") && m.contains("bad,"));
 }
+
+#[test]
+fn demo_records_a_twin_and_reports_on_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("demo");
+    let o = modecap(&[
+        "demo",
+        "--out",
+        out.to_str().unwrap(),
+        "--duration-s",
+        "8",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("report:") && stdout.contains("truth:"),
+        "{stdout}"
+    );
+    let r = read_json(&out.join("analysis/report.json"));
+    let truth = read_json(&out.join("recording/truth.json"));
+    let modes = r["modes"].as_array().unwrap();
+    assert_eq!(modes.len(), 2);
+    for (m, t) in modes
+        .iter()
+        .zip(truth["model"]["modes"].as_array().unwrap())
+    {
+        let (f, ft) = (
+            m["measured_hz"].as_f64().unwrap(),
+            t["natural_frequency_hz"].as_f64().unwrap(),
+        );
+        assert!(((f - ft) / ft).abs() < 2e-3, "{f} vs {ft}");
+    }
+}
