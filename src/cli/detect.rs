@@ -11,12 +11,11 @@ use anyhow::Context;
 use clap::Args;
 use modecap::detect::{Detector, Reason};
 use modecap::pipeline::{run_detection, DebugFrames, FrameOutcome, PipelineOptions};
-use modecap::progress::Progress;
 use modecap::rig::Rig;
 use modecap::source::{self, SourceOptions};
 use serde::Serialize;
 use std::collections::BTreeMap;
-use std::io::{IsTerminal, Write};
+use std::io::Write;
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
@@ -47,35 +46,6 @@ pub struct DetectArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
-}
-
-struct Bar {
-    bar: Option<indicatif::ProgressBar>,
-}
-
-impl Progress for Bar {
-    fn start(&self, total: Option<u64>) {
-        if let Some(b) = &self.bar {
-            if let Some(t) = total {
-                b.set_length(t);
-            }
-        }
-    }
-    fn advance(&self, n: u64) {
-        if let Some(b) = &self.bar {
-            b.inc(n);
-        }
-    }
-    fn note(&self, message: &str) {
-        if let Some(b) = &self.bar {
-            b.println(message);
-        }
-    }
-    fn finish(&self) {
-        if let Some(b) = &self.bar {
-            b.finish_and_clear();
-        }
-    }
 }
 
 #[derive(Serialize, Default)]
@@ -145,19 +115,7 @@ pub fn run(a: DetectArgs) -> anyhow::Result<i32> {
         std::fs::create_dir_all(d).with_context(|| format!("{}", d.display()))?;
     }
     std::fs::create_dir_all(&a.out).with_context(|| format!("{}", a.out.display()))?;
-    let show = !a.quiet && std::io::stderr().is_terminal();
-    let bar = Bar {
-        bar: show.then(|| {
-            let b = indicatif::ProgressBar::new(0);
-            b.set_style(
-                indicatif::ProgressStyle::with_template(
-                    "{spinner} {pos}/{len} frames {per_sec} eta {eta} {wide_bar}",
-                )
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-            );
-            b
-        }),
-    };
+    let bar = super::progress::TermProgress::new("detect", a.quiet);
     let started = std::time::Instant::now();
     let mut summary = TargetSummary {
         expected_per_frame: detector.config.filter.count,
