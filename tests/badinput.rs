@@ -69,6 +69,38 @@ fn warnings(out: &Path) -> Vec<String> {
         .collect()
 }
 
+/// Every point `analyze` flagged as measured lies within `tol_px` of its own
+/// target's truth (no identity swap); returns how many were checked.
+fn measured_points_on_truth(rec: &Path, out: &Path, tol_px: f64) -> usize {
+    let truth = std::fs::read_to_string(rec.join("truth.csv")).unwrap();
+    let mut t = std::collections::HashMap::new();
+    for l in truth.lines().skip(1) {
+        let v: Vec<&str> = l.split(',').collect();
+        t.insert(
+            (v[0].to_string(), v[2].to_string()),
+            (v[3].parse::<f64>().unwrap(), v[4].parse::<f64>().unwrap()),
+        );
+    }
+    let tracks = std::fs::read_to_string(out.join("tracks.csv")).unwrap();
+    let mut checked = 0;
+    for l in tracks.lines().skip(1) {
+        let v: Vec<&str> = l.split(',').collect();
+        if v.last() != Some(&"measured") {
+            continue;
+        }
+        let (x, y): (f64, f64) = (v[3].parse().unwrap(), v[4].parse().unwrap());
+        let (tx, ty) = t[&(v[0].to_string(), v[2].to_string())];
+        assert!(
+            (x - tx).hypot(y - ty) < tol_px,
+            "frame {} target {}",
+            v[0],
+            v[2]
+        );
+        checked += 1;
+    }
+    checked
+}
+
 #[test]
 fn missing_and_empty_inputs_are_fatal_and_named() {
     let tmp = tempfile::tempdir().unwrap();
@@ -261,32 +293,7 @@ fn hidden_targets_are_bridged_and_identities_stay_right() {
     let w = warnings(&out).join("\n");
     assert!(w.contains("bridged"), "{w}");
     // every measured point lies on its own truth (no identity swap)
-    let truth = std::fs::read_to_string(rec.join("truth.csv")).unwrap();
-    let mut t = std::collections::HashMap::new();
-    for l in truth.lines().skip(1) {
-        let v: Vec<&str> = l.split(',').collect();
-        t.insert(
-            (v[0].to_string(), v[2].to_string()),
-            (v[3].parse::<f64>().unwrap(), v[4].parse::<f64>().unwrap()),
-        );
-    }
-    let tracks = std::fs::read_to_string(out.join("tracks.csv")).unwrap();
-    let mut checked = 0;
-    for l in tracks.lines().skip(1) {
-        let v: Vec<&str> = l.split(',').collect();
-        if v.last() != Some(&"measured") {
-            continue;
-        }
-        let (x, y): (f64, f64) = (v[3].parse().unwrap(), v[4].parse().unwrap());
-        let (tx, ty) = t[&(v[0].to_string(), v[2].to_string())];
-        assert!(
-            (x - tx).hypot(y - ty) < 1.0,
-            "frame {} target {}",
-            v[0],
-            v[2]
-        );
-        checked += 1;
-    }
+    let checked = measured_points_on_truth(&rec, &out, 1.0);
     assert!(checked > 600);
 }
 
@@ -342,32 +349,10 @@ fn a_target_leaving_the_frame_is_bridged_or_reported_never_swapped() {
         assert!(e.contains("frame") || e.contains("target"), "{e}");
         assert!(!out.join("report.json").exists());
     }
-    // wherever the tip was measured, it is the tip
-    if let Ok(tracks) = std::fs::read_to_string(out.join("tracks.csv")) {
-        let truth = std::fs::read_to_string(rec.join("truth.csv")).unwrap();
-        let mut t = std::collections::HashMap::new();
-        for l in truth.lines().skip(1) {
-            let v: Vec<&str> = l.split(',').collect();
-            t.insert(
-                (v[0].to_string(), v[2].to_string()),
-                (v[3].parse::<f64>().unwrap(), v[4].parse::<f64>().unwrap()),
-            );
-        }
-        for l in tracks.lines().skip(1) {
-            let v: Vec<&str> = l.split(',').collect();
-            if v.last() != Some(&"measured") {
-                continue;
-            }
-            let (x, y): (f64, f64) = (v[3].parse().unwrap(), v[4].parse().unwrap());
-            let (tx, ty) = t[&(v[0].to_string(), v[2].to_string())];
-            // a disk cut by the frame edge has a biased centre, but not by a link length
-            assert!(
-                (x - tx).hypot(y - ty) < 15.0,
-                "frame {} target {}",
-                v[0],
-                v[2]
-            );
-        }
+    // wherever the tip was measured, it is the tip; a disk cut by the frame
+    // edge has a biased centre, but not by a link length
+    if out.join("tracks.csv").is_file() {
+        measured_points_on_truth(&rec, &out, 15.0);
     }
 }
 
