@@ -4,34 +4,11 @@ use super::progress::TermProgress;
 use clap::Args;
 use modecap::analyze::{analyze, AnalyzeOptions};
 use modecap::report::Report;
-use std::path::PathBuf;
 
 #[derive(Debug, Args)]
 pub struct AnalyzeArgs {
-    /// Video file, directory of images, or a quoted glob ("frames/*.png").
-    pub input: PathBuf,
-    /// Rig file with [arm], [camera] (scale) and optionally [targets].
-    #[arg(long)]
-    pub rig: PathBuf,
-    /// Output directory (tracks.csv, angles.csv, posture.json, modes.json,
-    /// report.json, report.html, report.md).
-    #[arg(long)]
-    pub out: PathBuf,
-    /// Write annotated debug frames (PNG) into this directory.
-    #[arg(long)]
-    pub debug_frames: Option<PathBuf>,
-    /// Write a debug frame for every N-th frame read.
-    #[arg(long, default_value_t = 1)]
-    pub debug_every: u64,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    pub threads: Option<usize>,
-    /// Frame rate override: time = frame / fps, whatever the source says.
-    #[arg(long)]
-    pub fps: Option<f64>,
-    /// `frame,time_s` CSV with the true frame times.
-    #[arg(long)]
-    pub timestamps: Option<PathBuf>,
+    #[command(flatten)]
+    pub rec: super::common::RecordingArgs,
     /// Analyse from this time (default: where the free decay starts).
     #[arg(long)]
     pub from_s: Option<f64>,
@@ -44,35 +21,25 @@ pub struct AnalyzeArgs {
     /// Predict at this posture (deg) instead of the measured one.
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub posture_deg: Option<Vec<f64>>,
-    /// No progress bar.
-    #[arg(long)]
-    pub quiet: bool,
 }
 
 impl AnalyzeArgs {
     pub fn options(&self) -> anyhow::Result<AnalyzeOptions> {
-        if let Some(f) = self.fps {
-            if !(f.is_finite() && f > 0.0) {
-                anyhow::bail!("--fps: must be a positive number, got {f}");
-            }
-        }
-        if self.debug_every == 0 {
-            anyhow::bail!("--debug-every: must be at least 1");
-        }
+        self.rec.validate()?;
         if let (Some(a), Some(b)) = (self.from_s, self.to_s) {
             if b <= a {
                 anyhow::bail!("--to-s ({b}) must be after --from-s ({a})");
             }
         }
         Ok(AnalyzeOptions {
-            input: self.input.clone(),
-            rig: self.rig.clone(),
-            out_dir: self.out.clone(),
-            debug_frames: self.debug_frames.clone(),
-            debug_every: self.debug_every,
-            threads: self.threads.unwrap_or(0),
-            fps_override: self.fps,
-            timestamps: self.timestamps.clone(),
+            input: self.rec.input.clone(),
+            rig: self.rec.rig.clone(),
+            out_dir: self.rec.out.clone(),
+            debug_frames: self.rec.debug_frames.clone(),
+            debug_every: self.rec.debug_every,
+            threads: self.rec.threads.unwrap_or(0),
+            fps_override: self.rec.fps,
+            timestamps: self.rec.timestamps.clone(),
             from_s: self.from_s,
             to_s: self.to_s,
             modes: self.modes,
@@ -122,7 +89,7 @@ pub fn print_summary(r: &Report) {
 
 pub fn run(a: AnalyzeArgs) -> anyhow::Result<i32> {
     let opts = a.options()?;
-    let progress = TermProgress::new("analyze", a.quiet);
+    let progress = TermProgress::new("analyze", a.rec.quiet);
     let out = analyze(&opts, &progress)?;
     print_summary(&out.report);
     println!("report: {}", out.report_html.display());

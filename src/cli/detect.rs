@@ -20,32 +20,8 @@ use std::path::PathBuf;
 
 #[derive(Debug, Args)]
 pub struct DetectArgs {
-    /// Video file, directory of images, or a quoted glob ("frames/*.png").
-    pub input: PathBuf,
-    /// Rig file ([camera] scale and fps, [targets]).
-    #[arg(long)]
-    pub rig: PathBuf,
-    /// Output directory.
-    #[arg(long)]
-    pub out: PathBuf,
-    /// Write annotated debug frames (PNG) into this directory.
-    #[arg(long)]
-    pub debug_frames: Option<PathBuf>,
-    /// Write a debug frame for every N-th frame read.
-    #[arg(long, default_value_t = 1)]
-    pub debug_every: u64,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    pub threads: Option<usize>,
-    /// Frame rate override: time = frame / fps, whatever the source says.
-    #[arg(long)]
-    pub fps: Option<f64>,
-    /// `frame,time_s` CSV with the true frame times.
-    #[arg(long)]
-    pub timestamps: Option<PathBuf>,
-    /// No progress bar.
-    #[arg(long)]
-    pub quiet: bool,
+    #[command(flatten)]
+    pub rec: super::common::RecordingArgs,
 }
 
 #[derive(Serialize, Default)]
@@ -78,25 +54,19 @@ fn io_err(e: modecap::Error) -> std::io::Error {
 }
 
 pub fn run(a: DetectArgs) -> anyhow::Result<i32> {
-    let rig = Rig::load(&a.rig)?;
-    if let Some(f) = a.fps {
-        if !(f.is_finite() && f > 0.0) {
-            anyhow::bail!("--fps: must be a positive number, got {f}");
-        }
-    }
-    if a.debug_every == 0 {
-        anyhow::bail!("--debug-every: must be at least 1");
-    }
+    let rig = Rig::load(&a.rec.rig)?;
+    a.rec.validate()?;
     let detector = Detector::from_rig(&rig)?;
     let opts = SourceOptions {
         channel: rig.targets_or_default().channel,
-        fps_override: a.fps,
+        fps_override: a.rec.fps,
         fps_default: rig.camera.as_ref().and_then(|c| c.fps),
-        timestamps: a.timestamps.clone(),
+        timestamps: a.rec.timestamps.clone(),
         ..SourceOptions::default()
     };
-    let mut src = source::open(&a.input, &opts)?;
+    let mut src = source::open(&a.rec.input, &opts)?;
     let threads = a
+        .rec
         .threads
         .unwrap_or_else(|| {
             std::thread::available_parallelism()
@@ -106,16 +76,16 @@ pub fn run(a: DetectArgs) -> anyhow::Result<i32> {
         .max(1);
     let popts = PipelineOptions {
         threads,
-        debug: a.debug_frames.as_ref().map(|d| DebugFrames {
+        debug: a.rec.debug_frames.as_ref().map(|d| DebugFrames {
             dir: d.clone(),
-            every: a.debug_every,
+            every: a.rec.debug_every,
         }),
     };
-    if let Some(d) = &a.debug_frames {
+    if let Some(d) = &a.rec.debug_frames {
         std::fs::create_dir_all(d).with_context(|| format!("{}", d.display()))?;
     }
-    std::fs::create_dir_all(&a.out).with_context(|| format!("{}", a.out.display()))?;
-    let bar = super::progress::TermProgress::new("detect", a.quiet);
+    std::fs::create_dir_all(&a.rec.out).with_context(|| format!("{}", a.rec.out.display()))?;
+    let bar = super::progress::TermProgress::new("detect", a.rec.quiet);
     let started = std::time::Instant::now();
     let mut summary = TargetSummary {
         expected_per_frame: detector.config.filter.count,
@@ -123,8 +93,8 @@ pub fn run(a: DetectArgs) -> anyhow::Result<i32> {
         ..TargetSummary::default()
     };
     let mut stats = None;
-    let det_path = a.out.join("detections.csv");
-    let frames_path = a.out.join("frames.csv");
+    let det_path = a.rec.out.join("detections.csv");
+    let frames_path = a.rec.out.join("frames.csv");
     modecap::io::write_atomic_with(&det_path, |dw| {
         modecap::io::write_atomic_with(&frames_path, |fw| {
             writeln!(
@@ -225,16 +195,16 @@ pub fn run(a: DetectArgs) -> anyhow::Result<i32> {
     let stats = stats.context("the run produced no statistics")?;
     let _ = Reason::Surplus;
     let report = Report {
-        input: &a.input,
-        rig: &a.rig,
+        input: &a.rec.input,
+        rig: &a.rec.rig,
         detector: &detector.config,
         stats: &stats,
         targets: summary,
     };
     let json = serde_json::to_string_pretty(&report)?;
-    modecap::io::write_atomic(&a.out.join("detect.json"), json.as_bytes())?;
+    modecap::io::write_atomic(&a.rec.out.join("detect.json"), json.as_bytes())?;
     let el = started.elapsed().as_secs_f64();
-    if !a.quiet {
+    if !a.rec.quiet {
         eprintln!(
             "detect: {} frames read, {} detected, {} skipped, {} targets in {:.1} s ({:.1} frames/s, {threads} threads) -> {}",
             stats.frames_read,
@@ -243,7 +213,7 @@ pub fn run(a: DetectArgs) -> anyhow::Result<i32> {
             report.targets.detections,
             el,
             stats.frames_read as f64 / el.max(1e-9),
-            a.out.display()
+            a.rec.out.display()
         );
         if let Some(m) = stats.timing.measured_fps {
             eprintln!(

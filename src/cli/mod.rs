@@ -4,6 +4,7 @@ mod analyze;
 mod batch;
 #[cfg(feature = "opencv")]
 mod calibrate;
+mod common;
 mod demo;
 mod detect;
 mod modal;

@@ -27,33 +27,11 @@ use modecap::progress::Silent;
 use modecap::rig::Rig;
 use modecap::source::{self, SourceOptions};
 use modecap::track::{debug::draw_tracks, write_tracks_csv, Tracker, TrackerConfig, Tracks};
-use std::path::PathBuf;
 
 #[derive(Debug, Args)]
 pub struct TrackArgs {
-    /// Video file, directory of images, or a quoted glob ("frames/*.png").
-    pub input: PathBuf,
-    /// Rig file ([arm] for joint angles, [camera], [targets]).
-    #[arg(long)]
-    pub rig: PathBuf,
-    /// Output directory.
-    #[arg(long)]
-    pub out: PathBuf,
-    /// Write frames with the identities and links drawn (PNG) here.
-    #[arg(long)]
-    pub debug_frames: Option<PathBuf>,
-    /// Write a debug frame for every N-th frame tracked.
-    #[arg(long, default_value_t = 1)]
-    pub debug_every: u64,
-    /// Worker threads for detection (default: all cores).
-    #[arg(long)]
-    pub threads: Option<usize>,
-    /// Frame rate override: time = frame / fps.
-    #[arg(long)]
-    pub fps: Option<f64>,
-    /// `frame,time_s` CSV with the true frame times.
-    #[arg(long)]
-    pub timestamps: Option<PathBuf>,
+    #[command(flatten)]
+    pub rec: super::common::RecordingArgs,
     /// Detect only around the predictions once the targets are locked.
     #[arg(long)]
     pub windows: bool,
@@ -64,25 +42,15 @@ pub struct TrackArgs {
     /// Frames a target may be missing and still be interpolated.
     #[arg(long, default_value_t = 60)]
     pub memory_frames: u64,
-    /// No summary on stderr.
-    #[arg(long)]
-    pub quiet: bool,
 }
 
 pub fn run(a: TrackArgs) -> anyhow::Result<i32> {
-    let rig = Rig::load(&a.rig)?;
-    if let Some(f) = a.fps {
-        if !(f.is_finite() && f > 0.0) {
-            anyhow::bail!("--fps: must be a positive number, got {f}");
-        }
-    }
+    let rig = Rig::load(&a.rec.rig)?;
+    a.rec.validate()?;
     if let Some(s) = a.max_step_px {
         if !(s.is_finite() && s > 0.0) {
             anyhow::bail!("--max-step-px: must be a positive number, got {s}");
         }
-    }
-    if a.debug_every == 0 {
-        anyhow::bail!("--debug-every: must be at least 1");
     }
     let lens = match rig.camera.as_ref().and_then(|c| c.distortion_file.as_ref()) {
         Some(p) => Some(LensModel::load(rig.resolve(p))?),
@@ -91,9 +59,9 @@ pub fn run(a: TrackArgs) -> anyhow::Result<i32> {
     let detector = Detector::from_rig(&rig)?;
     let opts = SourceOptions {
         channel: rig.targets_or_default().channel,
-        fps_override: a.fps,
+        fps_override: a.rec.fps,
         fps_default: rig.camera.as_ref().and_then(|c| c.fps),
-        timestamps: a.timestamps.clone(),
+        timestamps: a.rec.timestamps.clone(),
         ..SourceOptions::default()
     };
     let mut cfg = TrackerConfig::from_rig(&rig);
@@ -101,7 +69,7 @@ pub fn run(a: TrackArgs) -> anyhow::Result<i32> {
     cfg.memory_frames = a.memory_frames;
     let mut tracker = Tracker::new(cfg);
     let started = std::time::Instant::now();
-    let mut src = source::open(&a.input, &opts)?;
+    let mut src = source::open(&a.rec.input, &opts)?;
     let mut skipped = 0u64;
     if a.windows {
         let radius = detector.config.filter.expected_diameter_px.unwrap_or(20.0);
@@ -136,6 +104,7 @@ pub fn run(a: TrackArgs) -> anyhow::Result<i32> {
         }
     } else {
         let threads = a
+            .rec
             .threads
             .unwrap_or_else(|| {
                 std::thread::available_parallelism()
@@ -162,13 +131,13 @@ pub fn run(a: TrackArgs) -> anyhow::Result<i32> {
     if tracks.target_count() == 0 {
         anyhow::bail!(
             "{}: no frame had the {} targets expected; check [targets] and the detector with `modecap detect`",
-            a.input.display(),
+            a.rec.input.display(),
             rig.expected_target_count()
                 .map(|n| n.to_string())
                 .unwrap_or_else(|| "(any)".into())
         );
     }
-    std::fs::create_dir_all(&a.out).with_context(|| format!("{}", a.out.display()))?;
+    std::fs::create_dir_all(&a.rec.out).with_context(|| format!("{}", a.rec.out.display()))?;
 
     // calibration: origin = [camera] origin_px, else the base pivot (arm)
     let chain_px = chain_px_from_tracks(&tracks, lens.as_ref());
@@ -186,7 +155,7 @@ pub fn run(a: TrackArgs) -> anyhow::Result<i32> {
         .as_ref()
         .and_then(|c| CameraModel::from_rig(c, base_px));
     write_tracks_csv(
-        &a.out.join("tracks.csv"),
+        &a.rec.out.join("tracks.csv"),
         &tracks,
         camera.as_ref(),
         lens.as_ref(),
@@ -209,9 +178,9 @@ pub fn run(a: TrackArgs) -> anyhow::Result<i32> {
         let cam = camera.unwrap_or_else(|| CameraModel::unscaled(rotation, base_px));
         let angles = angles_from_tracks(&tracks, &cam, lens.as_ref())?;
         let lengths = link_length_check(&tracks.frames, &chain_px, 1.0);
-        write_angles_csv(&a.out.join("angles.csv"), &angles)?;
+        write_angles_csv(&a.rec.out.join("angles.csv"), &angles)?;
         let report = PostureReport::new(&angles, &lengths);
-        report.write_json(&a.out.join("posture.json"))?;
+        report.write_json(&a.rec.out.join("posture.json"))?;
         summary.push_str(&format!(
             "; posture {:?} deg; link length spread {:?} px; {} frames with a link-length jump",
             report
@@ -227,15 +196,15 @@ pub fn run(a: TrackArgs) -> anyhow::Result<i32> {
             report.link_length_jump_frames.len()
         ));
     }
-    if let Some(dir) = &a.debug_frames {
+    if let Some(dir) = &a.rec.debug_frames {
         let n = write_debug_frames(&a, &opts, &tracks, dir, with_arm, &detector)?;
         summary.push_str(&format!("; {n} debug frames"));
     }
-    if !a.quiet {
+    if !a.rec.quiet {
         eprintln!(
             "{summary} ({:.1} s) -> {}",
             started.elapsed().as_secs_f64(),
-            a.out.display()
+            a.rec.out.display()
         );
     }
     Ok(0)
@@ -276,7 +245,7 @@ fn write_debug_frames(
         .filter
         .expected_diameter_px
         .map_or(10.0, |d| d / 2.0 + 3.0);
-    let mut src = source::open(&a.input, opts)?;
+    let mut src = source::open(&a.rec.input, opts)?;
     let mut written = 0u64;
     let mut seen = 0u64;
     while let Some(p) = src.next_pending() {
@@ -285,7 +254,7 @@ fn write_debug_frames(
             continue;
         };
         seen += 1;
-        if (seen - 1) % a.debug_every != 0 {
+        if (seen - 1) % a.rec.debug_every != 0 {
             continue;
         }
         let points: Vec<_> = tracks.points.iter().map(|t| t[k]).collect();
