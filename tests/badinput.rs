@@ -349,10 +349,9 @@ fn a_target_leaving_the_frame_is_bridged_or_reported_never_swapped() {
         assert!(e.contains("frame") || e.contains("target"), "{e}");
         assert!(!out.join("report.json").exists());
     }
-    // wherever the tip was measured, it is the tip; a disk cut by the frame
-    // edge has a biased centre, but not by a link length
+    // wherever the tip was measured, it is the whole tip disk, on its truth
     if out.join("tracks.csv").is_file() {
-        measured_points_on_truth(&rec, &out, 15.0);
+        measured_points_on_truth(&rec, &out, 1.0);
     }
 }
 

@@ -142,7 +142,9 @@ impl FilterConfig {
         if m.contrast < min_k {
             return Some(Reason::LowContrast);
         }
-        if m.touches_border && !counted {
+        // a blob cut by the image (or ROI) border has a biased centre: not a
+        // measurement, even when a count asks for the most target-like
+        if m.touches_border {
             return Some(Reason::TouchesBorder);
         }
         None
@@ -210,5 +212,12 @@ mod tests {
         assert_eq!(f.check(&half), None);
         let c = [m(e, 0.98, 0.8), half, m(1.6 * e, 0.5, 0.3)];
         assert_eq!(f.select(&c), vec![true, true, false]);
+        // but a disk cut by the frame edge is never measured, count or not:
+        // its centre is biased towards the inside (the tracker bridges it)
+        let cut = Measures {
+            touches_border: true,
+            ..m(e, 0.98, 0.8)
+        };
+        assert_eq!(f.check(&cut), Some(Reason::TouchesBorder));
     }
 }
