@@ -10,8 +10,8 @@
 //!
 //! ```
 //! use modecap::detect::filter::{score, Measures};
-//! let disk = Measures { area_px: 314.0, circularity: 0.99, contrast: 0.8, touches_border: false };
-//! let bar = Measures { area_px: 314.0, circularity: 0.4, contrast: 0.8, touches_border: false };
+//! let disk = Measures { area_px: 314.0, circularity: 0.99, contrast: 0.8, touches_border: false, cut_by_image_edge: false };
+//! let bar = Measures { area_px: 314.0, circularity: 0.4, contrast: 0.8, touches_border: false, cut_by_image_edge: false };
 //! assert!(score(&disk, Some(314.0)) < score(&bar, Some(314.0)));
 //! ```
 
@@ -89,6 +89,8 @@ pub struct Measures {
     /// Relative contrast, 0..1.
     pub contrast: f64,
     pub touches_border: bool,
+    /// A disk cut by the edge of the image (centre within a radius of it).
+    pub cut_by_image_edge: bool,
 }
 
 /// Target-likeness: 0 for a perfect disk of the expected size; larger is worse.
@@ -142,9 +144,9 @@ impl FilterConfig {
         if m.contrast < min_k {
             return Some(Reason::LowContrast);
         }
-        // a blob cut by the image (or ROI) border has a biased centre: not a
+        // a disk cut by the image edge has a biased centre: not a
         // measurement, even when a count asks for the most target-like
-        if m.touches_border {
+        if m.cut_by_image_edge || (m.touches_border && !counted) {
             return Some(Reason::TouchesBorder);
         }
         None
@@ -181,6 +183,7 @@ mod tests {
             circularity: circ,
             contrast,
             touches_border: false,
+            cut_by_image_edge: false,
         }
     }
 
@@ -216,6 +219,7 @@ mod tests {
         // its centre is biased towards the inside (the tracker bridges it)
         let cut = Measures {
             touches_border: true,
+            cut_by_image_edge: true,
             ..m(e, 0.98, 0.8)
         };
         assert_eq!(f.check(&cut), Some(Reason::TouchesBorder));

@@ -338,16 +338,29 @@ impl Detector {
                 Polarity::Dark => (bg - b.mean_grey()) / bg.max(1.0),
                 Polarity::Light => (b.mean_grey() - bg) / (255.0 - bg).max(1.0),
             };
-            // touching the image (or ROI) border: possibly cut off
+            // touching the image (or ROI, or search window) border: possibly cut off
             let touches = b.bbox.x0 <= rect.x0
                 || b.bbox.y0 <= rect.y0
                 || b.bbox.x1 >= rect.x1
                 || b.bbox.y1 >= rect.y1;
+            // cut off by the edge of the image itself: the blob reaches it and
+            // its centre lies within a target radius of it (a disk merged with
+            // something dark that runs to the edge keeps its centre far inside)
+            let r_target = fcfg
+                .expected_diameter_px
+                .map_or((b.area as f64 / std::f64::consts::PI).sqrt(), |d| 0.5 * d)
+                + 2.0;
+            let (iw, ih) = (img.width(), img.height());
+            let cut = (b.bbox.x0 == 0 && cx < r_target)
+                || (b.bbox.y0 == 0 && cy < r_target)
+                || (b.bbox.x1 >= iw && (iw as f64) - cx < r_target)
+                || (b.bbox.y1 >= ih && (ih as f64) - cy < r_target);
             let m = filter::Measures {
                 area_px: b.area as f64,
                 circularity: b.circularity(),
                 contrast: contrast_rel,
                 touches_border: touches,
+                cut_by_image_edge: cut,
             };
             match fcfg.check(&m) {
                 None => passed.push((i, m)),
