@@ -213,20 +213,13 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
     let arm = rig.arm()?.clone();
     let n = arm.dof();
     let camera_section = rig.camera()?.clone();
-    let targets = rig.targets_or_default();
     std::fs::create_dir_all(&opts.out_dir).map_err(|e| Error::io(&opts.out_dir, e))?;
     let mut warnings: Vec<String> = Vec::new();
 
     // ---- stream: decode -> detect -> track --------------------------------
     let mut source = open(
         &opts.input,
-        &SourceOptions {
-            channel: targets.channel,
-            fps_override: opts.fps_override,
-            fps_default: camera_section.fps,
-            timestamps: opts.timestamps.clone(),
-            ..SourceOptions::default()
-        },
+        &SourceOptions::for_rig(&rig, opts.fps_override, opts.timestamps.clone()),
     )?;
     let detector = Detector::from_rig(&rig)?;
     let mut tracker = Tracker::new(TrackerConfig::from_rig(&rig));

@@ -36,6 +36,18 @@ pub struct RecordingArgs {
 }
 
 impl RecordingArgs {
+    /// `--threads`, or every core.
+    pub fn threads(&self) -> usize {
+        self.threads
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+            .max(1)
+    }
+
+    /// How to read the recording with this rig.
+    pub fn source_options(&self, rig: &modecap::rig::Rig) -> modecap::source::SourceOptions {
+        modecap::source::SourceOptions::for_rig(rig, self.fps, self.timestamps.clone())
+    }
+
     /// Reject values clap cannot: a non-positive rate, a zero debug stride.
     pub fn validate(&self) -> anyhow::Result<()> {
         if let Some(f) = self.fps {

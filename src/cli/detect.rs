@@ -12,7 +12,7 @@ use clap::Args;
 use modecap::detect::{Detector, Reason};
 use modecap::pipeline::{run_detection, DebugFrames, FrameOutcome, PipelineOptions};
 use modecap::rig::Rig;
-use modecap::source::{self, SourceOptions};
+use modecap::source;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -57,23 +57,9 @@ pub fn run(a: DetectArgs) -> anyhow::Result<i32> {
     let rig = Rig::load(&a.rec.rig)?;
     a.rec.validate()?;
     let detector = Detector::from_rig(&rig)?;
-    let opts = SourceOptions {
-        channel: rig.targets_or_default().channel,
-        fps_override: a.rec.fps,
-        fps_default: rig.camera.as_ref().and_then(|c| c.fps),
-        timestamps: a.rec.timestamps.clone(),
-        ..SourceOptions::default()
-    };
+    let opts = a.rec.source_options(&rig);
     let mut src = source::open(&a.rec.input, &opts)?;
-    let threads = a
-        .rec
-        .threads
-        .unwrap_or_else(|| {
-            std::thread::available_parallelism()
-                .map(|n| n.get())
-                .unwrap_or(1)
-        })
-        .max(1);
+    let threads = a.rec.threads();
     let popts = PipelineOptions {
         threads,
         debug: a.rec.debug_frames.as_ref().map(|d| DebugFrames {

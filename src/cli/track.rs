@@ -57,13 +57,7 @@ pub fn run(a: TrackArgs) -> anyhow::Result<i32> {
         None => None,
     };
     let detector = Detector::from_rig(&rig)?;
-    let opts = SourceOptions {
-        channel: rig.targets_or_default().channel,
-        fps_override: a.rec.fps,
-        fps_default: rig.camera.as_ref().and_then(|c| c.fps),
-        timestamps: a.rec.timestamps.clone(),
-        ..SourceOptions::default()
-    };
+    let opts = a.rec.source_options(&rig);
     let mut cfg = TrackerConfig::from_rig(&rig);
     cfg.gate_px = a.max_step_px;
     cfg.memory_frames = a.memory_frames;
@@ -103,15 +97,7 @@ pub fn run(a: TrackArgs) -> anyhow::Result<i32> {
             tracker.push(&det)?;
         }
     } else {
-        let threads = a
-            .rec
-            .threads
-            .unwrap_or_else(|| {
-                std::thread::available_parallelism()
-                    .map(|n| n.get())
-                    .unwrap_or(1)
-            })
-            .max(1);
+        let threads = a.rec.threads();
         let popts = PipelineOptions {
             threads,
             debug: None,

@@ -71,6 +71,24 @@ impl Default for SourceOptions {
     }
 }
 
+impl SourceOptions {
+    /// The options a rig implies (`[targets] channel`, `[camera] fps` as the
+    /// default rate), with the command line's rate override and sidecar.
+    pub fn for_rig(
+        rig: &crate::rig::Rig,
+        fps_override: Option<f64>,
+        timestamps: Option<PathBuf>,
+    ) -> Self {
+        SourceOptions {
+            channel: rig.targets_or_default().channel,
+            fps_override,
+            fps_default: rig.camera.as_ref().and_then(|c| c.fps),
+            timestamps,
+            ..SourceOptions::default()
+        }
+    }
+}
+
 /// What kind of source it is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
