@@ -100,6 +100,7 @@ fn benches(c: &mut Criterion) {
         background: 190.0,
         noise_sigma: 3.0,
         polarity: Polarity::Dark,
+        blob_extent_px: None,
     };
     c.bench_function("centroid_fit_r12", |b| {
         b.iter(|| fit_disk(black_box(&img), &req, &|_, _| PixelClass::Background).unwrap())

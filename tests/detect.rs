@@ -944,6 +944,51 @@ fn real_building_frame_finds_the_28_dots() {
     }
 }
 
+/// During the hand passage of `building-frame` (frames 440-530) the dots
+/// sit on small white patches with dark, smeared surroundings. A fit
+/// stretched into them reported diameters up to 27.5 px (1.3x the median)
+/// with centres off by 3.5 px, which made the tracker drop the points; a
+/// stretched fit must be refused (moment fallback) instead.
+#[test]
+fn real_building_frame_fits_keep_the_dot_size() {
+    let Some(real) = common::real_data() else {
+        return;
+    };
+    let dir = real.join("building-frame");
+    let rig = Rig::from_toml_str(
+        "[camera]\nfps = 22.67\n[targets]\ncount = 28\ndiameter_px = 20.0\n",
+        "bf.toml",
+    )
+    .unwrap();
+    let det = Detector::from_rig(&rig).unwrap();
+    let mut diameters = Vec::new();
+    for i in (440..=530).step_by(3) {
+        let name = format!("IMG{i:05}.jpg");
+        let mut src = source::open(&dir.join(&name), &SourceOptions::default()).unwrap();
+        let f = src.next_pending().unwrap().resolve().unwrap();
+        let d = det.detect_frame(&f);
+        assert_eq!(d.targets.len(), 28, "{name}");
+        diameters.extend(d.targets.iter().map(|t| (i, t.diameter_px)));
+    }
+    let mut ds: Vec<f64> = diameters.iter().map(|d| d.1).collect();
+    ds.sort_by(f64::total_cmp);
+    let median = ds[ds.len() / 2];
+    let worst = diameters
+        .iter()
+        .max_by(|a, b| {
+            (a.1 / median - 1.0)
+                .abs()
+                .total_cmp(&(b.1 / median - 1.0).abs())
+        })
+        .unwrap();
+    assert!(
+        (worst.1 / median - 1.0).abs() < 0.15,
+        "frame {}: diameter {:.2} px vs median {median:.2}",
+        worst.0,
+        worst.1
+    );
+}
+
 // ----- the CLI -------------------------------------------------------------------
 
 fn modecap() -> std::process::Command {

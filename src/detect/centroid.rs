@@ -58,6 +58,10 @@ pub enum FitFailure {
 
 const SECTORS: usize = 36;
 
+/// At most this many of the 36 sectors may be left out of a fit (the edge
+/// must be seen over a third of the circle or more).
+pub const MAX_EXCLUDED_SECTORS: u32 = 24;
+
 /// erfc with the Numerical Recipes Chebyshev approximation (relative error
 /// below 1.2e-7 everywhere).
 pub fn erfc(x: f64) -> f64 {
@@ -92,6 +96,10 @@ pub struct FitRequest {
     pub background: f64,
     pub noise_sigma: f64,
     pub polarity: Polarity,
+    /// The thresholded blob's pixel-centre extent `[x_min, y_min, x_max,
+    /// y_max]`, if known: the fitted disk must lie within it (see
+    /// [`fit_disk`]).
+    pub blob_extent_px: Option<[f64; 4]>,
 }
 
 /// A pixel sample in the fit window.
@@ -120,9 +128,18 @@ pub enum PixelClass {
 /// angular sector too) or to neither.
 ///
 /// The fitted radius must agree with the blob's equivalent radius (within
-/// 20 % + 1 px): a fit pulled away by a non-uniform surrounding (a target
-/// on a small, shaded patch) is repeated on a tighter window, and if it
-/// still disagrees the fit is refused ([`FitFailure::Inconsistent`]).
+/// 20 % + 1 px), and the fitted disk must lie within the blob's extent
+/// (when [`FitRequest::blob_extent_px`] is given) but for the blob's
+/// threshold shrinkage, 1 px + 1.5 edge sigmas: the blob is thresholded at
+/// half the span or deeper, so it never reaches beyond the disk's
+/// half-depth contour by more than that. A fit pulled away by a non-uniform
+/// surrounding (a target on a small white patch in a dark scene, whose
+/// dark surround the disk stretches into) is repeated on a tighter window,
+/// and if it still disagrees the fit is refused
+/// ([`FitFailure::Inconsistent`]). So is a fit that sees the disk's edge
+/// over less than a third of the circle (more than [`MAX_EXCLUDED_SECTORS`]
+/// sectors left out): the centre is then barely constrained across the
+/// missing arc.
 pub fn fit_disk(
     img: &GrayImage,
     req: &FitRequest,
@@ -133,12 +150,30 @@ pub fn fit_disk(
     for margin in [5.0_f64.max(0.35 * r_init), 3.0] {
         let f = fit_disk_window(img, req, class, margin);
         match f {
-            Ok(f) if (f.radius_px - r_init).abs() <= 0.2 * r_init + 1.0 => return Ok(f),
+            Ok(f)
+                if (f.radius_px - r_init).abs() <= 0.2 * r_init + 1.0
+                    && within_extent(&f, req)
+                    && f.excluded_sectors <= MAX_EXCLUDED_SECTORS =>
+            {
+                return Ok(f)
+            }
             Ok(_) => last = Err(FitFailure::Inconsistent),
             Err(e) => last = Err(e),
         }
     }
     last
+}
+
+/// Whether the fitted disk lies within the blob's extent (see [`fit_disk`]).
+fn within_extent(f: &DiskFit, req: &FitRequest) -> bool {
+    let Some([x0, y0, x1, y1]) = req.blob_extent_px else {
+        return true;
+    };
+    let tol = 1.0 + 1.5 * f.edge_sigma_px;
+    f.x_px - f.radius_px >= x0 - tol
+        && f.y_px - f.radius_px >= y0 - tol
+        && f.x_px + f.radius_px <= x1 + tol
+        && f.y_px + f.radius_px <= y1 + tol
 }
 
 fn fit_disk_window(
@@ -555,6 +590,7 @@ mod tests {
             background: 190.0,
             noise_sigma: 1.0,
             polarity: Polarity::Dark,
+            blob_extent_px: None,
         };
         let f = fit_disk(&img, &req, &|_, _| PixelClass::Background).unwrap();
         // quantisation to integers is the only error: well below 0.005 px
@@ -564,5 +600,50 @@ mod tests {
         );
         assert!((f.radius_px - rr).abs() < 0.02, "{f:?}");
         assert_eq!(f.excluded_sectors, 0);
+    }
+
+    /// The extent check: a disk the blob could not have come from (the
+    /// blob's extent is smaller than the fitted disk by more than the
+    /// threshold's shrinkage) is refused; the true extent is accepted. On
+    /// the real `building-frame` sequence, fits stretched into the dark edge
+    /// of a target's small white patch were caught only by this check (see
+    /// `tests/detect.rs`, `real_building_frame_fits_keep_the_dot_size`).
+    #[test]
+    fn a_fit_beyond_the_blob_extent_is_refused() {
+        let (cx, cy, rr, sg) = (40.3, 38.6, 10.6, 1.0);
+        let img = GrayImage::from_fn(80, 80, |x, y| {
+            let r = (x as f64 - cx).hypot(y as f64 - cy);
+            let e = 0.5 * erfc((r - rr) / (std::f64::consts::SQRT_2 * sg));
+            image::Luma([(200.0 * (1.0 - 0.96 * e)).round() as u8])
+        });
+        // pixel-centre extent of the thresholded blob (below 100)
+        let mut ext = [f64::MAX, f64::MAX, f64::MIN, f64::MIN];
+        for (x, y, p) in img.enumerate_pixels() {
+            if p[0] < 100 {
+                ext = [
+                    ext[0].min(x as f64),
+                    ext[1].min(y as f64),
+                    ext[2].max(x as f64),
+                    ext[3].max(y as f64),
+                ];
+            }
+        }
+        let mut req = FitRequest {
+            x_px: cx + 0.4,
+            y_px: cy - 0.3,
+            radius_px: rr,
+            background: 200.0,
+            noise_sigma: 1.0,
+            polarity: Polarity::Dark,
+            blob_extent_px: Some(ext),
+        };
+        let f = fit_disk(&img, &req, &|_, _| PixelClass::Background).unwrap();
+        assert!((f.x_px - cx).abs() < 0.01 && (f.y_px - cy).abs() < 0.01);
+        // a blob 4 px shorter at the bottom cannot hold this disk
+        req.blob_extent_px = Some([ext[0], ext[1], ext[2], ext[3] - 4.0]);
+        assert_eq!(
+            fit_disk(&img, &req, &|_, _| PixelClass::Background),
+            Err(FitFailure::Inconsistent)
+        );
     }
 }

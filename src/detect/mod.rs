@@ -393,6 +393,12 @@ impl Detector {
                     background: bg,
                     noise_sigma: levels.noise_sigma as f64,
                     polarity: pol,
+                    blob_extent_px: Some([
+                        b.bbox.x0 as f64,
+                        b.bbox.y0 as f64,
+                        b.bbox.x1 as f64 - 1.0,
+                        b.bbox.y1 as f64 - 1.0,
+                    ]),
                 };
                 let class = |px: u32, py: u32| match pixel_label(&runs, &labels, px, py) {
                     None => centroid::PixelClass::Background,
