@@ -864,6 +864,93 @@ mod video {
         }
     }
 
+    /// An MJPG AVI whose fourth packet is a JPEG of another size (streams
+    /// joined with `-c copy`) and whose last packet is cut off. OpenCV's own
+    /// decoder returns the odd frame cropped to the stream's size and
+    /// conceals the cut one (measured: a centre 0.8 px off, no word); read
+    /// as packets, both are reported and skipped, by frame number, and the
+    /// others are measured.
+    #[test]
+    fn mjpg_avi_frame_of_another_size_and_a_cut_frame_are_skipped() {
+        if !ffmpeg_available() {
+            eprintln!("skipping: ffmpeg not on PATH");
+            return;
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let mut list = String::new();
+        for i in 0..6u32 {
+            let w = if i == 3 { 160 } else { 128 };
+            let (img, _, _) = moving_disk(i, w, 96);
+            let png = dir.path().join(format!("f{i}.png"));
+            img.save(&png).unwrap();
+            let avi = dir.path().join(format!("p{i}.avi"));
+            let st = std::process::Command::new("ffmpeg")
+                .args(["-loglevel", "error", "-y", "-r", "25", "-i"])
+                .arg(&png)
+                .args(["-c:v", "mjpeg", "-q:v", "2"])
+                .arg(&avi)
+                .status()
+                .unwrap();
+            assert!(st.success());
+            list.push_str(&format!("file '{}'\n", avi.display()));
+        }
+        std::fs::write(dir.path().join("list.txt"), list).unwrap();
+        let joined = dir.path().join("joined.avi");
+        let st = std::process::Command::new("ffmpeg")
+            .args([
+                "-loglevel",
+                "error",
+                "-y",
+                "-f",
+                "concat",
+                "-safe",
+                "0",
+                "-i",
+            ])
+            .arg(dir.path().join("list.txt"))
+            .args(["-c", "copy"])
+            .arg(&joined)
+            .status()
+            .unwrap();
+        assert!(st.success());
+        // cut the file inside the last packet (past the index at the end)
+        let bytes = std::fs::read(&joined).unwrap();
+        let cut = dir.path().join("cut.avi");
+        std::fs::write(&cut, &bytes[..bytes.len() - 150]).unwrap();
+
+        let (out, stats) = run_all(&cut, &SourceOptions::default(), 2);
+        assert!(
+            stats.source.decoder.contains("image-rs"),
+            "{}",
+            stats.source.decoder
+        );
+        let skipped: Vec<(u64, String)> = out
+            .iter()
+            .filter_map(|o| match o {
+                FrameOutcome::Skipped(s) => Some((s.frame.unwrap(), s.reason.clone())),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(skipped.len(), 2, "{skipped:?}");
+        assert_eq!(skipped[0].0, 3);
+        assert!(
+            skipped[0].1.contains("160x96") && skipped[0].1.contains("128x96"),
+            "{skipped:?}"
+        );
+        assert_eq!(skipped[1].0, 5);
+        assert!(
+            skipped[1].1.contains("cut off") || skipped[1].1.contains("cannot read"),
+            "{skipped:?}"
+        );
+        check_positions(&out, 0.1, &[0, 1, 2, 4]);
+        // times stay those of the packets' places: frame 4 at 4 / 25 s
+        for o in &out {
+            if let FrameOutcome::Detected(d) = o {
+                assert!((d.time_s - d.frame as f64 / 25.0).abs() < 1e-9);
+            }
+        }
+    }
+
     #[test]
     fn h264_mkv_through_ffmpeg() {
         if !ffmpeg_available() {

@@ -234,15 +234,33 @@ pub fn decode_file(
     expect: Option<(u32, u32)>,
     opts: &SourceOptions,
 ) -> Result<image::GrayImage> {
+    // one read of the file: header, truncation check and decode from memory
+    let bytes = std::fs::read(p).map_err(|e| Error::Frame {
+        path: p.to_path_buf(),
+        frame,
+        message: format!("cannot read: {e}"),
+    })?;
+    decode_bytes(&bytes, p, frame, expect.map(|e| (e, "sequence's")), opts)
+}
+
+/// Decode one encoded image (a file's bytes, or a video's JPEG packet) into
+/// the chosen channel: its header is read first, and a frame of the wrong
+/// size (`expect`: the size and whose it is, for the message), of absurd
+/// dimensions or cut off is refused before anything is decoded.
+pub fn decode_bytes(
+    bytes: &[u8],
+    p: &Path,
+    frame: u64,
+    expect: Option<((u32, u32), &str)>,
+    opts: &SourceOptions,
+) -> Result<image::GrayImage> {
     let ferr = |m: String| Error::Frame {
         path: p.to_path_buf(),
         frame,
         message: m,
     };
-    // one read of the file: header, truncation check and decode from memory
-    let bytes = std::fs::read(p).map_err(|e| ferr(format!("cannot read: {e}")))?;
     let reader = || {
-        image::ImageReader::new(std::io::Cursor::new(&bytes[..]))
+        image::ImageReader::new(std::io::Cursor::new(bytes))
             .with_guessed_format()
             .map_err(|e| ferr(e.to_string()))
     };
@@ -250,18 +268,18 @@ pub fn decode_file(
         .into_dimensions()
         .map_err(|e| ferr(format!("cannot read: {e}")))?;
     check_dimensions(p, frame, w, h, opts)?;
-    if let Some((ew, eh)) = expect {
+    if let Some(((ew, eh), whose)) = expect {
         if (w, h) != (ew, eh) {
             return Err(ferr(format!(
-                "size {w}x{h} differs from the sequence's {ew}x{eh}"
+                "size {w}x{h} differs from the {whose} {ew}x{eh}"
             )));
         }
     }
-    if jpeg_is_truncated(&bytes) {
+    if jpeg_is_truncated(bytes) {
         // the JPEG decoder fills a cut-off image with grey and says nothing:
         // that would be a silently wrong frame
         return Err(ferr(
-            "truncated JPEG (no end-of-image marker): the file was cut off".into(),
+            "truncated JPEG (no end-of-image marker): the frame was cut off".into(),
         ));
     }
     let mut r = reader()?;

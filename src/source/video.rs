@@ -10,6 +10,23 @@
 //! - frames come back as 3-channel BGR even from grey files: the chosen
 //!   channel (or BT.601 luma, which leaves grey exactly grey) is taken.
 //!
+//! MJPG streams in AVI files are read as raw packets (`CAP_PROP_FORMAT` =
+//! -1), each packet a JPEG that is decoded by image-rs on the pipeline's
+//! workers, like a JPEG image sequence. Three reasons: OpenCV hands every
+//! frame back at the stream's declared size, silently cropping or padding
+//! a frame whose JPEG is of another size (measured: a 96x48 packet in a
+//! 64x48 stream comes back as its left 64 columns), while here it is
+//! reported and skipped; a cut-off packet is refused instead of
+//! concealed; and decoding runs in parallel. If the first packet does not
+//! decode this way (an MJPEG variant image-rs does not read), the file is
+//! reopened and OpenCV decodes it. An AVI has no per-frame timestamps (its
+//! time is the packet index over the stream rate, which is what OpenCV
+//! reports for it too), so nothing is lost; OpenCV gives no time for raw
+//! packets, so MJPG in MKV or MOV, whose frames carry their own times, is
+//! decoded by OpenCV. Other codecs (H.264, mp4v) are decoded by OpenCV,
+//! which would hide a mid-stream size change there: the report's decoder
+//! field says which path was taken.
+//!
 //! Why OpenCV and not `ffmpeg-next`: OpenCV is already a dependency of the
 //! default feature (calibration), and its timestamps, with the repair above,
 //! are exact on the fixtures; `ffmpeg-next` would add a second native
@@ -40,6 +57,9 @@ pub struct VideoSource {
     channel: Channel,
     done: bool,
     mat: Mat,
+    /// MJPG packets decoded here (see the module documentation).
+    raw_jpeg: bool,
+    opts: SourceOptions,
 }
 
 // VideoCapture is used from one thread at a time (the pipeline's reader).
@@ -49,9 +69,54 @@ fn cv(path: &Path, e: opencv::Error) -> Error {
     Error::input(path, format!("opencv: {e}"))
 }
 
+/// Is the stream's codec tag one of the motion-JPEG tags?
+fn is_mjpeg(fourcc: f64) -> bool {
+    if !(fourcc.is_finite() && fourcc > 0.0) {
+        return false;
+    }
+    let tag = (fourcc as u32).to_le_bytes();
+    matches!(
+        &tag.map(|c| c.to_ascii_uppercase()),
+        b"MJPG" | b"JPEG" | b"AVRN" | b"DMB1"
+    )
+}
+
+/// Does the file start like a RIFF AVI?
+fn is_avi(path: &Path) -> bool {
+    use std::io::Read;
+    let mut head = [0u8; 12];
+    std::fs::File::open(path)
+        .and_then(|mut f| f.read_exact(&mut head))
+        .is_ok()
+        && &head[0..4] == b"RIFF"
+        && &head[8..12] == b"AVI "
+}
+
+/// Switch `cap` to raw packets if its stream is MJPG and its first packet
+/// decodes here; the capture is reopened either way so that reading starts
+/// at the first frame.
+fn open_capture(path: &Path, opts: &SourceOptions) -> Result<(VideoCapture, bool)> {
+    let open = || VideoCapture::from_file(path, videoio::CAP_ANY).map_err(|e| cv(path, e));
+    let mut cap = open()?;
+    if !is_avi(path) || !cap.is_opened().map_err(|e| cv(path, e))? {
+        return Ok((cap, false));
+    }
+    let fourcc = cap.get(videoio::CAP_PROP_FOURCC).unwrap_or(0.0);
+    if !is_mjpeg(fourcc) || !cap.set(videoio::CAP_PROP_FORMAT, -1.0).unwrap_or(false) {
+        return Ok((cap, false));
+    }
+    let mut m = Mat::default();
+    let probe_ok = cap.read(&mut m).unwrap_or(false)
+        && m.data_bytes()
+            .is_ok_and(|b| super::images::decode_bytes(b, path, 0, None, opts).is_ok());
+    let mut cap = open()?;
+    let raw = probe_ok && cap.set(videoio::CAP_PROP_FORMAT, -1.0).unwrap_or(false);
+    Ok((cap, raw))
+}
+
 impl VideoSource {
     pub fn open(path: &Path, opts: &SourceOptions) -> Result<Self> {
-        let cap = VideoCapture::from_file(path, videoio::CAP_ANY).map_err(|e| cv(path, e))?;
+        let (cap, raw_jpeg) = open_capture(path, opts)?;
         if !cap.is_opened().map_err(|e| cv(path, e))? {
             return Err(Error::input(
                 path,
@@ -94,7 +159,11 @@ impl VideoSource {
                 frames_hint: (count.is_finite() && count > 0.0).then_some(count as u64),
                 nominal_fps: nominal,
                 time_source,
-                decoder: format!("opencv/{backend}"),
+                decoder: if raw_jpeg {
+                    format!("opencv/{backend} packets, JPEG decoded by image-rs")
+                } else {
+                    format!("opencv/{backend}")
+                },
             },
             cap,
             path: path.to_path_buf(),
@@ -107,6 +176,8 @@ impl VideoSource {
             channel: opts.channel,
             done: false,
             mat: Mat::default(),
+            raw_jpeg,
+            opts: opts.clone(),
         })
     }
 
@@ -197,7 +268,12 @@ impl FrameSource for VideoSource {
         }
         let frame = self.index;
         self.index += 1;
-        let pos_ms = self.cap.get(videoio::CAP_PROP_POS_MSEC).unwrap_or(f64::NAN);
+        let pos_ms = if self.raw_jpeg {
+            // an AVI's time is its packet index over the stream rate
+            self.fps.map_or(f64::NAN, |f| frame as f64 / f * 1000.0)
+        } else {
+            self.cap.get(videoio::CAP_PROP_POS_MSEC).unwrap_or(f64::NAN)
+        };
         let container = if pos_ms.is_finite() {
             pos_ms / 1000.0
         } else {
@@ -230,6 +306,29 @@ impl FrameSource for VideoSource {
         } else {
             t
         };
+        if self.raw_jpeg {
+            let bytes = match self.mat.data_bytes() {
+                Ok(b) => b.to_vec(),
+                Err(e) => {
+                    return Some(Pending::Ready(Err(Error::Frame {
+                        path: self.path.clone(),
+                        frame,
+                        message: format!("cannot read the packet: {e}"),
+                    })))
+                }
+            };
+            let path = self.path.clone();
+            let expect = ((self.info.width, self.info.height), "video's");
+            let opts = self.opts.clone();
+            return Some(Pending::Decode(Box::new(move || {
+                let image = super::images::decode_bytes(&bytes, &path, frame, Some(expect), &opts)?;
+                Ok(Frame {
+                    frame,
+                    time_s,
+                    image,
+                })
+            })));
+        }
         let r = self.convert(frame).map(|image| Frame {
             frame,
             time_s,
