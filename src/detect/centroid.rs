@@ -85,6 +85,25 @@ pub fn erfc(x: f64) -> f64 {
     }
 }
 
+const FRAC_1_SQRT_PI: f64 = 0.5 * std::f64::consts::FRAC_2_SQRT_PI;
+
+/// `(erfc(u) / 2, exp(-u^2))` with one exponential: Abramowitz and Stegun
+/// 7.1.26 (absolute error below 1.5e-7 in erfc, i.e. 2e-5 grey levels on a
+/// 255 contrast, far below any noise), whose factor exp(-u^2) is also the
+/// Gaussian the slope needs. [`erfc`] is the reference in the tests.
+#[inline]
+pub fn half_erfc_and_gauss(u: f64) -> (f64, f64) {
+    let z = u.abs();
+    let t = 1.0 / (1.0 + 0.327_591_1 * z);
+    let g = (-z * z).exp();
+    let poly = t
+        * (0.254_829_592
+            + t * (-0.284_496_736
+                + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
+    let h = 0.5 * poly * g;
+    (if u >= 0.0 { h } else { 1.0 - h }, g)
+}
+
 /// Inputs of one fit.
 #[derive(Debug, Clone)]
 pub struct FitRequest {
@@ -388,8 +407,9 @@ fn eval(p: &P, s: &Sample, ox: f64, oy: f64) -> (f64, [f64; 8]) {
     let r = (dx * dx + dy * dy).sqrt();
     let k = std::f64::consts::SQRT_2 * sg;
     let u = (r - rr) / k;
-    let e = 0.5 * erfc(u);
-    let de_du = -(-u * u).exp() / std::f64::consts::PI.sqrt();
+    // one exp for the value and the slope (the fit's inner loop)
+    let (e, g) = half_erfc_and_gauss(u);
+    let de_du = -g * FRAC_1_SQRT_PI;
     let bg = b0 + bx * (s.x - ox) + by * (s.y - oy);
     let m = bg * (1.0 - a * e);
     // dm/dr = -bg a de/du / k
@@ -491,8 +511,8 @@ fn lm_fit(samples: &[Sample], req: &FitRequest, r_init: f64) -> Result<DiskFit, 
             }
             lambda *= 10.0;
         }
-        // 1e-5 px: three orders below the accuracy sought
-        if !improved || step_norm < 1e-5 {
+        // 1e-4 px: two orders below the accuracy sought (0.015 px)
+        if !improved || step_norm < 1e-4 {
             break;
         }
     }
@@ -570,6 +590,18 @@ mod tests {
         ] {
             assert!((erfc(x) - want).abs() < 2e-7, "erfc({x}) = {}", erfc(x));
         }
+    }
+
+    #[test]
+    fn one_exp_erfc_matches_the_reference() {
+        let mut worst: f64 = 0.0;
+        for i in -4000..=4000 {
+            let u = i as f64 * 1e-3;
+            let (h, g) = half_erfc_and_gauss(u);
+            worst = worst.max((2.0 * h - erfc(u)).abs());
+            assert!((g - (-u * u).exp()).abs() < 1e-15);
+        }
+        assert!(worst < 2e-7, "worst {worst}");
     }
 
     /// A blurred disk rendered exactly from the model itself: the fit must

@@ -372,6 +372,7 @@ impl Detector {
             }
         }
         let keep = fcfg.select(&passed.iter().map(|(_, m)| *m).collect::<Vec<_>>());
+        let rows = RowIndex::new(&runs);
         // label of each pixel's run, for "foreign" pixel tests in the fit
         let mut targets = Vec::new();
         let mut radii = Vec::new();
@@ -400,7 +401,7 @@ impl Detector {
                         b.bbox.y1 as f64 - 1.0,
                     ]),
                 };
-                let class = |px: u32, py: u32| match pixel_label(&runs, &labels, px, py) {
+                let class = |px: u32, py: u32| match rows.label(&runs, &labels, px, py) {
                     None => centroid::PixelClass::Background,
                     Some(l) if l as usize == *i => centroid::PixelClass::Own,
                     Some(_) => centroid::PixelClass::Foreign,
@@ -454,11 +455,46 @@ impl Detector {
 }
 
 /// The component label of pixel (x, y), if it is foreground (binary search
-/// over the row-major runs).
+/// over all the row-major runs): the reference for [`RowIndex::label`].
+#[cfg(test)]
 fn pixel_label(runs: &[Run], labels: &[u32], x: u32, y: u32) -> Option<u32> {
     let i = runs.partition_point(|r| (r.y, r.x1) <= (y, x));
     let r = runs.get(i)?;
     (r.y == y && r.x0 <= x && x < r.x1).then(|| labels[i])
+}
+
+/// Where each row's runs start in the row-major runs, so that a pixel's
+/// label is a search among its row's runs only (the fit asks for every
+/// pixel of its window).
+struct RowIndex {
+    y0: u32,
+    starts: Vec<usize>,
+}
+
+impl RowIndex {
+    fn new(runs: &[Run]) -> Self {
+        let (Some(first), Some(last)) = (runs.first(), runs.last()) else {
+            return RowIndex {
+                y0: 0,
+                starts: vec![0],
+            };
+        };
+        let y0 = first.y;
+        let starts = (y0..=last.y + 1)
+            .map(|y| runs.partition_point(|r| r.y < y))
+            .collect();
+        RowIndex { y0, starts }
+    }
+
+    /// The component label of pixel (x, y), if it is foreground.
+    fn label(&self, runs: &[Run], labels: &[u32], x: u32, y: u32) -> Option<u32> {
+        let k = y.checked_sub(self.y0)? as usize;
+        let (a, b) = (*self.starts.get(k)?, *self.starts.get(k + 1)?);
+        let row = &runs[a..b];
+        let i = row.partition_point(|r| r.x1 <= x);
+        let r = row.get(i)?;
+        (r.x0 <= x).then(|| labels[a + i])
+    }
 }
 
 fn reject(b: &Blob, m: &filter::Measures, reason: Reason, bg: f64, pol: Polarity) -> Rejected {
@@ -482,6 +518,34 @@ fn reject(b: &Blob, m: &filter::Measures, reason: Reason, bg: f64, pol: Polarity
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    proptest::proptest! {
+        /// The row index gives the same label as the search over all runs.
+        #[test]
+        fn row_index_matches_the_plain_search(
+            raw in proptest::collection::vec((0u32..12, 0u32..30, 1u32..5), 0..40),
+            qx in 0u32..40, qy in 0u32..14,
+        ) {
+            // row-major, non-overlapping runs
+            let mut runs: Vec<Run> = Vec::new();
+            let mut sorted = raw.clone();
+            sorted.sort();
+            for (y, x0, len) in sorted {
+                if let Some(l) = runs.last() {
+                    if l.y == y && x0 <= l.x1 {
+                        continue;
+                    }
+                }
+                runs.push(Run { y, x0, x1: x0 + len });
+            }
+            let labels: Vec<u32> = (0..runs.len() as u32).map(|i| 100 + i).collect();
+            let rows = RowIndex::new(&runs);
+            proptest::prop_assert_eq!(
+                rows.label(&runs, &labels, qx, qy),
+                pixel_label(&runs, &labels, qx, qy)
+            );
+        }
+    }
 
     #[test]
     fn pixel_label_finds_runs() {

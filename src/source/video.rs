@@ -96,7 +96,16 @@ fn is_avi(path: &Path) -> bool {
 /// decodes here; the capture is reopened either way so that reading starts
 /// at the first frame.
 fn open_capture(path: &Path, opts: &SourceOptions) -> Result<(VideoCapture, bool)> {
-    let open = || VideoCapture::from_file(path, videoio::CAP_ANY).map_err(|e| cv(path, e));
+    // FFmpeg first (the backend every format above goes through; asking
+    // for it avoids probing the image-sequence and camera backends), then
+    // whatever else this OpenCV has
+    let open = || -> Result<VideoCapture> {
+        let cap = VideoCapture::from_file(path, videoio::CAP_FFMPEG).map_err(|e| cv(path, e))?;
+        if cap.is_opened().unwrap_or(false) {
+            return Ok(cap);
+        }
+        VideoCapture::from_file(path, videoio::CAP_ANY).map_err(|e| cv(path, e))
+    };
     let mut cap = open()?;
     if !is_avi(path) || !cap.is_opened().map_err(|e| cv(path, e))? {
         return Ok((cap, false));
