@@ -952,7 +952,7 @@ mod video {
     }
 
     #[test]
-    fn h264_mkv_through_ffmpeg() {
+    fn h264_mkv_and_mov_through_ffmpeg() {
         if !ffmpeg_available() {
             eprintln!("skipping: ffmpeg not on PATH");
             return;
@@ -962,26 +962,33 @@ mod video {
             let (img, _, _) = moving_disk(i, 128, 96);
             img.save(dir.path().join(format!("f{i:03}.png"))).unwrap();
         }
-        let mkv = dir.path().join("clip.mkv");
-        let st = std::process::Command::new("ffmpeg")
-            .args(["-loglevel", "error", "-y", "-framerate", "24", "-i"])
-            .arg(dir.path().join("f%03d.png"))
-            .args(["-c:v", "libx264", "-crf", "12", "-pix_fmt", "yuv420p"])
-            .arg(&mkv)
-            .status()
-            .unwrap();
-        assert!(st.success());
-        let (out, stats) = run_all(&mkv, &SourceOptions::default(), 1);
-        assert_eq!(stats.frames_detected, 8);
-        check_positions(&out, 0.1, &(0..8).collect::<Vec<_>>());
-        // Matroska stores times in milliseconds: over 7 steps (0.29 s) the
-        // mean rate can be off by 1 ms / 0.29 s = 0.35 %, i.e. 0.08 frames/s
-        assert!(
-            (stats.timing.measured_fps.unwrap() - 24.0).abs() < 0.085,
-            "{:?}",
-            stats.timing
-        );
-        assert_eq!(stats.timing.dropped_frames, 0);
+        for (name, tol_fps) in [
+            // Matroska stores times in milliseconds: over 7 steps (0.29 s)
+            // the mean rate can be off by 1 ms / 0.29 s = 0.35 %, i.e. 0.08
+            // frames/s
+            ("clip.mkv", 0.085),
+            // QuickTime keeps the stream's own time base: exact
+            ("clip.mov", 1e-6),
+        ] {
+            let p = dir.path().join(name);
+            let st = std::process::Command::new("ffmpeg")
+                .args(["-loglevel", "error", "-y", "-framerate", "24", "-i"])
+                .arg(dir.path().join("f%03d.png"))
+                .args(["-c:v", "libx264", "-crf", "12", "-pix_fmt", "yuv420p"])
+                .arg(&p)
+                .status()
+                .unwrap();
+            assert!(st.success());
+            let (out, stats) = run_all(&p, &SourceOptions::default(), 1);
+            assert_eq!(stats.frames_detected, 8, "{name}");
+            check_positions(&out, 0.1, &(0..8).collect::<Vec<_>>());
+            assert!(
+                (stats.timing.measured_fps.unwrap() - 24.0).abs() < tol_fps,
+                "{name}: {:?}",
+                stats.timing
+            );
+            assert_eq!(stats.timing.dropped_frames, 0, "{name}");
+        }
     }
 
     #[test]
@@ -999,23 +1006,30 @@ mod video {
 
 // ----- real recordings (skipped when ../shared/real is absent) ------------------
 
-#[test]
-fn real_building_frame_finds_the_28_dots() {
-    let Some(real) = common::real_data() else {
-        return;
-    };
-    let dir = real.join("building-frame");
+/// Detection in one frame of `building-frame` (by file name) with its rig,
+/// if the real recordings are present.
+fn building_frame() -> Option<impl Fn(&str) -> modecap::detect::FrameDetections> {
+    let dir = common::real_data()?.join("building-frame");
     let rig = Rig::from_toml_str(
         "[camera]\nfps = 22.67\n[targets]\ncount = 28\ndiameter_px = 20.0\n",
         "bf.toml",
     )
     .unwrap();
     let det = Detector::from_rig(&rig).unwrap();
-    for name in ["IMG00001.jpg", "IMG00300.jpg"] {
-        let src = source::open(&dir.join(name), &SourceOptions::default()).unwrap();
-        let mut src = src;
+    Some(move |name: &str| {
+        let mut src = source::open(&dir.join(name), &SourceOptions::default()).unwrap();
         let f = src.next_pending().unwrap().resolve().unwrap();
-        let d = det.detect_frame(&f);
+        det.detect_frame(&f)
+    })
+}
+
+#[test]
+fn real_building_frame_finds_the_28_dots() {
+    let Some(detect) = building_frame() else {
+        return;
+    };
+    for name in ["IMG00001.jpg", "IMG00300.jpg"] {
+        let d = detect(name);
         assert_eq!(d.targets.len(), 28, "{name}");
         // the dots are round and about the expected size
         assert!(
@@ -1038,22 +1052,13 @@ fn real_building_frame_finds_the_28_dots() {
 /// stretched fit must be refused (moment fallback) instead.
 #[test]
 fn real_building_frame_fits_keep_the_dot_size() {
-    let Some(real) = common::real_data() else {
+    let Some(detect) = building_frame() else {
         return;
     };
-    let dir = real.join("building-frame");
-    let rig = Rig::from_toml_str(
-        "[camera]\nfps = 22.67\n[targets]\ncount = 28\ndiameter_px = 20.0\n",
-        "bf.toml",
-    )
-    .unwrap();
-    let det = Detector::from_rig(&rig).unwrap();
     let mut diameters = Vec::new();
     for i in (440..=530).step_by(3) {
         let name = format!("IMG{i:05}.jpg");
-        let mut src = source::open(&dir.join(&name), &SourceOptions::default()).unwrap();
-        let f = src.next_pending().unwrap().resolve().unwrap();
-        let d = det.detect_frame(&f);
+        let d = detect(&name);
         assert_eq!(d.targets.len(), 28, "{name}");
         diameters.extend(d.targets.iter().map(|t| (i, t.diameter_px)));
     }
