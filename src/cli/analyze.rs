@@ -61,27 +61,7 @@ pub fn print_summary(r: &Report) {
         r.frames.skipped,
         r.frames.dropped
     );
-    println!(
-        "{:>4} {:>12} {:>10} {:>12} {:>9} {:>10} {:>10} {:>6}",
-        "mode", "measured Hz", "sigma Hz", "predicted Hz", "error %", "damping", "predicted", "MAC"
-    );
-    for (i, m) in r.modes.iter().enumerate() {
-        println!(
-            "{:>4} {:>12.5} {:>10.1e} {:>12.5} {:>+9.3} {:>10.5} {:>10.5} {:>6}",
-            i + 1,
-            m.measured_hz,
-            m.measured_std_hz,
-            m.predicted_hz,
-            m.error_percent,
-            m.damping_ratio,
-            m.predicted_damping_ratio,
-            if m.mac.is_finite() {
-                format!("{:.3}", m.mac)
-            } else {
-                "-".into()
-            }
-        );
-    }
+    println!("{}", modecap::report::table::modes(r).text());
     for w in &r.warnings {
         eprintln!("warning: {w}");
     }

@@ -1,17 +1,11 @@
 //! `report.html`: one self-contained page (inline SVG, no network).
 
 use super::plots::{LinePlot, Marker, Series};
+use super::table::{self, esc};
 use super::{Figures, Report};
 use crate::error::Result;
 use base64::Engine;
 use std::fmt::Write;
-
-fn esc(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
-}
 
 /// At most `max` points, evenly strided, so that pages stay light.
 fn thin<T: Copy>(v: &[T], max: usize) -> Vec<T> {
@@ -61,37 +55,13 @@ th{{background:#f0f0f0}}td:first-child,th:first-child{{text-align:left}}.warn{{c
         r.segment_s[0],
         r.segment_s[1]
     );
-    let _ = writeln!(s, "<h2>Measured vs predicted</h2><table><tr><th>mode</th><th>measured (Hz)</th><th>&sigma; (Hz)</th><th>predicted (Hz)</th><th>error (%)</th><th>damping ratio</th><th>&sigma;</th><th>predicted damping</th><th>MAC</th></tr>");
-    for (i, m) in r.modes.iter().enumerate() {
-        let _ = writeln!(
-            s,
-            "<tr><td>{}</td><td>{:.5}</td><td>{:.2e}</td><td>{:.5}</td><td>{:+.3}</td><td>{:.5}</td><td>{:.1e}</td><td>{:.5}</td><td>{}</td></tr>",
-            i + 1,
-            m.measured_hz,
-            m.measured_std_hz,
-            m.predicted_hz,
-            m.error_percent,
-            m.damping_ratio,
-            m.damping_ratio_std,
-            m.predicted_damping_ratio,
-            if m.mac.is_finite() { format!("{:.3}", m.mac) } else { "-".into() }
-        );
-    }
-    let _ = writeln!(s, "</table><p>error = (predicted &minus; measured) / predicted &times; 100 % (thesis A3.4)</p>");
-    if !r.thesis_fft_peak_hz.is_empty() {
-        let _ = writeln!(s, "<h3>Thesis-style estimates</h3><table><tr><th>channel</th><th>plain FFT peak (Hz)</th><th>log-decrement damping</th></tr>");
-        for i in 0..r.thesis_fft_peak_hz.len() {
-            let _ = writeln!(
-                s,
-                "<tr><td>q{}</td><td>{:.4}</td><td>{}</td></tr>",
-                i + 1,
-                r.thesis_fft_peak_hz[i],
-                r.thesis_log_decrement_damping
-                    .get(i)
-                    .map_or("-".to_string(), |v| format!("{v:.5}"))
-            );
-        }
-        let _ = writeln!(s, "</table>");
+    let _ = writeln!(
+        s,
+        "<h2>Measured vs predicted</h2>{}<p>error = (predicted &minus; measured) / predicted &times; 100 % (thesis A3.4)</p>",
+        table::modes(r).html()
+    );
+    if let Some(t) = table::thesis(r) {
+        let _ = writeln!(s, "<h3>Thesis-style estimates</h3>{}", t.html());
     }
     if let Some(a) = &fig.angles {
         let mut series: Vec<Series> = a
@@ -235,16 +205,7 @@ th{{background:#f0f0f0}}td:first-child,th:first-child{{text-align:left}}.warn{{c
             .to_svg(),
         );
     }
-    let f = &r.frames;
-    let _ = writeln!(
-        s,
-        "<h2>Recording</h2><table><tr><th>frames read</th><th>skipped</th><th>dropped</th><th>nominal fps</th><th>measured fps</th></tr><tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr></table>",
-        f.read,
-        f.skipped,
-        f.dropped,
-        f.fps_nominal.map_or("-".into(), |v| format!("{v:.3}")),
-        f.fps_measured.map_or("-".into(), |v| format!("{v:.3}"))
-    );
+    let _ = writeln!(s, "<h2>Recording</h2>{}", table::recording(r).html());
     if !r.link_length_spread_px.is_empty() {
         let _ = writeln!(
             s,

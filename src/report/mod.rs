@@ -5,6 +5,7 @@ pub mod compare;
 pub mod html;
 pub mod markdown;
 pub mod plots;
+pub mod table;
 
 use compare::ModeComparison;
 use serde::{Deserialize, Serialize};

@@ -1,0 +1,214 @@
+//! The report's tables, built once from the [`Report`] as plain-text cells
+//! and rendered for each output: Markdown (`report.md`), HTML
+//! (`report.html`) and aligned text (the terminal). What a column holds and
+//! how many digits it shows is decided here only.
+
+use super::Report;
+
+/// A table of plain-text cells (not escaped; each renderer escapes).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Table {
+    pub header: Vec<&'static str>,
+    pub rows: Vec<Vec<String>>,
+}
+
+fn opt(v: Option<f64>, digits: usize) -> String {
+    match v {
+        Some(x) if x.is_finite() => format!("{x:.digits$}"),
+        _ => "-".into(),
+    }
+}
+
+/// Measured vs predicted modes (thesis A3.4's error convention).
+pub fn modes(r: &Report) -> Table {
+    Table {
+        header: vec![
+            "mode",
+            "measured (Hz)",
+            "σ (Hz)",
+            "predicted (Hz)",
+            "error (%)",
+            "damping ratio",
+            "σ",
+            "predicted damping",
+            "MAC",
+        ],
+        rows: r
+            .modes
+            .iter()
+            .enumerate()
+            .map(|(i, m)| {
+                vec![
+                    (i + 1).to_string(),
+                    format!("{:.5}", m.measured_hz),
+                    format!("{:.2e}", m.measured_std_hz),
+                    format!("{:.5}", m.predicted_hz),
+                    format!("{:+.3}", m.error_percent),
+                    format!("{:.5}", m.damping_ratio),
+                    format!("{:.1e}", m.damping_ratio_std),
+                    format!("{:.5}", m.predicted_damping_ratio),
+                    opt(Some(m.mac), 3),
+                ]
+            })
+            .collect(),
+    }
+}
+
+/// The thesis's own estimates per channel (plain FFT peak, logarithmic
+/// decrement), if any were made.
+pub fn thesis(r: &Report) -> Option<Table> {
+    let n = r
+        .thesis_fft_peak_hz
+        .len()
+        .max(r.thesis_log_decrement_damping.len());
+    (n > 0).then(|| Table {
+        header: vec!["channel", "plain FFT peak (Hz)", "log-decrement damping"],
+        rows: (0..n)
+            .map(|i| {
+                vec![
+                    format!("q{}", i + 1),
+                    opt(r.thesis_fft_peak_hz.get(i).copied(), 4),
+                    opt(r.thesis_log_decrement_damping.get(i).copied(), 5),
+                ]
+            })
+            .collect(),
+    })
+}
+
+/// Frame accounting and timing of the recording.
+pub fn recording(r: &Report) -> Table {
+    let f = &r.frames;
+    Table {
+        header: vec![
+            "frames read",
+            "skipped",
+            "dropped",
+            "nominal fps",
+            "measured fps",
+        ],
+        rows: vec![vec![
+            f.read.to_string(),
+            f.skipped.to_string(),
+            f.dropped.to_string(),
+            opt(f.fps_nominal, 3),
+            opt(f.fps_measured, 3),
+        ]],
+    }
+}
+
+/// Escape text for HTML.
+pub fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+impl Table {
+    /// A Markdown table (`|` in cells escaped).
+    pub fn markdown(&self) -> String {
+        let cell = |c: &str| c.replace('|', "\\|");
+        let mut s = format!(
+            "| {} |\n|{}|\n",
+            self.header
+                .iter()
+                .map(|h| cell(h))
+                .collect::<Vec<_>>()
+                .join(" | "),
+            vec!["---"; self.header.len()].join("|")
+        );
+        for row in &self.rows {
+            s.push_str(&format!(
+                "| {} |\n",
+                row.iter().map(|c| cell(c)).collect::<Vec<_>>().join(" | ")
+            ));
+        }
+        s
+    }
+
+    /// An HTML `<table>` (cells escaped).
+    pub fn html(&self) -> String {
+        let mut s = String::from("<table><tr>");
+        for h in &self.header {
+            s.push_str(&format!("<th>{}</th>", esc(h)));
+        }
+        s.push_str("</tr>");
+        for row in &self.rows {
+            s.push_str("<tr>");
+            for c in row {
+                s.push_str(&format!("<td>{}</td>", esc(c)));
+            }
+            s.push_str("</tr>");
+        }
+        s.push_str("</table>");
+        s
+    }
+
+    /// Right-aligned columns for a terminal, one line per row.
+    pub fn text(&self) -> String {
+        let width = |i: usize| {
+            self.rows
+                .iter()
+                .filter_map(|r| r.get(i))
+                .map(|c| c.chars().count())
+                .chain(std::iter::once(self.header[i].chars().count()))
+                .max()
+                .unwrap_or(0)
+        };
+        let widths: Vec<usize> = (0..self.header.len()).map(width).collect();
+        let line = |cells: Vec<&str>| {
+            cells
+                .iter()
+                .zip(&widths)
+                .map(|(c, &w)| format!("{c:>w$}"))
+                .collect::<Vec<_>>()
+                .join("  ")
+        };
+        let mut s = line(self.header.clone());
+        for row in &self.rows {
+            s.push('\n');
+            s.push_str(&line(row.iter().map(String::as_str).collect()));
+        }
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn table() -> Table {
+        Table {
+            header: vec!["a", "b<c"],
+            rows: vec![
+                vec!["1".into(), "x|y".into()],
+                vec!["22".into(), "-".into()],
+            ],
+        }
+    }
+
+    #[test]
+    fn the_three_renderings_hold_the_same_cells() {
+        let t = table();
+        assert_eq!(
+            t.markdown(),
+            "| a | b<c |\n|---|---|\n| 1 | x\\|y |\n| 22 | - |\n"
+        );
+        assert_eq!(
+            t.html(),
+            "<table><tr><th>a</th><th>b&lt;c</th></tr><tr><td>1</td><td>x|y</td></tr><tr><td>22</td><td>-</td></tr></table>"
+        );
+        assert_eq!(t.text(), " a  b<c\n 1  x|y\n22    -");
+    }
+
+    #[test]
+    fn thesis_table_covers_the_longer_list_and_none_without_estimates() {
+        let mut r = Report::default();
+        assert!(thesis(&r).is_none());
+        r.thesis_fft_peak_hz = vec![0.9];
+        r.thesis_log_decrement_damping = vec![0.002, 0.003];
+        let t = thesis(&r).expect("a table");
+        assert_eq!(t.rows.len(), 2);
+        assert_eq!(t.rows[1], vec!["q2", "-", "0.00300"]);
+    }
+}
