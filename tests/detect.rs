@@ -951,6 +951,78 @@ mod video {
         }
     }
 
+    /// Three H.264 streams with B-frames, the middle one 160 px wide instead
+    /// of 128, joined with `-c copy` into MKV and MP4. OpenCV returns the
+    /// wide frames cropped to 128 px without a word; modecap reads the
+    /// stream's parameter sets and skips exactly those frames, naming them.
+    #[test]
+    fn h264_frames_of_another_size_are_skipped() {
+        if !ffmpeg_available() {
+            eprintln!("skipping: ffmpeg not on PATH");
+            return;
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let mut list = String::new();
+        for (seg, w) in [(0u32, 128u32), (1, 160), (2, 128)] {
+            for i in 0..8u32 {
+                let (img, _, _) = moving_disk(seg * 8 + i, w, 96);
+                img.save(dir.path().join(format!("s{seg}_{i:02}.png")))
+                    .unwrap();
+            }
+            let ts = dir.path().join(format!("s{seg}.ts"));
+            let st = std::process::Command::new("ffmpeg")
+                .args(["-loglevel", "error", "-y", "-framerate", "25", "-i"])
+                .arg(dir.path().join(format!("s{seg}_%02d.png")))
+                .args([
+                    "-c:v", "libx264", "-bf", "2", "-crf", "12", "-pix_fmt", "yuv420p",
+                ])
+                .arg(&ts)
+                .status()
+                .unwrap();
+            assert!(st.success());
+            list.push_str(&format!("file '{}'\n", ts.display()));
+        }
+        std::fs::write(dir.path().join("list.txt"), list).unwrap();
+        for name in ["joined.mkv", "joined.mp4"] {
+            let p = dir.path().join(name);
+            let st = std::process::Command::new("ffmpeg")
+                .args([
+                    "-loglevel",
+                    "error",
+                    "-y",
+                    "-f",
+                    "concat",
+                    "-safe",
+                    "0",
+                    "-i",
+                ])
+                .arg(dir.path().join("list.txt"))
+                .args(["-c", "copy"])
+                .arg(&p)
+                .status()
+                .unwrap();
+            assert!(st.success());
+            let (out, _) = run_all(&p, &SourceOptions::default(), 2);
+            let skipped: Vec<u64> = out
+                .iter()
+                .filter_map(|o| match o {
+                    FrameOutcome::Skipped(s) => {
+                        assert!(
+                            s.reason.contains("160x96") && s.reason.contains("128x96"),
+                            "{name}: {}",
+                            s.reason
+                        );
+                        s.frame
+                    }
+                    _ => None,
+                })
+                .collect();
+            assert_eq!(skipped, (8..16).collect::<Vec<u64>>(), "{name}");
+            let kept: Vec<u32> = (0..8).chain(16..24).collect();
+            check_positions(&out, 0.1, &kept);
+        }
+    }
+
     #[test]
     fn h264_mkv_and_mov_through_ffmpeg() {
         if !ffmpeg_available() {

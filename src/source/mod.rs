@@ -20,6 +20,7 @@
 //! }
 //! ```
 
+pub mod h264;
 pub mod images;
 pub mod timing;
 #[cfg(feature = "opencv")]

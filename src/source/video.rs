@@ -23,9 +23,11 @@
 //! time is the packet index over the stream rate, which is what OpenCV
 //! reports for it too), so nothing is lost; OpenCV gives no time for raw
 //! packets, so MJPG in MKV or MOV, whose frames carry their own times, is
-//! decoded by OpenCV. Other codecs (H.264, mp4v) are decoded by OpenCV,
-//! which would hide a mid-stream size change there: the report's decoder
-//! field says which path was taken.
+//! decoded by OpenCV. Other codecs (H.264, mp4v) are decoded by OpenCV.
+//! For H.264 a second, raw reading of the packets follows the picture size
+//! each sequence parameter set declares ([`super::h264`]), so a frame of
+//! another size is reported and skipped there too; a size change in mp4v
+//! would go unseen. The report's decoder field says which path was taken.
 //!
 //! Why OpenCV and not `ffmpeg-next`: OpenCV is already a dependency of the
 //! default feature (calibration), and its timestamps, with the repair above,
@@ -60,6 +62,63 @@ pub struct VideoSource {
     /// MJPG packets decoded here (see the module documentation).
     raw_jpeg: bool,
     opts: SourceOptions,
+    /// H.264: a second, raw reading of the packets, for their SPS sizes.
+    sps_watch: Option<SpsWatch>,
+}
+
+/// Follows an H.264 stream's declared picture size packet by packet, one
+/// packet per decoded frame (see [`super::h264`]).
+struct SpsWatch {
+    cap: VideoCapture,
+    mat: Mat,
+    packets: u64,
+    /// The size in effect and the packet (= frame) it took effect at.
+    size: Option<((u32, u32), u64)>,
+    ended: bool,
+}
+
+impl SpsWatch {
+    /// A raw reading of the stream's packets (any codec but MJPG: the tag
+    /// OpenCV reports is not always the codec's, e.g. 27 in MPEG-TS; only
+    /// packets holding a valid H.264 SPS ever set a size).
+    fn open(path: &Path) -> Option<Self> {
+        let mut cap = VideoCapture::from_file(path, videoio::CAP_FFMPEG).ok()?;
+        if !cap.is_opened().unwrap_or(false)
+            || !cap.set(videoio::CAP_PROP_FORMAT, -1.0).unwrap_or(false)
+        {
+            return None;
+        }
+        Some(SpsWatch {
+            cap,
+            mat: Mat::default(),
+            packets: 0,
+            size: None,
+            ended: false,
+        })
+    }
+
+    /// The declared size for frame `frame` and the frame it started at:
+    /// reads packets up to and including packet `frame`.
+    fn size_at(&mut self, frame: u64) -> Option<((u32, u32), u64)> {
+        while !self.ended && self.packets <= frame {
+            if !self.cap.read(&mut self.mat).unwrap_or(false) || self.mat.empty() {
+                self.ended = true;
+                break;
+            }
+            if let Some(wh) = self
+                .mat
+                .data_bytes()
+                .ok()
+                .and_then(super::h264::packet_sps_size)
+            {
+                if self.size.map(|s| s.0) != Some(wh) {
+                    self.size = Some((wh, self.packets));
+                }
+            }
+            self.packets += 1;
+        }
+        self.size
+    }
 }
 
 // VideoCapture is used from one thread at a time (the pipeline's reader).
@@ -126,6 +185,7 @@ fn open_capture(path: &Path, opts: &SourceOptions) -> Result<(VideoCapture, bool
 impl VideoSource {
     pub fn open(path: &Path, opts: &SourceOptions) -> Result<Self> {
         let (cap, raw_jpeg) = open_capture(path, opts)?;
+        let sps_watch = if raw_jpeg { None } else { SpsWatch::open(path) };
         if !cap.is_opened().map_err(|e| cv(path, e))? {
             return Err(Error::input(
                 path,
@@ -187,6 +247,7 @@ impl VideoSource {
             mat: Mat::default(),
             raw_jpeg,
             opts: opts.clone(),
+            sps_watch,
         })
     }
 
@@ -337,6 +398,18 @@ impl FrameSource for VideoSource {
                     image,
                 })
             })));
+        }
+        let (w, h) = (self.info.width, self.info.height);
+        if let Some(((sw, sh), from)) = self.sps_watch.as_mut().and_then(|s| s.size_at(frame)) {
+            if (sw, sh) != (w, h) {
+                return Some(Pending::Ready(Err(Error::Frame {
+                    path: self.path.clone(),
+                    frame,
+                    message: format!(
+                        "size {sw}x{sh} (the stream's parameters from frame {from} on) differs from the video's {w}x{h}"
+                    ),
+                })));
+            }
         }
         let r = self.convert(frame).map(|image| Frame {
             frame,
