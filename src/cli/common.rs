@@ -1,5 +1,5 @@
-//! Arguments shared by the commands that read a recording (detect, track,
-//! analyze).
+//! Arguments shared between commands: a recording to read (detect, track,
+//! analyze) and a motion of the arm to simulate (model simulate, synth).
 
 use clap::Args;
 use std::path::PathBuf;
@@ -60,4 +60,85 @@ impl RecordingArgs {
         }
         Ok(())
     }
+}
+
+/// A motion of the arm: posture, initial state, optional torque, length.
+#[derive(Debug, Args)]
+pub struct MotionArgs {
+    /// Rig file with an [arm] section.
+    #[arg(long)]
+    pub rig: PathBuf,
+    /// Posture Q, degrees, comma-separated (base first).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        required = true
+    )]
+    pub posture_deg: Vec<f64>,
+    /// q(0), rad, comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        required = true
+    )]
+    pub initial_rad: Vec<f64>,
+    /// q'(0), rad/s, comma-separated (default zero).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub initial_rad_s: Option<Vec<f64>>,
+    /// Joint torque J,AMP_NM,FREQ_HZ,DURATION_S (J counts from 1), then free decay.
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub torque: Option<Vec<f64>>,
+    /// Length, seconds (samples or frames at k / rate for k / rate <= T).
+    #[arg(long)]
+    pub duration_s: f64,
+}
+
+/// [`MotionArgs`] checked against the rig's arm.
+pub struct Motion {
+    pub rig: modecap::rig::Rig,
+    pub posture_rad: Vec<f64>,
+    pub initial_rad: Vec<f64>,
+    pub initial_rad_s: Vec<f64>,
+    pub torque: Option<modecap::model::simulate::Torque>,
+}
+
+impl MotionArgs {
+    /// Load the rig and check every vector against its number of joints.
+    pub fn resolve(&self) -> anyhow::Result<Motion> {
+        let rig = modecap::rig::Rig::load(&self.rig)?;
+        let n = rig.arm()?.dof();
+        super::check_len("posture-deg", &self.posture_deg, n)?;
+        super::check_len("initial-rad", &self.initial_rad, n)?;
+        let initial_rad_s = self.initial_rad_s.clone().unwrap_or_else(|| vec![0.0; n]);
+        super::check_len("initial-rad-s", &initial_rad_s, n)?;
+        let torque = self.torque.as_deref().map(parse_torque).transpose()?;
+        Ok(Motion {
+            rig,
+            posture_rad: self.posture_deg.iter().map(|v| v.to_radians()).collect(),
+            initial_rad: self.initial_rad.clone(),
+            initial_rad_s,
+            torque,
+        })
+    }
+}
+
+/// J,AMP_NM,FREQ_HZ,DURATION_S with J counting from 1.
+pub fn parse_torque(v: &[f64]) -> anyhow::Result<modecap::model::simulate::Torque> {
+    if v.len() != 4 {
+        anyhow::bail!(
+            "--torque needs J,AMP_NM,FREQ_HZ,DURATION_S (4 values), got {}",
+            v.len()
+        );
+    }
+    if v[0] < 1.0 || v[0].fract() != 0.0 {
+        anyhow::bail!("--torque: the joint counts from 1, got {}", v[0]);
+    }
+    Ok(modecap::model::simulate::Torque {
+        joint: v[0] as usize - 1,
+        amplitude_nm: v[1],
+        frequency_hz: v[2],
+        duration_s: v[3],
+    })
 }

@@ -1,10 +1,11 @@
 //! `modecap model ...`: modes, sweep, decouple, simulate.
 
+use super::common::MotionArgs;
 use anyhow::Context;
 use clap::{Args, Subcommand};
 use modecap::model::decouple::{decouple, two_link_decoupling_q2};
 use modecap::model::modes::modal_model;
-use modecap::model::simulate::{simulate, Simulation, Torque};
+use modecap::model::simulate::{simulate, Simulation};
 use modecap::model::sweep::sweep;
 use modecap::report::plots::{LinePlot, Series};
 use modecap::rig::Rig;
@@ -74,31 +75,8 @@ pub struct DecoupleArgs {
 
 #[derive(Debug, Args)]
 pub struct SimulateArgs {
-    #[arg(long)]
-    pub rig: PathBuf,
-    #[arg(
-        long,
-        value_delimiter = ',',
-        allow_hyphen_values = true,
-        required = true
-    )]
-    pub posture_deg: Vec<f64>,
-    /// q(0), rad, comma-separated.
-    #[arg(
-        long,
-        value_delimiter = ',',
-        allow_hyphen_values = true,
-        required = true
-    )]
-    pub initial_rad: Vec<f64>,
-    /// q'(0), rad/s, comma-separated (default zero).
-    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
-    pub initial_rad_s: Option<Vec<f64>>,
-    /// Joint torque J,AMP_NM,FREQ_HZ,DURATION_S (J counts from 1).
-    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
-    pub torque: Option<Vec<f64>>,
-    #[arg(long)]
-    pub duration_s: f64,
+    #[command(flatten)]
+    pub motion: MotionArgs,
     /// Output rate; samples at exactly k / R.
     #[arg(long)]
     pub rate_hz: f64,
@@ -267,23 +245,13 @@ fn decouple_cmd(a: DecoupleArgs) -> anyhow::Result<i32> {
 }
 
 fn simulate_cmd(a: SimulateArgs) -> anyhow::Result<i32> {
-    let rig = Rig::load(&a.rig)?;
-    let arm = rig.arm()?;
+    let m = a.motion.resolve()?;
+    let arm = m.rig.arm()?;
     let n = arm.dof();
-    super::check_len("posture-deg", &a.posture_deg, n)?;
-    super::check_len("initial-rad", &a.initial_rad, n)?;
-    let qd0 = a.initial_rad_s.clone().unwrap_or_else(|| vec![0.0; n]);
-    super::check_len("initial-rad-s", &qd0, n)?;
-    let torque = a.torque.as_deref().map(parse_torque).transpose()?;
-    let posture: Vec<f64> = a.posture_deg.iter().map(|v| v.to_radians()).collect();
-    let mut sim = Simulation::free(
-        posture.clone(),
-        a.initial_rad.clone(),
-        a.duration_s,
-        a.rate_hz,
-    );
-    sim.initial_rad_s = qd0;
-    sim.torque = torque;
+    let posture = m.posture_rad.clone();
+    let mut sim = Simulation::free(m.posture_rad, m.initial_rad, a.motion.duration_s, a.rate_hz);
+    sim.initial_rad_s = m.initial_rad_s;
+    sim.torque = m.torque;
     let resp = simulate(arm, &sim).context("simulation failed")?;
     let tips = resp.tip_m(arm, &posture);
     modecap::io::write_atomic_with(&a.out, |w| {
@@ -310,23 +278,4 @@ fn simulate_cmd(a: SimulateArgs) -> anyhow::Result<i32> {
     })?;
     eprintln!("wrote {} samples to {}", resp.time_s.len(), a.out.display());
     Ok(0)
-}
-
-/// J,AMP_NM,FREQ_HZ,DURATION_S with J counting from 1.
-pub fn parse_torque(v: &[f64]) -> anyhow::Result<Torque> {
-    if v.len() != 4 {
-        anyhow::bail!(
-            "--torque needs J,AMP_NM,FREQ_HZ,DURATION_S (4 values), got {}",
-            v.len()
-        );
-    }
-    if v[0] < 1.0 || v[0].fract() != 0.0 {
-        anyhow::bail!("--torque: the joint counts from 1, got {}", v[0]);
-    }
-    Ok(Torque {
-        joint: v[0] as usize - 1,
-        amplitude_nm: v[1],
-        frequency_hz: v[2],
-        duration_s: v[3],
-    })
 }

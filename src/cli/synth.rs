@@ -1,42 +1,17 @@
 //! `modecap synth ...`: a synthetic lab recording with exact truth.
 
+use super::common::MotionArgs;
 use anyhow::Context;
 use clap::Args;
-use modecap::rig::Rig;
 use modecap::synth::{generate, FrameFormat, SynthSpec};
 use std::io::IsTerminal;
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
 pub struct SynthArgs {
-    /// Rig file with an [arm] section ([camera] and [targets] optional).
-    #[arg(long)]
-    pub rig: PathBuf,
-    /// Posture Q, degrees, comma-separated (base first).
-    #[arg(
-        long,
-        value_delimiter = ',',
-        allow_hyphen_values = true,
-        required = true
-    )]
-    pub posture_deg: Vec<f64>,
-    /// q(0), rad, comma-separated.
-    #[arg(
-        long,
-        value_delimiter = ',',
-        allow_hyphen_values = true,
-        required = true
-    )]
-    pub initial_rad: Vec<f64>,
-    /// q'(0), rad/s, comma-separated (default zero).
-    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
-    pub initial_rad_s: Option<Vec<f64>>,
-    /// Joint torque J,AMP_NM,FREQ_HZ,DURATION_S (J counts from 1), then free decay.
-    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
-    pub torque: Option<Vec<f64>>,
-    /// Length of the recording, seconds (frames at k / F for k / F <= T).
-    #[arg(long)]
-    pub duration_s: f64,
+    /// The motion (the rig's [camera] and [targets] are used when present).
+    #[command(flatten)]
+    pub motion: MotionArgs,
     /// Frame rate; frame k is exposed at t = k / F (default: the rig's [camera] fps).
     #[arg(long)]
     pub fps: Option<f64>,
@@ -113,31 +88,16 @@ fn parse_size(s: &str) -> anyhow::Result<(u32, u32)> {
 }
 
 pub fn run(a: SynthArgs) -> anyhow::Result<i32> {
-    let rig = Rig::load(&a.rig)?;
-    let arm = rig.arm()?;
-    let n = arm.dof();
-    super::check_len("posture-deg", &a.posture_deg, n)?;
-    super::check_len("initial-rad", &a.initial_rad, n)?;
-    let qd0 = a.initial_rad_s.clone().unwrap_or_else(|| vec![0.0; n]);
-    super::check_len("initial-rad-s", &qd0, n)?;
-    let torque = a
-        .torque
-        .as_deref()
-        .map(super::model::parse_torque)
-        .transpose()?;
+    let m = a.motion.resolve()?;
+    let rig = m.rig;
     let fps = match a.fps.or(rig.camera.as_ref().and_then(|c| c.fps)) {
         Some(f) => f,
         None => anyhow::bail!("--fps is needed (the rig's [camera] gives no fps)"),
     };
     let (w, h) = parse_size(&a.size)?;
-    let mut spec = SynthSpec::new(
-        a.posture_deg.iter().map(|v| v.to_radians()).collect(),
-        a.initial_rad.clone(),
-        a.duration_s,
-        fps,
-    );
-    spec.initial_rad_s = qd0;
-    spec.torque = torque;
+    let mut spec = SynthSpec::new(m.posture_rad, m.initial_rad, a.motion.duration_s, fps);
+    spec.initial_rad_s = m.initial_rad_s;
+    spec.torque = m.torque;
     spec.width_px = w;
     spec.height_px = h;
     spec.noise_grey = a.noise;
