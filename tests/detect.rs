@@ -800,6 +800,18 @@ mod video {
         }
     }
 
+    /// Run `ffmpeg -loglevel error -y ARGS...` and insist that it worked.
+    macro_rules! ffmpeg {
+        ($($a:expr),* $(,)?) => {{
+            let st = std::process::Command::new("ffmpeg")
+                .args(["-loglevel", "error", "-y"])
+                $(.arg($a))*
+                .status()
+                .unwrap();
+            assert!(st.success());
+        }};
+    }
+
     fn ffmpeg_available() -> bool {
         std::process::Command::new("ffmpeg")
             .arg("-version")
@@ -820,16 +832,21 @@ mod video {
             img.save(dir.path().join(format!("f{i:03}.png"))).unwrap();
         }
         let mp4 = dir.path().join("clip.mp4");
-        let st = std::process::Command::new("ffmpeg")
-            .args(["-loglevel", "error", "-y", "-framerate", "30", "-i"])
-            .arg(dir.path().join("f%03d.png"))
-            .args([
-                "-c:v", "libx264", "-bf", "2", "-crf", "12", "-pix_fmt", "yuv420p",
-            ])
-            .arg(&mp4)
-            .status()
-            .unwrap();
-        assert!(st.success());
+        ffmpeg!(
+            "-framerate",
+            "30",
+            "-i",
+            dir.path().join("f%03d.png"),
+            "-c:v",
+            "libx264",
+            "-bf",
+            "2",
+            "-crf",
+            "12",
+            "-pix_fmt",
+            "yuv420p",
+            &mp4
+        );
         let (out, stats) = run_all(&mp4, &SourceOptions::default(), 2);
         assert_eq!(stats.frames_detected, n as u64);
         let frames: Vec<u32> = (0..n).collect();
@@ -884,35 +901,22 @@ mod video {
             let png = dir.path().join(format!("f{i}.png"));
             img.save(&png).unwrap();
             let avi = dir.path().join(format!("p{i}.avi"));
-            let st = std::process::Command::new("ffmpeg")
-                .args(["-loglevel", "error", "-y", "-r", "25", "-i"])
-                .arg(&png)
-                .args(["-c:v", "mjpeg", "-q:v", "2"])
-                .arg(&avi)
-                .status()
-                .unwrap();
-            assert!(st.success());
+            ffmpeg!("-r", "25", "-i", &png, "-c:v", "mjpeg", "-q:v", "2", &avi);
             list.push_str(&format!("file '{}'\n", avi.display()));
         }
         std::fs::write(dir.path().join("list.txt"), list).unwrap();
         let joined = dir.path().join("joined.avi");
-        let st = std::process::Command::new("ffmpeg")
-            .args([
-                "-loglevel",
-                "error",
-                "-y",
-                "-f",
-                "concat",
-                "-safe",
-                "0",
-                "-i",
-            ])
-            .arg(dir.path().join("list.txt"))
-            .args(["-c", "copy"])
-            .arg(&joined)
-            .status()
-            .unwrap();
-        assert!(st.success());
+        ffmpeg!(
+            "-f",
+            "concat",
+            "-safe",
+            "0",
+            "-i",
+            dir.path().join("list.txt"),
+            "-c",
+            "copy",
+            &joined
+        );
         // cut the file inside the last packet (past the index at the end)
         let bytes = std::fs::read(&joined).unwrap();
         let cut = dir.path().join("cut.avi");
@@ -970,38 +974,37 @@ mod video {
                     .unwrap();
             }
             let ts = dir.path().join(format!("s{seg}.ts"));
-            let st = std::process::Command::new("ffmpeg")
-                .args(["-loglevel", "error", "-y", "-framerate", "25", "-i"])
-                .arg(dir.path().join(format!("s{seg}_%02d.png")))
-                .args([
-                    "-c:v", "libx264", "-bf", "2", "-crf", "12", "-pix_fmt", "yuv420p",
-                ])
-                .arg(&ts)
-                .status()
-                .unwrap();
-            assert!(st.success());
+            ffmpeg!(
+                "-framerate",
+                "25",
+                "-i",
+                dir.path().join(format!("s{seg}_%02d.png")),
+                "-c:v",
+                "libx264",
+                "-bf",
+                "2",
+                "-crf",
+                "12",
+                "-pix_fmt",
+                "yuv420p",
+                &ts
+            );
             list.push_str(&format!("file '{}'\n", ts.display()));
         }
         std::fs::write(dir.path().join("list.txt"), list).unwrap();
         for name in ["joined.mkv", "joined.mp4"] {
             let p = dir.path().join(name);
-            let st = std::process::Command::new("ffmpeg")
-                .args([
-                    "-loglevel",
-                    "error",
-                    "-y",
-                    "-f",
-                    "concat",
-                    "-safe",
-                    "0",
-                    "-i",
-                ])
-                .arg(dir.path().join("list.txt"))
-                .args(["-c", "copy"])
-                .arg(&p)
-                .status()
-                .unwrap();
-            assert!(st.success());
+            ffmpeg!(
+                "-f",
+                "concat",
+                "-safe",
+                "0",
+                "-i",
+                dir.path().join("list.txt"),
+                "-c",
+                "copy",
+                &p
+            );
             let (out, _) = run_all(&p, &SourceOptions::default(), 2);
             let skipped: Vec<u64> = out
                 .iter()
@@ -1043,14 +1046,19 @@ mod video {
             ("clip.mov", 1e-6),
         ] {
             let p = dir.path().join(name);
-            let st = std::process::Command::new("ffmpeg")
-                .args(["-loglevel", "error", "-y", "-framerate", "24", "-i"])
-                .arg(dir.path().join("f%03d.png"))
-                .args(["-c:v", "libx264", "-crf", "12", "-pix_fmt", "yuv420p"])
-                .arg(&p)
-                .status()
-                .unwrap();
-            assert!(st.success());
+            ffmpeg!(
+                "-framerate",
+                "24",
+                "-i",
+                dir.path().join("f%03d.png"),
+                "-c:v",
+                "libx264",
+                "-crf",
+                "12",
+                "-pix_fmt",
+                "yuv420p",
+                &p
+            );
             let (out, stats) = run_all(&p, &SourceOptions::default(), 1);
             assert_eq!(stats.frames_detected, 8, "{name}");
             check_positions(&out, 0.1, &(0..8).collect::<Vec<_>>());
