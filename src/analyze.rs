@@ -2,9 +2,11 @@
 //!
 //! decode -> detect -> track (streaming, bounded memory) -> joint angles ->
 //! modal identification -> the model at the measured posture -> report.
-//! The measured posture is the equilibrium the vibration decays about (the
-//! constant term of the modal fit per joint), not the plain mean of the
-//! record.
+//! The motion's centre is the constant term of the modal fit per joint (not
+//! the plain mean of the record); the rest posture the vibration decays to,
+//! where the model is linearised and its response simulated, is the centre
+//! less the shift the velocity-squared terms give it at the measured
+//! amplitudes ([`crate::model::equilibrium`]).
 
 use crate::detect::Detector;
 use crate::error::{Error, Result};
@@ -16,6 +18,7 @@ use crate::kinematics::calibration::{CameraModel, LensModel};
 use crate::modal::records::{Channel, Record};
 use crate::modal::spectrum::SpectrumAnalyzer;
 use crate::modal::{identify, resample, ModalOptions, ModalResult};
+use crate::model::equilibrium::{centre_offset_rad, decay_mean_square_factor, Oscillation};
 use crate::model::inertia::joint_positions;
 use crate::model::modes::modal_model;
 use crate::model::simulate::{simulate, Simulation};
@@ -363,6 +366,35 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
         .collect();
     posture_report.write_json(&opts.out_dir.join("posture.json"))?;
 
+    // ---- the rest posture ---------------------------------------------------------
+    // the motion's centre is pushed off the rest posture by the velocity-
+    // squared terms (model::equilibrium); the model is linearised at rest
+    let seg = measured.modal.segment_s;
+    let oscillations: Vec<Oscillation> = measured
+        .modal
+        .modes
+        .iter()
+        .map(|m| Oscillation {
+            omega_rad_s: 2.0 * std::f64::consts::PI * m.frequency_hz,
+            amplitude_rad: m.shape_complex().iter().map(|z| z * m.amplitude).collect(),
+            mean_square_factor: decay_mean_square_factor(m.decay_per_s, seg[1] - seg[0]),
+        })
+        .collect();
+    let centre_shift_rad: Vec<f64> = if measured.modal.channels.len() == n {
+        centre_offset_rad(&arm, &measured.posture_rad, &oscillations)
+            .into_iter()
+            .map(|v| if v.is_finite() { v } else { 0.0 })
+            .collect()
+    } else {
+        vec![0.0; n]
+    };
+    let rest_rad: Vec<f64> = measured
+        .posture_rad
+        .iter()
+        .zip(&centre_shift_rad)
+        .map(|(c, d)| c - d)
+        .collect();
+
     // ---- the model at the measured posture -----------------------------------
     let predict_rad: Vec<f64> = match &opts.posture_deg {
         Some(p) if p.len() == n => {
@@ -381,7 +413,7 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
                 p.len()
             )))
         }
-        None => measured.posture_rad.clone(),
+        None => rest_rad.clone(),
     };
     let model = modal_model(&arm, &predict_rad)?;
     let predicted: Vec<PredictedMode> = model
@@ -409,7 +441,6 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
 
     // ---- figures --------------------------------------------------------------
     let t = &angles.times_s;
-    let seg = measured.modal.segment_s;
     let eq: Vec<f64> = measured.modal.offsets.iter().map(|o| o.value).collect();
     let q_about_eq: Vec<Vec<f64>> = angles
         .q_rad
@@ -433,9 +464,14 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
         .collect();
     match init {
         Some(init) => {
+            // the springs rest at the rest posture; the state is measured
+            // about the motion's centre, which lies centre_shift from it
             let mut sim = Simulation::free(
-                measured.posture_rad.clone(),
-                init.iter().map(|s| s.0).collect(),
+                rest_rad.clone(),
+                init.iter()
+                    .zip(&centre_shift_rad)
+                    .map(|(s, d)| s.0 + d)
+                    .collect(),
                 (seg[1] - seg[0]).max(1.0 / rate),
                 rate,
             );
@@ -444,13 +480,13 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
             sim.atol = 1e-12;
             match simulate(&arm, &sim) {
                 Ok(r) => {
-                    fig.tip_simulated_m =
-                        r.tip_m(&arm, &measured.posture_rad).into_iter().collect();
+                    fig.tip_simulated_m = r.tip_m(&arm, &rest_rad).into_iter().collect();
+                    // plotted about the motion's centre, like the measurement
                     fig.simulated = Some(Channels {
                         time_s: r.time_s.iter().map(|x| x + seg[0]).collect(),
                         names: (1..=n).map(|j| format!("q{j}")).collect(),
                         values: (0..n)
-                            .map(|j| r.q_rad.iter().map(|q| q[j]).collect())
+                            .map(|j| r.q_rad.iter().map(|q| q[j] - centre_shift_rad[j]).collect())
                             .collect(),
                     });
                 }
@@ -552,7 +588,8 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
             fps_nominal: timing.nominal_fps,
             fps_measured: timing.measured_fps,
         },
-        posture_deg: measured
+        posture_deg: rest_rad.iter().map(|v| v.to_degrees()).collect(),
+        motion_centre_deg: measured
             .posture_rad
             .iter()
             .map(|v| v.to_degrees())

@@ -257,3 +257,44 @@ fn demo_records_a_twin_and_reports_on_it() {
         assert!(((f - ft) / ft).abs() < 2e-3, "{f} vs {ft}");
     }
 }
+
+/// The bundled fixture moves 0.05 rad: its motion is centred 0.025 deg off
+/// the rest posture in q2 (the centrifugal bend of joint 2). The report's
+/// posture must be the rest posture, within 0.006 deg of the truth, and the
+/// centre must be reported beside it; the model is evaluated at rest.
+#[test]
+fn the_rest_posture_is_the_centre_less_its_amplitude_shift() {
+    let tmp = tempfile::tempdir().unwrap();
+    let fixture = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/twin-2link-decoupled");
+    let out = tmp.path().join("out");
+    let o = modecap(&[
+        "analyze",
+        &format!("{fixture}/frames"),
+        "--rig",
+        RIG,
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r = read_json(&out.join("report.json"));
+    let truth = read_json(Path::new(&format!("{fixture}/truth.json")));
+    let q2_true = truth["posture_deg"][1].as_f64().unwrap();
+    let rest = r["posture_deg"][1].as_f64().unwrap();
+    let centre = r["motion_centre_deg"][1].as_f64().unwrap();
+    assert!((rest - q2_true).abs() < 0.006, "rest {rest} vs {q2_true}");
+    assert!(centre - q2_true < -0.015, "centre {centre} vs {q2_true}");
+    // the model at the rest posture: f1 within 3e-5 of the model at the truth
+    let rig = Rig::load(RIG).unwrap();
+    let f_true = modecap::model::modes::natural_frequencies_hz(
+        rig.arm().unwrap(),
+        &[0.0, q2_true.to_radians()],
+    )
+    .unwrap();
+    let f_pred = r["modes"][0]["predicted_hz"].as_f64().unwrap();
+    assert!(
+        ((f_pred - f_true[0]) / f_true[0]).abs() < 3e-5,
+        "{f_pred} vs {}",
+        f_true[0]
+    );
+}

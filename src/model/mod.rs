@@ -8,6 +8,7 @@
 pub mod arm;
 pub mod coriolis;
 pub mod decouple;
+pub mod equilibrium;
 pub mod inertia;
 pub mod modes;
 pub mod simulate;

@@ -11,8 +11,17 @@ pub fn render(r: &Report) -> String {
     let _ = writeln!(s, "- rig: `{}`", r.rig);
     let _ = writeln!(
         s,
-        "- posture Q (deg): {}",
+        "- posture Q (deg), the rest posture the model is evaluated at: {}",
         r.posture_deg
+            .iter()
+            .map(|v| format!("{v:.4}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let _ = writeln!(
+        s,
+        "- the motion's centre (deg), shifted from Q by the amplitude-squared terms: {}",
+        r.motion_centre_deg
             .iter()
             .map(|v| format!("{v:.4}"))
             .collect::<Vec<_>>()

@@ -27,7 +27,11 @@ pub struct Report {
     pub input: String,
     pub rig: String,
     pub frames: FrameStats,
+    /// The rest posture Q0 (deg) the vibration decays to, where the model is
+    /// evaluated: the motion's centre less its amplitude-squared shift.
     pub posture_deg: Vec<f64>,
+    /// The centre the recorded motion oscillates about (deg).
+    pub motion_centre_deg: Vec<f64>,
     pub modes: Vec<ModeComparison>,
     pub warnings: Vec<String>,
     /// Spread (standard deviation) of each link's measured length, pixels.
