@@ -955,52 +955,60 @@ mod video {
         }
     }
 
-    /// Three H.264 streams with B-frames, the middle one 160 px wide instead
-    /// of 128, joined with `-c copy` into MKV and MP4. OpenCV returns the
-    /// wide frames cropped to 128 px without a word; modecap reads the
-    /// stream's parameter sets and skips exactly those frames, naming them.
+    /// Three H.264 streams with B-frames (and three mp4v ones), the middle
+    /// one 160 px wide instead of 128, joined with `-c copy` into MKV and
+    /// MP4 (AVI). OpenCV returns the wide frames cropped to 128 px without
+    /// a word; modecap reads the streams' parameter headers and skips
+    /// exactly those frames, naming them.
     #[test]
-    fn h264_frames_of_another_size_are_skipped() {
+    fn frames_of_another_size_are_skipped_in_h264_and_mp4v() {
         if !ffmpeg_available() {
             eprintln!("skipping: ffmpeg not on PATH");
             return;
         }
         let dir = tempfile::tempdir().unwrap();
-        let mut list = String::new();
-        for (seg, w) in [(0u32, 128u32), (1, 160), (2, 128)] {
-            for i in 0..8u32 {
-                let (img, _, _) = moving_disk(seg * 8 + i, w, 96);
-                img.save(dir.path().join(format!("s{seg}_{i:02}.png")))
-                    .unwrap();
-            }
-            let ts = dir.path().join(format!("s{seg}.ts"));
-            ffmpeg!(
-                "-framerate",
-                "25",
-                "-i",
-                dir.path().join(format!("s{seg}_%02d.png")),
-                "-c:v",
-                "libx264",
-                "-bf",
-                "2",
-                "-crf",
-                "12",
-                "-pix_fmt",
-                "yuv420p",
-                &ts
-            );
-            list.push_str(&format!("file '{}'\n", ts.display()));
+        for i in 0..24u32 {
+            let w = if (8..16).contains(&i) { 160 } else { 128 };
+            let (img, _, _) = moving_disk(i, w, 96);
+            img.save(dir.path().join(format!("s{}_{:02}.png", i / 8, i % 8)))
+                .unwrap();
         }
-        std::fs::write(dir.path().join("list.txt"), list).unwrap();
-        for name in ["joined.mkv", "joined.mp4"] {
-            let p = dir.path().join(name);
+        let h264 = [
+            "-c:v", "libx264", "-bf", "2", "-crf", "12", "-pix_fmt", "yuv420p",
+        ];
+        let mp4v = [
+            "-c:v", "mpeg4", "-q:v", "2", "-bf", "0", "-pix_fmt", "yuv420p",
+        ];
+        for (codec, seg_ext, joined) in [
+            (&h264, "ts", &["joined.mkv", "joined.mp4"][..]),
+            (&mp4v, "avi", &["joined_mp4v.avi"][..]),
+        ] {
+            let mut list = String::new();
+            for seg in 0..3 {
+                let part = dir.path().join(format!("s{seg}.{seg_ext}"));
+                let mut cmd = std::process::Command::new("ffmpeg");
+                cmd.args(["-loglevel", "error", "-y", "-framerate", "25", "-i"])
+                    .arg(dir.path().join(format!("s{seg}_%02d.png")))
+                    .args(codec.iter())
+                    .arg(&part);
+                assert!(cmd.status().unwrap().success());
+                list.push_str(&format!("file '{}'\n", part.display()));
+            }
+            std::fs::write(dir.path().join("list.txt"), list).unwrap();
+            check_joined(dir.path(), joined);
+        }
+    }
+
+    fn check_joined(dir: &Path, names: &[&str]) {
+        for name in names {
+            let p = dir.join(name);
             ffmpeg!(
                 "-f",
                 "concat",
                 "-safe",
                 "0",
                 "-i",
-                dir.path().join("list.txt"),
+                dir.join("list.txt"),
                 "-c",
                 "copy",
                 &p

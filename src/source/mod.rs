@@ -20,8 +20,8 @@
 //! }
 //! ```
 
-pub mod h264;
 pub mod images;
+pub mod stream_params;
 pub mod timing;
 #[cfg(feature = "opencv")]
 pub mod video;

@@ -24,10 +24,11 @@
 //! reports for it too), so nothing is lost; OpenCV gives no time for raw
 //! packets, so MJPG in MKV or MOV, whose frames carry their own times, is
 //! decoded by OpenCV. Other codecs (H.264, mp4v) are decoded by OpenCV.
-//! For H.264 a second, raw reading of the packets follows the picture size
-//! each sequence parameter set declares ([`super::h264`]), so a frame of
-//! another size is reported and skipped there too; a size change in mp4v
-//! would go unseen. The report's decoder field says which path was taken.
+//! For them a second, raw reading of the packets follows the picture size
+//! each parameter header declares (H.264 SPS, MPEG-4 part 2 VOL:
+//! [`super::stream_params`]), so a frame of another size is reported and
+//! skipped there too (where the stream carries its headers in band, as
+//! joined streams do). The report's decoder field says which path was taken.
 //!
 //! Why OpenCV and not `ffmpeg-next`: OpenCV is already a dependency of the
 //! default feature (calibration), and its timestamps, with the repair above,
@@ -62,13 +63,13 @@ pub struct VideoSource {
     /// MJPG packets decoded here (see the module documentation).
     raw_jpeg: bool,
     opts: SourceOptions,
-    /// H.264: a second, raw reading of the packets, for their SPS sizes.
-    sps_watch: Option<SpsWatch>,
+    /// A second, raw reading of the packets, for their declared sizes.
+    size_watch: Option<SizeWatch>,
 }
 
-/// Follows an H.264 stream's declared picture size packet by packet, one
-/// packet per decoded frame (see [`super::h264`]).
-struct SpsWatch {
+/// Follows a stream's declared picture size packet by packet, one packet
+/// per decoded frame (see [`super::stream_params`]).
+struct SizeWatch {
     cap: VideoCapture,
     mat: Mat,
     packets: u64,
@@ -77,10 +78,10 @@ struct SpsWatch {
     ended: bool,
 }
 
-impl SpsWatch {
+impl SizeWatch {
     /// A raw reading of the stream's packets (any codec but MJPG: the tag
     /// OpenCV reports is not always the codec's, e.g. 27 in MPEG-TS; only
-    /// packets holding a valid H.264 SPS ever set a size).
+    /// packets holding a valid H.264 SPS or MPEG-4 VOL header set a size).
     fn open(path: &Path) -> Option<Self> {
         let mut cap = VideoCapture::from_file(path, videoio::CAP_FFMPEG).ok()?;
         if !cap.is_opened().unwrap_or(false)
@@ -88,7 +89,7 @@ impl SpsWatch {
         {
             return None;
         }
-        Some(SpsWatch {
+        Some(SizeWatch {
             cap,
             mat: Mat::default(),
             packets: 0,
@@ -109,7 +110,7 @@ impl SpsWatch {
                 .mat
                 .data_bytes()
                 .ok()
-                .and_then(super::h264::packet_sps_size)
+                .and_then(super::stream_params::packet_picture_size)
             {
                 if self.size.map(|s| s.0) != Some(wh) {
                     self.size = Some((wh, self.packets));
@@ -185,7 +186,11 @@ fn open_capture(path: &Path, opts: &SourceOptions) -> Result<(VideoCapture, bool
 impl VideoSource {
     pub fn open(path: &Path, opts: &SourceOptions) -> Result<Self> {
         let (cap, raw_jpeg) = open_capture(path, opts)?;
-        let sps_watch = if raw_jpeg { None } else { SpsWatch::open(path) };
+        let size_watch = if raw_jpeg {
+            None
+        } else {
+            SizeWatch::open(path)
+        };
         if !cap.is_opened().map_err(|e| cv(path, e))? {
             return Err(Error::input(
                 path,
@@ -247,7 +252,7 @@ impl VideoSource {
             mat: Mat::default(),
             raw_jpeg,
             opts: opts.clone(),
-            sps_watch,
+            size_watch,
         })
     }
 
@@ -400,7 +405,7 @@ impl FrameSource for VideoSource {
             })));
         }
         let (w, h) = (self.info.width, self.info.height);
-        if let Some(((sw, sh), from)) = self.sps_watch.as_mut().and_then(|s| s.size_at(frame)) {
+        if let Some(((sw, sh), from)) = self.size_watch.as_mut().and_then(|s| s.size_at(frame)) {
             if (sw, sh) != (w, h) {
                 return Some(Pending::Ready(Err(Error::Frame {
                     path: self.path.clone(),

@@ -1,5 +1,7 @@
-//! The picture size an H.264 stream declares, from its sequence parameter
-//! sets (SPS, NAL unit type 7; ITU-T H.264 section 7.3.2.1.1).
+//! The picture size a stream declares in its parameter headers: H.264
+//! sequence parameter sets (SPS, NAL unit type 7; ITU-T H.264 section
+//! 7.3.2.1.1) and MPEG-4 part 2 video object layer headers (VOL, start
+//! codes 00 00 01 20-2F; ISO/IEC 14496-2 section 6.2.3).
 //!
 //! OpenCV returns every frame of a video at the size of its first frame: a
 //! stream whose size changes (streams joined with `-c copy`) comes back
@@ -233,6 +235,86 @@ pub fn packet_sps_size(packet: &[u8]) -> Option<(u32, u32)> {
     nal_units(packet).into_iter().find_map(sps_size)
 }
 
+/// The picture size of an MPEG-4 part 2 VOL header (the bytes after its
+/// 00 00 01 2x start code), if it is a rectangular one.
+pub fn vol_size(vol: &[u8]) -> Option<(u32, u32)> {
+    let mut r = Bits { data: vol, pos: 0 };
+    r.bit()?; // random_accessible_vol
+    r.bits(8)?; // video_object_type_indication
+    let mut verid = 1;
+    if r.bit()? == 1 {
+        verid = r.bits(4)?;
+        r.bits(3)?; // video_object_layer_priority
+    }
+    if r.bits(4)? == 0xf {
+        r.bits(16)?; // par_width, par_height
+    }
+    if r.bit()? == 1 {
+        // vol_control_parameters
+        r.bits(3)?; // chroma_format, low_delay
+        if r.bit()? == 1 {
+            // vbv_parameters: 15+1+15+1+15+1+3+11+1+15+1 bits
+            r.bits(79)?;
+        }
+    }
+    let shape = r.bits(2)?;
+    if shape == 3 && verid != 1 {
+        r.bits(4)?; // video_object_layer_shape_extension
+    }
+    if r.bit()? != 1 {
+        return None; // marker
+    }
+    let resolution = r.bits(16)?;
+    if resolution == 0 || r.bit()? != 1 {
+        return None;
+    }
+    if r.bit()? == 1 {
+        // fixed_vop_time_increment: enough bits for resolution - 1
+        let bits = (32 - (resolution - 1).leading_zeros()).max(1);
+        r.bits(bits)?;
+    }
+    if shape != 0 {
+        return None;
+    }
+    if r.bit()? != 1 {
+        return None;
+    }
+    let w = r.bits(13)?;
+    if r.bit()? != 1 {
+        return None;
+    }
+    let h = r.bits(13)?;
+    if r.bit()? != 1 || w == 0 || h == 0 {
+        return None;
+    }
+    Some((w, h))
+}
+
+/// The picture size declared by an MPEG-4 part 2 VOL header in this
+/// packet, if it carries one.
+pub fn packet_vol_size(packet: &[u8]) -> Option<(u32, u32)> {
+    let mut i = 0;
+    while i + 4 <= packet.len() {
+        if packet[i] == 0
+            && packet[i + 1] == 0
+            && packet[i + 2] == 1
+            && packet[i + 3] & 0xf0 == 0x20
+        {
+            if let Some(s) = vol_size(&packet[i + 4..]) {
+                return Some(s);
+            }
+        }
+        i += 1;
+    }
+    None
+}
+
+/// The picture size this packet's parameter headers declare (H.264 SPS
+/// or MPEG-4 part 2 VOL), if it carries any.
+pub fn packet_picture_size(packet: &[u8]) -> Option<(u32, u32)> {
+    packet_sps_size(packet).or_else(|| packet_vol_size(packet))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -341,6 +423,32 @@ mod tests {
         assert_eq!(packet_sps_size(&[0, 0, 1, 0x41, 0x9a, 0x02]), None);
     }
 
+    /// A rectangular VOL header as ffmpeg's mpeg4 encoder writes it (with
+    /// vol_control_parameters and a fixed VOP rate), built bit by bit.
+    fn vol(w: u32, h: u32) -> Vec<u8> {
+        let mut wr = W { bits: Vec::new() };
+        wr.u(0, 1).u(1, 8).u(1, 1).u(2, 4).u(1, 3); // object layer id, verid 2
+        wr.u(1, 4); // aspect ratio 1:1
+        wr.u(1, 1).u(1, 2).u(0, 1).u(0, 1); // control params, no vbv
+        wr.u(0, 2).u(1, 1).u(25, 16).u(1, 1); // rectangular, 25 ticks/s
+        wr.u(1, 1).u(1, 5); // fixed rate: 5 bits for 0..24
+        wr.u(1, 1).u(w, 13).u(1, 1).u(h, 13).u(1, 1);
+        wr.u(0, 8);
+        let mut p = vec![0, 0, 1, 0xb0, 1, 0, 0, 1, 0x20];
+        p.extend(wr.bytes());
+        p
+    }
+
+    #[test]
+    fn sizes_from_mpeg4_vol_headers() {
+        assert_eq!(packet_picture_size(&vol(96, 48)), Some((96, 48)));
+        assert_eq!(packet_picture_size(&vol(1920, 1080)), Some((1920, 1080)));
+        // a VOP alone declares nothing; a VOL cut short neither
+        assert_eq!(packet_picture_size(&[0, 0, 1, 0xb6, 0x51, 0xe0]), None);
+        let v = vol(96, 48);
+        assert_eq!(packet_picture_size(&v[..v.len() - 6]), None);
+    }
+
     #[test]
     fn emulation_prevention_bytes_are_removed() {
         assert_eq!(
@@ -353,7 +461,8 @@ mod tests {
         /// Any bytes: a size or nothing, never a panic.
         #[test]
         fn arbitrary_packets_never_panic(data in proptest::collection::vec(proptest::num::u8::ANY, 0..200)) {
-            let _ = packet_sps_size(&data);
+            let _ = packet_picture_size(&data);
+            let _ = vol_size(&data);
             let mut nal = vec![0x67];
             nal.extend(&data);
             let _ = sps_size(&nal);
