@@ -394,6 +394,13 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
         .zip(&centre_shift_rad)
         .map(|(c, d)| c - d)
         .collect();
+    let biggest_shift = centre_shift_rad.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    if biggest_shift > 1e-3 {
+        warnings.push(format!(
+            "large motion: its centre lies {:.3} deg from the rest posture (corrected); at such amplitudes the frequencies themselves depend on the amplitude, which the linear model does not",
+            biggest_shift.to_degrees()
+        ));
+    }
 
     // ---- the model at the measured posture -----------------------------------
     let predict_rad: Vec<f64> = match &opts.posture_deg {
