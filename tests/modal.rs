@@ -636,3 +636,42 @@ fn degenerate_inputs_give_errors_or_results_never_panics() {
         .to_string();
     assert!(e.contains("not strictly increasing"), "{e}");
 }
+
+/// Many channels sharing one line that each holds at about 25x its own
+/// noise level (28 channels as in the building-frame record, noise 0.5 on a
+/// unit sine). A significance floor taken from the combined spectrum (the
+/// maximum over the channels' normalised spectra) is raised by the maximum
+/// over 28 noise spectra and lost the line; each channel's own floor keeps
+/// it.
+#[test]
+fn a_line_shared_by_many_noisy_channels_is_found() {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(28);
+    let noise = Normal::new(0.0, 0.5).unwrap();
+    let n = 582;
+    let fs = 22.67;
+    let time_s: Vec<f64> = (0..n).map(|k| k as f64 / fs).collect();
+    let channels = (0..28)
+        .map(|c| {
+            let phase: f64 = rng.gen_range(0.0..2.0 * PI);
+            Channel {
+                name: format!("c{c}"),
+                values: time_s
+                    .iter()
+                    .map(|t| (2.0 * PI * 0.3 * t + phase).sin() + noise.sample(&mut rng))
+                    .collect(),
+            }
+        })
+        .collect();
+    let rec = Record {
+        source: "shared-line.csv".into(),
+        time_s,
+        channels,
+    };
+    let r = identify(&rec, &ModalOptions::default()).unwrap();
+    assert_eq!(r.modes.len(), 1, "{:?}", r.frequencies_hz());
+    assert!(
+        (r.modes[0].frequency_hz - 0.3).abs() < 1e-3,
+        "{:?}",
+        r.frequencies_hz()
+    );
+}

@@ -333,18 +333,44 @@ fn lines(
         }
     }
     let lobe_hz = 2.0 / duration_s.max(1e-9);
-    // significance: well above the combined spectrum's median level
-    let floor = median(comb.amplitude[lo_bin.min(len)..].to_vec());
-    let significant = |p: &spectrum::Peak| p.amplitude > 20.0 * floor && p.freq_hz > 1.5 * lobe_hz;
+    // significance: well above the median level of the channel the line
+    // comes from (each normalised to its largest line). The median of the
+    // combined spectrum would not do: with many channels, the maximum over
+    // their noise raises it, and a line that stands 30x above every
+    // channel's own noise but below each one's strongest line is lost
+    // (the 28-channel building-frame record's 0.30 Hz sway).
+    let floors: Vec<f64> = spectra
+        .iter()
+        .map(|s| {
+            let top = s.amplitude[lo_bin.min(len)..]
+                .iter()
+                .cloned()
+                .fold(0.0, f64::max)
+                .max(1e-300);
+            median(
+                s.amplitude[lo_bin.min(len)..]
+                    .iter()
+                    .map(|a| a / top)
+                    .collect(),
+            )
+        })
+        .collect();
+    let bin_hz = comb.freq_hz.get(1).copied().unwrap_or(1.0).max(1e-300);
+    let floor_at = |f: f64| {
+        let k = ((f / bin_hz).round() as usize).min(len.saturating_sub(1));
+        floors.get(owner[k]).copied().unwrap_or(0.0)
+    };
+    let significant =
+        |p: &spectrum::Peak, floor: f64| p.amplitude > 20.0 * floor && p.freq_hz > 1.5 * lobe_hz;
     let mut peaks: Vec<spectrum::Peak> = spectrum::find_peaks(&comb, 0.01, 1.5 * lobe_hz, 16)
         .into_iter()
-        .filter(|p| significant(p))
+        .filter(|p| significant(p, floor_at(p.freq_hz)))
         .collect();
     // Plus each channel's own strong lines (at least 0.2 of its largest): two
     // modes that dominate different channels stay apart even when their lobes
     // merge in the combined spectrum of a short record (thesis arm, 4 s:
     // 0.91 and 1.59 Hz are 1.35 lobes apart).
-    for s in &spectra {
+    for (s, &floor) in spectra.iter().zip(&floors) {
         let top = s.amplitude[lo_bin.min(len)..]
             .iter()
             .cloned()
@@ -355,7 +381,7 @@ fn lines(
             amplitude: s.amplitude.iter().map(|a| a / top).collect(),
         };
         for p in spectrum::find_peaks(&norm, 0.2, 1.5 * lobe_hz, 8) {
-            if significant(&p)
+            if significant(&p, floor)
                 && !peaks
                     .iter()
                     .any(|q| (q.freq_hz - p.freq_hz).abs() < 0.5 * lobe_hz)
