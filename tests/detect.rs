@@ -812,6 +812,15 @@ mod video {
         }};
     }
 
+    /// A scratch directory if ffmpeg is on PATH (else the test skips, saying so).
+    fn ffmpeg_and_a_dir() -> Option<tempfile::TempDir> {
+        if !ffmpeg_available() {
+            eprintln!("skipping: ffmpeg not on PATH");
+            return None;
+        }
+        Some(tempfile::tempdir().unwrap())
+    }
+
     fn ffmpeg_available() -> bool {
         std::process::Command::new("ffmpeg")
             .arg("-version")
@@ -821,11 +830,9 @@ mod video {
 
     #[test]
     fn h264_mp4_with_b_frames_has_container_times_to_the_last_frame() {
-        if !ffmpeg_available() {
-            eprintln!("skipping: ffmpeg not on PATH");
+        let Some(dir) = ffmpeg_and_a_dir() else {
             return;
-        }
-        let dir = tempfile::tempdir().unwrap();
+        };
         let n = 20u32;
         for i in 0..n {
             let (img, _, _) = moving_disk(i, 128, 96);
@@ -889,11 +896,9 @@ mod video {
     /// others are measured.
     #[test]
     fn mjpg_avi_frame_of_another_size_and_a_cut_frame_are_skipped() {
-        if !ffmpeg_available() {
-            eprintln!("skipping: ffmpeg not on PATH");
+        let Some(dir) = ffmpeg_and_a_dir() else {
             return;
-        }
-        let dir = tempfile::tempdir().unwrap();
+        };
         let mut list = String::new();
         for i in 0..6u32 {
             let w = if i == 3 { 160 } else { 128 };
@@ -962,11 +967,9 @@ mod video {
     /// exactly those frames, naming them.
     #[test]
     fn frames_of_another_size_are_skipped_in_h264_and_mp4v() {
-        if !ffmpeg_available() {
-            eprintln!("skipping: ffmpeg not on PATH");
+        let Some(dir) = ffmpeg_and_a_dir() else {
             return;
-        }
-        let dir = tempfile::tempdir().unwrap();
+        };
         for i in 0..24u32 {
             let w = if (8..16).contains(&i) { 160 } else { 128 };
             let (img, _, _) = moving_disk(i, w, 96);
@@ -1036,11 +1039,9 @@ mod video {
 
     #[test]
     fn h264_mkv_and_mov_through_ffmpeg() {
-        if !ffmpeg_available() {
-            eprintln!("skipping: ffmpeg not on PATH");
+        let Some(dir) = ffmpeg_and_a_dir() else {
             return;
-        }
-        let dir = tempfile::tempdir().unwrap();
+        };
         for i in 0..8u32 {
             let (img, _, _) = moving_disk(i, 128, 96);
             img.save(dir.path().join(format!("f{i:03}.png"))).unwrap();
