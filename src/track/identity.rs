@@ -89,25 +89,7 @@ pub fn chain_order(
     }
     let dist =
         |a: usize, b: usize| (mean_px[a][0] - mean_px[b][0]).hypot(mean_px[a][1] - mean_px[b][1]);
-    let cost = |order: &[usize]| -> f64 {
-        let d: Vec<f64> = order.windows(2).map(|w| dist(w[0], w[1])).collect();
-        let s = match scale_px_per_m {
-            Some(s) => s,
-            None => {
-                let num: f64 = d.iter().zip(link_lengths_m).map(|(d, l)| d * l).sum();
-                let den: f64 = link_lengths_m.iter().map(|l| l * l).sum();
-                if den > 0.0 && num > 0.0 {
-                    num / den
-                } else {
-                    1.0
-                }
-            }
-        };
-        d.iter()
-            .zip(link_lengths_m)
-            .map(|(d, l)| (d / s - l).powi(2))
-            .sum::<f64>()
-    };
+    let cost = |order: &[usize]| chain_cost(mean_px, order, link_lengths_m, scale_px_per_m);
     let rest: Vec<usize> = (0..=n).filter(|&i| i != base).collect();
     if n <= 7 {
         // exhaustive over the orders that start at the base
@@ -181,21 +163,8 @@ pub fn chain_fit_error(
         return None;
     }
     let sub = best_chain_subset_order(points_px, link_lengths_m, scale_px_per_m)?;
-    let d: Vec<f64> = sub
-        .windows(2)
-        .map(|w| {
-            (points_px[w[0]][0] - points_px[w[1]][0]).hypot(points_px[w[0]][1] - points_px[w[1]][1])
-        })
-        .collect();
-    let s = scale_px_per_m.unwrap_or_else(|| {
-        let num: f64 = d.iter().zip(link_lengths_m).map(|(d, l)| d * l).sum();
-        let den: f64 = link_lengths_m.iter().map(|l| l * l).sum();
-        if den > 0.0 && num > 0.0 {
-            num / den
-        } else {
-            1.0
-        }
-    });
+    let d = chain_distances(points_px, &sub);
+    let s = chain_scale(&d, link_lengths_m, scale_px_per_m);
     Some(
         d.iter()
             .zip(link_lengths_m)
@@ -247,23 +216,32 @@ fn best_chain_subset_order(
     best.map(|(_, v)| v)
 }
 
-fn chain_cost(points: &[[f64; 2]], order: &[usize], l: &[f64], scale: Option<f64>) -> f64 {
-    let d: Vec<f64> = order
+/// Distances between consecutive points of `order`.
+fn chain_distances(points: &[[f64; 2]], order: &[usize]) -> Vec<f64> {
+    order
         .windows(2)
         .map(|w| (points[w[0]][0] - points[w[1]][0]).hypot(points[w[0]][1] - points[w[1]][1]))
-        .collect();
-    let s = match scale {
-        Some(s) => s,
-        None => {
-            let num: f64 = d.iter().zip(l).map(|(d, l)| d * l).sum();
-            let den: f64 = l.iter().map(|l| l * l).sum();
-            if den > 0.0 && num > 0.0 {
-                num / den
-            } else {
-                1.0
-            }
+        .collect()
+}
+
+/// The image scale (px/m): the known one, else the least-squares fit of
+/// the link distances `d` to the lengths `l` (1 if that is degenerate).
+fn chain_scale(d: &[f64], l: &[f64], scale: Option<f64>) -> f64 {
+    scale.unwrap_or_else(|| {
+        let num: f64 = d.iter().zip(l).map(|(d, l)| d * l).sum();
+        let den: f64 = l.iter().map(|l| l * l).sum();
+        if den > 0.0 && num > 0.0 {
+            num / den
+        } else {
+            1.0
         }
-    };
+    })
+}
+
+/// Squared link-length misfit (m^2) of the chain `order` at the scale.
+fn chain_cost(points: &[[f64; 2]], order: &[usize], l: &[f64], scale: Option<f64>) -> f64 {
+    let d = chain_distances(points, order);
+    let s = chain_scale(&d, l, scale);
     d.iter().zip(l).map(|(d, l)| (d / s - l).powi(2)).sum()
 }
 
