@@ -122,13 +122,10 @@ fn subpixel_noise_free_at_fractional_positions_in_both_directions() {
     }
 }
 
-/// The accuracy case: noise 3, blur 1, 20 % illumination gradient,
-/// radii 9-14 px, grey link bars touching the disks. Target 0.015 px RMS
-/// (CRLB about 0.0075 px).
-#[test]
-fn subpixel_rms_with_bars_noise_blur_and_gradient() {
-    let mut rng = rand::rngs::StdRng::seed_from_u64(42);
-    let params: Vec<(f64, f64, f64)> = (0..60)
+/// `n` random (dx, dy, radius): offsets in [-0.5, 0.5) px, radii 9-14 px.
+fn fractional_offsets_and_radii(seed: u64, n: usize) -> Vec<(f64, f64, f64)> {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    (0..n)
         .map(|_| {
             (
                 rng.gen_range(-0.5..0.5),
@@ -136,7 +133,15 @@ fn subpixel_rms_with_bars_noise_blur_and_gradient() {
                 rng.gen_range(9.0..14.0),
             )
         })
-        .collect();
+        .collect()
+}
+
+/// The accuracy case: noise 3, blur 1, 20 % illumination gradient,
+/// radii 9-14 px, grey link bars touching the disks. Target 0.015 px RMS
+/// (CRLB about 0.0075 px).
+#[test]
+fn subpixel_rms_with_bars_noise_blur_and_gradient() {
+    let params = fractional_offsets_and_radii(42, 60);
     let mut f = |i: usize| params[i];
     let sc = grid_scene(7, params.len(), 3.0, 0.2, true, &mut f);
     let img = render(&sc);
@@ -206,16 +211,7 @@ fn subpixel_rms_with_bars_noise_blur_and_gradient() {
 /// the pixel the centre lies.
 #[test]
 fn no_pixel_locking() {
-    let mut rng = rand::rngs::StdRng::seed_from_u64(9);
-    let params: Vec<(f64, f64, f64)> = (0..120)
-        .map(|_| {
-            (
-                rng.gen_range(-0.5..0.5),
-                rng.gen_range(-0.5..0.5),
-                rng.gen_range(9.0..14.0),
-            )
-        })
-        .collect();
+    let params = fractional_offsets_and_radii(9, 120);
     let mut f = |i: usize| params[i];
     let sc = grid_scene(11, params.len(), 3.0, 0.2, false, &mut f);
     let img = render(&sc);
