@@ -56,6 +56,18 @@ fn analyze(input: &Path, out: &Path, extra: &[&str]) -> Output {
     modecap(&args)
 }
 
+/// An 8 s twin of the thesis arm at Q2 = 131.38 deg, 29 frames/s, noise 2.
+fn twin_spec(initial_rad: [f64; 2]) -> modecap::synth::SynthSpec {
+    let mut spec = modecap::synth::SynthSpec::new(
+        vec![0.0, 131.38f64.to_radians()],
+        initial_rad.to_vec(),
+        8.0,
+        29.0,
+    );
+    spec.noise_grey = 2.0;
+    spec
+}
+
 fn report(out: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap()
 }
@@ -244,16 +256,10 @@ fn timestamps_going_backwards_are_reported() {
 #[test]
 fn a_video_cut_in_half_is_analysed_as_far_as_it_decodes() {
     use modecap::rig::Rig;
-    use modecap::synth::{generate, SynthSpec};
+    use modecap::synth::generate;
     let tmp = tempfile::tempdir().unwrap();
     let rig = Rig::load(RIG).unwrap();
-    let mut spec = SynthSpec::new(
-        vec![0.0, 131.38f64.to_radians()],
-        vec![0.02, 0.015],
-        8.0,
-        29.0,
-    );
-    spec.noise_grey = 2.0;
+    let mut spec = twin_spec([0.02, 0.015]);
     let avi = tmp.path().join("rec.avi");
     spec.video = Some(avi.clone());
     generate(&rig, &spec, &tmp.path().join("rec"), &|_, _| {}).unwrap();
@@ -272,16 +278,10 @@ fn a_video_cut_in_half_is_analysed_as_far_as_it_decodes() {
 #[test]
 fn hidden_targets_are_bridged_and_identities_stay_right() {
     use modecap::rig::Rig;
-    use modecap::synth::{generate, SynthSpec};
+    use modecap::synth::generate;
     let tmp = tempfile::tempdir().unwrap();
     let rig = Rig::load(RIG).unwrap();
-    let mut spec = SynthSpec::new(
-        vec![0.0, 131.38f64.to_radians()],
-        vec![0.02, 0.015],
-        8.0,
-        29.0,
-    );
-    spec.noise_grey = 2.0;
+    let mut spec = twin_spec([0.02, 0.015]);
     spec.occlusions = 3;
     spec.distractors = 3;
     spec.seed = 11;
@@ -300,7 +300,7 @@ fn hidden_targets_are_bridged_and_identities_stay_right() {
 #[test]
 fn a_target_leaving_the_frame_is_bridged_or_reported_never_swapped() {
     use modecap::rig::Rig;
-    use modecap::synth::{generate, SynthSpec};
+    use modecap::synth::generate;
     let tmp = tempfile::tempdir().unwrap();
     // the tip sits 208 px above the base pivot: with the pivot at y = 212 px
     // the tip disk crosses the top edge of the frame as the arm swings
@@ -312,13 +312,7 @@ fn a_target_leaving_the_frame_is_bridged_or_reported_never_swapped() {
     let rig_path = tmp.path().join("edge.toml");
     std::fs::write(&rig_path, text).unwrap();
     let rig = Rig::load(&rig_path).unwrap();
-    let mut spec = SynthSpec::new(
-        vec![0.0, 131.38f64.to_radians()],
-        vec![-0.08, 0.0],
-        8.0,
-        29.0,
-    );
-    spec.noise_grey = 2.0;
+    let spec = twin_spec([-0.08, 0.0]);
     let rec = tmp.path().join("rec");
     let summary = generate(&rig, &spec, &rec, &|_, _| {}).unwrap();
     assert!(
