@@ -19,6 +19,45 @@ use rand_distr::{Distribution, Normal};
 use std::collections::HashSet;
 use std::f64::consts::PI;
 
+/// Detect in every frame of an image directory (2 threads) and track with
+/// the rig's settings; `also` sees each outcome first.
+fn detect_and_track(
+    frames: &std::path::Path,
+    rig: &modecap::rig::Rig,
+    fps: f64,
+    also: &mut dyn FnMut(&modecap::pipeline::FrameOutcome),
+) -> Tracks {
+    use modecap::pipeline::{run_detection, FrameOutcome, PipelineOptions};
+    let detector = modecap::detect::Detector::from_rig(rig).unwrap();
+    let mut src = modecap::source::open(
+        frames,
+        &modecap::source::SourceOptions {
+            fps_default: Some(fps),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let mut tracker = Tracker::new(TrackerConfig::from_rig(rig));
+    run_detection(
+        src.as_mut(),
+        &detector,
+        &PipelineOptions {
+            threads: 2,
+            debug: None,
+        },
+        &modecap::progress::Silent,
+        &mut |o| {
+            also(&o);
+            match o {
+                FrameOutcome::Detected(d) => tracker.push(&d).map(|_| ()),
+                FrameOutcome::Skipped(_) => Ok(()),
+            }
+        },
+    )
+    .unwrap();
+    tracker.finish().unwrap()
+}
+
 fn det(p: [f64; 2]) -> Detection {
     Detection {
         x_px: p[0],
@@ -733,8 +772,6 @@ fn read_truth_angles(path: &std::path::Path) -> std::collections::HashMap<u64, V
 
 #[test]
 fn digital_twin_joint_angles_within_2e_4_rad_through_drops_distractors_and_a_hand() {
-    use modecap::detect::Detector;
-    use modecap::pipeline::{run_detection, FrameOutcome, PipelineOptions};
     use modecap::synth::{generate, SynthSpec};
     // the thesis 2-link arm at 900 px/m: links of 249 px
     let text = std::fs::read_to_string(concat!(
@@ -757,31 +794,7 @@ fn digital_twin_joint_angles_within_2e_4_rad_through_drops_distractors_and_a_han
     spec.seed = 11;
     let summary = generate(&rig, &spec, dir.path(), &|_, _| {}).unwrap();
     assert!(!summary.dropped_frames.is_empty());
-    let detector = Detector::from_rig(&rig).unwrap();
-    let mut src = modecap::source::open(
-        &dir.path().join("frames"),
-        &modecap::source::SourceOptions {
-            fps_default: Some(29.0),
-            ..Default::default()
-        },
-    )
-    .unwrap();
-    let mut tracker = Tracker::new(TrackerConfig::from_rig(&rig));
-    run_detection(
-        src.as_mut(),
-        &detector,
-        &PipelineOptions {
-            threads: 2,
-            debug: None,
-        },
-        &modecap::progress::Silent,
-        &mut |o| match o {
-            FrameOutcome::Detected(d) => tracker.push(&d).map(|_| ()),
-            FrameOutcome::Skipped(_) => Ok(()),
-        },
-    )
-    .unwrap();
-    let tracks = tracker.finish().unwrap();
+    let tracks = detect_and_track(&dir.path().join("frames"), &rig, 29.0, &mut |_| {});
     assert_eq!(tracks.frame_count(), summary.frames_written);
     let ja = angles_from_tracks(&tracks, &summary.camera, None).unwrap();
     let truth = read_truth_angles(&dir.path().join("truth_angles.csv"));
@@ -852,8 +865,7 @@ fn digital_twin_joint_angles_within_2e_4_rad_through_drops_distractors_and_a_han
 /// unoptimised detection of 1.5 G pixels takes about 15 minutes.
 #[test]
 fn real_building_frame_28_tracks_hold_through_all_582_frames() {
-    use modecap::detect::Detector;
-    use modecap::pipeline::{run_detection, FrameOutcome, PipelineOptions};
+    use modecap::pipeline::FrameOutcome;
     let dir = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/real"))
         .join("building-frame");
     if !dir.is_dir() {
@@ -871,40 +883,18 @@ fn real_building_frame_28_tracks_hold_through_all_582_frames() {
         "building-frame.toml",
     )
     .unwrap();
-    let detector = Detector::from_rig(&rig).unwrap();
-    let mut src = modecap::source::open(
-        &dir,
-        &modecap::source::SourceOptions {
-            fps_default: Some(22.67),
-            ..Default::default()
-        },
-    )
-    .unwrap();
-    let mut tracker = Tracker::new(TrackerConfig::from_rig(&rig));
     let mut reference: Vec<Vec<[f64; 2]>> = Vec::new();
-    run_detection(
-        src.as_mut(),
-        &detector,
-        &PipelineOptions {
-            threads: 2,
-            debug: None,
-        },
-        &modecap::progress::Silent,
-        &mut |o| match o {
-            FrameOutcome::Detected(d) => {
-                let mut p: Vec<[f64; 2]> = d.targets.iter().map(|t| [t.x_px, t.y_px]).collect();
-                p.sort_by(|a, b| a[1].total_cmp(&b[1]));
-                for row in p.chunks_mut(7) {
-                    row.sort_by(|a, b| a[0].total_cmp(&b[0]));
-                }
-                reference.push(p);
-                tracker.push(&d).map(|_| ())
+    let tracks = detect_and_track(&dir, &rig, 22.67, &mut |o| match o {
+        FrameOutcome::Detected(d) => {
+            let mut p: Vec<[f64; 2]> = d.targets.iter().map(|t| [t.x_px, t.y_px]).collect();
+            p.sort_by(|a, b| a[1].total_cmp(&b[1]));
+            for row in p.chunks_mut(7) {
+                row.sort_by(|a, b| a[0].total_cmp(&b[0]));
             }
-            FrameOutcome::Skipped(s) => panic!("skipped {s:?}"),
-        },
-    )
-    .unwrap();
-    let tracks = tracker.finish().unwrap();
+            reference.push(p);
+        }
+        FrameOutcome::Skipped(s) => panic!("skipped {s:?}"),
+    });
     assert_eq!(tracks.frame_count(), 582);
     assert_eq!(tracks.target_count(), 28);
     assert_eq!(
