@@ -114,16 +114,7 @@ fn work(p: Pending, detector: &Detector, debug: Option<&DebugFrames>, seq: u64) 
         )
         .map_err(|e| Error::input(&path, format!("cannot encode the debug frame: {e}")))?;
         crate::io::write_atomic(&path, &bytes)?;
-        Ok((
-            FrameDetections {
-                frame: frame.frame,
-                time_s: frame.time_s,
-                targets: a.targets,
-                rejected: a.rejected,
-                summary: a.summary,
-            },
-            true,
-        ))
+        Ok((FrameDetections::from_analysis(&frame, a), true))
     } else {
         Ok((detector.detect_frame(&frame), false))
     }

@@ -79,6 +79,17 @@ pub struct FrameDetections {
 }
 
 impl FrameDetections {
+    /// One frame's detection result, stamped with the frame's number and time.
+    pub fn from_analysis(frame: &Frame, a: Analysis) -> Self {
+        FrameDetections {
+            frame: frame.frame,
+            time_s: frame.time_s,
+            targets: a.targets,
+            rejected: a.rejected,
+            summary: a.summary,
+        }
+    }
+
     /// Detections without rejected blobs or a summary (for tests and for
     /// code that builds detections by other means).
     pub fn new(frame: u64, time_s: f64, targets: Vec<Detection>) -> Self {
@@ -195,14 +206,7 @@ impl Detector {
 
     /// Detect targets in a whole frame.
     pub fn detect_frame(&self, frame: &Frame) -> FrameDetections {
-        let a = self.detect(&frame.image);
-        FrameDetections {
-            frame: frame.frame,
-            time_s: frame.time_s,
-            targets: a.targets,
-            rejected: a.rejected,
-            summary: a.summary,
-        }
+        FrameDetections::from_analysis(frame, self.detect(&frame.image))
     }
 
     /// Detect targets in an image.

@@ -16,12 +16,7 @@ pub fn damping_from_decrement(delta: f64) -> f64 {
 /// after removing the mean: local maxima at least 0.6 periods apart.
 /// `interpolate` refines each by a parabola through its neighbours.
 pub fn peaks(time_s: &[f64], y: &[f64], freq_hz: f64, interpolate: bool) -> Vec<(f64, f64)> {
-    let pts: Vec<(f64, f64)> = time_s
-        .iter()
-        .zip(y)
-        .filter(|(_, v)| v.is_finite())
-        .map(|(&t, &v)| (t, v))
-        .collect();
+    let pts = super::spectrum::finite_points(time_s, y);
     if pts.len() < 3 || freq_hz.is_nan() || freq_hz <= 0.0 {
         return Vec::new();
     }

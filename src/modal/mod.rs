@@ -241,12 +241,7 @@ pub fn identify_channels(
 
 /// Linear interpolation of (t, y) (NaN skipped) onto `grid`.
 pub fn resample(time_s: &[f64], y: &[f64], grid: &[f64]) -> Vec<f64> {
-    let pts: Vec<(f64, f64)> = time_s
-        .iter()
-        .zip(y)
-        .filter(|(_, v)| v.is_finite())
-        .map(|(&t, &v)| (t, v))
-        .collect();
+    let pts = spectrum::finite_points(time_s, y);
     if pts.is_empty() {
         return vec![0.0; grid.len()];
     }

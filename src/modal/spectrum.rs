@@ -270,16 +270,21 @@ pub fn welch_psd(y: &[f64], rate_hz: f64, seg_len: usize) -> Spectrum {
     }
 }
 
-/// Lomb-Scargle periodogram of (t, y) (NaNs skipped) on `freq_hz`, returned
-/// as the amplitude of the best-fitting sinusoid at each frequency (the
-/// least-squares spectrum), so peaks compare with [`SpectrumAnalyzer`].
-pub fn lomb_scargle(time_s: &[f64], y: &[f64], freq_hz: &[f64]) -> Spectrum {
-    let pts: Vec<(f64, f64)> = time_s
+/// The (t, y) pairs whose y is finite (gaps are NaN in a record).
+pub fn finite_points(time_s: &[f64], y: &[f64]) -> Vec<(f64, f64)> {
+    time_s
         .iter()
         .zip(y)
         .filter(|(_, v)| v.is_finite())
         .map(|(&t, &v)| (t, v))
-        .collect();
+        .collect()
+}
+
+/// Lomb-Scargle periodogram of (t, y) (NaNs skipped) on `freq_hz`, returned
+/// as the amplitude of the best-fitting sinusoid at each frequency (the
+/// least-squares spectrum), so peaks compare with [`SpectrumAnalyzer`].
+pub fn lomb_scargle(time_s: &[f64], y: &[f64], freq_hz: &[f64]) -> Spectrum {
+    let pts = finite_points(time_s, y);
     let n = pts.len().max(1) as f64;
     let mean = pts.iter().map(|p| p.1).sum::<f64>() / n;
     let amplitude = freq_hz
