@@ -43,5 +43,6 @@ pub mod rig;
 pub mod source;
 pub mod synth;
 pub mod track;
+pub mod warning;
 
 pub use error::{Error, Result};

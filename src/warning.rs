@@ -1,0 +1,245 @@
+//! Typed warnings: what a run found that the user should know, without
+//! stopping it. Every stage pushes [`Warning`] variants; this file is the
+//! one place that turns them into text (`Display`), and the text is what
+//! the JSON outputs carry (a warning serialises as its message), so tests
+//! match variants and users read sentences.
+//!
+//! ```
+//! use modecap::warning::Warning;
+//! let w = Warning::DroppedFrames { count: 2 };
+//! assert!(matches!(w, Warning::DroppedFrames { count: 2 }));
+//! assert_eq!(w.to_string(), "2 dropped frame(s) (gaps in the frame numbers); the fit uses the real sample times");
+//! ```
+
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+use std::fmt;
+use std::path::PathBuf;
+
+/// One warning of a run, by stage.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Warning {
+    // ---- source -------------------------------------------------------------
+    /// Two files of an image sequence carry the same frame number.
+    DuplicateFrameNumber { file: PathBuf, frame: u64 },
+    /// Some file names carry no number: frames numbered in sorted order.
+    UnnumberedFiles,
+    /// No frame rate known: time is the frame number.
+    NoFrameRate,
+    /// Container timestamps read as 0 at the end of an H.264 stream were
+    /// replaced by the previous time + 1/fps.
+    TimestampsRepaired { count: u64 },
+    /// A frame was not used (decode error, wrong size, cut off).
+    FrameSkipped {
+        frame: Option<u64>,
+        file: Option<PathBuf>,
+        reason: String,
+    },
+    /// Gaps in the frame numbers.
+    DroppedFrames { count: u64 },
+    /// Timestamps that repeat or go backwards.
+    IrregularTimestamps { repeated: u64, backwards: u64 },
+    /// Samples whose time does not move forward, left out of the modal fit.
+    SamplesLeftOut { count: usize, frames: Vec<u64> },
+
+    // ---- track / kinematics ------------------------------------------------
+    /// Target positions bridged (interpolated or predicted) or missing.
+    PointsBridged {
+        bridged: usize,
+        missing: usize,
+        total: usize,
+    },
+    /// A link length jumps between frames (a bad centroid or a swap).
+    LinkLengthJumps { frames: usize, first_frame: u64 },
+
+    // ---- modal identification ----------------------------------------------
+    /// A line picked on the resampled grid that the real samples do not
+    /// carry (a gap filled across): not a mode.
+    GapArtifact { freq_hz: f64, amplitude: f64 },
+    /// The fit's residual is well above the noise on a channel.
+    ResidualAboveNoise {
+        channel: String,
+        residual_std: f64,
+        noise_std: f64,
+    },
+    /// Fewer modes found than asked for.
+    FewerModes { asked: usize, found: usize },
+    /// The residual is not white near a mode: its sigma is too small.
+    ResidualNotWhite {
+        mode: usize,
+        freq_hz: f64,
+        power_ratio: f64,
+    },
+    /// A mode that grows or does not decay over the segment.
+    NonPositiveDamping { mode: usize, damping_ratio: f64 },
+
+    // ---- model comparison --------------------------------------------------
+    /// The motion's centre lies far from the rest posture (corrected).
+    LargeMotion { centre_shift_deg: f64 },
+    /// The model was evaluated at a posture given by the user.
+    PostureGiven { posture_deg: Vec<f64> },
+    /// The model's response could not be simulated.
+    SimulationFailed { message: String },
+    /// Too few samples at the segment start to simulate the model.
+    TooFewSamplesToSimulate,
+
+    /// A warning read back from a written report (its text only).
+    Recorded(String),
+}
+
+impl fmt::Display for Warning {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        use Warning::*;
+        match self {
+            DuplicateFrameNumber { file, frame } => write!(
+                f,
+                "{}: frame number {frame} already used by another file; skipped",
+                file.display()
+            ),
+            UnnumberedFiles => f.write_str(
+                "some file names carry no number: frames are numbered in sorted order from 0",
+            ),
+            NoFrameRate => f.write_str(
+                "no frame rate known (give --fps or [camera] fps): time_s is the frame number",
+            ),
+            TimestampsRepaired { count } => write!(
+                f,
+                "{count} container timestamps read as 0 (decoder flush at the end of an H.264 stream) were replaced by the previous time + 1/fps"
+            ),
+            FrameSkipped {
+                frame,
+                file,
+                reason,
+            } => write!(
+                f,
+                "skipped {}{}: {reason}",
+                frame.map_or("a frame".into(), |k| format!("frame {k}")),
+                file.as_ref()
+                    .map_or(String::new(), |p| format!(" ({})", p.display())),
+            ),
+            DroppedFrames { count } => write!(
+                f,
+                "{count} dropped frame(s) (gaps in the frame numbers); the fit uses the real sample times"
+            ),
+            IrregularTimestamps {
+                repeated,
+                backwards,
+            } => write!(
+                f,
+                "timestamps: {repeated} repeated and {backwards} going backwards"
+            ),
+            SamplesLeftOut { count, frames } => write!(
+                f,
+                "{count} frame(s) whose time goes backwards or repeats were left out of the modal fit: frames {:?}",
+                &frames[..frames.len().min(20)]
+            ),
+            PointsBridged {
+                bridged,
+                missing,
+                total,
+            } => write!(
+                f,
+                "{bridged} target positions were bridged (interpolated or predicted) and {missing} are missing, of {total}"
+            ),
+            LinkLengthJumps {
+                frames,
+                first_frame,
+            } => write!(
+                f,
+                "a link length jumps in {frames} frame(s) (first: frame {first_frame}): a bad centroid or a swap"
+            ),
+            GapArtifact { freq_hz, amplitude } => write!(
+                f,
+                "a spectral line at {freq_hz:.4} Hz has a fitted amplitude of {amplitude:.2e}, under 1 % of the strongest mode's: an artifact of gaps in the record, not a mode"
+            ),
+            ResidualAboveNoise {
+                channel,
+                residual_std,
+                noise_std,
+            } => write!(
+                f,
+                "{channel}: residual std {residual_std:.2e} is {:.1} x the noise std {noise_std:.2e}: the sum of damped sinusoids does not explain the record (drifting frequency, nonlinear damping, unmodelled lines); the std values assume white residuals and understate the uncertainty",
+                residual_std / noise_std
+            ),
+            FewerModes { asked, found } => write!(
+                f,
+                "{asked} modes asked for, {found} spectral line(s) above the noise that are not harmonics"
+            ),
+            ResidualNotWhite {
+                mode,
+                freq_hz,
+                power_ratio,
+            } => write!(
+                f,
+                "mode {mode}: the residual near {freq_hz:.4} Hz is {power_ratio:.0} x its mean power (not white): its std values are too small by roughly {:.0}x",
+                power_ratio.sqrt()
+            ),
+            NonPositiveDamping {
+                mode,
+                damping_ratio,
+            } => write!(
+                f,
+                "mode {mode}: damping ratio {damping_ratio:.2e} <= 0 (growing or undamped over the segment)"
+            ),
+            LargeMotion { centre_shift_deg } => write!(
+                f,
+                "large motion: its centre lies {centre_shift_deg:.3} deg from the rest posture (corrected); at such amplitudes the frequencies themselves depend on the amplitude, which the linear model does not"
+            ),
+            PostureGiven { posture_deg } => write!(
+                f,
+                "predicted at the given posture ({}) deg, not the measured one",
+                posture_deg
+                    .iter()
+                    .map(|v| format!("{v:.3}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+            SimulationFailed { message } => {
+                write!(f, "the model's response could not be simulated: {message}")
+            }
+            TooFewSamplesToSimulate => {
+                f.write_str("too few samples at the segment start to simulate the model's response")
+            }
+            Recorded(text) => f.write_str(text),
+        }
+    }
+}
+
+impl Serialize for Warning {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+impl<'de> Deserialize<'de> for Warning {
+    /// A warning read back from JSON keeps its text ([`Warning::Recorded`]).
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        String::deserialize(d).map(Warning::Recorded)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn serialises_as_its_message_and_reads_back_as_recorded_text() {
+        let w = Warning::FewerModes { asked: 3, found: 2 };
+        let json = serde_json::to_string(&w).unwrap();
+        assert_eq!(
+            json,
+            "\"3 modes asked for, 2 spectral line(s) above the noise that are not harmonics\""
+        );
+        let back: Warning = serde_json::from_str(&json).unwrap();
+        assert_eq!(back, Warning::Recorded(w.to_string()));
+    }
+
+    #[test]
+    fn long_frame_lists_are_cut_at_twenty() {
+        let w = Warning::SamplesLeftOut {
+            count: 30,
+            frames: (0..30).collect(),
+        };
+        let s = w.to_string();
+        assert!(s.starts_with("30 frame(s)") && s.contains("19]") && !s.contains("20]"));
+    }
+}
