@@ -7,8 +7,8 @@
 //! Relative paths are relative to the manifest's directory.
 
 use crate::error::{Error, Result};
+use crate::output::summary::{Status, SummaryRow};
 use crate::report::Report;
-use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// One recording to analyse.
@@ -172,12 +172,9 @@ fn mtime(p: &Path) -> Option<std::time::SystemTime> {
     std::fs::metadata(p).and_then(|m| m.modified()).ok()
 }
 
-/// The file whose presence marks a finished recording (written last).
-pub const COMPLETE_MARKER: &str = "report.json";
-
 /// Whether `dir` holds a finished analysis newer than the input and the rig.
 pub fn is_complete(dir: &Path, entry: &ManifestEntry) -> bool {
-    let Some(done) = mtime(&dir.join(COMPLETE_MARKER)) else {
+    let Some(done) = crate::output::report::completed_at(dir) else {
         return false;
     };
     let newest_input = if entry.input.is_dir() {
@@ -196,36 +193,6 @@ pub fn is_complete(dir: &Path, entry: &ManifestEntry) -> bool {
         (Some(i), Some(r)) => done >= i && done >= r,
         _ => false,
     }
-}
-
-/// How one recording of the batch ended.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Status {
-    /// Analysed in this run.
-    Ok,
-    /// Already complete and up to date; not redone.
-    Skipped,
-    Failed,
-}
-
-/// One row of `summary.csv`: a recording and one of its modes (or none).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SummaryRow {
-    pub label: String,
-    pub input: String,
-    pub status: Status,
-    pub reason: String,
-    pub mode: Option<usize>,
-    pub measured_hz: Option<f64>,
-    pub measured_std_hz: Option<f64>,
-    pub predicted_hz: Option<f64>,
-    pub error_percent: Option<f64>,
-    pub damping_ratio: Option<f64>,
-    pub damping_ratio_std: Option<f64>,
-    pub predicted_damping_ratio: Option<f64>,
-    pub mac: Option<f64>,
-    pub warnings: usize,
 }
 
 fn finite(v: f64) -> Option<f64> {
@@ -277,84 +244,11 @@ pub fn rows_for(
     }
 }
 
-/// Read a finished recording's report back (for skipped entries and merges).
-pub fn read_report(dir: &Path) -> Result<Report> {
-    let p = dir.join(COMPLETE_MARKER);
-    let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
-    serde_json::from_str(&text).map_err(|e| Error::input(&p, format!("not a modecap report: {e}")))
-}
-
-/// Write `summary.csv` and `summary.html` into `dir` (atomically).
-pub fn write_summary(dir: &Path, rows: &[SummaryRow]) -> Result<()> {
-    let mut w = csv::Writer::from_writer(Vec::new());
-    for r in rows {
-        w.serialize(r)
-            .map_err(|e| Error::invalid(format!("cannot write the summary: {e}")))?;
-    }
-    let bytes = w
-        .into_inner()
-        .map_err(|e| Error::invalid(format!("cannot write the summary: {e}")))?;
-    crate::io::write_atomic(&dir.join("summary.csv"), &bytes)?;
-    crate::io::write_atomic(&dir.join("summary.html"), summary_html(rows).as_bytes())
-}
-
-/// Read a `summary.csv`.
-pub fn read_summary(path: &Path) -> Result<Vec<SummaryRow>> {
-    let mut rdr = csv::Reader::from_path(path).map_err(|e| Error::input(path, e.to_string()))?;
-    rdr.deserialize()
-        .map(|r| r.map_err(|e| Error::input(path, format!("not a modecap summary: {e}"))))
-        .collect()
-}
-
-fn opt(v: Option<f64>, digits: usize) -> String {
-    v.map_or("-".into(), |x| format!("{x:.digits$}"))
-}
-
-fn esc(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-}
-
-/// One self-contained HTML table of every recording and mode.
-pub fn summary_html(rows: &[SummaryRow]) -> String {
-    let failed = rows.iter().filter(|r| r.status == Status::Failed).count();
-    let mut s = String::from(
-        "<!doctype html><html><head><meta charset=\"utf-8\"><title>modecap batch summary</title><style>\
-body{font-family:sans-serif;margin:2em}table{border-collapse:collapse}td,th{border:1px solid #bbb;padding:3px 7px}\
-th{background:#eee}.failed{background:#fdd}.skipped{color:#666}</style></head><body><h1>modecap batch summary</h1>",
-    );
-    s.push_str(&format!("<p>{} rows, {failed} failed</p><table><tr><th>label</th><th>status</th><th>mode</th><th>measured (Hz)</th><th>&sigma; (Hz)</th><th>predicted (Hz)</th><th>error (%)</th><th>damping</th><th>&sigma;</th><th>predicted damping</th><th>MAC</th><th>warnings</th><th>reason / input</th></tr>", rows.len()));
-    for r in rows {
-        let class = match r.status {
-            Status::Failed => "failed",
-            Status::Skipped => "skipped",
-            Status::Ok => "",
-        };
-        s.push_str(&format!(
-            "<tr class=\"{class}\"><td><a href=\"{l}/report.html\">{l}</a></td><td>{:?}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-            r.status,
-            r.mode.map_or("-".into(), |m| m.to_string()),
-            opt(r.measured_hz, 5),
-            opt(r.measured_std_hz, 6),
-            opt(r.predicted_hz, 5),
-            opt(r.error_percent, 3),
-            opt(r.damping_ratio, 5),
-            opt(r.damping_ratio_std, 6),
-            opt(r.predicted_damping_ratio, 5),
-            opt(r.mac, 3),
-            r.warnings,
-            esc(if r.reason.is_empty() { &r.input } else { &r.reason }),
-            l = esc(&r.label),
-        ));
-    }
-    s.push_str("</table></body></html>\n");
-    s
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::output::names::{SUMMARY_CSV, SUMMARY_HTML};
+    use crate::output::summary::{read_summary, write_summary};
 
     fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
         let p = dir.join(name);
@@ -458,9 +352,9 @@ mod tests {
         };
         rows.extend(rows_for(&e, Status::Ok, "", Some(&report)));
         write_summary(d.path(), &rows).unwrap();
-        let back = read_summary(&d.path().join("summary.csv")).unwrap();
+        let back = read_summary(&d.path().join(SUMMARY_CSV)).unwrap();
         assert_eq!(back, rows);
-        assert!(std::fs::read_to_string(d.path().join("summary.html"))
+        assert!(std::fs::read_to_string(d.path().join(SUMMARY_HTML))
             .unwrap()
             .contains("frame 3: truncated"));
         // a report with NaN survives JSON (null) and reads back as NaN

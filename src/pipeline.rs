@@ -34,11 +34,14 @@
 //! assert!(xs.windows(2).all(|w| w[1] > w[0]));
 //! ```
 
+use crate::detect::label::Rect;
 use crate::detect::{debug, Detector, FrameDetections};
 use crate::error::{Error, Result};
+use crate::output::names::detect_debug_frame;
 use crate::progress::Progress;
 use crate::source::timing::TimingReport;
 use crate::source::{FrameSource, Pending, SourceInfo};
+use crate::warning::Warning;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -94,7 +97,7 @@ pub struct RunStats {
     pub skipped: Vec<SkippedFrame>,
     pub timing: TimingReport,
     pub debug_frames_written: u64,
-    pub notes: Vec<String>,
+    pub notes: Vec<Warning>,
     pub cancelled: bool,
 }
 
@@ -106,14 +109,7 @@ fn work(p: Pending, detector: &Detector, debug: Option<&DebugFrames>, seq: u64) 
     if let (true, Some(d)) = (write_debug, debug) {
         let a = detector.detect(&frame.image);
         let img = debug::render(&frame.image, &a);
-        let path = d.dir.join(format!("frame_{:06}.png", frame.frame));
-        let mut bytes = Vec::new();
-        img.write_to(
-            &mut std::io::Cursor::new(&mut bytes),
-            image::ImageFormat::Png,
-        )
-        .map_err(|e| Error::input(&path, format!("cannot encode the debug frame: {e}")))?;
-        crate::io::write_atomic(&path, &bytes)?;
+        crate::output::debug::write_png(&detect_debug_frame(&d.dir, frame.frame), &img)?;
         Ok((FrameDetections::from_analysis(&frame, a), true))
     } else {
         Ok((detector.detect_frame(&frame), false))
@@ -123,19 +119,51 @@ fn work(p: Pending, detector: &Detector, debug: Option<&DebugFrames>, seq: u64) 
 struct Collector<'a> {
     stats: RunStats,
     times: Vec<(u64, f64)>,
-    sink: &'a mut dyn FnMut(FrameOutcome) -> Result<()>,
     progress: &'a dyn Progress,
 }
 
-impl Collector<'_> {
-    fn emit(&mut self, r: WorkResult) -> Result<()> {
+impl<'a> Collector<'a> {
+    fn new(info: &SourceInfo, progress: &'a dyn Progress) -> Self {
+        progress.start(info.frames_hint);
+        Collector {
+            stats: RunStats {
+                source: info.clone(),
+                frames_read: 0,
+                frames_detected: 0,
+                frames_skipped: 0,
+                skipped: Vec::new(),
+                timing: TimingReport::default(),
+                debug_frames_written: 0,
+                notes: Vec::new(),
+                cancelled: false,
+            },
+            times: Vec::new(),
+            progress,
+        }
+    }
+
+    /// The run's totals, with the timing of the frames delivered and the
+    /// source's notes.
+    fn finish(self, source: &dyn FrameSource) -> RunStats {
+        self.progress.finish();
+        let mut stats = self.stats;
+        stats.timing = TimingReport::from_times(self.times, source.info().nominal_fps);
+        stats.notes = source.notes();
+        stats
+    }
+
+    fn emit(
+        &mut self,
+        r: WorkResult,
+        sink: &mut dyn FnMut(FrameOutcome) -> Result<()>,
+    ) -> Result<()> {
         self.progress.advance(1);
         match r {
             Ok((d, dbg)) => {
                 self.stats.frames_detected += 1;
                 self.stats.debug_frames_written += dbg as u64;
                 self.times.push((d.frame, d.time_s));
-                (self.sink)(FrameOutcome::Detected(d))
+                sink(FrameOutcome::Detected(d))
             }
             Err(Error::Frame {
                 path,
@@ -151,7 +179,7 @@ impl Collector<'_> {
                     .note(&format!("skipped frame {frame}: {}", s.reason));
                 self.stats.frames_skipped += 1;
                 self.stats.skipped.push(s.clone());
-                (self.sink)(FrameOutcome::Skipped(s))
+                sink(FrameOutcome::Skipped(s))
             }
             Err(e) => Err(e),
         }
@@ -194,24 +222,7 @@ pub fn run_detection(
     progress: &dyn Progress,
     sink: &mut dyn FnMut(FrameOutcome) -> Result<()>,
 ) -> Result<RunStats> {
-    let info = source.info().clone();
-    progress.start(info.frames_hint);
-    let mut c = Collector {
-        stats: RunStats {
-            source: info.clone(),
-            frames_read: 0,
-            frames_detected: 0,
-            frames_skipped: 0,
-            skipped: Vec::new(),
-            timing: TimingReport::default(),
-            debug_frames_written: 0,
-            notes: Vec::new(),
-            cancelled: false,
-        },
-        times: Vec::new(),
-        sink,
-        progress,
-    };
+    let mut c = Collector::new(source.info(), progress);
     let debug = opts.debug.as_ref();
     if opts.threads <= 1 {
         let mut seq = 0u64;
@@ -223,7 +234,7 @@ pub fn run_detection(
             c.stats.frames_read += 1;
             let r = work(p, detector, debug, seq);
             seq += 1;
-            c.emit(r)?;
+            c.emit(r, sink)?;
         }
     } else {
         let pool = worker_pool(opts.threads)?;
@@ -267,7 +278,7 @@ pub fn run_detection(
                 while let Some(r) = buffer.remove(&next_emit) {
                     next_emit += 1;
                     if result.is_ok() {
-                        result = c.emit(r);
+                        result = c.emit(r, sink);
                     }
                 }
                 if result.is_err() {
@@ -278,11 +289,44 @@ pub fn run_detection(
         });
         result?;
     }
-    progress.finish();
-    let mut stats = c.stats;
-    stats.timing = TimingReport::from_times(c.times, info.nominal_fps);
-    stats.notes = source.notes();
-    Ok(stats)
+    Ok(c.finish(source))
+}
+
+/// A consumer of [`run_windowed`]: says where to look in each frame (from
+/// what it has seen so far) and takes each frame's outcome.
+pub trait WindowedConsumer {
+    /// Where to look in frame `frame`; None: the whole frame.
+    fn windows(&self, frame: u64) -> Option<Vec<Rect>>;
+    /// The outcome of the frame just detected (or skipped).
+    fn consume(&mut self, outcome: FrameOutcome) -> Result<()>;
+}
+
+/// Sequential detection that looks only where `consumer` says, frame by
+/// frame (a tracker's search windows around its predictions): each frame
+/// depends on the outcome of the one before, so nothing runs in parallel.
+pub fn run_windowed(
+    source: &mut dyn FrameSource,
+    detector: &Detector,
+    progress: &dyn Progress,
+    consumer: &mut dyn WindowedConsumer,
+) -> Result<RunStats> {
+    let mut c = Collector::new(source.info(), progress);
+    while let Some(p) = source.next_pending() {
+        if progress.cancelled() {
+            c.stats.cancelled = true;
+            break;
+        }
+        c.stats.frames_read += 1;
+        let r = p.resolve().map(|frame| {
+            let d = match consumer.windows(frame.frame) {
+                Some(rects) => detector.detect_in_windows(&frame, &rects),
+                None => detector.detect_frame(&frame),
+            };
+            (d, false)
+        });
+        c.emit(r, &mut |o| consumer.consume(o))?;
+    }
+    Ok(c.finish(source))
 }
 
 #[cfg(test)]

@@ -869,7 +869,10 @@ mod video {
         assert_eq!(stats.timing.dropped_frames, 0);
         // opencv reported 0 for the last frames' times: repaired, and said
         assert!(
-            stats.notes.iter().any(|n| n.contains("read as 0")),
+            stats
+                .notes
+                .iter()
+                .any(|n| matches!(n, modecap::warning::Warning::TimestampsRepaired { .. })),
             "{:?}",
             stats.notes
         );

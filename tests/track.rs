@@ -622,7 +622,7 @@ fn calibrate_recovers_a_known_lens_distortion_from_rendered_checkerboards() {
         .collect();
     let cal = modecap::kinematics::checkerboard::calibrate(&images, 9, 6, 0.025, false).unwrap();
     let out = dir.path().join("calibration").join("lens.toml");
-    modecap::io::write_atomic(&out, cal.lens.to_toml_string().unwrap().as_bytes()).unwrap();
+    modecap::output::write_atomic(&out, cal.lens.to_toml_string().unwrap().as_bytes()).unwrap();
     let got = LensModel::load(&out).unwrap();
     assert_eq!(got, cal.lens);
     assert_eq!(got.images, Some(10), "the board is found in every view");
@@ -694,7 +694,7 @@ fn similarity_residual_px(pairs: &[([f64; 2], [f64; 2])]) -> f64 {
 
 #[test]
 fn output_files_have_the_documented_columns() {
-    use modecap::kinematics::angles::{write_angles_csv, PostureReport};
+    use modecap::output::angles::{write_angles as write_angles_csv, write_posture, PostureReport};
     let sc = Scenario::new();
     let frames: Vec<FrameDetections> = (0..30u64)
         .map(|f| FrameDetections {
@@ -721,7 +721,7 @@ fn output_files_have_the_documented_columns() {
         .all(|t| t[0].flag == PointFlag::Missing));
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("tracks.csv");
-    modecap::track::write_tracks_csv(&p, &tracks, Some(&sc.cam), None).unwrap();
+    modecap::output::tracks::write_tracks(&p, &tracks, Some(&sc.cam), None).unwrap();
     let text = std::fs::read_to_string(&p).unwrap();
     let mut lines = text.lines();
     assert_eq!(
@@ -747,7 +747,7 @@ fn output_files_have_the_documented_columns() {
     let chain = modecap::kinematics::angles::chain_px_from_tracks(&tracks, None);
     let lengths = link_length_check(&tracks.frames, &chain, 1.0);
     let pj = dir.path().join("posture.json");
-    PostureReport::new(&ja, &lengths).write_json(&pj).unwrap();
+    write_posture(&pj, &PostureReport::new(&ja, &lengths)).unwrap();
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&pj).unwrap()).unwrap();
     assert_eq!(v["posture_deg"].as_array().unwrap().len(), 3);

@@ -4,10 +4,10 @@
 use super::progress::TermProgress;
 use clap::Args;
 use modecap::analyze::{analyze, AnalyzeOptions};
-use modecap::batch::{
-    is_complete, parse_shard, read_manifest, read_report, read_summary, rows_for, shard,
-    write_summary, Status, SummaryRow, COMPLETE_MARKER,
-};
+use modecap::batch::{is_complete, parse_shard, read_manifest, rows_for, shard};
+use modecap::output::names::{SUMMARY_CSV, SUMMARY_HTML};
+use modecap::output::report::{clear_completion, read_report};
+use modecap::output::summary::{read_summary, write_summary, Status, SummaryRow};
 use rayon::prelude::*;
 use std::path::PathBuf;
 
@@ -40,7 +40,7 @@ pub fn run(a: BatchArgs) -> anyhow::Result<i32> {
     if let Some(dirs) = &a.merge {
         let mut rows: Vec<SummaryRow> = Vec::new();
         for d in dirs {
-            rows.extend(read_summary(&d.join("summary.csv"))?);
+            rows.extend(read_summary(&d.join(SUMMARY_CSV))?);
         }
         write_summary(&a.out, &rows)?;
         let failed = rows.iter().filter(|r| r.status == Status::Failed).count();
@@ -48,7 +48,7 @@ pub fn run(a: BatchArgs) -> anyhow::Result<i32> {
             "merged {} summaries ({} rows, {failed} failed) into {}",
             dirs.len(),
             rows.len(),
-            a.out.join("summary.csv").display()
+            a.out.join(SUMMARY_CSV).display()
         );
         return Ok(if failed > 0 { 1 } else { 0 });
     }
@@ -82,7 +82,7 @@ pub fn run(a: BatchArgs) -> anyhow::Result<i32> {
                     };
                 }
                 // a stale marker must not survive a failed re-run
-                let _ = std::fs::remove_file(dir.join(COMPLETE_MARKER));
+                clear_completion(&dir);
                 let opts = AnalyzeOptions {
                     input: e.input.clone(),
                     rig: e.rig.clone(),
@@ -124,7 +124,7 @@ pub fn run(a: BatchArgs) -> anyhow::Result<i32> {
     println!(
         "{} recordings: {ok} analysed, {skipped} up to date, {failed} failed; summary: {}",
         entries.len(),
-        a.out.join("summary.html").display()
+        a.out.join(SUMMARY_HTML).display()
     );
     Ok(if failed > 0 { 1 } else { 0 })
 }

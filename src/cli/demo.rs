@@ -25,7 +25,7 @@ pub struct DemoArgs {
 pub fn run(a: DemoArgs) -> anyhow::Result<i32> {
     std::fs::create_dir_all(&a.out)?;
     let rig_path = a.out.join("thesis-2link.toml");
-    modecap::io::write_atomic(&rig_path, THESIS_RIG.as_bytes())?;
+    modecap::output::atomic::write_atomic(&rig_path, THESIS_RIG.as_bytes())?;
     let rig = Rig::load(&rig_path)?;
     let q2 = modecap::model::decouple::two_link_decoupling_q2(rig.arm()?)
         .ok_or_else(|| anyhow::anyhow!("the thesis arm has no decoupling posture"))?;
@@ -54,7 +54,10 @@ pub fn run(a: DemoArgs) -> anyhow::Result<i32> {
     };
     let out = analyze(&opts, &TermProgress::new("analyze", a.quiet))?;
     super::analyze::print_summary(&out.report);
-    println!("truth: {}", rec.join("truth.json").display());
+    println!(
+        "truth: {}",
+        rec.join(modecap::output::names::TRUTH_JSON).display()
+    );
     println!("report: {}", out.report_html.display());
     Ok(0)
 }

@@ -16,17 +16,16 @@
 
 use anyhow::Context;
 use clap::Args;
-use modecap::detect::label::Rect;
 use modecap::detect::Detector;
-use modecap::kinematics::angles::{
-    angles_from_tracks, chain_px_from_tracks, link_length_check, write_angles_csv, PostureReport,
-};
-use modecap::kinematics::calibration::{CameraModel, LensModel};
-use modecap::pipeline::{run_detection, FrameOutcome, PipelineOptions};
+use modecap::measure::{measure, MeasureOptions};
+use modecap::output::angles::{write_angles, write_posture, PostureReport};
+use modecap::output::debug::write_png;
+use modecap::output::names::{track_debug_frame, ANGLES_CSV, POSTURE_JSON, TRACKS_CSV};
+use modecap::output::tracks::write_tracks;
 use modecap::progress::Silent;
 use modecap::rig::Rig;
 use modecap::source::{self, SourceOptions};
-use modecap::track::{debug::draw_tracks, write_tracks_csv, Tracker, TrackerConfig, Tracks};
+use modecap::track::{debug::draw_tracks, Tracks};
 
 #[derive(Debug, Args)]
 pub struct TrackArgs {
@@ -52,68 +51,22 @@ pub fn run(a: TrackArgs) -> anyhow::Result<i32> {
             anyhow::bail!("--max-step-px: must be a positive number, got {s}");
         }
     }
-    let lens = match rig.camera.as_ref().and_then(|c| c.distortion_file.as_ref()) {
-        Some(p) => Some(LensModel::load(rig.resolve(p))?),
-        None => None,
-    };
-    let detector = Detector::from_rig(&rig)?;
-    let opts = a.rec.source_options(&rig);
-    let mut cfg = TrackerConfig::from_rig(&rig);
-    cfg.gate_px = a.max_step_px;
-    cfg.memory_frames = a.memory_frames;
-    let mut tracker = Tracker::new(cfg);
     let started = std::time::Instant::now();
-    let mut src = source::open(&a.rec.input, &opts)?;
-    let mut skipped = 0u64;
-    if a.windows {
-        let radius = detector.config.filter.expected_diameter_px.unwrap_or(20.0);
-        while let Some(p) = src.next_pending() {
-            let frame = match p.resolve() {
-                Ok(f) => f,
-                Err(modecap::Error::Frame { .. }) => {
-                    skipped += 1;
-                    continue;
-                }
-                Err(e) => return Err(e.into()),
-            };
-            let det = match tracker.search_windows(frame.frame) {
-                Some(w) => {
-                    let rects: Vec<Rect> = w
-                        .iter()
-                        .map(|s| {
-                            let r = s.radius_px + radius;
-                            Rect {
-                                x0: (s.x_px - r).max(0.0) as u32,
-                                y0: (s.y_px - r).max(0.0) as u32,
-                                x1: (s.x_px + r + 1.0).max(0.0) as u32,
-                                y1: (s.y_px + r + 1.0).max(0.0) as u32,
-                            }
-                        })
-                        .collect();
-                    detector.detect_in_windows(&frame, &rects)
-                }
-                None => detector.detect_frame(&frame),
-            };
-            tracker.push(&det)?;
-        }
-    } else {
-        let threads = a.rec.threads();
-        let popts = PipelineOptions {
-            threads,
-            debug: None,
-        };
-        let mut sink = |o: FrameOutcome| -> modecap::Result<()> {
-            match o {
-                FrameOutcome::Detected(d) => tracker.push(&d).map(|_| ()),
-                FrameOutcome::Skipped(_) => {
-                    skipped += 1;
-                    Ok(())
-                }
-            }
-        };
-        run_detection(src.as_mut(), &detector, &popts, &Silent, &mut sink)?;
-    }
-    let tracks = tracker.finish()?;
+    let m = measure(
+        &rig,
+        &MeasureOptions {
+            input: a.rec.input.clone(),
+            threads: a.rec.threads(),
+            fps_override: a.rec.fps,
+            timestamps: a.rec.timestamps.clone(),
+            debug_frames: None,
+            windows: a.windows,
+            gate_px: a.max_step_px,
+            memory_frames: Some(a.memory_frames),
+        },
+        &Silent,
+    )?;
+    let tracks = &m.tracks;
     if tracks.target_count() == 0 {
         anyhow::bail!(
             "{}: no frame had the {} targets expected; check [targets] and the detector with `modecap detect`",
@@ -124,49 +77,26 @@ pub fn run(a: TrackArgs) -> anyhow::Result<i32> {
         );
     }
     std::fs::create_dir_all(&a.rec.out).with_context(|| format!("{}", a.rec.out.display()))?;
-
-    // calibration: origin = [camera] origin_px, else the base pivot (arm)
-    let chain_px = chain_px_from_tracks(&tracks, lens.as_ref());
-    let with_arm = rig
-        .arm
-        .as_ref()
-        .is_some_and(|arm| arm.links.len() + 1 == tracks.target_count());
-    let base_px = if with_arm {
-        mean_point(chain_px.iter().map(|c| c[0]))
-    } else {
-        [0.0, 0.0]
-    };
-    let camera = rig
-        .camera
-        .as_ref()
-        .and_then(|c| CameraModel::from_rig(c, base_px));
-    write_tracks_csv(
-        &a.rec.out.join("tracks.csv"),
-        &tracks,
-        camera.as_ref(),
-        lens.as_ref(),
+    write_tracks(
+        &a.rec.out.join(TRACKS_CSV),
+        tracks,
+        m.camera.as_ref(),
+        m.lens.as_ref(),
     )?;
+    let counts = tracks.flag_counts();
     let mut summary = format!(
         "track: {} frames ({} skipped), {} targets; points measured {}, interpolated {}, missing {}",
         tracks.frame_count(),
-        skipped,
+        m.stats.frames_skipped,
         tracks.target_count(),
-        tracks.flag_counts()[0],
-        tracks.flag_counts()[1],
-        tracks.flag_counts()[2]
+        counts[0],
+        counts[1],
+        counts[2]
     );
-    if with_arm {
-        // angles need no scale: without one, pixels serve as world units
-        let rotation = rig
-            .camera
-            .as_ref()
-            .map_or(0.0, |c| c.rotation_deg.to_radians());
-        let cam = camera.unwrap_or_else(|| CameraModel::unscaled(rotation, base_px));
-        let angles = angles_from_tracks(&tracks, &cam, lens.as_ref())?;
-        let lengths = link_length_check(&tracks.frames, &chain_px, 1.0);
-        write_angles_csv(&a.rec.out.join("angles.csv"), &angles)?;
-        let report = PostureReport::new(&angles, &lengths);
-        report.write_json(&a.rec.out.join("posture.json"))?;
+    if let (Some(angles), Some(lengths)) = (&m.angles, &m.lengths) {
+        write_angles(&a.rec.out.join(ANGLES_CSV), angles)?;
+        let report = PostureReport::new(angles, lengths);
+        write_posture(&a.rec.out.join(POSTURE_JSON), &report)?;
         summary.push_str(&format!(
             "; posture {:?} deg; link length spread {:?} px; {} frames with a link-length jump",
             report
@@ -183,7 +113,9 @@ pub fn run(a: TrackArgs) -> anyhow::Result<i32> {
         ));
     }
     if let Some(dir) = &a.rec.debug_frames {
-        let n = write_debug_frames(&a, &opts, &tracks, dir, with_arm, &detector)?;
+        let detector = Detector::from_rig(&rig)?;
+        let opts = a.rec.source_options(&rig);
+        let n = write_debug_frames(&a, &opts, tracks, dir, m.with_arm, &detector)?;
         summary.push_str(&format!("; {n} debug frames"));
     }
     if !a.rec.quiet {
@@ -194,20 +126,6 @@ pub fn run(a: TrackArgs) -> anyhow::Result<i32> {
         );
     }
     Ok(0)
-}
-
-fn mean_point(it: impl Iterator<Item = [f64; 2]>) -> [f64; 2] {
-    let (mut s, mut n) = ([0.0, 0.0], 0.0);
-    for p in it.filter(|p| p[0].is_finite() && p[1].is_finite()) {
-        s[0] += p[0];
-        s[1] += p[1];
-        n += 1.0;
-    }
-    if n > 0.0 {
-        [s[0] / n, s[1] / n]
-    } else {
-        [0.0, 0.0]
-    }
 }
 
 /// Read the input again and draw the final identities on every N-th frame.
@@ -245,14 +163,7 @@ fn write_debug_frames(
         }
         let points: Vec<_> = tracks.points.iter().map(|t| t[k]).collect();
         let img = draw_tracks(&frame.image, &points, radius, chain);
-        let path = dir.join(format!("track_{:06}.png", frame.frame));
-        let mut bytes = Vec::new();
-        img.write_to(
-            &mut std::io::Cursor::new(&mut bytes),
-            image::ImageFormat::Png,
-        )
-        .with_context(|| format!("{}: cannot encode", path.display()))?;
-        modecap::io::write_atomic(&path, &bytes)?;
+        write_png(&track_debug_frame(dir, frame.frame), &img)?;
         written += 1;
     }
     Ok(written)

@@ -225,7 +225,7 @@ th{{background:#f0f0f0}}td:first-child,th:first-child{{text-align:left}}.warn{{c
     if !r.warnings.is_empty() {
         let _ = writeln!(s, "<h2>Warnings</h2><ul>");
         for w in &r.warnings {
-            let _ = writeln!(s, "<li class=\"warn\">{}</li>", esc(w));
+            let _ = writeln!(s, "<li class=\"warn\">{}</li>", esc(&w.to_string()));
         }
         let _ = writeln!(s, "</ul>");
     }
@@ -268,7 +268,7 @@ mod tests {
             },
             posture_deg: vec![0.0, 131.38],
             modes: rows,
-            warnings: vec!["frame 3 skipped".into()],
+            warnings: vec![crate::warning::Warning::Recorded("frame 3 skipped".into())],
             ..Default::default()
         };
         let fig = Figures {

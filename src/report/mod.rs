@@ -2,6 +2,7 @@
 //! self-contained HTML page with inline SVG plots.
 
 pub mod compare;
+pub mod figures;
 pub mod html;
 pub mod markdown;
 pub mod plots;
@@ -33,7 +34,7 @@ pub struct Report {
     /// The centre the recorded motion oscillates about (deg).
     pub motion_centre_deg: Vec<f64>,
     pub modes: Vec<ModeComparison>,
-    pub warnings: Vec<String>,
+    pub warnings: Vec<crate::warning::Warning>,
     /// Spread (standard deviation) of each link's measured length, pixels.
     pub link_length_spread_px: Vec<f64>,
     /// Thesis-style estimates beside modecap's, per channel: plain FFT peak (Hz).

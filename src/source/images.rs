@@ -10,6 +10,7 @@ use super::{
     SourceOptions, TimeSource,
 };
 use crate::error::{Error, Result};
+use crate::warning::Warning;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -80,7 +81,7 @@ pub struct ImageSequence {
     fps: Option<f64>,
     sidecar: Option<Arc<BTreeMap<u64, f64>>>,
     opts: SourceOptions,
-    notes: Vec<String>,
+    notes: Vec<Warning>,
 }
 
 fn list(path: &Path) -> Result<Vec<PathBuf>> {
@@ -126,20 +127,14 @@ impl ImageSequence {
             for (p, n) in files.into_iter().zip(numbered) {
                 let n = n.unwrap_or(0);
                 if !seen.insert(n) {
-                    notes.push(format!(
-                        "{}: frame number {n} already used by another file; skipped",
-                        p.display()
-                    ));
+                    notes.push(Warning::DuplicateFrameNumber { file: p, frame: n });
                     continue;
                 }
                 out.push((n, p));
             }
             out.sort_by_key(|(n, _)| *n);
         } else {
-            notes.push(
-                "some file names carry no number: frames are numbered in sorted order from 0"
-                    .into(),
-            );
+            notes.push(Warning::UnnumberedFiles);
             out = files
                 .into_iter()
                 .enumerate()
@@ -183,10 +178,7 @@ impl ImageSequence {
         } else if fps.is_some() {
             TimeSource::Rate
         } else {
-            notes.push(
-                "no frame rate known (give --fps or [camera] fps): time_s is the frame number"
-                    .into(),
-            );
+            notes.push(Warning::NoFrameRate);
             TimeSource::FrameNumber
         };
         Ok(ImageSequence {
@@ -299,7 +291,7 @@ impl FrameSource for ImageSequence {
         &self.info
     }
 
-    fn notes(&self) -> Vec<String> {
+    fn notes(&self) -> Vec<Warning> {
         self.notes.clone()
     }
 

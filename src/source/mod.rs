@@ -28,6 +28,7 @@ pub mod video;
 
 use crate::error::{Error, Result};
 use crate::rig::Channel;
+use crate::warning::Warning;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -150,7 +151,7 @@ pub trait FrameSource: Send {
     /// The next frame's work, or `None` at the end.
     fn next_pending(&mut self) -> Option<Pending>;
     /// Notes gathered while reading (e.g. timestamps repaired), for the report.
-    fn notes(&self) -> Vec<String> {
+    fn notes(&self) -> Vec<Warning> {
         Vec::new()
     }
 }

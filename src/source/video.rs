@@ -41,6 +41,7 @@ use super::{
 };
 use crate::error::{Error, Result};
 use crate::rig::Channel;
+use crate::warning::Warning;
 use opencv::core::{Mat, MatTraitConst, MatTraitConstManual};
 use opencv::videoio::{self, VideoCapture, VideoCaptureTrait, VideoCaptureTraitConst};
 use std::collections::BTreeMap;
@@ -310,13 +311,12 @@ impl FrameSource for VideoSource {
         &self.info
     }
 
-    fn notes(&self) -> Vec<String> {
+    fn notes(&self) -> Vec<Warning> {
         let mut n = Vec::new();
         if self.repaired > 0 {
-            n.push(format!(
-                "{} container timestamps read as 0 (decoder flush at the end of an H.264 stream) were replaced by the previous time + 1/fps",
-                self.repaired
-            ));
+            n.push(Warning::TimestampsRepaired {
+                count: self.repaired,
+            });
         }
         n
     }

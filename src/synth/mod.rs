@@ -45,17 +45,18 @@ pub mod render;
 pub mod scenario;
 
 use crate::error::{Error, Result};
-use crate::io::{write_atomic, write_atomic_with};
 use crate::kinematics::calibration::CameraModel;
 use crate::model::modes::{modal_model, ModalModel};
 use crate::model::simulate::Torque;
+use crate::output::atomic::write_atomic;
+use crate::output::json::write_json;
+use crate::output::{names, truth};
 use crate::rig::Rig;
 use image::GrayImage;
 use rayon::prelude::*;
 use render::{Distractor, Occluder, Palette, RenderParams, Renderer};
 use scenario::{stream_seed, Scenario, Stream};
 use serde::Serialize;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -283,9 +284,7 @@ impl SynthSpec {
 
 /// The path of frame `frame` under `out_dir`.
 pub fn frame_path(out_dir: &Path, frame: u64, extension: &str) -> PathBuf {
-    out_dir
-        .join("frames")
-        .join(format!("frame_{frame:06}.{extension}"))
+    names::twin_frame_path(out_dir, frame, extension)
 }
 
 /// What [`generate`] did.
@@ -365,7 +364,7 @@ pub fn generate(
             "writing a video needs the `opencv` feature (this build has none)",
         ));
     }
-    let frames_dir = out_dir.join("frames");
+    let frames_dir = out_dir.join(names::FRAMES_DIR);
     std::fs::create_dir_all(&frames_dir).map_err(|e| Error::io(&frames_dir, e))?;
 
     let renderer = renderer_for(spec, &sc);
@@ -432,7 +431,7 @@ pub fn generate(
         v.finish()?;
     }
 
-    write_truth(rig, spec, &sc, out_dir)?;
+    write_truth(spec, &sc, out_dir)?;
     let json = TruthJson {
         generator: format!("modecap {} synth", env!("CARGO_PKG_VERSION")),
         conventions: CONVENTIONS,
@@ -448,7 +447,7 @@ pub fn generate(
         target_count: arm.dof() + 1,
         target_diameter_px: 2.0 * sc.disk_radius_px,
         frame_count: total,
-        frames_pattern: format!("frames/frame_{{frame:06}}.{ext}"),
+        frames_pattern: names::twin_frames_pattern(ext),
         dropped_frames: &sc.dropped,
         targets_outside_frame: sc.targets_outside_frame,
         gradient_angle_rad: sc.gradient_angle_rad,
@@ -459,9 +458,7 @@ pub fn generate(
         video_codec: video_codec.as_deref(),
         spec,
     };
-    let text = serde_json::to_string_pretty(&json)
-        .map_err(|e| Error::invalid(format!("truth.json: {e}")))?;
-    write_atomic(&out_dir.join("truth.json"), text.as_bytes())?;
+    write_json(&out_dir.join(names::TRUTH_JSON), &json, false)?;
 
     Ok(SynthSummary {
         out_dir: out_dir.to_path_buf(),
@@ -532,48 +529,29 @@ fn encode(img: &GrayImage, spec: &SynthSpec, path: &Path) -> Result<Vec<u8>> {
     Ok(bytes)
 }
 
-fn write_truth(rig: &Rig, spec: &SynthSpec, sc: &Scenario, out_dir: &Path) -> Result<()> {
-    let _ = rig;
+fn write_truth(spec: &SynthSpec, sc: &Scenario, out_dir: &Path) -> Result<()> {
     let dropped: std::collections::HashSet<u64> = sc.dropped.iter().copied().collect();
     let resp = &sc.response;
-    write_atomic_with(&out_dir.join("truth.csv"), |w| {
-        writeln!(w, "frame,time_s,target,x_px,y_px")?;
-        for (k, pose) in sc.targets_px.iter().enumerate() {
-            if dropped.contains(&(k as u64)) {
-                continue;
-            }
-            let t = resp.time_s.get(k).copied().unwrap_or(k as f64 / spec.fps);
-            for (j, p) in pose.iter().enumerate() {
-                writeln!(w, "{k},{t},{j},{},{}", p[0], p[1])?;
-            }
-        }
-        Ok(())
-    })?;
-    write_atomic_with(&out_dir.join("timestamps.csv"), |w| {
-        writeln!(w, "frame,time_s")?;
-        for k in 0..sc.targets_px.len() {
-            if !dropped.contains(&(k as u64)) {
-                let t = resp.time_s.get(k).copied().unwrap_or(k as f64 / spec.fps);
-                writeln!(w, "{k},{t}")?;
-            }
-        }
-        Ok(())
-    })?;
-    write_atomic_with(&out_dir.join("truth_angles.csv"), |w| {
-        write!(w, "frame,time_s")?;
-        for i in 1..=spec.posture_rad.len() {
-            write!(w, ",q{i}_rad")?;
-        }
-        writeln!(w)?;
-        for (k, (t, q)) in resp.time_s.iter().zip(&resp.q_rad).enumerate() {
-            write!(w, "{k},{t}")?;
-            for v in q {
-                write!(w, ",{v}")?;
-            }
-            writeln!(w)?;
-        }
-        Ok(())
-    })
+    let time_of = |k: usize| resp.time_s.get(k).copied().unwrap_or(k as f64 / spec.fps);
+    let recorded = || (0..sc.targets_px.len()).filter(|&k| !dropped.contains(&(k as u64)));
+    truth::write_truth_csv(
+        &out_dir.join(names::TRUTH_CSV),
+        recorded().map(|k| truth::TruthFrame {
+            frame: k as u64,
+            time_s: time_of(k),
+            targets_px: &sc.targets_px[k],
+        }),
+    )?;
+    truth::write_timestamps_csv(
+        &out_dir.join(names::TIMESTAMPS_CSV),
+        recorded().map(|k| (k as u64, time_of(k))),
+    )?;
+    truth::write_truth_angles_csv(
+        &out_dir.join(names::TRUTH_ANGLES_CSV),
+        &resp.time_s,
+        &resp.q_rad,
+        spec.posture_rad.len(),
+    )
 }
 
 #[cfg(feature = "opencv")]

@@ -1,0 +1,269 @@
+//! `measure`: a recording in, the arm's measured motion out.
+//!
+//! source -> detect -> track (streaming, bounded memory) -> base pivot ->
+//! camera (px -> m) -> joint angles. One function, [`measure`], shared by
+//! `modecap track` and `modecap analyze`; it writes nothing (the
+//! [`crate::output`] writers do) and returns a [`Measurement`]: the
+//! trajectories, the camera that maps them, the joint angles when the rig
+//! has an arm whose chain the targets make, the run's statistics and the
+//! warnings so far.
+
+use crate::detect::label::Rect;
+use crate::detect::Detector;
+use crate::error::Result;
+use crate::kinematics::angles::{
+    angles_from_tracks, chain_px_from_tracks, link_length_check, JointAngles, LinkLengthCheck,
+};
+use crate::kinematics::calibration::{CameraModel, LensModel};
+use crate::pipeline::{
+    run_detection, run_windowed, DebugFrames, FrameOutcome, PipelineOptions, RunStats,
+    WindowedConsumer,
+};
+use crate::progress::Progress;
+use crate::rig::Rig;
+use crate::source::{open, SourceOptions};
+use crate::track::{Tracker, TrackerConfig, Tracks};
+use crate::warning::Warning;
+use std::path::PathBuf;
+
+/// What to measure and how.
+#[derive(Debug, Clone, Default)]
+pub struct MeasureOptions {
+    pub input: PathBuf,
+    /// Worker threads for decoding and detection (0: all cores).
+    pub threads: usize,
+    pub fps_override: Option<f64>,
+    pub timestamps: Option<PathBuf>,
+    /// Detector debug frames (every N-th frame read) into a directory.
+    pub debug_frames: Option<DebugFrames>,
+    /// Detect only in windows around the tracker's predictions once the
+    /// targets are locked (sequential; the full frame whenever a target is
+    /// lost). Debug frames are not written in this mode.
+    pub windows: bool,
+    /// Tracker overrides (None: [`TrackerConfig::from_rig`]'s).
+    pub gate_px: Option<f64>,
+    pub memory_frames: Option<u64>,
+}
+
+/// The measured motion of one recording.
+#[derive(Debug, Clone)]
+pub struct Measurement {
+    pub tracks: Tracks,
+    /// Frames read, detected and skipped; timing; the source's notes.
+    pub stats: RunStats,
+    /// `[camera] distortion_file`, loaded.
+    pub lens: Option<LensModel>,
+    /// Every frame's targets in undistorted pixels, by identity.
+    pub chain_px: Vec<Vec<[f64; 2]>>,
+    /// Whether the targets make the rig arm's chain (links + 1 targets).
+    pub with_arm: bool,
+    /// The mean position of the base pivot target (px), with an arm, when
+    /// it was ever found.
+    pub base_px: Option<[f64; 2]>,
+    /// Pixels to metres, when the rig gives a scale; the origin is
+    /// `[camera] origin_px`, else the base pivot (with an arm), else pixel
+    /// (0, 0).
+    pub camera: Option<CameraModel>,
+    /// Joint angles and the link-length check, with an arm (without a
+    /// scale, pixels serve as world units: angles need none).
+    pub angles: Option<JointAngles>,
+    pub lengths: Option<LinkLengthCheck>,
+    /// In the order found: skipped frames, the source's notes, bridged
+    /// points, link-length jumps, dropped frames, irregular timestamps.
+    pub warnings: Vec<Warning>,
+}
+
+/// The tracker, fed by the pipeline and asked where to look next.
+struct Feed<'a> {
+    tracker: &'a mut Tracker,
+    /// Added to a window's gate radius, px.
+    margin_px: f64,
+    /// The first tracker error (later frames are not tracked).
+    error: Option<crate::Error>,
+    skipped: Vec<Warning>,
+}
+
+impl Feed<'_> {
+    fn take(&mut self, o: FrameOutcome) {
+        match o {
+            FrameOutcome::Detected(d) => {
+                if self.error.is_none() {
+                    if let Err(e) = self.tracker.push(&d) {
+                        self.error = Some(e);
+                    }
+                }
+            }
+            FrameOutcome::Skipped(s) => self.skipped.push(Warning::FrameSkipped {
+                frame: s.frame,
+                file: s.file,
+                reason: s.reason,
+            }),
+        }
+    }
+}
+
+impl WindowedConsumer for Feed<'_> {
+    fn windows(&self, frame: u64) -> Option<Vec<Rect>> {
+        let w = self.tracker.search_windows(frame)?;
+        Some(
+            w.iter()
+                .map(|s| {
+                    let r = s.radius_px + self.margin_px;
+                    Rect {
+                        x0: (s.x_px - r).max(0.0) as u32,
+                        y0: (s.y_px - r).max(0.0) as u32,
+                        x1: (s.x_px + r + 1.0).max(0.0) as u32,
+                        y1: (s.y_px + r + 1.0).max(0.0) as u32,
+                    }
+                })
+                .collect(),
+        )
+    }
+
+    fn consume(&mut self, o: FrameOutcome) -> Result<()> {
+        self.take(o);
+        // a tracker error stops the windowed run at once (its windows
+        // would come from a tracker that no longer follows)
+        match self.error.take() {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
+    }
+}
+
+/// The mean of the finite points.
+fn mean_point(it: impl Iterator<Item = [f64; 2]>) -> Option<[f64; 2]> {
+    let (mut s, mut n) = ([0.0, 0.0], 0.0);
+    for p in it.filter(|p| p[0].is_finite() && p[1].is_finite()) {
+        s[0] += p[0];
+        s[1] += p[1];
+        n += 1.0;
+    }
+    (n > 0.0).then(|| [s[0] / n, s[1] / n])
+}
+
+/// Decode, detect and track every frame of `opts.input`.
+fn detect_and_track(
+    rig: &Rig,
+    opts: &MeasureOptions,
+    progress: &dyn Progress,
+) -> Result<(Tracks, RunStats, Vec<Warning>)> {
+    let detector = Detector::from_rig(rig)?;
+    let mut cfg = TrackerConfig::from_rig(rig);
+    if opts.gate_px.is_some() {
+        cfg.gate_px = opts.gate_px;
+    }
+    if let Some(m) = opts.memory_frames {
+        cfg.memory_frames = m;
+    }
+    let mut tracker = Tracker::new(cfg);
+    let mut source = open(
+        &opts.input,
+        &SourceOptions::for_rig(rig, opts.fps_override, opts.timestamps.clone()),
+    )?;
+    let mut feed = Feed {
+        tracker: &mut tracker,
+        margin_px: detector.config.filter.expected_diameter_px.unwrap_or(20.0),
+        error: None,
+        skipped: Vec::new(),
+    };
+    let stats = if opts.windows {
+        run_windowed(source.as_mut(), &detector, progress, &mut feed)?
+    } else {
+        let threads = if opts.threads == 0 {
+            std::thread::available_parallelism().map_or(1, |n| n.get())
+        } else {
+            opts.threads
+        };
+        let pipeline = PipelineOptions {
+            threads,
+            debug: opts.debug_frames.clone(),
+        };
+        run_detection(source.as_mut(), &detector, &pipeline, progress, &mut |o| {
+            feed.take(o);
+            Ok(())
+        })?
+    };
+    progress.finish();
+    if let Some(e) = feed.error {
+        return Err(e);
+    }
+    let mut warnings = feed.skipped;
+    warnings.extend(stats.notes.iter().cloned());
+    Ok((tracker.finish()?, stats, warnings))
+}
+
+/// Measure one recording: see the module documentation.
+pub fn measure(rig: &Rig, opts: &MeasureOptions, progress: &dyn Progress) -> Result<Measurement> {
+    let lens = match rig.camera.as_ref().and_then(|c| c.distortion_file.as_ref()) {
+        Some(p) => Some(LensModel::load(rig.resolve(p))?),
+        None => None,
+    };
+    let (tracks, stats, mut warnings) = detect_and_track(rig, opts, progress)?;
+    let counts = tracks.flag_counts();
+    let [measured_pts, bridged_pts, missing_pts] = counts;
+    if bridged_pts + missing_pts > 0 {
+        warnings.push(Warning::PointsBridged {
+            bridged: bridged_pts,
+            missing: missing_pts,
+            total: measured_pts + bridged_pts + missing_pts,
+        });
+    }
+    let chain_px = chain_px_from_tracks(&tracks, lens.as_ref());
+    let with_arm = rig
+        .arm
+        .as_ref()
+        .is_some_and(|arm| arm.links.len() + 1 == tracks.target_count());
+    let base_px = if with_arm {
+        mean_point(chain_px.iter().filter_map(|c| c.first().copied()))
+    } else {
+        None
+    };
+    let origin_px = base_px.unwrap_or([0.0, 0.0]);
+    let camera = rig
+        .camera
+        .as_ref()
+        .and_then(|c| CameraModel::from_rig(c, origin_px));
+    let (angles, lengths) = if with_arm {
+        let rotation = rig
+            .camera
+            .as_ref()
+            .map_or(0.0, |c| c.rotation_deg.to_radians());
+        let cam = camera.unwrap_or_else(|| CameraModel::unscaled(rotation, origin_px));
+        let angles = angles_from_tracks(&tracks, &cam, lens.as_ref())?;
+        let lengths = link_length_check(&tracks.frames, &chain_px, 1.0);
+        if let Some(&first_frame) = lengths.jump_frames.first() {
+            warnings.push(Warning::LinkLengthJumps {
+                frames: lengths.jump_frames.len(),
+                first_frame,
+            });
+        }
+        (Some(angles), Some(lengths))
+    } else {
+        (None, None)
+    };
+    let timing = &stats.timing;
+    if timing.dropped_frames > 0 {
+        warnings.push(Warning::DroppedFrames {
+            count: timing.dropped_frames,
+        });
+    }
+    if timing.duplicates > 0 || timing.non_monotonic > 0 {
+        warnings.push(Warning::IrregularTimestamps {
+            repeated: timing.duplicates,
+            backwards: timing.non_monotonic,
+        });
+    }
+    Ok(Measurement {
+        tracks,
+        stats,
+        lens,
+        chain_px,
+        with_arm,
+        base_px,
+        camera,
+        angles,
+        lengths,
+        warnings,
+    })
+}

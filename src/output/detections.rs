@@ -1,0 +1,181 @@
+//! `detect`'s outputs: `detections.csv` (one row per accepted target per
+//! frame), `frames.csv` (one row per frame read: detected or skipped, with
+//! the counts) and `detect.json` (source, timing, skipped frames and why,
+//! how far the targets are from the expected size and shape). None holds
+//! the thread count or wall time, so they are the same with any `--threads`.
+
+use super::atomic::write_atomic_with;
+use super::json::write_json;
+use super::names::{DETECTIONS_CSV, DETECT_JSON, FRAMES_CSV};
+use crate::detect::{DetectorConfig, FrameDetections};
+use crate::error::{Error, Result};
+use crate::pipeline::{FrameOutcome, RunStats, SkippedFrame};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::Path;
+
+/// The target statistics of `detect.json`, accumulated frame by frame.
+#[derive(Debug, Clone, Serialize, Default)]
+pub struct TargetSummary {
+    pub expected_per_frame: Option<usize>,
+    pub expected_diameter_px: Option<f64>,
+    pub detections: u64,
+    pub frames_with_expected_count: u64,
+    pub frames_with_fewer: u64,
+    pub frames_with_more: u64,
+    /// Largest |diameter / expected - 1| over all accepted targets.
+    pub max_size_error: Option<f64>,
+    pub min_circularity: Option<f64>,
+    pub moment_fallbacks: u64,
+    pub rejected_by_reason: BTreeMap<String, u64>,
+}
+
+impl TargetSummary {
+    /// An empty summary for a detector expecting `count` targets of
+    /// `diameter_px`.
+    pub fn new(count: Option<usize>, diameter_px: Option<f64>) -> Self {
+        TargetSummary {
+            expected_per_frame: count,
+            expected_diameter_px: diameter_px,
+            ..TargetSummary::default()
+        }
+    }
+
+    fn add(&mut self, d: &FrameDetections) {
+        self.detections += d.targets.len() as u64;
+        if let Some(n) = self.expected_per_frame {
+            match d.targets.len().cmp(&n) {
+                std::cmp::Ordering::Equal => self.frames_with_expected_count += 1,
+                std::cmp::Ordering::Less => self.frames_with_fewer += 1,
+                std::cmp::Ordering::Greater => self.frames_with_more += 1,
+            }
+        }
+        if let Some(e) = d.summary.max_size_error {
+            self.max_size_error = Some(self.max_size_error.map_or(e, |m: f64| m.max(e)));
+        }
+        if let Some(c) = d.summary.min_circularity {
+            self.min_circularity = Some(self.min_circularity.map_or(c, |m: f64| m.min(c)));
+        }
+        self.moment_fallbacks += d.summary.moment_fallbacks as u64;
+        for j in &d.rejected {
+            *self
+                .rejected_by_reason
+                .entry(j.reason.as_str().to_string())
+                .or_default() += 1;
+        }
+    }
+}
+
+fn write_detected(
+    dw: &mut impl Write,
+    fw: &mut impl Write,
+    d: &FrameDetections,
+) -> std::io::Result<()> {
+    for (k, t) in d.targets.iter().enumerate() {
+        writeln!(
+            dw,
+            "{},{:.6},{k},{:.4},{:.4},{},{:.3},{:.4},{:.1}",
+            d.frame, d.time_s, t.x_px, t.y_px, t.area_px, t.diameter_px, t.circularity, t.contrast
+        )?;
+    }
+    writeln!(
+        fw,
+        "{},{:.6},ok,{},{},{},",
+        d.frame,
+        d.time_s,
+        d.targets.len(),
+        d.rejected.len(),
+        d.summary
+            .max_size_error
+            .map(|e| format!("{e:.4}"))
+            .unwrap_or_default()
+    )
+}
+
+fn write_skipped(fw: &mut impl Write, s: &SkippedFrame) -> std::io::Result<()> {
+    let reason = s.reason.replace([',', '\n', '"'], " ");
+    writeln!(
+        fw,
+        "{},,skipped,,,,{}",
+        s.frame.map(|f| f.to_string()).unwrap_or_default(),
+        reason
+    )
+}
+
+/// Stream the outcomes of a detection run into `out_dir/detections.csv`
+/// and `out_dir/frames.csv` (both atomic: neither appears unless the run
+/// finishes) and add them up in `summary`. `run` is handed the sink that
+/// writes each outcome and returns the run's statistics.
+pub fn write_detections<F>(out_dir: &Path, summary: &mut TargetSummary, run: F) -> Result<RunStats>
+where
+    F: FnOnce(&mut dyn FnMut(FrameOutcome) -> Result<()>) -> Result<RunStats>,
+{
+    let io_err = |e: Error| std::io::Error::other(e);
+    let mut stats = None;
+    write_atomic_with(&out_dir.join(DETECTIONS_CSV), |dw| {
+        write_atomic_with(&out_dir.join(FRAMES_CSV), |fw| {
+            writeln!(
+                dw,
+                "frame,time_s,target,x_px,y_px,area_px,diameter_px,circularity,contrast"
+            )?;
+            writeln!(
+                fw,
+                "frame,time_s,status,targets,rejected,max_size_error,reason"
+            )?;
+            let mut io_error: Option<std::io::Error> = None;
+            let mut sink = |o: FrameOutcome| -> Result<()> {
+                let r = match &o {
+                    FrameOutcome::Detected(d) => {
+                        summary.add(d);
+                        write_detected(dw, fw, d)
+                    }
+                    FrameOutcome::Skipped(s) => write_skipped(fw, s),
+                };
+                if let Err(e) = r {
+                    let msg = e.to_string();
+                    io_error = Some(e);
+                    return Err(Error::invalid(format!("writing the output: {msg}")));
+                }
+                Ok(())
+            };
+            let r = run(&mut sink);
+            if let Some(e) = io_error {
+                return Err(e);
+            }
+            stats = Some(r.map_err(io_err)?);
+            Ok(())
+        })
+        .map_err(io_err)
+    })?;
+    stats.ok_or_else(|| Error::invalid("the detection run produced no statistics"))
+}
+
+#[derive(Serialize)]
+struct DetectJson<'a> {
+    input: &'a Path,
+    rig: &'a Path,
+    detector: &'a DetectorConfig,
+    #[serde(flatten)]
+    stats: &'a RunStats,
+    targets: &'a TargetSummary,
+}
+
+/// Write `out_dir/detect.json` atomically.
+pub fn write_detect_json(
+    out_dir: &Path,
+    input: &Path,
+    rig: &Path,
+    detector: &DetectorConfig,
+    stats: &RunStats,
+    targets: &TargetSummary,
+) -> Result<()> {
+    let doc = DetectJson {
+        input,
+        rig,
+        detector,
+        stats,
+        targets,
+    };
+    write_json(&out_dir.join(DETECT_JSON), &doc, false)
+}

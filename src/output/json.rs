@@ -1,0 +1,21 @@
+//! Pretty JSON written atomically; the error names the file.
+
+use super::atomic::write_atomic;
+use crate::error::{Error, Result};
+use serde::Serialize;
+use std::path::Path;
+
+/// Write `value` as pretty JSON to `path`, atomically, with a final newline
+/// when `newline` (NaN and infinities become null).
+pub fn write_json<T: Serialize + ?Sized>(path: &Path, value: &T, newline: bool) -> Result<()> {
+    let name = path.file_name().map_or_else(
+        || path.display().to_string(),
+        |f| f.to_string_lossy().into(),
+    );
+    let mut text =
+        serde_json::to_string_pretty(value).map_err(|e| Error::invalid(format!("{name}: {e}")))?;
+    if newline {
+        text.push('\n');
+    }
+    write_atomic(path, text.as_bytes())
+}

@@ -1,0 +1,35 @@
+//! Every file modecap writes: its name and its one writer.
+//!
+//! | file | written by | writer |
+//! |---|---|---|
+//! | `tracks.csv` | `track`, `analyze` | [`tracks::write_tracks`] |
+//! | `angles.csv`, `posture.json` | `track`, `analyze` | [`angles::write_angles`], [`angles::write_posture`] |
+//! | `modes.json` | `analyze` | [`report::write_modes`] |
+//! | `report.md`, `report.html`, `report.json` (last: the completion marker) | `analyze` | [`report::write_report`] |
+//! | `detections.csv`, `frames.csv`, `detect.json` | `detect` | [`detections::write_detections`], [`detections::write_detect_json`] |
+//! | `summary.csv`, `summary.html` | `batch` | [`summary::write_summary`] |
+//! | `frame_NNNNNN.png`, `track_NNNNNN.png` (debug frames) | the pipeline, `track` | [`debug::write_png`] |
+//! | `frames/`, `truth.csv`, `truth_angles.csv`, `timestamps.csv`, `truth.json` | `synth` | [`truth`] |
+//!
+//! Every name is spelled once, in [`names`]. Every write is atomic
+//! ([`atomic`]: a temporary name, fsync, rename), so a crash never leaves a
+//! half-written file under its final name.
+//!
+//! Layering: [`names`], [`atomic`], [`json`], [`debug`] and [`truth`] use
+//! nothing of modecap's stages, so any stage may call them (the pipeline
+//! writes debug frames, the twin its truth); the other writers take the
+//! stages' results and are called only from the top (`measure`, `analyze`,
+//! `batch`, the binary).
+
+pub mod angles;
+pub mod atomic;
+pub mod debug;
+pub mod detections;
+pub mod json;
+pub mod names;
+pub mod report;
+pub mod summary;
+pub mod tracks;
+pub mod truth;
+
+pub use atomic::{write_atomic, write_atomic_with};

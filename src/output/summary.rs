@@ -1,0 +1,102 @@
+//! `batch`'s summary of every recording and mode: `summary.csv` (one row
+//! per recording and mode, read back by `--merge`) and `summary.html` (the
+//! same as one self-contained table).
+
+use super::atomic::write_atomic;
+use super::names::{REPORT_HTML, SUMMARY_CSV, SUMMARY_HTML};
+use crate::error::{Error, Result};
+use crate::report::table::esc;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// How one recording of the batch ended.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Status {
+    /// Analysed in this run.
+    Ok,
+    /// Already complete and up to date; not redone.
+    Skipped,
+    Failed,
+}
+
+/// One row of `summary.csv`: a recording and one of its modes (or none).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SummaryRow {
+    pub label: String,
+    pub input: String,
+    pub status: Status,
+    pub reason: String,
+    pub mode: Option<usize>,
+    pub measured_hz: Option<f64>,
+    pub measured_std_hz: Option<f64>,
+    pub predicted_hz: Option<f64>,
+    pub error_percent: Option<f64>,
+    pub damping_ratio: Option<f64>,
+    pub damping_ratio_std: Option<f64>,
+    pub predicted_damping_ratio: Option<f64>,
+    pub mac: Option<f64>,
+    pub warnings: usize,
+}
+
+/// Write `summary.csv` and `summary.html` into `dir` (atomically).
+pub fn write_summary(dir: &Path, rows: &[SummaryRow]) -> Result<()> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    for r in rows {
+        w.serialize(r)
+            .map_err(|e| Error::invalid(format!("cannot write the summary: {e}")))?;
+    }
+    let bytes = w
+        .into_inner()
+        .map_err(|e| Error::invalid(format!("cannot write the summary: {e}")))?;
+    write_atomic(&dir.join(SUMMARY_CSV), &bytes)?;
+    write_atomic(&dir.join(SUMMARY_HTML), summary_html(rows).as_bytes())
+}
+
+/// Read a `summary.csv`.
+pub fn read_summary(path: &Path) -> Result<Vec<SummaryRow>> {
+    let mut rdr = csv::Reader::from_path(path).map_err(|e| Error::input(path, e.to_string()))?;
+    rdr.deserialize()
+        .map(|r| r.map_err(|e| Error::input(path, format!("not a modecap summary: {e}"))))
+        .collect()
+}
+
+fn opt(v: Option<f64>, digits: usize) -> String {
+    v.map_or("-".into(), |x| format!("{x:.digits$}"))
+}
+
+/// One self-contained HTML table of every recording and mode.
+pub fn summary_html(rows: &[SummaryRow]) -> String {
+    let failed = rows.iter().filter(|r| r.status == Status::Failed).count();
+    let mut s = String::from(
+        "<!doctype html><html><head><meta charset=\"utf-8\"><title>modecap batch summary</title><style>\
+body{font-family:sans-serif;margin:2em}table{border-collapse:collapse}td,th{border:1px solid #bbb;padding:3px 7px}\
+th{background:#eee}.failed{background:#fdd}.skipped{color:#666}</style></head><body><h1>modecap batch summary</h1>",
+    );
+    s.push_str(&format!("<p>{} rows, {failed} failed</p><table><tr><th>label</th><th>status</th><th>mode</th><th>measured (Hz)</th><th>&sigma; (Hz)</th><th>predicted (Hz)</th><th>error (%)</th><th>damping</th><th>&sigma;</th><th>predicted damping</th><th>MAC</th><th>warnings</th><th>reason / input</th></tr>", rows.len()));
+    for r in rows {
+        let class = match r.status {
+            Status::Failed => "failed",
+            Status::Skipped => "skipped",
+            Status::Ok => "",
+        };
+        s.push_str(&format!(
+            "<tr class=\"{class}\"><td><a href=\"{l}/{REPORT_HTML}\">{l}</a></td><td>{:?}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            r.status,
+            r.mode.map_or("-".into(), |m| m.to_string()),
+            opt(r.measured_hz, 5),
+            opt(r.measured_std_hz, 6),
+            opt(r.predicted_hz, 5),
+            opt(r.error_percent, 3),
+            opt(r.damping_ratio, 5),
+            opt(r.damping_ratio_std, 6),
+            opt(r.predicted_damping_ratio, 5),
+            opt(r.mac, 3),
+            r.warnings,
+            esc(if r.reason.is_empty() { &r.input } else { &r.reason }),
+            l = esc(&r.label),
+        ));
+    }
+    s.push_str("</table></body></html>\n");
+    s
+}
