@@ -2,10 +2,12 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
+use common::run_modecap;
 use modecap::rig::Rig;
 use modecap::synth::{generate, SynthSpec};
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 const RIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/calibration/thesis-2link.toml");
 
@@ -26,13 +28,6 @@ fn twin(dir: &Path, seed: u64, drop: f64) -> (PathBuf, serde_json::Value) {
     (dir.join("frames"), truth)
 }
 
-fn modecap(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_modecap"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
 fn read_json(p: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
 }
@@ -43,7 +38,7 @@ fn analyze_a_twin_recording_end_to_end() {
     let (frames, truth) = twin(&tmp.path().join("rec"), 3, 0.02);
     let out = tmp.path().join("out");
     let debug = tmp.path().join("debug");
-    let o = modecap(&[
+    let o = run_modecap(&[
         "analyze",
         frames.to_str().unwrap(),
         "--rig",
@@ -152,7 +147,7 @@ fn batch_goes_on_past_a_bad_recording_and_skips_finished_work() {
             out.to_str().unwrap(),
         ];
         args.extend_from_slice(extra);
-        modecap(&args)
+        run_modecap(&args)
     };
     let o = run(&[]);
     assert_eq!(
@@ -199,7 +194,7 @@ fn batch_goes_on_past_a_bad_recording_and_skips_finished_work() {
     let s1 = tmp.path().join("s1");
     let s2 = tmp.path().join("s2");
     for (k, d) in [("1/2", &s1), ("2/2", &s2)] {
-        modecap(&[
+        run_modecap(&[
             "batch",
             manifest.to_str().unwrap(),
             "--out",
@@ -211,7 +206,7 @@ fn batch_goes_on_past_a_bad_recording_and_skips_finished_work() {
     assert!(s1.join("good").is_dir() && !s1.join("bad").exists());
     assert!(s2.join("bad").is_dir() && !s2.join("good").exists());
     let merged = tmp.path().join("merged");
-    let o = modecap(&[
+    let o = run_modecap(&[
         "batch",
         "--merge",
         s1.to_str().unwrap(),
@@ -228,7 +223,7 @@ fn batch_goes_on_past_a_bad_recording_and_skips_finished_work() {
 fn demo_records_a_twin_and_reports_on_it() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("demo");
-    let o = modecap(&[
+    let o = run_modecap(&[
         "demo",
         "--out",
         out.to_str().unwrap(),
@@ -267,7 +262,7 @@ fn the_rest_posture_is_the_centre_less_its_amplitude_shift() {
     let tmp = tempfile::tempdir().unwrap();
     let fixture = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/twin-2link-decoupled");
     let out = tmp.path().join("out");
-    let o = modecap(&[
+    let o = run_modecap(&[
         "analyze",
         &format!("{fixture}/frames"),
         "--rig",

@@ -4,21 +4,17 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
+use common::run_modecap;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 const RIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/calibration/thesis-2link.toml");
 const FIXTURE: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/fixtures/twin-2link-decoupled/frames"
 );
-
-fn modecap(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_modecap"))
-        .args(args)
-        .output()
-        .unwrap()
-}
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
@@ -53,7 +49,7 @@ fn analyze(input: &Path, out: &Path, extra: &[&str]) -> Output {
         "--quiet",
     ];
     args.extend_from_slice(extra);
-    modecap(&args)
+    run_modecap(&args)
 }
 
 /// An 8 s twin of the thesis arm at Q2 = 131.38 deg, 29 frames/s, noise 2.
@@ -161,7 +157,7 @@ fn unreadable_or_impossible_rigs_name_the_key() {
         let rig = tmp.path().join("rig.toml");
         std::fs::write(&rig, text.replacen(from, to, 1)).unwrap();
         let out = tmp.path().join("out");
-        let o = modecap(&[
+        let o = run_modecap(&[
             "analyze",
             frames.to_str().unwrap(),
             "--rig",
@@ -320,7 +316,7 @@ fn a_target_leaving_the_frame_is_bridged_or_reported_never_swapped() {
         "the tip never left the frame"
     );
     let out = tmp.path().join("out");
-    let o = modecap(&[
+    let o = run_modecap(&[
         "analyze",
         rec.join("frames").to_str().unwrap(),
         "--rig",
@@ -365,7 +361,7 @@ fn a_stray_time_value_in_a_record_is_refused_not_allocated() {
     }
     let p = tmp.path().join("stray.csv");
     std::fs::write(&p, text).unwrap();
-    let o = modecap(&["modal", p.to_str().unwrap()]);
+    let o = run_modecap(&["modal", p.to_str().unwrap()]);
     assert!(!o.status.success());
     let e = stderr(&o);
     assert!(

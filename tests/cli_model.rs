@@ -2,18 +2,12 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::process::Command;
+mod common;
 
-fn modecap(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_modecap"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap()
-}
+use common::run_modecap;
 
 fn json(args: &[&str]) -> serde_json::Value {
-    let out = modecap(args);
+    let out = run_modecap(args);
     assert!(
         out.status.success(),
         "{}",
@@ -78,7 +72,7 @@ fn negative_lists_work_with_and_without_equals() {
 fn sweep_writes_csv_and_svg() {
     let dir = tempfile::tempdir().unwrap();
     let csv = dir.path().join("sweep.csv");
-    let out = modecap(&[
+    let out = run_modecap(&[
         "model",
         "sweep",
         "--rig",
@@ -139,7 +133,7 @@ fn decouple_json_settles_appendix_v() {
 fn simulate_writes_the_documented_columns() {
     let dir = tempfile::tempdir().unwrap();
     let csv = dir.path().join("sim.csv");
-    let out = modecap(&[
+    let out = run_modecap(&[
         "model",
         "simulate",
         "--rig",
@@ -191,7 +185,7 @@ fn bad_rig_values_exit_nonzero_naming_file_and_key() {
     .unwrap()
     .replacen("mass_kg = 0.129399", "mass_kg = -0.1", 1);
     std::fs::write(&rig, text).unwrap();
-    let out = modecap(&[
+    let out = run_modecap(&[
         "model",
         "modes",
         "--rig",
@@ -206,7 +200,7 @@ fn bad_rig_values_exit_nonzero_naming_file_and_key() {
         "{err}"
     );
     assert_eq!(err.trim().lines().count(), 1, "{err}");
-    let out = modecap(&[
+    let out = run_modecap(&[
         "model",
         "modes",
         "--rig",
@@ -216,7 +210,7 @@ fn bad_rig_values_exit_nonzero_naming_file_and_key() {
     ]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("posture-deg"));
-    let out = modecap(&[
+    let out = run_modecap(&[
         "model",
         "modes",
         "--rig",

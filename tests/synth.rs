@@ -3,6 +3,8 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
 use modecap::kinematics::calibration::CameraModel;
 use modecap::model::inertia::joint_positions;
 use modecap::model::simulate::{simulate, Simulation};
@@ -488,7 +490,7 @@ fn jpeg_frames_and_bad_specs() {
 fn cli_writes_frames_and_truth() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("rec");
-    let status = std::process::Command::new(env!("CARGO_BIN_EXE_modecap"))
+    let status = common::modecap()
         .args([
             "synth",
             "--rig",
@@ -521,7 +523,7 @@ fn cli_writes_frames_and_truth() {
     }
     let (_, angles) = read_csv(&out.join("truth_angles.csv"));
     assert_eq!(angles[0][3], -0.03);
-    let status = std::process::Command::new(env!("CARGO_BIN_EXE_modecap"))
+    let status = common::modecap()
         .args([
             "synth",
             "--rig",

@@ -1,17 +1,60 @@
-//! Helpers shared by the integration tests.
+//! Helpers shared by the integration tests: the built binary, the real
+//! recordings, and a skip that shows.
 #![allow(dead_code)]
 
+pub mod frames;
 pub mod render;
 
+use std::io::Write;
 use std::path::PathBuf;
+use std::process::{Command, Output};
 
-/// The third-party recordings (never in the repository), if present.
+/// The built `modecap` binary (the one `cargo test` built for this run), run
+/// from the package root, as a command to add arguments to.
+pub fn modecap() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_modecap"));
+    c.current_dir(env!("CARGO_MANIFEST_DIR"));
+    c
+}
+
+/// `modecap ARGS...` run to completion (panics only if it cannot start).
+pub fn run_modecap(args: &[&str]) -> Output {
+    modecap()
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run {}: {e}", env!("CARGO_BIN_EXE_modecap")))
+}
+
+/// Where the third-party recordings live (beside the checkout, never in the
+/// repository): the one place the tests name it.
+pub const REAL_DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/real");
+
+/// The third-party recordings, if present; if not, says so with a visible
+/// [`skip`] line naming the calling test, and returns `None`.
 pub fn real_data() -> Option<PathBuf> {
-    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/real"));
+    let p = PathBuf::from(REAL_DATA);
     if p.is_dir() {
         Some(p)
     } else {
-        eprintln!("skipping: {} is absent", p.display());
+        skip(&format!("{} is absent", p.display()));
         None
     }
+}
+
+/// The test running on this thread (libtest names each test's thread after
+/// the test's path, e.g. `video::h264_mkv_and_mov_through_ffmpeg`).
+pub fn current_test() -> String {
+    std::thread::current()
+        .name()
+        .unwrap_or("<unnamed test>")
+        .to_owned()
+}
+
+/// Print `SKIPPED <test>: <why>` so that it shows in `cargo test`'s output
+/// even though the test passes. libtest captures only what the
+/// `print!`/`eprint!` family writes (for passing tests it is thrown away);
+/// a write straight to the process's stderr handle bypasses that capture.
+pub fn skip(why: &str) {
+    // a test must not fail because stderr is closed: ignore the write's result
+    let _ = writeln!(std::io::stderr(), "SKIPPED {}: {why}", current_test());
 }
