@@ -1,0 +1,80 @@
+//! The figures the README and BENCHMARKS.md state about the real
+//! recordings, each asserted to the digits it is quoted with, by running the
+//! commands they name as a user would (the binary `cargo test` built).
+//! BENCHMARKS.md is the figures' source; the README quotes it.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use common::modecap;
+
+/// README, "Real recordings": `modecap track ../shared/real/building-frame
+/// --rig calibration/building-frame.toml --out out/bf` follows all 28 dots
+/// through every frame at 22.67 frames/s; then `modecap modal
+/// out/bf/tracks.csv --columns x_px --modes 3` fits the 28 channels jointly:
+/// the frame sways at 0.302 Hz with a damping ratio of -0.007
+/// (BENCHMARKS.md: 0.30167 Hz, -0.0073). Each figure is asserted to half a
+/// unit of its last quoted digit: the measured value rounds to the quoted one.
+#[test]
+fn real_building_frame_sways_at_0_302_hz_with_damping_ratio_minus_0_007() {
+    let Some(real) = common::real_data() else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("bf");
+    let o = modecap()
+        .arg("track")
+        .arg(real.join("building-frame"))
+        .args(["--rig", "calibration/building-frame.toml", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    // all 28 dots measured in all 582 frames, at frame / 22.67 s
+    let tracks = std::fs::read_to_string(out.join("tracks.csv")).unwrap();
+    let mut lines = tracks.lines();
+    assert_eq!(
+        lines.next(),
+        Some("frame,time_s,target,x_px,y_px,flag"),
+        "tracks.csv header"
+    );
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 582 * 28);
+    assert!(
+        rows.iter().all(|r| r[5] == "measured"),
+        "every point measured (none interpolated or missing)"
+    );
+    for r in &rows {
+        let frame: f64 = r[0].parse().unwrap();
+        let time_s: f64 = r[1].parse().unwrap();
+        // tracks.csv prints times to the microsecond
+        assert!(
+            (time_s - frame / 22.67).abs() <= 1e-6,
+            "frame {frame} at {time_s} s"
+        );
+    }
+
+    let o = modecap()
+        .arg("modal")
+        .arg(out.join("tracks.csv"))
+        .args(["--columns", "x_px", "--modes", "3", "--json"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let channels = v["channels"].as_array().unwrap();
+    assert_eq!(channels.len(), 28, "the 28 x_px channels fitted jointly");
+    // one line above the noise: the sway (3 modes were asked for)
+    let modes = v["modes"].as_array().unwrap();
+    assert_eq!(modes.len(), 1, "{modes:?}");
+    let f_hz = modes[0]["frequency_hz"].as_f64().unwrap();
+    let xi = modes[0]["damping_ratio"].as_f64().unwrap();
+    // README 0.302 Hz (+-0.0005), BENCHMARKS.md 0.30167 Hz (+-0.000005)
+    assert!((f_hz - 0.302).abs() <= 0.0005, "{f_hz} Hz");
+    assert!((f_hz - 0.30167).abs() <= 0.000005, "{f_hz} Hz");
+    // README -0.007 (+-0.0005), BENCHMARKS.md -0.0073 (+-0.00005): negative,
+    // the motion grows (forced by the hand), no free decay
+    assert!((xi - -0.007).abs() <= 0.0005, "damping ratio {xi}");
+    assert!((xi - -0.0073).abs() <= 0.00005, "damping ratio {xi}");
+}
