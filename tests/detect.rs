@@ -439,7 +439,7 @@ fn threads_do_not_change_the_results() {
     assert_eq!(show(&a), show(&b));
 }
 
-// ----- real recordings (skipped when ../shared/real is absent) ------------------
+// ----- real recordings (skipped, saying so, when ../shared/real is absent) -----
 
 /// Detection in one frame of `building-frame` (by file name) with its rig,
 /// if the real recordings are present.
