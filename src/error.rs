@@ -27,11 +27,11 @@ pub enum Error {
     #[error("{}: {message}", path.display())]
     Input { path: PathBuf, message: String },
     /// One frame of an input is unusable (the run may go on without it).
-    #[error("{}: frame {frame}: {message}", path.display())]
+    #[error("{}: frame {frame}: {problem}", path.display())]
     Frame {
         path: PathBuf,
         frame: u64,
-        message: String,
+        problem: crate::source::FrameProblem,
     },
     /// A request that does not make sense (bad argument, wrong dimensions).
     #[error("{0}")]

@@ -40,7 +40,7 @@ use crate::error::{Error, Result};
 use crate::output::names::detect_debug_frame;
 use crate::progress::Progress;
 use crate::source::timing::TimingReport;
-use crate::source::{FrameSource, Pending, SourceInfo};
+use crate::source::{FrameProblem, FrameSource, Pending, SourceInfo};
 use crate::warning::Warning;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -76,7 +76,7 @@ impl Default for PipelineOptions {
 pub struct SkippedFrame {
     pub frame: Option<u64>,
     pub file: Option<PathBuf>,
-    pub reason: String,
+    pub reason: FrameProblem,
 }
 
 /// What happened to one frame, delivered in reading order.
@@ -168,12 +168,12 @@ impl<'a> Collector<'a> {
             Err(Error::Frame {
                 path,
                 frame,
-                message,
+                problem,
             }) => {
                 let s = SkippedFrame {
                     frame: Some(frame),
                     file: Some(path),
-                    reason: message,
+                    reason: problem,
                 };
                 self.progress
                     .note(&format!("skipped frame {frame}: {}", s.reason));

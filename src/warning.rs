@@ -32,7 +32,7 @@ pub enum Warning {
     FrameSkipped {
         frame: Option<u64>,
         file: Option<PathBuf>,
-        reason: String,
+        reason: crate::source::FrameProblem,
     },
     /// Gaps in the frame numbers.
     DroppedFrames { count: u64 },

@@ -7,6 +7,7 @@
 mod common;
 
 use common::run_modecap;
+use modecap::warning::Warning;
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
@@ -64,17 +65,26 @@ fn twin_spec(initial_rad: [f64; 2]) -> modecap::synth::SynthSpec {
     spec
 }
 
-fn report(out: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap()
+/// `analyze` in process (the library call the binary makes), for the typed
+/// warnings of its report.
+fn analyze_typed(
+    input: &Path,
+    rig: &Path,
+    out: &Path,
+    timestamps: Option<&Path>,
+) -> modecap::Result<modecap::analyze::AnalyzeOutcome> {
+    let opts = modecap::analyze::AnalyzeOptions {
+        input: input.to_path_buf(),
+        rig: rig.to_path_buf(),
+        out_dir: out.to_path_buf(),
+        timestamps: timestamps.map(Path::to_path_buf),
+        ..Default::default()
+    };
+    modecap::analyze::analyze(&opts, &modecap::progress::Silent)
 }
 
-fn warnings(out: &Path) -> Vec<String> {
-    report(out)["warnings"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|w| w.as_str().unwrap().to_string())
-        .collect()
+fn report(out: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap()
 }
 
 /// Every point `analyze` flagged as measured lies within `tol_px` of its own
@@ -198,11 +208,18 @@ fn corrupt_and_wrong_size_frames_are_skipped_named_and_survived() {
     std::fs::write(&files[40], &bytes[..bytes.len() / 3]).unwrap();
     image::GrayImage::new(320, 240).save(&files[70]).unwrap();
     let out = tmp.path().join("out");
-    let o = analyze(&frames, &out, &[]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let r = report(&out);
-    assert_eq!(r["frames"]["skipped"].as_u64().unwrap(), 2);
-    let w = warnings(&out).join("\n");
+    let r = analyze_typed(&frames, RIG.as_ref(), &out, None)
+        .unwrap()
+        .report;
+    assert_eq!(r.frames.skipped, 2);
+    let skipped: Vec<&Path> = r
+        .warnings
+        .iter()
+        .filter_map(|w| match w {
+            Warning::FrameSkipped { file: Some(f), .. } => Some(f.as_path()),
+            _ => None,
+        })
+        .collect();
     let name40 = files[40]
         .file_name()
         .unwrap()
@@ -213,8 +230,9 @@ fn corrupt_and_wrong_size_frames_are_skipped_named_and_survived() {
         .unwrap()
         .to_string_lossy()
         .into_owned();
-    assert!(w.contains(&name40) && w.contains(&name70), "{w}");
-    assert!(r["modes"].as_array().unwrap().len() == 2);
+    let named = |n: &str| skipped.iter().any(|f| f.ends_with(n));
+    assert!(named(&name40) && named(&name70), "{:?}", r.warnings);
+    assert!(r.modes.len() == 2);
 }
 
 #[test]
@@ -234,17 +252,26 @@ fn timestamps_going_backwards_are_reported() {
     let sidecar = tmp.path().join("ts.csv");
     std::fs::write(&sidecar, ts).unwrap();
     let out = tmp.path().join("out");
-    let o = analyze(&frames, &out, &["--timestamps", sidecar.to_str().unwrap()]);
     // either analysed with a warning naming the frame, or refused naming it: never silent
-    if o.status.success() {
-        let w = warnings(&out).join("\n");
-        assert!(
-            w.contains("60") && (w.contains("backward") || w.contains("monoton")),
-            "{w}"
-        );
-    } else {
-        let e = stderr(&o);
-        assert!(e.contains("60") && e.contains("ts.csv"), "{e}");
+    match analyze_typed(&frames, RIG.as_ref(), &out, Some(&sidecar)) {
+        Ok(o) => {
+            let w = &o.report.warnings;
+            assert!(
+                w.iter().any(
+                    |w| matches!(w, Warning::SamplesLeftOut { frames, .. } if frames.contains(&60))
+                ),
+                "{w:?}"
+            );
+            assert!(
+                w.iter()
+                    .any(|w| matches!(w, Warning::IrregularTimestamps { backwards: 1, .. })),
+                "{w:?}"
+            );
+        }
+        Err(e) => {
+            let e = e.to_string();
+            assert!(e.contains("60") && e.contains("ts.csv"), "{e}");
+        }
     }
 }
 
@@ -284,10 +311,15 @@ fn hidden_targets_are_bridged_and_identities_stay_right() {
     let rec = tmp.path().join("rec");
     generate(&rig, &spec, &rec, &|_, _| {}).unwrap();
     let out = tmp.path().join("out");
-    let o = analyze(&rec.join("frames"), &out, &[]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let w = warnings(&out).join("\n");
-    assert!(w.contains("bridged"), "{w}");
+    let w = analyze_typed(&rec.join("frames"), RIG.as_ref(), &out, None)
+        .unwrap()
+        .report
+        .warnings;
+    assert!(
+        w.iter()
+            .any(|w| matches!(w, Warning::PointsBridged { bridged, .. } if *bridged > 0)),
+        "{w:?}"
+    );
     // every measured point lies on its own truth (no identity swap)
     let checked = measured_points_on_truth(&rec, &out, 1.0);
     assert!(checked > 600);
@@ -316,28 +348,25 @@ fn a_target_leaving_the_frame_is_bridged_or_reported_never_swapped() {
         "the tip never left the frame"
     );
     let out = tmp.path().join("out");
-    let o = run_modecap(&[
-        "analyze",
-        rec.join("frames").to_str().unwrap(),
-        "--rig",
-        rig_path.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-    ]);
-    if o.status.success() {
-        // never silent: the cut-off disk is bridged, missing, or its biased
-        // centre shows as a jumping link length
-        let w = warnings(&out).join("\n");
-        assert!(
-            w.contains("bridged") || w.contains("missing") || w.contains("link length jumps"),
-            "{w}"
-        );
-    } else {
-        // refusing is acceptable only with a message that says why
-        let e = stderr(&o);
-        assert!(e.contains("frame") || e.contains("target"), "{e}");
-        assert!(!out.join("report.json").exists());
+    match analyze_typed(&rec.join("frames"), &rig_path, &out, None) {
+        Ok(o) => {
+            // never silent: the cut-off disk is bridged or missing, or its
+            // biased centre shows as a jumping link length
+            let w = &o.report.warnings;
+            assert!(
+                w.iter().any(|w| matches!(
+                    w,
+                    Warning::PointsBridged { .. } | Warning::LinkLengthJumps { .. }
+                )),
+                "{w:?}"
+            );
+        }
+        Err(e) => {
+            // refusing is acceptable only with a message that says why
+            let e = e.to_string();
+            assert!(e.contains("frame") || e.contains("target"), "{e}");
+            assert!(!out.join("report.json").exists());
+        }
     }
     // wherever the tip was measured, it is the whole tip disk, on its truth
     if out.join("tracks.csv").is_file() {

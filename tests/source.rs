@@ -8,7 +8,7 @@ mod common;
 
 use common::frames::{check_positions, moving_disk, run_all};
 use modecap::pipeline::FrameOutcome;
-use modecap::source::{self, SourceOptions};
+use modecap::source::{self, FrameProblem, SourceOptions};
 
 // ----- image sequences ---------------------------------------------------------
 
@@ -112,12 +112,17 @@ fn corrupt_and_wrong_size_frames_are_reported_and_skipped() {
         .collect();
     assert_eq!(s[0].0, Some(2));
     assert!(
-        s[0].1.ends_with("f2.png") && s[0].2.contains("decode"),
+        s[0].1.ends_with("f2.png") && matches!(s[0].2, FrameProblem::Undecodable(_)),
         "{s:?}"
     );
     assert_eq!(s[1].0, Some(4));
     assert!(
-        s[1].2.contains("100x90") && s[1].2.contains("120x90"),
+        s[1].2
+            == FrameProblem::WrongSize {
+                got: (100, 90),
+                expected: (120, 90),
+                whose: "sequence's"
+            },
         "{s:?}"
     );
     check_positions(&out, 0.03, &[0, 1, 3, 5]);
@@ -438,7 +443,7 @@ mod video {
             "{}",
             stats.source.decoder
         );
-        let skipped: Vec<(u64, String)> = out
+        let skipped: Vec<(u64, FrameProblem)> = out
             .iter()
             .filter_map(|o| match o {
                 FrameOutcome::Skipped(s) => Some((s.frame.unwrap(), s.reason.clone())),
@@ -448,12 +453,22 @@ mod video {
         assert_eq!(skipped.len(), 2, "{skipped:?}");
         assert_eq!(skipped[0].0, 3);
         assert!(
-            skipped[0].1.contains("160x96") && skipped[0].1.contains("128x96"),
+            matches!(
+                skipped[0].1,
+                FrameProblem::WrongSize {
+                    got: (160, 96),
+                    expected: (128, 96),
+                    ..
+                }
+            ),
             "{skipped:?}"
         );
         assert_eq!(skipped[1].0, 5);
         assert!(
-            skipped[1].1.contains("cut off") || skipped[1].1.contains("cannot read"),
+            matches!(
+                skipped[1].1,
+                FrameProblem::TruncatedJpeg | FrameProblem::Unreadable(_)
+            ),
             "{skipped:?}"
         );
         check_positions(&out, 0.1, &[0, 1, 2, 4]);
@@ -527,7 +542,14 @@ mod video {
                 .filter_map(|o| match o {
                     FrameOutcome::Skipped(s) => {
                         assert!(
-                            s.reason.contains("160x96") && s.reason.contains("128x96"),
+                            matches!(
+                                s.reason,
+                                FrameProblem::StreamSizeChange {
+                                    got: (160, 96),
+                                    expected: (128, 96),
+                                    ..
+                                }
+                            ),
                             "{name}: {}",
                             s.reason
                         );

@@ -94,7 +94,7 @@ fn write_detected(
 }
 
 fn write_skipped(fw: &mut impl Write, s: &SkippedFrame) -> std::io::Result<()> {
-    let reason = s.reason.replace([',', '\n', '"'], " ");
+    let reason = s.reason.to_string().replace([',', '\n', '"'], " ");
     writeln!(
         fw,
         "{},,skipped,,,,{}",

@@ -5,6 +5,7 @@
 //! sidecar's time). Decoding is deferred ([`Pending::Decode`]) so that it
 //! can run on the pipeline's workers.
 
+use super::FrameProblem;
 use super::{
     check_dimensions, to_channel, Frame, FrameSource, Pending, SourceInfo, SourceKind,
     SourceOptions, TimeSource,
@@ -230,7 +231,7 @@ pub fn decode_file(
     let bytes = std::fs::read(p).map_err(|e| Error::Frame {
         path: p.to_path_buf(),
         frame,
-        message: format!("cannot read: {e}"),
+        problem: FrameProblem::Unreadable(e.to_string()),
     })?;
     decode_bytes(&bytes, p, frame, expect.map(|e| (e, "sequence's")), opts)
 }
@@ -243,36 +244,36 @@ pub fn decode_bytes(
     bytes: &[u8],
     p: &Path,
     frame: u64,
-    expect: Option<((u32, u32), &str)>,
+    expect: Option<((u32, u32), &'static str)>,
     opts: &SourceOptions,
 ) -> Result<image::GrayImage> {
-    let ferr = |m: String| Error::Frame {
+    let ferr = |problem: FrameProblem| Error::Frame {
         path: p.to_path_buf(),
         frame,
-        message: m,
+        problem,
     };
     let reader = || {
         image::ImageReader::new(std::io::Cursor::new(bytes))
             .with_guessed_format()
-            .map_err(|e| ferr(e.to_string()))
+            .map_err(|e| ferr(FrameProblem::UnknownFormat(e.to_string())))
     };
     let (w, h) = reader()?
         .into_dimensions()
-        .map_err(|e| ferr(format!("cannot read: {e}")))?;
+        .map_err(|e| ferr(FrameProblem::Unreadable(e.to_string())))?;
     check_dimensions(p, frame, w, h, opts)?;
     if let Some(((ew, eh), whose)) = expect {
         if (w, h) != (ew, eh) {
-            return Err(ferr(format!(
-                "size {w}x{h} differs from the {whose} {ew}x{eh}"
-            )));
+            return Err(ferr(FrameProblem::WrongSize {
+                got: (w, h),
+                expected: (ew, eh),
+                whose,
+            }));
         }
     }
     if jpeg_is_truncated(bytes) {
         // the JPEG decoder fills a cut-off image with grey and says nothing:
         // that would be a silently wrong frame
-        return Err(ferr(
-            "truncated JPEG (no end-of-image marker): the frame was cut off".into(),
-        ));
+        return Err(ferr(FrameProblem::TruncatedJpeg));
     }
     let mut r = reader()?;
     let mut limits = image::Limits::default();
@@ -282,7 +283,7 @@ pub fn decode_bytes(
     r.limits(limits);
     let img = r
         .decode()
-        .map_err(|e| ferr(format!("cannot decode: {e}")))?;
+        .map_err(|e| ferr(FrameProblem::Undecodable(e.to_string())))?;
     Ok(to_channel(img, opts.channel))
 }
 
@@ -305,7 +306,7 @@ impl FrameSource for ImageSequence {
                     return Some(Pending::Ready(Err(Error::Frame {
                         path,
                         frame,
-                        message: "no time for this frame in the timestamps file".into(),
+                        problem: FrameProblem::NoTimestamp,
                     })))
                 }
             },

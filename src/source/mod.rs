@@ -21,10 +21,13 @@
 //! ```
 
 pub mod images;
+pub mod problem;
 pub mod stream_params;
 pub mod timing;
 #[cfg(feature = "opencv")]
 pub mod video;
+
+pub use problem::FrameProblem;
 
 use crate::error::{Error, Result};
 use crate::rig::Channel;
@@ -200,10 +203,11 @@ impl<I: Iterator<Item = Frame> + Send> FrameSource for IterSource<I> {
             return Some(Pending::Ready(Err(Error::Frame {
                 path: self.info.path.clone(),
                 frame: f.frame,
-                message: format!(
-                    "size {w}x{h} differs from the source's {}x{}",
-                    self.info.width, self.info.height
-                ),
+                problem: FrameProblem::WrongSize {
+                    got: (w, h),
+                    expected: (self.info.width, self.info.height),
+                    whose: "source's",
+                },
             })));
         }
         Some(Pending::Ready(Ok(f)))
@@ -259,10 +263,11 @@ pub fn check_dimensions(
         return Err(Error::Frame {
             path: path.to_path_buf(),
             frame,
-            message: format!(
-                "refusing a {w}x{h} image (limits: {} px a side, {} px in all)",
-                opts.max_side_px, opts.max_pixels
-            ),
+            problem: FrameProblem::TooLarge {
+                size: (w, h),
+                max_side_px: opts.max_side_px,
+                max_pixels: opts.max_pixels,
+            },
         });
     }
     Ok(())

@@ -35,6 +35,7 @@
 //! are exact on the fixtures; `ffmpeg-next` would add a second native
 //! binding for the same decoder.
 
+use super::FrameProblem;
 use super::{
     channel_value, check_dimensions, Frame, FrameSource, Pending, SourceInfo, SourceKind,
     SourceOptions, TimeSource,
@@ -259,24 +260,25 @@ impl VideoSource {
 
     fn convert(&self, frame: u64) -> Result<image::GrayImage> {
         let m = &self.mat;
-        let ferr = |msg: String| Error::Frame {
+        let ferr = |problem: FrameProblem| Error::Frame {
             path: self.path.clone(),
             frame,
-            message: msg,
+            problem,
         };
         let (w, h) = (m.cols().max(0) as u32, m.rows().max(0) as u32);
         if (w, h) != (self.info.width, self.info.height) {
-            return Err(ferr(format!(
-                "size {w}x{h} differs from the video's {}x{}",
-                self.info.width, self.info.height
-            )));
+            return Err(ferr(FrameProblem::WrongSize {
+                got: (w, h),
+                expected: (self.info.width, self.info.height),
+                whose: "video's",
+            }));
         }
         let ch = m.channels() as usize;
         if m.depth() != opencv::core::CV_8U {
-            return Err(ferr("not an 8-bit frame".into()));
+            return Err(ferr(FrameProblem::NotEightBit));
         }
         if !(1..=4).contains(&ch) || ch == 2 {
-            return Err(ferr(format!("{ch}-channel frames are not supported")));
+            return Err(ferr(FrameProblem::Channels(ch)));
         }
         let mut out = Vec::with_capacity((w * h) as usize);
         let mut push_row = |row_bytes: &[u8]| match ch {
@@ -291,18 +293,25 @@ impl VideoSource {
         let row_len = w as usize * ch;
         if m.is_continuous() {
             // one buffer for the whole frame
-            let bytes = m.data_bytes().map_err(|e| ferr(e.to_string()))?;
+            let bytes = m
+                .data_bytes()
+                .map_err(|e| ferr(FrameProblem::Buffer(e.to_string())))?;
             for row in bytes.chunks_exact(row_len).take(h as usize) {
                 push_row(row);
             }
         } else {
             for y in 0..h as i32 {
-                let row = m.row(y).map_err(|e| ferr(e.to_string()))?;
-                let bytes = row.data_bytes().map_err(|e| ferr(e.to_string()))?;
+                let row = m
+                    .row(y)
+                    .map_err(|e| ferr(FrameProblem::Buffer(e.to_string())))?;
+                let bytes = row
+                    .data_bytes()
+                    .map_err(|e| ferr(FrameProblem::Buffer(e.to_string())))?;
                 push_row(&bytes[..row_len.min(bytes.len())]);
             }
         }
-        image::GrayImage::from_raw(w, h, out).ok_or_else(|| ferr("short frame buffer".into()))
+        image::GrayImage::from_raw(w, h, out)
+            .ok_or_else(|| ferr(FrameProblem::Buffer("short frame buffer".into())))
     }
 }
 
@@ -333,7 +342,7 @@ impl FrameSource for VideoSource {
                 return Some(Pending::Ready(Err(Error::Frame {
                     path: self.path.clone(),
                     frame,
-                    message: format!("decoder error, reading stopped: {e}"),
+                    problem: FrameProblem::DecoderStopped(e.to_string()),
                 })));
             }
         };
@@ -372,7 +381,7 @@ impl FrameSource for VideoSource {
                     return Some(Pending::Ready(Err(Error::Frame {
                         path: self.path.clone(),
                         frame,
-                        message: "no time for this frame in the timestamps file".into(),
+                        problem: FrameProblem::NoTimestamp,
                     })))
                 }
             }
@@ -388,7 +397,7 @@ impl FrameSource for VideoSource {
                     return Some(Pending::Ready(Err(Error::Frame {
                         path: self.path.clone(),
                         frame,
-                        message: format!("cannot read the packet: {e}"),
+                        problem: FrameProblem::UnreadablePacket(e.to_string()),
                     })))
                 }
             };
@@ -410,9 +419,11 @@ impl FrameSource for VideoSource {
                 return Some(Pending::Ready(Err(Error::Frame {
                     path: self.path.clone(),
                     frame,
-                    message: format!(
-                        "size {sw}x{sh} (the stream's parameters from frame {from} on) differs from the video's {w}x{h}"
-                    ),
+                    problem: FrameProblem::StreamSizeChange {
+                        got: (sw, sh),
+                        from_frame: from,
+                        expected: (w, h),
+                    },
                 })));
             }
         }
