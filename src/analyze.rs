@@ -14,7 +14,7 @@ use crate::kinematics::angles::{
     angles_from_tracks, chain_px_from_tracks, link_length_check, write_angles_csv, JointAngles,
     PostureReport,
 };
-use crate::kinematics::calibration::{CameraModel, LensModel};
+use crate::camera::{CameraModel, LensModel};
 use crate::modal::records::{Channel, Record};
 use crate::modal::spectrum::SpectrumAnalyzer;
 use crate::modal::{identify, resample, ModalOptions, ModalResult};

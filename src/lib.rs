@@ -6,12 +6,14 @@
 //! ```text
 //! source (frames + real timestamps)
 //!   -> detect      threshold -> label -> filter -> sub-pixel centroid   (per frame)
-//!   -> track       predict -> assign -> gaps -> identities              (frame order)
-//!   -> kinematics  calibration px -> m, law of cosines -> Q, q(t)
+//!   -> track       warm-up -> predict -> assign -> identity -> gaps     (frame order)
+//!   -> kinematics  law of cosines -> Q, q(t)
 //!   -> modal       spectrum, decay segment, pencil + least squares, sigma, shapes
 //!   -> report      measured vs predicted (JSON, HTML, Markdown, plots)
 //! model (M, C, K, modes, sweep, decouple, simulate) is used by report and synth
 //! synth (simulate + render = the digital twin) -> frames + exact truth for tests
+//! camera (px <-> m, lens, checkerboard calibration) is used by track,
+//! kinematics and synth, and uses none of them
 //! ```
 //!
 //! # Conventions (used everywhere)
@@ -30,6 +32,7 @@
 
 pub mod analyze;
 pub mod batch;
+pub mod camera;
 pub mod detect;
 pub mod error;
 pub mod io;

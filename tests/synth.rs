@@ -3,7 +3,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use modecap::kinematics::calibration::CameraModel;
+use modecap::camera::CameraModel;
 use modecap::model::inertia::joint_positions;
 use modecap::model::simulate::{simulate, Simulation};
 use modecap::rig::Rig;

@@ -4,11 +4,11 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+use modecap::camera::{CameraModel, LensModel};
 use modecap::detect::{Detection, FrameDetections};
 use modecap::kinematics::angles::{
     angles_from_tracks, chain_angles_rad, interior_angle_rad, link_length_check, relative_angle_rad,
 };
-use modecap::kinematics::calibration::{CameraModel, LensModel};
 use modecap::model::inertia::joint_positions;
 use modecap::model::Arm;
 use modecap::track::{PointFlag, Tracker, TrackerConfig, Tracks};
@@ -620,7 +620,7 @@ fn calibrate_recovers_a_known_lens_distortion_from_rendered_checkerboards() {
         .iter()
         .map(|p| image::open(p).unwrap().to_luma8())
         .collect();
-    let cal = modecap::kinematics::checkerboard::calibrate(&images, 9, 6, 0.025, false).unwrap();
+    let cal = modecap::camera::checkerboard::calibrate(&images, 9, 6, 0.025, false).unwrap();
     let out = dir.path().join("calibration").join("lens.toml");
     modecap::io::write_atomic(&out, cal.lens.to_toml_string().unwrap().as_bytes()).unwrap();
     let got = LensModel::load(&out).unwrap();
@@ -870,12 +870,6 @@ fn real_building_frame_28_tracks_hold_through_all_582_frames() {
         .join("building-frame");
     if !dir.is_dir() {
         println!("skipped: {} is not present", dir.display());
-        return;
-    }
-    if cfg!(debug_assertions) {
-        println!(
-            "skipped in a debug build (about 15 min unoptimised): cargo test --release --test track real"
-        );
         return;
     }
     let rig = modecap::rig::Rig::from_toml_str(

@@ -3,7 +3,7 @@
 
 use anyhow::Context;
 use clap::Args;
-use modecap::kinematics::checkerboard::calibrate;
+use modecap::camera::checkerboard::calibrate;
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]

@@ -21,7 +21,7 @@ use modecap::detect::Detector;
 use modecap::kinematics::angles::{
     angles_from_tracks, chain_px_from_tracks, link_length_check, write_angles_csv, PostureReport,
 };
-use modecap::kinematics::calibration::{CameraModel, LensModel};
+use modecap::camera::{CameraModel, LensModel};
 use modecap::pipeline::{run_detection, FrameOutcome, PipelineOptions};
 use modecap::progress::Silent;
 use modecap::rig::Rig;

@@ -2,7 +2,7 @@
 //!
 //! The chain's targets are P0 (base pivot), P1 ... Pn-1 (joints), Pn (tip),
 //! in world coordinates (x right, y up, counter-clockwise positive as seen
-//! from the camera; see [`super::calibration`]). In the model's convention
+//! from the camera; see [`crate::camera`]). In the model's convention
 //! (`model::inertia`):
 //!
 //! - angle 1 is the absolute angle of link 1 (P0 -> P1) from the world x
@@ -26,7 +26,7 @@
 //! assert!((a[1] - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
 //! ```
 
-use super::calibration::{CameraModel, LensModel};
+use crate::camera::{CameraModel, LensModel};
 use crate::error::{Error, Result};
 use crate::track::Tracks;
 use serde::Serialize;

@@ -1,7 +1,5 @@
-//! Kinematics: pixels to metres (calibration) and target positions to joint
-//! angles (posture Q and vibration q(t)).
+//! Kinematics: target positions to joint angles (posture Q and vibration
+//! q(t)). Pixels become metres through [`crate::camera`], which sits below
+//! both this module and tracking.
 
 pub mod angles;
-pub mod calibration;
-#[cfg(feature = "opencv")]
-pub mod checkerboard;

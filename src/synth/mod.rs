@@ -44,9 +44,9 @@ pub mod noise;
 pub mod render;
 pub mod scenario;
 
+use crate::camera::CameraModel;
 use crate::error::{Error, Result};
 use crate::io::{write_atomic, write_atomic_with};
-use crate::kinematics::calibration::CameraModel;
 use crate::model::modes::{modal_model, ModalModel};
 use crate::model::simulate::Torque;
 use crate::rig::Rig;

@@ -16,7 +16,7 @@
 //!
 //! Pixel centres are at integer coordinates, pixel (i, j) covers
 //! [i - 0.5, i + 0.5) x [j - 0.5, j + 0.5), y points down (see the crate
-//! docs and [`crate::kinematics::calibration`]).
+//! docs and [`crate::camera`]).
 //!
 //! Only the arm moves, so the blurred static scene is computed once; each frame
 //! re-renders and re-blurs only the rectangle around the arm (blur is linear

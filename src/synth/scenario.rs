@@ -5,8 +5,8 @@
 
 use super::render::{Distractor, DistractorKind, Occluder};
 use super::SynthSpec;
+use crate::camera::CameraModel;
 use crate::error::{Error, Result};
-use crate::kinematics::calibration::CameraModel;
 use crate::model::inertia::joint_positions;
 use crate::model::simulate::{simulate, Response, Simulation};
 use crate::model::Arm;

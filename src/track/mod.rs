@@ -830,8 +830,8 @@ pub fn track_all<'a>(
 pub fn write_tracks_csv(
     path: &std::path::Path,
     tracks: &Tracks,
-    camera: Option<&crate::kinematics::calibration::CameraModel>,
-    lens: Option<&crate::kinematics::calibration::LensModel>,
+    camera: Option<&crate::camera::CameraModel>,
+    lens: Option<&crate::camera::LensModel>,
 ) -> Result<()> {
     use std::io::Write;
     crate::io::write_atomic_with(path, |w| {

@@ -6,7 +6,7 @@
 //! convention: a board of 10 x 7 squares has 9 x 6 inner corners), and the
 //! side of a square.
 
-use super::calibration::LensModel;
+use super::LensModel;
 use crate::error::{Error, Result};
 use image::GrayImage;
 use opencv::core::{Mat, Point2f, Point3f, Size, TermCriteria, Vector};
