@@ -8,13 +8,13 @@
 //! less the shift the velocity-squared terms give it at the measured
 //! amplitudes ([`crate::model::equilibrium`]).
 
+use crate::camera::{CameraModel, LensModel};
 use crate::detect::Detector;
 use crate::error::{Error, Result};
 use crate::kinematics::angles::{
     angles_from_tracks, chain_px_from_tracks, link_length_check, write_angles_csv, JointAngles,
     PostureReport,
 };
-use crate::camera::{CameraModel, LensModel};
 use crate::modal::records::{Channel, Record};
 use crate::modal::spectrum::SpectrumAnalyzer;
 use crate::modal::{identify, resample, ModalOptions, ModalResult};
@@ -274,11 +274,13 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
             ),
         ));
     }
-    let [measured_pts, bridged_pts, missing_pts] = tracks.flag_counts();
-    if bridged_pts + missing_pts > 0 {
+    let counts = tracks.flag_counts();
+    if counts.bridged + counts.missing > 0 {
         warnings.push(format!(
-            "{bridged_pts} target positions were bridged (interpolated or predicted) and {missing_pts} are missing, of {}",
-            measured_pts + bridged_pts + missing_pts
+            "{} target positions were bridged (interpolated or predicted) and {} are missing, of {}",
+            counts.bridged,
+            counts.missing,
+            counts.total()
         ));
     }
 

@@ -39,6 +39,10 @@ pub enum Error {
     /// A numerical method failed (integrator, eigen-solver, fit).
     #[error("numerical failure: {0}")]
     Numerical(String),
+    /// Tracking failed (frame order, a non-finite detection, `[targets]
+    /// order`); the message names the frame where there is one.
+    #[error(transparent)]
+    Track(#[from] crate::track::TrackError),
 }
 
 impl Error {

@@ -11,7 +11,7 @@ use modecap::kinematics::angles::{
 };
 use modecap::model::inertia::joint_positions;
 use modecap::model::Arm;
-use modecap::track::{PointFlag, Tracker, TrackerConfig, Tracks};
+use modecap::track::{FlagCounts, PointFlag, Tracker, TrackerConfig, Tracks};
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
@@ -203,7 +203,11 @@ fn identities_hold_through_occlusions_dropped_frames_lost_targets_and_clutter() 
     // chain order: identity 0 is the (still) base pivot, then joints, tip
     assert_no_swap(&tracks, |f| sc.image_points(f), 0.2);
     // the gaps are bridged by interpolation, nothing is left missing
-    let [measured, interpolated, missing] = tracks.flag_counts();
+    let FlagCounts {
+        measured,
+        bridged: interpolated,
+        missing,
+    } = tracks.flag_counts();
     assert_eq!(missing, 0);
     assert_eq!(interpolated, 12 + 2 + 4);
     assert_eq!(measured, 4 * fed - interpolated);
@@ -326,7 +330,7 @@ fn a_grid_of_28_dots_survives_a_passing_hand_and_a_stopwatch() {
     let tracks = tracker.finish().unwrap();
     assert_eq!(tracks.target_count(), 28);
     assert_no_swap(&tracks, |f| pos(f - 1), 1.0);
-    assert!(tracks.flag_counts()[1] > 50, "the hand hid some dots");
+    assert!(tracks.flag_counts().bridged > 50, "the hand hid some dots");
 }
 
 #[test]
@@ -818,7 +822,11 @@ fn digital_twin_joint_angles_within_2e_4_rad_through_drops_distractors_and_a_han
         0.5,
     );
     // the hand hid targets: those frames are interpolated, not measured
-    let [_, interpolated, missing] = tracks.flag_counts();
+    let FlagCounts {
+        bridged: interpolated,
+        missing,
+        ..
+    } = tracks.flag_counts();
     assert!(
         interpolated >= 4 && missing == 0,
         "{:?}",
@@ -893,7 +901,11 @@ fn real_building_frame_28_tracks_hold_through_all_582_frames() {
     assert_eq!(tracks.target_count(), 28);
     assert_eq!(
         tracks.flag_counts(),
-        [582 * 28, 0, 0],
+        FlagCounts {
+            measured: 582 * 28,
+            bridged: 0,
+            missing: 0
+        },
         "every dot measured in every frame"
     );
     let mut max_step: f64 = 0.0;

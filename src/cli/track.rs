@@ -16,12 +16,12 @@
 
 use anyhow::Context;
 use clap::Args;
+use modecap::camera::{CameraModel, LensModel};
 use modecap::detect::label::Rect;
 use modecap::detect::Detector;
 use modecap::kinematics::angles::{
     angles_from_tracks, chain_px_from_tracks, link_length_check, write_angles_csv, PostureReport,
 };
-use modecap::camera::{CameraModel, LensModel};
 use modecap::pipeline::{run_detection, FrameOutcome, PipelineOptions};
 use modecap::progress::Silent;
 use modecap::rig::Rig;
@@ -151,9 +151,9 @@ pub fn run(a: TrackArgs) -> anyhow::Result<i32> {
         tracks.frame_count(),
         skipped,
         tracks.target_count(),
-        tracks.flag_counts()[0],
-        tracks.flag_counts()[1],
-        tracks.flag_counts()[2]
+        tracks.flag_counts().measured,
+        tracks.flag_counts().bridged,
+        tracks.flag_counts().missing
     );
     if with_arm {
         // angles need no scale: without one, pixels serve as world units

@@ -1,6 +1,10 @@
-//! Global assignment of detections to tracks: the linear assignment problem
-//! (Hungarian / shortest augmenting paths, O(n^2 m)) with gating.
+//! Global assignment of detections to tracks: the cost matrix and the linear
+//! assignment problem (Hungarian / shortest augmenting paths, O(n^2 m)) with
+//! gating.
 //!
+//! [`CostMatrix::squared_distances`] builds the tracker's costs: squared
+//! distances from each target's prediction to the detections within reach
+//! of some prediction (the others take no part).
 //! [`linear_assignment`] matches min(rows, cols) pairs of a dense cost matrix
 //! at the least total cost. [`gated_assignment`] lets a row stay unmatched at
 //! a price (its gate): a pair costing more than its row's gate is never
@@ -16,7 +20,63 @@
 //! assert_eq!(a, vec![Some(0), None]);
 //! ```
 
-use crate::error::{Error, Result};
+use super::TrackError;
+use crate::detect::Detection;
+
+type Result<T> = std::result::Result<T, TrackError>;
+
+/// A dense `rows x cols` row-major cost matrix of targets (rows) against
+/// candidate detections (columns).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CostMatrix {
+    pub rows: usize,
+    pub cols: usize,
+    /// `cost[i * cols + j]`: target i with column j.
+    pub cost: Vec<f64>,
+    /// The detection index of each column.
+    pub candidates: Vec<usize>,
+}
+
+impl CostMatrix {
+    /// Squared distances (px^2) from each prediction to each detection that
+    /// lies within `reach_px` of some prediction.
+    pub fn squared_distances(
+        preds_px: &[[f64; 2]],
+        detections: &[Detection],
+        reach_px: f64,
+    ) -> Self {
+        // only detections within some gate take part
+        let candidates: Vec<usize> = detections
+            .iter()
+            .enumerate()
+            .filter(|(_, d)| {
+                preds_px
+                    .iter()
+                    .any(|p| (d.x_px - p[0]).hypot(d.y_px - p[1]) <= reach_px)
+            })
+            .map(|(j, _)| j)
+            .collect();
+        let (n, m) = (preds_px.len(), candidates.len());
+        let mut cost = vec![0.0; n * m];
+        for (i, p) in preds_px.iter().enumerate() {
+            for (jj, &j) in candidates.iter().enumerate() {
+                let d = &detections[j];
+                cost[i * m + jj] = (d.x_px - p[0]).powi(2) + (d.y_px - p[1]).powi(2);
+            }
+        }
+        CostMatrix {
+            rows: n,
+            cols: m,
+            cost,
+            candidates,
+        }
+    }
+
+    /// The cost of target `row` with column `col`.
+    pub fn at(&self, row: usize, col: usize) -> f64 {
+        self.cost[row * self.cols + col]
+    }
+}
 
 /// Minimum-cost assignment of a `rows x cols` row-major cost matrix: returns,
 /// for each row, the column it gets. Exactly min(rows, cols) rows are matched.
@@ -55,15 +115,13 @@ pub fn gated_assignment(
 ) -> Result<Vec<Option<usize>>> {
     check(cost, rows, cols)?;
     if gate.len() != rows {
-        return Err(Error::invalid(format!(
-            "gated assignment: {} gates for {rows} rows",
-            gate.len()
-        )));
+        return Err(TrackError::GateCount {
+            gates: gate.len(),
+            rows,
+        });
     }
     if gate.iter().any(|g| !g.is_finite() || *g < 0.0) {
-        return Err(Error::invalid(
-            "gated assignment: gates must be finite and non-negative",
-        ));
+        return Err(TrackError::BadGate);
     }
     if rows == 0 {
         return Ok(Vec::new());
@@ -91,13 +149,14 @@ pub fn gated_assignment(
 
 fn check(cost: &[f64], rows: usize, cols: usize) -> Result<()> {
     if cost.len() != rows * cols {
-        return Err(Error::invalid(format!(
-            "assignment: {} costs for a {rows} x {cols} matrix",
-            cost.len()
-        )));
+        return Err(TrackError::CostShape {
+            costs: cost.len(),
+            rows,
+            cols,
+        });
     }
     if cost.iter().any(|c| !c.is_finite()) {
-        return Err(Error::invalid("assignment: costs must be finite"));
+        return Err(TrackError::NonFiniteCost);
     }
     Ok(())
 }
@@ -279,9 +338,49 @@ mod tests {
 
     #[test]
     fn rejects_bad_input() {
-        assert!(linear_assignment(&[1.0, f64::NAN], 1, 2).is_err());
-        assert!(linear_assignment(&[1.0], 1, 2).is_err());
-        assert!(gated_assignment(&[1.0, 2.0], 1, 2, &[]).is_err());
-        assert!(gated_assignment(&[1.0, 2.0], 1, 2, &[-1.0]).is_err());
+        assert!(matches!(
+            linear_assignment(&[1.0, f64::NAN], 1, 2),
+            Err(TrackError::NonFiniteCost)
+        ));
+        assert!(matches!(
+            linear_assignment(&[1.0], 1, 2),
+            Err(TrackError::CostShape {
+                costs: 1,
+                rows: 1,
+                cols: 2
+            })
+        ));
+        assert!(matches!(
+            gated_assignment(&[1.0, 2.0], 1, 2, &[]),
+            Err(TrackError::GateCount { gates: 0, rows: 1 })
+        ));
+        assert!(matches!(
+            gated_assignment(&[1.0, 2.0], 1, 2, &[-1.0]),
+            Err(TrackError::BadGate)
+        ));
+    }
+
+    #[test]
+    fn cost_matrix_keeps_the_detections_within_reach() {
+        let det = |x: f64, y: f64| Detection {
+            x_px: x,
+            y_px: y,
+            area_px: 300.0,
+            diameter_px: 20.0,
+            circularity: 1.0,
+            contrast: 100.0,
+        };
+        let dets = [
+            det(0.0, 0.0),
+            det(100.0, 0.0),
+            det(13.0, 0.0),
+            det(0.0, 4.0),
+        ];
+        let cm = CostMatrix::squared_distances(&[[0.0, 0.0], [10.0, 0.0]], &dets, 5.0);
+        assert_eq!(cm.candidates, vec![0, 2, 3]);
+        assert_eq!((cm.rows, cm.cols), (2, 3));
+        assert_eq!(cm.at(0, 1), 169.0);
+        assert_eq!(cm.at(1, 0), 100.0);
+        assert_eq!(cm.at(1, 2), 116.0);
     }
 }

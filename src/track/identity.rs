@@ -1,4 +1,5 @@
-//! Target identities.
+//! Target identities and the checks that keep them: who is who, and whether
+//! the detections can be the arm.
 //!
 //! - **Reading order** (no arm): top to bottom, then left to right. Points
 //!   whose y differ by less than `row_tolerance_px` form one row, so a
@@ -11,13 +12,44 @@
 //! - `[targets] order` overrides both: identity i is the target numbered
 //!   `order[i]` in first-frame reading order.
 //!
+//! With an arm, the link lengths also check the detections:
+//!
+//! - **chain fit** ([`fits_the_chain`]): a first frame starts the tracks only
+//!   if its detections make the chain, so that a hidden target and a stray
+//!   blob cannot start a wrong track;
+//! - **warm-up choice** ([`choose_chain`]): among the candidates that
+//!   persist through the warm-up frames, the ones that make the chain;
+//! - **rigid links** ([`first_frame_links`], [`enforce_links`]): a matched
+//!   pair of linked targets whose distance is off its first-frame length
+//!   holds a wrong detection, which is left unmatched.
+//!
 //! ```
 //! use modecap::track::identity::reading_order;
 //! let pts = [[50.0, 10.0], [10.0, 12.0], [30.0, 80.0]];
 //! assert_eq!(reading_order(&pts, 5.0), vec![1, 0, 2]);
 //! ```
 
-use crate::error::{Error, Result};
+use super::assign::CostMatrix;
+use super::{TrackError, TrackerConfig};
+use crate::detect::Detection;
+
+type Result<T> = std::result::Result<T, TrackError>;
+
+/// Chain orders of up to this many links are found by trying every order
+/// that starts at the base; longer chains greedily, link by link.
+pub const EXHAUSTIVE_CHAIN_MAX_LINKS: usize = 7;
+
+/// The subset search ([`best_chain_subset`], [`chain_fit_error`]) gives up
+/// beyond this many orderings.
+pub const MAX_CHAIN_ORDERINGS: f64 = 200_000.0;
+
+/// A rigid link between two tracker slots and its first-frame length, px.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Link {
+    pub a: usize,
+    pub b: usize,
+    pub length_px: f64,
+}
 
 /// Indices of `points` (px, y down) in reading order.
 pub fn reading_order(points: &[[f64; 2]], row_tolerance_px: f64) -> Vec<usize> {
@@ -43,18 +75,18 @@ pub fn reading_order(points: &[[f64; 2]], row_tolerance_px: f64) -> Vec<usize> {
 /// slot of each identity.
 pub fn apply_order(reading: &[usize], order: &[usize]) -> Result<Vec<usize>> {
     if order.len() != reading.len() {
-        return Err(Error::invalid(format!(
-            "[targets] order lists {} targets, {} are tracked",
-            order.len(),
-            reading.len()
-        )));
+        return Err(TrackError::OrderLength {
+            listed: order.len(),
+            tracked: reading.len(),
+        });
     }
     order
         .iter()
         .map(|&k| {
-            reading.get(k).copied().ok_or_else(|| {
-                Error::invalid(format!("[targets] order: {k} is not a target number"))
-            })
+            reading
+                .get(k)
+                .copied()
+                .ok_or(TrackError::OrderIndex { index: k })
         })
         .collect()
 }
@@ -73,12 +105,10 @@ pub fn chain_order(
 ) -> Result<Vec<usize>> {
     let n = link_lengths_m.len();
     if mean_px.len() != n + 1 || motion_px.len() != n + 1 {
-        return Err(Error::invalid(format!(
-            "chain order: {} links need {} targets, {} are tracked",
-            n,
-            n + 1,
-            mean_px.len()
-        )));
+        return Err(TrackError::ChainCount {
+            links: n,
+            tracked: mean_px.len(),
+        });
     }
     // the base: least motion (ties: the first)
     let mut base = 0;
@@ -91,7 +121,7 @@ pub fn chain_order(
         |a: usize, b: usize| (mean_px[a][0] - mean_px[b][0]).hypot(mean_px[a][1] - mean_px[b][1]);
     let cost = |order: &[usize]| chain_cost(mean_px, order, link_lengths_m, scale_px_per_m);
     let rest: Vec<usize> = (0..=n).filter(|&i| i != base).collect();
-    if n <= 7 {
+    if n <= EXHAUSTIVE_CHAIN_MAX_LINKS {
         // exhaustive over the orders that start at the base
         let mut best: Option<(f64, Vec<usize>)> = None;
         let mut perm = rest.clone();
@@ -139,7 +169,8 @@ pub fn chain_order(
 
 /// Among candidate points, the n + 1 whose best ordering matches the link
 /// lengths best (scale as in [`chain_order`]); None when the search would
-/// be too large (more than 200 000 orderings) or there are too few points.
+/// be too large (more than [`MAX_CHAIN_ORDERINGS`]) or there are too few
+/// points.
 pub fn best_chain_subset(
     points_px: &[[f64; 2]],
     link_lengths_m: &[f64],
@@ -199,7 +230,7 @@ fn best_chain_subset_order(
     for i in 0..m {
         work *= (k - i) as f64;
     }
-    if work > 200_000.0 {
+    if work > MAX_CHAIN_ORDERINGS {
         return None;
     }
     let mut best: Option<(f64, Vec<usize>)> = None;
@@ -214,6 +245,107 @@ fn best_chain_subset_order(
         &mut best,
     );
     best.map(|(_, v)| v)
+}
+
+/// With an arm (`cfg.link_lengths_m` for exactly `detections.len() - 1`
+/// links): do these detections make the chain, every link within
+/// `cfg.chain_fit_tolerance` of its length? A search too large counts as
+/// yes. Without an arm, or for another count: yes.
+pub fn fits_the_chain(detections: &[Detection], cfg: &TrackerConfig) -> bool {
+    match &cfg.link_lengths_m {
+        Some(l) if l.len() + 1 == detections.len() => {
+            let p: Vec<[f64; 2]> = detections.iter().map(|t| [t.x_px, t.y_px]).collect();
+            chain_fit_error(&p, l, cfg.scale_px_per_m).is_none_or(|e| e < cfg.chain_fit_tolerance)
+        }
+        _ => true,
+    }
+}
+
+/// The warm-up choice by the chain: with an arm of `want - 1` links and
+/// more than `want` persistent candidates (`persistent_px`), the indices of
+/// the `want` that make the chain best (sorted). None without an arm, when
+/// the count does not call for a choice, or when the search is too large.
+pub fn choose_chain(
+    persistent_px: &[[f64; 2]],
+    want: usize,
+    cfg: &TrackerConfig,
+) -> Option<Vec<usize>> {
+    let l = cfg.link_lengths_m.as_ref()?;
+    if l.len() + 1 == want && persistent_px.len() > want {
+        best_chain_subset(persistent_px, l, cfg.scale_px_per_m)
+    } else {
+        None
+    }
+}
+
+/// The rigid links of the first frame: which slots (points `slot_px`, one
+/// per slot) the links of `cfg.link_lengths_m` join, by the best chain
+/// ordering, and how long they are. Empty without an arm or for another
+/// count.
+pub fn first_frame_links(slot_px: &[[f64; 2]], cfg: &TrackerConfig) -> Vec<Link> {
+    let mut links = Vec::new();
+    if let Some(l) = &cfg.link_lengths_m {
+        if l.len() + 1 == slot_px.len() {
+            if let Some(o) = best_chain_order(slot_px, l, cfg.scale_px_per_m) {
+                for w in o.windows(2) {
+                    let (a, b) = (slot_px[w[0]], slot_px[w[1]]);
+                    links.push(Link {
+                        a: w[0],
+                        b: w[1],
+                        length_px: (a[0] - b[0]).hypot(a[1] - b[1]),
+                    });
+                }
+            }
+        }
+    }
+    links
+}
+
+/// The links are rigid: a matched pair of linked targets whose distance is
+/// off its first-frame length by more than max(`cfg.link_tolerance_px`,
+/// `cfg.link_tolerance_fraction` x length) holds a wrong detection (a stray
+/// blob taken for a hidden target). The target with the most such links
+/// (then the larger assignment cost) is left unmatched, until no link is
+/// broken. `assignment[i]` is target i's column of `cost`, whose
+/// `candidates` index `detections`.
+pub fn enforce_links(
+    assignment: &mut [Option<usize>],
+    cost: &CostMatrix,
+    detections: &[Detection],
+    links: &[Link],
+    cfg: &TrackerConfig,
+) {
+    let a = assignment;
+    if links.is_empty() {
+        return;
+    }
+    loop {
+        let mut broken = vec![0usize; a.len()];
+        for link in links {
+            let (i, j, len) = (link.a, link.b, link.length_px);
+            if let (Some(ai), Some(aj)) = (a[i], a[j]) {
+                let (p, q) = (
+                    &detections[cost.candidates[ai]],
+                    &detections[cost.candidates[aj]],
+                );
+                let d = (p.x_px - q.x_px).hypot(p.y_px - q.y_px);
+                if (d - len).abs() > (cfg.link_tolerance_fraction * len).max(cfg.link_tolerance_px)
+                {
+                    broken[i] += 1;
+                    broken[j] += 1;
+                }
+            }
+        }
+        let worst = (0..a.len()).filter(|&i| broken[i] > 0).max_by(|&x, &y| {
+            let cx = a[x].map_or(0.0, |j| cost.at(x, j));
+            let cy = a[y].map_or(0.0, |j| cost.at(y, j));
+            broken[x].cmp(&broken[y]).then(cx.total_cmp(&cy))
+        });
+        match worst {
+            Some(i) => a[i] = None,
+            None => return,
+        }
+    }
 }
 
 /// Distances between consecutive points of `order`.
@@ -312,7 +444,13 @@ mod tests {
         // same without the scale
         let o = chain_order(&pts, &motion, &[0.3, 0.2], None).unwrap();
         assert_eq!(o, vec![1, 2, 0]);
-        assert!(chain_order(&pts, &motion, &[0.3], None).is_err());
+        assert!(matches!(
+            chain_order(&pts, &motion, &[0.3], None),
+            Err(TrackError::ChainCount {
+                links: 1,
+                tracked: 3
+            })
+        ));
     }
 
     #[test]
@@ -334,6 +472,55 @@ mod tests {
         assert!(chain_fit_error(&bad, &[0.3, 0.2], Some(1000.0)).unwrap() > 0.1);
     }
 
+    fn det(x: f64, y: f64) -> Detection {
+        Detection {
+            x_px: x,
+            y_px: y,
+            area_px: 300.0,
+            diameter_px: 20.0,
+            circularity: 1.0,
+            contrast: 100.0,
+        }
+    }
+
+    #[test]
+    fn the_chain_fit_and_the_rigid_links_catch_a_stray_blob() {
+        let cfg = TrackerConfig {
+            link_lengths_m: Some(vec![0.3, 0.2]),
+            scale_px_per_m: Some(1000.0),
+            ..TrackerConfig::default()
+        };
+        let good = [det(0.0, 0.0), det(300.0, 0.0), det(300.0, 200.0)];
+        assert!(fits_the_chain(&good, &cfg));
+        let bad = [det(0.0, 0.0), det(300.0, 0.0), det(300.0, 260.0)];
+        assert!(!fits_the_chain(&bad, &cfg));
+        assert!(fits_the_chain(&bad, &TrackerConfig::default()));
+        // the first frame's links, between slots
+        let slot_px = [[300.0, 200.0], [0.0, 0.0], [300.0, 0.0]];
+        let links = first_frame_links(&slot_px, &cfg);
+        assert_eq!(links.len(), 2);
+        assert!(links
+            .iter()
+            .any(|l| (l.a.min(l.b), l.a.max(l.b)) == (1, 2) && l.length_px == 300.0));
+        // slot 2 is matched to a blob 42 px off: both its links break, so it
+        // is left unmatched
+        let dets = [det(300.0, 200.0), det(0.0, 0.0), det(330.0, 30.0)];
+        let cost = CostMatrix::squared_distances(&slot_px, &dets, 50.0);
+        let mut a = vec![Some(0), Some(1), Some(2)];
+        enforce_links(&mut a, &cost, &dets, &links, &cfg);
+        assert_eq!(a, vec![Some(0), Some(1), None]);
+        // within max(5 px, 5 %) of their lengths nothing breaks
+        let dets = [det(300.0, 200.0), det(0.0, 0.0), det(300.0, 4.0)];
+        let cost = CostMatrix::squared_distances(&slot_px, &dets, 50.0);
+        let mut a = vec![Some(0), Some(1), Some(2)];
+        enforce_links(&mut a, &cost, &dets, &links, &cfg);
+        assert_eq!(a, vec![Some(0), Some(1), Some(2)]);
+        // the warm-up choice by the chain leaves out a round blob
+        let persistent = [[900.0, 50.0], [0.0, 0.0], [300.0, 0.0], [300.0, 200.0]];
+        assert_eq!(choose_chain(&persistent, 3, &cfg), Some(vec![1, 2, 3]));
+        assert_eq!(choose_chain(&persistent[1..], 3, &cfg), None);
+    }
+
     #[test]
     fn order_override() {
         let reading = vec![4, 2, 0, 1, 3];
@@ -341,6 +528,16 @@ mod tests {
             apply_order(&reading, &[2, 0, 1, 4, 3]).unwrap(),
             vec![0, 4, 2, 3, 1]
         );
-        assert!(apply_order(&reading, &[0, 1]).is_err());
+        assert!(matches!(
+            apply_order(&reading, &[0, 1]),
+            Err(TrackError::OrderLength {
+                listed: 2,
+                tracked: 5
+            })
+        ));
+        assert!(matches!(
+            apply_order(&reading, &[0, 1, 2, 3, 5]),
+            Err(TrackError::OrderIndex { index: 5 })
+        ));
     }
 }

@@ -1,9 +1,19 @@
 //! Tracking: per-frame detections in, named trajectories out.
 //!
-//! predict (constant velocity, [`predict`]) -> gated global assignment
-//! ([`assign`], never greedy) -> gaps bridged with a memory of several frames
-//! -> identities ([`identity`]: chain order with an arm, reading order
-//! without, `[targets] order` over both).
+//! One file per job, the [`Tracker`] here orchestrating them frame by frame:
+//!
+//! - [`warmup`]: with clutter in the first frames, choose the targets among
+//!   the candidates after `warmup_frames` frames;
+//! - [`predict`]: constant-velocity filters and the neighbourhood-consensus
+//!   prediction of each target;
+//! - [`assign`]: the cost matrix and the gated global assignment (never
+//!   greedy);
+//! - [`identity`]: who is who (chain order with an arm, reading order
+//!   without, `[targets] order` over both) and the link checks (chain fit,
+//!   warm-up choice by the chain, rigid links);
+//! - [`gaps`]: at the end, gaps bridged by interpolation over a memory of
+//!   several frames;
+//! - [`config`]: [`TrackerConfig`], every tuning number named.
 //!
 //! Feed a [`Tracker`] the frames in order; each [`Tracker::push`] returns that
 //! frame's points by identity (flag [`PointFlag::Predicted`] for a target not
@@ -35,13 +45,19 @@
 //! ```
 
 pub mod assign;
+pub mod config;
 pub mod debug;
+pub mod gaps;
 pub mod identity;
 pub mod predict;
+pub mod warmup;
+
+pub use config::TrackerConfig;
 
 use crate::detect::{Detection, FrameDetections};
-use crate::error::{Error, Result};
-use crate::rig::Rig;
+use crate::error::Result;
+use assign::CostMatrix;
+use identity::Link;
 use predict::ConstantVelocity;
 use serde::Serialize;
 
@@ -103,71 +119,41 @@ pub struct SearchWindow {
     pub radius_px: f64,
 }
 
-/// Tracker settings. [`TrackerConfig::from_rig`] fills them from a rig.
-#[derive(Debug, Clone, PartialEq)]
-pub struct TrackerConfig {
-    /// How many targets to track (`[targets] count`, or links + 1). None:
-    /// every detection of the first non-empty frame. With more detections
-    /// than that, see `warmup_frames`.
-    pub count: Option<usize>,
-    /// Largest step (px) a target may make from its prediction between two
-    /// frames. None: 0.45 x the smallest distance between two targets in the
-    /// first frame, so that a detection can never be taken for a neighbour.
-    pub gate_px: Option<f64>,
-    /// The gate grows by this fraction per frame a target has been missing ...
-    pub gate_growth_per_missed_frame: f64,
-    /// ... up to this factor.
-    pub max_gate_factor: f64,
-    /// Gaps of up to this many frames between two measurements are
-    /// interpolated.
-    pub memory_frames: u64,
-    /// Velocity gain of the alpha-beta predictor, (0, 1].
-    pub velocity_gain: f64,
-    /// With an arm: its link lengths, base first (chain-order identities).
-    pub link_lengths_m: Option<Vec<f64>>,
-    /// Image scale for the chain order (None: fitted).
-    pub scale_px_per_m: Option<f64>,
-    /// `[targets] order`: identity i = target `order[i]` in first-frame
-    /// reading order.
-    pub order: Option<Vec<usize>>,
-    /// When the first frame with enough detections has more than `count`,
-    /// the targets are chosen after this many frames: those followed through
-    /// most of them (clutter comes and goes), then the roundest.
-    pub warmup_frames: usize,
-}
-
-impl Default for TrackerConfig {
-    fn default() -> Self {
-        TrackerConfig {
-            count: None,
-            gate_px: None,
-            gate_growth_per_missed_frame: 0.25,
-            max_gate_factor: 2.0,
-            memory_frames: 60,
-            velocity_gain: 0.5,
-            link_lengths_m: None,
-            scale_px_per_m: None,
-            order: None,
-            warmup_frames: 10,
-        }
-    }
-}
-
-impl TrackerConfig {
-    /// Settings from a rig: target count, arm link lengths, image scale and
-    /// `[targets] order`.
-    pub fn from_rig(rig: &Rig) -> Self {
-        TrackerConfig {
-            count: rig.expected_target_count(),
-            link_lengths_m: rig
-                .arm
-                .as_ref()
-                .map(|a| a.links.iter().map(|l| l.length_m).collect()),
-            scale_px_per_m: rig.camera.as_ref().and_then(|c| c.scale_px_per_m()),
-            order: rig.targets.as_ref().and_then(|t| t.order.clone()),
-            ..TrackerConfig::default()
-        }
-    }
+/// What goes wrong in tracking. Wrapped as [`crate::Error::Track`], which
+/// renders the same text.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TrackError {
+    /// Frames must come in increasing frame-number order.
+    #[error("tracker: frame {frame} after frame {last}: frames must come in increasing order")]
+    FrameOrder { frame: u64, last: u64 },
+    /// A detection with a NaN or infinite coordinate.
+    #[error("tracker: frame {frame}: a detection has a non-finite position")]
+    NonFinitePosition { frame: u64 },
+    /// `[targets] order` does not list every tracked target once.
+    #[error("[targets] order lists {listed} targets, {tracked} are tracked")]
+    OrderLength { listed: usize, tracked: usize },
+    /// `[targets] order` names a target that does not exist.
+    #[error("[targets] order: {index} is not a target number")]
+    OrderIndex { index: usize },
+    /// A chain of `links` links needs `links + 1` targets.
+    #[error("chain order: {links} links need {} targets, {tracked} are tracked", links + 1)]
+    ChainCount { links: usize, tracked: usize },
+    /// An assignment's cost matrix has the wrong size.
+    #[error("assignment: {costs} costs for a {rows} x {cols} matrix")]
+    CostShape {
+        costs: usize,
+        rows: usize,
+        cols: usize,
+    },
+    /// An assignment cost is NaN or infinite.
+    #[error("assignment: costs must be finite")]
+    NonFiniteCost,
+    /// A gated assignment needs one gate per row.
+    #[error("gated assignment: {gates} gates for {rows} rows")]
+    GateCount { gates: usize, rows: usize },
+    /// A gate is negative, NaN or infinite.
+    #[error("gated assignment: gates must be finite and non-negative")]
+    BadGate,
 }
 
 /// Named trajectories: `points[target][k]` is target `target` in the k-th
@@ -177,6 +163,24 @@ pub struct Tracks {
     pub frames: Vec<u64>,
     pub times_s: Vec<f64>,
     pub points: Vec<Vec<TrackPoint>>,
+}
+
+/// How many points of some [`Tracks`] have each flag.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct FlagCounts {
+    /// [`PointFlag::Measured`].
+    pub measured: usize,
+    /// [`PointFlag::Interpolated`] or [`PointFlag::Predicted`].
+    pub bridged: usize,
+    /// [`PointFlag::Missing`].
+    pub missing: usize,
+}
+
+impl FlagCounts {
+    /// All points.
+    pub fn total(&self) -> usize {
+        self.measured + self.bridged + self.missing
+    }
 }
 
 impl Tracks {
@@ -198,14 +202,14 @@ impl Tracks {
             .collect()
     }
 
-    /// Count of points with each flag: measured, interpolated, missing.
-    pub fn flag_counts(&self) -> [usize; 3] {
-        let mut c = [0; 3];
+    /// Count of points with each flag.
+    pub fn flag_counts(&self) -> FlagCounts {
+        let mut c = FlagCounts::default();
         for p in self.points.iter().flatten() {
             match p.flag {
-                PointFlag::Measured => c[0] += 1,
-                PointFlag::Interpolated | PointFlag::Predicted => c[1] += 1,
-                PointFlag::Missing => c[2] += 1,
+                PointFlag::Measured => c.measured += 1,
+                PointFlag::Interpolated | PointFlag::Predicted => c.bridged += 1,
+                PointFlag::Missing => c.missing += 1,
             }
         }
         c
@@ -249,8 +253,8 @@ pub struct Tracker {
     gate_px: f64,
     /// median distance from a target to its nearest neighbour, first frame
     spacing_px: f64,
-    /// with an arm: the links as slot pairs and their first-frame lengths
-    links: Vec<(usize, usize, f64)>,
+    /// with an arm: the links between slots and their first-frame lengths
+    links: Vec<Link>,
     frames: Vec<u64>,
     times_s: Vec<f64>,
     /// per frame, per slot (empty before initialisation)
@@ -328,19 +332,19 @@ impl Tracker {
     pub fn push(&mut self, det: &FrameDetections) -> Result<Vec<TrackPoint>> {
         if let Some(last) = self.last_frame {
             if det.frame <= last {
-                return Err(Error::invalid(format!(
-                    "tracker: frame {} after frame {last}: frames must come in increasing order",
-                    det.frame
-                )));
+                return Err(TrackError::FrameOrder {
+                    frame: det.frame,
+                    last,
+                }
+                .into());
             }
         }
-        for d in &det.targets {
-            if !(d.x_px.is_finite() && d.y_px.is_finite()) {
-                return Err(Error::invalid(format!(
-                    "tracker: frame {}: a detection has a non-finite position",
-                    det.frame
-                )));
-            }
+        if det
+            .targets
+            .iter()
+            .any(|d| !(d.x_px.is_finite() && d.y_px.is_finite()))
+        {
+            return Err(TrackError::NonFinitePosition { frame: det.frame }.into());
         }
         self.last_frame = Some(det.frame);
         self.frames.push(det.frame);
@@ -352,7 +356,7 @@ impl Tracker {
                     self.history.push(Vec::new());
                     return Ok(Vec::new());
                 }
-                if det.targets.len() == want && self.fits_the_chain(&det.targets) {
+                if det.targets.len() == want && identity::fits_the_chain(&det.targets, &self.cfg) {
                     let row = self.initialise(det, det.targets.clone());
                     self.history.push(row);
                     return self.last_row();
@@ -370,19 +374,6 @@ impl Tracker {
         self.last_row()
     }
 
-    /// With an arm: do these detections make the chain (every link within
-    /// 10 % of its length)? A hidden target and a stray blob in the first
-    /// frame would otherwise start a wrong track. Without an arm: yes.
-    fn fits_the_chain(&self, d: &[Detection]) -> bool {
-        match &self.cfg.link_lengths_m {
-            Some(l) if l.len() + 1 == d.len() => {
-                let p: Vec<[f64; 2]> = d.iter().map(|t| [t.x_px, t.y_px]).collect();
-                identity::chain_fit_error(&p, l, self.cfg.scale_px_per_m).is_none_or(|e| e < 0.1)
-            }
-            _ => true,
-        }
-    }
-
     fn last_row(&self) -> Result<Vec<TrackPoint>> {
         if self.slots.is_empty() {
             return Ok(Vec::new());
@@ -393,70 +384,14 @@ impl Tracker {
     }
 
     /// Choose the targets among the candidates of the first held-back frame
-    /// (followed through the others), then track the held-back frames.
+    /// ([`warmup`]), then track the held-back frames.
     fn resolve_pending(&mut self) -> Result<()> {
         let pending = std::mem::take(&mut self.pending);
         let Some(first) = pending.first() else {
             return Ok(());
         };
         let want = self.cfg.count.unwrap_or(first.targets.len());
-        let pts: Vec<[f64; 2]> = first.targets.iter().map(|d| [d.x_px, d.y_px]).collect();
-        // follow each candidate within 0.45 x the median nearest-neighbour
-        // distance (clutter packed together must not shrink it)
-        let r = 0.45 * median_nn_distance(&pts).max(2.0);
-        let mut score: Vec<(usize, usize)> = (0..pts.len())
-            .map(|i| {
-                let mut pos = pts[i];
-                let mut hits = 0;
-                for f in &pending[1..] {
-                    let near = f
-                        .targets
-                        .iter()
-                        .map(|d| ([d.x_px, d.y_px], (d.x_px - pos[0]).hypot(d.y_px - pos[1])))
-                        .filter(|(_, dist)| *dist <= r)
-                        .min_by(|a, b| a.1.total_cmp(&b.1));
-                    if let Some((p, _)) = near {
-                        pos = p;
-                        hits += 1;
-                    }
-                }
-                (i, hits)
-            })
-            .collect();
-        // persistent = followed through 80 % of the frames; among those, the
-        // roundest
-        let need = (0.8 * (pending.len() - 1) as f64).floor() as usize;
-        score.sort_by(|a, b| {
-            let (da, db) = (&first.targets[a.0], &first.targets[b.0]);
-            (b.1 >= need)
-                .cmp(&(a.1 >= need))
-                .then(db.circularity.total_cmp(&da.circularity))
-                .then(b.1.cmp(&a.1))
-                .then(db.contrast.total_cmp(&da.contrast))
-        });
-        let mut chosen: Vec<Detection> = score
-            .iter()
-            .take(want)
-            .map(|(i, _)| first.targets[*i].clone())
-            .collect();
-        // with an arm: among the persistent candidates, the ones that make
-        // the chain (a static round blob is no target just for being round)
-        if let Some(l) = &self.cfg.link_lengths_m {
-            let persistent: Vec<usize> = score
-                .iter()
-                .filter(|(_, h)| *h >= need)
-                .map(|(i, _)| *i)
-                .collect();
-            if l.len() + 1 == want && persistent.len() > want {
-                let p: Vec<[f64; 2]> = persistent.iter().map(|&i| pts[i]).collect();
-                if let Some(sub) = identity::best_chain_subset(&p, l, self.cfg.scale_px_per_m) {
-                    chosen = sub
-                        .iter()
-                        .map(|&k| first.targets[persistent[k]].clone())
-                        .collect();
-                }
-            }
-        }
+        let chosen = warmup::choose_targets(&pending, want, &self.cfg);
         let row = self.initialise(first, chosen);
         self.history.push(row);
         for f in &pending[1..] {
@@ -466,6 +401,8 @@ impl Tracker {
         Ok(())
     }
 
+    /// Start one slot per chosen detection (in first-frame reading order),
+    /// the spacing, the rigid links and the gate; returns the first row.
     fn initialise(&mut self, det: &FrameDetections, chosen: Vec<Detection>) -> Vec<TrackPoint> {
         let pts: Vec<[f64; 2]> = chosen.iter().map(|d| [d.x_px, d.y_px]).collect();
         // slots in first-frame reading order
@@ -475,8 +412,10 @@ impl Tracker {
         self.slots = order
             .iter()
             .map(|&i| {
+                let filter = ConstantVelocity::new(pts[i], det.frame, self.cfg.velocity_gain)
+                    .with_max_extrapolated_frames(self.cfg.max_extrapolated_frames);
                 let mut s = Slot {
-                    filter: ConstantVelocity::new(pts[i], det.frame, self.cfg.velocity_gain),
+                    filter,
                     n: 0,
                     mean: [0.0, 0.0],
                     m2: 0.0,
@@ -487,29 +426,16 @@ impl Tracker {
             })
             .collect();
         self.spacing_px = median_nn_distance(&pts);
-        // with an arm: which slots the links join (best chain ordering of the
-        // first frame), and how long they are
-        self.links.clear();
-        if let Some(l) = &self.cfg.link_lengths_m {
-            let slot_pts: Vec<[f64; 2]> = order.iter().map(|&i| pts[i]).collect();
-            if l.len() + 1 == slot_pts.len() {
-                if let Some(o) = identity::best_chain_order(&slot_pts, l, self.cfg.scale_px_per_m) {
-                    for w in o.windows(2) {
-                        let (a, b) = (slot_pts[w[0]], slot_pts[w[1]]);
-                        self.links
-                            .push((w[0], w[1], (a[0] - b[0]).hypot(a[1] - b[1])));
-                    }
-                }
-            }
-        }
+        let slot_pts: Vec<[f64; 2]> = order.iter().map(|&i| pts[i]).collect();
+        self.links = identity::first_frame_links(&slot_pts, &self.cfg);
         self.gate_px = match self.cfg.gate_px {
             Some(g) => g,
             None => {
                 let dmin = min_distance(&pts);
                 if dmin.is_finite() {
-                    (0.45 * dmin).max(1.0)
+                    (self.cfg.gate_fraction_of_spacing * dmin).max(self.cfg.min_gate_px)
                 } else {
-                    50.0
+                    self.cfg.lone_target_gate_px
                 }
             }
         };
@@ -523,152 +449,31 @@ impl Tracker {
             .collect()
     }
 
-    /// Predictions by neighbourhood consensus. Targets on one structure move
-    /// together: a building frame shaken by hand moves its top storey by 80 %
-    /// of the dot spacing between two frames, in any direction, so that no
-    /// per-target gate can separate a target from its neighbour. Each
-    /// target's displacement is chosen among hypotheses (its constant-velocity
-    /// prediction, and the offsets to the detections within 0.95 spacing of
-    /// it or of its 4 nearest neighbours) as the translation that brings its
-    /// neighbourhood (targets within 6.5 spacings) closest to detections, each
-    /// term clipped at 0.3 spacing. A shift by one spacing (the alias of a
-    /// regular row of dots) leaves the end of the row without a detection,
-    /// so it loses to the true displacement.
-    fn consensus_predictions(&self, frame: u64, det: &FrameDetections) -> Vec<[f64; 2]> {
-        let n = self.slots.len();
-        let last: Vec<[f64; 2]> = self.slots.iter().map(|s| s.filter.position_px).collect();
-        let cv: Vec<[f64; 2]> = self.slots.iter().map(|s| s.filter.predict(frame)).collect();
-        let s = self.spacing_px;
-        if !(s.is_finite() && s > 0.0) || n < 2 || det.targets.is_empty() {
-            return cv;
-        }
-        let d: Vec<[f64; 2]> = det.targets.iter().map(|t| [t.x_px, t.y_px]).collect();
-        let dist2 = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2);
-        let reach2 = (0.95 * s).powi(2);
-        // each slot's own hypotheses: displacement vectors
-        let own: Vec<Vec<[f64; 2]>> = (0..n)
-            .map(|i| {
-                let mut h = vec![[cv[i][0] - last[i][0], cv[i][1] - last[i][1]]];
-                for p in &d {
-                    if dist2(*p, last[i]) <= reach2 || dist2(*p, cv[i]) <= reach2 {
-                        h.push([p[0] - last[i][0], p[1] - last[i][1]]);
-                    }
-                }
-                h
-            })
-            .collect();
-        let clip2 = (0.3 * s).powi(2);
-        let hood2 = (6.5 * s).powi(2);
-        (0..n)
-            .map(|i| {
-                let mut by_dist: Vec<(f64, usize)> =
-                    (0..n).map(|j| (dist2(last[i], last[j]), j)).collect();
-                by_dist.sort_by(|a, b| a.0.total_cmp(&b.0));
-                let hood: Vec<usize> = by_dist
-                    .iter()
-                    .filter(|(d2, _)| *d2 <= hood2)
-                    .map(|(_, j)| *j)
-                    .collect();
-                let v0 = own[i][0];
-                let mut best = (f64::INFINITY, f64::INFINITY, v0);
-                for &(_, k) in by_dist.iter().take(5) {
-                    for v in &own[k] {
-                        let cost: f64 = hood
-                            .iter()
-                            .map(|&j| {
-                                let q = [last[j][0] + v[0], last[j][1] + v[1]];
-                                d.iter().map(|p| dist2(*p, q)).fold(clip2, f64::min)
-                            })
-                            .sum();
-                        let tie = dist2(*v, v0);
-                        if cost < best.0 - 1e-9 || (cost <= best.0 + 1e-9 && tie < best.1) {
-                            best = (cost, tie, *v);
-                        }
-                    }
-                }
-                [last[i][0] + best.2[0], last[i][1] + best.2[1]]
-            })
-            .collect()
-    }
-
-    /// The links are rigid: a matched pair of linked targets whose distance
-    /// is off its first-frame length by more than max(5 px, 5 %) holds a
-    /// wrong detection (a stray blob taken for a hidden target). The target
-    /// with the most such links (then the larger assignment cost) is left
-    /// unmatched, until no link is broken.
-    fn enforce_links(
-        &self,
-        a: &mut [Option<usize>],
-        cost: &[f64],
-        m: usize,
-        cand: &[usize],
-        det: &FrameDetections,
-    ) {
-        if self.links.is_empty() {
-            return;
-        }
-        loop {
-            let mut broken = vec![0usize; a.len()];
-            for &(i, j, len) in &self.links {
-                if let (Some(ai), Some(aj)) = (a[i], a[j]) {
-                    let (p, q) = (&det.targets[cand[ai]], &det.targets[cand[aj]]);
-                    let d = (p.x_px - q.x_px).hypot(p.y_px - q.y_px);
-                    if (d - len).abs() > (0.05 * len).max(5.0) {
-                        broken[i] += 1;
-                        broken[j] += 1;
-                    }
-                }
-            }
-            let worst = (0..a.len()).filter(|&i| broken[i] > 0).max_by(|&x, &y| {
-                let cx = a[x].map_or(0.0, |j| cost[x * m + j]);
-                let cy = a[y].map_or(0.0, |j| cost[y * m + j]);
-                broken[x].cmp(&broken[y]).then(cx.total_cmp(&cy))
-            });
-            match worst {
-                Some(i) => a[i] = None,
-                None => return,
-            }
-        }
-    }
-
+    /// One frame after initialisation: predict ([`predict`]), gate and
+    /// assign ([`assign`]), break wrong matches of rigid links
+    /// ([`identity::enforce_links`]), update the matched slots.
     fn step(&mut self, det: &FrameDetections) -> Result<Vec<TrackPoint>> {
         let frame = det.frame;
         let n = self.slots.len();
-        let preds = self.consensus_predictions(frame, det);
+        let last: Vec<[f64; 2]> = self.slots.iter().map(|s| s.filter.position_px).collect();
+        let cv: Vec<[f64; 2]> = self.slots.iter().map(|s| s.filter.predict(frame)).collect();
+        let preds =
+            predict::consensus_predictions(&last, &cv, self.spacing_px, &det.targets, &self.cfg);
         let gates: Vec<f64> = self
             .slots
             .iter()
             .map(|s| self.slot_gate(s, frame))
             .collect();
         let gmax = gates.iter().cloned().fold(0.0, f64::max);
-        // only detections within some gate take part
-        let cand: Vec<usize> = det
-            .targets
-            .iter()
-            .enumerate()
-            .filter(|(_, d)| {
-                preds
-                    .iter()
-                    .any(|p| (d.x_px - p[0]).hypot(d.y_px - p[1]) <= gmax)
-            })
-            .map(|(j, _)| j)
-            .collect();
-        let m = cand.len();
-        let mut cost = vec![0.0; n * m];
-        for (i, p) in preds.iter().enumerate() {
-            for (jj, &j) in cand.iter().enumerate() {
-                let d = &det.targets[j];
-                cost[i * m + jj] = (d.x_px - p[0]).powi(2) + (d.y_px - p[1]).powi(2);
-            }
-        }
+        let cost = CostMatrix::squared_distances(&preds, &det.targets, gmax);
         let gates_sq: Vec<f64> = gates.iter().map(|g| g * g).collect();
-        let mut a = assign::gated_assignment(&cost, n, m, &gates_sq)?;
-        self.enforce_links(&mut a, &cost, m, &cand, det);
+        let mut a = assign::gated_assignment(&cost.cost, n, cost.cols, &gates_sq)?;
+        identity::enforce_links(&mut a, &cost, &det.targets, &self.links, &self.cfg);
         let mut row = Vec::with_capacity(n);
         for (i, slot) in self.slots.iter_mut().enumerate() {
             match a[i] {
                 Some(jj) => {
-                    let d = &det.targets[cand[jj]];
+                    let d = &det.targets[cost.candidates[jj]];
                     let z = [d.x_px, d.y_px];
                     slot.filter.update(z, frame);
                     slot.observe(z);
@@ -701,19 +506,25 @@ impl Tracker {
         let n = self.slots.len();
         let reading: Vec<usize> = (0..n).collect();
         if let Some(order) = &self.cfg.order {
-            return identity::apply_order(&reading, order);
+            return Ok(identity::apply_order(&reading, order)?);
         }
         match &self.cfg.link_lengths_m {
             Some(l) if l.len() + 1 == n => {
                 let mean: Vec<[f64; 2]> = self.slots.iter().map(|s| s.mean).collect();
                 let motion: Vec<f64> = self.slots.iter().map(|s| s.rms_motion_px()).collect();
-                identity::chain_order(&mean, &motion, l, self.cfg.scale_px_per_m)
+                Ok(identity::chain_order(
+                    &mean,
+                    &motion,
+                    l,
+                    self.cfg.scale_px_per_m,
+                )?)
             }
             _ => Ok(reading),
         }
     }
 
-    /// End of the input: identities from all frames, gaps interpolated.
+    /// End of the input: identities from all frames, gaps interpolated
+    /// ([`gaps`]).
     pub fn finish(mut self) -> Result<Tracks> {
         self.resolve_pending()?;
         let n = self.slots.len();
@@ -723,7 +534,6 @@ impl Tracker {
             Vec::new()
         };
         let frames = self.frames;
-        let nf = frames.len();
         let mut points = Vec::with_capacity(n);
         for &s in &ids {
             let mut track: Vec<TrackPoint> = self
@@ -731,30 +541,7 @@ impl Tracker {
                 .iter()
                 .map(|row| row.get(s).copied().unwrap_or_else(TrackPoint::missing))
                 .collect();
-            let measured: Vec<usize> = (0..nf)
-                .filter(|&k| track[k].flag == PointFlag::Measured)
-                .collect();
-            for p in track.iter_mut() {
-                if p.flag != PointFlag::Measured {
-                    *p = TrackPoint::missing();
-                }
-            }
-            for w in measured.windows(2) {
-                let (a, b) = (w[0], w[1]);
-                if b == a + 1 || frames[b] - frames[a] > self.cfg.memory_frames + 1 {
-                    continue;
-                }
-                let (pa, pb) = (track[a], track[b]);
-                let span = (frames[b] - frames[a]) as f64;
-                for k in a + 1..b {
-                    let t = (frames[k] - frames[a]) as f64 / span;
-                    track[k] = TrackPoint {
-                        x_px: pa.x_px + t * (pb.x_px - pa.x_px),
-                        y_px: pa.y_px + t * (pb.y_px - pa.y_px),
-                        flag: PointFlag::Interpolated,
-                    };
-                }
-            }
+            gaps::bridge_gaps(&mut track, &frames, self.cfg.memory_frames);
             points.push(track);
         }
         Ok(Tracks {
@@ -930,9 +717,84 @@ mod tests {
 
     #[test]
     fn frames_must_increase_and_positions_be_finite() {
+        use crate::error::Error;
         let mut t = Tracker::new(TrackerConfig::default());
         t.push(&frame(3, vec![det(1.0, 2.0)])).unwrap();
-        assert!(t.push(&frame(3, vec![det(1.0, 2.0)])).is_err());
-        assert!(t.push(&frame(4, vec![det(f64::NAN, 2.0)])).is_err());
+        let e = t.push(&frame(3, vec![det(1.0, 2.0)])).unwrap_err();
+        assert!(matches!(
+            e,
+            Error::Track(TrackError::FrameOrder { frame: 3, last: 3 })
+        ));
+        assert_eq!(
+            e.to_string(),
+            "tracker: frame 3 after frame 3: frames must come in increasing order"
+        );
+        let e = t.push(&frame(4, vec![det(f64::NAN, 2.0)])).unwrap_err();
+        assert!(matches!(
+            e,
+            Error::Track(TrackError::NonFinitePosition { frame: 4 })
+        ));
+        assert_eq!(
+            e.to_string(),
+            "tracker: frame 4: a detection has a non-finite position"
+        );
+    }
+
+    #[test]
+    fn a_bad_order_is_a_typed_error_with_the_same_text() {
+        let mut t = Tracker::new(TrackerConfig {
+            count: Some(2),
+            order: Some(vec![0, 1, 2]),
+            ..TrackerConfig::default()
+        });
+        let e = t
+            .push(&frame(0, vec![det(1.0, 2.0), det(100.0, 2.0)]))
+            .unwrap_err();
+        assert!(matches!(
+            e,
+            crate::Error::Track(TrackError::OrderLength {
+                listed: 3,
+                tracked: 2
+            })
+        ));
+        assert_eq!(
+            e.to_string(),
+            "[targets] order lists 3 targets, 2 are tracked"
+        );
+    }
+
+    #[test]
+    fn flag_counts_name_each_flag() {
+        let p = |flag| TrackPoint {
+            x_px: 0.0,
+            y_px: 0.0,
+            flag,
+        };
+        let tracks = Tracks {
+            frames: vec![0, 1, 2],
+            times_s: vec![0.0, 1.0, 2.0],
+            points: vec![
+                vec![
+                    p(PointFlag::Measured),
+                    p(PointFlag::Interpolated),
+                    p(PointFlag::Predicted),
+                ],
+                vec![
+                    p(PointFlag::Measured),
+                    p(PointFlag::Measured),
+                    TrackPoint::missing(),
+                ],
+            ],
+        };
+        let c = tracks.flag_counts();
+        assert_eq!(
+            c,
+            FlagCounts {
+                measured: 3,
+                bridged: 2,
+                missing: 1
+            }
+        );
+        assert_eq!(c.total(), 6);
     }
 }
