@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 pub mod render;
+pub mod tracking;
 
 use std::path::PathBuf;
 
