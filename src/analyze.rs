@@ -11,9 +11,9 @@
 //! less the shift the velocity-squared terms give it at the measured
 //! amplitudes ([`crate::model::equilibrium`]).
 
+use crate::camera::CameraModel;
 use crate::error::{Error, Result};
 use crate::kinematics::angles::{JointAngles, LinkLengthCheck};
-use crate::kinematics::calibration::CameraModel;
 use crate::measure::{measure, MeasureOptions, Measurement};
 use crate::modal::records::{Channel, Record};
 use crate::modal::{ModalOptions, ModalResult};

@@ -8,13 +8,13 @@
 //! has an arm whose chain the targets make, the run's statistics and the
 //! warnings so far.
 
+use crate::camera::{CameraModel, LensModel};
 use crate::detect::label::Rect;
 use crate::detect::Detector;
 use crate::error::Result;
 use crate::kinematics::angles::{
     angles_from_tracks, chain_px_from_tracks, link_length_check, JointAngles, LinkLengthCheck,
 };
-use crate::kinematics::calibration::{CameraModel, LensModel};
 use crate::pipeline::{
     run_detection, run_windowed, DebugFrames, FrameOutcome, PipelineOptions, RunStats,
     WindowedConsumer,
@@ -201,12 +201,11 @@ pub fn measure(rig: &Rig, opts: &MeasureOptions, progress: &dyn Progress) -> Res
     };
     let (tracks, stats, mut warnings) = detect_and_track(rig, opts, progress)?;
     let counts = tracks.flag_counts();
-    let [measured_pts, bridged_pts, missing_pts] = counts;
-    if bridged_pts + missing_pts > 0 {
+    if counts.bridged + counts.missing > 0 {
         warnings.push(Warning::PointsBridged {
-            bridged: bridged_pts,
-            missing: missing_pts,
-            total: measured_pts + bridged_pts + missing_pts,
+            bridged: counts.bridged,
+            missing: counts.missing,
+            total: counts.total(),
         });
     }
     let chain_px = chain_px_from_tracks(&tracks, lens.as_ref());

@@ -5,7 +5,7 @@
 
 mod common;
 
-use modecap::kinematics::calibration::CameraModel;
+use modecap::camera::CameraModel;
 use modecap::model::inertia::joint_positions;
 use modecap::model::simulate::{simulate, Simulation};
 use modecap::rig::Rig;

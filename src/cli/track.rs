@@ -89,9 +89,9 @@ pub fn run(a: TrackArgs) -> anyhow::Result<i32> {
         tracks.frame_count(),
         m.stats.frames_skipped,
         tracks.target_count(),
-        counts[0],
-        counts[1],
-        counts[2]
+        counts.measured,
+        counts.bridged,
+        counts.missing
     );
     if let (Some(angles), Some(lengths)) = (&m.angles, &m.lengths) {
         write_angles(&a.rec.out.join(ANGLES_CSV), angles)?;

@@ -4,8 +4,8 @@
 //! when given.
 
 use super::atomic::write_atomic_with;
+use crate::camera::{CameraModel, LensModel};
 use crate::error::Result;
-use crate::kinematics::calibration::{CameraModel, LensModel};
 use crate::track::Tracks;
 use std::io::Write;
 use std::path::Path;

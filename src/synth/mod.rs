@@ -44,8 +44,8 @@ pub mod noise;
 pub mod render;
 pub mod scenario;
 
+use crate::camera::CameraModel;
 use crate::error::{Error, Result};
-use crate::kinematics::calibration::CameraModel;
 use crate::model::modes::{modal_model, ModalModel};
 use crate::model::simulate::Torque;
 use crate::output::atomic::write_atomic;

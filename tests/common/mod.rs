@@ -4,6 +4,7 @@
 
 pub mod frames;
 pub mod render;
+pub mod tracking;
 
 use std::io::Write;
 use std::path::PathBuf;
