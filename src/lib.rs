@@ -11,6 +11,7 @@
 //!   -> modal       spectrum, decay segment, pencil + least squares, sigma, shapes
 //!   -> report      measured vs predicted (JSON, HTML, Markdown, plots)
 //! model (M, C, K, modes, sweep, decouple, simulate) is used by report and synth
+//! numeric (the one Levenberg-Marquardt solver) is used by detect, modal and model
 //! synth (simulate + render = the digital twin) -> frames + exact truth for tests
 //! ```
 //!
@@ -36,6 +37,7 @@ pub mod io;
 pub mod kinematics;
 pub mod modal;
 pub mod model;
+pub mod numeric;
 pub mod pipeline;
 pub mod progress;
 pub mod report;

@@ -21,9 +21,10 @@
 //! [`weighted_centroid`] (background-subtracted grey-weighted centroid) is
 //! the fallback when the fit fails, and the simple reference in the tests.
 
+use crate::numeric::lm;
 use crate::rig::Polarity;
 use image::GrayImage;
-use nalgebra::{SMatrix, SVector};
+use nalgebra::{SMatrix, SVector, U8};
 
 /// The fitted disk.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -195,12 +196,42 @@ fn within_extent(f: &DiskFit, req: &FitRequest) -> bool {
         && f.y_px + f.radius_px <= y1 + tol
 }
 
-fn fit_disk_window(
+/// +1 for dark targets, -1 for light ones: the sign that makes "darker
+/// than the background" positive.
+fn polarity_sign(p: Polarity) -> f64 {
+    match p {
+        Polarity::Dark => 1.0,
+        Polarity::Light => -1.0,
+    }
+}
+
+/// The 10-degree sector of the direction (dx, dy).
+fn sector_of(dx: f64, dy: f64) -> usize {
+    let ang = dy.atan2(dx);
+    (((ang + std::f64::consts::PI) / (2.0 * std::f64::consts::PI)) * SECTORS as f64).floor()
+        as usize
+        % SECTORS
+}
+
+/// The samples of a fit window and what surrounds the disk.
+struct Window {
+    /// Pixels of the edge ring and its surround, foreign ones left out.
+    samples: Vec<Sample>,
+    /// Pixels in the window.
+    pixels: f64,
+    /// Sectors where the blob's own pixels reach beyond the disk.
+    own_far: [bool; SECTORS],
+    /// Sectors where another blob's pixels come near.
+    foreign_near: [bool; SECTORS],
+}
+
+/// The window of `margin` px around the requested disk and its samples.
+fn window_samples(
     img: &GrayImage,
     req: &FitRequest,
     class: &dyn Fn(u32, u32) -> PixelClass,
     margin: f64,
-) -> Result<DiskFit, FitFailure> {
+) -> Window {
     let (w, h) = img.dimensions();
     let r_init = req.radius_px.max(1.5);
     let reach = r_init + margin;
@@ -213,12 +244,6 @@ fn fit_disk_window(
     let mut foreign = vec![false; ww * wh];
     let mut own_far = [false; SECTORS];
     let mut foreign_near = [false; SECTORS];
-    let sector_of = |dx: f64, dy: f64| -> usize {
-        let ang = dy.atan2(dx);
-        (((ang + std::f64::consts::PI) / (2.0 * std::f64::consts::PI)) * SECTORS as f64).floor()
-            as usize
-            % SECTORS
-    };
     for y in y0..y1 {
         for x in x0..x1 {
             let dx = x as f64 - req.x_px;
@@ -268,16 +293,30 @@ fn fit_disk_window(
             });
         }
     }
-    let window = ((x1 - x0) * (y1 - y0)).max(1) as f64;
+    Window {
+        samples: all,
+        pixels: ((x1 - x0) * (y1 - y0)).max(1) as f64,
+        own_far,
+        foreign_near,
+    }
+}
+
+/// Sectors to leave out of the fit, and the disk's contrast (grey levels).
+fn ring_exclusions(
+    all: &[Sample],
+    req: &FitRequest,
+    margin: f64,
+    own_far: &[bool; SECTORS],
+    foreign_near: &[bool; SECTORS],
+) -> ([bool; SECTORS], f64) {
+    let r_init = req.radius_px.max(1.5);
+    let reach = r_init + margin;
     // sectors where the ring just outside the disk is darker (lighter) than
     // the background: something touches the disk there
-    let sign = match req.polarity {
-        Polarity::Dark => 1.0,
-        Polarity::Light => -1.0,
-    };
+    let sign = polarity_sign(req.polarity);
     let mut ring_sum = [0.0f64; SECTORS];
     let mut ring_n = [0u32; SECTORS];
-    for s in &all {
+    for s in all {
         if s.r0 > r_init + 2.5_f64.min(margin - 1.0) && s.r0 <= reach {
             ring_sum[s.sector as usize] += s.v;
             ring_n[s.sector as usize] += 1;
@@ -325,6 +364,24 @@ fn fit_disk_window(
             excluded[k] = true;
         }
     }
+    (excluded, contrast)
+}
+
+fn fit_disk_window(
+    img: &GrayImage,
+    req: &FitRequest,
+    class: &dyn Fn(u32, u32) -> PixelClass,
+    margin: f64,
+) -> Result<DiskFit, FitFailure> {
+    let r_init = req.radius_px.max(1.5);
+    let Window {
+        samples: all,
+        pixels: window,
+        own_far,
+        foreign_near,
+    } = window_samples(img, req, class, margin);
+    let sign = polarity_sign(req.polarity);
+    let (mut excluded, contrast) = ring_exclusions(&all, req, margin, &own_far, &foreign_near);
     let dilate = |ex: &[bool; SECTORS]| {
         let mut out = *ex;
         for k in 0..SECTORS {
@@ -435,6 +492,73 @@ fn eval(p: &P, s: &Sample, ox: f64, oy: f64) -> (f64, [f64; 8]) {
     )
 }
 
+/// The disk fit's damping schedule: Marquardt scaling floored at 1e-12,
+/// lambda x10 up and x0.3 down to 1e-9, 40 iterations of up to 10 trials.
+const DISK_SCHEDULE: lm::Schedule = lm::Schedule {
+    initial_lambda: 1e-3,
+    raise: 10.0,
+    relax: lm::Relax::MultiplyBy(0.3),
+    min_lambda: 1e-9,
+    max_iterations: 40,
+    max_trials: 10,
+    damping: lm::Damping::Scaled { floor: 1e-12 },
+    factorization: lm::Factorization::Cholesky,
+    acceptance: lm::Acceptance::NotWorse,
+    cost_target: None,
+};
+
+/// The blurred-disk model on the window's samples, for [`lm::solve`].
+struct DiskProblem<'a> {
+    samples: &'a [Sample],
+    /// The initial centre (the background plane's origin).
+    origin: (f64, f64),
+    r_init: f64,
+}
+
+impl lm::LeastSquares<U8> for DiskProblem<'_> {
+    /// The normal equations come in the same pass as the cost (the
+    /// Jacobian of an accepted trial is the next iteration's).
+    type Eval = lm::NormalEquations<U8>;
+
+    fn evaluate(&self, p: &P) -> (f64, lm::NormalEquations<U8>) {
+        let (ox, oy) = self.origin;
+        let mut jtj = SMatrix::<f64, 8, 8>::zeros();
+        let mut jtr = P::zeros();
+        let mut c = 0.0;
+        for s in self.samples {
+            let (m, g) = eval(p, s, ox, oy);
+            let r = s.v - m;
+            c += r * r;
+            for i in 0..8 {
+                jtr[i] += g[i] * r;
+                for j in i..8 {
+                    jtj[(i, j)] += g[i] * g[j];
+                }
+            }
+        }
+        for i in 0..8 {
+            for j in 0..i {
+                jtj[(i, j)] = jtj[(j, i)];
+            }
+        }
+        (c, lm::NormalEquations { jtj, rhs: jtr })
+    }
+
+    fn normal_equations(&self, _: &P, eval: lm::NormalEquations<U8>) -> lm::NormalEquations<U8> {
+        eval
+    }
+
+    fn project(&self, q: &mut P) {
+        q[3] = q[3].clamp(0.2, 0.5 * self.r_init + 3.0);
+        q[2] = q[2].max(0.5);
+    }
+
+    /// 1e-4 px: two orders below the accuracy sought (0.015 px).
+    fn converged(&self, s: &lm::Step<'_, U8>) -> bool {
+        s.delta[0].hypot(s.delta[1]).max(s.delta[2].abs()) < 1e-4
+    }
+}
+
 fn lm_fit(samples: &[Sample], req: &FitRequest, r_init: f64) -> Result<DiskFit, FitFailure> {
     if samples.len() < 30 {
         return Err(FitFailure::TooFewPixels);
@@ -453,69 +577,14 @@ fn lm_fit(samples: &[Sample], req: &FitRequest, r_init: f64) -> Result<DiskFit, 
         inner.iter().sum::<f64>() / inner.len() as f64
     };
     let a0 = 1.0 - core / bg0;
-    let mut p = P::from_column_slice(&[ox, oy, r_init, 1.0, a0, bg0, 0.0, 0.0]);
-    // cost and normal equations at p, in one pass (the Jacobian of an
-    // accepted trial is the next iteration's)
-    let normal = |p: &P| -> (f64, SMatrix<f64, 8, 8>, P) {
-        let mut jtj = SMatrix::<f64, 8, 8>::zeros();
-        let mut jtr = P::zeros();
-        let mut c = 0.0;
-        for s in samples {
-            let (m, g) = eval(p, s, ox, oy);
-            let r = s.v - m;
-            c += r * r;
-            for i in 0..8 {
-                jtr[i] += g[i] * r;
-                for j in i..8 {
-                    jtj[(i, j)] += g[i] * g[j];
-                }
-            }
-        }
-        for i in 0..8 {
-            for j in 0..i {
-                jtj[(i, j)] = jtj[(j, i)];
-            }
-        }
-        (c, jtj, jtr)
+    let p0 = P::from_column_slice(&[ox, oy, r_init, 1.0, a0, bg0, 0.0, 0.0]);
+    let problem = DiskProblem {
+        samples,
+        origin: (ox, oy),
+        r_init,
     };
-    let (mut c, mut jtj, mut jtr) = normal(&p);
-    let mut lambda = 1e-3;
-    let mut iterations = 0;
-    for _ in 0..40 {
-        iterations += 1;
-        let mut improved = false;
-        let mut step_norm = 0.0;
-        for _ in 0..10 {
-            let mut a = jtj;
-            for i in 0..8 {
-                a[(i, i)] += lambda * jtj[(i, i)].max(1e-12);
-            }
-            let Some(ch) = a.cholesky() else {
-                lambda *= 10.0;
-                continue;
-            };
-            let dp = ch.solve(&jtr);
-            let mut q = p + dp;
-            q[3] = q[3].clamp(0.2, 0.5 * r_init + 3.0);
-            q[2] = q[2].max(0.5);
-            let (cq, jq, rq) = normal(&q);
-            if cq.is_finite() && cq <= c {
-                step_norm = dp[0].hypot(dp[1]).max(dp[2].abs());
-                p = q;
-                c = cq;
-                jtj = jq;
-                jtr = rq;
-                lambda = (lambda * 0.3).max(1e-9);
-                improved = true;
-                break;
-            }
-            lambda *= 10.0;
-        }
-        // 1e-4 px: two orders below the accuracy sought (0.015 px)
-        if !improved || step_norm < 1e-4 {
-            break;
-        }
-    }
+    let out = lm::solve(&problem, p0, &DISK_SCHEDULE);
+    let (p, c, iterations) = (out.x, out.cost, out.iterations as u32);
     let dist = (p[0] - ox).hypot(p[1] - oy);
     if !p.iter().all(|v| v.is_finite()) || dist > 0.5 * r_init + 2.0 || p[2] > 2.0 * r_init + 3.0 {
         return Err(FitFailure::Diverged);

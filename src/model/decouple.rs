@@ -5,6 +5,8 @@
 use super::arm::Arm;
 use super::inertia::{coupling_index, mass_matrix};
 use crate::error::{Error, Result};
+use crate::numeric::lm;
+use nalgebra::{DMatrix, DVector, Dyn};
 use serde::Serialize;
 
 /// Residual normalised off-diagonal terms below this count as "diagonal".
@@ -105,94 +107,68 @@ fn norm2(v: &[f64]) -> f64 {
     v.iter().map(|x| x * x).sum()
 }
 
-/// Levenberg-Marquardt with a central-difference Jacobian.
-fn levenberg_marquardt(pb: &Problem, mut x: Vec<f64>) -> (Vec<f64>, f64) {
-    let nx = x.len();
-    let mut r = pb.residuals(&x);
-    let mut cost = norm2(&r);
-    let mut lambda = 1e-3;
-    for _ in 0..200 {
-        if cost < 1e-30 {
-            break;
-        }
+/// The decoupling solver's damping schedule: `lambda (1 + jtj_dd)` from
+/// 1e-3, x10 up and x0.3 down to 1e-12, LU, 200 iterations of up to 20
+/// trials, a trial accepted when its cost is lower, done at a cost of 1e-30.
+const SCHEDULE: lm::Schedule = lm::Schedule {
+    initial_lambda: 1e-3,
+    raise: 10.0,
+    relax: lm::Relax::MultiplyBy(0.3),
+    min_lambda: 1e-12,
+    max_iterations: 200,
+    max_trials: 20,
+    damping: lm::Damping::OnePlusDiagonal,
+    factorization: lm::Factorization::Lu,
+    acceptance: lm::Acceptance::Lower,
+    cost_target: Some(1e-30),
+};
+
+impl lm::LeastSquares<Dyn> for Problem<'_> {
+    /// The residuals at the point (the gradient needs them).
+    type Eval = Vec<f64>;
+
+    fn evaluate(&self, x: &DVector<f64>) -> (f64, Vec<f64>) {
+        let r = self.residuals(x.as_slice());
+        (norm2(&r), r)
+    }
+
+    /// A central-difference Jacobian; rhs = -J^T r.
+    fn normal_equations(&self, x: &DVector<f64>, r: Vec<f64>) -> lm::NormalEquations<Dyn> {
+        let nx = x.len();
         let nr = r.len();
-        let mut jac = nalgebra::DMatrix::zeros(nr, nx);
+        let mut jac = DMatrix::zeros(nr, nx);
         for k in 0..nx {
             let h = 1e-7;
             let mut xp = x.clone();
             let mut xm = x.clone();
             xp[k] += h;
             xm[k] -= h;
-            let (rp, rm) = (pb.residuals(&xp), pb.residuals(&xm));
+            let (rp, rm) = (self.residuals(xp.as_slice()), self.residuals(xm.as_slice()));
             for i in 0..nr {
                 jac[(i, k)] = (rp[i] - rm[i]) / (2.0 * h);
             }
         }
-        let rv = nalgebra::DVector::from_column_slice(&r);
+        let rv = DVector::from_column_slice(&r);
         let jtj = jac.transpose() * &jac;
         let g = jac.transpose() * rv;
-        let mut improved = false;
-        for _ in 0..20 {
-            let mut a = jtj.clone();
-            for k in 0..nx {
-                a[(k, k)] += lambda * (1.0 + jtj[(k, k)]);
-            }
-            let Some(step) = a.lu().solve(&(-&g)) else {
-                lambda *= 10.0;
-                continue;
-            };
-            let xn: Vec<f64> = x.iter().zip(step.iter()).map(|(a, b)| a + b).collect();
-            let rn = pb.residuals(&xn);
-            let cn = norm2(&rn);
-            if cn < cost {
-                let small = step.norm() < 1e-14;
-                x = xn;
-                r = rn;
-                cost = cn;
-                lambda = (lambda * 0.3).max(1e-12);
-                improved = !small;
-                break;
-            }
-            lambda *= 10.0;
-        }
-        if !improved {
-            break;
-        }
+        lm::NormalEquations { jtj, rhs: -g }
     }
-    (x, cost)
+
+    fn converged(&self, s: &lm::Step<'_, Dyn>) -> bool {
+        s.delta.norm() < 1e-14
+    }
 }
 
-/// Find the postures (and optionally the length of link `solve_length`,
-/// zero-based) that make M diagonal. `q1_rad` is the base angle to report
-/// (M does not depend on it).
-pub fn decouple(arm: &Arm, q1_rad: f64, solve_length: Option<usize>) -> Result<Decoupling> {
-    let n = arm.dof();
-    if let Some(l) = solve_length {
-        if l >= n {
-            return Err(Error::invalid(format!(
-                "--solve-length {}: the arm has links 1 to {n}",
-                l + 1
-            )));
-        }
-    }
-    if n == 1 {
-        return Ok(Decoupling {
-            postures_deg: vec![vec![q1_rad.to_degrees()]],
-            max_offdiagonal: 0.0,
-            coupling_index: 0.0,
-            length_m: solve_length.map(|l| arm.links[l].length_m),
-            decoupled: true,
-            message: "a single joint is always decoupled".into(),
-        });
-    }
-    let pb = Problem {
-        arm,
-        q1: q1_rad,
-        free_link: solve_length,
-    };
-    let nx = pb.unknowns();
-    let angles = n - 1;
-    // deterministic starts: a grid for few unknowns, a low-discrepancy set otherwise
+/// Levenberg-Marquardt from `x`: the unknowns and the cost where it stopped.
+fn levenberg_marquardt(pb: &Problem, x: Vec<f64>) -> (Vec<f64>, f64) {
+    let out = lm::solve(pb, DVector::from_vec(x), &SCHEDULE);
+    (out.x.as_slice().to_vec(), out.cost)
+}
+
+/// The solver's deterministic starts for `angles` joint angles (`nx`
+/// unknowns): a grid for few angles, a low-discrepancy set otherwise; with
+/// a free length, each start at three length parameters.
+fn starts(angles: usize, nx: usize, with_length: bool) -> Vec<Vec<f64>> {
     let per_axis: usize = match angles {
         1 => 24,
         2 => 12,
@@ -233,7 +209,7 @@ pub fn decouple(arm: &Arm, q1_rad: f64, solve_length: Option<usize>) -> Result<D
             starts.push(x);
         }
     }
-    if solve_length.is_some() {
+    if with_length {
         let mut with_len = Vec::new();
         for s in &starts {
             for ls in [-0.5, 0.0, 0.5] {
@@ -244,6 +220,40 @@ pub fn decouple(arm: &Arm, q1_rad: f64, solve_length: Option<usize>) -> Result<D
         }
         starts = with_len;
     }
+    starts
+}
+
+/// Find the postures (and optionally the length of link `solve_length`,
+/// zero-based) that make M diagonal. `q1_rad` is the base angle to report
+/// (M does not depend on it).
+pub fn decouple(arm: &Arm, q1_rad: f64, solve_length: Option<usize>) -> Result<Decoupling> {
+    let n = arm.dof();
+    if let Some(l) = solve_length {
+        if l >= n {
+            return Err(Error::invalid(format!(
+                "--solve-length {}: the arm has links 1 to {n}",
+                l + 1
+            )));
+        }
+    }
+    if n == 1 {
+        return Ok(Decoupling {
+            postures_deg: vec![vec![q1_rad.to_degrees()]],
+            max_offdiagonal: 0.0,
+            coupling_index: 0.0,
+            length_m: solve_length.map(|l| arm.links[l].length_m),
+            decoupled: true,
+            message: "a single joint is always decoupled".into(),
+        });
+    }
+    let pb = Problem {
+        arm,
+        q1: q1_rad,
+        free_link: solve_length,
+    };
+    let nx = pb.unknowns();
+    let angles = n - 1;
+    let starts = starts(angles, nx, solve_length.is_some());
     // distinct solutions: (wrapped angles in degrees, full unknown vector)
     let mut found: Vec<(Vec<f64>, Vec<f64>)> = Vec::new();
     let mut best: Option<(Vec<f64>, f64)> = None;
