@@ -357,7 +357,7 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
         &opts.out_dir.join("modes.json"),
         format!("{modal_json}\n").as_bytes(),
     )?;
-    warnings.extend(measured.modal.warnings.iter().cloned());
+    warnings.extend(measured.modal.warnings.iter().map(|w| w.to_string()));
     let mut posture_report = PostureReport::new(&angles, &lengths);
     posture_report.posture_deg = measured
         .posture_rad

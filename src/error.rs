@@ -36,6 +36,14 @@ pub enum Error {
     /// A request that does not make sense (bad argument, wrong dimensions).
     #[error("{0}")]
     Invalid(String),
+    /// A record could not be read or identified (the modal layer), with
+    /// the record's path.
+    #[error("{}: {source}", path.display())]
+    Modal {
+        path: PathBuf,
+        #[source]
+        source: crate::modal::ModalError,
+    },
     /// A numerical method failed (integrator, eigen-solver, fit).
     #[error("numerical failure: {0}")]
     Numerical(String),

@@ -8,7 +8,9 @@
 use modecap::modal::pencil::Pole;
 use modecap::modal::records::{read_record, Channel, ReadOptions, Record};
 use modecap::modal::shapes::mac;
-use modecap::modal::{identify, ModalOptions};
+use modecap::modal::{identify, ModalError, ModalOptions};
+use modecap::warning::Warning;
+use modecap::Error;
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 use rustfft::num_complex::Complex64;
@@ -236,19 +238,22 @@ fn too_short_records_are_errors_naming_the_file() {
             values: vec![0.0, 1.0, 0.0],
         }],
     );
-    let e = identify(&rec, &ModalOptions::default())
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("short.csv") && e.contains("too short"), "{e}");
+    let e = identify(&rec, &ModalOptions::default()).unwrap_err();
+    assert!(
+        matches!(&e, Error::Modal { path, source: ModalError::TooFewSamples { samples: 3 } }
+            if path.as_os_str() == "short.csv"),
+        "{e}"
+    );
     let tr = thesis_truth();
     let rec = synth(&tr, 20.0, 30.0, 1e-4, 0.0, 1);
     let o = ModalOptions {
         from_s: Some(19.9),
         ..ModalOptions::default()
     };
-    let e = identify(&rec, &o).unwrap_err().to_string();
+    let e = identify(&rec, &o).unwrap_err();
     assert!(
-        e.contains("synthetic.csv") && e.contains("too short"),
+        matches!(&e, Error::Modal { path, source: ModalError::SegmentTooShort { .. } }
+            if path.as_os_str() == "synthetic.csv"),
         "{e}"
     );
 }
@@ -495,7 +500,13 @@ fn real_tracker_exports_match_the_authors_periods_and_q() {
             m.quality_factor
         );
         // a pendulum's period drifts with amplitude: the fit says so
-        assert!(!r.warnings.is_empty());
+        assert!(
+            r.warnings
+                .iter()
+                .any(|w| matches!(w, Warning::ResidualNotWhite { mode: 1, .. })),
+            "{f}: {:?}",
+            r.warnings
+        );
         assert!(
             m.residual_power_ratio > 3.0,
             "{f}: {}",
@@ -560,9 +571,12 @@ fn heavily_gapped_record_and_the_result_helpers() {
         &[("q1_rad", &rec.channels[0].values), ("q3_rad", &empty)],
         &ModalOptions::default(),
     )
-    .unwrap_err()
-    .to_string();
-    assert!(e.contains("gappy") && e.contains("q3_rad"), "{e}");
+    .unwrap_err();
+    assert!(
+        matches!(&e, Error::Modal { path, source: ModalError::ChannelTooShort { channel, values: 0, .. } }
+            if path.as_os_str() == "gappy" && channel == "q3_rad"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -580,8 +594,12 @@ fn degenerate_inputs_give_errors_or_results_never_panics() {
             to_s: to,
             ..ModalOptions::default()
         };
-        let e = identify(&rec, &o).unwrap_err().to_string();
-        assert!(e.contains("synthetic.csv"), "{e}");
+        let e = identify(&rec, &o).unwrap_err();
+        assert!(
+            matches!(&e, Error::Modal { path, source: ModalError::WindowOutsideRecord { from_s, to_s, .. } }
+                if path.as_os_str() == "synthetic.csv" && *from_s == from && *to_s == to),
+            "{e}"
+        );
     }
     // a constant channel (a target that does not move) next to a live one
     let mut r2 = rec.clone();
@@ -624,17 +642,26 @@ fn degenerate_inputs_give_errors_or_results_never_panics() {
     .unwrap();
     assert_eq!(r1.modes.len(), 1);
     assert!(
-        r1.warnings.iter().any(|w| w.contains("3 modes asked for")),
+        r1.warnings
+            .iter()
+            .any(|w| matches!(w, Warning::FewerModes { asked: 3, found: 1 })),
         "{:?}",
         r1.warnings
     );
     // time going backwards
     let mut r3 = rec.clone();
     r3.time_s[10] = r3.time_s[9];
-    let e = identify(&r3, &ModalOptions::default())
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("not strictly increasing"), "{e}");
+    let e = identify(&r3, &ModalOptions::default()).unwrap_err();
+    assert!(
+        matches!(
+            &e,
+            Error::Modal {
+                source: ModalError::TimeNotIncreasing { sample: 10, .. },
+                ..
+            }
+        ),
+        "{e}"
+    );
 }
 
 /// Many channels sharing one line that each holds at about 25x its own

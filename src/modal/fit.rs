@@ -10,16 +10,20 @@
 //! residuals of a first unweighted pass, so a noisy channel does not swamp
 //! a clean one. NaN samples are skipped.
 //!
-//! Parameter layout: [a_1, w_1, .., a_n, w_n, then per channel c:
-//! o_c, A_c1, B_c1, .., A_cn, B_cn].
+//! The parameter layout ([`Layout`]): [a_1, w_1, .., a_n, w_n, then per
+//! channel c: o_c, A_c1, B_c1, .., A_cn, B_cn]. The solver is the crate's
+//! one Levenberg-Marquardt ([`crate::numeric::lm`]) on its default schedule.
 
+use super::error::NumericalFailure;
 use super::pencil::Pole;
-use crate::error::{Error, Result};
-use nalgebra::{DMatrix, DVector};
+use crate::numeric::lm;
+use nalgebra::{DMatrix, DVector, Dyn};
 
 /// The fitted model and its statistics.
 #[derive(Debug, Clone)]
 pub struct Fit {
+    /// Where each parameter sits in [`Fit::params`] and [`Fit::covariance`].
+    pub layout: Layout,
     pub poles: Vec<Pole>,
     /// Per channel.
     pub offsets: Vec<f64>,
@@ -27,8 +31,8 @@ pub struct Fit {
     pub coeffs: Vec<Vec<(f64, f64)>>,
     /// Reference time of the coefficients (tau = 0).
     pub t_ref_s: f64,
-    /// Covariance of all parameters (layout above), scaled by the weighted
-    /// residual variance.
+    /// Covariance of all parameters (in [`Fit::layout`]), scaled by the
+    /// weighted residual variance.
     pub covariance: DMatrix<f64>,
     /// Residual standard deviation per channel (channel units).
     pub residual_std: Vec<f64>,
@@ -37,13 +41,123 @@ pub struct Fit {
     pub iterations: usize,
 }
 
-/// Number of parameters for `n` modes and `c` channels.
-pub fn n_params(n: usize, c: usize) -> usize {
-    2 * n + c * (1 + 2 * n)
+impl Fit {
+    /// The fitted parameter vector (in [`Fit::layout`]).
+    pub fn params(&self) -> Vec<f64> {
+        self.layout.pack(&self.poles, &self.offsets, &self.coeffs)
+    }
 }
 
-fn chan_base(n: usize, c: usize) -> usize {
-    2 * n + c * (1 + 2 * n)
+/// Where each parameter of the fit sits in the parameter vector, the one
+/// place that knows the packing: `[a_1, w_1, .., a_n, w_n]` (the shared
+/// poles: decay and damped angular frequency), then per channel c:
+/// `[o_c, A_c1, B_c1, .., A_cn, B_cn]` (offset, cosine and sine coefficient
+/// of every component).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Layout {
+    /// Damped sinusoids (modes and fitted harmonic lines).
+    pub components: usize,
+    pub channels: usize,
+}
+
+impl Layout {
+    pub fn new(components: usize, channels: usize) -> Self {
+        Layout {
+            components,
+            channels,
+        }
+    }
+    /// Number of parameters.
+    pub fn len(&self) -> usize {
+        self.offset(self.channels)
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Number of pole parameters (they lead the vector).
+    pub fn pole_params(&self) -> usize {
+        2 * self.components
+    }
+    /// Index of the decay a_k of component k.
+    pub fn decay(&self, k: usize) -> usize {
+        2 * k
+    }
+    /// Index of the damped angular frequency w_k of component k.
+    pub fn omega(&self, k: usize) -> usize {
+        2 * k + 1
+    }
+    /// Parameters of one channel: its offset and two coefficients per component.
+    pub fn channel_block(&self) -> usize {
+        1 + 2 * self.components
+    }
+    /// Index of the offset o_c of channel c (the start of its block).
+    pub fn offset(&self, c: usize) -> usize {
+        self.pole_params() + c * self.channel_block()
+    }
+    /// Index of the cosine coefficient A_ck.
+    pub fn cos_coeff(&self, c: usize, k: usize) -> usize {
+        self.offset(c) + 1 + 2 * k
+    }
+    /// Index of the sine coefficient B_ck.
+    pub fn sin_coeff(&self, c: usize, k: usize) -> usize {
+        self.offset(c) + 2 + 2 * k
+    }
+    /// The vector of `poles`, per-channel `offsets` and `coeffs` (per
+    /// channel, per component: (A, B)).
+    pub fn pack(&self, poles: &[Pole], offsets: &[f64], coeffs: &[Vec<(f64, f64)>]) -> Vec<f64> {
+        let mut p = vec![0.0; self.len()];
+        for (k, pole) in poles.iter().enumerate().take(self.components) {
+            p[self.decay(k)] = pole.decay_per_s;
+            p[self.omega(k)] = pole.omega_rad_s;
+        }
+        for c in 0..self.channels {
+            p[self.offset(c)] = offsets.get(c).copied().unwrap_or(0.0);
+            for k in 0..self.components {
+                let (a, b) = coeffs
+                    .get(c)
+                    .and_then(|v| v.get(k))
+                    .copied()
+                    .unwrap_or((0.0, 0.0));
+                p[self.cos_coeff(c, k)] = a;
+                p[self.sin_coeff(c, k)] = b;
+            }
+        }
+        p
+    }
+    /// The poles in `params`.
+    pub fn poles(&self, params: &[f64]) -> Vec<Pole> {
+        (0..self.components)
+            .map(|k| Pole {
+                decay_per_s: params[self.decay(k)],
+                omega_rad_s: params[self.omega(k)],
+            })
+            .collect()
+    }
+    /// The per-channel offsets in `params`.
+    pub fn offsets(&self, params: &[f64]) -> Vec<f64> {
+        (0..self.channels).map(|c| params[self.offset(c)]).collect()
+    }
+    /// The (A, B) coefficients in `params`, per channel, per component.
+    pub fn coeffs(&self, params: &[f64]) -> Vec<Vec<(f64, f64)>> {
+        (0..self.channels)
+            .map(|c| {
+                (0..self.components)
+                    .map(|k| (params[self.cos_coeff(c, k)], params[self.sin_coeff(c, k)]))
+                    .collect()
+            })
+            .collect()
+    }
+    /// The 2x2 block (cov_aa, cov_aw, cov_ww) of component k's pole in a
+    /// covariance matrix of this layout.
+    pub fn pole_covariance(&self, cov: &DMatrix<f64>, k: usize) -> (f64, f64, f64) {
+        let (a, w) = (self.decay(k), self.omega(k));
+        (cov[(a, a)], cov[(a, w)], cov[(w, w)])
+    }
+    /// The variance of channel c's offset in a covariance matrix of this layout.
+    pub fn offset_variance(&self, cov: &DMatrix<f64>, c: usize) -> f64 {
+        let i = self.offset(c);
+        cov[(i, i)]
+    }
 }
 
 /// Observations: (channel, tau, value) for every finite sample.
@@ -79,61 +193,72 @@ impl Obs {
     }
 }
 
-/// Model values and (optionally) the Jacobian d model / d params.
-pub fn model_and_jacobian(
+/// Model values and, if `jac` is given, the Jacobian d model / d params
+/// written into it.
+fn model_into(
     obs: &Obs,
     params: &[f64],
-    n: usize,
-    n_chan: usize,
-    want_jac: bool,
-) -> (Vec<f64>, Option<DMatrix<f64>>) {
-    let np = n_params(n, n_chan);
+    layout: &Layout,
+    mut jac: Option<&mut DMatrix<f64>>,
+) -> Vec<f64> {
+    let n = layout.components;
     let mut m = vec![0.0; obs.len()];
-    let mut jac = if want_jac {
-        Some(DMatrix::<f64>::zeros(obs.len(), np))
-    } else {
-        None
-    };
     for i in 0..obs.len() {
         let c = obs.chan[i];
         let tau = obs.tau[i];
-        let base = chan_base(n, c);
+        let base = layout.offset(c);
         let mut v = params[base];
         if let Some(j) = jac.as_mut() {
             j[(i, base)] = 1.0;
         }
         for k in 0..n {
-            let (a, w) = (params[2 * k], params[2 * k + 1]);
-            let (ca, cb) = (params[base + 1 + 2 * k], params[base + 2 + 2 * k]);
+            let (a, w) = (params[layout.decay(k)], params[layout.omega(k)]);
+            let (ia, ib) = (layout.cos_coeff(c, k), layout.sin_coeff(c, k));
+            let (ca, cb) = (params[ia], params[ib]);
             let e = (-a * tau).exp();
             let (s, co) = (w * tau).sin_cos();
             let term = e * (ca * co + cb * s);
             v += term;
             if let Some(j) = jac.as_mut() {
-                j[(i, 2 * k)] = -tau * term;
-                j[(i, 2 * k + 1)] = e * tau * (-ca * s + cb * co);
-                j[(i, base + 1 + 2 * k)] = e * co;
-                j[(i, base + 2 + 2 * k)] = e * s;
+                j[(i, layout.decay(k))] = -tau * term;
+                j[(i, layout.omega(k))] = e * tau * (-ca * s + cb * co);
+                j[(i, ia)] = e * co;
+                j[(i, ib)] = e * s;
             }
         }
         m[i] = v;
     }
+    m
+}
+
+/// Model values at every observation.
+pub fn model(obs: &Obs, params: &[f64], layout: &Layout) -> Vec<f64> {
+    model_into(obs, params, layout, None)
+}
+
+/// Model values and the Jacobian d model / d params.
+pub fn model_and_jacobian(obs: &Obs, params: &[f64], layout: &Layout) -> (Vec<f64>, DMatrix<f64>) {
+    let mut jac = DMatrix::<f64>::zeros(obs.len(), layout.len());
+    let m = model_into(obs, params, layout, Some(&mut jac));
     (m, jac)
 }
 
 /// Offsets and coefficients by linear least squares for fixed poles.
-pub fn linear_coefficients(obs: &Obs, poles: &[Pole], n_chan: usize) -> Result<Vec<f64>> {
-    let n = poles.len();
-    let mut params = vec![0.0; n_params(n, n_chan)];
-    for (k, p) in poles.iter().enumerate() {
-        params[2 * k] = p.decay_per_s;
-        params[2 * k + 1] = p.omega_rad_s;
-    }
-    let q = 1 + 2 * n;
+pub fn linear_coefficients(
+    obs: &Obs,
+    poles: &[Pole],
+    n_chan: usize,
+) -> Result<Vec<f64>, NumericalFailure> {
+    let layout = Layout::new(poles.len(), n_chan);
+    let mut params = layout.pack(poles, &[], &[]);
+    // one linear problem per channel, its unknowns the channel's block of
+    // the layout: column j is parameter offset(c) + j
+    let q = layout.channel_block();
     for c in 0..n_chan {
+        let base = layout.offset(c);
         let idx: Vec<usize> = (0..obs.len()).filter(|&i| obs.chan[i] == c).collect();
         if idx.len() < q {
-            return Err(Error::Numerical(format!(
+            return Err(NumericalFailure(format!(
                 "channel {c}: {} samples for {q} coefficients",
                 idx.len()
             )));
@@ -146,21 +271,20 @@ pub fn linear_coefficients(obs: &Obs, poles: &[Pole], n_chan: usize) -> Result<V
             for (k, p) in poles.iter().enumerate() {
                 let e = (-p.decay_per_s * tau).exp();
                 let (s, co) = (p.omega_rad_s * tau).sin_cos();
-                a[(r, 1 + 2 * k)] = e * co;
-                a[(r, 2 + 2 * k)] = e * s;
+                a[(r, layout.cos_coeff(c, k) - base)] = e * co;
+                a[(r, layout.sin_coeff(c, k) - base)] = e * s;
             }
             b[r] = obs.y[i];
         }
         if !(a.iter().all(|v| v.is_finite()) && b.iter().all(|v| v.is_finite())) {
-            return Err(Error::Numerical(
+            return Err(NumericalFailure(
                 "linear coefficients: non-finite basis (a pole out of range)".into(),
             ));
         }
         let x = a
             .svd(true, true)
             .solve(&b, 1e-12)
-            .map_err(|e| Error::Numerical(format!("linear coefficients: {e}")))?;
-        let base = chan_base(n, c);
+            .map_err(|e| NumericalFailure(format!("linear coefficients: {e}")))?;
         for j in 0..q {
             params[base + j] = x[j];
         }
@@ -177,97 +301,92 @@ fn weighted_cost(obs: &Obs, m: &[f64], w: &[f64]) -> f64 {
         .sum()
 }
 
-/// Levenberg-Marquardt from `params`, channel weights `w`. Returns the
-/// parameters, the weighted Jacobian at the solution and the iterations.
-fn levenberg_marquardt(
-    obs: &Obs,
-    mut params: Vec<f64>,
-    n: usize,
-    n_chan: usize,
-    w: &[f64],
-) -> Result<(Vec<f64>, DMatrix<f64>, usize)> {
-    let np = params.len();
-    let mut lambda = 1e-3;
-    let (m0, _) = model_and_jacobian(obs, &params, n, n_chan, false);
-    let mut cost = weighted_cost(obs, &m0, w);
-    let mut iterations = 0;
-    for it in 0..200 {
-        iterations = it + 1;
-        let (m, jac) = model_and_jacobian(obs, &params, n, n_chan, true);
-        let Some(mut j) = jac else {
-            return Err(Error::Numerical("no Jacobian".into()));
-        };
+/// The Jacobian with every row scaled by its channel's weight.
+fn weighted_jacobian(obs: &Obs, params: &[f64], layout: &Layout, w: &[f64]) -> DMatrix<f64> {
+    let (_, mut j) = model_and_jacobian(obs, params, layout);
+    for i in 0..obs.len() {
+        let wc = w[obs.chan[i]];
+        for c in 0..layout.len() {
+            j[(i, c)] *= wc;
+        }
+    }
+    j
+}
+
+/// The weighted least-squares problem of one pass, for [`lm::solve`].
+struct WeightedFit<'a> {
+    obs: &'a Obs,
+    layout: Layout,
+    /// Per-channel weights 1 / sigma_c.
+    w: &'a [f64],
+}
+
+impl lm::LeastSquares<Dyn> for WeightedFit<'_> {
+    type Eval = ();
+
+    fn evaluate(&self, x: &DVector<f64>) -> (f64, ()) {
+        let m = model(self.obs, x.as_slice(), &self.layout);
+        (weighted_cost(self.obs, &m, self.w), ())
+    }
+
+    fn normal_equations(&self, x: &DVector<f64>, _: ()) -> lm::NormalEquations<Dyn> {
+        let (obs, w) = (self.obs, self.w);
+        let (m, mut j) = model_and_jacobian(obs, x.as_slice(), &self.layout);
         let mut r = DVector::<f64>::zeros(obs.len());
         for i in 0..obs.len() {
             let wc = w[obs.chan[i]];
             r[i] = (obs.y[i] - m[i]) * wc;
-            for c in 0..np {
+            for c in 0..self.layout.len() {
                 j[(i, c)] *= wc;
             }
         }
-        let jtj = j.transpose() * &j;
-        let jtr = j.transpose() * &r;
-        let mut improved = false;
-        let mut small_step = false;
-        for _ in 0..30 {
-            let mut a = jtj.clone();
-            for d in 0..np {
-                a[(d, d)] += lambda * jtj[(d, d)].max(1e-300);
-            }
-            let Some(ch) = a.cholesky() else {
-                lambda *= 10.0;
-                continue;
-            };
-            let delta = ch.solve(&jtr);
-            let trial: Vec<f64> = params
-                .iter()
-                .zip(delta.iter())
-                .map(|(p, d)| p + d)
-                .collect();
-            if trial.iter().any(|v| !v.is_finite()) {
-                lambda *= 10.0;
-                continue;
-            }
-            // decay may go slightly negative in noise; omega must stay positive
-            if (0..n).any(|k| trial[2 * k + 1] <= 0.0) {
-                lambda *= 10.0;
-                continue;
-            }
-            let (mt, _) = model_and_jacobian(obs, &trial, n, n_chan, false);
-            let ct = weighted_cost(obs, &mt, w);
-            if ct.is_finite() && ct <= cost {
-                let rel = (cost - ct) / cost.max(1e-300);
-                let step_rel = (0..2 * n)
-                    .map(|k| (delta[k] / params[k].abs().max(1e-12)).abs())
-                    .fold(0.0, f64::max);
-                params = trial;
-                cost = ct;
-                lambda = (lambda / 10.0).max(1e-12);
-                improved = true;
-                small_step = rel < 1e-14 || step_rel < 1e-11;
-                break;
-            }
-            lambda *= 10.0;
-        }
-        if !improved || small_step {
-            break;
+        lm::NormalEquations {
+            jtj: j.transpose() * &j,
+            rhs: j.transpose() * &r,
         }
     }
-    let (_, jac) = model_and_jacobian(obs, &params, n, n_chan, true);
-    let Some(mut j) = jac else {
-        return Err(Error::Numerical("no Jacobian".into()));
-    };
-    for i in 0..obs.len() {
-        let wc = w[obs.chan[i]];
-        for c in 0..np {
-            j[(i, c)] *= wc;
-        }
+
+    /// Every parameter finite, and omega positive (the decay may go
+    /// slightly negative in noise).
+    fn admissible(&self, trial: &DVector<f64>) -> bool {
+        !trial.iter().any(|v| !v.is_finite())
+            && !(0..self.layout.components).any(|k| trial[self.layout.omega(k)] <= 0.0)
     }
-    Ok((params, j, iterations))
+
+    /// The cost no longer falls (relative 1e-14) or the poles no longer
+    /// move (relative 1e-11).
+    fn converged(&self, s: &lm::Step<'_, Dyn>) -> bool {
+        let rel = (s.cost_before - s.cost_after) / s.cost_before.max(1e-300);
+        let step_rel = (0..self.layout.pole_params())
+            .map(|k| (s.delta[k] / s.from[k].abs().max(1e-12)).abs())
+            .fold(0.0, f64::max);
+        rel < 1e-14 || step_rel < 1e-11
+    }
 }
 
-fn residual_std(obs: &Obs, params: &[f64], n: usize, n_chan: usize) -> (Vec<f64>, Vec<usize>) {
-    let (m, _) = model_and_jacobian(obs, params, n, n_chan, false);
+/// Levenberg-Marquardt from `params`, channel weights `w`, on the default
+/// schedule ([`lm::Schedule::default`] is this fit's). Returns the
+/// parameters, the weighted Jacobian at the solution and the iterations.
+fn levenberg_marquardt(
+    obs: &Obs,
+    params: Vec<f64>,
+    layout: Layout,
+    w: &[f64],
+) -> (Vec<f64>, DMatrix<f64>, usize) {
+    let problem = WeightedFit { obs, layout, w };
+    let out = lm::solve(
+        &problem,
+        DVector::from_vec(params),
+        &lm::Schedule::default(),
+    );
+    let params = out.x.as_slice().to_vec();
+    let j = weighted_jacobian(obs, &params, &layout, w);
+    (params, j, out.iterations)
+}
+
+fn residual_std(obs: &Obs, params: &[f64], layout: &Layout) -> (Vec<f64>, Vec<usize>) {
+    let (n, n_chan) = (layout.components, layout.channels);
+    let m = model(obs, params, layout);
     let mut ss = vec![0.0; n_chan];
     let mut cnt = vec![0usize; n_chan];
     for i in 0..obs.len() {
@@ -310,53 +429,38 @@ pub fn fit_damped_sinusoids(
     channels: &[&[f64]],
     start: &[Pole],
     t_ref_s: f64,
-) -> Result<Fit> {
-    let n = start.len();
-    let n_chan = channels.len();
+) -> Result<Fit, NumericalFailure> {
+    let layout = Layout::new(start.len(), channels.len());
     let obs = Obs::new(time_s, channels, t_ref_s);
-    let np = n_params(n, n_chan);
+    let np = layout.len();
     if obs.len() < np + 2 {
-        return Err(Error::Numerical(format!(
+        return Err(NumericalFailure(format!(
             "{} samples for {np} parameters",
             obs.len()
         )));
     }
-    let p0 = linear_coefficients(&obs, start, n_chan)?;
+    let p0 = linear_coefficients(&obs, start, layout.channels)?;
     // pass 1: equal weights scaled by the first residual level
-    let (sd0, _) = residual_std(&obs, &p0, n, n_chan);
+    let (sd0, _) = residual_std(&obs, &p0, &layout);
     let w0 = weights(&sd0);
-    let (p1, _, it1) = levenberg_marquardt(&obs, p0, n, n_chan, &w0)?;
+    let (p1, _, it1) = levenberg_marquardt(&obs, p0, layout, &w0);
     // pass 2: weights from the converged residuals
-    let (sd1, _) = residual_std(&obs, &p1, n, n_chan);
+    let (sd1, _) = residual_std(&obs, &p1, &layout);
     let w1 = weights(&sd1);
-    let (p, j, it2) = levenberg_marquardt(&obs, p1, n, n_chan, &w1)?;
-    let (sd, samples) = residual_std(&obs, &p, n, n_chan);
+    let (p, j, it2) = levenberg_marquardt(&obs, p1, layout, &w1);
+    let (sd, samples) = residual_std(&obs, &p, &layout);
     // covariance: s^2 (J_w^T J_w)^-1 with s^2 the weighted residual variance
-    let (m, _) = model_and_jacobian(&obs, &p, n, n_chan, false);
+    let m = model(&obs, &p, &layout);
     let wrss = weighted_cost(&obs, &m, &w1);
     let s2 = wrss / (obs.len() as f64 - np as f64).max(1.0);
     let jtj = j.transpose() * &j;
     let inv = invert_spd(&jtj)?;
     let covariance = inv * s2;
-    let poles = (0..n)
-        .map(|k| Pole {
-            decay_per_s: p[2 * k],
-            omega_rad_s: p[2 * k + 1],
-        })
-        .collect();
-    let offsets = (0..n_chan).map(|c| p[chan_base(n, c)]).collect();
-    let coeffs = (0..n_chan)
-        .map(|c| {
-            let b = chan_base(n, c);
-            (0..n)
-                .map(|k| (p[b + 1 + 2 * k], p[b + 2 + 2 * k]))
-                .collect()
-        })
-        .collect();
     Ok(Fit {
-        poles,
-        offsets,
-        coeffs,
+        poles: layout.poles(&p),
+        offsets: layout.offsets(&p),
+        coeffs: layout.coeffs(&p),
+        layout,
         t_ref_s,
         covariance,
         residual_std: sd,
@@ -367,9 +471,9 @@ pub fn fit_damped_sinusoids(
 
 /// Inverse of a symmetric positive (semi)definite matrix, by Cholesky with
 /// Jacobi scaling (the columns differ by orders of magnitude).
-pub fn invert_spd(a: &DMatrix<f64>) -> Result<DMatrix<f64>> {
+pub fn invert_spd(a: &DMatrix<f64>) -> Result<DMatrix<f64>, NumericalFailure> {
     if a.iter().any(|v| !v.is_finite()) {
-        return Err(Error::Numerical(
+        return Err(NumericalFailure(
             "covariance: non-finite information matrix".into(),
         ));
     }
@@ -385,7 +489,7 @@ pub fn invert_spd(a: &DMatrix<f64>) -> Result<DMatrix<f64>> {
         Some(c) => c.inverse(),
         None => s
             .pseudo_inverse(1e-14)
-            .map_err(|e| Error::Numerical(format!("covariance: {e}")))?,
+            .map_err(|e| NumericalFailure(format!("covariance: {e}")))?,
     };
     let mut out = inv;
     for i in 0..n {
@@ -432,6 +536,43 @@ mod tests {
         assert!((f.offsets[0] - 0.5).abs() < 1e-5 && (f.offsets[1] + 1.2).abs() < 1e-5);
         assert!((f.coeffs[1][1].0 - 0.03).abs() < 1e-4);
         assert!(f.residual_std[0] < 2e-5);
+    }
+
+    #[test]
+    fn layout_packs_every_parameter_once_and_unpacks_it() {
+        let l = Layout::new(2, 3);
+        assert_eq!(l.len(), 4 + 3 * 5);
+        let mut seen = vec![false; l.len()];
+        for k in 0..2 {
+            for i in [l.decay(k), l.omega(k)] {
+                assert!(!seen[i]);
+                seen[i] = true;
+            }
+        }
+        for c in 0..3 {
+            assert!(!seen[l.offset(c)]);
+            seen[l.offset(c)] = true;
+            for k in 0..2 {
+                for i in [l.cos_coeff(c, k), l.sin_coeff(c, k)] {
+                    assert!(!seen[i]);
+                    seen[i] = true;
+                }
+            }
+        }
+        assert!(seen.iter().all(|&s| s));
+        let poles = vec![Pole::from_modal(0.9, 0.01), Pole::from_modal(1.6, 0.02)];
+        let offsets = vec![0.1, -0.2, 0.3];
+        let coeffs: Vec<Vec<(f64, f64)>> = (0..3)
+            .map(|c| (0..2).map(|k| (c as f64 + 0.5, k as f64 - 0.25)).collect())
+            .collect();
+        let p = l.pack(&poles, &offsets, &coeffs);
+        assert_eq!(l.poles(&p), poles);
+        assert_eq!(l.offsets(&p), offsets);
+        assert_eq!(l.coeffs(&p), coeffs);
+        // the documented order: poles first, then each channel's block
+        assert_eq!(p[0], poles[0].decay_per_s);
+        assert_eq!(p[4], offsets[0]);
+        assert_eq!(p[4 + 5], offsets[1]);
     }
 
     #[test]

@@ -5,7 +5,7 @@
 //! starting values of the least-squares fit, so a few 1e-4 accuracy is
 //! plenty; the fit does the rest.
 
-use crate::error::{Error, Result};
+use super::error::NumericalFailure;
 use nalgebra::DMatrix;
 use std::f64::consts::PI;
 
@@ -46,15 +46,19 @@ impl Pole {
 /// Poles of uniformly sampled channels (`dt_s` apart, equal lengths, no
 /// NaN), with model order `order` (2 per oscillating mode, 1 per offset);
 /// returns the oscillating poles (omega > 0) found.
-pub fn matrix_pencil(channels: &[Vec<f64>], dt_s: f64, order: usize) -> Result<Vec<Pole>> {
+pub fn matrix_pencil(
+    channels: &[Vec<f64>],
+    dt_s: f64,
+    order: usize,
+) -> Result<Vec<Pole>, NumericalFailure> {
     let n = channels.iter().map(|c| c.len()).min().unwrap_or(0);
     if channels.is_empty() || n < 3 * order.max(1) + 3 {
-        return Err(Error::Numerical(format!(
+        return Err(NumericalFailure(format!(
             "matrix pencil: {n} samples are too few for order {order}"
         )));
     }
     if channels.iter().any(|c| c.iter().any(|v| !v.is_finite())) {
-        return Err(Error::Numerical("matrix pencil: non-finite samples".into()));
+        return Err(NumericalFailure("matrix pencil: non-finite samples".into()));
     }
     let l = (n / 3).max(order + 1);
     let rows = n - l;
@@ -68,7 +72,7 @@ pub fn matrix_pencil(channels: &[Vec<f64>], dt_s: f64, order: usize) -> Result<V
     }
     let gram = y.transpose() * &y;
     if gram.iter().any(|v| !v.is_finite()) {
-        return Err(Error::Numerical("matrix pencil: overflow".into()));
+        return Err(NumericalFailure("matrix pencil: overflow".into()));
     }
     let eig = gram.symmetric_eigen();
     let mut idx: Vec<usize> = (0..eig.eigenvalues.len()).collect();
@@ -82,10 +86,10 @@ pub fn matrix_pencil(channels: &[Vec<f64>], dt_s: f64, order: usize) -> Result<V
     let v2 = v.rows(1, l).into_owned();
     let p = v1
         .pseudo_inverse(1e-12)
-        .map_err(|e| Error::Numerical(format!("matrix pencil: {e}")))?;
+        .map_err(|e| NumericalFailure(format!("matrix pencil: {e}")))?;
     let a = p * v2;
     if a.iter().any(|v| !v.is_finite()) {
-        return Err(Error::Numerical("matrix pencil: singular subspace".into()));
+        return Err(NumericalFailure("matrix pencil: singular subspace".into()));
     }
     let z = a.complex_eigenvalues();
     let mut poles = Vec::new();

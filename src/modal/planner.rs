@@ -3,7 +3,7 @@
 //! 1995), computed from its Fisher matrix on the actual uniform grid, and
 //! the fewest cycles that reach a target relative accuracy.
 
-use super::fit::Obs;
+use super::fit::{Layout, Obs};
 use super::pencil::Pole;
 use super::uncertainty::{crlb_covariance, modal_std};
 use crate::error::{Error, Result};
@@ -47,9 +47,11 @@ pub fn crlb(c: &Conditions, duration_s: f64) -> Result<Bound> {
     let zeros = vec![0.0; n];
     let obs = Obs::new(&t, &[&zeros], 0.0);
     // phase 0: A cos; the bound on (a, w) barely depends on the phase over many cycles
-    let params = [pole.decay_per_s, pole.omega_rad_s, 0.0, c.amplitude, 0.0];
-    let cov = crlb_covariance(&obs, &params, 1, &[c.noise_std])?;
-    let (sf, sx) = modal_std(&pole, cov[(0, 0)], cov[(0, 1)], cov[(1, 1)]);
+    let layout = Layout::new(1, 1);
+    let params = layout.pack(&[pole], &[0.0], &[vec![(c.amplitude, 0.0)]]);
+    let cov = crlb_covariance(&obs, &params, &layout, &[c.noise_std])?;
+    let (aa, aw, ww) = layout.pole_covariance(&cov, 0);
+    let (sf, sx) = modal_std(&pole, aa, aw, ww);
     Ok(Bound {
         duration_s,
         cycles: duration_s * c.frequency_hz,

@@ -16,6 +16,7 @@
 //! assert_eq!(r.time_s, vec![0.0, 0.1]);
 //! ```
 
+use super::error::ModalError;
 use crate::error::{Error, Result};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -60,35 +61,27 @@ impl Record {
     }
 
     /// Check times are finite and strictly increasing and every channel has
-    /// one value per time.
-    pub fn validate(&self) -> Result<()> {
+    /// one value per time (the error is on [`Record::source`]).
+    pub fn validate(&self) -> Result<(), ModalError> {
         if self.channels.is_empty() {
-            return Err(Error::input(&self.source, "no signal channels"));
+            return Err(ModalError::NoChannels);
         }
         for c in &self.channels {
             if c.values.len() != self.time_s.len() {
-                return Err(Error::input(
-                    &self.source,
-                    format!(
-                        "channel `{}` has {} values for {} times",
-                        c.name,
-                        c.values.len(),
-                        self.time_s.len()
-                    ),
-                ));
+                return Err(ModalError::ChannelLength {
+                    channel: c.name.clone(),
+                    values: c.values.len(),
+                    times: self.time_s.len(),
+                });
             }
         }
         for (i, w) in self.time_s.windows(2).enumerate() {
             if !(w[0].is_finite() && w[1].is_finite() && w[1] > w[0]) {
-                return Err(Error::input(
-                    &self.source,
-                    format!(
-                        "time is not strictly increasing at sample {} ({} then {})",
-                        i + 1,
-                        w[0],
-                        w[1]
-                    ),
-                ));
+                return Err(ModalError::TimeNotIncreasing {
+                    sample: i + 1,
+                    before: w[0],
+                    after: w[1],
+                });
             }
         }
         Ok(())
@@ -164,6 +157,10 @@ fn name_matches(name: &str, want: &str) -> bool {
 
 /// Parse the text of a record; `path` is only used in messages.
 pub fn parse_record(text: &str, path: &Path, opts: &ReadOptions) -> Result<Record> {
+    parse(text, path, opts).map_err(|e| e.at(path))
+}
+
+fn parse(text: &str, path: &Path, opts: &ReadOptions) -> Result<Record, ModalError> {
     let lines: Vec<&str> = text
         .lines()
         .map(|l| l.trim_end_matches('\r'))
@@ -186,10 +183,7 @@ pub fn parse_record(text: &str, path: &Path, opts: &ReadOptions) -> Result<Recor
         }
     }
     let Some((hline, sep, header)) = found else {
-        return Err(Error::input(
-            path,
-            "no header line followed by numeric rows (expected CSV or TSV with a header)",
-        ));
+        return Err(ModalError::NoHeader);
     };
     let available = header.join(", ");
     let find = |want: &str| -> Vec<usize> {
@@ -198,22 +192,18 @@ pub fn parse_record(text: &str, path: &Path, opts: &ReadOptions) -> Result<Recor
             .collect()
     };
     let time_col = match &opts.time_column {
-        Some(t) => find(t).first().copied().ok_or_else(|| {
-            Error::input(
-                path,
-                format!("no time column `{t}` (columns: {available})"),
-            )
-        })?,
+        Some(t) => find(t)
+            .first()
+            .copied()
+            .ok_or_else(|| ModalError::NoTimeColumn {
+                name: t.clone(),
+                available: available.clone(),
+            })?,
         None => ["time_s", "t"]
             .iter()
             .find_map(|t| find(t).first().copied())
-            .ok_or_else(|| {
-                Error::input(
-                    path,
-                    format!(
-                        "no time column `time_s` or `t` (columns: {available}); choose one with --time-column"
-                    ),
-                )
+            .ok_or_else(|| ModalError::NoDefaultTimeColumn {
+                available: available.clone(),
             })?,
     };
     let value_cols: Vec<usize> = match &opts.columns {
@@ -222,10 +212,10 @@ pub fn parse_record(text: &str, path: &Path, opts: &ReadOptions) -> Result<Recor
             for c in cols {
                 let m = find(c);
                 if m.is_empty() {
-                    return Err(Error::input(
-                        path,
-                        format!("no column `{c}` (columns: {available})"),
-                    ));
+                    return Err(ModalError::NoColumn {
+                        name: c.clone(),
+                        available,
+                    });
                 }
                 v.extend(m.into_iter().filter(|j| *j != time_col));
             }
@@ -239,10 +229,7 @@ pub fn parse_record(text: &str, path: &Path, opts: &ReadOptions) -> Result<Recor
             .collect(),
     };
     if value_cols.is_empty() {
-        return Err(Error::input(
-            path,
-            format!("no signal columns (no `q*_rad` column; choose with --columns; columns: {available})"),
-        ));
+        return Err(ModalError::NoSignalColumns { available });
     }
     let target_col = header.iter().position(|h| h == "target");
     let parse = |f: Option<&String>| -> f64 {
@@ -269,7 +256,7 @@ pub fn parse_record(text: &str, path: &Path, opts: &ReadOptions) -> Result<Recor
         ));
     }
     if rows.is_empty() {
-        return Err(Error::input(path, "no data rows with a time"));
+        return Err(ModalError::NoDataRows);
     }
 
     if target_col.is_none() {
@@ -367,15 +354,27 @@ mod tests {
     fn missing_column_is_an_error_naming_file_and_columns() {
         let t = "t,x\n0,1\n1,2\n";
         let e = parse_record(t, "c.csv".as_ref(), &opts(&["q1_rad"])).unwrap_err();
-        let m = e.to_string();
         assert!(
-            m.contains("c.csv") && m.contains("q1_rad") && m.contains("t, x"),
-            "{m}"
+            matches!(&e, Error::Modal { path, source: ModalError::NoColumn { name, available } }
+                if path == Path::new("c.csv") && name == "q1_rad" && available == "t, x"),
+            "{e}"
         );
         let e = parse_record(t, "c.csv".as_ref(), &ReadOptions::default()).unwrap_err();
-        assert!(e.to_string().contains("--columns"));
+        assert!(
+            matches!(
+                &e,
+                Error::Modal {
+                    source: ModalError::NoSignalColumns { .. },
+                    ..
+                }
+            ),
+            "{e}"
+        );
         let e = parse_record("hello\n", "d.csv".as_ref(), &ReadOptions::default()).unwrap_err();
-        assert!(e.to_string().contains("d.csv"));
+        assert!(
+            matches!(&e, Error::Modal { path, source: ModalError::NoHeader } if path == Path::new("d.csv")),
+            "{e}"
+        );
     }
 
     #[test]

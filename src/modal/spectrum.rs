@@ -1,7 +1,12 @@
-//! Spectra: linear detrend, Hann window, zero-padded FFT (planned once,
-//! reused), log-parabolic (Gaussian) peak interpolation, labelling of
-//! harmonics, super-harmonics and combination tones, Welch PSD, and the
-//! Lomb-Scargle periodogram for non-uniform sample times.
+//! Spectra: linear detrend, Hann window, zero-padded FFT, log-parabolic
+//! (Gaussian) peak interpolation, labelling of harmonics, super-harmonics
+//! and combination tones, Welch PSD, band-pass, and the Lomb-Scargle
+//! periodogram for non-uniform sample times.
+//!
+//! FFTs are planned once and reused: [`FftPlans`] holds one planner (RustFFT
+//! caches a plan per length) and one scratch buffer for a whole
+//! identification; the free functions ([`plain_fft_peak`], [`welch_psd`],
+//! [`bandpass`]) make a planner of their own for a one-off call.
 
 use rustfft::num_complex::Complex64;
 use rustfft::{Fft, FftPlanner};
@@ -56,6 +61,19 @@ pub struct Spectrum {
     pub amplitude: Vec<f64>,
 }
 
+impl Spectrum {
+    /// The largest amplitude from bin `lo_bin` on (0 if there is none): the
+    /// spectrum's strongest line above the DC leakage of the first bins.
+    pub fn largest_above(&self, lo_bin: usize) -> f64 {
+        self.amplitude
+            .get(lo_bin..)
+            .unwrap_or(&[])
+            .iter()
+            .cloned()
+            .fold(0.0, f64::max)
+    }
+}
+
 /// A spectral peak.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Peak {
@@ -75,8 +93,13 @@ pub struct SpectrumAnalyzer {
 impl SpectrumAnalyzer {
     /// An analyser for signals of up to `n_samples`, zero-padded by at least `pad`.
     pub fn new(n_samples: usize, pad: usize) -> Self {
+        Self::with_plans(&mut FftPlans::new(), n_samples, pad)
+    }
+
+    /// As [`SpectrumAnalyzer::new`], planned by `plans`.
+    pub fn with_plans(plans: &mut FftPlans, n_samples: usize, pad: usize) -> Self {
         let n_fft = (n_samples.max(2) * pad.max(1)).next_power_of_two();
-        let fft = FftPlanner::new().plan_fft_forward(n_fft);
+        let fft = plans.forward(n_fft);
         let scratch = vec![Complex64::new(0.0, 0.0); fft.get_inplace_scratch_len()];
         SpectrumAnalyzer {
             n_fft,
@@ -126,7 +149,7 @@ pub fn find_peaks(s: &Spectrum, min_fraction: f64, min_sep_hz: f64, max_peaks: u
     if a.len() < 3 {
         return Vec::new();
     }
-    let top = a[1..].iter().cloned().fold(0.0, f64::max);
+    let top = s.largest_above(1);
     let mut cand: Vec<Peak> = Vec::new();
     for k in 1..a.len() - 1 {
         if a[k] > a[k - 1] && a[k] >= a[k + 1] && a[k] >= min_fraction * top && a[k] > 0.0 {
@@ -171,27 +194,7 @@ pub fn interpolate(s: &Spectrum, k: usize) -> Peak {
 /// The plain FFT peak the thesis read: largest bin of the un-windowed,
 /// un-padded FFT, no interpolation, within `[lo_hz, hi_hz]`.
 pub fn plain_fft_peak(y: &[f64], rate_hz: f64, lo_hz: f64, hi_hz: f64) -> Option<Peak> {
-    let n = y.len();
-    let fft = FftPlanner::new().plan_fft_forward(n.max(2));
-    let t: Vec<f64> = (0..n).map(|i| i as f64).collect();
-    let d = detrend(&t, y);
-    let mut buf: Vec<Complex64> = d
-        .iter()
-        .map(|&v| Complex64::new(if v.is_finite() { v } else { 0.0 }, 0.0))
-        .collect();
-    buf.resize(n.max(2), Complex64::new(0.0, 0.0));
-    fft.process(&mut buf);
-    let df = rate_hz / n as f64;
-    (1..n / 2)
-        .filter(|&k| {
-            let f = k as f64 * df;
-            f >= lo_hz && f <= hi_hz
-        })
-        .map(|k| Peak {
-            freq_hz: k as f64 * df,
-            amplitude: 2.0 * buf[k].norm() / n as f64,
-        })
-        .max_by(|a, b| a.amplitude.total_cmp(&b.amplitude))
+    FftPlans::new().plain_fft_peak(y, rate_hz, lo_hz, hi_hz)
 }
 
 /// A spectral line explained by others: `k x f_i`, `f_i + f_j` or `f_i - f_j`.
@@ -234,40 +237,7 @@ pub fn harmonic_label(p_hz: f64, f: &[f64], tol_hz: f64) -> Option<String> {
 /// Welch PSD (units^2 / Hz): Hann segments of `seg_len` samples, 50 %
 /// overlap, averaged periodograms, one-sided.
 pub fn welch_psd(y: &[f64], rate_hz: f64, seg_len: usize) -> Spectrum {
-    let seg = seg_len.clamp(2, y.len().max(2));
-    let step = (seg / 2).max(1);
-    let fft = FftPlanner::new().plan_fft_forward(seg);
-    let w = hann(seg);
-    let u: f64 = w.iter().map(|v| v * v).sum();
-    let half = seg / 2 + 1;
-    let mut acc = vec![0.0; half];
-    let mut count = 0usize;
-    let mut start = 0;
-    let mut buf = vec![Complex64::new(0.0, 0.0); seg];
-    while start + seg <= y.len() {
-        let t: Vec<f64> = (0..seg).map(|i| i as f64).collect();
-        let d = detrend(&t, &y[start..start + seg]);
-        for i in 0..seg {
-            let v = if d[i].is_finite() { d[i] } else { 0.0 };
-            buf[i] = Complex64::new(v * w[i], 0.0);
-        }
-        fft.process(&mut buf);
-        for k in 0..half {
-            let s = if k == 0 || (seg % 2 == 0 && k == seg / 2) {
-                1.0
-            } else {
-                2.0
-            };
-            acc[k] += s * buf[k].norm_sqr() / (rate_hz * u);
-        }
-        count += 1;
-        start += step;
-    }
-    let c = count.max(1) as f64;
-    Spectrum {
-        freq_hz: (0..half).map(|k| k as f64 * rate_hz / seg as f64).collect(),
-        amplitude: acc.into_iter().map(|v| v / c).collect(),
-    }
+    FftPlans::new().welch_psd(y, rate_hz, seg_len)
 }
 
 /// The (t, y) pairs whose y is finite (gaps are NaN in a record).
@@ -325,29 +295,145 @@ pub fn lomb_scargle(time_s: &[f64], y: &[f64], freq_hz: &[f64]) -> Spectrum {
 /// Keep only the band `[lo_hz, hi_hz]` of uniformly sampled `y` (mean
 /// removed, NaN as zero): FFT, zero the other bins, inverse FFT.
 pub fn bandpass(y: &[f64], rate_hz: f64, lo_hz: f64, hi_hz: f64) -> Vec<f64> {
-    let n = y.len();
-    if n < 4 {
-        return y.to_vec();
+    FftPlans::new().bandpass(y, rate_hz, lo_hz, hi_hz)
+}
+
+/// One FFT planner and scratch buffer for many transforms: each length is
+/// planned once (the planner caches its plans) and the scratch is reused,
+/// so an identification plans its spectra, its thesis-style peaks, its
+/// band-passes and its Welch PSDs once (RustFFT style: plan once, reuse).
+pub struct FftPlans {
+    planner: FftPlanner<f64>,
+    scratch: Vec<Complex64>,
+}
+
+impl Default for FftPlans {
+    fn default() -> Self {
+        Self::new()
     }
-    let finite: Vec<f64> = y.iter().copied().filter(|v| v.is_finite()).collect();
-    let mean = finite.iter().sum::<f64>() / finite.len().max(1) as f64;
-    let mut planner = FftPlanner::new();
-    let fwd = planner.plan_fft_forward(n);
-    let inv = planner.plan_fft_inverse(n);
-    let mut buf: Vec<Complex64> = y
-        .iter()
-        .map(|&v| Complex64::new(if v.is_finite() { v - mean } else { 0.0 }, 0.0))
-        .collect();
-    fwd.process(&mut buf);
-    let df = rate_hz / n as f64;
-    for (k, b) in buf.iter_mut().enumerate() {
-        let f = (if k <= n / 2 { k } else { n - k }) as f64 * df;
-        if f < lo_hz || f > hi_hz {
-            *b = Complex64::new(0.0, 0.0);
+}
+
+impl FftPlans {
+    pub fn new() -> Self {
+        FftPlans {
+            planner: FftPlanner::new(),
+            scratch: Vec::new(),
         }
     }
-    inv.process(&mut buf);
-    buf.iter().map(|c| c.re / n as f64).collect()
+
+    /// The forward FFT of length `n` (planned on first use).
+    pub fn forward(&mut self, n: usize) -> Arc<dyn Fft<f64>> {
+        self.planner.plan_fft_forward(n)
+    }
+
+    /// The inverse (unnormalised) FFT of length `n` (planned on first use).
+    pub fn inverse(&mut self, n: usize) -> Arc<dyn Fft<f64>> {
+        self.planner.plan_fft_inverse(n)
+    }
+
+    /// Run `fft` in place on `buf` with the shared scratch.
+    fn run(&mut self, fft: &Arc<dyn Fft<f64>>, buf: &mut [Complex64]) {
+        let need = fft.get_inplace_scratch_len();
+        if self.scratch.len() < need {
+            self.scratch.resize(need, Complex64::new(0.0, 0.0));
+        }
+        fft.process_with_scratch(buf, &mut self.scratch[..need]);
+    }
+
+    /// See [`plain_fft_peak`].
+    pub fn plain_fft_peak(
+        &mut self,
+        y: &[f64],
+        rate_hz: f64,
+        lo_hz: f64,
+        hi_hz: f64,
+    ) -> Option<Peak> {
+        let n = y.len();
+        let fft = self.forward(n.max(2));
+        let t: Vec<f64> = (0..n).map(|i| i as f64).collect();
+        let d = detrend(&t, y);
+        let mut buf: Vec<Complex64> = d
+            .iter()
+            .map(|&v| Complex64::new(if v.is_finite() { v } else { 0.0 }, 0.0))
+            .collect();
+        buf.resize(n.max(2), Complex64::new(0.0, 0.0));
+        self.run(&fft, &mut buf);
+        let df = rate_hz / n as f64;
+        (1..n / 2)
+            .filter(|&k| {
+                let f = k as f64 * df;
+                f >= lo_hz && f <= hi_hz
+            })
+            .map(|k| Peak {
+                freq_hz: k as f64 * df,
+                amplitude: 2.0 * buf[k].norm() / n as f64,
+            })
+            .max_by(|a, b| a.amplitude.total_cmp(&b.amplitude))
+    }
+
+    /// See [`welch_psd`].
+    pub fn welch_psd(&mut self, y: &[f64], rate_hz: f64, seg_len: usize) -> Spectrum {
+        let seg = seg_len.clamp(2, y.len().max(2));
+        let step = (seg / 2).max(1);
+        let fft = self.forward(seg);
+        let w = hann(seg);
+        let u: f64 = w.iter().map(|v| v * v).sum();
+        let half = seg / 2 + 1;
+        let mut acc = vec![0.0; half];
+        let mut count = 0usize;
+        let mut start = 0;
+        let mut buf = vec![Complex64::new(0.0, 0.0); seg];
+        while start + seg <= y.len() {
+            let t: Vec<f64> = (0..seg).map(|i| i as f64).collect();
+            let d = detrend(&t, &y[start..start + seg]);
+            for i in 0..seg {
+                let v = if d[i].is_finite() { d[i] } else { 0.0 };
+                buf[i] = Complex64::new(v * w[i], 0.0);
+            }
+            self.run(&fft, &mut buf);
+            for k in 0..half {
+                let s = if k == 0 || (seg % 2 == 0 && k == seg / 2) {
+                    1.0
+                } else {
+                    2.0
+                };
+                acc[k] += s * buf[k].norm_sqr() / (rate_hz * u);
+            }
+            count += 1;
+            start += step;
+        }
+        let c = count.max(1) as f64;
+        Spectrum {
+            freq_hz: (0..half).map(|k| k as f64 * rate_hz / seg as f64).collect(),
+            amplitude: acc.into_iter().map(|v| v / c).collect(),
+        }
+    }
+
+    /// See [`bandpass`].
+    pub fn bandpass(&mut self, y: &[f64], rate_hz: f64, lo_hz: f64, hi_hz: f64) -> Vec<f64> {
+        let n = y.len();
+        if n < 4 {
+            return y.to_vec();
+        }
+        let finite: Vec<f64> = y.iter().copied().filter(|v| v.is_finite()).collect();
+        let mean = finite.iter().sum::<f64>() / finite.len().max(1) as f64;
+        let fwd = self.forward(n);
+        let inv = self.inverse(n);
+        let mut buf: Vec<Complex64> = y
+            .iter()
+            .map(|&v| Complex64::new(if v.is_finite() { v - mean } else { 0.0 }, 0.0))
+            .collect();
+        self.run(&fwd, &mut buf);
+        let df = rate_hz / n as f64;
+        for (k, b) in buf.iter_mut().enumerate() {
+            let f = (if k <= n / 2 { k } else { n - k }) as f64 * df;
+            if f < lo_hz || f > hi_hz {
+                *b = Complex64::new(0.0, 0.0);
+            }
+        }
+        self.run(&inv, &mut buf);
+        buf.iter().map(|c| c.re / n as f64).collect()
+    }
 }
 
 #[cfg(test)]
@@ -374,6 +460,37 @@ mod tests {
         assert!((p[0].amplitude - 0.05).abs() < 0.05 * 0.005, "{:?}", p[0]);
         let plain = plain_fft_peak(&sine(n, rate, f, 0.05), rate, 0.1, 5.0).unwrap();
         assert!((plain.freq_hz - f).abs() <= 0.5 * bin + 1e-12);
+    }
+
+    #[test]
+    fn shared_plans_give_the_one_off_results_bit_for_bit() {
+        let (n, rate) = (900, 30.0);
+        let y = sine(n, rate, 1.3, 0.2);
+        let mut plans = FftPlans::new();
+        for _ in 0..2 {
+            assert_eq!(
+                plans.plain_fft_peak(&y, rate, 0.5, 3.0),
+                plain_fft_peak(&y, rate, 0.5, 3.0)
+            );
+            let (a, b) = (plans.welch_psd(&y, rate, 225), welch_psd(&y, rate, 225));
+            assert_eq!(a.amplitude, b.amplitude);
+            assert_eq!(
+                plans.bandpass(&y, rate, 1.0, 1.6),
+                bandpass(&y, rate, 1.0, 1.6)
+            );
+            let mut shared = SpectrumAnalyzer::with_plans(&mut plans, n, 8);
+            let mut own = SpectrumAnalyzer::new(n, 8);
+            assert_eq!(
+                shared.amplitude(&y, rate, true).amplitude,
+                own.amplitude(&y, rate, true).amplitude
+            );
+        }
+        let s = SpectrumAnalyzer::new(n, 8).amplitude(&y, rate, true);
+        assert_eq!(
+            s.largest_above(3),
+            s.amplitude[3..].iter().cloned().fold(0.0, f64::max)
+        );
+        assert_eq!(s.largest_above(s.amplitude.len() + 1), 0.0);
     }
 
     #[test]

@@ -6,9 +6,9 @@
 //! data, the fit's sigma matches the CRLB; when it does not (drift, a
 //! nonlinearity, an unmodelled harmonic), sigma exceeds it and says so.
 
-use super::fit::{invert_spd, model_and_jacobian, Obs};
+use super::error::NumericalFailure;
+use super::fit::{invert_spd, model_and_jacobian, Layout, Obs};
 use super::pencil::Pole;
-use crate::error::Result;
 use nalgebra::DMatrix;
 use std::f64::consts::PI;
 
@@ -84,17 +84,15 @@ pub fn channel_noise_std(time_s: &[f64], y: &[f64], dt_s: f64) -> Option<f64> {
     }
 }
 
-/// Inverse Fisher matrix of the damped-sinusoid model at `params` with
-/// per-channel white noise `noise_std`.
+/// Inverse Fisher matrix of the damped-sinusoid model at `params` (in
+/// `layout`) with per-channel white noise `noise_std`.
 pub fn crlb_covariance(
     obs: &Obs,
     params: &[f64],
-    n_modes: usize,
+    layout: &Layout,
     noise_std: &[f64],
-) -> Result<DMatrix<f64>> {
-    let n_chan = noise_std.len();
-    let (_, jac) = model_and_jacobian(obs, params, n_modes, n_chan, true);
-    let mut j = jac.unwrap_or_else(|| DMatrix::zeros(0, 0));
+) -> Result<DMatrix<f64>, NumericalFailure> {
+    let (_, mut j) = model_and_jacobian(obs, params, layout);
     for i in 0..obs.len() {
         let w = 1.0 / noise_std[obs.chan[i]].max(1e-300);
         for c in 0..j.ncols() {
