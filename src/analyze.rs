@@ -340,12 +340,7 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
     let mut warnings = m.warnings.clone();
     let id = identify(motion.angles, opts, n, &mut warnings)?;
     report_files::write_modes(out, &id.modal)?;
-    warnings.extend(
-        id.modal
-            .warnings
-            .iter()
-            .map(|w| Warning::Recorded(w.clone())),
-    );
+    warnings.extend(id.modal.warnings.iter().cloned());
     let mut posture = angles::PostureReport::new(motion.angles, motion.lengths);
     posture.posture_deg = id.centre_rad.iter().map(|v| v.to_degrees()).collect();
     angles::write_posture(&out.join(POSTURE_JSON), &posture)?;

@@ -11,6 +11,7 @@
 //!   -> modal       spectrum, decay segment, pencil + least squares, sigma, shapes
 //!   -> report      measured vs predicted (JSON, HTML, Markdown, plots)
 //! model (M, C, K, modes, sweep, decouple, simulate) is used by report and synth
+//! numeric (the one Levenberg-Marquardt solver) is used by detect, modal and model
 //! synth (simulate + render = the digital twin) -> frames + exact truth for tests
 //! camera (px <-> m, lens, checkerboard calibration) is used by track,
 //! kinematics and synth, and uses none of them
@@ -39,6 +40,7 @@ pub mod kinematics;
 pub mod measure;
 pub mod modal;
 pub mod model;
+pub mod numeric;
 pub mod output;
 pub mod pipeline;
 pub mod progress;
