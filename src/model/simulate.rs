@@ -200,8 +200,8 @@ fn integrate(
     Ok((x.clone(), y.clone()))
 }
 
-/// Run a simulation.
-pub fn simulate(arm: &Arm, sim: &Simulation) -> Result<Response> {
+/// Refuse a simulation that cannot run: lengths, finiteness, rates, torque.
+fn validate(arm: &Arm, sim: &Simulation) -> Result<()> {
     let n = arm.dof();
     for (name, v) in [
         ("posture", &sim.posture_rad),
@@ -245,28 +245,24 @@ pub fn simulate(arm: &Arm, sim: &Simulation) -> Result<Response> {
             ));
         }
     }
-    let m0 = mass_matrix(arm, &sim.posture_rad);
-    let dynamics = Dynamics {
-        arm,
-        posture: &sim.posture_rad,
-        k: stiffness_matrix(arm),
-        c: damping_matrix(arm, &m0),
-        torque: sim.torque,
-    };
-    let dt = 1.0 / sim.rate_hz;
-    let n_samples = (sim.duration_s * sim.rate_hz + 1e-9).floor() as usize + 1;
-    let t_end = (n_samples - 1) as f64 * dt;
-    let mut y0 = DVector::zeros(2 * n + 1);
-    for i in 0..n {
-        y0[i] = sim.initial_rad[i];
-        y0[n + i] = sim.initial_rad_s[i];
-    }
-    // ode_solvers' dense output is accurate inside a step but not at the
-    // final point of a run (it re-interpolates x_end), so every dense run goes
-    // half a sample past its last sample, and states handed from one segment
-    // to the next come from sparse runs that end exactly there.
-    let mut times: Vec<f64> = Vec::with_capacity(n_samples);
-    let mut states: Vec<DVector<f64>> = Vec::with_capacity(n_samples);
+    Ok(())
+}
+
+/// Integrate from `y0` and return the states at every sample time (and a
+/// few past the end) with their times. ode_solvers' dense output is
+/// accurate inside a step but not at the final point of a run (it
+/// re-interpolates x_end), so every dense run goes half a sample past its
+/// last sample, and states handed from one segment to the next come from
+/// sparse runs that end exactly there.
+fn integrate_samples(
+    dynamics: &Dynamics,
+    sim: &Simulation,
+    y0: DVector<f64>,
+    dt: f64,
+    t_end: f64,
+) -> Result<(Vec<f64>, Vec<DVector<f64>>)> {
+    let mut times: Vec<f64> = Vec::new();
+    let mut states: Vec<DVector<f64>> = Vec::new();
     let last_state = |r: (Vec<f64>, Vec<DVector<f64>>)| {
         r.1.last()
             .cloned()
@@ -282,7 +278,7 @@ pub fn simulate(arm: &Arm, sim: &Simulation) -> Result<Response> {
         None => {
             let forced = sim.torque.is_some_and(|t| t.duration_s >= t_end);
             let (t, y) = integrate(
-                &dynamics,
+                dynamics,
                 forced,
                 0.0,
                 t_end + 0.5 * dt,
@@ -301,7 +297,7 @@ pub fn simulate(arm: &Arm, sim: &Simulation) -> Result<Response> {
             // the switch and at the next sample from sparse runs that end
             // exactly there
             let (t, y) = integrate(
-                &dynamics,
+                dynamics,
                 true,
                 0.0,
                 ts,
@@ -317,19 +313,19 @@ pub fn simulate(arm: &Arm, sim: &Simulation) -> Result<Response> {
                 }
             }
             let y_a = last_state(integrate(
-                &dynamics, true, 0.0, t_a, y0, None, sim.rtol, sim.atol,
+                dynamics, true, 0.0, t_a, y0, None, sim.rtol, sim.atol,
             )?)?;
             times.push(t_a);
             states.push(y_a.clone());
             let y_s = last_state(integrate(
-                &dynamics, true, t_a, ts, y_a, None, sim.rtol, sim.atol,
+                dynamics, true, t_a, ts, y_a, None, sim.rtol, sim.atol,
             )?)?;
             let t_b = (k_last + 1) as f64 * dt;
             let y_b = last_state(integrate(
-                &dynamics, false, ts, t_b, y_s, None, sim.rtol, sim.atol,
+                dynamics, false, ts, t_b, y_s, None, sim.rtol, sim.atol,
             )?)?;
             let (t, y) = integrate(
-                &dynamics,
+                dynamics,
                 false,
                 t_b,
                 t_end + 0.5 * dt,
@@ -342,21 +338,32 @@ pub fn simulate(arm: &Arm, sim: &Simulation) -> Result<Response> {
             states.extend(y);
         }
     }
-    // Dense output times are accumulated sums of dt: snap them to k / rate.
+    Ok((times, states))
+}
+
+/// Samples at exactly k / rate from the integrator's output (dense output
+/// times are accumulated sums of dt: they are snapped to k / rate).
+fn snap_to_grid(
+    times: &[f64],
+    states: &[DVector<f64>],
+    n: usize,
+    rate_hz: f64,
+    n_samples: usize,
+) -> Result<Response> {
     let mut resp = Response {
         time_s: Vec::with_capacity(n_samples),
         q_rad: Vec::with_capacity(n_samples),
         qd_rad_s: Vec::with_capacity(n_samples),
     };
-    for (t, y) in times.iter().zip(&states) {
-        let k = (t * sim.rate_hz).round();
-        if (t * sim.rate_hz - k).abs() > 1e-6 || k as usize >= n_samples {
+    for (t, y) in times.iter().zip(states) {
+        let k = (t * rate_hz).round();
+        if (t * rate_hz - k).abs() > 1e-6 || k as usize >= n_samples {
             continue;
         }
         if resp.time_s.len() != k as usize {
             continue;
         }
-        resp.time_s.push(k / sim.rate_hz);
+        resp.time_s.push(k / rate_hz);
         resp.q_rad.push(y.as_slice()[..n].to_vec());
         resp.qd_rad_s.push(y.as_slice()[n..2 * n].to_vec());
     }
@@ -367,6 +374,30 @@ pub fn simulate(arm: &Arm, sim: &Simulation) -> Result<Response> {
         )));
     }
     Ok(resp)
+}
+
+/// Run a simulation.
+pub fn simulate(arm: &Arm, sim: &Simulation) -> Result<Response> {
+    let n = arm.dof();
+    validate(arm, sim)?;
+    let m0 = mass_matrix(arm, &sim.posture_rad);
+    let dynamics = Dynamics {
+        arm,
+        posture: &sim.posture_rad,
+        k: stiffness_matrix(arm),
+        c: damping_matrix(arm, &m0),
+        torque: sim.torque,
+    };
+    let dt = 1.0 / sim.rate_hz;
+    let n_samples = (sim.duration_s * sim.rate_hz + 1e-9).floor() as usize + 1;
+    let t_end = (n_samples - 1) as f64 * dt;
+    let mut y0 = DVector::zeros(2 * n + 1);
+    for i in 0..n {
+        y0[i] = sim.initial_rad[i];
+        y0[n + i] = sim.initial_rad_s[i];
+    }
+    let (times, states) = integrate_samples(&dynamics, sim, y0, dt, t_end)?;
+    snap_to_grid(&times, &states, n, sim.rate_hz, n_samples)
 }
 
 /// Total mechanical energy T + U of a state (local coordinates about `posture`).

@@ -32,6 +32,165 @@ fn section(out: &mut String, title: &str, svg: Result<String>) {
     }
 }
 
+/// The joint angles, measured and (when simulated) the model's (thesis
+/// Figs. 4.4, 5.6-5.7).
+fn angles_section(s: &mut String, fig: &Figures) {
+    let Some(a) = &fig.angles else { return };
+    let mut series: Vec<Series> = a
+        .names
+        .iter()
+        .zip(&a.values)
+        .map(|(n, v)| Series {
+            name: format!("{n} measured"),
+            points: thin(
+                &a.time_s
+                    .iter()
+                    .copied()
+                    .zip(v.iter().copied())
+                    .collect::<Vec<_>>(),
+                4000,
+            ),
+        })
+        .collect();
+    if let Some(sim) = &fig.simulated {
+        for (n, v) in sim.names.iter().zip(&sim.values) {
+            series.push(Series {
+                name: format!("{n} model"),
+                points: thin(
+                    &sim.time_s
+                        .iter()
+                        .copied()
+                        .zip(v.iter().copied())
+                        .collect::<Vec<_>>(),
+                    4000,
+                ),
+            });
+        }
+    }
+    let title = if fig.simulated.is_some() {
+        "Joint angles: measured and simulated from the measured initial conditions"
+    } else {
+        "Joint angles"
+    };
+    section(
+        s,
+        title,
+        LinePlot {
+            title: String::new(),
+            x_label: "time (s)".into(),
+            y_label: "q (rad)".into(),
+            series,
+            ..Default::default()
+        }
+        .to_svg(),
+    );
+}
+
+/// The tip traces, measured and modelled (thesis Fig. 4.6).
+fn tip_section(s: &mut String, fig: &Figures) {
+    if fig.tip_measured_m.is_empty() {
+        return;
+    }
+    let mut series = vec![Series {
+        name: "tip measured".into(),
+        points: thin(
+            &fig.tip_measured_m
+                .iter()
+                .map(|p| (p[0], p[1]))
+                .collect::<Vec<_>>(),
+            4000,
+        ),
+    }];
+    if !fig.tip_simulated_m.is_empty() {
+        series.push(Series {
+            name: "tip model".into(),
+            points: thin(
+                &fig.tip_simulated_m
+                    .iter()
+                    .map(|p| (p[0], p[1]))
+                    .collect::<Vec<_>>(),
+                4000,
+            ),
+        });
+    }
+    section(
+        s,
+        "Tip trace",
+        LinePlot {
+            x_label: "x (m)".into(),
+            y_label: "y (m)".into(),
+            series,
+            width_px: 480,
+            height_px: 480,
+            ..Default::default()
+        }
+        .to_svg(),
+    );
+}
+
+/// The spectra with the predicted frequencies marked (thesis Figs. 5.8-5.11).
+fn spectra_section(s: &mut String, r: &Report, fig: &Figures) {
+    if fig.spectra.is_empty() {
+        return;
+    }
+    let markers = r
+        .modes
+        .iter()
+        .enumerate()
+        .map(|(i, m)| Marker {
+            x: m.predicted_hz,
+            label: format!("model f{}", i + 1),
+        })
+        .collect();
+    section(
+        s,
+        "Spectra (predicted frequencies marked)",
+        LinePlot {
+            x_label: "frequency (Hz)".into(),
+            y_label: "amplitude".into(),
+            series: fig
+                .spectra
+                .iter()
+                .map(|(n, pts)| Series {
+                    name: n.clone(),
+                    points: thin(pts, 4000),
+                })
+                .collect(),
+            markers,
+            log_y: true,
+            ..Default::default()
+        }
+        .to_svg(),
+    );
+}
+
+/// The natural frequencies against one joint angle (thesis Fig. 2.5).
+fn sweep_section(s: &mut String, fig: &Figures) {
+    let Some(sw) = &fig.sweep else { return };
+    let (joint, rows, measured) = (sw.joint, &sw.rows, &sw.measured_deg);
+    let nf = rows.first().map_or(0, |r| r.1.len());
+    section(
+        s,
+        &format!("Natural frequencies against Q{joint} (measured posture marked)"),
+        LinePlot {
+            x_label: format!("Q{joint} (deg)"),
+            y_label: "natural frequency (Hz)".into(),
+            series: (0..nf.min(2))
+                .map(|i| Series {
+                    name: format!("f{}", i + 1),
+                    points: rows.iter().map(|r| (r.0, r.1[i])).collect(),
+                })
+                .collect(),
+            markers: vec![Marker {
+                x: *measured,
+                label: "measured".into(),
+            }],
+            ..Default::default()
+        }
+        .to_svg(),
+    );
+}
+
 /// Render the page.
 pub fn render(r: &Report, fig: &Figures) -> String {
     let mut s = String::new();
@@ -64,148 +223,10 @@ th{{background:#f0f0f0}}td:first-child,th:first-child{{text-align:left}}.warn{{c
     if let Some(t) = table::thesis(r) {
         let _ = writeln!(s, "<h3>Thesis-style estimates</h3>{}", t.html());
     }
-    if let Some(a) = &fig.angles {
-        let mut series: Vec<Series> = a
-            .names
-            .iter()
-            .zip(&a.values)
-            .map(|(n, v)| Series {
-                name: format!("{n} measured"),
-                points: thin(
-                    &a.time_s
-                        .iter()
-                        .copied()
-                        .zip(v.iter().copied())
-                        .collect::<Vec<_>>(),
-                    4000,
-                ),
-            })
-            .collect();
-        if let Some(sim) = &fig.simulated {
-            for (n, v) in sim.names.iter().zip(&sim.values) {
-                series.push(Series {
-                    name: format!("{n} model"),
-                    points: thin(
-                        &sim.time_s
-                            .iter()
-                            .copied()
-                            .zip(v.iter().copied())
-                            .collect::<Vec<_>>(),
-                        4000,
-                    ),
-                });
-            }
-        }
-        let title = if fig.simulated.is_some() {
-            "Joint angles: measured and simulated from the measured initial conditions"
-        } else {
-            "Joint angles"
-        };
-        section(
-            &mut s,
-            title,
-            LinePlot {
-                title: String::new(),
-                x_label: "time (s)".into(),
-                y_label: "q (rad)".into(),
-                series,
-                ..Default::default()
-            }
-            .to_svg(),
-        );
-    }
-    if !fig.tip_measured_m.is_empty() {
-        let mut series = vec![Series {
-            name: "tip measured".into(),
-            points: thin(
-                &fig.tip_measured_m
-                    .iter()
-                    .map(|p| (p[0], p[1]))
-                    .collect::<Vec<_>>(),
-                4000,
-            ),
-        }];
-        if !fig.tip_simulated_m.is_empty() {
-            series.push(Series {
-                name: "tip model".into(),
-                points: thin(
-                    &fig.tip_simulated_m
-                        .iter()
-                        .map(|p| (p[0], p[1]))
-                        .collect::<Vec<_>>(),
-                    4000,
-                ),
-            });
-        }
-        section(
-            &mut s,
-            "Tip trace",
-            LinePlot {
-                x_label: "x (m)".into(),
-                y_label: "y (m)".into(),
-                series,
-                width_px: 480,
-                height_px: 480,
-                ..Default::default()
-            }
-            .to_svg(),
-        );
-    }
-    if !fig.spectra.is_empty() {
-        let markers = r
-            .modes
-            .iter()
-            .enumerate()
-            .map(|(i, m)| Marker {
-                x: m.predicted_hz,
-                label: format!("model f{}", i + 1),
-            })
-            .collect();
-        section(
-            &mut s,
-            "Spectra (predicted frequencies marked)",
-            LinePlot {
-                x_label: "frequency (Hz)".into(),
-                y_label: "amplitude".into(),
-                series: fig
-                    .spectra
-                    .iter()
-                    .map(|(n, pts)| Series {
-                        name: n.clone(),
-                        points: thin(pts, 4000),
-                    })
-                    .collect(),
-                markers,
-                log_y: true,
-                ..Default::default()
-            }
-            .to_svg(),
-        );
-    }
-    if let Some(sw) = &fig.sweep {
-        let (joint, rows, measured) = (sw.joint, &sw.rows, &sw.measured_deg);
-        let nf = rows.first().map_or(0, |r| r.1.len());
-        section(
-            &mut s,
-            &format!("Natural frequencies against Q{joint} (measured posture marked)"),
-            LinePlot {
-                x_label: format!("Q{joint} (deg)"),
-                y_label: "natural frequency (Hz)".into(),
-                series: (0..nf.min(2))
-                    .map(|i| Series {
-                        name: format!("f{}", i + 1),
-                        points: rows.iter().map(|r| (r.0, r.1[i])).collect(),
-                    })
-                    .collect(),
-                markers: vec![Marker {
-                    x: *measured,
-                    label: "measured".into(),
-                }],
-                ..Default::default()
-            }
-            .to_svg(),
-        );
-    }
+    angles_section(&mut s, fig);
+    tip_section(&mut s, fig);
+    spectra_section(&mut s, r, fig);
+    sweep_section(&mut s, fig);
     let _ = writeln!(s, "<h2>Recording</h2>{}", table::recording(r).html());
     if !r.link_length_spread_px.is_empty() {
         let _ = writeln!(

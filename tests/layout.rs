@@ -1,0 +1,291 @@
+//! The layout rules of issue 14, checked on the source tree so they hold
+//! after the next change too: no function in `src/` over 150 lines, every
+//! output file name spelled in one source file (`src/output/names.rs`), no
+//! test that branches on the build profile.
+
+use std::path::{Path, PathBuf};
+
+const MAX_FN_LINES: usize = 150;
+
+fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .collect();
+    entries.sort();
+    for p in entries {
+        if p.is_dir() {
+            rust_files(&p, out);
+        } else if p.extension().is_some_and(|x| x == "rs") {
+            out.push(p);
+        }
+    }
+}
+
+/// The source with comments blanked and every string or char literal
+/// replaced by `""` / `' '` (newlines kept, so line numbers hold), and the
+/// string literals' contents.
+fn strip(src: &str) -> (String, Vec<String>) {
+    let b = src.as_bytes();
+    let (mut out, mut strings) = (String::with_capacity(src.len()), Vec::new());
+    let newlines = |s: &[u8]| "\n".repeat(s.iter().filter(|&&c| c == b'\n').count());
+    let mut i = 0;
+    while i < b.len() {
+        let rest = &b[i..];
+        let ident_before = i > 0 && (b[i - 1].is_ascii_alphanumeric() || b[i - 1] == b'_');
+        if rest.starts_with(b"//") {
+            i += rest.iter().position(|&c| c == b'\n').unwrap_or(rest.len());
+        } else if rest.starts_with(b"/*") {
+            let end = rest
+                .windows(2)
+                .position(|w| w == b"*/")
+                .map_or(rest.len(), |p| p + 2);
+            out.push_str(&newlines(&rest[..end]));
+            i += end;
+        } else if rest[0] == b'r'
+            && !ident_before
+            && rest.len() > 1
+            && (rest[1] == b'"' || rest[1] == b'#')
+        {
+            let hashes = rest[1..].iter().take_while(|&&c| c == b'#').count();
+            if rest.get(1 + hashes) != Some(&b'"') {
+                out.push('r');
+                i += 1;
+                continue;
+            }
+            let open = 2 + hashes;
+            let close: Vec<u8> = std::iter::once(b'"')
+                .chain(std::iter::repeat_n(b'#', hashes))
+                .collect();
+            let end = rest[open..]
+                .windows(close.len())
+                .position(|w| w == close.as_slice())
+                .map_or(rest.len(), |p| open + p + close.len());
+            strings.push(String::from_utf8_lossy(&rest[open..end - close.len()]).into_owned());
+            out.push_str("\"\"");
+            out.push_str(&newlines(&rest[..end]));
+            i += end;
+        } else if rest[0] == b'"' {
+            let mut j = 1;
+            while j < rest.len() && rest[j] != b'"' {
+                j += if rest[j] == b'\\' { 2 } else { 1 };
+            }
+            strings.push(String::from_utf8_lossy(&rest[1..j.min(rest.len())]).into_owned());
+            out.push_str("\"\"");
+            out.push_str(&newlines(&rest[..(j + 1).min(rest.len())]));
+            i += j + 1;
+        } else if rest[0] == b'\'' {
+            // a char literal ('x', '\n', '\u{..}'), else a lifetime
+            let len = if rest.get(1) == Some(&b'\\') {
+                rest[2..].iter().position(|&c| c == b'\'').map(|p| p + 3)
+            } else {
+                src[i + 1..].chars().next().and_then(|c| {
+                    let n = 1 + c.len_utf8();
+                    (rest.get(n) == Some(&b'\'')).then_some(n + 1)
+                })
+            };
+            match len {
+                Some(n) => {
+                    out.push_str("' '");
+                    i += n;
+                }
+                None => {
+                    out.push('\'');
+                    i += 1;
+                }
+            }
+        } else {
+            let ch = src[i..].chars().next().unwrap_or(' ');
+            out.push(ch);
+            i += ch.len_utf8();
+        }
+    }
+    (out, strings)
+}
+
+/// (name, first line, number of lines) of every function with a body.
+fn functions(code: &str) -> Vec<(String, usize, usize)> {
+    let b = code.as_bytes();
+    let mut found = Vec::new();
+    let mut k = 0;
+    while let Some(p) = code[k..].find("fn ") {
+        let at = k + p;
+        k = at + 3;
+        if at > 0 && (b[at - 1].is_ascii_alphanumeric() || b[at - 1] == b'_') {
+            continue;
+        }
+        let name: String = code[at + 3..]
+            .chars()
+            .take_while(|c| c.is_alphanumeric() || *c == '_')
+            .collect();
+        if name.is_empty() {
+            continue;
+        }
+        // the body: the first `{` before any `;` (a declaration has none)
+        let mut j = at + 3;
+        while j < b.len() && b[j] != b'{' && b[j] != b';' {
+            j += 1;
+        }
+        if j >= b.len() || b[j] == b';' {
+            continue;
+        }
+        let mut depth = 0usize;
+        let mut end = j;
+        for (q, &c) in b.iter().enumerate().skip(j) {
+            if c == b'{' {
+                depth += 1;
+            } else if c == b'}' {
+                depth -= 1;
+                if depth == 0 {
+                    end = q;
+                    break;
+                }
+            }
+        }
+        let line = |pos: usize| code[..pos].matches('\n').count() + 1;
+        found.push((name, line(at), line(end) - line(at) + 1));
+    }
+    found
+}
+
+/// The string literals of `src` outside its `#[cfg(test)]` modules (tests
+/// name their own inputs).
+fn library_strings(src: &str) -> Vec<String> {
+    let (code, strings) = strip(src);
+    // the literals are numbered in order of appearance; find which fall
+    // inside a test module by counting the `""` placeholders before it
+    let mut test_ranges = Vec::new();
+    let mut k = 0;
+    while let Some(p) = code[k..].find("#[cfg(test)]") {
+        let at = k + p;
+        k = at + 1;
+        let after = &code[at..];
+        let Some(m) = after.find("mod ") else { break };
+        let Some(open) = after[m..].find('{') else {
+            break;
+        };
+        if after[..m].contains(';') || after[m..m + open].contains(';') {
+            continue;
+        }
+        let start = at + m + open;
+        let mut depth = 0usize;
+        for (q, c) in code[start..].char_indices() {
+            if c == '{' {
+                depth += 1;
+            } else if c == '}' {
+                depth -= 1;
+                if depth == 0 {
+                    test_ranges.push((start, start + q));
+                    break;
+                }
+            }
+        }
+    }
+    code.match_indices("\"\"")
+        .enumerate()
+        .filter(|(_, (pos, _))| !test_ranges.iter().any(|&(a, b)| *pos > a && *pos < b))
+        .filter_map(|(n, _)| strings.get(n).cloned())
+        .collect()
+}
+
+fn src_files() -> Vec<PathBuf> {
+    let mut files = Vec::new();
+    rust_files(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("src"),
+        &mut files,
+    );
+    assert!(files.len() > 50, "the source tree was not found");
+    files
+}
+
+#[test]
+fn no_function_in_src_is_longer_than_150_lines() {
+    let mut long = Vec::new();
+    for f in src_files() {
+        let text = std::fs::read_to_string(&f).unwrap();
+        for (name, line, n) in functions(&strip(&text).0) {
+            if n > MAX_FN_LINES {
+                long.push(format!("{}:{line} {name}: {n} lines", f.display()));
+            }
+        }
+    }
+    assert!(
+        long.is_empty(),
+        "functions over {MAX_FN_LINES} lines:\n{}",
+        long.join("\n")
+    );
+}
+
+#[test]
+fn the_length_check_sees_through_strings_comments_and_nested_blocks() {
+    let src = "fn a() {\n let s = \"}{\";\n // }\n /* { */\n if x { y } \n}\nfn b();\nfn c<'a>(x: &'a str) -> char { '}' }\n";
+    let f = functions(&strip(src).0);
+    assert_eq!(
+        f,
+        vec![("a".to_string(), 1, 6), ("c".to_string(), 8, 1)],
+        "{f:?}"
+    );
+}
+
+#[test]
+fn library_strings_leave_out_test_modules() {
+    let src = "fn f() { g(\"report.json\"); }\n#[cfg(test)]\nmod tests {\n fn t() { h(\"tracks.csv\"); }\n}\nfn k() { m(\"angles.csv\"); }\n";
+    assert_eq!(library_strings(src), ["report.json", "angles.csv"]);
+}
+
+#[test]
+fn every_output_file_name_is_spelled_in_one_source_file() {
+    let names_rs = Path::new(env!("CARGO_MANIFEST_DIR")).join("src/output/names.rs");
+    let (_, defined) = strip(&std::fs::read_to_string(&names_rs).unwrap());
+    let names: Vec<&String> = defined
+        .iter()
+        .filter(|s| s.contains('.') && !s.contains('{'))
+        .collect();
+    assert!(
+        names.iter().any(|n| *n == "tracks.csv") && names.len() >= 14,
+        "{names:?}"
+    );
+    let mut elsewhere = Vec::new();
+    for f in src_files().into_iter().filter(|f| *f != names_rs) {
+        for s in &library_strings(&std::fs::read_to_string(&f).unwrap()) {
+            for n in &names {
+                // the name as a file name in a literal (a path or a message)
+                let hit = s.match_indices(n.as_str()).any(|(p, _)| {
+                    let before = s[..p].chars().next_back();
+                    !before.is_some_and(|c| c.is_alphanumeric() || c == '_')
+                });
+                if hit {
+                    elsewhere.push(format!("{}: {s:?}", f.display()));
+                }
+            }
+        }
+    }
+    assert!(
+        elsewhere.is_empty(),
+        "output file names spelled outside src/output/names.rs:\n{}",
+        elsewhere.join("\n")
+    );
+}
+
+#[test]
+fn no_test_branches_on_the_build_profile() {
+    let mut files = Vec::new();
+    rust_files(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("tests"),
+        &mut files,
+    );
+    let me = Path::new(file!()).file_name().unwrap();
+    let bad: Vec<String> = files
+        .iter()
+        .filter(|f| f.file_name() != Some(me))
+        .filter(|f| {
+            let (code, _) = strip(&std::fs::read_to_string(f).unwrap());
+            code.contains("debug_assertions")
+        })
+        .map(|f| f.display().to_string())
+        .collect();
+    assert!(
+        bad.is_empty(),
+        "tests that branch on debug_assertions: {bad:?}"
+    );
+}
