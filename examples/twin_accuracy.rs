@@ -198,6 +198,7 @@ fn main() {
             p_err = p_err
                 .max(((m.predicted_hz - tm.natural_frequency_hz) / tm.natural_frequency_hz).abs());
         }
+        #[cfg_attr(not(feature = "opencv"), allow(unused_mut))]
         let mut avi_err = f64::NAN;
         #[cfg(feature = "opencv")]
         {

@@ -83,6 +83,7 @@ fn analyze_typed(
     modecap::analyze::analyze(&opts, &modecap::progress::Silent)
 }
 
+#[cfg(feature = "opencv")]
 fn report(out: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap()
 }

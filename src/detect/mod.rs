@@ -51,6 +51,21 @@ pub struct Detection {
     pub contrast: f64,
 }
 
+#[cfg(test)]
+impl Detection {
+    /// A round 20 px detection at (x, y), for unit tests.
+    pub(crate) fn at(x_px: f64, y_px: f64) -> Self {
+        Detection {
+            x_px,
+            y_px,
+            area_px: 300.0,
+            diameter_px: 20.0,
+            circularity: 1.0,
+            contrast: 100.0,
+        }
+    }
+}
+
 /// A blob that was not accepted, and why.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Rejected {

@@ -362,14 +362,7 @@ mod tests {
 
     #[test]
     fn cost_matrix_keeps_the_detections_within_reach() {
-        let det = |x: f64, y: f64| Detection {
-            x_px: x,
-            y_px: y,
-            area_px: 300.0,
-            diameter_px: 20.0,
-            circularity: 1.0,
-            contrast: 100.0,
-        };
+        let det = Detection::at;
         let dets = [
             det(0.0, 0.0),
             det(100.0, 0.0),

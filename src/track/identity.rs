@@ -473,14 +473,7 @@ mod tests {
     }
 
     fn det(x: f64, y: f64) -> Detection {
-        Detection {
-            x_px: x,
-            y_px: y,
-            area_px: 300.0,
-            diameter_px: 20.0,
-            circularity: 1.0,
-            contrast: 100.0,
-        }
+        Detection::at(x, y)
     }
 
     #[test]

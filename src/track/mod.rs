@@ -616,14 +616,7 @@ mod tests {
     use super::*;
 
     fn det(x: f64, y: f64) -> Detection {
-        Detection {
-            x_px: x,
-            y_px: y,
-            area_px: 300.0,
-            diameter_px: 20.0,
-            circularity: 1.0,
-            contrast: 100.0,
-        }
+        Detection::at(x, y)
     }
 
     fn frame(f: u64, targets: Vec<Detection>) -> FrameDetections {
