@@ -4,18 +4,26 @@
 //! The pipeline, one module per stage, data flowing one way:
 //!
 //! ```text
-//! source (frames + real timestamps)
-//!   -> detect      threshold -> label -> filter -> sub-pixel centroid   (per frame)
+//! source      frames + real timestamps (images, videos, timing)
+//!   -> detect      threshold -> label -> filter -> sub-pixel centroid   (per frame, pipeline)
 //!   -> track       warm-up -> predict -> assign -> identity -> gaps     (frame order)
+//!   -> camera      px -> m (scale, rotation, origin, lens)
 //!   -> kinematics  law of cosines -> Q, q(t)
-//!   -> modal       spectrum, decay segment, pencil + least squares, sigma, shapes
-//!   -> report      measured vs predicted (JSON, HTML, Markdown, plots)
-//! model (M, C, K, modes, sweep, decouple, simulate) is used by report and synth
-//! numeric (the one Levenberg-Marquardt solver) is used by detect, modal and model
-//! synth (simulate + render = the digital twin) -> frames + exact truth for tests
-//! camera (px <-> m, lens, checkerboard calibration) is used by track,
-//! kinematics and synth, and uses none of them
+//!      = measure   the steps above as one call: a Measurement
+//!   -> modal       segment -> lines -> start poles -> estimator -> diagnostics
+//!   -> report      measured vs predicted: the figures, JSON/HTML/Markdown, plots
+//!   -> output      every file's name and its one writer (atomic)
+//!      = analyze   measure -> identify -> rest posture -> predict -> figures -> write
+//! model    (M, C, K, modes, equilibrium, sweep, decouple, simulate): used by analyze, report, synth
+//! numeric  (the one Levenberg-Marquardt solver): used by detect, modal and model
+//! synth    (simulate + render = the digital twin) -> frames + exact truth for tests
+//! warning, error: the typed warnings and errors every stage returns
+//! batch    many recordings (manifest, shards, skipping finished ones)
 //! ```
+//!
+//! No stage imports one after it. [`output::names`], [`output::atomic`] and
+//! the twin's truth writers are leaves any stage may use; the binary
+//! (`src/main.rs`, `src/cli/`) is a thin layer over these modules.
 //!
 //! # Conventions (used everywhere)
 //!
