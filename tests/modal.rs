@@ -5,6 +5,8 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
 use modecap::modal::pencil::Pole;
 use modecap::modal::records::{read_record, Channel, ReadOptions, Record};
 use modecap::modal::shapes::mac;
@@ -15,7 +17,6 @@ use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 use rustfft::num_complex::Complex64;
 use std::f64::consts::PI;
-use std::process::Command;
 
 /// Sum of damped sinusoids on `channels` channels: `modes` = (f_hz, xi),
 /// `amp[k][c]` the amplitude of mode k on channel c (phase `phase[k]`,
@@ -314,12 +315,7 @@ fn model_simulation_frequencies_and_super_harmonic() {
 
 // ---- CLI ------------------------------------------------------------------
 
-fn modecap(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_modecap"))
-        .args(args)
-        .output()
-        .unwrap()
-}
+use common::run_modecap as modecap;
 
 fn write_csv(path: &std::path::Path, rec: &Record, sep: &str, header: &[&str], preamble: &str) {
     let mut s = String::from(preamble);
@@ -461,14 +457,10 @@ fn cli_reads_tracker_tsv_and_long_format_tracks() {
 
 #[test]
 fn real_tracker_exports_match_the_authors_periods_and_q() {
-    let dir = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../shared/real/pendulum-tracks"
-    );
-    if !std::path::Path::new(dir).is_dir() {
-        println!("skipped: {dir} is absent");
+    let Some(real) = common::real_data() else {
         return;
-    }
+    };
+    let dir = real.join("pendulum-tracks");
     // the authors' fitted periods and quality factors (shared README)
     let files = [
         ("8047", 2.421, 211.5),
@@ -485,7 +477,7 @@ fn real_tracker_exports_match_the_authors_periods_and_q() {
         time_column: None,
     };
     for (f, period, q) in files {
-        let rec = read_record(format!("{dir}/{f}.txt").as_ref(), &opts).unwrap();
+        let rec = read_record(&dir.join(format!("{f}.txt")), &opts).unwrap();
         let r = identify(&rec, &ModalOptions::default()).unwrap();
         assert_eq!(r.modes.len(), 1, "{f}: {:?}", r.modes);
         let m = &r.modes[0];
