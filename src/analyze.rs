@@ -11,7 +11,7 @@
 //! less the shift the velocity-squared terms give it at the measured
 //! amplitudes ([`crate::model::equilibrium`]).
 
-use crate::camera::CameraModel;
+use crate::camera::PlaneMap;
 use crate::error::{Error, Result};
 use crate::kinematics::angles::{JointAngles, LinkLengthCheck};
 use crate::measure::{measure, MeasureOptions, Measurement};
@@ -63,7 +63,7 @@ pub struct AnalyzeOutcome {
 /// The parts of a [`Measurement`] an analysis needs: an arm's chain seen
 /// through a calibrated camera.
 struct ArmMotion<'a> {
-    camera: &'a CameraModel,
+    camera: &'a PlaneMap,
     angles: &'a JointAngles,
     lengths: &'a LinkLengthCheck,
 }

@@ -8,7 +8,7 @@
 //! has an arm whose chain the targets make, the run's statistics and the
 //! warnings so far.
 
-use crate::camera::{CameraModel, LensModel};
+use crate::camera::{CameraModel, LensModel, PlaneMap};
 use crate::detect::label::Rect;
 use crate::detect::Detector;
 use crate::error::Result;
@@ -25,6 +25,11 @@ use crate::source::{open, SourceOptions};
 use crate::track::{Tracker, TrackerConfig, Tracks};
 use crate::warning::Warning;
 use std::path::PathBuf;
+
+/// A plane calibration whose points are off its homography by more than
+/// this (px) is reported ([`Warning::PlaneCalibrationResidual`]): a point
+/// mistyped, or not on the plane.
+pub const PLANE_RESIDUAL_WARNING_PX: f64 = 2.0;
 
 /// What to measure and how.
 #[derive(Debug, Clone, Default)]
@@ -60,10 +65,11 @@ pub struct Measurement {
     /// The mean position of the base pivot target (px), with an arm, when
     /// it was ever found.
     pub base_px: Option<[f64; 2]>,
-    /// Pixels to metres, when the rig gives a scale; the origin is
-    /// `[camera] origin_px`, else the base pivot (with an arm), else pixel
-    /// (0, 0).
-    pub camera: Option<CameraModel>,
+    /// Undistorted pixels to metres, when the rig gives a scale or a plane
+    /// calibration. With a scale the origin is `[camera] origin_px`, else
+    /// the base pivot (with an arm), else pixel (0, 0); with a plane
+    /// calibration the world is the plane coordinates of its points.
+    pub camera: Option<PlaneMap>,
     /// Joint angles and the link-length check, with an arm (without a
     /// scale, pixels serve as world units: angles need none).
     pub angles: Option<JointAngles>,
@@ -146,10 +152,19 @@ fn mean_point(it: impl Iterator<Item = [f64; 2]>) -> Option<[f64; 2]> {
 fn detect_and_track(
     rig: &Rig,
     opts: &MeasureOptions,
+    lens: Option<&LensModel>,
     progress: &dyn Progress,
 ) -> Result<(Tracks, RunStats, Vec<Warning>)> {
     let detector = Detector::from_rig(rig)?;
     let mut cfg = TrackerConfig::from_rig(rig);
+    if let Some(l) = lens {
+        // the chain checks on the plane: through the lens, then the
+        // calibration fitted on undistorted points
+        cfg.lens = Some(l.clone());
+        if let Some(PlaneMap::Homography(f)) = PlaneMap::from_rig(rig, Some(l), [0.0, 0.0])? {
+            cfg.plane = Some(f.homography);
+        }
+    }
     if opts.gate_px.is_some() {
         cfg.gate_px = opts.gate_px;
     }
@@ -190,7 +205,9 @@ fn detect_and_track(
     }
     let mut warnings = feed.skipped;
     warnings.extend(stats.notes.iter().cloned());
-    Ok((tracker.finish()?, stats, warnings))
+    let (tracks, identity) = tracker.finish_with_report()?;
+    warnings.extend(identity.warnings());
+    Ok((tracks, stats, warnings))
 }
 
 /// Measure one recording: see the module documentation.
@@ -199,7 +216,7 @@ pub fn measure(rig: &Rig, opts: &MeasureOptions, progress: &dyn Progress) -> Res
         Some(p) => Some(LensModel::load(rig.resolve(p))?),
         None => None,
     };
-    let (tracks, stats, mut warnings) = detect_and_track(rig, opts, progress)?;
+    let (tracks, stats, mut warnings) = detect_and_track(rig, opts, lens.as_ref(), progress)?;
     let counts = tracks.flag_counts();
     if counts.bridged + counts.missing > 0 {
         warnings.push(Warning::PointsBridged {
@@ -219,18 +236,44 @@ pub fn measure(rig: &Rig, opts: &MeasureOptions, progress: &dyn Progress) -> Res
         None
     };
     let origin_px = base_px.unwrap_or([0.0, 0.0]);
-    let camera = rig
-        .camera
-        .as_ref()
-        .and_then(|c| CameraModel::from_rig(c, origin_px));
+    let camera = PlaneMap::from_rig(rig, lens.as_ref(), origin_px)?;
+    if let Some(f) = camera.as_ref().and_then(|c| c.plane_fit()) {
+        if f.max_px > PLANE_RESIDUAL_WARNING_PX {
+            warnings.push(Warning::PlaneCalibrationResidual {
+                points: f.points,
+                rms_px: f.rms_px,
+                max_px: f.max_px,
+            });
+        }
+    }
     let (angles, lengths) = if with_arm {
         let rotation = rig
             .camera
             .as_ref()
             .map_or(0.0, |c| c.rotation_deg.to_radians());
-        let cam = camera.unwrap_or_else(|| CameraModel::unscaled(rotation, origin_px));
+        let cam = camera.unwrap_or_else(|| CameraModel::unscaled(rotation, origin_px).into());
         let angles = angles_from_tracks(&tracks, &cam, lens.as_ref())?;
-        let lengths = link_length_check(&tracks.frames, &chain_px, 1.0);
+        // link lengths on the plane: with a plane calibration the image
+        // lengths change with the links' direction, so they are measured in
+        // plane metres and given in pixels at the calibration's nominal scale
+        let lengths = match (cam.plane_fit(), rig.camera.as_ref()) {
+            (Some(_), Some(c)) => {
+                let s = c.nominal_scale_px_per_m().unwrap_or(1.0);
+                let plane: Vec<Vec<[f64; 2]>> = chain_px
+                    .iter()
+                    .map(|f| {
+                        f.iter()
+                            .map(|p| {
+                                let w = cam.image_to_world(*p);
+                                [s * w[0], s * w[1]]
+                            })
+                            .collect()
+                    })
+                    .collect();
+                link_length_check(&tracks.frames, &plane, 1.0)
+            }
+            _ => link_length_check(&tracks.frames, &chain_px, 1.0),
+        };
         if let Some(&first_frame) = lengths.jump_frames.first() {
             warnings.push(Warning::LinkLengthJumps {
                 frames: lengths.jump_frames.len(),

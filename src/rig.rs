@@ -49,6 +49,18 @@ pub enum Channel {
     Blue,
 }
 
+/// What a target looks like in the image, for its sub-pixel centre.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TargetShape {
+    /// A round disk (a camera square to the plane).
+    Disk,
+    /// An ellipse (a camera at an angle to the plane): its centre, moved to
+    /// the image of the disk's centre when `[camera]` has a plane
+    /// calibration.
+    Ellipse,
+}
+
 /// Threshold: automatic (background-relative) or a fixed grey level.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
 pub enum Threshold {
@@ -78,9 +90,40 @@ pub struct Camera {
     pub scale_points_px: Option<[[f64; 2]; 2]>,
     /// ... and the true distance between them.
     pub scale_distance_m: Option<f64>,
+    /// Plane calibration (a camera not square to the plane): image points,
+    /// px, of known points of the plane of motion ...
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plane_points_px: Option<Vec<[f64; 2]>>,
+    /// ... and their plane coordinates, m (x right, y up as seen from the
+    /// camera).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plane_points_m: Option<Vec<[f64; 2]>>,
 }
 
 impl Camera {
+    /// Whether `[camera]` gives a plane calibration (`plane_points_px` +
+    /// `plane_points_m`).
+    pub fn has_plane_calibration(&self) -> bool {
+        self.plane_points_px.is_some() && self.plane_points_m.is_some()
+    }
+
+    /// The image scale to size targets and links with: [`Camera::scale_px_per_m`],
+    /// else the plane calibration's local scale (square root of the area
+    /// ratio) at the centre of its plane points.
+    pub fn nominal_scale_px_per_m(&self) -> Option<f64> {
+        if let Some(s) = self.scale_px_per_m() {
+            return Some(s);
+        }
+        let m = self.plane_points_m.as_ref()?;
+        let fit = crate::camera::plane_calibration(self, None)?.ok()?;
+        let n = m.len() as f64;
+        let c = [
+            m.iter().map(|p| p[0]).sum::<f64>() / n,
+            m.iter().map(|p| p[1]).sum::<f64>() / n,
+        ];
+        Some(fit.homography.scale_px_per_m(c))
+    }
+
     /// The image scale, from `pixels_per_meter` or from two points and their
     /// distance.
     pub fn scale_px_per_m(&self) -> Option<f64> {
@@ -110,6 +153,10 @@ pub struct Targets {
     pub roi_px: Option<[u32; 4]>,
     /// Optional explicit identity order (see the tracker).
     pub order: Option<Vec<usize>>,
+    /// Disk or ellipse (default: ellipse with a `[camera]` plane
+    /// calibration, else disk).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shape: Option<TargetShape>,
 }
 
 /// The default target diameter: the thesis's 1-inch disks.
@@ -167,6 +214,8 @@ struct RawCamera {
     origin_px: Option<[f64; 2]>,
     scale_points_px: Option<[[f64; 2]; 2]>,
     scale_distance_m: Option<f64>,
+    plane_points_px: Option<Vec<[f64; 2]>>,
+    plane_points_m: Option<Vec<[f64; 2]>>,
 }
 
 #[derive(Deserialize)]
@@ -180,6 +229,7 @@ struct RawTargets {
     threshold: Option<toml::Value>,
     roi_px: Option<[i64; 4]>,
     order: Option<Vec<i64>>,
+    shape: Option<TargetShape>,
 }
 
 struct Ctx<'a> {
@@ -440,6 +490,13 @@ fn parse_camera(ctx: &Ctx, c: RawCamera) -> Result<Camera> {
             "give either pixels_per_meter or scale_points_px + scale_distance_m, not both",
         ));
     }
+    let square = [
+        ("camera.pixels_per_meter", pixels_per_meter.is_some()),
+        ("camera.scale_points_px", c.scale_points_px.is_some()),
+        ("camera.rotation_deg", c.rotation_deg.is_some()),
+        ("camera.origin_px", c.origin_px.is_some()),
+    ];
+    check_plane_points(ctx, &c.plane_points_px, &c.plane_points_m, &square)?;
     Ok(Camera {
         pixels_per_meter,
         fps,
@@ -448,7 +505,45 @@ fn parse_camera(ctx: &Ctx, c: RawCamera) -> Result<Camera> {
         origin_px: c.origin_px,
         scale_points_px: c.scale_points_px,
         scale_distance_m,
+        plane_points_px: c.plane_points_px,
+        plane_points_m: c.plane_points_m,
     })
+}
+
+/// `[camera] plane_points_px` + `plane_points_m`: both or neither, one
+/// plane point per image point, at least four, finite, fixing a
+/// homography; and then none of the square camera's keys (`square`: each
+/// key and whether it is given), which the plane coordinates replace.
+fn check_plane_points(
+    ctx: &Ctx,
+    px: &Option<Vec<[f64; 2]>>,
+    m: &Option<Vec<[f64; 2]>>,
+    square: &[(&str, bool)],
+) -> Result<()> {
+    let (px, m) = match (px, m) {
+        (None, None) => return Ok(()),
+        (Some(px), Some(m)) => (px, m),
+        _ => {
+            return Err(ctx.err(
+                "camera.plane_points_px",
+                "give both plane_points_px and plane_points_m (the same points in the image and on the plane), or neither",
+            ))
+        }
+    };
+    if let Some((key, _)) = square.iter().find(|(_, given)| *given) {
+        return Err(ctx.err(
+            *key,
+            "a plane calibration (plane_points_px + plane_points_m) fixes the scale, rotation and origin: give either it or this key, not both",
+        ));
+    }
+    use crate::camera::HomographyError as H;
+    match crate::camera::Homography::fit(px, m) {
+        Ok(_) => Ok(()),
+        Err(e @ (H::CountMismatch { .. } | H::Mirrored)) => {
+            Err(ctx.err("camera.plane_points_m", e.to_string()))
+        }
+        Err(e) => Err(ctx.err("camera.plane_points_px", e.to_string())),
+    }
 }
 
 fn parse_targets(ctx: &Ctx, t: RawTargets) -> Result<Targets> {
@@ -514,6 +609,7 @@ fn parse_targets(ctx: &Ctx, t: RawTargets) -> Result<Targets> {
         threshold,
         roi_px,
         order,
+        shape: t.shape,
     })
 }
 
@@ -602,5 +698,68 @@ mod tests {
         .unwrap();
         assert!((r.camera().unwrap().scale_px_per_m().unwrap() - 1000.0).abs() < 1e-12);
         assert!(r.arm().is_err());
+    }
+
+    const PLANE: &str = "plane_points_px = [[100.0, 400.0], [540.0, 410.0], [480.0, 90.0], [150.0, 80.0]]\nplane_points_m = [[0.0, 0.0], [0.5, 0.0], [0.5, 0.4], [0.0, 0.4]]\n";
+
+    #[test]
+    fn plane_calibration_keys() {
+        let r = rig(&format!("[camera]\nfps = 30.0\n{PLANE}")).unwrap();
+        let c = r.camera().unwrap();
+        assert!(c.has_plane_calibration());
+        assert_eq!(c.scale_px_per_m(), None);
+        let s = c.nominal_scale_px_per_m().unwrap();
+        assert!(s > 700.0 && s < 1000.0, "{s}");
+        let bad = |extra: &str, key: &str, words: &str| {
+            let e = rig(&format!("[camera]\n{extra}")).unwrap_err().to_string();
+            assert!(
+                e.contains("t.toml") && e.contains(key) && e.contains(words),
+                "{key}: {e}"
+            );
+        };
+        bad(
+            "plane_points_px = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]\n",
+            "camera.plane_points_px",
+            "give both",
+        );
+        bad(
+            &PLANE.replace("[0.0, 0.4]]", "[0.0, 0.4], [0.2, 0.2]]"),
+            "camera.plane_points_m",
+            "5 plane points",
+        );
+        bad(
+            "plane_points_px = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]\nplane_points_m = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]\n",
+            "camera.plane_points_px",
+            "at least 4",
+        );
+        bad(
+            "plane_points_px = [[0.0, 100.0], [100.0, 100.0], [200.0, 100.0], [0.0, 0.0]]\nplane_points_m = [[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [0.0, 1.0]]\n",
+            "camera.plane_points_px",
+            "degenerate",
+        );
+        bad(
+            &PLANE.replace("[0.5, 0.4], [0.0, 0.4]]", "[0.5, -0.4], [0.0, -0.4]]"),
+            "camera.plane_points_m",
+            "mirrored",
+        );
+        bad(
+            &format!("pixels_per_meter = 1000.0\n{PLANE}"),
+            "camera.pixels_per_meter",
+            "not both",
+        );
+        bad(
+            &format!("rotation_deg = 5.0\n{PLANE}"),
+            "camera.rotation_deg",
+            "not both",
+        );
+        bad(
+            &format!("origin_px = [1.0, 2.0]\n{PLANE}"),
+            "camera.origin_px",
+            "not both",
+        );
+        // the target shape
+        let r = rig("[targets]\nshape = \"ellipse\"\n").unwrap();
+        assert_eq!(r.targets.unwrap().shape, Some(TargetShape::Ellipse));
+        assert!(rig("[targets]\nshape = \"oval\"\n").is_err());
     }
 }

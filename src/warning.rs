@@ -50,6 +50,30 @@ pub enum Warning {
     },
     /// A link length jumps between frames (a bad centroid or a swap).
     LinkLengthJumps { frames: usize, first_frame: u64 },
+    /// Frames too far apart (or an arm too fast) for motion prediction:
+    /// their identities came from the chain (the fixed base pivot, the
+    /// link lengths, the chain order).
+    UnpredictableMotion {
+        frames: usize,
+        first_frame: u64,
+        /// The largest prediction miss, in first-frame target spacings.
+        max_miss_spacings: f64,
+    },
+    /// Frames where the arm's pose fits more than one chain order and the
+    /// motion was too large to tell them apart: those targets were left
+    /// unidentified (missing), not guessed.
+    AmbiguousIdentities {
+        /// How many frames.
+        count: usize,
+        /// The first of them (at most [`Warning::MAX_LISTED_FRAMES`]).
+        frames: Vec<u64>,
+    },
+    /// The plane calibration's points lie off its homography.
+    PlaneCalibrationResidual {
+        points: usize,
+        rms_px: f64,
+        max_px: f64,
+    },
 
     // ---- modal identification ----------------------------------------------
     /// A line picked on the resampled grid that the real samples do not
@@ -84,6 +108,11 @@ pub enum Warning {
 
     /// A warning read back from a written report (its text only).
     Recorded(String),
+}
+
+impl Warning {
+    /// Frame lists in warnings name at most this many frames.
+    pub const MAX_LISTED_FRAMES: usize = 20;
 }
 
 impl fmt::Display for Warning {
@@ -146,6 +175,32 @@ impl fmt::Display for Warning {
             } => write!(
                 f,
                 "a link length jumps in {frames} frame(s) (first: frame {first_frame}): a bad centroid or a swap"
+            ),
+            UnpredictableMotion {
+                frames,
+                first_frame,
+                max_miss_spacings,
+            } => write!(
+                f,
+                "in {frames} frame(s) (first: frame {first_frame}) the targets moved too far from their predicted positions (up to {max_miss_spacings:.2} target spacings) for motion prediction: frames far apart or an arm too fast; their identities come from the chain (fixed base pivot, link lengths, chain order), and gaps next to them are not interpolated"
+            ),
+            AmbiguousIdentities { count, frames } => write!(
+                f,
+                "{count} frame(s) where the arm's pose fits more than one chain order and the motion between frames is too large to tell them apart (equal links at a joint angle near +-120 deg, or a target that could be another): the targets that could be either are left unidentified (missing), not guessed; frames {}{}",
+                frames
+                    .iter()
+                    .map(|f| f.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                if *count > frames.len() { ", ..." } else { "" }
+            ),
+            PlaneCalibrationResidual {
+                points,
+                rms_px,
+                max_px,
+            } => write!(
+                f,
+                "[camera] plane calibration: its {points} points are off the fitted homography by up to {max_px:.2} px ({rms_px:.2} px RMS): a point mistyped, measured badly or not on the plane of motion"
             ),
             GapArtifact { freq_hz, amplitude } => write!(
                 f,

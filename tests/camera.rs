@@ -1,6 +1,7 @@
 //! The camera (issue 5): the image <-> world mapping with a two-point scale
 //! and a lens, and the lens calibration from rendered checkerboards
-//! (`opencv` feature).
+//! (`opencv` feature); the plane calibration of a tilted camera on the
+//! digital twin (issue 12 point 3).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -233,4 +234,191 @@ fn similarity_residual_px(pairs: &[([f64; 2], [f64; 2])]) -> f64 {
             (fit[0] - a[0]).hypot(fit[1] - a[1])
         })
         .fold(0.0, f64::max)
+}
+
+/// The thesis 2-link rig at the twin's 1000 px/m, its `[camera]` scale
+/// replaced by `keys` (None: kept).
+fn thesis_rig(keys: Option<String>) -> modecap::rig::Rig {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/calibration/thesis-2link.toml"
+    ))
+    .unwrap();
+    assert!(text.contains("pixels_per_meter = 1000.0"));
+    let text = match keys {
+        Some(k) => text.replace("pixels_per_meter = 1000.0", &k),
+        None => text,
+    };
+    modecap::rig::Rig::from_toml_str(&text, "thesis-2link.toml").unwrap()
+}
+
+fn toml_points(p: &[[f64; 2]]) -> String {
+    let v: Vec<String> = p
+        .iter()
+        .map(|q| format!("[{:?}, {:?}]", q[0], q[1]))
+        .collect();
+    format!("[{}]", v.join(", "))
+}
+
+/// `truth.csv`: (frame, target) -> px; `truth_angles.csv`: frame -> q (rad).
+type Truth = (
+    std::collections::HashMap<(u64, usize), [f64; 2]>,
+    std::collections::HashMap<u64, Vec<f64>>,
+);
+
+fn read_truth(dir: &std::path::Path) -> Truth {
+    let rows = |name: &str| -> Vec<Vec<f64>> {
+        std::fs::read_to_string(dir.join(name))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+            .collect()
+    };
+    let px = rows("truth.csv")
+        .iter()
+        .map(|v| ((v[0] as u64, v[2] as usize), [v[3], v[4]]))
+        .collect();
+    let q = rows("truth_angles.csv")
+        .iter()
+        .map(|v| (v[0] as u64, v[2..].to_vec()))
+        .collect();
+    (px, q)
+}
+
+/// What a twin run measured against its truth.
+struct TwinFigures {
+    /// Centroid RMS error (px, radial) over every target of every frame.
+    centroid_rms_px: f64,
+    /// RMS distance between the true centres and the centres of the
+    /// ellipses the disks are drawn as (0 for a square camera).
+    ellipse_centre_rms_px: f64,
+    /// Joint-angle RMS error per joint, rad.
+    angle_rms_rad: Vec<f64>,
+}
+
+/// Render the thesis arm (noise 3, blur 1, 800x600, 1 s at 29 fps) through
+/// a square or a tilted camera, measure it as a user would (the tilted one
+/// through `[camera] plane_points_px` / `plane_points_m`, the twin's
+/// calibration marks), and hold every target of every frame and every
+/// angle against the truth.
+fn twin_through(tilt: Option<modecap::synth::Tilt>, seed: u64) -> TwinFigures {
+    use modecap::camera::homography::circle_image;
+    use modecap::measure::{measure, MeasureOptions};
+    use modecap::synth::{generate, SynthSpec};
+    use modecap::track::PointFlag;
+    let dir = tempfile::tempdir().unwrap();
+    let posture = vec![20f64.to_radians(), 131.38f64.to_radians()];
+    let mut spec = SynthSpec::new(posture.clone(), vec![0.05, 0.03], 1.0, 29.0);
+    spec.width_px = 800;
+    spec.height_px = 600;
+    spec.noise_grey = 3.0;
+    spec.blur_px = 1.0;
+    spec.tilt = tilt;
+    spec.seed = seed;
+    let summary = generate(&thesis_rig(None), &spec, dir.path(), &|_, _| {}).unwrap();
+    assert_eq!(summary.targets_outside_frame, 0);
+    let rig = match &summary.plane_marks {
+        Some(m) => thesis_rig(Some(format!(
+            "plane_points_px = {}\nplane_points_m = {}",
+            toml_points(&m.points_px),
+            toml_points(&m.points_m)
+        ))),
+        None => {
+            assert!(tilt.is_none());
+            thesis_rig(None)
+        }
+    };
+    let opts = MeasureOptions {
+        input: dir.path().join("frames"),
+        threads: 2,
+        fps_override: Some(29.0),
+        ..MeasureOptions::default()
+    };
+    let m = measure(&rig, &opts, &modecap::progress::Silent).unwrap();
+    assert!(m.warnings.is_empty(), "{:?}", m.warnings);
+    let plane = m.camera.unwrap();
+    assert_eq!(plane.plane_fit().is_some(), tilt.is_some());
+    if let Some(f) = plane.plane_fit() {
+        assert!(f.points == 8 && f.rms_px < 1e-6, "{f:?}");
+    }
+    let (truth_px, truth_q) = read_truth(dir.path());
+    let tracks = &m.tracks;
+    assert_eq!(tracks.frame_count(), summary.frames_written);
+    assert_eq!(tracks.points.len(), 3);
+    let h = plane.homography();
+    let (mut se, mut se_ellipse, mut n) = (0.0, 0.0, 0usize);
+    for (t, track) in tracks.points.iter().enumerate() {
+        for (k, p) in track.iter().enumerate() {
+            let f = tracks.frames[k];
+            // every target in every frame, measured
+            assert_eq!(p.flag, PointFlag::Measured, "target {t} frame {f}");
+            let truth = truth_px[&(f, t)];
+            se += (p.x_px - truth[0]).powi(2) + (p.y_px - truth[1]).powi(2);
+            let (e, _) = circle_image(&h, h.image_to_world(truth), 0.0127).unwrap();
+            se_ellipse += (e[0] - truth[0]).powi(2) + (e[1] - truth[1]).powi(2);
+            n += 1;
+        }
+    }
+    let angles = m.angles.unwrap();
+    let angle_rms_rad = (0..2)
+        .map(|j| {
+            let se: f64 = (0..tracks.frame_count())
+                .map(|k| {
+                    let q = truth_q[&tracks.frames[k]][j];
+                    (angles.angle_rad[j][k] - posture[j] - q).powi(2)
+                })
+                .sum();
+            (se / tracks.frame_count() as f64).sqrt()
+        })
+        .collect();
+    TwinFigures {
+        centroid_rms_px: (se / n as f64).sqrt(),
+        ellipse_centre_rms_px: (se_ellipse / n as f64).sqrt(),
+        angle_rms_rad,
+    }
+}
+
+#[test]
+fn tilted_twin_every_target_every_frame_and_angles_as_accurate_as_the_square_view() {
+    use modecap::synth::Tilt;
+    let square = twin_through(None, 5);
+    let cases = [
+        (Tilt::new(30.0), "30 deg about the image x axis"),
+        (
+            Tilt {
+                tilt_deg: 45.0,
+                axis_deg: 30.0,
+                distance_m: 1.0,
+            },
+            "45 deg about an axis 30 deg from image x",
+        ),
+    ];
+    println!(
+        "square view: centroid RMS {:.4} px, angle RMS {:.2e} {:.2e} rad",
+        square.centroid_rms_px, square.angle_rms_rad[0], square.angle_rms_rad[1]
+    );
+    assert!(square.centroid_rms_px <= 0.03, "{}", square.centroid_rms_px);
+    assert!(square.ellipse_centre_rms_px < 1e-9);
+    assert!(square.angle_rms_rad.iter().all(|e| *e < 2e-4));
+    for (tilt, what) in cases {
+        let t = twin_through(Some(tilt), 5);
+        println!(
+            "tilt {what}: centroid RMS {:.4} px (the ellipses' own centres: {:.4} px off), angle RMS {:.2e} {:.2e} rad",
+            t.centroid_rms_px, t.ellipse_centre_rms_px, t.angle_rms_rad[0], t.angle_rms_rad[1]
+        );
+        // the true centre is the image of the disk's centre, which the
+        // ellipse's own centre misses by more than the target
+        assert!(
+            t.ellipse_centre_rms_px > 0.03,
+            "{}",
+            t.ellipse_centre_rms_px
+        );
+        assert!(t.centroid_rms_px <= 0.03, "{what}: {}", t.centroid_rms_px);
+        assert!(
+            t.angle_rms_rad.iter().all(|e| *e < 2e-4),
+            "{what}: {:?}",
+            t.angle_rms_rad
+        );
+    }
 }

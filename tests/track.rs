@@ -223,7 +223,8 @@ fn tracks_csv_has_the_documented_columns() {
         .all(|t| t[0].flag == PointFlag::Missing));
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("tracks.csv");
-    modecap::output::tracks::write_tracks(&p, &tracks, Some(&sc.cam), None).unwrap();
+    let plane = modecap::camera::PlaneMap::from(sc.cam);
+    modecap::output::tracks::write_tracks(&p, &tracks, Some(&plane), None).unwrap();
     let text = std::fs::read_to_string(&p).unwrap();
     let mut lines = text.lines();
     assert_eq!(

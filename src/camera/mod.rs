@@ -2,7 +2,12 @@
 //! kinematics (both use it; it uses neither).
 //!
 //! - [`CameraModel`] (here): the image <-> world similarity of the plane of
-//!   motion, from a rig's `[camera]`.
+//!   motion seen by a square camera, from a rig's `[camera]` scale.
+//! - [`homography`]: the plane calibration of a camera that is not square
+//!   to the plane (`[camera] plane_points_px` + `plane_points_m`), and the
+//!   image of a disk's centre from the ellipse it is seen as.
+//! - [`PlaneMap`] (here): either of the two, what the stages after
+//!   tracking map undistorted pixels to the world with.
 //! - [`lens`]: the [`LensModel`] (pinhole + Brown-Conrady distortion) that
 //!   undistorts centroids, read through `[camera] distortion_file`.
 //! - [`checkerboard`] (`opencv` feature): lens calibration from checkerboard
@@ -25,13 +30,138 @@
 
 #[cfg(feature = "opencv")]
 pub mod checkerboard;
+pub mod homography;
 pub mod lens;
 
+pub use homography::{Homography, HomographyError, HomographyFit};
 pub use lens::LensModel;
 
 use crate::error::{Error, Result};
-use crate::rig::Camera;
+use crate::rig::{Camera, Rig};
 use serde::Serialize;
+
+/// How undistorted image pixels map to the plane of motion: a square
+/// camera's similarity (`pixels_per_meter` or two points, `rotation_deg`,
+/// `origin_px`), or the homography of a plane calibration
+/// (`plane_points_px` + `plane_points_m`; the world is then the plane
+/// coordinates of those points).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum PlaneMap {
+    Similarity(CameraModel),
+    Homography(HomographyFit),
+}
+
+/// Anything that maps undistorted image pixels to the world (metres).
+pub trait ImageToWorld {
+    fn image_to_world(&self, p: [f64; 2]) -> [f64; 2];
+}
+
+impl ImageToWorld for CameraModel {
+    fn image_to_world(&self, p: [f64; 2]) -> [f64; 2] {
+        CameraModel::image_to_world(self, p)
+    }
+}
+
+impl ImageToWorld for Homography {
+    fn image_to_world(&self, p: [f64; 2]) -> [f64; 2] {
+        Homography::image_to_world(self, p)
+    }
+}
+
+impl ImageToWorld for PlaneMap {
+    fn image_to_world(&self, p: [f64; 2]) -> [f64; 2] {
+        PlaneMap::image_to_world(self, p)
+    }
+}
+
+impl From<CameraModel> for PlaneMap {
+    fn from(c: CameraModel) -> Self {
+        PlaneMap::Similarity(c)
+    }
+}
+
+impl PlaneMap {
+    /// Image (undistorted px) to world (m).
+    pub fn image_to_world(&self, p: [f64; 2]) -> [f64; 2] {
+        match self {
+            PlaneMap::Similarity(c) => c.image_to_world(p),
+            PlaneMap::Homography(h) => h.homography.image_to_world(p),
+        }
+    }
+
+    /// World (m) to image (undistorted px).
+    pub fn world_to_image(&self, w: [f64; 2]) -> [f64; 2] {
+        match self {
+            PlaneMap::Similarity(c) => c.world_to_image(w),
+            PlaneMap::Homography(h) => h.homography.world_to_image(w),
+        }
+    }
+
+    /// The similarity, for a square camera.
+    pub fn similarity(&self) -> Option<&CameraModel> {
+        match self {
+            PlaneMap::Similarity(c) => Some(c),
+            PlaneMap::Homography(_) => None,
+        }
+    }
+
+    /// The plane calibration's fit, for a camera that is not square.
+    pub fn plane_fit(&self) -> Option<&HomographyFit> {
+        match self {
+            PlaneMap::Similarity(_) => None,
+            PlaneMap::Homography(h) => Some(h),
+        }
+    }
+
+    /// The mapping as a homography (a similarity is one).
+    pub fn homography(&self) -> Homography {
+        match self {
+            PlaneMap::Similarity(c) => Homography::from_similarity(c),
+            PlaneMap::Homography(h) => h.homography,
+        }
+    }
+
+    /// The mapping of a rig's `[camera]`: its plane calibration (fitted on
+    /// the image points undistorted through `lens` when given), else the
+    /// similarity of [`CameraModel::from_rig`]. None when the rig gives
+    /// neither a scale nor a plane calibration.
+    pub fn from_rig(
+        rig: &Rig,
+        lens: Option<&LensModel>,
+        default_origin_px: [f64; 2],
+    ) -> Result<Option<PlaneMap>> {
+        let Some(camera) = rig.camera.as_ref() else {
+            return Ok(None);
+        };
+        match plane_calibration(camera, lens) {
+            Some(Ok(fit)) => Ok(Some(PlaneMap::Homography(fit))),
+            Some(Err(e)) => Err(Error::Rig {
+                path: rig.path.clone(),
+                key: "camera.plane_points_px".into(),
+                message: e.to_string(),
+            }),
+            None => Ok(CameraModel::from_rig(camera, default_origin_px).map(PlaneMap::Similarity)),
+        }
+    }
+}
+
+/// The homography of `[camera] plane_points_px` + `plane_points_m`, the
+/// image points undistorted through `lens` when given; None without them.
+pub fn plane_calibration(
+    camera: &Camera,
+    lens: Option<&LensModel>,
+) -> Option<std::result::Result<HomographyFit, HomographyError>> {
+    let (px, m) = (
+        camera.plane_points_px.as_ref()?,
+        camera.plane_points_m.as_ref()?,
+    );
+    let undistorted: Vec<[f64; 2]> = match lens {
+        Some(l) => px.iter().map(|p| l.undistort_px(*p)).collect(),
+        None => px.clone(),
+    };
+    Some(Homography::fit(&undistorted, m))
+}
 
 /// A similarity transform between world metres and image pixels.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

@@ -56,6 +56,21 @@ pub struct SynthArgs {
     /// none, the motion fills 80 % of the frame).
     #[arg(long)]
     pub pixels_per_meter: Option<f64>,
+    /// A camera not square to the plane: tilted by this many degrees from
+    /// the plane's normal (0-70), looking at the point the square view has
+    /// at the image centre; the top of the image is the far side. truth.json
+    /// gives the plane -> image homography and calibration marks for a
+    /// rig's `[camera] plane_points_px` / `plane_points_m`.
+    #[arg(long)]
+    pub tilt_deg: Option<f64>,
+    /// With --tilt-deg: the axis the camera turns about, degrees from the
+    /// image x axis.
+    #[arg(long, default_value_t = 0.0)]
+    pub tilt_axis_deg: f64,
+    /// With --tilt-deg: the camera's distance from the point it looks at, m
+    /// (the focal length keeps the scale there: f = scale x distance).
+    #[arg(long, default_value_t = 1.0)]
+    pub camera_distance_m: f64,
     /// Seed of everything random (noise, drops, distractors, occlusions,
     /// gradient direction): the same seed gives the same bytes.
     #[arg(long, default_value_t = 0)]
@@ -126,6 +141,11 @@ pub fn run(a: SynthArgs) -> anyhow::Result<i32> {
     spec.seed = a.seed;
     spec.scale_px_per_m = a.pixels_per_meter;
     spec.video = a.video.clone();
+    spec.tilt = a.tilt_deg.map(|t| modecap::synth::Tilt {
+        tilt_deg: t,
+        axis_deg: a.tilt_axis_deg,
+        distance_m: a.camera_distance_m,
+    });
 
     let bar = if std::io::stderr().is_terminal() {
         let b = indicatif::ProgressBar::new(0);
@@ -176,6 +196,20 @@ pub fn run(a: SynthArgs) -> anyhow::Result<i32> {
             "wrote the video {} ({})",
             v.display(),
             s.video_codec.as_deref().unwrap_or("?")
+        );
+    }
+    if let Some(marks) = &s.plane_marks {
+        let (m, px) = (&marks.points_m, &marks.points_px);
+        let list = |v: &[[f64; 2]], digits: usize| {
+            v.iter()
+                .map(|p| format!("[{:.digits$}, {:.digits$}]", p[0], p[1]))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        eprintln!(
+            "tilted camera: plane calibration marks for the rig's [camera] section:\n  plane_points_px = [{}]\n  plane_points_m = [{}]",
+            list(px, 3),
+            list(m, 6)
         );
     }
     if s.targets_outside_frame > 0 {

@@ -118,12 +118,21 @@ pub fn run(a: TrackArgs) -> anyhow::Result<i32> {
         let n = write_debug_frames(&a, &opts, tracks, dir, m.with_arm, &detector)?;
         summary.push_str(&format!("; {n} debug frames"));
     }
+    if let Some(f) = m.camera.as_ref().and_then(|c| c.plane_fit()) {
+        summary.push_str(&format!(
+            "; plane calibration: {} points, residual {:.3} px RMS ({:.3} max)",
+            f.points, f.rms_px, f.max_px
+        ));
+    }
     if !a.rec.quiet {
         eprintln!(
             "{summary} ({:.1} s) -> {}",
             started.elapsed().as_secs_f64(),
             a.rec.out.display()
         );
+    }
+    for w in &m.warnings {
+        eprintln!("warning: {w}");
     }
     Ok(0)
 }

@@ -24,7 +24,7 @@
 use crate::numeric::lm;
 use crate::rig::Polarity;
 use image::GrayImage;
-use nalgebra::{SMatrix, SVector, U8};
+use nalgebra::{SMatrix, SVector, U10, U8};
 
 /// The fitted disk.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -225,20 +225,80 @@ struct Window {
     foreign_near: [bool; SECTORS],
 }
 
+/// The initial ellipse of an ellipse fit as a metric: the elliptical
+/// radius `r_init |A0^-1 d|` of an offset d (A0 the blob's moment ellipse,
+/// scaled to the equivalent radius r_init), so that the window, its rings
+/// and sectors follow the ellipse as they follow a disk.
+#[derive(Debug, Clone, Copy)]
+struct Metric {
+    /// r_init A0^-1.
+    m: [[f64; 2]; 2],
+    /// A0 / r_init (its inverse), for the window's extent.
+    a: [[f64; 2]; 2],
+}
+
+impl Metric {
+    fn new(shape: [[f64; 2]; 2], r_init: f64) -> Option<Metric> {
+        let inv = inverse2(shape)?;
+        Some(Metric {
+            m: scale2(inv, r_init),
+            a: scale2(shape, 1.0 / r_init),
+        })
+    }
+
+    /// Half-widths in x and y of the ellipse of elliptical radius `r`.
+    fn reach_px(&self, r: f64) -> [f64; 2] {
+        let a = &self.a;
+        [r * a[0][0].hypot(a[0][1]), r * a[1][0].hypot(a[1][1])]
+    }
+}
+
+fn inverse2(a: [[f64; 2]; 2]) -> Option<[[f64; 2]; 2]> {
+    let det = a[0][0] * a[1][1] - a[0][1] * a[1][0];
+    if !(det.is_finite() && det.abs() > 1e-300) {
+        return None;
+    }
+    Some([
+        [a[1][1] / det, -a[0][1] / det],
+        [-a[1][0] / det, a[0][0] / det],
+    ])
+}
+
+fn scale2(a: [[f64; 2]; 2], k: f64) -> [[f64; 2]; 2] {
+    [[k * a[0][0], k * a[0][1]], [k * a[1][0], k * a[1][1]]]
+}
+
+/// The radius of an offset (dx, dy) and the direction its sector is taken
+/// along: Euclidean for a disk, elliptical with a [`Metric`].
+#[inline]
+fn radial(dx: f64, dy: f64, metric: Option<&Metric>) -> (f64, f64, f64) {
+    match metric {
+        None => ((dx * dx + dy * dy).sqrt(), dx, dy),
+        Some(m) => {
+            let u = m.m[0][0] * dx + m.m[0][1] * dy;
+            let v = m.m[1][0] * dx + m.m[1][1] * dy;
+            ((u * u + v * v).sqrt(), u, v)
+        }
+    }
+}
+
 /// The window of `margin` px around the requested disk and its samples.
 fn window_samples(
     img: &GrayImage,
     req: &FitRequest,
     class: &dyn Fn(u32, u32) -> PixelClass,
     margin: f64,
+    metric: Option<&Metric>,
 ) -> Window {
     let (w, h) = img.dimensions();
     let r_init = req.radius_px.max(1.5);
     let reach = r_init + margin;
-    let x0 = (req.x_px - reach).floor().max(0.0) as u32;
-    let y0 = (req.y_px - reach).floor().max(0.0) as u32;
-    let x1 = ((req.x_px + reach).ceil() as i64 + 1).clamp(0, w as i64) as u32;
-    let y1 = ((req.y_px + reach).ceil() as i64 + 1).clamp(0, h as i64) as u32;
+    // in pixels: the window holds the elliptical radius `reach` (+ 3)
+    let [ex, ey] = metric.map_or([reach, reach], |m| m.reach_px(reach + 3.0));
+    let x0 = (req.x_px - ex).floor().max(0.0) as u32;
+    let y0 = (req.y_px - ey).floor().max(0.0) as u32;
+    let x1 = ((req.x_px + ex).ceil() as i64 + 1).clamp(0, w as i64) as u32;
+    let y1 = ((req.y_px + ey).ceil() as i64 + 1).clamp(0, h as i64) as u32;
     let (ww, wh) = ((x1 - x0) as usize, (y1 - y0) as usize);
     // foreign pixels, dilated by 2 (their blurred edges are not background)
     let mut foreign = vec![false; ww * wh];
@@ -246,9 +306,7 @@ fn window_samples(
     let mut foreign_near = [false; SECTORS];
     for y in y0..y1 {
         for x in x0..x1 {
-            let dx = x as f64 - req.x_px;
-            let dy = y as f64 - req.y_px;
-            let r0 = (dx * dx + dy * dy).sqrt();
+            let (r0, dx, dy) = radial(x as f64 - req.x_px, y as f64 - req.y_px, metric);
             // only pixels that can matter: within 3 px of the samples
             if r0 > reach + 3.0 || r0 < r_init - 7.5 {
                 continue;
@@ -273,9 +331,7 @@ fn window_samples(
     let mut all = Vec::with_capacity(ww * wh);
     for y in y0..y1 {
         for x in x0..x1 {
-            let dx = x as f64 - req.x_px;
-            let dy = y as f64 - req.y_px;
-            let r0 = (dx * dx + dy * dy).sqrt();
+            let (r0, dx, dy) = radial(x as f64 - req.x_px, y as f64 - req.y_px, metric);
             // the deep interior says little about the centre: keep a ring of
             // 4.5 px inside the edge (enough for the depth)
             if r0 > reach
@@ -374,12 +430,63 @@ fn fit_disk_window(
     margin: f64,
 ) -> Result<DiskFit, FitFailure> {
     let r_init = req.radius_px.max(1.5);
+    fit_window(img, req, class, margin, None, &|used| {
+        lm_fit(used, req, r_init)
+    })
+}
+
+/// A fitted edge model, as the window fit's residual check sees it.
+trait EdgeFit: Copy {
+    /// Signed distance from (x, y) to the fitted edge, px (negative inside).
+    fn edge_distance(&self, x: f64, y: f64) -> f64;
+    /// The model's grey level at (x, y) (the local background level).
+    fn value(&self, x: f64, y: f64) -> f64;
+    fn edge_sigma(&self) -> f64;
+    fn rms(&self) -> f64;
+    fn with_usage(self, used_fraction: f64, excluded_sectors: u32) -> Self;
+}
+
+impl EdgeFit for DiskFit {
+    fn edge_distance(&self, x: f64, y: f64) -> f64 {
+        (x - self.x_px).hypot(y - self.y_px) - self.radius_px
+    }
+    fn value(&self, x: f64, y: f64) -> f64 {
+        model_value(self, x, y)
+    }
+    fn edge_sigma(&self) -> f64 {
+        self.edge_sigma_px
+    }
+    fn rms(&self) -> f64 {
+        self.rms_residual
+    }
+    fn with_usage(self, used_fraction: f64, excluded_sectors: u32) -> Self {
+        DiskFit {
+            used_fraction,
+            excluded_sectors,
+            ..self
+        }
+    }
+}
+
+/// The fit in one window: samples ([`window_samples`]), sectors touched by
+/// something else left out ([`ring_exclusions`], dilated by a sector),
+/// `fit` on the rest, then the sectors whose edge residuals stay large left
+/// out too and the fit repeated once.
+fn fit_window<F: EdgeFit>(
+    img: &GrayImage,
+    req: &FitRequest,
+    class: &dyn Fn(u32, u32) -> PixelClass,
+    margin: f64,
+    metric: Option<&Metric>,
+    fit: &dyn Fn(&[Sample]) -> Result<F, FitFailure>,
+) -> Result<F, FitFailure> {
+    let r_init = req.radius_px.max(1.5);
     let Window {
         samples: all,
         pixels: window,
         own_far,
         foreign_near,
-    } = window_samples(img, req, class, margin);
+    } = window_samples(img, req, class, margin, metric);
     let sign = polarity_sign(req.polarity);
     let (mut excluded, contrast) = ring_exclusions(&all, req, margin, &own_far, &foreign_near);
     let dilate = |ex: &[bool; SECTORS]| {
@@ -394,21 +501,17 @@ fn fit_disk_window(
     };
     let mut excl = dilate(&excluded);
     let inner = (r_init - 3.0).max(0.0);
-    let mut fit = None;
+    let mut out = None;
     for pass in 0..2 {
         let used: Vec<Sample> = all
             .iter()
             .copied()
             .filter(|s| !(excl[s.sector as usize] && s.r0 > inner))
             .collect();
-        let f = lm_fit(&used, req, r_init)?;
+        let f = fit(&used)?;
         let n_excl = excl.iter().filter(|&&e| e).count() as u32;
-        let result = DiskFit {
-            used_fraction: used.len() as f64 / window,
-            excluded_sectors: n_excl,
-            ..f
-        };
-        fit = Some(result);
+        let result = f.with_usage(used.len() as f64 / window, n_excl);
+        out = Some(result);
         if pass == 1 {
             break;
         }
@@ -416,9 +519,8 @@ fn fit_disk_window(
         let mut res_sum = [0.0f64; SECTORS];
         let mut res_n = [0u32; SECTORS];
         for s in &used {
-            let r = (s.x - result.x_px).hypot(s.y - result.y_px);
-            if (r - result.radius_px).abs() < 3.0 * result.edge_sigma_px + 1.5 {
-                let m = model_value(&result, s.x, s.y);
+            if result.edge_distance(s.x, s.y).abs() < 3.0 * result.edge_sigma() + 1.5 {
+                let m = result.value(s.x, s.y);
                 res_sum[s.sector as usize] += sign * (m - s.v);
                 res_n[s.sector as usize] += 1;
             }
@@ -430,7 +532,7 @@ fn fit_disk_window(
                 continue;
             }
             let mean = res_sum[k] / res_n[k] as f64;
-            let noise = req.noise_sigma.max(result.rms_residual) / (res_n[k] as f64).sqrt();
+            let noise = req.noise_sigma.max(result.rms()) / (res_n[k] as f64).sqrt();
             if mean > (0.03 * contrast).max(5.0 * noise) {
                 more[k] = true;
                 changed = true;
@@ -442,7 +544,7 @@ fn fit_disk_window(
         excluded = more;
         excl = dilate(&excluded);
     }
-    fit.ok_or(FitFailure::Diverged)
+    out.ok_or(FitFailure::Diverged)
 }
 
 /// Parameters: cx, cy, R, s, a, b0, bx, by (background plane about the
@@ -608,6 +710,347 @@ fn lm_fit(samples: &[Sample], req: &FitRequest, r_init: f64) -> Result<DiskFit, 
     })
 }
 
+/// The fitted ellipse (a disk seen at an angle).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct EllipseFit {
+    /// The ellipse's centre (not the image of the disk's centre under
+    /// perspective: see [`crate::camera::homography::projected_centre`]).
+    pub x_px: f64,
+    pub y_px: f64,
+    /// Semi-axis matrix A, symmetric positive definite: the edge is the
+    /// centre + A u for unit vectors u.
+    pub shape_px: [[f64; 2]; 2],
+    pub edge_sigma_px: f64,
+    pub depth: f64,
+    pub background: f64,
+    pub rms_residual: f64,
+    pub used_fraction: f64,
+    pub excluded_sectors: u32,
+    pub iterations: u32,
+}
+
+impl EllipseFit {
+    /// The radius of the disk of the same area, sqrt(a b).
+    pub fn equivalent_radius_px(&self) -> f64 {
+        let a = &self.shape_px;
+        (a[0][0] * a[1][1] - a[0][1] * a[1][0]).abs().sqrt()
+    }
+
+    /// The semi-axes, major first.
+    pub fn semi_axes_px(&self) -> (f64, f64) {
+        let a = &self.shape_px;
+        let m = 0.5 * (a[0][0] + a[1][1]);
+        let d = (0.25 * (a[0][0] - a[1][1]).powi(2) + a[0][1] * a[1][0]).sqrt();
+        (m + d, m - d)
+    }
+
+    /// The inverse shape B = A^-1 (`|B (p - centre)| = 1` on the edge).
+    fn inverse_shape(&self) -> [[f64; 2]; 2] {
+        inverse2(self.shape_px).unwrap_or([[0.0; 2]; 2])
+    }
+}
+
+/// First-order signed distance from offset d to the ellipse |B d| = 1:
+/// (rho - 1) rho / |B^2 d| with rho = |B d| (exact for a circle, good to
+/// second order in the distance for an ellipse).
+#[inline]
+fn ellipse_distance(b: &[[f64; 2]; 2], dx: f64, dy: f64) -> f64 {
+    let w = [b[0][0] * dx + b[0][1] * dy, b[1][0] * dx + b[1][1] * dy];
+    let v = [
+        b[0][0] * w[0] + b[0][1] * w[1],
+        b[1][0] * w[0] + b[1][1] * w[1],
+    ];
+    let rho = w[0].hypot(w[1]);
+    let n = v[0].hypot(v[1]);
+    if n > 1e-12 {
+        (rho - 1.0) * rho / n
+    } else {
+        -1.0 / (b[0][0].abs() + b[1][1].abs()).max(1e-12)
+    }
+}
+
+impl EdgeFit for EllipseFit {
+    fn edge_distance(&self, x: f64, y: f64) -> f64 {
+        ellipse_distance(&self.inverse_shape(), x - self.x_px, y - self.y_px)
+    }
+    fn value(&self, x: f64, y: f64) -> f64 {
+        let e =
+            0.5 * erfc(self.edge_distance(x, y) / (std::f64::consts::SQRT_2 * self.edge_sigma_px));
+        self.background * (1.0 - self.depth * e)
+    }
+    fn edge_sigma(&self) -> f64 {
+        self.edge_sigma_px
+    }
+    fn rms(&self) -> f64 {
+        self.rms_residual
+    }
+    fn with_usage(self, used_fraction: f64, excluded_sectors: u32) -> Self {
+        EllipseFit {
+            used_fraction,
+            excluded_sectors,
+            ..self
+        }
+    }
+}
+
+/// The ellipse of a uniform blob from its central second moments
+/// `(mu_xx, mu_yy, mu_xy)` (a uniform ellipse of semi-axis matrix A has
+/// covariance A^2 / 4), scaled to the equivalent radius `r_px`. None for
+/// a degenerate blob.
+pub fn moment_shape(cov: (f64, f64, f64), r_px: f64) -> Option<[[f64; 2]; 2]> {
+    let (xx, yy, xy) = cov;
+    let m = 0.5 * (xx + yy);
+    let d = (0.25 * (xx - yy).powi(2) + xy * xy).sqrt();
+    let (l1, l2) = (m + d, m - d);
+    if !(l2 > 0.0 && l1.is_finite()) {
+        return None;
+    }
+    // sqrt of the covariance: V diag(sqrt l) V^T, with V from the 2x2 eigen
+    let (s1, s2) = (l1.sqrt(), l2.sqrt());
+    let theta = 0.5 * (2.0 * xy).atan2(xx - yy);
+    let (sn, cs) = theta.sin_cos();
+    let a = [
+        [s1 * cs * cs + s2 * sn * sn, (s1 - s2) * sn * cs],
+        [(s1 - s2) * sn * cs, s1 * sn * sn + s2 * cs * cs],
+    ];
+    let k = r_px / (s1 * s2).sqrt();
+    Some(scale2(a, k))
+}
+
+/// Fit a blurred ellipse: the model of [`fit_disk`] with the distance to a
+/// circle replaced by the distance to an ellipse (first order, see
+/// [`EllipseFit`]), ten unknowns. `shape` is the initial semi-axis matrix
+/// ([`moment_shape`] of the blob). The same window, sectors and checks as
+/// [`fit_disk`], in the elliptical radius of the initial ellipse; the
+/// checks use the equivalent radius and the ellipse's bounding box, and an
+/// ellipse thinner than 1:4 is refused.
+pub fn fit_ellipse(
+    img: &GrayImage,
+    req: &FitRequest,
+    shape: [[f64; 2]; 2],
+    class: &dyn Fn(u32, u32) -> PixelClass,
+) -> Result<EllipseFit, FitFailure> {
+    let r_init = req.radius_px.max(1.5);
+    let metric = Metric::new(shape, r_init).ok_or(FitFailure::Singular)?;
+    let b0 = scale2(metric.m, 1.0 / r_init);
+    let mut last = Err(FitFailure::Inconsistent);
+    for margin in [5.0_f64.max(0.35 * r_init), 3.0] {
+        let f = fit_window(img, req, class, margin, Some(&metric), &|used| {
+            lm_fit_ellipse(used, req, r_init, b0)
+        });
+        match f {
+            Ok(f)
+                if (f.equivalent_radius_px() - r_init).abs() <= 0.2 * r_init + 1.0
+                    && ellipse_within_extent(&f, req)
+                    && f.semi_axes_px().1 >= 0.25 * f.semi_axes_px().0
+                    && f.excluded_sectors <= MAX_EXCLUDED_SECTORS =>
+            {
+                return Ok(f)
+            }
+            Ok(_) => last = Err(FitFailure::Inconsistent),
+            Err(e) => last = Err(e),
+        }
+    }
+    last
+}
+
+/// [`within_extent`] for an ellipse: its bounding box.
+fn ellipse_within_extent(f: &EllipseFit, req: &FitRequest) -> bool {
+    let Some([x0, y0, x1, y1]) = req.blob_extent_px else {
+        return true;
+    };
+    let a = &f.shape_px;
+    let (hx, hy) = (a[0][0].hypot(a[0][1]), a[1][0].hypot(a[1][1]));
+    let tol = 1.0 + 1.5 * f.edge_sigma_px;
+    f.x_px - hx >= x0 - tol
+        && f.y_px - hy >= y0 - tol
+        && f.x_px + hx <= x1 + tol
+        && f.y_px + hy <= y1 + tol
+}
+
+/// Parameters of the ellipse fit: cx, cy, b11, b12, b22 (B = A^-1), s, a,
+/// b0, bx, by.
+type P10 = SVector<f64, 10>;
+
+/// The model and its gradient at one sample (see [`eval`] for the disk).
+fn eval_ellipse(p: &P10, s: &Sample, ox: f64, oy: f64) -> (f64, [f64; 10]) {
+    let (cx, cy, b11, b12, b22) = (p[0], p[1], p[2], p[3], p[4]);
+    let (sg, a, b0, bx, by) = (p[5], p[6], p[7], p[8], p[9]);
+    let (d1, d2) = (s.x - cx, s.y - cy);
+    let w = [b11 * d1 + b12 * d2, b12 * d1 + b22 * d2];
+    let v = [b11 * w[0] + b12 * w[1], b12 * w[0] + b22 * w[1]];
+    let rho = w[0].hypot(w[1]);
+    let n = v[0].hypot(v[1]).max(1e-12);
+    let rho_s = rho.max(1e-12);
+    let delta = (rho - 1.0) * rho / n;
+    // d w / d theta and d v / d theta for theta = cx, cy, b11, b12, b22
+    let dw = [[-b11, -b12], [-b12, -b22], [d1, 0.0], [d2, d1], [0.0, d2]];
+    // dB/dtheta w for the shape parameters (0 for the centre)
+    let dbw = [
+        [0.0, 0.0],
+        [0.0, 0.0],
+        [w[0], 0.0],
+        [w[1], w[0]],
+        [0.0, w[1]],
+    ];
+    let mut ddelta = [0.0; 5];
+    for k in 0..5 {
+        let dv = [
+            b11 * dw[k][0] + b12 * dw[k][1] + dbw[k][0],
+            b12 * dw[k][0] + b22 * dw[k][1] + dbw[k][1],
+        ];
+        let drho = (w[0] * dw[k][0] + w[1] * dw[k][1]) / rho_s;
+        let dn = (v[0] * dv[0] + v[1] * dv[1]) / n;
+        ddelta[k] = ((2.0 * rho - 1.0) * drho - delta * dn) / n;
+    }
+    let k = std::f64::consts::SQRT_2 * sg;
+    let u = delta / k;
+    let (e, g) = half_erfc_and_gauss(u);
+    let de_du = -g * FRAC_1_SQRT_PI;
+    let bg = b0 + bx * (s.x - ox) + by * (s.y - oy);
+    let m = bg * (1.0 - a * e);
+    let dm_ddelta = -bg * a * de_du / k;
+    let one = 1.0 - a * e;
+    let mut grad = [0.0; 10];
+    for i in 0..5 {
+        grad[i] = dm_ddelta * ddelta[i];
+    }
+    grad[5] = bg * a * de_du * u / sg;
+    grad[6] = -bg * e;
+    grad[7] = one;
+    grad[8] = one * (s.x - ox);
+    grad[9] = one * (s.y - oy);
+    (m, grad)
+}
+
+/// The blurred-ellipse model on the window's samples.
+struct EllipseProblem<'a> {
+    samples: &'a [Sample],
+    origin: (f64, f64),
+    r_init: f64,
+}
+
+impl lm::LeastSquares<U10> for EllipseProblem<'_> {
+    type Eval = lm::NormalEquations<U10>;
+
+    fn evaluate(&self, p: &P10) -> (f64, lm::NormalEquations<U10>) {
+        let (ox, oy) = self.origin;
+        let mut jtj = SMatrix::<f64, 10, 10>::zeros();
+        let mut jtr = P10::zeros();
+        let mut c = 0.0;
+        for s in self.samples {
+            let (m, g) = eval_ellipse(p, s, ox, oy);
+            let r = s.v - m;
+            c += r * r;
+            for i in 0..10 {
+                jtr[i] += g[i] * r;
+                for j in i..10 {
+                    jtj[(i, j)] += g[i] * g[j];
+                }
+            }
+        }
+        for i in 0..10 {
+            for j in 0..i {
+                jtj[(i, j)] = jtj[(j, i)];
+            }
+        }
+        (c, lm::NormalEquations { jtj, rhs: jtr })
+    }
+
+    fn normal_equations(
+        &self,
+        _: &P10,
+        eval: lm::NormalEquations<U10>,
+    ) -> lm::NormalEquations<U10> {
+        eval
+    }
+
+    fn project(&self, q: &mut P10) {
+        q[5] = q[5].clamp(0.2, 0.5 * self.r_init + 3.0);
+    }
+
+    /// B must stay positive definite.
+    fn admissible(&self, q: &P10) -> bool {
+        q[2] > 0.0 && q[4] > 0.0 && q[2] * q[4] - q[3] * q[3] > 0.0
+    }
+
+    /// 1e-4 px in the centre and in the semi-axes (dA = -A dB A).
+    fn converged(&self, s: &lm::Step<'_, U10>) -> bool {
+        let r2 = self.r_init * self.r_init;
+        let shape = s.delta[2].abs().max(s.delta[3].abs()).max(s.delta[4].abs()) * r2;
+        s.delta[0].hypot(s.delta[1]).max(shape) < 1e-4
+    }
+}
+
+fn lm_fit_ellipse(
+    samples: &[Sample],
+    req: &FitRequest,
+    r_init: f64,
+    b_init: [[f64; 2]; 2],
+) -> Result<EllipseFit, FitFailure> {
+    if samples.len() < 40 {
+        return Err(FitFailure::TooFewPixels);
+    }
+    let (ox, oy) = (req.x_px, req.y_px);
+    let bg0 = req.background.max(1.0);
+    let inner: Vec<f64> = samples
+        .iter()
+        .filter(|s| s.r0 < (r_init - 3.0).max(0.5 * r_init))
+        .map(|s| s.v)
+        .collect();
+    let core = if inner.is_empty() {
+        samples.iter().map(|s| s.v).sum::<f64>() / samples.len() as f64
+    } else {
+        inner.iter().sum::<f64>() / inner.len() as f64
+    };
+    let a0 = 1.0 - core / bg0;
+    let p0 = P10::from_column_slice(&[
+        ox,
+        oy,
+        b_init[0][0],
+        0.5 * (b_init[0][1] + b_init[1][0]),
+        b_init[1][1],
+        1.0,
+        a0,
+        bg0,
+        0.0,
+        0.0,
+    ]);
+    let problem = EllipseProblem {
+        samples,
+        origin: (ox, oy),
+        r_init,
+    };
+    let out = lm::solve(&problem, p0, &DISK_SCHEDULE);
+    let (p, c, iterations) = (out.x, out.cost, out.iterations as u32);
+    let shape = inverse2([[p[2], p[3]], [p[3], p[4]]]).ok_or(FitFailure::Singular)?;
+    let f = EllipseFit {
+        x_px: p[0],
+        y_px: p[1],
+        shape_px: shape,
+        edge_sigma_px: p[5],
+        depth: p[6],
+        background: p[7] + p[8] * (p[0] - ox) + p[9] * (p[1] - oy),
+        rms_residual: (c / samples.len() as f64).sqrt(),
+        used_fraction: 1.0,
+        excluded_sectors: 0,
+        iterations,
+    };
+    let dist = (p[0] - ox).hypot(p[1] - oy);
+    if !p.iter().all(|v| v.is_finite())
+        || dist > 0.5 * r_init + 2.0
+        || f.semi_axes_px().0 > 2.0 * r_init + 3.0
+    {
+        return Err(FitFailure::Diverged);
+    }
+    if (p[6] <= 0.0 && req.polarity == Polarity::Dark)
+        || (p[6] >= 0.0 && req.polarity == Polarity::Light)
+    {
+        return Err(FitFailure::Singular);
+    }
+    Ok(f)
+}
+
 /// Background-subtracted grey-weighted centroid over a disk of radius
 /// `radius_px` around (x, y): weights `max(0, background - v)` for dark
 /// targets. Simple, and biased where something else dark is in the window.
@@ -746,5 +1189,115 @@ mod tests {
             fit_disk(&img, &req, &|_, _| PixelClass::Background),
             Err(FitFailure::Inconsistent)
         );
+    }
+
+    /// The ellipse model's analytic gradient against central differences.
+    #[test]
+    fn ellipse_gradient_matches_finite_differences() {
+        let p =
+            P10::from_column_slice(&[30.2, 28.7, 0.085, 0.012, 0.072, 1.1, 0.8, 190.0, 0.3, -0.2]);
+        for (x, y) in [(41.0, 30.0), (25.0, 17.0), (33.0, 40.0), (19.0, 29.0)] {
+            let s = Sample {
+                x,
+                y,
+                v: 0.0,
+                sector: 0,
+                r0: 0.0,
+            };
+            let (_, g) = eval_ellipse(&p, &s, 30.0, 29.0);
+            for i in 0..10 {
+                let h = 1e-6 * p[i].abs().max(1e-3);
+                let (mut a, mut b) = (p, p);
+                a[i] += h;
+                b[i] -= h;
+                let fd = (eval_ellipse(&a, &s, 30.0, 29.0).0 - eval_ellipse(&b, &s, 30.0, 29.0).0)
+                    / (2.0 * h);
+                let tol = 1e-5 * (1.0 + fd.abs());
+                assert!(
+                    (g[i] - fd).abs() < tol,
+                    "({x},{y}) param {i}: {} vs {fd}",
+                    g[i]
+                );
+            }
+        }
+    }
+
+    /// A blurred ellipse rendered from the model itself is recovered, the
+    /// shape included; a circle by the same fit too.
+    #[test]
+    fn recovers_an_ellipse_exactly() {
+        let (cx, cy) = (31.37, 29.61);
+        let a = [[13.1, 1.4], [1.4, 10.2]];
+        let b = inverse2(a).unwrap();
+        let img = GrayImage::from_fn(64, 60, |x, y| {
+            let d = ellipse_distance(&b, x as f64 - cx, y as f64 - cy);
+            let bg = 180.0 + 0.3 * x as f64;
+            let e = 0.5 * erfc(d / (std::f64::consts::SQRT_2 * 1.05));
+            image::Luma([(bg * (1.0 - 0.85 * e)).round() as u8])
+        });
+        let req = FitRequest {
+            x_px: 31.0,
+            y_px: 30.0,
+            radius_px: 11.5,
+            background: 190.0,
+            noise_sigma: 1.0,
+            polarity: Polarity::Dark,
+            blob_extent_px: None,
+        };
+        let shape0 = moment_shape((40.0, 28.0, 3.0), 11.5).unwrap();
+        let f = fit_ellipse(&img, &req, shape0, &|_, _| PixelClass::Background).unwrap();
+        assert!(
+            (f.x_px - cx).abs() < 0.005 && (f.y_px - cy).abs() < 0.005,
+            "{f:?}"
+        );
+        for (got, want) in f.shape_px.iter().flatten().zip(a.iter().flatten()) {
+            assert!((got - want).abs() < 0.03, "{f:?}");
+        }
+        let (ma, mi) = f.semi_axes_px();
+        assert!(ma > mi && (ma * mi).sqrt() - f.equivalent_radius_px() < 1e-9);
+        // a disk: the ellipse fit finds it round
+        let (dx, dy, rr) = (30.37, 28.81, 11.3);
+        let img = GrayImage::from_fn(64, 60, |x, y| {
+            let r = (x as f64 - dx).hypot(y as f64 - dy);
+            let e = 0.5 * erfc((r - rr) / (std::f64::consts::SQRT_2 * 1.05));
+            image::Luma([(185.0 * (1.0 - 0.85 * e)).round() as u8])
+        });
+        let req = FitRequest {
+            x_px: 30.0,
+            y_px: 29.0,
+            radius_px: 11.0,
+            ..req
+        };
+        let f = fit_ellipse(&img, &req, [[11.0, 0.0], [0.0, 11.0]], &|_, _| {
+            PixelClass::Background
+        })
+        .unwrap();
+        assert!((f.x_px - dx).abs() < 0.005 && (f.y_px - dy).abs() < 0.005);
+        let (ma, mi) = f.semi_axes_px();
+        assert!(
+            (ma - rr).abs() < 0.03 && (mi - rr).abs() < 0.03,
+            "{ma} {mi}"
+        );
+    }
+
+    #[test]
+    fn moment_shape_of_a_uniform_ellipse() {
+        // semi-axes 12 and 8 at 30 deg: covariance A^2 / 4
+        let (s, c) = 30f64.to_radians().sin_cos();
+        let (a, b) = (12.0, 8.0);
+        let xx = (a * a * c * c + b * b * s * s) / 4.0;
+        let yy = (a * a * s * s + b * b * c * c) / 4.0;
+        let xy = (a * a - b * b) * s * c / 4.0;
+        let m = moment_shape((xx, yy, xy), (a * b).sqrt()).unwrap();
+        let want = [
+            [a * c * c + b * s * s, (a - b) * s * c],
+            [(a - b) * s * c, a * s * s + b * c * c],
+        ];
+        for i in 0..2 {
+            for j in 0..2 {
+                assert!((m[i][j] - want[i][j]).abs() < 1e-9, "{m:?} {want:?}");
+            }
+        }
+        assert!(moment_shape((1.0, -1.0, 0.0), 3.0).is_none());
     }
 }

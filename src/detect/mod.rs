@@ -26,7 +26,7 @@ pub mod label;
 pub mod threshold;
 
 use crate::error::{Error, Result};
-use crate::rig::{Polarity, Rig, Threshold};
+use crate::rig::{Polarity, Rig, TargetShape, Threshold};
 use crate::source::Frame;
 use image::GrayImage;
 use label::{Blob, Rect, Run};
@@ -151,13 +151,43 @@ pub struct DetectorConfig {
     /// Use the grey-level disk fit (else the background-subtracted
     /// grey-weighted centroid).
     pub fit: bool,
+    /// Fit ellipses instead of disks (a camera at an angle to the plane;
+    /// `[targets] shape`, by default on with a `[camera]` plane calibration).
+    #[serde(skip_serializing_if = "is_false")]
+    pub ellipse: bool,
+    /// With a plane calibration: the image of the plane's horizon
+    /// (homogeneous line, px), which moves each fitted ellipse's centre to
+    /// the image of its disk's centre
+    /// ([`crate::camera::homography::projected_centre`]). Computed from
+    /// the calibration's points as given (lens distortion is not undone
+    /// here: the shift is a few hundredths of a pixel, and the lens changes
+    /// it by a fraction of that).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vanishing_line_px: Option<[f64; 3]>,
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 impl DetectorConfig {
     /// From a rig's `[targets]` and `[camera]` sections.
     pub fn from_rig(rig: &Rig) -> Result<Self> {
         let t = rig.targets_or_default();
-        let scale = rig.camera.as_ref().and_then(|c| c.scale_px_per_m());
+        let scale = rig.camera.as_ref().and_then(|c| c.nominal_scale_px_per_m());
+        let plane = rig
+            .camera
+            .as_ref()
+            .and_then(|c| crate::camera::plane_calibration(c, None))
+            .and_then(|r| r.ok());
+        let ellipse = match t.shape {
+            Some(TargetShape::Ellipse) => true,
+            Some(TargetShape::Disk) => false,
+            None => plane.is_some(),
+        };
+        let vanishing_line_px = plane
+            .filter(|_| ellipse)
+            .map(|f| f.homography.vanishing_line_px());
         let expected = t.diameter_px.or(scale.map(|s| s * t.diameter_m));
         if let Some(d) = expected {
             if !(d.is_finite() && d >= 2.0) {
@@ -180,6 +210,8 @@ impl DetectorConfig {
                 ..filter::FilterConfig::default()
             },
             fit: true,
+            ellipse,
+            vanishing_line_px,
         })
     }
 }
@@ -425,11 +457,17 @@ impl Detector {
                     Some(l) if l as usize == *i => centroid::PixelClass::Own,
                     Some(_) => centroid::PixelClass::Foreign,
                 };
-                match centroid::fit_disk(img, &req, &class) {
-                    Ok(f) => (f.x_px, f.y_px, 2.0 * f.radius_px),
-                    Err(_) => {
-                        fallbacks += 1;
-                        (cx, cy, 2.0 * r_eq)
+                if self.config.ellipse {
+                    let (x, y, d, fell_back) = self.fit_ellipse(img, &req, b, r_eq, &class);
+                    fallbacks += fell_back as usize;
+                    (x, y, d)
+                } else {
+                    match centroid::fit_disk(img, &req, &class) {
+                        Ok(f) => (f.x_px, f.y_px, 2.0 * f.radius_px),
+                        Err(_) => {
+                            fallbacks += 1;
+                            (cx, cy, 2.0 * r_eq)
+                        }
                     }
                 }
             } else {
@@ -470,6 +508,38 @@ impl Detector {
             runs,
             radii_px: radii,
         }
+    }
+}
+
+impl Detector {
+    /// The centre of an elliptical target: the fitted ellipse's (or, if
+    /// the fit fails, the blob's moment ellipse), moved to the image of the
+    /// disk's centre when the horizon is known. Returns (x, y, equivalent
+    /// diameter, whether the fit fell back to the moments).
+    fn fit_ellipse(
+        &self,
+        img: &GrayImage,
+        req: &centroid::FitRequest,
+        b: &Blob,
+        r_eq: f64,
+        class: &dyn Fn(u32, u32) -> centroid::PixelClass,
+    ) -> (f64, f64, f64, bool) {
+        let moments =
+            centroid::moment_shape(b.covariance(), r_eq).unwrap_or([[r_eq, 0.0], [0.0, r_eq]]);
+        let (c, shape, d, fell_back) = match centroid::fit_ellipse(img, req, moments, class) {
+            Ok(f) => (
+                [f.x_px, f.y_px],
+                f.shape_px,
+                2.0 * f.equivalent_radius_px(),
+                false,
+            ),
+            Err(_) => ([req.x_px, req.y_px], moments, 2.0 * r_eq, true),
+        };
+        let p = match self.config.vanishing_line_px {
+            Some(l) => crate::camera::homography::projected_centre(c, shape, l),
+            None => c,
+        };
+        (p[0], p[1], d, fell_back)
     }
 }
 

@@ -26,7 +26,7 @@
 //! assert!((a[1] - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
 //! ```
 
-use crate::camera::{CameraModel, LensModel};
+use crate::camera::{ImageToWorld, LensModel};
 use crate::error::{Error, Result};
 use crate::track::Tracks;
 use serde::Serialize;
@@ -268,10 +268,12 @@ pub fn chain_px_from_tracks(tracks: &Tracks, lens: Option<&LensModel>) -> Vec<Ve
 }
 
 /// Joint angles straight from tracks in chain order (identity 0 = base pivot):
-/// undistort, map to the world, then [`joint_angles`].
+/// undistort, map to the world (a square camera's similarity or a plane
+/// calibration's homography: the law of cosines works on plane metres),
+/// then [`joint_angles`].
 pub fn angles_from_tracks(
     tracks: &Tracks,
-    camera: &CameraModel,
+    camera: &dyn ImageToWorld,
     lens: Option<&LensModel>,
 ) -> Result<JointAngles> {
     let chain_m: Vec<Vec<[f64; 2]>> = chain_px_from_tracks(tracks, lens)

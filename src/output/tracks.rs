@@ -4,7 +4,7 @@
 //! when given.
 
 use super::atomic::write_atomic_with;
-use crate::camera::{CameraModel, LensModel};
+use crate::camera::{LensModel, PlaneMap};
 use crate::error::Result;
 use crate::track::Tracks;
 use std::io::Write;
@@ -14,7 +14,7 @@ use std::path::Path;
 pub fn write_tracks(
     path: &Path,
     tracks: &Tracks,
-    camera: Option<&CameraModel>,
+    camera: Option<&PlaneMap>,
     lens: Option<&LensModel>,
 ) -> Result<()> {
     write_atomic_with(path, |w| {

@@ -140,6 +140,35 @@ pub struct SynthSpec {
     pub palette: Palette,
     /// Draw the links (off: targets only).
     pub draw_links: bool,
+    /// A camera not square to the plane (None: square, as the thesis's).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tilt: Option<Tilt>,
+}
+
+/// A pinhole camera tilted from the plane's normal. It looks at the world
+/// point the square camera would see at the image centre (the aim point),
+/// from `distance_m` along its optical axis, with the focal length that
+/// gives the square camera's scale at that distance (f = scale x distance),
+/// turned by `tilt_deg` about an axis through the aim point at `axis_deg`
+/// from the image x axis. At `axis_deg = 0` the top of the image is the far
+/// side: lengths along the image's y axis are foreshortened by about
+/// cos(tilt), and the disks are ellipses, larger near the bottom.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Tilt {
+    pub tilt_deg: f64,
+    pub axis_deg: f64,
+    pub distance_m: f64,
+}
+
+impl Tilt {
+    /// A tilt about the image x axis at a metre.
+    pub fn new(tilt_deg: f64) -> Tilt {
+        Tilt {
+            tilt_deg,
+            axis_deg: 0.0,
+            distance_m: 1.0,
+        }
+    }
 }
 
 impl SynthSpec {
@@ -171,6 +200,7 @@ impl SynthSpec {
             scale_px_per_m: None,
             palette: Palette::default(),
             draw_links: true,
+            tilt: None,
         }
     }
 
@@ -260,6 +290,23 @@ impl SynthSpec {
                 return bad("pixels-per-meter", format!("must be positive, got {v}"));
             }
         }
+        if let Some(t) = &self.tilt {
+            if !(t.tilt_deg.is_finite() && (0.0..=70.0).contains(&t.tilt_deg)) {
+                return bad(
+                    "tilt",
+                    format!("must be 0 to 70 degrees, got {}", t.tilt_deg),
+                );
+            }
+            if !t.axis_deg.is_finite() {
+                return bad("tilt-axis", format!("must be finite, got {}", t.axis_deg));
+            }
+            if !(t.distance_m.is_finite() && t.distance_m > 0.0) {
+                return bad(
+                    "camera-distance",
+                    format!("must be positive, got {} m", t.distance_m),
+                );
+            }
+        }
         let frames = self.duration_s * self.fps;
         if frames > 10_000_000.0 {
             return bad("duration", format!("{frames:.0} frames is too many"));
@@ -306,6 +353,9 @@ pub struct SynthSummary {
     pub video: Option<PathBuf>,
     /// The fourcc the video was written with.
     pub video_codec: Option<String>,
+    /// A tilted camera: calibration marks on the plane (m) and their
+    /// images (px), for `[camera] plane_points_m` / `plane_points_px`.
+    pub plane_marks: Option<scenario::PlaneMarks>,
 }
 
 #[derive(Serialize)]
@@ -333,6 +383,15 @@ struct TruthJson<'a> {
     distractors: &'a [Distractor],
     occluders: &'a [Occluder],
     motion_blur_samples: usize,
+    /// A tilted camera: the plane -> image homography, and calibration
+    /// marks (plane points and their images) for a rig's `[camera]
+    /// plane_points_m` / `plane_points_px`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    plane_homography: Option<&'a crate::camera::Homography>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    plane_points_m: Option<&'a [[f64; 2]]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    plane_points_px: Option<&'a [[f64; 2]]>,
     video: Option<&'a Path>,
     /// The fourcc the video was written with (MJPG, avc1, mp4v).
     video_codec: Option<&'a str>,
@@ -454,6 +513,9 @@ pub fn generate(
         distractors: &sc.distractors,
         occluders: &sc.occluders,
         motion_blur_samples: 2 * sc.exposure_half_substeps + 1,
+        plane_homography: sc.projection.as_ref().map(|p| &p.homography),
+        plane_points_m: sc.plane_marks.as_ref().map(|m| m.points_m.as_slice()),
+        plane_points_px: sc.plane_marks.as_ref().map(|m| m.points_px.as_slice()),
         video: spec.video.as_deref(),
         video_codec: video_codec.as_deref(),
         spec,
@@ -472,12 +534,13 @@ pub fn generate(
         occluders: sc.occluders.clone(),
         video: spec.video.clone(),
         video_codec,
+        plane_marks: sc.plane_marks.clone(),
     })
 }
 
 /// The renderer of a scenario (its static scene precomputed).
 pub fn renderer_for(spec: &SynthSpec, sc: &Scenario) -> Renderer {
-    Renderer::new(RenderParams {
+    let r = Renderer::new(RenderParams {
         width_px: spec.width_px,
         height_px: spec.height_px,
         disk_radius_px: sc.disk_radius_px,
@@ -488,7 +551,11 @@ pub fn renderer_for(spec: &SynthSpec, sc: &Scenario) -> Renderer {
         blur_px: spec.blur_px,
         noise_grey: spec.noise_grey,
         distractors: sc.distractors.clone(),
-    })
+    });
+    match sc.projection {
+        Some(p) => r.with_projection(p),
+        None => r,
+    }
 }
 
 /// Render frame `k` of a scenario (noise seeded by the spec's seed and `k`).

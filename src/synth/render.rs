@@ -25,6 +25,21 @@
 use image::GrayImage;
 use serde::Serialize;
 
+/// A camera not square to the plane of motion: the plane -> image
+/// homography and the arm's sizes on the plane. With it the disks are
+/// drawn as the exact ellipses the circles project to (area coverage of
+/// each pixel, analytic: [`ellipse_coverage`]) and the link bars as the
+/// quadrilaterals the plane's rectangles project to; the poses stay the
+/// images of the target centres.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Projection {
+    pub homography: crate::camera::Homography,
+    /// Disk radius on the plane, m.
+    pub disk_radius_m: f64,
+    /// Half the width of a link bar on the plane, m.
+    pub link_half_width_m: f64,
+}
+
 /// Grey levels (reflectance under uniform light, 0-255) of the scene.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Palette {
@@ -350,6 +365,8 @@ pub struct Renderer {
     /// Blurred radiance of the static scene.
     static_blurred: Vec<f32>,
     kernel: Vec<f32>,
+    /// A tilted camera (None: square to the plane).
+    projection: Option<Projection>,
 }
 
 /// One pose of the arm in the image: target centres, base pivot first.
@@ -384,11 +401,40 @@ impl Renderer {
             illumination,
             static_blurred: full.data,
             kernel,
+            projection: None,
         }
+    }
+
+    /// The same scene seen by a camera not square to the plane.
+    pub fn with_projection(mut self, projection: Projection) -> Renderer {
+        self.projection = Some(projection);
+        self
     }
 
     pub fn params(&self) -> &RenderParams {
         &self.params
+    }
+
+    /// How far (px) a target's disk reaches from its centre's image, at
+    /// most, over `poses`.
+    fn disk_reach_px(&self, poses: &[&Pose]) -> f64 {
+        let Some(pr) = &self.projection else {
+            return self.params.disk_radius_px;
+        };
+        let mut reach = self.params.disk_radius_px;
+        for pose in poses {
+            for p in pose.iter() {
+                let w = pr.homography.image_to_world(*p);
+                if let Some((e, a)) =
+                    crate::camera::homography::circle_image(&pr.homography, w, pr.disk_radius_m)
+                {
+                    let ext = (e[0] - p[0]).abs().max((e[1] - p[1]).abs())
+                        + a[0][0].hypot(a[0][1]).max(a[1][0].hypot(a[1][1]));
+                    reach = reach.max(ext);
+                }
+            }
+        }
+        reach
     }
 
     /// Render the noise-free radiance (float grey levels, before noise and
@@ -406,7 +452,7 @@ impl Renderer {
         if poses.is_empty() || w == 0 || h == 0 {
             return out;
         }
-        let r_disk = self.params.disk_radius_px;
+        let r_disk = self.disk_reach_px(poses);
         let (mut xmin, mut xmax, mut ymin, mut ymax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
         for pose in poses {
             for p in pose.iter() {
@@ -536,6 +582,9 @@ impl Renderer {
     }
 
     fn paint_arm(&self, patch: &mut Patch, pose: &Pose) {
+        if let Some(pr) = &self.projection {
+            return self.paint_arm_projected(patch, pose, pr);
+        }
         let pal = &self.params.palette;
         let r = self.params.disk_radius_px;
         if self.params.draw_links {
@@ -546,6 +595,219 @@ impl Renderer {
         }
         for p in pose.iter() {
             paint_disk(patch, *p, r, pal.disk_grey);
+        }
+    }
+}
+
+impl Renderer {
+    /// [`Renderer::paint_arm`] through a tilted camera: the pose's points
+    /// back on the plane, the bars and disks drawn there and projected.
+    fn paint_arm_projected(&self, patch: &mut Patch, pose: &Pose, pr: &Projection) {
+        let pal = &self.params.palette;
+        let h = &pr.homography;
+        let world: Vec<[f64; 2]> = pose.iter().map(|p| h.image_to_world(*p)).collect();
+        if self.params.draw_links {
+            for seg in world.windows(2) {
+                let (a, b) = (seg[0], seg[1]);
+                let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+                if len.is_nan() || len <= 1e-12 {
+                    continue;
+                }
+                let nx = -(b[1] - a[1]) / len * pr.link_half_width_m;
+                let ny = (b[0] - a[0]) / len * pr.link_half_width_m;
+                let quad = [
+                    h.world_to_image([a[0] + nx, a[1] + ny]),
+                    h.world_to_image([b[0] + nx, b[1] + ny]),
+                    h.world_to_image([b[0] - nx, b[1] - ny]),
+                    h.world_to_image([a[0] - nx, a[1] - ny]),
+                ];
+                paint_quad(patch, &quad, pal.link_grey);
+            }
+        }
+        for w in &world {
+            if let Some((e, a)) = crate::camera::homography::circle_image(h, *w, pr.disk_radius_m) {
+                paint_ellipse(patch, e, a, pal.disk_grey);
+            }
+        }
+    }
+}
+
+/// Signed area of the intersection of the unit disk (centred at the origin)
+/// with the triangle (origin, a, b): positive for a counter-clockwise
+/// (a, b). Where the segment is inside the disk the triangle counts, where
+/// it is outside the disk's sector.
+fn disk_triangle_area(a: [f64; 2], b: [f64; 2]) -> f64 {
+    let cross = |p: [f64; 2], q: [f64; 2]| p[0] * q[1] - p[1] * q[0];
+    let dot = |p: [f64; 2], q: [f64; 2]| p[0] * q[0] + p[1] * q[1];
+    let sector = |p: [f64; 2], q: [f64; 2]| 0.5 * cross(p, q).atan2(dot(p, q));
+    let d = [b[0] - a[0], b[1] - a[1]];
+    let qa = dot(d, d);
+    if qa <= 0.0 {
+        return 0.0;
+    }
+    let qb = dot(a, d);
+    let qc = dot(a, a) - 1.0;
+    let disc = qb * qb - qa * qc;
+    if disc <= 0.0 {
+        return sector(a, b);
+    }
+    let sq = disc.sqrt();
+    let (t1, t2) = ((-qb - sq) / qa, (-qb + sq) / qa);
+    if t2 <= 0.0 || t1 >= 1.0 {
+        return sector(a, b);
+    }
+    let p1 = [a[0] + t1.max(0.0) * d[0], a[1] + t1.max(0.0) * d[1]];
+    let p2 = [a[0] + t2.min(1.0) * d[0], a[1] + t2.min(1.0) * d[1]];
+    sector(a, p1) + 0.5 * cross(p1, p2) + sector(p2, b)
+}
+
+/// Area of the intersection of the unit disk with a convex polygon.
+fn disk_polygon_area(poly: &[[f64; 2]]) -> f64 {
+    let n = poly.len();
+    (0..n)
+        .map(|i| disk_triangle_area(poly[i], poly[(i + 1) % n]))
+        .sum::<f64>()
+        .abs()
+}
+
+/// Area of the ellipse `centre + A u` (|u| <= 1, A symmetric positive
+/// definite) inside the pixel square centred on (`px`, `py`): exact, as
+/// the unit disk's intersection with the square mapped by A^-1 (a
+/// parallelogram), times |det A|.
+///
+/// ```
+/// use modecap::synth::render::{disk_coverage, ellipse_coverage};
+/// // a circle is the special case
+/// let (c, r) = ([0.3, -0.2], 3.7);
+/// let a = [[r, 0.0], [0.0, r]];
+/// for (x, y) in [(3.0, 0.0), (2.0, 2.0), (-4.0, 1.0), (0.0, 0.0)] {
+///     assert!((ellipse_coverage(x, y, c, a) - disk_coverage(x, y, c, r)).abs() < 1e-12);
+/// }
+/// ```
+pub fn ellipse_coverage(px: f64, py: f64, centre: [f64; 2], a: [[f64; 2]; 2]) -> f64 {
+    let det = a[0][0] * a[1][1] - a[0][1] * a[1][0];
+    if det.is_nan() || det == 0.0 {
+        return 0.0;
+    }
+    let inv = [
+        [a[1][1] / det, -a[0][1] / det],
+        [-a[1][0] / det, a[0][0] / det],
+    ];
+    let to_u = |x: f64, y: f64| {
+        let (dx, dy) = (x - centre[0], y - centre[1]);
+        [
+            inv[0][0] * dx + inv[0][1] * dy,
+            inv[1][0] * dx + inv[1][1] * dy,
+        ]
+    };
+    let corners = [
+        to_u(px - 0.5, py - 0.5),
+        to_u(px + 0.5, py - 0.5),
+        to_u(px + 0.5, py + 0.5),
+        to_u(px - 0.5, py + 0.5),
+    ];
+    if corners.iter().all(|u| u[0] * u[0] + u[1] * u[1] <= 1.0) {
+        return 1.0;
+    }
+    (det.abs() * disk_polygon_area(&corners)).clamp(0.0, 1.0)
+}
+
+/// Composite the ellipse `centre + A u` of grey `grey` over the patch with
+/// exact area coverage ([`ellipse_coverage`]).
+fn paint_ellipse(patch: &mut Patch, centre: [f64; 2], a: [[f64; 2]; 2], grey: f32) {
+    let rect = patch.rect;
+    let stride = patch.stride();
+    let (hx, hy) = (a[0][0].hypot(a[0][1]), a[1][0].hypot(a[1][1]));
+    // the smallest semi-axis bounds how far a pixel reaches in the unit
+    // disk's frame: pixels far in or out skip the exact area
+    let tr = 0.5 * (a[0][0] + a[1][1]);
+    let dd = (0.25 * (a[0][0] - a[1][1]).powi(2) + a[0][1] * a[1][0]).sqrt();
+    let b_min = tr - dd;
+    if b_min.is_nan() || b_min <= 0.0 {
+        return;
+    }
+    let det = a[0][0] * a[1][1] - a[0][1] * a[1][0];
+    let inv = [
+        [a[1][1] / det, -a[0][1] / det],
+        [-a[1][0] / det, a[0][0] / det],
+    ];
+    let half_diag = std::f64::consts::FRAC_1_SQRT_2 / b_min;
+    let x0 = ((centre[0] - hx - 1.0).floor().max(rect.x0 as f64)) as usize;
+    let x1 = ((centre[0] + hx + 2.0).ceil().min(rect.x1 as f64)).max(x0 as f64) as usize;
+    let y0 = ((centre[1] - hy - 1.0).floor().max(rect.y0 as f64)) as usize;
+    let y1 = ((centre[1] + hy + 2.0).ceil().min(rect.y1 as f64)).max(y0 as f64) as usize;
+    for y in y0..y1 {
+        let row = (y - rect.y0) * stride;
+        for x in x0..x1 {
+            let (dx, dy) = (x as f64 - centre[0], y as f64 - centre[1]);
+            let u = [
+                inv[0][0] * dx + inv[0][1] * dy,
+                inv[1][0] * dx + inv[1][1] * dy,
+            ];
+            let rho = u[0].hypot(u[1]);
+            let cov = if rho - half_diag >= 1.0 {
+                0.0
+            } else if rho + half_diag <= 1.0 {
+                1.0
+            } else {
+                ellipse_coverage(x as f64, y as f64, centre, a)
+            } as f32;
+            if cov > 0.0 {
+                let v = &mut patch.data[row + x - rect.x0];
+                *v += (grey - *v) * cov;
+            }
+        }
+    }
+}
+
+/// Composite a convex quadrilateral (corners in order) with coverage from
+/// the signed distance to its edges (a one-pixel ramp, as [`paint_bar`]).
+fn paint_quad(patch: &mut Patch, quad: &[[f64; 2]; 4], grey: f32) {
+    let rect = patch.rect;
+    let stride = patch.stride();
+    // outward normals: orient by the signed area
+    let area: f64 = (0..4)
+        .map(|i| {
+            let (p, q) = (quad[i], quad[(i + 1) % 4]);
+            p[0] * q[1] - p[1] * q[0]
+        })
+        .sum();
+    let sgn = if area >= 0.0 { 1.0 } else { -1.0 };
+    let mut edges = [[0.0f64; 3]; 4];
+    for (i, e) in edges.iter_mut().enumerate() {
+        let (p, q) = (quad[i], quad[(i + 1) % 4]);
+        let (dx, dy) = (q[0] - p[0], q[1] - p[1]);
+        let l = dx.hypot(dy);
+        if l.is_nan() || l <= 0.0 {
+            return;
+        }
+        // outward normal of a counter-clockwise polygon (y down as given)
+        let n = [sgn * dy / l, -sgn * dx / l];
+        *e = [n[0], n[1], -(n[0] * p[0] + n[1] * p[1])];
+    }
+    let (mut xmin, mut xmax, mut ymin, mut ymax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for p in quad {
+        xmin = xmin.min(p[0]);
+        xmax = xmax.max(p[0]);
+        ymin = ymin.min(p[1]);
+        ymax = ymax.max(p[1]);
+    }
+    let x0 = ((xmin - 1.0).floor().max(rect.x0 as f64)) as usize;
+    let x1 = ((xmax + 2.0).ceil().min(rect.x1 as f64)).max(x0 as f64) as usize;
+    let y0 = ((ymin - 1.0).floor().max(rect.y0 as f64)) as usize;
+    let y1 = ((ymax + 2.0).ceil().min(rect.y1 as f64)).max(y0 as f64) as usize;
+    for y in y0..y1 {
+        let row = (y - rect.y0) * stride;
+        for x in x0..x1 {
+            let sd = edges
+                .iter()
+                .map(|e| e[0] * x as f64 + e[1] * y as f64 + e[2])
+                .fold(f64::MIN, f64::max);
+            let cov = (0.5 - sd).clamp(0.0, 1.0) as f32;
+            if cov > 0.0 {
+                let v = &mut patch.data[row + x - rect.x0];
+                *v += (grey - *v) * cov;
+            }
         }
     }
 }
@@ -918,5 +1180,105 @@ mod tests {
         let max = f.iter().copied().fold(f32::MIN, f32::max);
         let min = f.iter().copied().fold(f32::MAX, f32::min);
         assert!((max - 1.15).abs() < 1e-5 && (min - 0.85).abs() < 1e-5);
+    }
+
+    #[test]
+    fn ellipse_coverage_is_exact_in_area_and_moment() {
+        let c = [0.31, -0.27];
+        let a = [[9.3, 2.1], [2.1, 6.4]];
+        let (mut sum, mut sx, mut sy) = (0.0, 0.0, 0.0);
+        for y in -16..=16 {
+            for x in -16..=16 {
+                let v = ellipse_coverage(x as f64, y as f64, c, a);
+                assert!((0.0..=1.0).contains(&v));
+                sum += v;
+                sx += v * x as f64;
+                sy += v * y as f64;
+            }
+        }
+        let area = std::f64::consts::PI * (a[0][0] * a[1][1] - a[0][1] * a[1][0]);
+        assert!((sum - area).abs() < 1e-9 * area, "{sum} vs {area}");
+        // against supersampling, pixel by pixel on the edge
+        let inv = {
+            let d = a[0][0] * a[1][1] - a[0][1] * a[1][0];
+            [[a[1][1] / d, -a[0][1] / d], [-a[1][0] / d, a[0][0] / d]]
+        };
+        for (px, py) in [(9.0, 2.0), (-3.0, 6.0), (0.0, -7.0), (-9.0, -3.0)] {
+            let n = 300;
+            let mut inside = 0;
+            for i in 0..n {
+                for j in 0..n {
+                    let x = px - 0.5 + (i as f64 + 0.5) / n as f64 - c[0];
+                    let y = py - 0.5 + (j as f64 + 0.5) / n as f64 - c[1];
+                    let u = inv[0][0] * x + inv[0][1] * y;
+                    let v = inv[1][0] * x + inv[1][1] * y;
+                    if u * u + v * v < 1.0 {
+                        inside += 1;
+                    }
+                }
+            }
+            let s = inside as f64 / (n * n) as f64;
+            let e = ellipse_coverage(px, py, c, a);
+            assert!((e - s).abs() < 0.007, "({px},{py}): {e} vs {s}");
+        }
+        // the coverage-weighted pixel centres are off the ellipse's centre
+        // by the box-sampling bias (about 1e-3 px here), the same as
+        // supersampled coverage gives
+        let n = 128;
+        let (mut ssum, mut ssx, mut ssy) = (0.0, 0.0, 0.0);
+        for y in -16..=16 {
+            for x in -16..=16 {
+                let mut inside = 0;
+                for i in 0..n {
+                    for j in 0..n {
+                        let dx = x as f64 - 0.5 + (i as f64 + 0.5) / n as f64 - c[0];
+                        let dy = y as f64 - 0.5 + (j as f64 + 0.5) / n as f64 - c[1];
+                        let u = inv[0][0] * dx + inv[0][1] * dy;
+                        let v = inv[1][0] * dx + inv[1][1] * dy;
+                        if u * u + v * v < 1.0 {
+                            inside += 1;
+                        }
+                    }
+                }
+                let s = inside as f64 / (n * n) as f64;
+                ssum += s;
+                ssx += s * x as f64;
+                ssy += s * y as f64;
+            }
+        }
+        let (bx, by) = (sx / sum - ssx / ssum, sy / sum - ssy / ssum);
+        assert!(bx.abs() < 1e-4 && by.abs() < 1e-4, "{bx} {by}");
+    }
+
+    #[test]
+    fn a_projected_disk_is_drawn_where_its_ellipse_is() {
+        use crate::camera::homography::circle_image;
+        // a similarity seen as a homography: the projected renderer draws
+        // the same disks as the square one
+        let cam = crate::camera::CameraModel {
+            scale_px_per_m: 500.0,
+            rotation_rad: 0.3,
+            origin_px: [80.0, 60.0],
+        };
+        let h = crate::camera::Homography::from_similarity(&cam);
+        let mut p = params(160, 120);
+        p.draw_links = false;
+        let square = Renderer::new(p.clone());
+        let projected = Renderer::new(p.clone()).with_projection(Projection {
+            homography: h,
+            disk_radius_m: p.disk_radius_px / 500.0,
+            link_half_width_m: 0.0,
+        });
+        let pose = [[40.3, 60.2], [90.7, 55.1]];
+        let a = square.radiance(&[&pose]);
+        let b = projected.radiance(&[&pose]);
+        let max = a
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0f32, f32::max);
+        assert!(max < 1e-3, "max difference {max}");
+        let (e, _) = circle_image(&h, h.image_to_world(pose[0]), p.disk_radius_px / 500.0).unwrap();
+        assert!((e[0] - pose[0][0]).hypot(e[1] - pose[0][1]) < 1e-9);
     }
 }

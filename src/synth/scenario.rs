@@ -1,11 +1,13 @@
 //! The scenario of a synthetic recording: what the arm does and where the
 //! camera sees it. Simulates the nonlinear model at the rig's parameters,
 //! maps every target (base pivot, joints, tip) to pixels through
-//! [`CameraModel`], picks the dropped frames and places the distractors.
+//! [`CameraModel`] (a square camera) or the homography of a tilted pinhole
+//! camera ([`tilted_homography`]), picks the dropped frames and places the
+//! distractors.
 
-use super::render::{Distractor, DistractorKind, Occluder};
-use super::SynthSpec;
-use crate::camera::CameraModel;
+use super::render::{Distractor, DistractorKind, Occluder, Projection};
+use super::{SynthSpec, Tilt};
+use crate::camera::{CameraModel, Homography};
 use crate::error::{Error, Result};
 use crate::model::inertia::joint_positions;
 use crate::model::simulate::{simulate, Response, Simulation};
@@ -44,10 +46,29 @@ pub(crate) fn stream_seed(seed: u64, stream: Stream, frame: u64) -> u64 {
     mix(mix(seed ^ mix(stream as u64)) ^ frame)
 }
 
+/// Calibration marks of a tilted twin: points of the plane (m) and their
+/// images (px), for a rig's `[camera] plane_points_m` / `plane_points_px`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct PlaneMarks {
+    pub points_m: Vec<[f64; 2]>,
+    pub points_px: Vec<[f64; 2]>,
+}
+
 /// Everything decided before rendering.
 #[derive(Debug, Clone)]
 pub struct Scenario {
+    /// The square camera (with a tilt: the one the tilted camera is turned
+    /// from; its scale holds at the aim point across the tilt axis).
     pub camera: CameraModel,
+    /// A tilted camera: the plane -> image homography and the arm's sizes
+    /// on the plane.
+    pub projection: Option<Projection>,
+    /// With a tilt: calibration marks on the plane (m) and their images
+    /// (px), the corners and edge midpoints of the motion's envelope grown
+    /// by two disk diameters.
+    pub plane_marks: Option<PlaneMarks>,
+    /// The disk radius at the square camera's scale (the tilted camera's
+    /// ellipses differ across the image).
     pub disk_radius_px: f64,
     /// The simulated response at the frame rate: sample k is frame k.
     pub response: Response,
@@ -201,11 +222,110 @@ fn camera_for(
     })
 }
 
-fn to_pixels(cam: &CameraModel, world: &[Vec<[f64; 2]>]) -> Vec<Vec<[f64; 2]>> {
+fn to_pixels(
+    project: &dyn Fn([f64; 2]) -> [f64; 2],
+    world: &[Vec<[f64; 2]>],
+) -> Vec<Vec<[f64; 2]>> {
     world
         .iter()
-        .map(|pose| pose.iter().map(|p| cam.world_to_image(*p)).collect())
+        .map(|pose| pose.iter().map(|p| project(*p)).collect())
         .collect()
+}
+
+/// Rotate `v` about the unit axis `k` by `angle` (Rodrigues).
+fn rotate(v: [f64; 3], k: [f64; 3], angle: f64) -> [f64; 3] {
+    let (s, c) = angle.sin_cos();
+    let kv = k[0] * v[0] + k[1] * v[1] + k[2] * v[2];
+    let x = [
+        k[1] * v[2] - k[2] * v[1],
+        k[2] * v[0] - k[0] * v[2],
+        k[0] * v[1] - k[1] * v[0],
+    ];
+    [
+        v[0] * c + x[0] * s + k[0] * kv * (1.0 - c),
+        v[1] * c + x[1] * s + k[1] * kv * (1.0 - c),
+        v[2] * c + x[2] * s + k[2] * kv * (1.0 - c),
+    ]
+}
+
+/// The plane -> image homography of the pinhole camera `tilt` turns from
+/// the square camera `cam` (see [`Tilt`]): principal point at the image
+/// centre, f = scale x distance, square pixels, no distortion. At zero
+/// tilt it is `cam`'s similarity.
+pub fn tilted_homography(
+    cam: &CameraModel,
+    width_px: u32,
+    height_px: u32,
+    tilt: &Tilt,
+) -> Result<Homography> {
+    let c = [
+        0.5 * (width_px as f64 - 1.0),
+        0.5 * (height_px as f64 - 1.0),
+    ];
+    let aim = cam.image_to_world(c);
+    let (sp, cp) = cam.rotation_rad.sin_cos();
+    // the square camera's axes in the world (z up, towards the camera):
+    // image x, image y (down), optical axis (down onto the plane)
+    let xc = [cp, -sp, 0.0];
+    let yc = [-sp, -cp, 0.0];
+    let zc = [0.0, 0.0, -1.0];
+    let (sa, ca) = tilt.axis_deg.to_radians().sin_cos();
+    let k = [ca * xc[0] + sa * yc[0], ca * xc[1] + sa * yc[1], 0.0];
+    let t = tilt.tilt_deg.to_radians();
+    let r = [rotate(xc, k, t), rotate(yc, k, t), rotate(zc, k, t)];
+    let d = tilt.distance_m;
+    let centre = [aim[0] - d * r[2][0], aim[1] - d * r[2][1], -d * r[2][2]];
+    let tr: Vec<f64> = r
+        .iter()
+        .map(|row| -(row[0] * centre[0] + row[1] * centre[1] + row[2] * centre[2]))
+        .collect();
+    let f = cam.scale_px_per_m * d;
+    let mut h = [[0.0; 3]; 3];
+    for j in 0..2 {
+        h[0][j] = f * r[0][j] + c[0] * r[2][j];
+        h[1][j] = f * r[1][j] + c[1] * r[2][j];
+        h[2][j] = r[2][j];
+    }
+    h[0][2] = f * tr[0] + c[0] * tr[2];
+    h[1][2] = f * tr[1] + c[1] * tr[2];
+    h[2][2] = tr[2];
+    Homography::new(h).ok_or_else(|| Error::invalid("tilt: the camera does not see the plane"))
+}
+
+/// Calibration marks for a tilted twin: the corners and edge midpoints of
+/// the world box around `world` grown by `margin_m`, and their images.
+fn plane_marks(h: &Homography, world: &[Vec<[f64; 2]>], margin_m: f64) -> PlaneMarks {
+    let mut b = [f64::MAX, f64::MIN, f64::MAX, f64::MIN];
+    for p in world.iter().flatten() {
+        b = [
+            b[0].min(p[0]),
+            b[1].max(p[0]),
+            b[2].min(p[1]),
+            b[3].max(p[1]),
+        ];
+    }
+    let (x0, x1, y0, y1) = (
+        b[0] - margin_m,
+        b[1] + margin_m,
+        b[2] - margin_m,
+        b[3] + margin_m,
+    );
+    let (xm, ym) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+    let m = vec![
+        [x0, y0],
+        [xm, y0],
+        [x1, y0],
+        [x1, ym],
+        [x1, y1],
+        [xm, y1],
+        [x0, y1],
+        [x0, ym],
+    ];
+    let points_px = m.iter().map(|w| h.world_to_image(*w)).collect();
+    PlaneMarks {
+        points_m: m,
+        points_px,
+    }
 }
 
 fn point_segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
@@ -402,6 +522,34 @@ fn place_occluders(
     Ok(out)
 }
 
+/// The tilted camera of `spec` and the arm's sizes on the plane; an error
+/// when some target would be at or behind the camera's horizon.
+fn projection_for(
+    camera: &CameraModel,
+    spec: &SynthSpec,
+    tilt: &Tilt,
+    world: &[Vec<[f64; 2]>],
+    disk_radius_px: f64,
+) -> Result<Projection> {
+    let homography = tilted_homography(camera, spec.width_px, spec.height_px, tilt)?;
+    let disk_radius_m = disk_radius_px / camera.scale_px_per_m;
+    for w in world.iter().flatten() {
+        if crate::camera::homography::circle_image(&homography, *w, disk_radius_m).is_none()
+            || homography.depth(*w) <= 0.0
+        {
+            return Err(Error::invalid(format!(
+                "tilt: at {} deg from {} m the camera sees a target at ({:.3}, {:.3}) m on or beyond its horizon; use a smaller tilt or a larger distance",
+                tilt.tilt_deg, tilt.distance_m, w[0], w[1]
+            )));
+        }
+    }
+    Ok(Projection {
+        homography,
+        disk_radius_m,
+        link_half_width_m: 0.5 * spec.palette.link_width_frac * 2.0 * disk_radius_m,
+    })
+}
+
 /// Decide everything about the recording that `spec` describes.
 pub fn build(rig: &Rig, spec: &SynthSpec) -> Result<Scenario> {
     spec.validate()?;
@@ -427,7 +575,18 @@ pub fn build(rig: &Rig, spec: &SynthSpec) -> Result<Scenario> {
         * targets
             .diameter_px
             .unwrap_or(targets.diameter_m * camera.scale_px_per_m);
-    let targets_px = to_pixels(&camera, &world);
+    let projection = match &spec.tilt {
+        Some(t) => Some(projection_for(&camera, spec, t, &world, disk_radius_px)?),
+        None => None,
+    };
+    let project = |w: [f64; 2]| match &projection {
+        Some(p) => p.homography.world_to_image(w),
+        None => camera.world_to_image(w),
+    };
+    let targets_px = to_pixels(&project, &world);
+    let plane_marks = projection
+        .as_ref()
+        .map(|p| plane_marks(&p.homography, &world, 4.0 * p.disk_radius_m));
 
     let exposure_half_substeps = (spec.motion_blur * MOTION_SUBSTEPS as f64 / 2.0).round() as usize;
     let substep_targets_px = if exposure_half_substeps > 0 || spec.interlace {
@@ -436,7 +595,7 @@ pub fn build(rig: &Rig, spec: &SynthSpec) -> Result<Scenario> {
             &simulation_for(spec, spec.fps * MOTION_SUBSTEPS as f64),
         )?;
         Some(to_pixels(
-            &camera,
+            &project,
             &world_points(arm, &spec.posture_rad, &sub),
         ))
     } else {
@@ -483,6 +642,8 @@ pub fn build(rig: &Rig, spec: &SynthSpec) -> Result<Scenario> {
 
     Ok(Scenario {
         camera,
+        projection,
+        plane_marks,
         disk_radius_px,
         response,
         targets_px,
@@ -515,5 +676,36 @@ mod tests {
         assert!((point_segment_distance([0.0, 1.0], [-1.0, 0.0], [1.0, 0.0]) - 1.0).abs() < 1e-12);
         assert!((point_segment_distance([3.0, 4.0], [0.0, 0.0], [0.0, 0.0]) - 5.0).abs() < 1e-12);
         assert!((point_segment_distance([2.0, 0.0], [-1.0, 0.0], [1.0, 0.0]) - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_tilted_camera_turns_from_the_square_one() {
+        let cam = CameraModel {
+            scale_px_per_m: 1000.0,
+            rotation_rad: 0.4,
+            origin_px: [200.0, 300.0],
+        };
+        let flat = tilted_homography(&cam, 640, 480, &Tilt::new(0.0)).unwrap();
+        for w in [[0.0, 0.0], [0.2, -0.1], [-0.15, 0.3]] {
+            let (a, b) = (cam.world_to_image(w), flat.world_to_image(w));
+            assert!((a[0] - b[0]).hypot(a[1] - b[1]) < 1e-9, "{a:?} {b:?}");
+        }
+        let t = tilted_homography(&cam, 640, 480, &Tilt::new(25.0)).unwrap();
+        // the aim point stays at the image centre
+        let aim = cam.image_to_world([319.5, 239.5]);
+        let c = t.world_to_image(aim);
+        assert!((c[0] - 319.5).abs() < 1e-9 && (c[1] - 239.5).abs() < 1e-9);
+        // the top of the image is the far side: smaller scale there
+        let top = t.image_to_world([319.5, 40.0]);
+        let bottom = t.image_to_world([319.5, 440.0]);
+        assert!(t.scale_px_per_m(top) < t.scale_px_per_m(bottom));
+        // across the tilt axis, at the aim point, lengths shrink by cos(tilt)
+        let j = t.jacobian(aim);
+        let along_y = [-(0.4f64).sin(), -(0.4f64).cos()];
+        let dy = [
+            j[0][0] * along_y[0] + j[0][1] * along_y[1],
+            j[1][0] * along_y[0] + j[1][1] * along_y[1],
+        ];
+        assert!((dy[0].hypot(dy[1]) - 1000.0 * 25f64.to_radians().cos()).abs() < 1e-6);
     }
 }

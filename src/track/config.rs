@@ -88,6 +88,30 @@ pub struct TrackerConfig {
     /// this fraction of the held-back frames after the first (rounded
     /// down). Default 0.8.
     pub warmup_persistence: f64,
+    /// With an arm and a camera not square to the plane: the plane
+    /// calibration's homography, so that the chain checks compare link
+    /// lengths on the plane (metres) rather than in the foreshortened image.
+    pub plane: Option<crate::camera::Homography>,
+    /// The lens the detections are undistorted through before `plane`.
+    pub lens: Option<crate::camera::LensModel>,
+    /// Motion prediction does not hold in a frame when a target lands
+    /// further than this many first-frame spacings (median nearest-neighbour
+    /// distance) from its constant-velocity prediction: frames far apart, or
+    /// an arm too fast. With an arm the frame's identities then come from
+    /// the chain ([`super::identity::ChainIdentity`]). Default 0.25.
+    pub unpredictable_spacings: f64,
+    /// After such a frame, this many more frames are checked against the
+    /// chain too. Default 10.
+    pub unpredictable_memory_frames: usize,
+    /// The base pivot does not move: a base target is within this many
+    /// spacings of its first position (at least `min_base_tolerance_px`).
+    /// Default 0.03.
+    pub base_tolerance_spacings: f64,
+    /// See `base_tolerance_spacings`, px. Default 3.
+    pub min_base_tolerance_px: f64,
+    /// Two chain orders whose largest relative link-length errors differ by
+    /// less than this cannot be told apart by the link lengths. Default 0.03.
+    pub chain_ambiguity_margin: f64,
 }
 
 impl Default for TrackerConfig {
@@ -117,13 +141,21 @@ impl Default for TrackerConfig {
             warmup_follow_fraction: 0.45,
             warmup_min_spacing_px: 2.0,
             warmup_persistence: 0.8,
+            plane: None,
+            lens: None,
+            unpredictable_spacings: 0.25,
+            unpredictable_memory_frames: 10,
+            base_tolerance_spacings: 0.03,
+            min_base_tolerance_px: 3.0,
+            chain_ambiguity_margin: 0.03,
         }
     }
 }
 
 impl TrackerConfig {
-    /// Settings from a rig: target count, arm link lengths, image scale and
-    /// `[targets] order`.
+    /// Settings from a rig: target count, arm link lengths, image scale,
+    /// plane calibration (fitted on the points as given; `measure` refits
+    /// it through the lens) and `[targets] order`.
     pub fn from_rig(rig: &Rig) -> Self {
         TrackerConfig {
             count: rig.expected_target_count(),
@@ -131,9 +163,42 @@ impl TrackerConfig {
                 .arm
                 .as_ref()
                 .map(|a| a.links.iter().map(|l| l.length_m).collect()),
-            scale_px_per_m: rig.camera.as_ref().and_then(|c| c.scale_px_per_m()),
+            scale_px_per_m: rig.camera.as_ref().and_then(|c| c.nominal_scale_px_per_m()),
             order: rig.targets.as_ref().and_then(|t| t.order.clone()),
+            plane: rig
+                .camera
+                .as_ref()
+                .and_then(|c| crate::camera::plane_calibration(c, None))
+                .and_then(|r| r.ok())
+                .map(|f| f.homography),
             ..TrackerConfig::default()
+        }
+    }
+
+    /// Detections in the units the chain checks use: plane metres with a
+    /// plane calibration (undistorted through `lens` first), else pixels;
+    /// and the scale from metres to those units (1 on the plane, the image
+    /// scale if known, else None: fitted).
+    pub fn chain_points(&self, px: &[[f64; 2]]) -> (Vec<[f64; 2]>, Option<f64>) {
+        match &self.plane {
+            Some(h) => (
+                px.iter()
+                    .map(|p| {
+                        let u = self.lens.as_ref().map_or(*p, |l| l.undistort_px(*p));
+                        h.image_to_world(u)
+                    })
+                    .collect(),
+                Some(1.0),
+            ),
+            None => (px.to_vec(), self.scale_px_per_m),
+        }
+    }
+
+    /// Pixels per chain unit (for tolerances given in pixels).
+    pub fn px_per_chain_unit(&self) -> f64 {
+        match &self.plane {
+            Some(_) => self.scale_px_per_m.unwrap_or(1.0),
+            None => 1.0,
         }
     }
 }

@@ -23,6 +23,19 @@ use super::{PointFlag, TrackPoint};
 /// measured: interpolated between the measurements around it when they are
 /// at most `memory_frames + 1` frame numbers apart, else missing.
 pub fn bridge_gaps(track: &mut [TrackPoint], frames: &[u64], memory_frames: u64) {
+    bridge_gaps_within(track, frames, memory_frames, &[]);
+}
+
+/// [`bridge_gaps`], except across a frame k with `breaks[k]` (motion
+/// prediction did not hold into it: an interpolation there would be a
+/// guess); a gap holding one stays missing. `breaks` may be shorter than
+/// the track (no breaks beyond it).
+pub fn bridge_gaps_within(
+    track: &mut [TrackPoint],
+    frames: &[u64],
+    memory_frames: u64,
+    breaks: &[bool],
+) {
     let measured: Vec<usize> = (0..frames.len())
         .filter(|&k| track[k].flag == PointFlag::Measured)
         .collect();
@@ -33,7 +46,10 @@ pub fn bridge_gaps(track: &mut [TrackPoint], frames: &[u64], memory_frames: u64)
     }
     for w in measured.windows(2) {
         let (a, b) = (w[0], w[1]);
-        if b == a + 1 || frames[b] - frames[a] > memory_frames + 1 {
+        if b == a + 1
+            || frames[b] - frames[a] > memory_frames + 1
+            || (a + 1..=b).any(|k| breaks.get(k).copied().unwrap_or(false))
+        {
             continue;
         }
         let (pa, pb) = (track[a], track[b]);
@@ -91,5 +107,17 @@ mod tests {
         );
         assert!((t[2].x_px - 2.0).abs() < 1e-12 && (t[3].y_px + 3.0).abs() < 1e-12);
         assert!(t[0].x_px.is_nan() && t[9].y_px.is_nan());
+    }
+
+    #[test]
+    fn no_bridge_across_an_unpredictable_frame() {
+        let gap = TrackPoint::missing();
+        let mut t = vec![measured(0.0), gap, measured(2.0), gap, measured(4.0)];
+        let frames: Vec<u64> = (0..5).collect();
+        // motion prediction failed into frame 3: the gap 2..4 stays missing
+        let breaks = [false, false, false, true, false];
+        bridge_gaps_within(&mut t, &frames, 60, &breaks);
+        assert_eq!(t[1].flag, PointFlag::Interpolated);
+        assert_eq!(t[3].flag, PointFlag::Missing);
     }
 }

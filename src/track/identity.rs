@@ -21,7 +21,19 @@
 //!   persist through the warm-up frames, the ones that make the chain;
 //! - **rigid links** ([`first_frame_links`], [`enforce_links`]): a matched
 //!   pair of linked targets whose distance is off its first-frame length
-//!   holds a wrong detection, which is left unmatched.
+//!   holds a wrong detection, which is left unmatched;
+//! - **identities without motion prediction** ([`ChainIdentity`]): when
+//!   frames are far apart (snapshots a second apart) or the arm moves a
+//!   good part of a link between frames, a target lands far from its
+//!   prediction; each such frame is then named by what does not change:
+//!   the base pivot stays where it was, the links keep their lengths, the
+//!   chain its order. A frame whose pose fits two chain orders (equal links
+//!   at a joint angle near +-120 deg) is reported, its undecidable targets
+//!   left unidentified.
+//!
+//! With a plane calibration (`TrackerConfig::plane`) the link lengths are
+//! compared on the plane, in metres; otherwise in pixels, through the image
+//! scale when known.
 //!
 //! ```
 //! use modecap::track::identity::reading_order;
@@ -43,12 +55,14 @@ pub const EXHAUSTIVE_CHAIN_MAX_LINKS: usize = 7;
 /// beyond this many orderings.
 pub const MAX_CHAIN_ORDERINGS: f64 = 200_000.0;
 
-/// A rigid link between two tracker slots and its first-frame length, px.
+/// A rigid link between two tracker slots and its first-frame length, in
+/// the chain's units ([`TrackerConfig::chain_points`]: px, or plane metres
+/// with a plane calibration).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Link {
     pub a: usize,
     pub b: usize,
-    pub length_px: f64,
+    pub length: f64,
 }
 
 /// Indices of `points` (px, y down) in reading order.
@@ -254,8 +268,9 @@ fn best_chain_subset_order(
 pub fn fits_the_chain(detections: &[Detection], cfg: &TrackerConfig) -> bool {
     match &cfg.link_lengths_m {
         Some(l) if l.len() + 1 == detections.len() => {
-            let p: Vec<[f64; 2]> = detections.iter().map(|t| [t.x_px, t.y_px]).collect();
-            chain_fit_error(&p, l, cfg.scale_px_per_m).is_none_or(|e| e < cfg.chain_fit_tolerance)
+            let px: Vec<[f64; 2]> = detections.iter().map(|t| [t.x_px, t.y_px]).collect();
+            let (p, scale) = cfg.chain_points(&px);
+            chain_fit_error(&p, l, scale).is_none_or(|e| e < cfg.chain_fit_tolerance)
         }
         _ => true,
     }
@@ -272,7 +287,8 @@ pub fn choose_chain(
 ) -> Option<Vec<usize>> {
     let l = cfg.link_lengths_m.as_ref()?;
     if l.len() + 1 == want && persistent_px.len() > want {
-        best_chain_subset(persistent_px, l, cfg.scale_px_per_m)
+        let (p, scale) = cfg.chain_points(persistent_px);
+        best_chain_subset(&p, l, scale)
     } else {
         None
     }
@@ -286,13 +302,14 @@ pub fn first_frame_links(slot_px: &[[f64; 2]], cfg: &TrackerConfig) -> Vec<Link>
     let mut links = Vec::new();
     if let Some(l) = &cfg.link_lengths_m {
         if l.len() + 1 == slot_px.len() {
-            if let Some(o) = best_chain_order(slot_px, l, cfg.scale_px_per_m) {
+            let (p, scale) = cfg.chain_points(slot_px);
+            if let Some(o) = best_chain_order(&p, l, scale) {
                 for w in o.windows(2) {
-                    let (a, b) = (slot_px[w[0]], slot_px[w[1]]);
+                    let (a, b) = (p[w[0]], p[w[1]]);
                     links.push(Link {
                         a: w[0],
                         b: w[1],
-                        length_px: (a[0] - b[0]).hypot(a[1] - b[1]),
+                        length: (a[0] - b[0]).hypot(a[1] - b[1]),
                     });
                 }
             }
@@ -319,18 +336,17 @@ pub fn enforce_links(
     if links.is_empty() {
         return;
     }
+    let px: Vec<[f64; 2]> = detections.iter().map(|d| [d.x_px, d.y_px]).collect();
+    let (pts, _) = cfg.chain_points(&px);
+    let tol_units = cfg.link_tolerance_px / cfg.px_per_chain_unit();
     loop {
         let mut broken = vec![0usize; a.len()];
         for link in links {
-            let (i, j, len) = (link.a, link.b, link.length_px);
+            let (i, j, len) = (link.a, link.b, link.length);
             if let (Some(ai), Some(aj)) = (a[i], a[j]) {
-                let (p, q) = (
-                    &detections[cost.candidates[ai]],
-                    &detections[cost.candidates[aj]],
-                );
-                let d = (p.x_px - q.x_px).hypot(p.y_px - q.y_px);
-                if (d - len).abs() > (cfg.link_tolerance_fraction * len).max(cfg.link_tolerance_px)
-                {
+                let (p, q) = (pts[cost.candidates[ai]], pts[cost.candidates[aj]]);
+                let d = (p[0] - q[0]).hypot(p[1] - q[1]);
+                if (d - len).abs() > (cfg.link_tolerance_fraction * len).max(tol_units) {
                     broken[i] += 1;
                     broken[j] += 1;
                 }
@@ -345,6 +361,606 @@ pub fn enforce_links(
             Some(i) => a[i] = None,
             None => return,
         }
+    }
+}
+
+/// Identities from the chain when motion prediction does not hold: frames
+/// far apart (snapshots a second apart) or an arm that moves a good part of
+/// a link between frames, so that a target lands far from its prediction.
+///
+/// What does not change names the targets instead: the **base pivot**
+/// stays where it was in the first frame (within
+/// `base_tolerance_spacings`), the **links** keep their lengths (within
+/// `chain_fit_tolerance`), and the **chain order** runs from the base to
+/// the tip. Among the detections, the base is the one at the base's place,
+/// and the joints and the tip follow by the link lengths; every order of
+/// them is tried. When two orders fit within `chain_ambiguity_margin` of
+/// each other (equal links at a joint angle near +-120 deg: the joint and
+/// the tip are interchangeable), the targets on which they differ are left
+/// unidentified in that frame and the frame is reported, never guessed.
+///
+/// Which slot is the base (with equal first and last links either end of
+/// the first frame's chain could be) is settled by the same rule: the end
+/// still found at its first place while the other is not. Until a frame
+/// needs the chain, nothing here changes the motion tracker's result: smooth
+/// footage is tracked exactly as without it.
+#[derive(Debug, Clone)]
+pub struct ChainIdentity {
+    links_m: Vec<f64>,
+    /// Metres to chain units, fixed at the first frame.
+    scale: f64,
+    /// The candidate identity maps: `maps[m][k]` is the slot of chain
+    /// position k (0 = base pivot, then the joints, the tip last).
+    maps: Vec<Vec<usize>>,
+    /// The base slot, once settled.
+    base: Option<usize>,
+    /// Each slot's first position, px.
+    first_px: Vec<[f64; 2]>,
+    base_tol_px: f64,
+    spacing_px: f64,
+    /// The first frame (index) named by the chain.
+    started: Option<usize>,
+    /// Slots whose identity before frame index `unverified_before` rested
+    /// on a guess (the first frame's chain fitted more than one order).
+    unverified: Vec<usize>,
+    unverified_before: Option<usize>,
+    last_unpredictable: Option<usize>,
+    /// Frame indices where motion prediction did not hold.
+    pub unpredictable: Vec<usize>,
+    /// The largest prediction miss, spacings.
+    pub max_miss_spacings: f64,
+    /// Frame indices where some targets were left unidentified, and which
+    /// slots.
+    pub ambiguous: Vec<(usize, Vec<usize>)>,
+}
+
+/// Every chain order of `points` that starts at `base` (an index, or any
+/// point when None) and fits `links_m` at `scale` within `accept` (largest
+/// relative link-length error), with its error; None when the search is
+/// too large (more than [`MAX_CHAIN_ORDERINGS`]).
+pub fn fitting_chains(
+    points: &[[f64; 2]],
+    links_m: &[f64],
+    scale: f64,
+    base: Option<usize>,
+    accept: f64,
+) -> Option<Vec<(f64, Vec<usize>)>> {
+    let m = links_m.len() + 1;
+    let k = points.len();
+    if k < m {
+        return Some(Vec::new());
+    }
+    let mut work: f64 = if base.is_some() { 1.0 } else { k as f64 };
+    for i in 1..m {
+        work *= (k - i) as f64;
+    }
+    if work > MAX_CHAIN_ORDERINGS {
+        return None;
+    }
+    let mut out = Vec::new();
+    let mut cur = Vec::with_capacity(m);
+    let mut used = vec![false; k];
+    let starts: Vec<usize> = match base {
+        Some(b) => vec![b],
+        None => (0..k).collect(),
+    };
+    for b in starts {
+        used[b] = true;
+        cur.push(b);
+        grow(
+            points, links_m, scale, accept, &mut cur, &mut used, &mut out,
+        );
+        cur.pop();
+        used[b] = false;
+    }
+    Some(out)
+}
+
+/// Depth-first extension of a partial chain, pruned as soon as a link is
+/// off by more than `accept`.
+fn grow(
+    points: &[[f64; 2]],
+    l: &[f64],
+    scale: f64,
+    accept: f64,
+    cur: &mut Vec<usize>,
+    used: &mut Vec<bool>,
+    out: &mut Vec<(f64, Vec<usize>)>,
+) {
+    let depth = cur.len();
+    if depth == l.len() + 1 {
+        let d = chain_distances(points, cur);
+        let e = d
+            .iter()
+            .zip(l)
+            .map(|(d, l)| ((d / scale - l) / l).abs())
+            .fold(0.0, f64::max);
+        out.push((e, cur.clone()));
+        return;
+    }
+    let last = points[cur[depth - 1]];
+    let want = l[depth - 1];
+    for i in 0..points.len() {
+        if used[i] {
+            continue;
+        }
+        let d = (points[i][0] - last[0]).hypot(points[i][1] - last[1]);
+        if ((d / scale - want) / want).abs() > accept {
+            continue;
+        }
+        used[i] = true;
+        cur.push(i);
+        grow(points, l, scale, accept, cur, used, out);
+        cur.pop();
+        used[i] = false;
+    }
+}
+
+/// The fitting chains within `margin` of the best one.
+fn best_within(mut fits: Vec<(f64, Vec<usize>)>, margin: f64) -> Vec<Vec<usize>> {
+    let best = fits.iter().map(|f| f.0).fold(f64::INFINITY, f64::min);
+    fits.retain(|f| f.0 <= best + margin);
+    fits.into_iter().map(|f| f.1).collect()
+}
+
+/// What the motion tracker made of a frame, for [`ChainIdentity::review`].
+pub struct FrameView<'a> {
+    /// Index of the frame among those received.
+    pub index: usize,
+    pub detections: &'a [Detection],
+    /// The detections in chain units ([`TrackerConfig::chain_points`]).
+    pub chain_pts: &'a [[f64; 2]],
+    /// The slots' constant-velocity predictions, px.
+    pub predicted_px: &'a [[f64; 2]],
+    /// Whether each slot was measured in the frame before: only those
+    /// predictions say whether motion prediction holds (a target back from
+    /// a gap is predicted from an old velocity).
+    pub fresh: &'a [bool],
+}
+
+impl ChainIdentity {
+    /// The chain identity of a tracker whose slots start at `slot_px` (in
+    /// first-frame reading order). None without an arm of
+    /// `slot_px.len() - 1` links, or when the first frame fits no chain.
+    pub fn new(slot_px: &[[f64; 2]], spacing_px: f64, cfg: &TrackerConfig) -> Option<Self> {
+        let l = cfg.link_lengths_m.as_ref()?;
+        if l.len() + 1 != slot_px.len() || !(spacing_px.is_finite() && spacing_px > 0.0) {
+            return None;
+        }
+        let (p, scale) = cfg.chain_points(slot_px);
+        let scale = match scale {
+            Some(s) => s,
+            None => {
+                let o = best_chain_order(&p, l, None)?;
+                chain_scale(&chain_distances(&p, &o), l, None)
+            }
+        };
+        let maps = match &cfg.order {
+            Some(o) => vec![apply_order(&(0..slot_px.len()).collect::<Vec<_>>(), o).ok()?],
+            None => {
+                let fits = fitting_chains(&p, l, scale, None, cfg.chain_fit_tolerance)?;
+                best_within(fits, cfg.chain_ambiguity_margin)
+            }
+        };
+        if maps.is_empty() {
+            return None;
+        }
+        let base = (maps.len() == 1).then(|| maps[0][0]);
+        Some(ChainIdentity {
+            links_m: l.clone(),
+            scale,
+            maps,
+            base,
+            first_px: slot_px.to_vec(),
+            base_tol_px: (cfg.base_tolerance_spacings * spacing_px).max(cfg.min_base_tolerance_px),
+            spacing_px,
+            started: None,
+            unverified: Vec::new(),
+            unverified_before: None,
+            last_unpredictable: None,
+            unpredictable: Vec::new(),
+            max_miss_spacings: 0.0,
+            ambiguous: Vec::new(),
+        })
+    }
+
+    /// The slot of each chain position, once the chain has named some
+    /// frame and the map is settled.
+    pub fn identities(&self) -> Option<&[usize]> {
+        (self.started.is_some() && self.maps.len() == 1).then(|| self.maps[0].as_slice())
+    }
+
+    /// Whether motion prediction failed within the last
+    /// `unpredictable_memory_frames` frames before `index`.
+    pub fn recently_unpredictable(&self, index: usize, cfg: &TrackerConfig) -> bool {
+        self.last_unpredictable
+            .is_some_and(|u| index <= u + cfg.unpredictable_memory_frames)
+    }
+
+    /// Slots whose points before a frame index are unverified (see
+    /// [`ChainIdentity::review`]), with that index.
+    pub fn unverified(&self) -> Option<(usize, &[usize])> {
+        match self.unverified_before {
+            Some(k) if !self.unverified.is_empty() => Some((k, &self.unverified)),
+            _ => None,
+        }
+    }
+
+    /// The detection nearest to `p` (px) within the base tolerance.
+    fn at_place(&self, detections: &[Detection], p: [f64; 2]) -> Option<usize> {
+        detections
+            .iter()
+            .enumerate()
+            .map(|(j, d)| (j, (d.x_px - p[0]).hypot(d.y_px - p[1])))
+            .filter(|(_, e)| *e <= self.base_tol_px)
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(j, _)| j)
+    }
+
+    /// The largest distance (spacings) of a chosen detection from its
+    /// slot's prediction, over the slots measured in the frame before.
+    fn miss(&self, chosen: &[Option<usize>], f: &FrameView) -> f64 {
+        chosen
+            .iter()
+            .enumerate()
+            .filter_map(|(i, c)| c.map(|j| (i, j)))
+            .filter(|&(i, _)| f.fresh.get(i).copied().unwrap_or(false))
+            .map(|(i, j)| {
+                let (d, p) = (&f.detections[j], f.predicted_px[i]);
+                (d.x_px - p[0]).hypot(d.y_px - p[1]) / self.spacing_px
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// Review the motion tracker's choice for one frame (`chosen[slot]`: a
+    /// detection index) and replace it by the chain's where motion
+    /// prediction does not hold. See the type's documentation.
+    pub fn review(&mut self, chosen: &mut [Option<usize>], f: &FrameView, cfg: &TrackerConfig) {
+        let k = f.index;
+        let complete = chosen.iter().all(|c| c.is_some());
+        let mut miss = self.miss(chosen, f);
+        let fast = miss > cfg.unpredictable_spacings || self.recently_unpredictable(k, cfg);
+        if complete && !fast && self.maps.len() > 1 {
+            self.keep_fitting_maps(chosen, f, cfg);
+        }
+        if self.base.is_none() {
+            self.settle_base_by_place(f.detections);
+        }
+        let bases: Vec<usize> = self.maps.iter().map(|m| m[0]).collect();
+        // every moving target missed at once: the arm jumped, or all of it
+        // is hidden; only a full chain with its base in place tells which
+        let all_moving_missed = chosen
+            .iter()
+            .enumerate()
+            .all(|(i, c)| c.is_none() || bases.contains(&i));
+        let ambiguous_before = self.ambiguous.len();
+        if fast || (!complete && all_moving_missed) {
+            match self.name_by_chain(f, cfg, fast) {
+                Some(named) => {
+                    chosen.copy_from_slice(&named);
+                    self.started.get_or_insert(k);
+                    miss = miss.max(self.miss(chosen, f));
+                }
+                None if fast => {
+                    // nothing to check the motion's guess against
+                    chosen.iter_mut().for_each(|c| *c = None);
+                    self.ambiguous.push((k, (0..chosen.len()).collect()));
+                }
+                None => {}
+            }
+        }
+        self.drop_moved_bases(chosen, f.detections);
+        let ambiguous_now = self.ambiguous.len() > ambiguous_before;
+        if miss > cfg.unpredictable_spacings || ambiguous_now {
+            self.unpredictable.push(k);
+            self.last_unpredictable = Some(k);
+            self.max_miss_spacings = self.max_miss_spacings.max(miss);
+        }
+    }
+
+    /// Keep the maps whose chain fits a frame where every slot is matched.
+    fn keep_fitting_maps(&mut self, chosen: &[Option<usize>], f: &FrameView, cfg: &TrackerConfig) {
+        let pts: Vec<[f64; 2]> = chosen
+            .iter()
+            .map(|c| c.map_or([f64::NAN; 2], |j| f.chain_pts[j]))
+            .collect();
+        let errs: Vec<f64> = self
+            .maps
+            .iter()
+            .map(|m| {
+                chain_distances(&pts, m)
+                    .iter()
+                    .zip(&self.links_m)
+                    .map(|(d, l)| ((d / self.scale - l) / l).abs())
+                    .fold(0.0, f64::max)
+            })
+            .collect();
+        let best = errs.iter().cloned().fold(f64::INFINITY, f64::min);
+        if !best.is_finite() {
+            return;
+        }
+        let limit = (best + cfg.chain_ambiguity_margin).min(cfg.chain_fit_tolerance.max(best));
+        let mut i = 0;
+        self.maps.retain(|_| {
+            i += 1;
+            errs[i - 1] <= limit
+        });
+        self.settle_base_if_agreed();
+    }
+
+    fn settle_base_if_agreed(&mut self) {
+        if let Some(first) = self.maps.first() {
+            let b = first[0];
+            if self.maps.iter().all(|m| m[0] == b) {
+                self.base = Some(b);
+            }
+        }
+    }
+
+    /// The base is the end still found at its first place while the other
+    /// ends are not.
+    fn settle_base_by_place(&mut self, detections: &[Detection]) {
+        let mut ends: Vec<usize> = self.maps.iter().map(|m| m[0]).collect();
+        ends.sort_unstable();
+        ends.dedup();
+        let present: Vec<usize> = ends
+            .iter()
+            .copied()
+            .filter(|&b| self.at_place(detections, self.first_px[b]).is_some())
+            .collect();
+        if ends.len() > 1 && present.len() == 1 {
+            let b = present[0];
+            self.maps.retain(|m| m[0] == b);
+            self.base = Some(b);
+        }
+    }
+
+    /// A base candidate measured away from its first place is no base.
+    fn drop_moved_bases(&mut self, chosen: &[Option<usize>], detections: &[Detection]) {
+        if self.maps.len() < 2 {
+            return;
+        }
+        let tol = self.base_tol_px;
+        let first = &self.first_px;
+        let kept: Vec<Vec<usize>> = self
+            .maps
+            .iter()
+            .filter(|m| {
+                chosen[m[0]].is_none_or(|j| {
+                    let d = &detections[j];
+                    (d.x_px - first[m[0]][0]).hypot(d.y_px - first[m[0]][1]) <= tol
+                })
+            })
+            .cloned()
+            .collect();
+        if !kept.is_empty() {
+            self.maps = kept;
+            self.settle_base_if_agreed();
+        }
+    }
+
+    /// Name the frame's detections by the chain: for each candidate base
+    /// found at its place, the orders of the other detections that fit the
+    /// links; then per slot the detection every fitting order agrees on
+    /// (None where they differ: reported). With `partial`, when no full
+    /// chain is seen, the longest chain from the base that is (a hidden
+    /// tip). None when no chain with its base in place is seen.
+    fn name_by_chain(
+        &mut self,
+        f: &FrameView,
+        cfg: &TrackerConfig,
+        partial: bool,
+    ) -> Option<Vec<Option<usize>>> {
+        let n = self.first_px.len();
+        let mut bases: Vec<usize> = self.maps.iter().map(|m| m[0]).collect();
+        bases.sort_unstable();
+        bases.dedup();
+        let placed: Vec<(usize, usize)> = bases
+            .iter()
+            .filter_map(|&b| {
+                self.at_place(f.detections, self.first_px[b])
+                    .map(|j| (b, j))
+            })
+            .collect();
+        let lowest = if partial { 1 } else { self.links_m.len() };
+        let mut options: Vec<(usize, Vec<Vec<usize>>)> = Vec::new();
+        for links in (lowest..=self.links_m.len()).rev() {
+            for &(b, bj) in &placed {
+                let fits = fitting_chains(
+                    f.chain_pts,
+                    &self.links_m[..links],
+                    self.scale,
+                    Some(bj),
+                    cfg.chain_fit_tolerance,
+                )?;
+                if !fits.is_empty() {
+                    options.push((b, best_within(fits, cfg.chain_ambiguity_margin)));
+                }
+            }
+            if !options.is_empty() {
+                break;
+            }
+        }
+        if options.is_empty() {
+            return None;
+        }
+        if options.len() == 1 {
+            self.settle_map(options[0].0, f.index);
+        }
+        let mut slot_options: Vec<Vec<Option<usize>>> = Vec::new();
+        for (b, orders) in &options {
+            for m in self.maps.iter().filter(|m| m[0] == *b) {
+                for o in orders {
+                    let mut v = vec![None; n];
+                    for (pos, &det) in o.iter().enumerate() {
+                        v[m[pos]] = Some(det);
+                    }
+                    if !slot_options.contains(&v) {
+                        slot_options.push(v);
+                    }
+                }
+            }
+        }
+        let first = slot_options.first()?.clone();
+        let mut out = first.clone();
+        let mut undecided = Vec::new();
+        for (slot, o) in out.iter_mut().enumerate() {
+            if slot_options.iter().any(|v| v[slot] != first[slot]) {
+                *o = None;
+                undecided.push(slot);
+            }
+        }
+        if !undecided.is_empty() {
+            self.ambiguous.push((f.index, undecided));
+        }
+        Some(out)
+    }
+
+    /// The chain names frame `index` from base slot `b`: the base is
+    /// settled, and of the maps from it one is kept. The others (the first
+    /// frame fitted several orders from this base) are the same chain under
+    /// other slot names: the points the slots where they differ carried
+    /// before this frame are unverified.
+    fn settle_map(&mut self, b: usize, index: usize) {
+        self.maps.retain(|m| m[0] == b);
+        self.base = Some(b);
+        if self.maps.len() > 1 {
+            let keep = self.maps[0].clone();
+            for m in &self.maps[1..] {
+                for (x, y) in keep.iter().zip(m) {
+                    if x != y && !self.unverified.contains(x) {
+                        self.unverified.push(*x);
+                    }
+                }
+            }
+            self.maps.truncate(1);
+            self.unverified_before = Some(index);
+        }
+    }
+}
+
+/// What the link lengths' constancy says about a smoothly tracked chain
+/// ([`settle_by_constancy`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Constancy {
+    /// The order of the mean positions has no rival: keep it.
+    Kept,
+    /// Another order from the same base keeps its link lengths steadier.
+    Changed(Vec<usize>),
+    /// Rival orders keep their lengths equally steady: the targets cannot
+    /// be told apart.
+    Undecided,
+}
+
+/// The chain order `ids` (slot of each position, base first) of a smoothly
+/// tracked recording comes from the slots' mean positions. Where another
+/// order from the same base fits those as well (within
+/// `chain_ambiguity_margin`: equal links at a mean joint angle near +-120
+/// deg), the one whose link lengths stay steadiest over the frames is the
+/// chain (a rigid link keeps its length; the distance between two targets
+/// it does not join changes as the joint between them moves): `positions`
+/// are the slots' measured positions per frame (px, None where not
+/// measured).
+pub fn settle_by_constancy(
+    ids: &[usize],
+    mean_px: &[[f64; 2]],
+    positions: &[Vec<Option<[f64; 2]>>],
+    cfg: &TrackerConfig,
+) -> Constancy {
+    let Some(l) = cfg.link_lengths_m.as_ref() else {
+        return Constancy::Kept;
+    };
+    if cfg.order.is_some() || l.len() + 1 != ids.len() || ids.len() != mean_px.len() {
+        return Constancy::Kept;
+    }
+    let (pts, scale) = cfg.chain_points(mean_px);
+    let scale = scale.unwrap_or_else(|| chain_scale(&chain_distances(&pts, ids), l, None));
+    let Some(fits) = fitting_chains(&pts, l, scale, Some(ids[0]), cfg.chain_fit_tolerance) else {
+        return Constancy::Kept;
+    };
+    let rivals = best_within(fits, cfg.chain_ambiguity_margin);
+    if rivals.len() < 2 {
+        return Constancy::Kept;
+    }
+    // relative variance of each order's link lengths over the frames
+    let frames: Vec<Vec<[f64; 2]>> = positions
+        .iter()
+        .filter(|row| row.iter().all(|p| p.is_some()))
+        .map(|row| {
+            let px: Vec<[f64; 2]> = row.iter().map(|p| p.unwrap_or([f64::NAN; 2])).collect();
+            cfg.chain_points(&px).0
+        })
+        .collect();
+    if frames.len() < 2 {
+        return Constancy::Undecided;
+    }
+    let mut scored: Vec<(f64, &Vec<usize>)> = rivals
+        .iter()
+        .map(|o| {
+            let mut v = 0.0;
+            for (i, li) in l.iter().enumerate() {
+                let d: Vec<f64> = frames
+                    .iter()
+                    .map(|p| {
+                        let (a, b) = (p[o[i]], p[o[i + 1]]);
+                        (a[0] - b[0]).hypot(a[1] - b[1]) / scale / li
+                    })
+                    .collect();
+                let m = d.iter().sum::<f64>() / d.len() as f64;
+                v += d.iter().map(|x| (x - m).powi(2)).sum::<f64>() / d.len() as f64;
+            }
+            (v, o)
+        })
+        .collect();
+    scored.sort_by(|a, b| a.0.total_cmp(&b.0));
+    // clearly steadier: a quarter of the rival's variance, and above the
+    // noise (a relative length variance of 1e-8 is 0.03 px on 300 px)
+    if scored[1].0 > 4.0 * scored[0].0 && scored[1].0 > 1e-8 {
+        if scored[0].1.as_slice() == ids {
+            Constancy::Kept
+        } else {
+            Constancy::Changed(scored[0].1.clone())
+        }
+    } else {
+        Constancy::Undecided
+    }
+}
+
+/// What [`ChainIdentity`] found in a whole recording.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct IdentityReport {
+    /// Frames (numbers) where motion prediction did not hold.
+    pub unpredictable_frames: Vec<u64>,
+    /// The largest prediction miss, first-frame spacings.
+    pub max_miss_spacings: f64,
+    /// Frames (numbers) with targets left unidentified.
+    pub ambiguous_frames: Vec<u64>,
+}
+
+impl IdentityReport {
+    /// The report as warnings (none for smooth footage).
+    pub fn warnings(&self) -> Vec<crate::warning::Warning> {
+        use crate::warning::Warning;
+        let mut w = Vec::new();
+        if let Some(&first_frame) = self.unpredictable_frames.first() {
+            w.push(Warning::UnpredictableMotion {
+                frames: self.unpredictable_frames.len(),
+                first_frame,
+                max_miss_spacings: self.max_miss_spacings,
+            });
+        }
+        if !self.ambiguous_frames.is_empty() {
+            w.push(Warning::AmbiguousIdentities {
+                count: self.ambiguous_frames.len(),
+                frames: self
+                    .ambiguous_frames
+                    .iter()
+                    .take(crate::warning::Warning::MAX_LISTED_FRAMES)
+                    .copied()
+                    .collect(),
+            });
+        }
+        w
     }
 }
 
@@ -494,7 +1110,7 @@ mod tests {
         assert_eq!(links.len(), 2);
         assert!(links
             .iter()
-            .any(|l| (l.a.min(l.b), l.a.max(l.b)) == (1, 2) && l.length_px == 300.0));
+            .any(|l| (l.a.min(l.b), l.a.max(l.b)) == (1, 2) && l.length == 300.0));
         // slot 2 is matched to a blob 42 px off: both its links break, so it
         // is left unmatched
         let dets = [det(300.0, 200.0), det(0.0, 0.0), det(330.0, 30.0)];
@@ -532,5 +1148,90 @@ mod tests {
             apply_order(&reading, &[0, 1, 2, 3, 5]),
             Err(TrackError::OrderIndex { index: 5 })
         ));
+    }
+
+    #[test]
+    fn fitting_chains_from_a_fixed_base() {
+        // equal links, joint angle 120 deg: joint and tip interchangeable
+        let l = [0.3, 0.3];
+        let a = 60f64.to_radians();
+        let eq = [[0.0, 0.0], [300.0, 0.0], [300.0 * a.cos(), 300.0 * a.sin()]];
+        let fits = fitting_chains(&eq, &l, 1000.0, Some(0), 0.1).unwrap();
+        assert_eq!(best_within(fits, 0.03).len(), 2);
+        // at 131 deg the other order is 18 % off: one chain
+        let b = 49f64.to_radians();
+        let p = [
+            [0.0, 0.0],
+            [300.0, 0.0],
+            [300.0 - 300.0 * b.cos(), 300.0 * b.sin()],
+        ];
+        let fits = fitting_chains(&p, &l, 1000.0, Some(0), 0.1).unwrap();
+        assert_eq!(best_within(fits, 0.03), vec![vec![0, 1, 2]]);
+        // from any base, the chain and its reversal
+        let fits = fitting_chains(&p, &l, 1000.0, None, 0.1).unwrap();
+        assert_eq!(best_within(fits, 0.03).len(), 2);
+        // too few points: none
+        assert!(fitting_chains(&p[..2], &l, 1000.0, None, 0.1)
+            .unwrap()
+            .is_empty());
+    }
+
+    #[test]
+    fn constancy_tells_the_joint_from_the_tip() {
+        let cfg = TrackerConfig {
+            link_lengths_m: Some(vec![0.3, 0.3]),
+            scale_px_per_m: Some(1000.0),
+            ..TrackerConfig::default()
+        };
+        // a joint angle vibrating about 120 deg: slot 1 the joint, 2 the tip
+        let frames: Vec<Vec<Option<[f64; 2]>>> = (0..50)
+            .map(|k| {
+                let q1 = 0.2 * (k as f64 * 0.3).sin();
+                let q2 = 120f64.to_radians() + 0.05 * (k as f64 * 0.7).cos();
+                let j = [300.0 * q1.cos(), 300.0 * q1.sin()];
+                let t = [
+                    j[0] + 300.0 * (q1 + q2).cos(),
+                    j[1] + 300.0 * (q1 + q2).sin(),
+                ];
+                vec![Some([0.0, 0.0]), Some(j), Some(t)]
+            })
+            .collect();
+        let mean: Vec<[f64; 2]> = (0..3)
+            .map(|i| {
+                let n = frames.len() as f64;
+                let (x, y) = frames.iter().fold((0.0, 0.0), |a, f| {
+                    let p = f[i].unwrap();
+                    (a.0 + p[0], a.1 + p[1])
+                });
+                [x / n, y / n]
+            })
+            .collect();
+        assert_eq!(
+            settle_by_constancy(&[0, 2, 1], &mean, &frames, &cfg),
+            Constancy::Changed(vec![0, 1, 2])
+        );
+        assert_eq!(
+            settle_by_constancy(&[0, 1, 2], &mean, &frames, &cfg),
+            Constancy::Kept
+        );
+        // a rigid joint: nothing tells them apart
+        let rigid: Vec<Vec<Option<[f64; 2]>>> = frames
+            .iter()
+            .enumerate()
+            .map(|(k, _)| {
+                let q1 = 0.2 * (k as f64 * 0.3).sin();
+                let q2 = 120f64.to_radians();
+                let j = [300.0 * q1.cos(), 300.0 * q1.sin()];
+                let t = [
+                    j[0] + 300.0 * (q1 + q2).cos(),
+                    j[1] + 300.0 * (q1 + q2).sin(),
+                ];
+                vec![Some([0.0, 0.0]), Some(j), Some(t)]
+            })
+            .collect();
+        assert_eq!(
+            settle_by_constancy(&[0, 1, 2], &mean, &rigid, &cfg),
+            Constancy::Undecided
+        );
     }
 }

@@ -57,7 +57,7 @@ pub use config::TrackerConfig;
 use crate::detect::{Detection, FrameDetections};
 use crate::error::Result;
 use assign::CostMatrix;
-use identity::Link;
+use identity::{ChainIdentity, FrameView, IdentityReport, Link};
 use predict::ConstantVelocity;
 use serde::Serialize;
 
@@ -154,6 +154,10 @@ pub enum TrackError {
     /// A gate is negative, NaN or infinite.
     #[error("gated assignment: gates must be finite and non-negative")]
     BadGate,
+    /// With an arm: no frame could be named whole, every one fitting more
+    /// than one chain order with motion too large to follow.
+    #[error("the arm's targets cannot be told apart in any of the {frames} frames (first: frame {first_frame}): each pose fits more than one chain order (equal links at a joint angle near +-120 deg) and the motion between frames is too large to follow; film at a higher frame rate, or at a posture where the links are not interchangeable")]
+    IdentitiesUndetermined { frames: usize, first_frame: u64 },
 }
 
 /// Named trajectories: `points[target][k]` is target `target` in the k-th
@@ -262,6 +266,8 @@ pub struct Tracker {
     last_frame: Option<u64>,
     /// frames held back while choosing among too many candidates
     pending: Vec<FrameDetections>,
+    /// with an arm: identities from the chain where motion prediction fails
+    chain: Option<ChainIdentity>,
 }
 
 impl Tracker {
@@ -278,6 +284,7 @@ impl Tracker {
             history: Vec::new(),
             last_frame: None,
             pending: Vec::new(),
+            chain: None,
         }
     }
 
@@ -304,7 +311,12 @@ impl Tracker {
     /// (search the full frame then). For smooth motion (an arm vibrating);
     /// a structure shaken by more than the gate per frame needs full frames.
     pub fn search_windows(&self, frame: u64) -> Option<Vec<SearchWindow>> {
-        if self.slots.is_empty() {
+        if self.slots.is_empty()
+            || self
+                .chain
+                .as_ref()
+                .is_some_and(|c| c.recently_unpredictable(self.history.len(), &self.cfg))
+        {
             return None;
         }
         let ids = self.identities().ok()?;
@@ -428,6 +440,7 @@ impl Tracker {
         self.spacing_px = median_nn_distance(&pts);
         let slot_pts: Vec<[f64; 2]> = order.iter().map(|&i| pts[i]).collect();
         self.links = identity::first_frame_links(&slot_pts, &self.cfg);
+        self.chain = ChainIdentity::new(&slot_pts, self.spacing_px, &self.cfg);
         self.gate_px = match self.cfg.gate_px {
             Some(g) => g,
             None => {
@@ -469,11 +482,31 @@ impl Tracker {
         let gates_sq: Vec<f64> = gates.iter().map(|g| g * g).collect();
         let mut a = assign::gated_assignment(&cost.cost, n, cost.cols, &gates_sq)?;
         identity::enforce_links(&mut a, &cost, &det.targets, &self.links, &self.cfg);
+        let mut chosen: Vec<Option<usize>> =
+            a.iter().map(|c| c.map(|jj| cost.candidates[jj])).collect();
+        if let Some(chain) = self.chain.as_mut() {
+            let px: Vec<[f64; 2]> = det.targets.iter().map(|d| [d.x_px, d.y_px]).collect();
+            let (chain_pts, _) = self.cfg.chain_points(&px);
+            let prev = self.frames.len().checked_sub(2).map(|k| self.frames[k]);
+            let fresh: Vec<bool> = self
+                .slots
+                .iter()
+                .map(|s| Some(s.filter.last_frame) == prev)
+                .collect();
+            let view = FrameView {
+                index: self.history.len(),
+                detections: &det.targets,
+                chain_pts: &chain_pts,
+                predicted_px: &cv,
+                fresh: &fresh,
+            };
+            chain.review(&mut chosen, &view, &self.cfg);
+        }
         let mut row = Vec::with_capacity(n);
         for (i, slot) in self.slots.iter_mut().enumerate() {
-            match a[i] {
-                Some(jj) => {
-                    let d = &det.targets[cost.candidates[jj]];
+            match chosen[i] {
+                Some(j) => {
+                    let d = &det.targets[j];
                     let z = [d.x_px, d.y_px];
                     slot.filter.update(z, frame);
                     slot.observe(z);
@@ -508,16 +541,16 @@ impl Tracker {
         if let Some(order) = &self.cfg.order {
             return Ok(identity::apply_order(&reading, order)?);
         }
+        // frames named by the chain: its map, which they were named with
+        if let Some(ids) = self.chain.as_ref().and_then(|c| c.identities()) {
+            return Ok(ids.to_vec());
+        }
         match &self.cfg.link_lengths_m {
             Some(l) if l.len() + 1 == n => {
                 let mean: Vec<[f64; 2]> = self.slots.iter().map(|s| s.mean).collect();
                 let motion: Vec<f64> = self.slots.iter().map(|s| s.rms_motion_px()).collect();
-                Ok(identity::chain_order(
-                    &mean,
-                    &motion,
-                    l,
-                    self.cfg.scale_px_per_m,
-                )?)
+                let (mean, scale) = self.cfg.chain_points(&mean);
+                Ok(identity::chain_order(&mean, &motion, l, scale)?)
             }
             _ => Ok(reading),
         }
@@ -525,15 +558,93 @@ impl Tracker {
 
     /// End of the input: identities from all frames, gaps interpolated
     /// ([`gaps`]).
-    pub fn finish(mut self) -> Result<Tracks> {
+    pub fn finish(self) -> Result<Tracks> {
+        self.finish_with_report().map(|(t, _)| t)
+    }
+
+    /// [`Tracker::finish`], with what the chain found where motion
+    /// prediction did not hold ([`IdentityReport`]): there, gaps are not
+    /// interpolated, and points whose identity rested on a guess are
+    /// missing. An error when no frame could be named whole
+    /// ([`TrackError::IdentitiesUndetermined`]).
+    pub fn finish_with_report(mut self) -> Result<(Tracks, IdentityReport)> {
         self.resolve_pending()?;
         let n = self.slots.len();
-        let ids = if n > 0 {
+        let mut ids = if n > 0 {
             self.identities()?
         } else {
             Vec::new()
         };
+        if n > 0 && self.chain.as_ref().is_none_or(|c| c.identities().is_none()) {
+            // tracked smoothly: check the chain order against the rivals
+            // the mean positions allow
+            let mean: Vec<[f64; 2]> = self.slots.iter().map(|s| s.mean).collect();
+            let positions: Vec<Vec<Option<[f64; 2]>>> = self
+                .history
+                .iter()
+                .filter(|row| row.len() == n)
+                .map(|row| {
+                    row.iter()
+                        .map(|p| (p.flag == PointFlag::Measured).then_some([p.x_px, p.y_px]))
+                        .collect()
+                })
+                .collect();
+            match identity::settle_by_constancy(&ids, &mean, &positions, &self.cfg) {
+                identity::Constancy::Kept => {}
+                identity::Constancy::Changed(v) => ids = v,
+                identity::Constancy::Undecided => {
+                    let first = self
+                        .history
+                        .iter()
+                        .position(|row| row.len() == n)
+                        .unwrap_or(0);
+                    return Err(TrackError::IdentitiesUndetermined {
+                        frames: positions.len(),
+                        first_frame: self.frames.get(first).copied().unwrap_or(0),
+                    }
+                    .into());
+                }
+            }
+        }
         let frames = self.frames;
+        let mut report = IdentityReport::default();
+        let mut breaks = vec![false; frames.len()];
+        let mut ambiguous: Vec<usize> = Vec::new();
+        if let Some(c) = &self.chain {
+            for &k in &c.unpredictable {
+                breaks[k] = true;
+                report.unpredictable_frames.push(frames[k]);
+            }
+            report.max_miss_spacings = c.max_miss_spacings;
+            ambiguous.extend(c.ambiguous.iter().map(|(k, _)| *k));
+            if let Some((before, slots)) = c.unverified() {
+                for &s in slots {
+                    for (k, row) in self.history.iter_mut().enumerate().take(before) {
+                        if let Some(p) = row.get_mut(s) {
+                            if p.flag == PointFlag::Measured {
+                                *p = TrackPoint::missing();
+                                ambiguous.push(k);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        ambiguous.sort_unstable();
+        ambiguous.dedup();
+        report.ambiguous_frames = ambiguous.iter().map(|&k| frames[k]).collect();
+        let whole = self
+            .history
+            .iter()
+            .filter(|row| row.len() == n && row.iter().all(|p| p.flag == PointFlag::Measured))
+            .count();
+        if n > 0 && whole == 0 && !ambiguous.is_empty() {
+            return Err(TrackError::IdentitiesUndetermined {
+                frames: ambiguous.len(),
+                first_frame: frames[ambiguous[0]],
+            }
+            .into());
+        }
         let mut points = Vec::with_capacity(n);
         for &s in &ids {
             let mut track: Vec<TrackPoint> = self
@@ -541,14 +652,15 @@ impl Tracker {
                 .iter()
                 .map(|row| row.get(s).copied().unwrap_or_else(TrackPoint::missing))
                 .collect();
-            gaps::bridge_gaps(&mut track, &frames, self.cfg.memory_frames);
+            gaps::bridge_gaps_within(&mut track, &frames, self.cfg.memory_frames, &breaks);
             points.push(track);
         }
-        Ok(Tracks {
+        let tracks = Tracks {
             frames,
             times_s: self.times_s,
             points,
-        })
+        };
+        Ok((tracks, report))
     }
 }
 
