@@ -308,3 +308,239 @@ fn real_building_frame_28_tracks_hold_through_all_582_frames() {
     println!("building frame: 28 tracks x 582 frames, largest step {max_step:.1} px");
     assert!(max_step > 100.0, "the sequence is as violent as described");
 }
+
+// ---- sparse or fast footage (issue 12 point 4) -----------------------------
+
+/// A rendered twin of the thesis 2-link arm (noise 3, blur 1) at `fps`
+/// frames per second: its detections, its truth (frame -> base, joint,
+/// tip px) and the scale.
+struct Snapshots {
+    frames: Vec<FrameDetections>,
+    truth: std::collections::HashMap<u64, Vec<[f64; 2]>>,
+    truth_q: std::collections::HashMap<u64, Vec<f64>>,
+    posture_rad: Vec<f64>,
+    summary: modecap::synth::SynthSummary,
+    rig: modecap::rig::Rig,
+}
+
+fn snapshots(posture_deg: [f64; 2], q0: [f64; 2], duration_s: f64, fps: f64) -> Snapshots {
+    use modecap::pipeline::{run_detection, FrameOutcome, PipelineOptions};
+    use modecap::synth::{generate, SynthSpec};
+    let rig = modecap::rig::Rig::load(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/calibration/thesis-2link.toml"
+    ))
+    .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let posture_rad: Vec<f64> = posture_deg.iter().map(|d| d.to_radians()).collect();
+    let mut spec = SynthSpec::new(posture_rad.clone(), q0.to_vec(), duration_s, fps);
+    spec.width_px = 800;
+    spec.height_px = 600;
+    spec.noise_grey = 3.0;
+    spec.blur_px = 1.0;
+    spec.seed = 7;
+    let summary = generate(&rig, &spec, dir.path(), &|_, _| {}).unwrap();
+    let detector = modecap::detect::Detector::from_rig(&rig).unwrap();
+    let mut src = modecap::source::open(
+        &dir.path().join("frames"),
+        &modecap::source::SourceOptions {
+            fps_default: Some(fps),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let mut frames = Vec::new();
+    run_detection(
+        src.as_mut(),
+        &detector,
+        &PipelineOptions {
+            threads: 2,
+            debug: None,
+        },
+        &modecap::progress::Silent,
+        &mut |o| {
+            if let FrameOutcome::Detected(d) = o {
+                frames.push(d);
+            }
+            Ok(())
+        },
+    )
+    .unwrap();
+    let rows = |name: &str| -> Vec<Vec<f64>> {
+        std::fs::read_to_string(dir.path().join(name))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+            .collect()
+    };
+    let mut truth: std::collections::HashMap<u64, Vec<[f64; 2]>> = Default::default();
+    for v in rows("truth.csv") {
+        let t = truth.entry(v[0] as u64).or_default();
+        assert_eq!(t.len(), v[2] as usize);
+        t.push([v[3], v[4]]);
+    }
+    let truth_q = rows("truth_angles.csv")
+        .into_iter()
+        .map(|v| (v[0] as u64, v[2..].to_vec()))
+        .collect();
+    Snapshots {
+        frames,
+        truth,
+        truth_q,
+        posture_rad,
+        summary,
+        rig,
+    }
+}
+
+/// Track with `cfg`: the tracks, the identity report, and how many points
+/// (measured, interpolated or predicted) are more than 1 px from their own
+/// target's truth.
+fn track_snapshots(
+    s: &Snapshots,
+    cfg: TrackerConfig,
+) -> modecap::Result<(
+    modecap::track::Tracks,
+    modecap::track::identity::IdentityReport,
+    usize,
+)> {
+    let mut tracker = Tracker::new(cfg);
+    for f in &s.frames {
+        tracker.push(f)?;
+    }
+    let (tracks, report) = tracker.finish_with_report()?;
+    let mut wrong = 0;
+    for (k, &f) in tracks.frames.iter().enumerate() {
+        for (id, tr) in tracks.points.iter().enumerate() {
+            let p = tr[k];
+            let t = s.truth[&f][id];
+            if p.flag != PointFlag::Missing && (p.x_px - t[0]).hypot(p.y_px - t[1]) > 1.0 {
+                wrong += 1;
+            }
+        }
+    }
+    Ok((tracks, report, wrong))
+}
+
+#[test]
+fn snapshots_half_a_second_apart_keep_their_identities_from_the_chain() {
+    // 0.3 rad at both joints, 2 frames/s: the tip moves up to 1.8 target
+    // spacings between frames, in no predictable way
+    let s = snapshots([20.0, 131.38], [0.3, 0.3], 15.0, 2.0);
+    assert_eq!(s.frames.len(), 31);
+    let cfg = TrackerConfig::from_rig(&s.rig);
+    let (tracks, report, wrong) = track_snapshots(&s, cfg.clone()).unwrap();
+    assert_eq!(tracks.frame_count(), 31);
+    assert_eq!(wrong, 0, "points off their own target");
+    assert_no_swap(&tracks, |f| s.truth[&f].clone(), 0.1);
+    // said: motion prediction did not hold
+    assert!(
+        report.unpredictable_frames.len() >= 20 && report.max_miss_spacings > 1.0,
+        "{report:?}"
+    );
+    let warnings = report.warnings();
+    assert!(matches!(
+        warnings[0],
+        modecap::warning::Warning::UnpredictableMotion { .. }
+    ));
+    // a point is left out only in a frame reported as ambiguous, and
+    // nothing is interpolated across such frames
+    let counts = tracks.flag_counts();
+    assert_eq!(counts.bridged, 0);
+    for (k, &f) in tracks.frames.iter().enumerate() {
+        if tracks
+            .points
+            .iter()
+            .any(|t| t[k].flag != PointFlag::Measured)
+        {
+            assert!(report.ambiguous_frames.contains(&f), "frame {f}");
+        }
+    }
+    assert!(counts.measured >= 85, "{counts:?}");
+    // the angles of every whole frame, against the truth
+    let ja =
+        modecap::kinematics::angles::angles_from_tracks(&tracks, &s.summary.camera, None).unwrap();
+    let whole: Vec<usize> = (0..tracks.frame_count())
+        .filter(|&k| {
+            tracks
+                .points
+                .iter()
+                .all(|t| t[k].flag == PointFlag::Measured)
+        })
+        .collect();
+    let rms: Vec<f64> = (0..2)
+        .map(|j| {
+            let se: f64 = whole
+                .iter()
+                .map(|&k| {
+                    let q = s.truth_q[&tracks.frames[k]][j];
+                    (ja.angle_rad[j][k] - s.posture_rad[j] - q).powi(2)
+                })
+                .sum();
+            (se / whole.len() as f64).sqrt()
+        })
+        .collect();
+    println!(
+        "snapshots at 2 frames/s: {} of 93 points measured, {} frames ambiguous, angle RMS {:.2e} {:.2e} rad over {} frames",
+        counts.measured,
+        report.ambiguous_frames.len(),
+        rms[0],
+        rms[1],
+        whole.len()
+    );
+    assert!(rms.iter().all(|e| *e < 2e-4), "{rms:?}");
+    // motion prediction alone (the chain never consulted, as before issue
+    // 12) interpolates across half a second of motion: points far off
+    let (alone, _, wrong_alone) = track_snapshots(
+        &s,
+        TrackerConfig {
+            unpredictable_spacings: f64::INFINITY,
+            ..cfg
+        },
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    println!(
+        "motion prediction alone: {wrong_alone} points more than 1 px off ({:?})",
+        alone.flag_counts()
+    );
+    assert!(wrong_alone > 0);
+}
+
+#[test]
+fn snapshots_near_the_equal_link_ambiguity_are_left_unknown_never_guessed() {
+    // equal links at a joint angle near 120 deg: the joint and the tip are
+    // interchangeable there (both a link from the base and from each other)
+    let s = snapshots([20.0, 120.0], [0.3, 0.02], 15.0, 2.0);
+    let (tracks, report, wrong) = track_snapshots(&s, TrackerConfig::from_rig(&s.rig)).unwrap();
+    assert_eq!(wrong, 0, "identity swaps");
+    assert!(!report.ambiguous_frames.is_empty(), "{report:?}");
+    assert!(report.warnings().iter().any(|w| matches!(
+        w,
+        modecap::warning::Warning::AmbiguousIdentities { count, .. } if *count == report.ambiguous_frames.len()
+    )));
+    for (k, &f) in tracks.frames.iter().enumerate() {
+        let whole = tracks
+            .points
+            .iter()
+            .all(|t| t[k].flag == PointFlag::Measured);
+        assert_eq!(whole, !report.ambiguous_frames.contains(&f), "frame {f}");
+        // the base pivot never moves: it is always known
+        assert_eq!(tracks.points[0][k].flag, PointFlag::Measured);
+    }
+    println!(
+        "near 120 deg: ambiguous frames {:?} of {}",
+        report.ambiguous_frames,
+        tracks.frame_count()
+    );
+    // an arm standing still there: nothing can tell them apart, and
+    // tracking says so instead of guessing
+    let still = snapshots([20.0, 120.0], [0.0, 0.0], 3.0, 2.0);
+    match track_snapshots(&still, TrackerConfig::from_rig(&still.rig)) {
+        Err(modecap::Error::Track(modecap::track::TrackError::IdentitiesUndetermined {
+            frames,
+            first_frame,
+        })) => assert_eq!((frames, first_frame), (7, 0)),
+        other => panic!("{:?}", other.map(|t| t.1)),
+    }
+}

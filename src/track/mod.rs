@@ -156,7 +156,7 @@ pub enum TrackError {
     BadGate,
     /// With an arm: no frame could be named whole, every one fitting more
     /// than one chain order with motion too large to follow.
-    #[error("the arm's targets cannot be told apart in any of the {frames} frames (first: frame {first_frame}): each pose fits more than one chain order (equal links at a joint angle near +-120 deg) and the motion between frames is too large to follow; film at a higher frame rate, or at a posture where the links are not interchangeable")]
+    #[error("the arm's targets cannot be told apart in any of the {frames} frames (first: frame {first_frame}): each pose fits more than one chain order (equal links at a joint angle near +-120 deg), and neither the motion (frames too far apart to follow it) nor the link lengths (a joint too still to show which pair of targets is rigidly linked) tells them apart; give [targets] order, film at a higher frame rate, or at a posture where the links are not interchangeable")]
     IdentitiesUndetermined { frames: usize, first_frame: u64 },
 }
 
