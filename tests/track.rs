@@ -495,7 +495,7 @@ fn snapshots_half_a_second_apart_keep_their_identities_from_the_chain() {
     let (alone, _, wrong_alone) = track_snapshots(
         &s,
         TrackerConfig {
-            unpredictable_spacings: f64::INFINITY,
+            chain_identities: false,
             ..cfg
         },
     )
@@ -542,5 +542,84 @@ fn snapshots_near_the_equal_link_ambiguity_are_left_unknown_never_guessed() {
             first_frame,
         })) => assert_eq!((frames, first_frame), (7, 0)),
         other => panic!("{:?}", other.map(|t| t.1)),
+    }
+}
+
+/// The 3-link arm of [`Scenario`] jumping to a new pose every frame (up to
+/// 20 deg at each joint from its posture: the tip moves up to a link length
+/// between frames), exact detections + 0.03 px noise, in shuffled order;
+/// with `clutter`, a still round blob in a corner too.
+fn jumping_arm(frames: u64, clutter: bool) -> (Scenario, Vec<FrameDetections>, Vec<Vec<[f64; 2]>>) {
+    let sc = Scenario::new();
+    let mut rng = StdRng::seed_from_u64(12);
+    let noise = Normal::new(0.0, 0.03).unwrap();
+    let mut truth = Vec::new();
+    let dets = (0..frames)
+        .map(|f| {
+            let q: Vec<f64> = sc
+                .posture_rad
+                .iter()
+                .map(|p| p + rng.gen_range(-20f64..20.0).to_radians())
+                .collect();
+            let pts: Vec<[f64; 2]> = joint_positions(&sc.arm, &q)
+                .into_iter()
+                .map(|w| sc.cam.world_to_image(w))
+                .collect();
+            let mut targets: Vec<Detection> = pts
+                .iter()
+                .map(|p| det([p[0] + noise.sample(&mut rng), p[1] + noise.sample(&mut rng)]))
+                .collect();
+            if clutter {
+                targets.push(Detection {
+                    circularity: 1.0,
+                    ..det([1200.0, 60.0])
+                });
+            }
+            targets.shuffle(&mut rng);
+            truth.push(pts);
+            FrameDetections {
+                frame: f,
+                time_s: f as f64 / sc.fps,
+                targets,
+                rejected: Vec::new(),
+                summary: Default::default(),
+            }
+        })
+        .collect();
+    (sc, dets, truth)
+}
+
+#[test]
+fn an_arm_moving_a_link_length_between_frames_keeps_its_identities() {
+    for clutter in [false, true] {
+        let (sc, frames, truth) = jumping_arm(120, clutter);
+        let mut tracker = Tracker::new(sc.config());
+        for f in &frames {
+            tracker.push(f).unwrap();
+        }
+        let (tracks, report) = tracker.finish_with_report().unwrap();
+        assert_eq!(tracks.target_count(), 4);
+        assert_no_swap(&tracks, |f| truth[f as usize].clone(), 0.2);
+        let counts = tracks.flag_counts();
+        println!(
+            "jumping 3-link arm (clutter {clutter}): {counts:?}, {} frames unpredictable, {} ambiguous, miss up to {:.2} spacings",
+            report.unpredictable_frames.len(),
+            report.ambiguous_frames.len(),
+            report.max_miss_spacings
+        );
+        assert!(report.unpredictable_frames.len() > 100, "{report:?}");
+        for (k, &f) in tracks.frames.iter().enumerate() {
+            if tracks
+                .points
+                .iter()
+                .any(|t| t[k].flag != PointFlag::Measured)
+            {
+                assert!(
+                    report.ambiguous_frames.contains(&f),
+                    "frame {f}: {report:?}"
+                );
+            }
+        }
+        assert!(counts.measured >= 4 * 110, "{counts:?}");
     }
 }

@@ -112,6 +112,10 @@ pub struct TrackerConfig {
     /// Two chain orders whose largest relative link-length errors differ by
     /// less than this cannot be told apart by the link lengths. Default 0.03.
     pub chain_ambiguity_margin: f64,
+    /// With an arm, name the frames motion prediction cannot follow by the
+    /// chain ([`super::identity::ChainIdentity`]). Default true; false:
+    /// motion prediction alone.
+    pub chain_identities: bool,
 }
 
 impl Default for TrackerConfig {
@@ -148,6 +152,7 @@ impl Default for TrackerConfig {
             base_tolerance_spacings: 0.03,
             min_base_tolerance_px: 3.0,
             chain_ambiguity_margin: 0.03,
+            chain_identities: true,
         }
     }
 }

@@ -633,8 +633,12 @@ impl ChainIdentity {
             .iter()
             .enumerate()
             .all(|(i, c)| c.is_none() || bases.contains(&i));
+        // a slot left unmatched while detections are left over: the motion
+        // may have outrun the gate (a target a link length away)
+        let matched = chosen.iter().flatten().count();
+        let left_over = !complete && f.detections.len() > matched;
         let ambiguous_before = self.ambiguous.len();
-        if fast || (!complete && all_moving_missed) {
+        if fast || (!complete && (all_moving_missed || left_over)) {
             match self.name_by_chain(f, cfg, fast) {
                 Some(named) => {
                     chosen.copy_from_slice(&named);

@@ -440,7 +440,11 @@ impl Tracker {
         self.spacing_px = median_nn_distance(&pts);
         let slot_pts: Vec<[f64; 2]> = order.iter().map(|&i| pts[i]).collect();
         self.links = identity::first_frame_links(&slot_pts, &self.cfg);
-        self.chain = ChainIdentity::new(&slot_pts, self.spacing_px, &self.cfg);
+        self.chain = if self.cfg.chain_identities {
+            ChainIdentity::new(&slot_pts, self.spacing_px, &self.cfg)
+        } else {
+            None
+        };
         self.gate_px = match self.cfg.gate_px {
             Some(g) => g,
             None => {

@@ -9,7 +9,9 @@
 //! `warmup_persistence` of the frames, the roundest first (then the most
 //! often followed, then the best contrast); with an arm, among the
 //! persistent ones, those that make the chain ([`identity::choose_chain`]:
-//! a static round blob is no target just for being round).
+//! a static round blob is no target just for being round). When no chain
+//! is among the persistent ones (an arm too fast to be followed), the chain
+//! among all of the first frame's detections.
 
 use super::{identity, median_nn_distance, TrackerConfig};
 use crate::detect::{Detection, FrameDetections};
@@ -46,11 +48,17 @@ pub fn choose_targets(
         .map(|(i, _)| *i)
         .collect();
     let p: Vec<[f64; 2]> = persistent.iter().map(|&i| pts[i]).collect();
-    match identity::choose_chain(&p, want, cfg) {
-        Some(sub) => sub
+    if let Some(sub) = identity::choose_chain(&p, want, cfg) {
+        return sub
             .iter()
             .map(|&k| first.targets[persistent[k]].clone())
-            .collect(),
+            .collect();
+    }
+    // no chain among the persistent ones: the arm moved too far between
+    // frames to be followed (snapshots); the chain among all of the first
+    // frame's detections, if one fits
+    match identity::choose_chain(&pts, want, cfg) {
+        Some(sub) => sub.iter().map(|&k| first.targets[k].clone()).collect(),
         None => score
             .iter()
             .take(want)
