@@ -321,6 +321,7 @@ struct Snapshots {
     posture_rad: Vec<f64>,
     summary: modecap::synth::SynthSummary,
     rig: modecap::rig::Rig,
+    dir: tempfile::TempDir,
 }
 
 fn snapshots(posture_deg: [f64; 2], q0: [f64; 2], duration_s: f64, fps: f64) -> Snapshots {
@@ -391,6 +392,7 @@ fn snapshots(posture_deg: [f64; 2], q0: [f64; 2], duration_s: f64, fps: f64) -> 
         posture_rad,
         summary,
         rig,
+        dir,
     }
 }
 
@@ -490,6 +492,21 @@ fn snapshots_half_a_second_apart_keep_their_identities_from_the_chain() {
         whole.len()
     );
     assert!(rms.iter().all(|e| *e < 2e-4), "{rms:?}");
+    // measure() (what track and analyze run) gives the same tracks and says
+    // why the frames were named by the chain
+    let opts = modecap::measure::MeasureOptions {
+        input: s.dir.path().join("frames"),
+        threads: 2,
+        fps_override: Some(2.0),
+        ..Default::default()
+    };
+    let m = modecap::measure::measure(&s.rig, &opts, &modecap::progress::Silent).unwrap();
+    assert_eq!(m.tracks.flag_counts(), counts);
+    assert!(m.warnings.contains(&warnings[0]), "{:?}", m.warnings);
+    assert!(m.warnings.iter().any(|w| matches!(
+        w,
+        modecap::warning::Warning::AmbiguousIdentities { count: 2, .. }
+    )));
     // motion prediction alone (the chain never consulted, as before issue
     // 12) interpolates across half a second of motion: points far off
     let (alone, _, wrong_alone) = track_snapshots(
