@@ -422,3 +422,50 @@ fn tilted_twin_every_target_every_frame_and_angles_as_accurate_as_the_square_vie
         );
     }
 }
+
+#[test]
+fn a_mistyped_calibration_point_is_reported() {
+    use modecap::measure::{measure, MeasureOptions};
+    use modecap::synth::{generate, SynthSpec, Tilt};
+    use modecap::warning::Warning;
+    let dir = tempfile::tempdir().unwrap();
+    let mut spec = SynthSpec::new(
+        vec![20f64.to_radians(), 131.38f64.to_radians()],
+        vec![0.05, 0.03],
+        0.2,
+        29.0,
+    );
+    spec.width_px = 800;
+    spec.height_px = 600;
+    spec.tilt = Some(Tilt::new(30.0));
+    let summary = generate(&thesis_rig(None), &spec, dir.path(), &|_, _| {}).unwrap();
+    let marks = summary.plane_marks.unwrap();
+    let mut px = marks.points_px.clone();
+    px[3][0] += 6.0; // one point read 6 px off
+    let rig = thesis_rig(Some(format!(
+        "plane_points_px = {}\nplane_points_m = {}",
+        toml_points(&px),
+        toml_points(&marks.points_m)
+    )));
+    let opts = MeasureOptions {
+        input: dir.path().join("frames"),
+        threads: 2,
+        fps_override: Some(29.0),
+        ..MeasureOptions::default()
+    };
+    let m = measure(&rig, &opts, &modecap::progress::Silent).unwrap();
+    let w = m
+        .warnings
+        .iter()
+        .find_map(|w| match w {
+            Warning::PlaneCalibrationResidual {
+                points,
+                rms_px,
+                max_px,
+            } => Some((*points, *rms_px, *max_px)),
+            _ => None,
+        })
+        .unwrap_or_else(|| panic!("{:?}", m.warnings));
+    assert_eq!(w.0, 8);
+    assert!(w.2 > 2.0 && w.2 < 6.0 && w.1 < w.2, "{w:?}");
+}
