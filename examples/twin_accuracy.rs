@@ -198,9 +198,9 @@ fn main() {
             p_err = p_err
                 .max(((m.predicted_hz - tm.natural_frequency_hz) / tm.natural_frequency_hz).abs());
         }
-        #[cfg_attr(not(feature = "opencv"), allow(unused_mut))]
+        #[cfg_attr(not(all(feature = "opencv", feature = "ffmpeg")), allow(unused_mut))]
         let mut avi_err = f64::NAN;
-        #[cfg(feature = "opencv")]
+        #[cfg(all(feature = "opencv", feature = "ffmpeg"))]
         {
             let mut o2 = opts.clone();
             o2.input = dir.join("rec.avi");

@@ -83,7 +83,7 @@ fn analyze_typed(
     modecap::analyze::analyze(&opts, &modecap::progress::Silent)
 }
 
-#[cfg(feature = "opencv")]
+#[cfg(all(feature = "opencv", feature = "ffmpeg"))]
 fn report(out: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap()
 }
@@ -276,7 +276,7 @@ fn timestamps_going_backwards_are_reported() {
     }
 }
 
-#[cfg(feature = "opencv")]
+#[cfg(all(feature = "opencv", feature = "ffmpeg"))]
 #[test]
 fn a_video_cut_in_half_is_analysed_as_far_as_it_decodes() {
     use modecap::rig::Rig;

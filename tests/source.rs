@@ -247,15 +247,20 @@ fn absurd_dimensions_are_refused_before_decoding() {
 
 // ----- video -------------------------------------------------------------------
 
-#[cfg(feature = "opencv")]
+#[cfg(feature = "ffmpeg")]
 mod video {
     use super::*;
+    #[cfg(feature = "opencv")]
     use image::GrayImage;
+    #[cfg(feature = "opencv")]
     use opencv::core::{Mat, Size, CV_8UC3};
+    #[cfg(feature = "opencv")]
     use opencv::prelude::*;
+    #[cfg(feature = "opencv")]
     use opencv::videoio::{VideoWriter, VideoWriterTrait};
     use std::path::Path;
 
+    #[cfg(feature = "opencv")]
     fn to_mat(img: &GrayImage) -> Mat {
         let (w, h) = img.dimensions();
         let mut m = Mat::new_rows_cols_with_default(
@@ -275,8 +280,10 @@ mod video {
         m
     }
 
+    /// Written by OpenCV's VideoWriter, read by FFmpeg's libraries.
+    #[cfg(feature = "opencv")]
     #[test]
-    fn mjpg_avi_and_mp4v_through_opencv() {
+    fn mjpg_avi_and_mp4v_written_by_opencv() {
         for (cc, name, tol) in [
             (['M', 'J', 'P', 'G'], "clip.avi", 0.1),
             (['m', 'p', '4', 'v'], "clip.mp4", 0.15),
@@ -378,9 +385,12 @@ mod video {
         assert_eq!(stats.timing.non_monotonic, 0);
         assert_eq!(stats.timing.duplicates, 0);
         assert_eq!(stats.timing.dropped_frames, 0);
-        // opencv reported 0 for the last frames' times: repaired, and said
+        // OpenCV's backend reported 0 as the time of the last frames (the
+        // decoder's flush), which had to be repaired; FFmpeg's own frame
+        // times are right to the last frame: nothing repaired (the repair
+        // itself is unit-tested in src/source/video.rs)
         assert!(
-            stats
+            !stats
                 .notes
                 .iter()
                 .any(|n| matches!(n, modecap::warning::Warning::TimestampsRepaired { .. })),
@@ -482,9 +492,9 @@ mod video {
 
     /// Three H.264 streams with B-frames (and three mp4v ones), the middle
     /// one 160 px wide instead of 128, joined with `-c copy` into MKV and
-    /// MP4 (AVI). OpenCV returns the wide frames cropped to 128 px without
-    /// a word; modecap reads the streams' parameter headers and skips
-    /// exactly those frames, naming them.
+    /// MP4 (AVI). OpenCV returned the wide frames cropped to 128 px without
+    /// a word; FFmpeg's decoder hands each frame over at its own size, and
+    /// modecap skips exactly those frames, naming them.
     #[test]
     fn frames_of_another_size_are_skipped_in_h264_and_mp4v() {
         let Some(dir) = ffmpeg_and_a_dir() else {
@@ -622,7 +632,7 @@ mod video {
 
 // ----- real recordings (skipped, saying so, when ../shared/real is absent) -----
 
-#[cfg(feature = "opencv")]
+#[cfg(feature = "ffmpeg")]
 #[test]
 fn real_pendulum_video_container_times_and_the_ball_in_red() {
     use modecap::detect::Detector;
@@ -646,8 +656,7 @@ fn real_pendulum_video_container_times_and_the_ball_in_red() {
     assert_eq!(src.info().frames_hint, Some(1535));
     let mut times = Vec::new();
     // the first 300 frames (the whole clip takes too long in a debug build;
-    // its end-of-stream timestamp repair is pinned by the H.264 fixture test
-    // and was seen on this file with the CLI: "2 container timestamps read as 0")
+    // its end-of-stream times are pinned by the H.264 fixture test)
     while let Some(pending) = src.next_pending() {
         let f = pending.resolve().unwrap();
         if f.frame % 50 == 0 {

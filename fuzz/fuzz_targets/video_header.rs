@@ -1,12 +1,12 @@
 //! Video files (AVI/MJPG, MP4 and MKV/H.264 containers and streams): any
 //! bytes give frames, skipped frames with a named reason, or a typed error
-//! naming the file; never a panic. The container is parsed by OpenCV's
-//! FFmpeg backend; modecap's own code on this path (the RIFF sniff, the
-//! stream properties, raw MJPG packets decoded by image-rs, timestamps and
-//! their repair) is what the fuzzer guides on. FFmpeg probes by content but
-//! also by name: the input's first byte picks the extension (.avi, .mp4 or
-//! .mkv). Slow (a few inputs a second: every input opens OpenCV's FFmpeg
-//! backend), so run it for minutes, not seconds.
+//! naming the file; never a panic. The container is parsed and the frames
+//! decoded by FFmpeg's libraries; modecap's own code on this path (the
+//! stream properties, raw MJPG packets decoded by image-rs, the decoded
+//! planes to one channel, timestamps and their repair) is what the fuzzer
+//! guides on. FFmpeg probes by content but also by name: the input's first
+//! byte picks the extension (.avi, .mp4 or .mkv). Slow (every input opens
+//! FFmpeg's demuxers), so run it for minutes, not seconds.
 #![no_main]
 use libfuzzer_sys::fuzz_target;
 use modecap::source::{open, SourceOptions};

@@ -3,7 +3,9 @@
 //!
 //! [`open`] picks the source from the path: a directory or a glob pattern
 //! is an image sequence ([`images`]), any other file a video ([`video`],
-//! with the `opencv` feature). A source hands out frames one at a time as
+//! FFmpeg's libraries, with the `ffmpeg` feature). Whatever decoded a
+//! frame, its planes become the detector's channel in one place:
+//! [`planes::to_channel`]. A source hands out frames one at a time as
 //! [`Pending`] work: an image sequence defers the decoding (so that the
 //! pipeline can decode in parallel), a video decodes in order. A frame that
 //! cannot be used comes back as an [`crate::Error::Frame`] naming the file,
@@ -21,10 +23,10 @@
 //! ```
 
 pub mod images;
+pub mod planes;
 pub mod problem;
-pub mod stream_params;
 pub mod timing;
-#[cfg(feature = "opencv")]
+#[cfg(feature = "ffmpeg")]
 pub mod video;
 
 pub use problem::FrameProblem;
@@ -128,7 +130,7 @@ pub struct SourceInfo {
     /// The rate used or announced, frames/s.
     pub nominal_fps: Option<f64>,
     pub time_source: TimeSource,
-    /// Decoder used (e.g. "image-rs", "opencv/FFMPEG").
+    /// Decoder used (e.g. "image-rs", "ffmpeg/h264").
     pub decoder: String,
 }
 
@@ -233,16 +235,16 @@ pub fn open(path: &Path, opts: &SourceOptions) -> Result<Box<dyn FrameSource>> {
     open_video(path, opts)
 }
 
-#[cfg(feature = "opencv")]
+#[cfg(feature = "ffmpeg")]
 fn open_video(path: &Path, opts: &SourceOptions) -> Result<Box<dyn FrameSource>> {
     Ok(Box::new(video::VideoSource::open(path, opts)?))
 }
 
-#[cfg(not(feature = "opencv"))]
+#[cfg(not(feature = "ffmpeg"))]
 fn open_video(path: &Path, _opts: &SourceOptions) -> Result<Box<dyn FrameSource>> {
     Err(Error::input(
         path,
-        "not an image sequence, and video files need modecap built with the `opencv` feature",
+        "not an image sequence, and video files need modecap built with the `ffmpeg` feature",
     ))
 }
 
@@ -275,32 +277,33 @@ pub fn check_dimensions(
 
 /// Luma (BT.601, integer weights 77/150/29 that sum to 256, so a grey
 /// pixel stays exactly itself) or one channel of an RGB pixel.
-#[inline]
-pub fn channel_value(r: u8, g: u8, b: u8, ch: Channel) -> u8 {
-    match ch {
-        Channel::Gray => ((77 * r as u32 + 150 * g as u32 + 29 * b as u32 + 128) >> 8) as u8,
-        Channel::Red => r,
-        Channel::Green => g,
-        Channel::Blue => b,
-    }
-}
+pub use planes::rgb_channel as channel_value;
 
 /// Convert a decoded image to the chosen channel (16-bit images are scaled
-/// to 8 bits; alpha is ignored).
+/// to 8 bits; alpha is ignored), through [`planes::to_channel`].
 pub fn to_channel(img: image::DynamicImage, ch: Channel) -> image::GrayImage {
     use image::DynamicImage as D;
+    use planes::{Plane, Planes};
     match img {
         D::ImageLuma8(g) => g,
         D::ImageLumaA8(_) | D::ImageLuma16(_) | D::ImageLumaA16(_) => img.to_luma8(),
         other => {
             let rgb = other.into_rgb8();
             let (w, h) = rgb.dimensions();
-            let raw = rgb.as_raw();
-            let mut out = Vec::with_capacity((w * h) as usize);
-            for p in raw.chunks_exact(3) {
-                out.push(channel_value(p[0], p[1], p[2], ch));
-            }
-            image::GrayImage::from_raw(w, h, out).unwrap_or_else(|| image::GrayImage::new(w, h))
+            let plane = Plane {
+                data: rgb.as_raw(),
+                stride: w as usize * 3,
+                width: w,
+                height: h,
+            };
+            planes::to_channel(
+                &Planes::Packed {
+                    plane,
+                    bytes_per_pixel: 3,
+                    rgb: [0, 1, 2],
+                },
+                ch,
+            )
         }
     }
 }

@@ -32,9 +32,9 @@ pub enum FrameProblem {
         expected: (u32, u32),
         whose: &'static str,
     },
-    /// The stream's parameter headers declare another picture size from
-    /// `from_frame` on (a stream joined from others).
-    #[error("size {}x{} (the stream's parameters from frame {from_frame} on) differs from the video's {}x{}", got.0, got.1, expected.0, expected.1)]
+    /// The stream's frames come out of the decoder at another picture size
+    /// from `from_frame` on (a stream joined from others).
+    #[error("size {}x{} (the stream's frames from frame {from_frame} on) differs from the video's {}x{}", got.0, got.1, expected.0, expected.1)]
     StreamSizeChange {
         got: (u32, u32),
         from_frame: u64,

@@ -1,218 +1,207 @@
-//! Video files through OpenCV's `VideoCapture` (FFmpeg backend): AVI
-//! (MJPG), MP4/MOV (H.264, mp4v), MKV.
+//! Video files through FFmpeg's own libraries (libavformat, libavcodec, via
+//! `ffmpeg-next`): AVI (MJPG, mp4v), MP4/MOV (H.264, mp4v), MKV, TS.
 //!
-//! Frame times come from the container (`CAP_PROP_POS_MSEC` after each
-//! read), not from n / fps. Two quirks are handled:
-//! - with H.264 and B-frames, `CAP_PROP_POS_MSEC` returns 0 for the last
-//!   frames (the decoder is being flushed): a time of 0 after the first frame
-//!   is replaced by the previous time plus the nominal period, and the
-//!   report says how many times were repaired;
-//! - frames come back as 3-channel BGR even from grey files: the chosen
-//!   channel (or BT.601 luma, which leaves grey exactly grey) is taken.
+//! Why FFmpeg directly and not OpenCV's `VideoCapture` (which wraps the same
+//! FFmpeg): OpenCV converts every frame from YUV to BGR (libswscale) and
+//! copies it into a Mat, and modecap then split the BGR frame into one
+//! channel again. Here the decoder's planes are read where they lie: the
+//! grey image is the luma plane, red needs only Y' and Cr
+//! ([`super::planes`]). Each decoded frame also carries its own size, so a
+//! frame of another size (streams joined with `-c copy`, which OpenCV
+//! returned cropped to the first size without a word) is reported and
+//! skipped without a second reading of the packets. The measurement
+//! against OpenCV's decode-only loop is in BENCHMARKS.md (issue 15).
 //!
-//! MJPG streams in AVI files are read as raw packets (`CAP_PROP_FORMAT` =
-//! -1), each packet a JPEG that is decoded by image-rs on the pipeline's
-//! workers, like a JPEG image sequence. Three reasons: OpenCV hands every
-//! frame back at the stream's declared size, silently cropping or padding
-//! a frame whose JPEG is of another size (measured: a 96x48 packet in a
-//! 64x48 stream comes back as its left 64 columns), while here it is
-//! reported and skipped; a cut-off packet is refused instead of
-//! concealed; and decoding runs in parallel. If the first packet does not
-//! decode this way (an MJPEG variant image-rs does not read), the file is
-//! reopened and OpenCV decodes it. An AVI has no per-frame timestamps (its
-//! time is the packet index over the stream rate, which is what OpenCV
-//! reports for it too), so nothing is lost; OpenCV gives no time for raw
-//! packets, so MJPG in MKV or MOV, whose frames carry their own times, is
-//! decoded by OpenCV. Other codecs (H.264, mp4v) are decoded by OpenCV.
-//! For them a second, raw reading of the packets follows the picture size
-//! each parameter header declares (H.264 SPS, MPEG-4 part 2 VOL:
-//! [`super::stream_params`]), so a frame of another size is reported and
-//! skipped there too (where the stream carries its headers in band, as
-//! joined streams do). The report's decoder field says which path was taken.
+//! Frame times are the container's (`best_effort_timestamp`, relative to
+//! the stream's start), not n / fps. A frame without one (or a time of 0 or
+//! less after the first frame) gets the previous time plus the nominal
+//! period, and the report says how many were repaired.
 //!
-//! Why OpenCV and not `ffmpeg-next`: OpenCV is already a dependency of the
-//! default feature (calibration), and its timestamps, with the repair above,
-//! are exact on the fixtures; `ffmpeg-next` would add a second native
-//! binding for the same decoder.
+//! MJPG streams in AVI files are read as packets, each a JPEG decoded by
+//! image-rs on the pipeline's workers, like a JPEG image sequence: a
+//! cut-off packet is refused instead of concealed, a JPEG of another size
+//! is named, and decoding runs in parallel. If the first packet does not
+//! decode this way (an MJPEG variant image-rs does not read), FFmpeg
+//! decodes the stream. An AVI has no per-frame times: its time is the
+//! packet index over the stream rate. The report's decoder field says
+//! which path was taken.
+//!
+//! Decoder threads: FFmpeg's frame threads, as many as the machine has
+//! cores (what OpenCV's backend asks for too), beside the pipeline's
+//! detection workers.
 
+use super::planes::{Matrix, Plane, Planes};
 use super::FrameProblem;
 use super::{
-    channel_value, check_dimensions, Frame, FrameSource, Pending, SourceInfo, SourceKind,
-    SourceOptions, TimeSource,
+    check_dimensions, Frame, FrameSource, Pending, SourceInfo, SourceKind, SourceOptions,
+    TimeSource,
 };
 use crate::error::{Error, Result};
 use crate::rig::Channel;
 use crate::warning::Warning;
-use opencv::core::{Mat, MatTraitConst, MatTraitConstManual};
-use opencv::videoio::{self, VideoCapture, VideoCaptureTrait, VideoCaptureTraitConst};
+use ff::format::Pixel;
+use ff::util::frame::video::Video as AvFrame;
+use ffmpeg_next as ff;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+
+/// Decode errors in a row after which the stream is given up.
+const MAX_ERRORS_IN_A_ROW: u32 = 100;
+
+/// Frame times: the container's, repaired where missing.
+#[derive(Debug, Clone, Default)]
+struct Clock {
+    last_s: Option<f64>,
+    repaired: u64,
+    period_s: Option<f64>,
+}
+
+impl Clock {
+    /// The time of the next frame from its container time (None: none).
+    fn next(&mut self, container_s: Option<f64>) -> f64 {
+        let t = container_s.filter(|t| t.is_finite());
+        let t = match (self.last_s, t) {
+            (Some(prev), t) if t.is_none_or(|t| t <= 0.0) => {
+                self.repaired += 1;
+                prev + self.period_s.unwrap_or(0.0)
+            }
+            (_, Some(t)) => t,
+            (_, None) => 0.0,
+        };
+        self.last_s = Some(t);
+        t
+    }
+}
+
+/// Where the frames come from.
+enum Decoding {
+    /// FFmpeg decodes the stream.
+    Ffmpeg(Box<ff::decoder::Video>),
+    /// MJPG packets decoded by image-rs.
+    JpegPackets,
+}
 
 /// A video file being decoded in order.
 pub struct VideoSource {
     info: SourceInfo,
-    cap: VideoCapture,
     path: PathBuf,
+    input: ff::format::context::Input,
+    stream: usize,
+    decoding: Decoding,
+    time_base_s: f64,
+    start_pts: i64,
+    packet: ff::Packet,
+    frame: AvFrame,
+    /// Frames of an unusual pixel format go through libswscale to RGB.
+    scaler: Option<(ff::software::scaling::Context, AvFrame)>,
     index: u64,
-    last_time_s: Option<f64>,
-    repaired: u64,
+    clock: Clock,
     fps: Option<f64>,
     override_fps: Option<f64>,
     sidecar: Option<BTreeMap<u64, f64>>,
     channel: Channel,
-    done: bool,
-    mat: Mat,
-    /// MJPG packets decoded here (see the module documentation).
-    raw_jpeg: bool,
     opts: SourceOptions,
-    /// A second, raw reading of the packets, for their declared sizes.
-    size_watch: Option<SizeWatch>,
-}
-
-/// Follows a stream's declared picture size packet by packet, one packet
-/// per decoded frame (see [`super::stream_params`]).
-struct SizeWatch {
-    cap: VideoCapture,
-    mat: Mat,
-    packets: u64,
-    /// The size in effect and the packet (= frame) it took effect at.
+    /// The size of the frames being decoded and the frame it started at.
     size: Option<((u32, u32), u64)>,
-    ended: bool,
+    eof_sent: bool,
+    done: bool,
+    errors_in_a_row: u32,
 }
 
-impl SizeWatch {
-    /// A raw reading of the stream's packets (any codec but MJPG: the tag
-    /// OpenCV reports is not always the codec's, e.g. 27 in MPEG-TS; only
-    /// packets holding a valid H.264 SPS or MPEG-4 VOL header set a size).
-    fn open(path: &Path) -> Option<Self> {
-        let mut cap = VideoCapture::from_file(path, videoio::CAP_FFMPEG).ok()?;
-        if !cap.is_opened().unwrap_or(false)
-            || !cap.set(videoio::CAP_PROP_FORMAT, -1.0).unwrap_or(false)
-        {
-            return None;
-        }
-        Some(SizeWatch {
-            cap,
-            mat: Mat::default(),
-            packets: 0,
-            size: None,
-            ended: false,
-        })
-    }
-
-    /// The declared size for frame `frame` and the frame it started at:
-    /// reads packets up to and including packet `frame`.
-    fn size_at(&mut self, frame: u64) -> Option<((u32, u32), u64)> {
-        while !self.ended && self.packets <= frame {
-            if !self.cap.read(&mut self.mat).unwrap_or(false) || self.mat.empty() {
-                self.ended = true;
-                break;
-            }
-            if let Some(wh) = self
-                .mat
-                .data_bytes()
-                .ok()
-                .and_then(super::stream_params::packet_picture_size)
-            {
-                if self.size.map(|s| s.0) != Some(wh) {
-                    self.size = Some((wh, self.packets));
-                }
-            }
-            self.packets += 1;
-        }
-        self.size
-    }
-}
-
-// VideoCapture is used from one thread at a time (the pipeline's reader).
+// The FFmpeg contexts are used from one thread at a time (the pipeline's reader).
 unsafe impl Send for VideoSource {}
 
-fn cv(path: &Path, e: opencv::Error) -> Error {
-    Error::input(path, format!("opencv: {e}"))
+fn fferr(path: &Path, what: &str, e: ff::Error) -> Error {
+    Error::input(path, format!("{what}: {e}"))
 }
 
-/// Is the stream's codec tag one of the motion-JPEG tags?
-fn is_mjpeg(fourcc: f64) -> bool {
-    if !(fourcc.is_finite() && fourcc > 0.0) {
+fn rational(r: ff::Rational) -> Option<f64> {
+    (r.numerator() > 0 && r.denominator() > 0).then(|| f64::from(r))
+}
+
+/// FFmpeg's libraries, initialised once, their logging off (the library
+/// never prints: what goes wrong comes back as a typed error).
+fn init() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let _ = ff::init();
+        ff::util::log::set_level(ff::util::log::Level::Quiet);
+    });
+}
+
+/// The decoder threads: FFmpeg's frame threads, one per core.
+fn decoder_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// Does the first packet of `stream` decode as a JPEG here?
+fn first_packet_is_jpeg(path: &Path, stream: usize, opts: &SourceOptions) -> bool {
+    let Ok(mut input) = ff::format::input(path) else {
         return false;
-    }
-    let tag = (fourcc as u32).to_le_bytes();
-    matches!(
-        &tag.map(|c| c.to_ascii_uppercase()),
-        b"MJPG" | b"JPEG" | b"AVRN" | b"DMB1"
-    )
-}
-
-/// Does the file start like a RIFF AVI?
-fn is_avi(path: &Path) -> bool {
-    use std::io::Read;
-    let mut head = [0u8; 12];
-    std::fs::File::open(path)
-        .and_then(|mut f| f.read_exact(&mut head))
-        .is_ok()
-        && &head[0..4] == b"RIFF"
-        && &head[8..12] == b"AVI "
-}
-
-/// Switch `cap` to raw packets if its stream is MJPG and its first packet
-/// decodes here; the capture is reopened either way so that reading starts
-/// at the first frame.
-fn open_capture(path: &Path, opts: &SourceOptions) -> Result<(VideoCapture, bool)> {
-    // FFmpeg first (the backend every format above goes through; asking
-    // for it avoids probing the image-sequence and camera backends), then
-    // whatever else this OpenCV has
-    let open = || -> Result<VideoCapture> {
-        let cap = VideoCapture::from_file(path, videoio::CAP_FFMPEG).map_err(|e| cv(path, e))?;
-        if cap.is_opened().unwrap_or(false) {
-            return Ok(cap);
-        }
-        VideoCapture::from_file(path, videoio::CAP_ANY).map_err(|e| cv(path, e))
     };
-    let mut cap = open()?;
-    if !is_avi(path) || !cap.is_opened().map_err(|e| cv(path, e))? {
-        return Ok((cap, false));
+    let mut packet = ff::Packet::empty();
+    while packet.read(&mut input).is_ok() {
+        if packet.stream() == stream {
+            return packet
+                .data()
+                .is_some_and(|b| super::images::decode_bytes(b, path, 0, None, opts).is_ok());
+        }
     }
-    let fourcc = cap.get(videoio::CAP_PROP_FOURCC).unwrap_or(0.0);
-    if !is_mjpeg(fourcc) || !cap.set(videoio::CAP_PROP_FORMAT, -1.0).unwrap_or(false) {
-        return Ok((cap, false));
-    }
-    let mut m = Mat::default();
-    let probe_ok = cap.read(&mut m).unwrap_or(false)
-        && m.data_bytes()
-            .is_ok_and(|b| super::images::decode_bytes(b, path, 0, None, opts).is_ok());
-    let mut cap = open()?;
-    let raw = probe_ok && cap.set(videoio::CAP_PROP_FORMAT, -1.0).unwrap_or(false);
-    Ok((cap, raw))
+    false
+}
+
+fn open_decoder(path: &Path, stream: &ff::format::stream::Stream) -> Result<ff::decoder::Video> {
+    let mut ctx = ff::codec::context::Context::from_parameters(stream.parameters())
+        .map_err(|e| fferr(path, "cannot read the video stream's parameters", e))?;
+    ctx.set_threading(ff::codec::threading::Config {
+        kind: ff::codec::threading::Type::Frame,
+        count: decoder_threads(),
+        ..Default::default()
+    });
+    ctx.decoder()
+        .video()
+        .map_err(|e| fferr(path, "no decoder for this video stream", e))
 }
 
 impl VideoSource {
     pub fn open(path: &Path, opts: &SourceOptions) -> Result<Self> {
-        let (cap, raw_jpeg) = open_capture(path, opts)?;
-        let size_watch = if raw_jpeg {
-            None
-        } else {
-            SizeWatch::open(path)
-        };
-        if !cap.is_opened().map_err(|e| cv(path, e))? {
-            return Err(Error::input(
+        init();
+        let input = ff::format::input(path).map_err(|e| {
+            Error::input(
                 path,
-                "cannot open as a video (unknown format or corrupt file)",
-            ));
-        }
-        let w = cap
-            .get(videoio::CAP_PROP_FRAME_WIDTH)
-            .map_err(|e| cv(path, e))?;
-        let h = cap
-            .get(videoio::CAP_PROP_FRAME_HEIGHT)
-            .map_err(|e| cv(path, e))?;
-        let fps = cap.get(videoio::CAP_PROP_FPS).map_err(|e| cv(path, e))?;
-        let count = cap
-            .get(videoio::CAP_PROP_FRAME_COUNT)
-            .map_err(|e| cv(path, e))?;
-        let backend = cap.get_backend_name().unwrap_or_else(|_| "unknown".into());
-        let (w, h) = (w.max(0.0) as u32, h.max(0.0) as u32);
+                format!("cannot open as a video (unknown format or corrupt file: {e})"),
+            )
+        })?;
+        let st = input
+            .streams()
+            .best(ff::media::Type::Video)
+            .ok_or_else(|| Error::input(path, "no video stream in this file"))?;
+        let stream = st.index();
+        let par = st.parameters();
+        // SAFETY: `par` points at the stream's codec parameters, alive with `input`
+        let (w, h) = unsafe {
+            let p = &*par.as_ptr();
+            (p.width.max(0) as u32, p.height.max(0) as u32)
+        };
         check_dimensions(path, 0, w, h, opts).map_err(|e| Error::input(path, e.to_string()))?;
-        let container_fps = (fps.is_finite() && fps > 0.0).then_some(fps);
+        let codec = par.id();
+        let is_avi = input.format().name().split(',').any(|n| n == "avi");
+        let raw_jpeg =
+            is_avi && codec == ff::codec::Id::MJPEG && first_packet_is_jpeg(path, stream, opts);
+        let decoding = if raw_jpeg {
+            Decoding::JpegPackets
+        } else {
+            Decoding::Ffmpeg(Box::new(open_decoder(path, &st)?))
+        };
+        let container_fps = rational(st.avg_frame_rate()).or_else(|| rational(st.rate()));
+        let frames = st.frames();
+        let time_base_s = rational(st.time_base()).unwrap_or(0.0);
+        let start = st.start_time();
+        let start_pts = if start == ff::ffi::AV_NOPTS_VALUE {
+            0
+        } else {
+            start
+        };
         let sidecar = opts
             .timestamps
             .as_ref()
@@ -225,94 +214,301 @@ impl VideoSource {
         } else {
             TimeSource::Container
         };
-        let nominal = opts.fps_override.or(container_fps).or(opts.fps_default);
+        let codec_name = format!("{codec:?}").to_ascii_lowercase();
+        let fps = container_fps.or(opts.fps_default);
         Ok(VideoSource {
             info: SourceInfo {
                 path: path.to_path_buf(),
                 kind: SourceKind::Video,
                 width: w,
                 height: h,
-                frames_hint: (count.is_finite() && count > 0.0).then_some(count as u64),
-                nominal_fps: nominal,
+                frames_hint: (frames > 0).then_some(frames as u64),
+                nominal_fps: opts.fps_override.or(fps),
                 time_source,
                 decoder: if raw_jpeg {
-                    format!("opencv/{backend} packets, JPEG decoded by image-rs")
+                    "ffmpeg packets, JPEG decoded by image-rs".into()
                 } else {
-                    format!("opencv/{backend}")
+                    format!("ffmpeg/{codec_name}")
                 },
             },
-            cap,
             path: path.to_path_buf(),
+            input,
+            stream,
+            decoding,
+            time_base_s,
+            start_pts,
+            packet: ff::Packet::empty(),
+            frame: AvFrame::empty(),
+            scaler: None,
             index: 0,
-            last_time_s: None,
-            repaired: 0,
-            fps: container_fps.or(opts.fps_default),
+            clock: Clock {
+                period_s: fps.map(|f| 1.0 / f),
+                ..Clock::default()
+            },
+            fps,
             override_fps: opts.fps_override,
             sidecar,
             channel: opts.channel,
-            done: false,
-            mat: Mat::default(),
-            raw_jpeg,
             opts: opts.clone(),
-            size_watch,
+            size: None,
+            eof_sent: false,
+            done: false,
+            errors_in_a_row: 0,
         })
     }
 
-    fn convert(&self, frame: u64) -> Result<image::GrayImage> {
-        let m = &self.mat;
-        let ferr = |problem: FrameProblem| Error::Frame {
+    fn frame_error(&self, frame: u64, problem: FrameProblem) -> Error {
+        Error::Frame {
             path: self.path.clone(),
             frame,
             problem,
-        };
-        let (w, h) = (m.cols().max(0) as u32, m.rows().max(0) as u32);
-        if (w, h) != (self.info.width, self.info.height) {
-            return Err(ferr(FrameProblem::WrongSize {
-                got: (w, h),
-                expected: (self.info.width, self.info.height),
-                whose: "video's",
-            }));
         }
-        let ch = m.channels() as usize;
-        if m.depth() != opencv::core::CV_8U {
-            return Err(ferr(FrameProblem::NotEightBit));
-        }
-        if !(1..=4).contains(&ch) || ch == 2 {
-            return Err(ferr(FrameProblem::Channels(ch)));
-        }
-        let mut out = Vec::with_capacity((w * h) as usize);
-        let mut push_row = |row_bytes: &[u8]| match ch {
-            1 => out.extend_from_slice(row_bytes),
-            // OpenCV is BGR(A)
-            _ => out.extend(
-                row_bytes
-                    .chunks_exact(ch)
-                    .map(|p| channel_value(p[2], p[1], p[0], self.channel)),
-            ),
-        };
-        let row_len = w as usize * ch;
-        if m.is_continuous() {
-            // one buffer for the whole frame
-            let bytes = m
-                .data_bytes()
-                .map_err(|e| ferr(FrameProblem::Buffer(e.to_string())))?;
-            for row in bytes.chunks_exact(row_len).take(h as usize) {
-                push_row(row);
-            }
-        } else {
-            for y in 0..h as i32 {
-                let row = m
-                    .row(y)
-                    .map_err(|e| ferr(FrameProblem::Buffer(e.to_string())))?;
-                let bytes = row
-                    .data_bytes()
-                    .map_err(|e| ferr(FrameProblem::Buffer(e.to_string())))?;
-                push_row(&bytes[..row_len.min(bytes.len())]);
-            }
-        }
-        image::GrayImage::from_raw(w, h, out)
-            .ok_or_else(|| ferr(FrameProblem::Buffer("short frame buffer".into())))
     }
+
+    /// The next packet of the video stream into `self.packet`; false at the
+    /// end of the file (or where it stops being readable: a cut-off file).
+    fn read_packet(&mut self) -> bool {
+        loop {
+            match self.packet.read(&mut self.input) {
+                Ok(()) if self.packet.stream() == self.stream => return true,
+                Ok(()) => {}
+                Err(_) => return false,
+            }
+        }
+    }
+
+    /// The time of frame `frame` whose container time is `container_s`.
+    fn time_of(&mut self, frame: u64, container_s: Option<f64>) -> Result<f64> {
+        let t = self.clock.next(container_s);
+        if let Some(sc) = &self.sidecar {
+            sc.get(&frame)
+                .copied()
+                .ok_or_else(|| self.frame_error(frame, FrameProblem::NoTimestamp))
+        } else if let Some(f) = self.override_fps {
+            Ok(frame as f64 / f)
+        } else {
+            Ok(t)
+        }
+    }
+
+    /// The next MJPG packet, to be decoded by image-rs on a worker.
+    fn next_jpeg_packet(&mut self) -> Option<Pending> {
+        if !self.read_packet() {
+            self.done = true;
+            return None;
+        }
+        let frame = self.index;
+        self.index += 1;
+        // an AVI's time is its packet index over the stream rate
+        let container = self.fps.map(|f| frame as f64 / f);
+        let time_s = match self.time_of(frame, container) {
+            Ok(t) => t,
+            Err(e) => return Some(Pending::Ready(Err(e))),
+        };
+        let Some(bytes) = self.packet.data().map(<[u8]>::to_vec) else {
+            let e = FrameProblem::UnreadablePacket("empty packet".into());
+            return Some(Pending::Ready(Err(self.frame_error(frame, e))));
+        };
+        let path = self.path.clone();
+        let expect = ((self.info.width, self.info.height), "video's");
+        let opts = self.opts.clone();
+        Some(Pending::Decode(Box::new(move || {
+            let image = super::images::decode_bytes(&bytes, &path, frame, Some(expect), &opts)?;
+            Ok(Frame {
+                frame,
+                time_s,
+                image,
+            })
+        })))
+    }
+
+    /// Decode until a frame is in `self.frame` (Ok(true)), the stream ends
+    /// (Ok(false)), or a frame fails to decode (Err: its message).
+    fn decode_next(&mut self) -> std::result::Result<bool, String> {
+        let Decoding::Ffmpeg(dec) = &mut self.decoding else {
+            return Ok(false);
+        };
+        loop {
+            match dec.receive_frame(&mut self.frame) {
+                Ok(()) => return Ok(true),
+                Err(ff::Error::Eof) => return Ok(false),
+                Err(ff::Error::Other { errno }) if errno == ff::util::error::EAGAIN => {}
+                Err(e) => return Err(e.to_string()),
+            }
+            if self.eof_sent {
+                return Ok(false);
+            }
+            let more = loop {
+                match self.packet.read(&mut self.input) {
+                    Ok(()) if self.packet.stream() == self.stream => break true,
+                    Ok(()) => {}
+                    Err(_) => break false,
+                }
+            };
+            let sent = if more {
+                dec.send_packet(&self.packet)
+            } else {
+                self.eof_sent = true;
+                dec.send_eof()
+            };
+            if let Err(e) = sent {
+                if !matches!(e, ff::Error::Eof) {
+                    return Err(e.to_string());
+                }
+            }
+        }
+    }
+
+    /// A frame of an unusual pixel format (10-bit, NV12, ...) through
+    /// libswscale to RGB, then the requested channel.
+    fn convert_scaled(&mut self, frame: u64) -> Result<image::GrayImage> {
+        let (w, h) = (self.frame.width(), self.frame.height());
+        let fmt = self.frame.format();
+        let stale = self.scaler.as_ref().is_none_or(|(s, _)| {
+            s.input().format != fmt || s.input().width != w || s.input().height != h
+        });
+        let undecodable =
+            |e: ff::Error| FrameProblem::Undecodable(format!("pixel format {fmt:?}: {e}"));
+        if stale {
+            use ff::software::scaling::{Context, Flags};
+            let ctx = Context::get(fmt, w, h, Pixel::RGB24, w, h, Flags::POINT)
+                .map_err(|e| self.frame_error(frame, undecodable(e)))?;
+            self.scaler = Some((ctx, AvFrame::empty()));
+        }
+        let Some((ctx, rgb)) = self.scaler.as_mut() else {
+            return Err(self.frame_error(frame, FrameProblem::Buffer("no scaler".into())));
+        };
+        if let Err(e) = ctx.run(&self.frame, rgb) {
+            return Err(self.frame_error(frame, undecodable(e)));
+        }
+        let p = Planes::Packed {
+            plane: Plane {
+                data: rgb.data(0),
+                stride: rgb.stride(0),
+                width: w,
+                height: h,
+            },
+            bytes_per_pixel: 3,
+            rgb: [0, 1, 2],
+        };
+        channel_of(&p, self.channel, &self.path, frame)
+    }
+
+    /// The frame just decoded: its time and its size checked here, its
+    /// channel made on a worker (the decoded frame moves there; FFmpeg's
+    /// buffers are reference-counted, so nothing is copied on the way).
+    fn deliver(&mut self) -> Pending {
+        let frame = self.index;
+        self.index += 1;
+        let container = self
+            .frame
+            .timestamp()
+            .map(|ts| (ts - self.start_pts) as f64 * self.time_base_s);
+        let time_s = match self.time_of(frame, container) {
+            Ok(t) => t,
+            Err(e) => return Pending::Ready(Err(e)),
+        };
+        let got = (self.frame.width(), self.frame.height());
+        if self.size.is_none_or(|(s, _)| s != got) {
+            self.size = Some((got, frame));
+        }
+        let expected = (self.info.width, self.info.height);
+        if got != expected {
+            let from_frame = self.size.map_or(frame, |s| s.1);
+            let problem = FrameProblem::StreamSizeChange {
+                got,
+                from_frame,
+                expected,
+            };
+            return Pending::Ready(Err(self.frame_error(frame, problem)));
+        }
+        if let Err(e) = check_dimensions(&self.path, frame, got.0, got.1, &self.opts) {
+            return Pending::Ready(Err(e));
+        }
+        if planes_of(&self.frame).is_none() {
+            let r = self.convert_scaled(frame).map(|image| Frame {
+                frame,
+                time_s,
+                image,
+            });
+            return Pending::Ready(r);
+        }
+        let decoded = std::mem::replace(&mut self.frame, AvFrame::empty());
+        let (path, channel) = (self.path.clone(), self.channel);
+        Pending::Decode(Box::new(move || {
+            let planes = planes_of(&decoded).ok_or_else(|| Error::Frame {
+                path: path.clone(),
+                frame,
+                problem: FrameProblem::Buffer("pixel format changed".into()),
+            })?;
+            let image = channel_of(&planes, channel, &path, frame)?;
+            Ok(Frame {
+                frame,
+                time_s,
+                image,
+            })
+        }))
+    }
+}
+
+/// The decoded frame's planes as they lie, or None for a pixel format
+/// read through libswscale (into `self.scaler`).
+fn planes_of(frame: &AvFrame) -> Option<Planes<'_>> {
+    let (w, h) = (frame.width(), frame.height());
+    let plane = |i: usize, pw: u32, ph: u32| Plane {
+        data: frame.data(i),
+        stride: frame.stride(i),
+        width: pw,
+        height: ph,
+    };
+    let fmt = frame.format();
+    let shift = match fmt {
+        Pixel::YUV420P | Pixel::YUVJ420P => (1, 1),
+        Pixel::YUV422P | Pixel::YUVJ422P => (1, 0),
+        Pixel::YUV444P | Pixel::YUVJ444P => (0, 0),
+        Pixel::GRAY8 => return Some(Planes::Gray(plane(0, w, h))),
+        Pixel::RGB24 | Pixel::BGR24 => {
+            return Some(Planes::Packed {
+                plane: plane(0, w, h),
+                bytes_per_pixel: 3,
+                rgb: if fmt == Pixel::RGB24 {
+                    [0, 1, 2]
+                } else {
+                    [2, 1, 0]
+                },
+            })
+        }
+        _ => return None,
+    };
+    let (cw, ch) = (w.div_ceil(1 << shift.0), h.div_ceil(1 << shift.1));
+    let full = matches!(fmt, Pixel::YUVJ420P | Pixel::YUVJ422P | Pixel::YUVJ444P)
+        || frame.color_range() == ff::util::color::Range::JPEG;
+    use ff::util::color::Space;
+    let matrix = match frame.color_space() {
+        Space::BT709 => Matrix::Bt709,
+        Space::BT2020NCL | Space::BT2020CL => Matrix::Bt2020,
+        _ => Matrix::Bt601,
+    };
+    Some(Planes::Yuv {
+        y: plane(0, w, h),
+        cb: plane(1, cw, ch),
+        cr: plane(2, cw, ch),
+        chroma_shift: shift,
+        limited: !full,
+        matrix,
+    })
+}
+
+/// The requested channel of consistent planes (else a named frame error).
+fn channel_of(p: &Planes, channel: Channel, path: &Path, frame: u64) -> Result<image::GrayImage> {
+    if !p.is_consistent() {
+        return Err(Error::Frame {
+            path: path.to_path_buf(),
+            frame,
+            problem: FrameProblem::Buffer("short frame buffer".into()),
+        });
+    }
+    Ok(super::planes::to_channel(p, channel))
 }
 
 impl FrameSource for VideoSource {
@@ -322,9 +518,9 @@ impl FrameSource for VideoSource {
 
     fn notes(&self) -> Vec<Warning> {
         let mut n = Vec::new();
-        if self.repaired > 0 {
+        if self.clock.repaired > 0 {
             n.push(Warning::TimestampsRepaired {
-                count: self.repaired,
+                count: self.clock.repaired,
             });
         }
         n
@@ -334,104 +530,58 @@ impl FrameSource for VideoSource {
         if self.done {
             return None;
         }
-        let ok = match self.cap.read(&mut self.mat) {
-            Ok(ok) => ok,
-            Err(e) => {
+        if matches!(self.decoding, Decoding::JpegPackets) {
+            return self.next_jpeg_packet();
+        }
+        match self.decode_next() {
+            Ok(true) => {
+                self.errors_in_a_row = 0;
+                Some(self.deliver())
+            }
+            Ok(false) => {
                 self.done = true;
+                None
+            }
+            Err(msg) => {
+                // one frame lost; the decoder goes on with the next packet
                 let frame = self.index;
-                return Some(Pending::Ready(Err(Error::Frame {
-                    path: self.path.clone(),
-                    frame,
-                    problem: FrameProblem::DecoderStopped(e.to_string()),
-                })));
-            }
-        };
-        if !ok || self.mat.empty() {
-            self.done = true;
-            return None;
-        }
-        let frame = self.index;
-        self.index += 1;
-        let pos_ms = if self.raw_jpeg {
-            // an AVI's time is its packet index over the stream rate
-            self.fps.map_or(f64::NAN, |f| frame as f64 / f * 1000.0)
-        } else {
-            self.cap.get(videoio::CAP_PROP_POS_MSEC).unwrap_or(f64::NAN)
-        };
-        let container = if pos_ms.is_finite() {
-            pos_ms / 1000.0
-        } else {
-            f64::NAN
-        };
-        let mut t = container;
-        if let Some(prev) = self.last_time_s {
-            if t.is_nan() || t <= 0.0 {
-                // the B-frame flush quirk (or no timestamp at all)
-                t = prev + self.fps.map(|f| 1.0 / f).unwrap_or(0.0);
-                self.repaired += 1;
-            }
-        } else if !t.is_finite() {
-            t = 0.0;
-        }
-        self.last_time_s = Some(t);
-        let time_s = if let Some(sc) = &self.sidecar {
-            match sc.get(&frame) {
-                Some(&s) => s,
-                None => {
-                    return Some(Pending::Ready(Err(Error::Frame {
-                        path: self.path.clone(),
-                        frame,
-                        problem: FrameProblem::NoTimestamp,
-                    })))
-                }
-            }
-        } else if let Some(f) = self.override_fps {
-            frame as f64 / f
-        } else {
-            t
-        };
-        if self.raw_jpeg {
-            let bytes = match self.mat.data_bytes() {
-                Ok(b) => b.to_vec(),
-                Err(e) => {
-                    return Some(Pending::Ready(Err(Error::Frame {
-                        path: self.path.clone(),
-                        frame,
-                        problem: FrameProblem::UnreadablePacket(e.to_string()),
-                    })))
-                }
-            };
-            let path = self.path.clone();
-            let expect = ((self.info.width, self.info.height), "video's");
-            let opts = self.opts.clone();
-            return Some(Pending::Decode(Box::new(move || {
-                let image = super::images::decode_bytes(&bytes, &path, frame, Some(expect), &opts)?;
-                Ok(Frame {
-                    frame,
-                    time_s,
-                    image,
-                })
-            })));
-        }
-        let (w, h) = (self.info.width, self.info.height);
-        if let Some(((sw, sh), from)) = self.size_watch.as_mut().and_then(|s| s.size_at(frame)) {
-            if (sw, sh) != (w, h) {
-                return Some(Pending::Ready(Err(Error::Frame {
-                    path: self.path.clone(),
-                    frame,
-                    problem: FrameProblem::StreamSizeChange {
-                        got: (sw, sh),
-                        from_frame: from,
-                        expected: (w, h),
-                    },
-                })));
+                self.index += 1;
+                self.errors_in_a_row += 1;
+                let problem = if self.errors_in_a_row >= MAX_ERRORS_IN_A_ROW {
+                    self.done = true;
+                    FrameProblem::DecoderStopped(msg)
+                } else {
+                    FrameProblem::Undecodable(msg)
+                };
+                Some(Pending::Ready(Err(self.frame_error(frame, problem))))
             }
         }
-        let r = self.convert(frame).map(|image| Frame {
-            frame,
-            time_s,
-            image,
-        });
-        Some(Pending::Ready(r))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn missing_container_times_are_repaired_and_counted() {
+        let mut c = Clock {
+            period_s: Some(0.1),
+            ..Clock::default()
+        };
+        assert_eq!(c.next(Some(0.0)), 0.0);
+        assert_eq!(c.next(Some(0.1)), 0.1);
+        // no time, or 0 after the first frame: previous + period
+        assert!((c.next(None) - 0.2).abs() < 1e-12);
+        assert!((c.next(Some(0.0)) - 0.3).abs() < 1e-12);
+        assert!((c.next(Some(f64::NAN)) - 0.4).abs() < 1e-12);
+        assert_eq!(c.repaired, 3);
+        // a real time again is taken as it is
+        assert_eq!(c.next(Some(0.5)), 0.5);
+        assert_eq!(c.repaired, 3);
+        // no time at all for the first frame: 0
+        let mut c = Clock::default();
+        assert_eq!(c.next(None), 0.0);
+        assert_eq!(c.repaired, 0);
     }
 }

@@ -1,0 +1,485 @@
+//! From a decoder's planes to the detector's one 8-bit channel: the one
+//! place where colour is turned into the grey image that detection reads.
+//!
+//! Every decoder hands its frame over as [`Planes`], borrowed as it left
+//! them (no conversion on the way): a video decoder its Y'CbCr planes
+//! (luma full size, chroma subsampled), an image decoder a grey plane or
+//! packed RGB. [`to_channel`] makes the requested [`Channel`] of it:
+//! - grey: the luma plane itself (expanded from studio range 16-235 to
+//!   0-255 when the stream is limited range, so that a grey level means the
+//!   same in a video and in a PNG); from RGB, BT.601 luma;
+//! - red, green, blue: from Y'CbCr by the stream's matrix (BT.601, BT.709
+//!   or BT.2020, with its range), the chroma sample of each pixel taken as
+//!   is (nearest, as FFmpeg's unscaled YUV-to-RGB conversion does), so red
+//!   reads only Y and V, blue only Y and U.
+//!
+//! A later stage that wants more than one channel of a frame (per-target
+//! colours) calls [`to_channel`] once per channel on the same planes, or
+//! adds its own function of [`Planes`] here; the decoders need not change.
+
+use crate::rig::Channel;
+use image::GrayImage;
+
+/// One 8-bit plane: `height` rows of `width` samples, `stride` bytes apart.
+#[derive(Debug, Clone, Copy)]
+pub struct Plane<'a> {
+    pub data: &'a [u8],
+    pub stride: usize,
+    pub width: u32,
+    pub height: u32,
+}
+
+impl<'a> Plane<'a> {
+    /// Row `y` (exactly `width` samples; the caller keeps `y < height`).
+    #[inline]
+    fn row(&self, y: usize) -> &'a [u8] {
+        let start = y * self.stride;
+        &self.data[start..start + self.width as usize]
+    }
+
+    /// Is `data` long enough for `height` rows of `width` samples?
+    fn is_complete(&self, samples_per_pixel: usize) -> bool {
+        let row = self.width as usize * samples_per_pixel;
+        self.height == 0
+            || (self.stride >= row
+                && self.data.len() >= (self.height as usize - 1) * self.stride + row)
+    }
+}
+
+/// Y'CbCr matrix coefficients (the luma weights of red and blue).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Matrix {
+    Bt601,
+    Bt709,
+    Bt2020,
+}
+
+impl Matrix {
+    /// (Kr, Kb): Y' = Kr R' + (1 - Kr - Kb) G' + Kb B'.
+    fn weights(self) -> (f64, f64) {
+        match self {
+            Matrix::Bt601 => (0.299, 0.114),
+            Matrix::Bt709 => (0.2126, 0.0722),
+            Matrix::Bt2020 => (0.2627, 0.0593),
+        }
+    }
+}
+
+/// A decoded frame's samples, borrowed from the decoder.
+#[derive(Debug, Clone, Copy)]
+pub enum Planes<'a> {
+    /// Planar 8-bit Y'CbCr; chroma planes subsampled by 2^shift in x and y.
+    Yuv {
+        y: Plane<'a>,
+        cb: Plane<'a>,
+        cr: Plane<'a>,
+        chroma_shift: (u8, u8),
+        /// Studio range (Y' 16-235, C 16-240) rather than full range.
+        limited: bool,
+        matrix: Matrix,
+    },
+    /// One grey plane.
+    Gray(Plane<'a>),
+    /// Packed 8-bit pixels of `bytes_per_pixel` bytes, red, green and blue
+    /// at the offsets `rgb` (RGB: [0, 1, 2], BGR: [2, 1, 0]).
+    Packed {
+        plane: Plane<'a>,
+        bytes_per_pixel: usize,
+        rgb: [usize; 3],
+    },
+}
+
+impl Planes<'_> {
+    /// The picture's size (that of its luma or only plane).
+    pub fn dimensions(&self) -> (u32, u32) {
+        let p = match self {
+            Planes::Yuv { y, .. } => y,
+            Planes::Gray(p) | Planes::Packed { plane: p, .. } => p,
+        };
+        (p.width, p.height)
+    }
+
+    /// Are all planes as long as their sizes say (and the chroma planes
+    /// large enough for the luma plane)?
+    pub fn is_consistent(&self) -> bool {
+        match self {
+            Planes::Yuv {
+                y,
+                cb,
+                cr,
+                chroma_shift: (sx, sy),
+                ..
+            } => {
+                let (cw, ch) = (
+                    (y.width as usize).div_ceil(1 << sx),
+                    (y.height as usize).div_ceil(1 << sy),
+                );
+                y.is_complete(1)
+                    && [cb, cr].iter().all(|c| {
+                        c.is_complete(1) && c.width as usize >= cw && c.height as usize >= ch
+                    })
+            }
+            Planes::Gray(p) => p.is_complete(1),
+            Planes::Packed {
+                plane,
+                bytes_per_pixel,
+                rgb,
+            } => {
+                *bytes_per_pixel >= 1
+                    && rgb.iter().all(|&o| o < *bytes_per_pixel)
+                    && plane.is_complete(*bytes_per_pixel)
+            }
+        }
+    }
+}
+
+/// The chroma part of one colour channel: value = Y'e + kb (Cb - 128) +
+/// kr (Cr - 128), with Y'e the luma expanded to 0-255 (see [`luma16`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Coefficients {
+    kb: f64,
+    kr: f64,
+}
+
+/// The coefficients of `channel` for `matrix` and range, derived from the
+/// matrix's luma weights: R' = Y' + 2 (1 - Kr) Cr, B' = Y' + 2 (1 - Kb) Cb,
+/// G' = (Y' - Kr R' - Kb B') / Kg; studio range scales chroma by 255/224.
+fn coefficients(channel: Channel, matrix: Matrix, limited: bool) -> Coefficients {
+    let (kr, kb) = matrix.weights();
+    let kg = 1.0 - kr - kb;
+    let cs = if limited { 255.0 / 224.0 } else { 1.0 };
+    let (b, r) = match channel {
+        Channel::Gray => (0.0, 0.0),
+        Channel::Red => (0.0, 2.0 * (1.0 - kr)),
+        Channel::Blue => (2.0 * (1.0 - kb), 0.0),
+        Channel::Green => (-2.0 * kb * (1.0 - kb) / kg, -2.0 * kr * (1.0 - kr) / kg),
+    };
+    Coefficients {
+        kb: b * cs,
+        kr: r * cs,
+    }
+}
+
+/// Fractional bits of the 16-bit fixed-point values below.
+const FRAC: u32 = 4;
+
+/// Luma expanded to 0-255, in 1/16 levels: studio range (Y' - 16) x 298 /
+/// 256 (= 255/219 to 3e-4), Y' below 16 or above 235 clamped; full range
+/// Y' itself.
+#[inline]
+fn luma16(y: u8, limited: bool) -> i16 {
+    if limited {
+        ((y.saturating_sub(16).min(219) as u16 * 298) >> (8 - FRAC)) as i16
+    } else {
+        (y as i16) << FRAC
+    }
+}
+
+/// A 1/16-level value to 0-255, rounded and clamped.
+#[inline]
+fn from16(v: i16) -> u8 {
+    ((v.saturating_add(1 << (FRAC - 1))) >> FRAC).clamp(0, 255) as u8
+}
+
+/// Studio-range luma 16-235 to 0-255.
+#[inline]
+fn expand_luma(src: &[u8], dst: &mut [u8]) {
+    for (d, &s) in dst.iter_mut().zip(src) {
+        *d = from16(luma16(s, true));
+    }
+}
+
+/// One row of a colour channel: the luma row plus the chroma term of each
+/// pixel (in 1/16 levels, already spread over the pixels it covers).
+#[inline]
+fn colour_row(y: &[u8], chroma16: &[i16], limited: bool, out: &mut [u8]) {
+    for ((o, &y), &c) in out.iter_mut().zip(y).zip(chroma16) {
+        *o = from16(luma16(y, limited).saturating_add(c));
+    }
+}
+
+/// The chroma terms of one chroma row, spread over the `width` pixels they
+/// cover (`sx`: subsampling shift in x), from per-value tables.
+fn chroma_row(cb: &[u8], cr: &[u8], sx: u8, tb: &[i16; 256], tr: &[i16; 256], out: &mut [i16]) {
+    let term = |c: usize| tb[cb[c] as usize] + tr[cr[c] as usize];
+    if sx == 1 {
+        // one table look-up per chroma sample, written to its two pixels
+        let c = out.len() / 2;
+        let mut pairs = out.chunks_exact_mut(2);
+        for (c, pair) in (&mut pairs).enumerate() {
+            let v = term(c);
+            pair[0] = v;
+            pair[1] = v;
+        }
+        for o in pairs.into_remainder() {
+            *o = term(c);
+        }
+    } else {
+        for (x, o) in out.iter_mut().enumerate() {
+            *o = term(x >> sx);
+        }
+    }
+}
+
+/// A 256-entry table of k (v - 128) in 1/16 levels.
+fn chroma_table(k: f64) -> [i16; 256] {
+    let mut t = [0i16; 256];
+    for (v, e) in t.iter_mut().enumerate() {
+        *e = (k * (v as f64 - 128.0) * f64::from(1u16 << FRAC)).round() as i16;
+    }
+    t
+}
+
+/// BT.601 luma with integer weights 77/150/29 that sum to 256, so that a
+/// grey pixel stays exactly itself, or one channel of an RGB pixel.
+#[inline]
+pub fn rgb_channel(r: u8, g: u8, b: u8, ch: Channel) -> u8 {
+    match ch {
+        Channel::Gray => ((77 * r as u32 + 150 * g as u32 + 29 * b as u32 + 128) >> 8) as u8,
+        Channel::Red => r,
+        Channel::Green => g,
+        Channel::Blue => b,
+    }
+}
+
+/// The requested channel of a decoded frame, as one 8-bit image the size
+/// of the picture. The planes must be consistent ([`Planes::is_consistent`]);
+/// the decoders check that before calling.
+pub fn to_channel(planes: &Planes, channel: Channel) -> GrayImage {
+    let (w, h) = planes.dimensions();
+    let (wu, hu) = (w as usize, h as usize);
+    let mut out = vec![0u8; wu * hu];
+    if wu == 0 {
+        return GrayImage::from_raw(w, h, out).unwrap_or_else(|| GrayImage::new(w, h));
+    }
+    match *planes {
+        Planes::Gray(p) => {
+            for (y, o) in out.chunks_exact_mut(wu).enumerate() {
+                o.copy_from_slice(p.row(y));
+            }
+        }
+        Planes::Yuv { y, limited, .. } if channel == Channel::Gray => {
+            for (row, o) in out.chunks_exact_mut(wu).enumerate() {
+                if limited {
+                    expand_luma(y.row(row), o);
+                } else {
+                    o.copy_from_slice(y.row(row));
+                }
+            }
+        }
+        Planes::Yuv {
+            y,
+            cb,
+            cr,
+            chroma_shift: (sx, sy),
+            limited,
+            matrix,
+        } => {
+            let k = coefficients(channel, matrix, limited);
+            let (tb, tr) = (chroma_table(k.kb), chroma_table(k.kr));
+            let mut c16 = vec![0i16; wu];
+            let mut c_row = usize::MAX;
+            for (row, o) in out.chunks_exact_mut(wu).enumerate() {
+                let c = row >> sy;
+                if c != c_row {
+                    chroma_row(cb.row(c), cr.row(c), sx, &tb, &tr, &mut c16);
+                    c_row = c;
+                }
+                colour_row(y.row(row), &c16, limited, o);
+            }
+        }
+        Planes::Packed {
+            plane,
+            bytes_per_pixel,
+            rgb: [r, g, b],
+        } => {
+            for (row, o) in out.chunks_exact_mut(wu).enumerate() {
+                let src = &plane.data[row * plane.stride..][..wu * bytes_per_pixel];
+                for (o, p) in o.iter_mut().zip(src.chunks_exact(bytes_per_pixel)) {
+                    *o = rgb_channel(p[r], p[g], p[b], channel);
+                }
+            }
+        }
+    }
+    GrayImage::from_raw(w, h, out).unwrap_or_else(|| GrayImage::new(w, h))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plane(data: &[u8], w: u32, h: u32) -> Plane<'_> {
+        Plane {
+            data,
+            stride: w as usize,
+            width: w,
+            height: h,
+        }
+    }
+
+    /// The float reference: R'G'B' from Y'CbCr by the matrix's definition.
+    fn reference(y: u8, cb: u8, cr: u8, m: Matrix, limited: bool) -> [f64; 3] {
+        let (kr, kb) = m.weights();
+        let (yy, b, r) = if limited {
+            (
+                (y as f64 - 16.0) / 219.0,
+                (cb as f64 - 128.0) / 224.0,
+                (cr as f64 - 128.0) / 224.0,
+            )
+        } else {
+            (
+                y as f64 / 255.0,
+                (cb as f64 - 128.0) / 255.0,
+                (cr as f64 - 128.0) / 255.0,
+            )
+        };
+        // invert Y = kr R + kg G + kb B, Cb = (B - Y) / (2 (1 - kb)), Cr = (R - Y) / (2 (1 - kr))
+        let rr = yy + 2.0 * (1.0 - kr) * r;
+        let bb = yy + 2.0 * (1.0 - kb) * b;
+        let gg = (yy - kr * rr - kb * bb) / (1.0 - kr - kb);
+        [rr, gg, bb].map(|v| (v * 255.0).clamp(0.0, 255.0))
+    }
+
+    #[test]
+    fn colour_channels_match_the_matrix_definition_to_0_7_level() {
+        for m in [Matrix::Bt601, Matrix::Bt709, Matrix::Bt2020] {
+            for limited in [true, false] {
+                for (y, cb, cr) in [
+                    (16, 128, 128),
+                    (235, 128, 128),
+                    (81, 90, 240),
+                    (145, 54, 34),
+                    (41, 240, 110),
+                    (126, 200, 30),
+                ] {
+                    let (yd, bd, rd) = ([y], [cb], [cr]);
+                    let planes = Planes::Yuv {
+                        y: plane(&yd, 1, 1),
+                        cb: plane(&bd, 1, 1),
+                        cr: plane(&rd, 1, 1),
+                        chroma_shift: (0, 0),
+                        limited,
+                        matrix: m,
+                    };
+                    let want = reference(y, cb, cr, m, limited);
+                    for (i, ch) in [Channel::Red, Channel::Green, Channel::Blue]
+                        .into_iter()
+                        .enumerate()
+                    {
+                        let got = to_channel(&planes, ch).into_raw()[0] as f64;
+                        // rounding (0.5), the 1/16-level fixed point and
+                        // 298/256 for 255/219: at most 0.67
+                        assert!(
+                            (got - want[i]).abs() <= 0.7,
+                            "{m:?} limited {limited} ({y},{cb},{cr}) {ch:?}: {got} vs {}",
+                            want[i]
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn grey_is_the_luma_plane_expanded_from_studio_range() {
+        let yd: Vec<u8> = (0..=255).collect();
+        let chroma = vec![128u8; 128];
+        let planes = |limited| Planes::Yuv {
+            y: plane(&yd, 256, 1),
+            cb: plane(&chroma, 128, 1),
+            cr: plane(&chroma, 128, 1),
+            chroma_shift: (1, 1),
+            limited,
+            matrix: Matrix::Bt709,
+        };
+        let full = to_channel(&planes(false), Channel::Gray).into_raw();
+        assert_eq!(full, yd);
+        let studio = to_channel(&planes(true), Channel::Gray).into_raw();
+        for (y, &g) in studio.iter().enumerate() {
+            let want = ((y as f64 - 16.0) * 255.0 / 219.0).clamp(0.0, 255.0);
+            assert!((g as f64 - want).abs() <= 0.7, "Y' {y}: {g} vs {want}");
+        }
+        // no colour: every channel is the grey image
+        for ch in [Channel::Red, Channel::Green, Channel::Blue] {
+            assert_eq!(to_channel(&planes(true), ch).into_raw(), studio, "{ch:?}");
+        }
+    }
+
+    #[test]
+    fn subsampled_chroma_is_taken_per_2x2_block_and_strides_are_honoured() {
+        // 4x2 luma with a stride of 6, 2x1 chroma: the left block red, the right blue
+        let yd = [100, 100, 100, 100, 0, 0, 100, 100, 100, 100, 0, 0];
+        let cb = [128, 240];
+        let cr = [240, 128];
+        let planes = Planes::Yuv {
+            y: Plane {
+                data: &yd,
+                stride: 6,
+                width: 4,
+                height: 2,
+            },
+            cb: plane(&cb, 2, 1),
+            cr: plane(&cr, 2, 1),
+            chroma_shift: (1, 1),
+            limited: false,
+            matrix: Matrix::Bt601,
+        };
+        assert!(planes.is_consistent());
+        let red = to_channel(&planes, Channel::Red).into_raw();
+        let blue = to_channel(&planes, Channel::Blue).into_raw();
+        for row in 0..2 {
+            assert_eq!(&red[row * 4..row * 4 + 4], &[255, 255, 100, 100]);
+            assert_eq!(&blue[row * 4..row * 4 + 4], &[100, 100, 255, 255]);
+        }
+        // short planes are refused before conversion
+        let short = Planes::Yuv {
+            y: Plane {
+                data: &yd[..9],
+                stride: 6,
+                width: 4,
+                height: 2,
+            },
+            cb: plane(&cb, 2, 1),
+            cr: plane(&cr, 2, 1),
+            chroma_shift: (1, 1),
+            limited: false,
+            matrix: Matrix::Bt601,
+        };
+        assert!(!short.is_consistent());
+    }
+
+    #[test]
+    fn packed_rgb_and_bgr_give_the_same_channels() {
+        let rgb = [10u8, 20, 30, 200, 100, 50];
+        let bgr = [30u8, 20, 10, 50, 100, 200];
+        for ch in [Channel::Gray, Channel::Red, Channel::Green, Channel::Blue] {
+            let a = to_channel(
+                &Planes::Packed {
+                    plane: Plane {
+                        data: &rgb,
+                        stride: 6,
+                        width: 2,
+                        height: 1,
+                    },
+                    bytes_per_pixel: 3,
+                    rgb: [0, 1, 2],
+                },
+                ch,
+            );
+            let b = to_channel(
+                &Planes::Packed {
+                    plane: Plane {
+                        data: &bgr,
+                        stride: 6,
+                        width: 2,
+                        height: 1,
+                    },
+                    bytes_per_pixel: 3,
+                    rgb: [2, 1, 0],
+                },
+                ch,
+            );
+            assert_eq!(a, b, "{ch:?}");
+        }
+    }
+}
