@@ -134,20 +134,37 @@ fn decoder_threads() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
+/// The next packet of `stream` into `packet`; false at the end of the
+/// file (or where it stops being readable: a cut-off file). The packet's
+/// previous data is released first: `av_read_frame` overwrites a packet
+/// without releasing what it held, and reading into the same packet again
+/// leaked every packet (measured: 2.2 KB a frame, the mean packet size of
+/// a 1080p H.264 file; BENCHMARKS.md, issue 15).
+fn read_packet(
+    input: &mut ff::format::context::Input,
+    packet: &mut ff::Packet,
+    stream: usize,
+) -> bool {
+    loop {
+        *packet = ff::Packet::empty();
+        match packet.read(input) {
+            Ok(()) if packet.stream() == stream => return true,
+            Ok(()) => {}
+            Err(_) => return false,
+        }
+    }
+}
+
 /// Does the first packet of `stream` decode as a JPEG here?
 fn first_packet_is_jpeg(path: &Path, stream: usize, opts: &SourceOptions) -> bool {
     let Ok(mut input) = ff::format::input(path) else {
         return false;
     };
     let mut packet = ff::Packet::empty();
-    while packet.read(&mut input).is_ok() {
-        if packet.stream() == stream {
-            return packet
-                .data()
-                .is_some_and(|b| super::images::decode_bytes(b, path, 0, None, opts).is_ok());
-        }
-    }
-    false
+    read_packet(&mut input, &mut packet, stream)
+        && packet
+            .data()
+            .is_some_and(|b| super::images::decode_bytes(b, path, 0, None, opts).is_ok())
 }
 
 fn open_decoder(path: &Path, stream: &ff::format::stream::Stream) -> Result<ff::decoder::Video> {
@@ -265,16 +282,9 @@ impl VideoSource {
         }
     }
 
-    /// The next packet of the video stream into `self.packet`; false at the
-    /// end of the file (or where it stops being readable: a cut-off file).
+    /// The next packet of the video stream into `self.packet`.
     fn read_packet(&mut self) -> bool {
-        loop {
-            match self.packet.read(&mut self.input) {
-                Ok(()) if self.packet.stream() == self.stream => return true,
-                Ok(()) => {}
-                Err(_) => return false,
-            }
-        }
+        read_packet(&mut self.input, &mut self.packet, self.stream)
     }
 
     /// The time of frame `frame` whose container time is `container_s`.
@@ -338,13 +348,7 @@ impl VideoSource {
             if self.eof_sent {
                 return Ok(false);
             }
-            let more = loop {
-                match self.packet.read(&mut self.input) {
-                    Ok(()) if self.packet.stream() == self.stream => break true,
-                    Ok(()) => {}
-                    Err(_) => break false,
-                }
-            };
+            let more = read_packet(&mut self.input, &mut self.packet, self.stream);
             let sent = if more {
                 dec.send_packet(&self.packet)
             } else {
