@@ -63,12 +63,6 @@ pub enum Warning {
     },
     /// Fewer modes found than asked for.
     FewerModes { asked: usize, found: usize },
-    /// The residual is not white near a mode: its sigma is too small.
-    ResidualNotWhite {
-        mode: usize,
-        freq_hz: f64,
-        power_ratio: f64,
-    },
     /// A mode that grows or does not decay over the segment.
     NonPositiveDamping { mode: usize, damping_ratio: f64 },
 
@@ -157,21 +151,12 @@ impl fmt::Display for Warning {
                 noise_std,
             } => write!(
                 f,
-                "{channel}: residual std {residual_std:.2e} is {:.1} x the noise std {noise_std:.2e}: the sum of damped sinusoids does not explain the record (drifting frequency, nonlinear damping, unmodelled lines); the std values assume white residuals and understate the uncertainty",
+                "{channel}: residual std {residual_std:.2e} is {:.1} x the noise std {noise_std:.2e}: the modes and their products do not explain the record (nonlinear damping, a forced or non-stationary motion, unmodelled lines); the std values take the residual's spectrum near each mode into account",
                 residual_std / noise_std
             ),
             FewerModes { asked, found } => write!(
                 f,
                 "{asked} modes asked for, {found} spectral line(s) above the noise that are not harmonics"
-            ),
-            ResidualNotWhite {
-                mode,
-                freq_hz,
-                power_ratio,
-            } => write!(
-                f,
-                "mode {mode}: the residual near {freq_hz:.4} Hz is {power_ratio:.0} x its mean power (not white): its std values are too small by roughly {:.0}x",
-                power_ratio.sqrt()
             ),
             NonPositiveDamping {
                 mode,

@@ -287,7 +287,7 @@ fn model_simulation_frequencies_and_super_harmonic() {
     let r = identify(&rec, &ModalOptions::default()).unwrap();
     // q2(0) = 0 is not the particular solution of the 2 w1 forcing, so
     // mode 2 rings too, at about the super-harmonic's amplitude
-    assert_eq!(r.modes.len(), 2, "{:?} {:?}", r.modes, r.harmonics);
+    assert_eq!(r.modes.len(), 2, "{:?} {:?}", r.modes, r.products);
     let m2 = &r.modes[1];
     let f2 = mm.modes[1].natural_frequency_hz;
     assert!(
@@ -304,9 +304,14 @@ fn model_simulation_frequencies_and_super_harmonic() {
         m.frequency_hz
     );
     assert!((m.damping_ratio / mm.modes[0].damping_ratio - 1.0).abs() < 0.05);
-    let h = r.harmonics.iter().find(|h| h.label == "2 x f1").unwrap();
-    assert!((h.freq_hz - 2.0 * m.frequency_hz).abs() < 0.01);
-    assert_eq!(h.channel, "q2_rad");
+    // the super-harmonic is a product tied to mode 1: exactly twice its
+    // damped frequency, twice its decay, and on joint 2
+    let h = r.products.iter().find(|h| h.label == "2 f1").unwrap();
+    assert_eq!(h.combination, vec![2, 0]);
+    assert!((h.frequency_hz - 2.0 * m.damped_frequency_hz).abs() < 1e-12);
+    assert!((h.decay_per_s - 2.0 * m.decay_per_s).abs() < 1e-12);
+    assert!(h.amplitude[1] > 10.0 * h.amplitude[0], "{h:?}");
+    assert!(h.amplitude[1] > 5.0 * h.amplitude_std[1], "{h:?}");
     // the shapes are joint 1 and joint 2 (M is diagonal at this posture)
     assert!(m.shape[0][0] > 0.99 && m.shape[1][0].hypot(m.shape[1][1]) < 0.01);
     assert!(m2.shape[0][0].hypot(m2.shape[0][1]) < 0.05);
@@ -366,7 +371,14 @@ fn cli_json_has_the_issue_fields_sorted_by_frequency() {
     assert!(modes[0]["frequency_hz"].as_f64() < modes[1]["frequency_hz"].as_f64());
     assert!(v["method"].is_string());
     assert_eq!(v["segment_s"].as_array().unwrap().len(), 2);
-    assert!(v["harmonics"].is_array());
+    assert!(v["products"].is_array());
+    let rn = v["residual_to_noise"].as_array().unwrap();
+    assert_eq!(rn.len(), 2);
+    // a linear record: the modes alone explain it to its noise
+    for x in rn {
+        let x = x.as_f64().unwrap();
+        assert!(x > 0.8 && x < 1.2, "{x}");
+    }
     assert!((v["offsets"][1]["value"].as_f64().unwrap() - 2.293).abs() < 1e-4);
 
     // the table, and the spectrum plot
@@ -499,14 +511,25 @@ fn real_tracker_exports_match_the_authors_periods_and_q() {
             "{f}: Q {} vs {q}",
             m.quality_factor
         );
-        // a pendulum's period drifts with amplitude: the fit says so
+        // not a white-noise record of a linear oscillator (air drag, a
+        // swing of 0.2 rad): the fit says so, and its sigma, from the
+        // residual's spectrum, is several times the white-residual one
         assert!(
             r.warnings
                 .iter()
-                .any(|w| matches!(w, Warning::ResidualNotWhite { mode: 1, .. })),
+                .any(|w| matches!(w, Warning::ResidualAboveNoise { .. })),
             "{f}: {:?}",
             r.warnings
         );
+        assert!(
+            m.frequency_std_hz > 3.0 * m.white_frequency_std_hz,
+            "{f}: {m:?}"
+        );
+        // where the frequency drift is fitted, a pendulum's frequency falls
+        // with amplitude (f0 (1 - theta^2 / 16))
+        if let Some(d) = &m.drift {
+            assert!(d.shift_hz < -5.0 * d.shift_std_hz, "{f}: {d:?}");
+        }
         assert!(
             m.residual_power_ratio > 3.0,
             "{f}: {}",

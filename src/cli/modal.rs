@@ -33,12 +33,12 @@ pub struct ModalArgs {
     #[arg(long)]
     pub json: bool,
     /// Write the segment's spectrum (Hann, zero-padded, per channel, log
-    /// scale) with the modes and harmonics marked, as SVG.
+    /// scale) with the modes and their products marked, as SVG.
     #[arg(long)]
     pub plot: Option<PathBuf>,
 }
 
-/// The SVG spectrum of the analysed segment, modes and harmonics marked.
+/// The SVG spectrum of the analysed segment, modes and their products marked.
 fn plot_spectrum(rec: &Record, r: &ModalResult, path: &std::path::Path) -> anyhow::Result<()> {
     let seg = rec.slice(r.segment_s[0], r.segment_s[1]);
     let dt = 1.0 / r.rate_hz;
@@ -49,8 +49,8 @@ fn plot_spectrum(rec: &Record, r: &ModalResult, path: &std::path::Path) -> anyho
         .modes
         .iter()
         .map(|m| m.frequency_hz)
-        .chain(r.harmonics.iter().map(|h| h.freq_hz))
-        .fold(0.0, f64::max);
+        .chain(r.products.iter().map(|h| h.frequency_hz))
+        .fold(0.0f64, f64::max);
     let f_max = (1.5 * f_top).clamp(0.0, 0.5 * r.rate_hz).max(1e-3);
     let series = seg
         .channels
@@ -79,8 +79,8 @@ fn plot_spectrum(rec: &Record, r: &ModalResult, path: &std::path::Path) -> anyho
             label: format!("f{} {:.4} Hz", i + 1, m.frequency_hz),
         })
         .collect();
-    markers.extend(r.harmonics.iter().map(|h| Marker {
-        x: h.freq_hz,
+    markers.extend(r.products.iter().map(|h| Marker {
+        x: h.frequency_hz,
         label: h.label.clone(),
     }));
     let plot = LinePlot {
@@ -206,13 +206,22 @@ pub fn run(a: ModalArgs) -> anyhow::Result<i32> {
             o.channel, o.value, o.std, rs, ns
         );
     }
-    if !r.harmonics.is_empty() {
+    if !r.products.is_empty() {
         println!();
-        println!("harmonics:");
-        for h in &r.harmonics {
+        println!("products (lines at combinations of the modes, poles tied to theirs): amplitude per channel");
+        for h in &r.products {
+            let cells: Vec<String> = h
+                .amplitude
+                .iter()
+                .zip(&h.amplitude_std)
+                .zip(&r.channels)
+                .map(|((a, s), c)| format!("{c} {a:.2e} +- {s:.1e}"))
+                .collect();
             println!(
-                "  {:>10.5} Hz  {:<10} amplitude {:.3e} ({})",
-                h.freq_hz, h.label, h.amplitude, h.channel
+                "  {:>10.5} Hz  {:<12} {}",
+                h.frequency_hz,
+                h.label,
+                cells.join(", ")
             );
         }
     }

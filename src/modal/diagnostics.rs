@@ -1,22 +1,28 @@
 //! Stage 5, diagnostics: what the estimate means and how far to trust it.
-//! Per mode: sigma from the fit's covariance and the Cramer-Rao bound from
-//! the noise estimated without the model ([`super::uncertainty`]), the
-//! complex shape against the reference channel, the thesis-style estimates
-//! (plain FFT peak, log decrement) and the residual's colour near the mode;
-//! per channel: offsets and noise; and the [`Warning`]s (gap artifacts, a
-//! residual above the noise, fewer modes than asked for, a residual that is
-//! not white, a damping ratio <= 0).
+//! Per mode: sigma from the sandwich covariance with the residual's own
+//! spectrum ([`super::sandwich`]; never below the white-residual sigma of
+//! the fit's covariance, which is also reported), the Cramer-Rao bound
+//! from the noise estimated without the model ([`super::uncertainty`]),
+//! the complex shape against the reference channel, the frequency drift
+//! when fitted, the thesis-style estimates (plain FFT peak, log decrement)
+//! and the residual's colour near the mode; per product: its amplitude per
+//! channel; per channel: offsets and noise; and the [`Warning`]s (gap
+//! artifacts, a residual above the noise, fewer modes than asked for, a
+//! damping ratio <= 0).
 
 use super::error::ModalError;
 use super::estimator::Estimate;
 use super::fit::{self, Obs};
 use super::lines::Lines;
 use super::logdec;
+use super::pencil::Pole;
+use super::products::Combination;
+use super::sandwich;
 use super::segment::Segment;
 use super::shapes;
-use super::spectrum::{FftPlans, Harmonic, Peak};
+use super::spectrum::{FftPlans, Peak};
 use super::uncertainty;
-use super::{resample, ModeEstimate, Offset};
+use super::{resample, FrequencyDrift, ModeEstimate, Offset, ProductLine};
 use crate::warning::Warning;
 use nalgebra::DMatrix;
 use rustfft::num_complex::Complex64;
@@ -26,8 +32,8 @@ use rustfft::num_complex::Complex64;
 pub struct Diagnostics {
     /// Sorted by frequency; lines that were gap artifacts dropped.
     pub modes: Vec<ModeEstimate>,
-    /// The spectral harmonics, fitted ones at their fitted frequency.
-    pub harmonics: Vec<Harmonic>,
+    /// The fitted products, their combinations in the order of `modes`.
+    pub products: Vec<ProductLine>,
     /// Per channel.
     pub offsets: Vec<Offset>,
     /// Per channel, floored (see [`noise_std`]).
@@ -42,6 +48,10 @@ struct Context<'a> {
     fundamentals: &'a [Peak],
     /// Inverse Fisher matrix of the model at the estimate.
     crlb: DMatrix<f64>,
+    /// The sandwich covariance of [`sandwich::reported`] (None: too short).
+    honest: Option<DMatrix<f64>>,
+    /// Position of each parameter in `honest` (None: not reported).
+    honest_index: Vec<Option<usize>>,
     noise: Vec<f64>,
     /// The fit's residual per channel, on the segment's uniform grid.
     resid_grid: Vec<Vec<f64>>,
@@ -49,7 +59,7 @@ struct Context<'a> {
     fitted_hz: Vec<f64>,
 }
 
-/// Stage 5: the modes, harmonics, offsets and warnings of `est` on `seg`;
+/// Stage 5: the modes, products, offsets and warnings of `est` on `seg`;
 /// `asked` is the number of modes asked for, if any.
 pub fn diagnose(
     seg: &Segment,
@@ -69,24 +79,30 @@ pub fn diagnose(
                 source,
             }
         })?;
+    let mut honest_index = vec![None; est.fit.layout.len()];
+    for (r, &p) in sandwich::reported(&est.fit).iter().enumerate() {
+        honest_index[p] = Some(r);
+    }
     let cx = Context {
         seg,
         est,
         fundamentals: &lines.fundamentals,
         crlb,
+        honest: sandwich::covariance(seg, &obs, &est.fit, plans),
+        honest_index,
         resid_grid: residual_grid(seg, &obs, &params, est),
         noise,
         fitted_hz: est
             .fit
-            .poles
+            .component_poles()
             .iter()
             .map(|p| p.natural_frequency_hz())
             .collect(),
     };
-    let mut modes: Vec<ModeEstimate> = (0..est.modes)
-        .map(|k| mode_estimate(&cx, k, plans))
+    let mut modes: Vec<(usize, ModeEstimate)> = (0..est.modes())
+        .map(|k| (k, mode_estimate(&cx, k, plans)))
         .collect();
-    modes.sort_by(|x, y| x.frequency_hz.total_cmp(&y.frequency_hz));
+    modes.sort_by(|x, y| x.1.frequency_hz.total_cmp(&y.1.frequency_hz));
     let mut warnings = Vec::new();
     if asked.is_none() {
         modes = drop_gap_artifacts(modes, &mut warnings);
@@ -101,14 +117,77 @@ pub fn diagnose(
             });
         }
     }
+    let order: Vec<usize> = modes.iter().map(|m| m.0).collect();
+    let modes: Vec<ModeEstimate> = modes.into_iter().map(|m| m.1).collect();
     warnings.extend(mode_warnings(&modes));
     Ok(Diagnostics {
-        harmonics: refine_harmonics(&lines.harmonics, est, seg.lobe_hz()),
-        offsets: offsets(&names, &est.fit),
+        products: product_lines(&cx, &order),
+        offsets: offsets(&names, &cx),
         noise_std: cx.noise,
         modes,
         warnings,
     })
+}
+
+/// The covariance of parameters `i`, `j`: the sandwich where both are
+/// reported, else the fit's (white residuals).
+fn honest_cov(cx: &Context, i: usize, j: usize) -> f64 {
+    match (&cx.honest, cx.honest_index[i], cx.honest_index[j]) {
+        (Some(h), Some(a), Some(b)) => h[(a, b)],
+        _ => cx.est.fit.covariance[(i, j)],
+    }
+}
+
+/// The fit's products as result lines, their combinations renumbered to
+/// the result's modes (`order[r]`: the fit's index of result mode r); a
+/// product of a mode that was dropped is left out.
+fn product_lines(cx: &Context, order: &[usize]) -> Vec<ProductLine> {
+    let fit = &cx.est.fit;
+    let l = &fit.layout;
+    let poles = &fit.poles;
+    let mut out = Vec::new();
+    for (p, comb) in l.products.iter().enumerate() {
+        let k = l.modes + p;
+        if (0..l.modes).any(|i| comb.decay_weight(i) != 0.0 && !order.contains(&i)) {
+            continue;
+        }
+        let renumbered = Combination {
+            n: order.iter().map(|&i| comb.n[i]).collect(),
+            pairs: order.iter().map(|&i| comb.pairs[i]).collect(),
+        };
+        let pole = comb.pole(poles);
+        let (mut amp, mut sd, mut ph) = (Vec::new(), Vec::new(), Vec::new());
+        for c in 0..l.channels {
+            let (a, b) = fit.coeffs[c][k];
+            let ia = l.cos_coeff(c, k);
+            let cv = &fit.covariance;
+            let r = a.hypot(b);
+            let v = match l.sin_coeff(c, k) {
+                Some(ib) if r > 0.0 => {
+                    let (ga, gb) = (a / r, b / r);
+                    ga * ga * cv[(ia, ia)] + 2.0 * ga * gb * cv[(ia, ib)] + gb * gb * cv[(ib, ib)]
+                }
+                Some(_) => 0.0,
+                None => cv[(ia, ia)],
+            };
+            amp.push(r);
+            sd.push(v.max(0.0).sqrt());
+            ph.push(shapes::complex_amplitude(a, b).arg().to_degrees());
+        }
+        out.push(ProductLine {
+            label: renumbered.label(),
+            combination: renumbered.n,
+            conjugate_pairs: renumbered.pairs,
+            frequency_hz: pole.omega_rad_s / std::f64::consts::TAU,
+            decay_per_s: pole.decay_per_s,
+            amplitude: amp,
+            amplitude_std: sd,
+            phase_deg: ph,
+            chi2: super::select::component_chi2(fit, k),
+        });
+    }
+    out.sort_by(|a, b| a.frequency_hz.total_cmp(&b.frequency_hz));
+    out
 }
 
 /// Per-channel noise std from differences ([`uncertainty::channel_noise_std`],
@@ -148,14 +227,73 @@ fn residual_grid(seg: &Segment, obs: &Obs, params: &[f64], est: &Estimate) -> Ve
         .collect()
 }
 
+/// Mode `k`'s (f_n, xi) std from the (a, w) block of a covariance given
+/// as a function of two parameter indices.
+fn pole_std(cx: &Context, k: usize, cov: impl Fn(usize, usize) -> f64) -> (f64, f64) {
+    let l = &cx.est.fit.layout;
+    let (a, w) = (l.decay(k), l.omega(k));
+    uncertainty::modal_std(&cx.est.fit.poles[k], cov(a, a), cov(a, w), cov(w, w))
+}
+
+/// Mode `k`'s drift, if fitted: the zero-amplitude frequency (the pole
+/// with w - g) and the shift, their std by the delta method on (a, w, g).
+fn drift_of(cx: &Context, k: usize, amplitude_ref: f64) -> Option<FrequencyDrift> {
+    let fit = &cx.est.fit;
+    let l = &fit.layout;
+    let gi = l.drift_index(k)?;
+    let pole = fit.poles[k];
+    let g = fit.drift_rad_s[k];
+    let zero = Pole {
+        omega_rad_s: pole.omega_rad_s - g,
+        ..pole
+    };
+    let (f, f0) = (pole.natural_frequency_hz(), zero.natural_frequency_hz());
+    let idx = [l.decay(k), l.omega(k), gi];
+    let tau = std::f64::consts::TAU;
+    let wn0 = zero.decay_per_s.hypot(zero.omega_rad_s);
+    // gradients of f0 and of f - f0 with respect to (a, w, g)
+    let wn = pole.decay_per_s.hypot(pole.omega_rad_s);
+    let g0 = [
+        zero.decay_per_s / (tau * wn0),
+        zero.omega_rad_s / (tau * wn0),
+        -zero.omega_rad_s / (tau * wn0),
+    ];
+    let gf = [
+        pole.decay_per_s / (tau * wn),
+        pole.omega_rad_s / (tau * wn),
+        0.0,
+    ];
+    let gs: Vec<f64> = (0..3).map(|i| gf[i] - g0[i]).collect();
+    let var = |grad: &[f64]| {
+        let quad = |cov: &dyn Fn(usize, usize) -> f64| {
+            let mut v = 0.0;
+            for i in 0..3 {
+                for j in 0..3 {
+                    v += grad[i] * grad[j] * cov(idx[i], idx[j]);
+                }
+            }
+            v.max(0.0).sqrt()
+        };
+        quad(&|i, j| honest_cov(cx, i, j)).max(quad(&|i, j| fit.covariance[(i, j)]))
+    };
+    Some(FrequencyDrift {
+        zero_amplitude_frequency_hz: f0,
+        zero_amplitude_frequency_std_hz: var(&g0),
+        shift_hz: f - f0,
+        shift_std_hz: var(&gs),
+        hz_per_amplitude_squared: (f - f0) / amplitude_ref.powi(2).max(1e-300),
+    })
+}
+
 /// Mode `k` of the estimate, diagnosed.
 fn mode_estimate(cx: &Context, k: usize, plans: &mut FftPlans) -> ModeEstimate {
     let (seg, fit) = (cx.seg, &cx.est.fit);
     let pole = fit.poles[k];
-    let (aa, aw, ww) = fit.layout.pole_covariance(&fit.covariance, k);
-    let (sf, sx) = uncertainty::modal_std(&pole, aa, aw, ww);
-    let (aa, aw, ww) = fit.layout.pole_covariance(&cx.crlb, k);
-    let (crlb_f, crlb_xi) = uncertainty::modal_std(&pole, aa, aw, ww);
+    let (wf, wx) = pole_std(cx, k, |i, j| fit.covariance[(i, j)]);
+    let (hf, hx) = pole_std(cx, k, |i, j| honest_cov(cx, i, j));
+    let (crlb_f, crlb_xi) = pole_std(cx, k, |i, j| cx.crlb[(i, j)]);
+    // never below the white-residual sigma (see the module documentation)
+    let (sf, sx) = (wf.max(hf), wx.max(hx));
     let n_chan = seg.record.channels.len();
     let amps: Vec<Complex64> = (0..n_chan)
         .map(|c| shapes::complex_amplitude(fit.coeffs[c][k].0, fit.coeffs[c][k].1))
@@ -175,6 +313,8 @@ fn mode_estimate(cx: &Context, k: usize, plans: &mut FftPlans) -> ModeEstimate {
     };
     let f = pole.natural_frequency_hz();
     let xi = pole.damping_ratio();
+    let tau_m = 0.5 * (seg.to_s - seg.from_s);
+    let amplitude_ref = amps[rc].norm() * (-pole.decay_per_s * tau_m).exp();
     let thesis = thesis_estimates(cx, k, rc, f, plans);
     let power_ratio = residual_power_ratio(&cx.resid_grid[rc], seg, f, plans);
     ModeEstimate {
@@ -192,6 +332,11 @@ fn mode_estimate(cx: &Context, k: usize, plans: &mut FftPlans) -> ModeEstimate {
         period_s: 1.0 / f,
         period_std_s: sf / (f * f),
         quality_factor: if xi > 0.0 { 0.5 / xi } else { f64::INFINITY },
+        reference_time_s: seg.from_s + tau_m,
+        amplitude_at_reference: amplitude_ref,
+        drift: drift_of(cx, k, amplitude_ref),
+        white_frequency_std_hz: wf,
+        white_damping_ratio_std: wx,
         spectrum_peak_hz: nearest(cx.fundamentals, f),
         thesis_fft_peak_hz: thesis.fft_peak_hz,
         thesis_damping_ratio: thesis.damping_ratio,
@@ -230,7 +375,7 @@ fn thesis_estimates(cx: &Context, k: usize, rc: usize, f: f64, plans: &mut FftPl
         .max(lobe_hz);
     // one line: the raw signal, as the thesis did; several: isolate this
     // one by a band-pass and drop the filter's edge transients
-    let (sig, edge_s) = if cx.est.components() == 1 {
+    let (sig, edge_s) = if cx.est.modes() == 1 {
         (y.clone(), 0.0)
     } else {
         (
@@ -287,38 +432,23 @@ fn nearest(peaks: &[Peak], f: f64) -> f64 {
         .unwrap_or(f64::NAN)
 }
 
-/// The spectral harmonics, each fitted harmonic line's frequency put on the
-/// nearest one within a lobe; sorted by frequency.
-fn refine_harmonics(spectral: &[Harmonic], est: &Estimate, lobe_hz: f64) -> Vec<Harmonic> {
-    let mut harmonics = spectral.to_vec();
-    for pole in &est.fit.poles[est.modes..] {
-        let fh = pole.omega_rad_s / (2.0 * std::f64::consts::PI);
-        if let Some(hh) = harmonics
-            .iter_mut()
-            .min_by(|x, y| (x.freq_hz - fh).abs().total_cmp(&(y.freq_hz - fh).abs()))
-        {
-            if (hh.freq_hz - fh).abs() < lobe_hz {
-                hh.freq_hz = fh;
-            }
-        }
-    }
-    harmonics.sort_by(|x, y| x.freq_hz.total_cmp(&y.freq_hz));
-    harmonics
-}
-
-/// Every channel's fitted offset and its std.
-fn offsets(names: &[String], fit: &fit::Fit) -> Vec<Offset> {
+/// Every channel's fitted offset and its std (the sandwich's, never below
+/// the white-residual one).
+fn offsets(names: &[String], cx: &Context) -> Vec<Offset> {
+    let fit = &cx.est.fit;
     names
         .iter()
         .enumerate()
-        .map(|(c, name)| Offset {
-            channel: name.clone(),
-            value: fit.offsets[c],
-            std: fit
-                .layout
-                .offset_variance(&fit.covariance, c)
-                .max(0.0)
-                .sqrt(),
+        .map(|(c, name)| {
+            let i = fit.layout.offset(c);
+            Offset {
+                channel: name.clone(),
+                value: fit.offsets[c],
+                std: honest_cov(cx, i, i)
+                    .max(fit.covariance[(i, i)])
+                    .max(0.0)
+                    .sqrt(),
+            }
         })
         .collect()
 }
@@ -327,15 +457,21 @@ fn offsets(names: &[String], fit: &fit::Fit) -> Vec<Offset> {
 /// spectrum of the resampled grid) whose fitted amplitude on the real
 /// samples is a hundred times below the strongest mode was an artifact of
 /// the resampling (a gap filled across): not a mode.
-fn drop_gap_artifacts(modes: Vec<ModeEstimate>, warnings: &mut Vec<Warning>) -> Vec<ModeEstimate> {
+fn drop_gap_artifacts(
+    modes: Vec<(usize, ModeEstimate)>,
+    warnings: &mut Vec<Warning>,
+) -> Vec<(usize, ModeEstimate)> {
     if modes.len() <= 1 {
         return modes;
     }
-    let strongest = modes.iter().map(|m| m.amplitude.abs()).fold(0.0, f64::max);
-    let (kept, dropped): (Vec<ModeEstimate>, Vec<ModeEstimate>) = modes
+    let strongest = modes
+        .iter()
+        .map(|m| m.1.amplitude.abs())
+        .fold(0.0, f64::max);
+    let (kept, dropped): (Vec<_>, Vec<_>) = modes
         .into_iter()
-        .partition(|m| m.amplitude.abs() >= 0.01 * strongest);
-    warnings.extend(dropped.iter().map(|m| Warning::GapArtifact {
+        .partition(|m| m.1.amplitude.abs() >= 0.01 * strongest);
+    warnings.extend(dropped.iter().map(|(_, m)| Warning::GapArtifact {
         freq_hz: m.frequency_hz,
         amplitude: m.amplitude,
     }));
@@ -357,24 +493,17 @@ fn residual_warnings(names: &[String], residual_std: &[f64], noise: &[f64]) -> V
         .collect()
 }
 
-/// Per mode (numbered from 1 in frequency order): a residual that is not
-/// white near it (power ratio over 3), a damping ratio <= 0.
+/// Per mode (numbered from 1 in frequency order): a damping ratio <= 0.
+/// (A residual that is not white near a mode is no warning: the mode's
+/// sigma comes from the residual's spectrum there, see [`sandwich`].)
 fn mode_warnings(modes: &[ModeEstimate]) -> Vec<Warning> {
-    let mut warnings = Vec::new();
-    for (i, m) in modes.iter().enumerate() {
-        if m.residual_power_ratio > 3.0 {
-            warnings.push(Warning::ResidualNotWhite {
-                mode: i + 1,
-                freq_hz: m.frequency_hz,
-                power_ratio: m.residual_power_ratio,
-            });
-        }
-        if m.damping_ratio <= 0.0 {
-            warnings.push(Warning::NonPositiveDamping {
-                mode: i + 1,
-                damping_ratio: m.damping_ratio,
-            });
-        }
-    }
-    warnings
+    modes
+        .iter()
+        .enumerate()
+        .filter(|(_, m)| m.damping_ratio <= 0.0)
+        .map(|(i, m)| Warning::NonPositiveDamping {
+            mode: i + 1,
+            damping_ratio: m.damping_ratio,
+        })
+        .collect()
 }

@@ -1,24 +1,28 @@
 //! Stages 3 and 4 behind one switch: the estimator turns the segment and
-//! its target lines into an [`Estimate`], a sum of damped sinusoids with
-//! shared poles and per-channel offsets and amplitudes, with the
-//! covariance of its parameters. The stages before (segment, lines) and
-//! after (diagnostics) do not depend on how the estimate was made, so an
-//! output-only estimator (SSI-cov) can sit beside the free-decay one as
-//! another [`Estimator`] variant.
+//! its target lines into an [`Estimate`]. The stages before (segment,
+//! lines) and after (diagnostics) do not depend on how the estimate was
+//! made.
+//!
+//! The free-decay estimator builds its model in steps, each kept only
+//! where the record demands it: the modes (matrix-pencil start poles
+//! refined by the joint fit), then their products and their frequency
+//! drifts ([`super::select`]).
 
 use super::error::ModalError;
-use super::fit::{self, Fit, Layout};
+use super::fit::{self, Fit, Layout, Obs, Start};
 use super::lines::Targets;
 use super::pencil::Pole;
 use super::poles;
+use super::products::Combination;
 use super::segment::Segment;
+use super::select;
 
 /// How the modes are estimated from the segment.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub enum Estimator {
     /// Free decay: matrix-pencil start poles ([`poles::start_poles`])
-    /// refined by joint nonlinear least squares of damped sinusoids on the
-    /// real sample times ([`fit::fit_damped_sinusoids`]).
+    /// refined by joint nonlinear least squares of the modes and their
+    /// products on the real sample times ([`fit::fit_model`]).
     #[default]
     FreeDecay,
 }
@@ -26,19 +30,23 @@ pub enum Estimator {
 /// What an estimator found on a segment.
 #[derive(Debug, Clone)]
 pub struct Estimate {
-    /// The model: poles (the modes first, then the harmonic lines), offsets,
+    /// The model: the modes' poles (and drifts), the products, offsets,
     /// amplitudes, covariance, residual std per channel.
     pub fit: Fit,
-    /// How many of `fit.poles` are modes (the leading ones).
-    pub modes: usize,
-    /// How many are harmonic lines (the trailing ones).
-    pub harmonics: usize,
 }
 
 impl Estimate {
-    /// Damped sinusoids in the model (modes and harmonic lines).
+    /// Modes in the model (the leading components).
+    pub fn modes(&self) -> usize {
+        self.fit.layout.modes
+    }
+    /// Products in the model (the trailing components).
+    pub fn products(&self) -> &[Combination] {
+        &self.fit.layout.products
+    }
+    /// Components in the model (modes and products).
     pub fn components(&self) -> usize {
-        self.modes + self.harmonics
+        self.fit.layout.component_count()
     }
 }
 
@@ -53,23 +61,34 @@ impl Estimator {
     /// One line for the result's `method`.
     pub fn describe(&self, est: &Estimate, channels: usize) -> String {
         match self {
-            Estimator::FreeDecay => format!(
-                "matrix pencil start + joint nonlinear least squares ({} damped sinusoids{}, shared poles, per-channel amplitude/phase/offset, {} channels)",
-                est.components(),
-                if est.harmonics > 0 {
-                    format!(" incl. {} harmonic line(s)", est.harmonics)
-                } else {
-                    String::new()
-                },
-                channels
-            ),
+            Estimator::FreeDecay => {
+                let drifting = est.fit.layout.drift_count();
+                format!(
+                    "free decay: matrix pencil start + joint nonlinear least squares ({} damped sinusoids{}{}, shared poles, per-channel amplitude/phase/offset, {} channels)",
+                    est.modes(),
+                    if est.products().is_empty() {
+                        String::new()
+                    } else {
+                        format!(
+                            " + {} product line(s) with poles tied to the modes'",
+                            est.products().len()
+                        )
+                    },
+                    if drifting > 0 {
+                        format!(", frequency drift with amplitude fitted for {drifting} mode(s)")
+                    } else {
+                        String::new()
+                    },
+                    channels
+                )
+            }
         }
     }
 }
 
-/// The free-decay estimator: start poles, the joint fit (without the
-/// harmonic lines if it fails with them), and a refit when two components
-/// landed on one line (a drifting frequency: the stronger is kept).
+/// The free-decay estimator: start poles, the modes' joint fit (and a refit
+/// when two components landed on one line: a drifting frequency, the
+/// stronger is kept), then the products and the drifts the record demands.
 fn free_decay(seg: &Segment, targets: &Targets) -> Result<Estimate, ModalError> {
     let start = poles::start_poles(
         &seg.grid_channels,
@@ -91,38 +110,35 @@ fn free_decay(seg: &Segment, targets: &Targets) -> Result<Estimate, ModalError> 
         to_s: seg.to_s,
         source,
     };
-    let fit =
-        |poles: &[Pole]| fit::fit_damped_sinusoids(&seg.record.time_s, &chans, poles, seg.from_s);
-    let n_modes = targets.modes;
-    let (fitted, n_harm) = match fit(&start) {
-        Ok(f) => (f, targets.harmonics),
-        Err(_) if targets.harmonics > 0 => (fit(&start[..n_modes]).map_err(in_segment)?, 0),
-        Err(e) => return Err(in_segment(e)),
-    };
-    Ok(
-        match merged(&fitted, n_modes, n_harm, 1.0 / seg.duration_s) {
-            Some(keep) => {
-                let st: Vec<Pole> = keep.iter().map(|&k| fitted.poles[k]).collect();
-                let modes = keep.iter().filter(|&&k| k < n_modes).count();
-                Estimate {
-                    fit: fit(&st).map_err(in_segment)?,
-                    modes,
-                    harmonics: st.len() - modes,
-                }
-            }
-            None => Estimate {
-                fit: fitted,
-                modes: n_modes,
-                harmonics: n_harm,
+    let obs = Obs::new(&seg.record.time_s, &chans, seg.from_s);
+    let fit_poles = |poles: &[Pole]| {
+        fit::fit_model(
+            &obs,
+            &Layout::new(poles.len(), chans.len()),
+            &Start {
+                poles: poles.to_vec(),
+                drift_rad_s: Vec::new(),
             },
-        },
-    )
+            seg.from_s,
+        )
+    };
+    let fitted = fit_poles(&start).map_err(in_segment)?;
+    let modes_fit = match merged(&fitted, 1.0 / seg.duration_s) {
+        Some(keep) => {
+            let st: Vec<Pole> = keep.iter().map(|&k| fitted.poles[k]).collect();
+            fit_poles(&st).map_err(in_segment)?
+        }
+        None => fitted,
+    };
+    let with_products = select::add_products(&obs, modes_fit, seg);
+    let with_drift = select::add_drift(&obs, with_products, seg);
+    Ok(Estimate { fit: with_drift })
 }
 
-/// If two fitted components sit within `min_sep_hz` of each other, the
-/// indices of the components to keep (the stronger of each close pair).
-fn merged(f: &Fit, n_modes: usize, n_harm: usize, min_sep_hz: f64) -> Option<Vec<usize>> {
-    let n = n_modes + n_harm;
+/// If two fitted modes sit within `min_sep_hz` of each other, the indices
+/// of the modes to keep (the stronger of each close pair).
+fn merged(f: &Fit, min_sep_hz: f64) -> Option<Vec<usize>> {
+    let n = f.modes();
     let energy = |k: usize| -> f64 {
         f.coeffs
             .iter()
@@ -143,7 +159,7 @@ fn merged(f: &Fit, n_modes: usize, n_harm: usize, min_sep_hz: f64) -> Option<Vec
             }
         }
     }
-    if drop.iter().any(|&d| d) && drop[..n_modes].iter().any(|&d| !d) {
+    if drop.iter().any(|&d| d) && drop.iter().any(|&d| !d) {
         Some((0..n).filter(|&k| !drop[k]).collect())
     } else {
         None

@@ -1,21 +1,36 @@
-//! Nonlinear least squares (Levenberg-Marquardt) of a sum of damped
-//! sinusoids jointly over all channels, on the actual sample times:
+//! Nonlinear least squares (Levenberg-Marquardt) of the modal model jointly
+//! over all channels, on the actual sample times:
 //!
-//! y_c(t) = o_c + sum_k e^{-a_k tau} (A_ck cos(w_k tau) + B_ck sin(w_k tau)),
+//! y_c(t) = o_c + sum_k e^{-d_k tau} (A_ck cos phi_k(tau) + B_ck sin phi_k(tau)),
 //! tau = t - t_ref,
 //!
-//! with shared poles (a_k, w_k), per-channel coefficients (A, B) and a
+//! where component k is either a mode i (d = a_i, phi = phi_i) or a product
+//! ([`super::products::Combination`] n: d = sum |n_i| a_i, phi = sum n_i
+//! phi_i, no pole of its own). A mode's phase is w_i tau, or with its
+//! frequency drift fitted ([`Layout::drift`])
+//!
+//! phi_i(tau) = w_i tau + g_i G(a_i, tau),
+//! G(a, tau) = int_0^tau (e^{-2 a (s - tau_m)} - 1) ds,
+//!
+//! an instantaneous angular frequency w_i + g_i (e^{-2 a_i (tau - tau_m)} - 1)
+//! linear in the mode's squared envelope (the backbone of a weakly
+//! nonlinear mode, sampled as its amplitude decays), equal to w_i at the
+//! segment's middle tau_m ([`Layout::drift_ref_s`]).
+//!
+//! Shared poles (a_i, w_i), per-channel coefficients (A, B) and a
 //! per-channel constant offset o_c (the equilibrium the decay settles to).
 //! Channels are weighted by 1 / sigma_c, sigma_c re-estimated from the
 //! residuals of a first unweighted pass, so a noisy channel does not swamp
 //! a clean one. NaN samples are skipped.
 //!
-//! The parameter layout ([`Layout`]): [a_1, w_1, .., a_n, w_n, then per
-//! channel c: o_c, A_c1, B_c1, .., A_cn, B_cn]. The solver is the crate's
+//! The parameter layout ([`Layout`]): [a_1, w_1, .., a_m, w_m, then g_i of
+//! every drifting mode, then per channel c: o_c, A_c1, B_c1, .., A_cK,
+//! B_cK] over the K = m + products components. The solver is the crate's
 //! one Levenberg-Marquardt ([`crate::numeric::lm`]) on its default schedule.
 
 use super::error::NumericalFailure;
 use super::pencil::Pole;
+use super::products::Combination;
 use crate::numeric::lm;
 use nalgebra::{DMatrix, DVector, Dyn};
 
@@ -24,48 +39,99 @@ use nalgebra::{DMatrix, DVector, Dyn};
 pub struct Fit {
     /// Where each parameter sits in [`Fit::params`] and [`Fit::covariance`].
     pub layout: Layout,
+    /// The modes' poles (at the drift reference when a drift is fitted).
     pub poles: Vec<Pole>,
+    /// Per mode: the drift g_i (rad/s; 0 where none is fitted).
+    pub drift_rad_s: Vec<f64>,
     /// Per channel.
     pub offsets: Vec<f64>,
-    /// Per channel, per mode: (A, B).
+    /// Per channel, per component (modes, then products): (A, B).
     pub coeffs: Vec<Vec<(f64, f64)>>,
     /// Reference time of the coefficients (tau = 0).
     pub t_ref_s: f64,
     /// Covariance of all parameters (in [`Fit::layout`]), scaled by the
-    /// weighted residual variance.
+    /// weighted residual variance (white residuals).
     pub covariance: DMatrix<f64>,
     /// Residual standard deviation per channel (channel units).
     pub residual_std: Vec<f64>,
     /// Finite samples per channel.
     pub samples: Vec<usize>,
+    /// The channel weights 1 / sigma_c of the last pass.
+    pub weights: Vec<f64>,
     pub iterations: usize,
 }
 
 impl Fit {
     /// The fitted parameter vector (in [`Fit::layout`]).
     pub fn params(&self) -> Vec<f64> {
-        self.layout.pack(&self.poles, &self.offsets, &self.coeffs)
+        self.layout
+            .pack(&self.poles, &self.drift_rad_s, &self.offsets, &self.coeffs)
+    }
+    /// The pole of every component (modes, then products).
+    pub fn component_poles(&self) -> Vec<Pole> {
+        self.layout
+            .components()
+            .iter()
+            .map(|c| c.pole(&self.poles))
+            .collect()
+    }
+    /// Modes in the model.
+    pub fn modes(&self) -> usize {
+        self.layout.modes
     }
 }
 
 /// Where each parameter of the fit sits in the parameter vector, the one
-/// place that knows the packing: `[a_1, w_1, .., a_n, w_n]` (the shared
-/// poles: decay and damped angular frequency), then per channel c:
-/// `[o_c, A_c1, B_c1, .., A_cn, B_cn]` (offset, cosine and sine coefficient
-/// of every component).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// place that knows the packing: `[a_1, w_1, .., a_m, w_m]` (the modes'
+/// poles: decay and damped angular frequency), then the drift g_i of each
+/// drifting mode, then per channel c: `[o_c, A_c1, B_c1, .., A_cK, B_cK]`
+/// (offset, cosine and sine coefficient of every component: the modes,
+/// then the products).
+#[derive(Debug, Clone, PartialEq)]
 pub struct Layout {
-    /// Damped sinusoids (modes and fitted harmonic lines).
-    pub components: usize,
+    /// Modes (free poles).
+    pub modes: usize,
+    /// Per mode: whether its frequency drift is fitted.
+    pub drift: Vec<bool>,
+    /// Lines at combinations of the modes, their poles tied to the modes'.
+    pub products: Vec<Combination>,
     pub channels: usize,
+    /// tau_m: where a drifting mode's frequency is w_i (s after t_ref).
+    pub drift_ref_s: f64,
 }
 
 impl Layout {
-    pub fn new(components: usize, channels: usize) -> Self {
+    /// `modes` damped sinusoids with free poles, no products, no drift.
+    pub fn new(modes: usize, channels: usize) -> Self {
         Layout {
-            components,
+            modes,
+            drift: vec![false; modes],
+            products: Vec::new(),
             channels,
+            drift_ref_s: 0.0,
         }
+    }
+    /// The same with `products` tied to the modes.
+    pub fn with_products(mut self, products: Vec<Combination>) -> Self {
+        self.products = products;
+        self
+    }
+    /// The same with the drift of the flagged modes fitted about `ref_s`.
+    pub fn with_drift(mut self, drift: Vec<bool>, ref_s: f64) -> Self {
+        self.drift = drift;
+        self.drift_ref_s = ref_s;
+        self
+    }
+    /// Every component's combination: the modes (unit vectors), then the products.
+    pub fn components(&self) -> Vec<Combination> {
+        (0..self.modes)
+            .map(|i| Combination::unit(self.modes, i))
+            .chain(self.products.iter().cloned())
+            .collect()
+    }
+    /// Number of components (modes and products).
+    pub fn component_count(&self) -> usize {
+        self.modes + self.products.len()
     }
     /// Number of parameters.
     pub fn len(&self) -> usize {
@@ -74,21 +140,48 @@ impl Layout {
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
-    /// Number of pole parameters (they lead the vector).
+    /// Number of nonlinear parameters (poles and drifts; they lead the vector).
     pub fn pole_params(&self) -> usize {
-        2 * self.components
+        2 * self.modes + self.drift_count()
     }
-    /// Index of the decay a_k of component k.
+    /// Modes whose drift is fitted.
+    pub fn drift_count(&self) -> usize {
+        self.drift.iter().filter(|&&d| d).count()
+    }
+    /// Index of the decay a_k of mode k.
     pub fn decay(&self, k: usize) -> usize {
         2 * k
     }
-    /// Index of the damped angular frequency w_k of component k.
+    /// Index of the damped angular frequency w_k of mode k.
     pub fn omega(&self, k: usize) -> usize {
         2 * k + 1
     }
-    /// Parameters of one channel: its offset and two coefficients per component.
+    /// Index of mode k's drift g_k, if fitted.
+    pub fn drift_index(&self, k: usize) -> Option<usize> {
+        self.drift
+            .get(k)
+            .copied()
+            .unwrap_or(false)
+            .then(|| 2 * self.modes + self.drift[..k].iter().filter(|&&d| d).count())
+    }
+    /// Whether component k sits at zero frequency (a pair product
+    /// f_i - f_i: one coefficient, no sine).
+    pub fn is_dc(&self, k: usize) -> bool {
+        k >= self.modes && self.products[k - self.modes].is_dc()
+    }
+    /// Coefficients of component k in each channel: 2 (A, B), 1 (A) at DC.
+    pub fn width(&self, k: usize) -> usize {
+        if self.is_dc(k) {
+            1
+        } else {
+            2
+        }
+    }
+    /// Parameters of one channel: its offset and the components' coefficients.
     pub fn channel_block(&self) -> usize {
-        1 + 2 * self.components
+        1 + (0..self.component_count())
+            .map(|k| self.width(k))
+            .sum::<usize>()
     }
     /// Index of the offset o_c of channel c (the start of its block).
     pub fn offset(&self, c: usize) -> usize {
@@ -96,41 +189,65 @@ impl Layout {
     }
     /// Index of the cosine coefficient A_ck.
     pub fn cos_coeff(&self, c: usize, k: usize) -> usize {
-        self.offset(c) + 1 + 2 * k
+        self.offset(c) + 1 + (0..k).map(|j| self.width(j)).sum::<usize>()
     }
-    /// Index of the sine coefficient B_ck.
-    pub fn sin_coeff(&self, c: usize, k: usize) -> usize {
-        self.offset(c) + 2 + 2 * k
+    /// Index of the sine coefficient B_ck (None at DC).
+    pub fn sin_coeff(&self, c: usize, k: usize) -> Option<usize> {
+        (!self.is_dc(k)).then(|| self.cos_coeff(c, k) + 1)
     }
-    /// The vector of `poles`, per-channel `offsets` and `coeffs` (per
-    /// channel, per component: (A, B)).
-    pub fn pack(&self, poles: &[Pole], offsets: &[f64], coeffs: &[Vec<(f64, f64)>]) -> Vec<f64> {
+    /// The coefficient indices of component k over all channels (A, B per channel).
+    pub fn coeff_indices(&self, k: usize) -> Vec<usize> {
+        (0..self.channels)
+            .flat_map(|c| std::iter::once(self.cos_coeff(c, k)).chain(self.sin_coeff(c, k)))
+            .collect()
+    }
+    /// The vector of the modes' `poles` and `drift` (per mode, rad/s;
+    /// ignored where not fitted; may be empty), per-channel `offsets` and
+    /// `coeffs` (per channel, per component: (A, B)).
+    pub fn pack(
+        &self,
+        poles: &[Pole],
+        drift: &[f64],
+        offsets: &[f64],
+        coeffs: &[Vec<(f64, f64)>],
+    ) -> Vec<f64> {
         let mut p = vec![0.0; self.len()];
-        for (k, pole) in poles.iter().enumerate().take(self.components) {
+        for (k, pole) in poles.iter().enumerate().take(self.modes) {
             p[self.decay(k)] = pole.decay_per_s;
             p[self.omega(k)] = pole.omega_rad_s;
+            if let Some(i) = self.drift_index(k) {
+                p[i] = drift.get(k).copied().unwrap_or(0.0);
+            }
         }
         for c in 0..self.channels {
             p[self.offset(c)] = offsets.get(c).copied().unwrap_or(0.0);
-            for k in 0..self.components {
+            for k in 0..self.component_count() {
                 let (a, b) = coeffs
                     .get(c)
                     .and_then(|v| v.get(k))
                     .copied()
                     .unwrap_or((0.0, 0.0));
                 p[self.cos_coeff(c, k)] = a;
-                p[self.sin_coeff(c, k)] = b;
+                if let Some(i) = self.sin_coeff(c, k) {
+                    p[i] = b;
+                }
             }
         }
         p
     }
-    /// The poles in `params`.
+    /// The modes' poles in `params`.
     pub fn poles(&self, params: &[f64]) -> Vec<Pole> {
-        (0..self.components)
+        (0..self.modes)
             .map(|k| Pole {
                 decay_per_s: params[self.decay(k)],
                 omega_rad_s: params[self.omega(k)],
             })
+            .collect()
+    }
+    /// The modes' drifts in `params` (0 where not fitted).
+    pub fn drifts(&self, params: &[f64]) -> Vec<f64> {
+        (0..self.modes)
+            .map(|k| self.drift_index(k).map_or(0.0, |i| params[i]))
             .collect()
     }
     /// The per-channel offsets in `params`.
@@ -141,13 +258,16 @@ impl Layout {
     pub fn coeffs(&self, params: &[f64]) -> Vec<Vec<(f64, f64)>> {
         (0..self.channels)
             .map(|c| {
-                (0..self.components)
-                    .map(|k| (params[self.cos_coeff(c, k)], params[self.sin_coeff(c, k)]))
+                (0..self.component_count())
+                    .map(|k| {
+                        let b = self.sin_coeff(c, k).map_or(0.0, |i| params[i]);
+                        (params[self.cos_coeff(c, k)], b)
+                    })
                     .collect()
             })
             .collect()
     }
-    /// The 2x2 block (cov_aa, cov_aw, cov_ww) of component k's pole in a
+    /// The 2x2 block (cov_aa, cov_aw, cov_ww) of mode k's pole in a
     /// covariance matrix of this layout.
     pub fn pole_covariance(&self, cov: &DMatrix<f64>, k: usize) -> (f64, f64, f64) {
         let (a, w) = (self.decay(k), self.omega(k));
@@ -191,6 +311,57 @@ impl Obs {
     pub fn is_empty(&self) -> bool {
         self.y.is_empty()
     }
+    /// Largest tau (the segment's span after t_ref).
+    pub fn span_s(&self) -> f64 {
+        self.tau.iter().cloned().fold(0.0, f64::max)
+    }
+}
+
+/// int_0^tau e^{-c s} ds and int_0^tau s e^{-c s} ds, stable for small c tau.
+fn exp_integrals(c: f64, tau: f64) -> (f64, f64) {
+    let x = c * tau;
+    if x.abs() < 1e-4 {
+        (
+            tau * (1.0 - x / 2.0 + x * x / 6.0),
+            tau * tau * (0.5 - x / 3.0 + x * x / 8.0),
+        )
+    } else {
+        let e = (-x).exp();
+        (-(-x).exp_m1() / c, (-(-x).exp_m1() - x * e) / (c * c))
+    }
+}
+
+/// G(a, tau) = int_0^tau (e^{-2 a (s - tau_m)} - 1) ds and dG/da.
+pub fn drift_phase(a: f64, tau: f64, tau_m: f64) -> (f64, f64) {
+    let c = 2.0 * a;
+    let (g1, h) = exp_integrals(c, tau);
+    let em = (c * tau_m).exp();
+    (em * g1 - tau, 2.0 * tau_m * em * g1 - 2.0 * em * h)
+}
+
+/// Per mode at one tau: the phase, d phase / d a, and G (d phase / d g).
+fn mode_phases(params: &[f64], layout: &Layout, tau: f64, out: &mut [(f64, f64, f64)]) {
+    for (k, o) in out.iter_mut().enumerate().take(layout.modes) {
+        let (a, w) = (params[layout.decay(k)], params[layout.omega(k)]);
+        *o = match layout.drift_index(k) {
+            Some(i) => {
+                let (g, dg) = drift_phase(a, tau, layout.drift_ref_s);
+                (w * tau + params[i] * g, params[i] * dg, g)
+            }
+            None => (w * tau, 0.0, 0.0),
+        };
+    }
+}
+
+/// One component at one tau: its term and, with `jac`, its derivatives.
+/// An oscillating component is e^{-d tau} (A cos phi + B sin phi); a
+/// zero-frequency one A (e^{-d (tau - tau_m)} - 1), zero at the reference
+/// so that the offsets stay the motion's centre there.
+struct Component<'a> {
+    comb: &'a Combination,
+    /// Indices of A and B (B: None at DC) in the parameter vector.
+    ia: usize,
+    ib: Option<usize>,
 }
 
 /// Model values and, if `jac` is given, the Jacobian d model / d params
@@ -201,34 +372,93 @@ fn model_into(
     layout: &Layout,
     mut jac: Option<&mut DMatrix<f64>>,
 ) -> Vec<f64> {
-    let n = layout.components;
+    let comps = layout.components();
+    let mut ph = vec![(0.0, 0.0, 0.0); layout.modes];
     let mut m = vec![0.0; obs.len()];
+    let tau_m = layout.drift_ref_s;
     for i in 0..obs.len() {
         let c = obs.chan[i];
         let tau = obs.tau[i];
         let base = layout.offset(c);
         let mut v = params[base];
+        mode_phases(params, layout, tau, &mut ph);
         if let Some(j) = jac.as_mut() {
             j[(i, base)] = 1.0;
         }
-        for k in 0..n {
-            let (a, w) = (params[layout.decay(k)], params[layout.omega(k)]);
-            let (ia, ib) = (layout.cos_coeff(c, k), layout.sin_coeff(c, k));
-            let (ca, cb) = (params[ia], params[ib]);
-            let e = (-a * tau).exp();
-            let (s, co) = (w * tau).sin_cos();
-            let term = e * (ca * co + cb * s);
-            v += term;
-            if let Some(j) = jac.as_mut() {
-                j[(i, layout.decay(k))] = -tau * term;
-                j[(i, layout.omega(k))] = e * tau * (-ca * s + cb * co);
-                j[(i, ia)] = e * co;
-                j[(i, ib)] = e * s;
-            }
+        for (k, comb) in comps.iter().enumerate() {
+            let cp = Component {
+                comb,
+                ia: layout.cos_coeff(c, k),
+                ib: layout.sin_coeff(c, k),
+            };
+            v += component_term(&cp, params, layout, tau, tau_m, &ph, i, jac.as_deref_mut());
         }
         m[i] = v;
     }
     m
+}
+
+/// The term of component `cp` at observation `i` (time `tau`), its
+/// derivatives written into row i of `jac`.
+#[allow(clippy::too_many_arguments)]
+fn component_term(
+    cp: &Component,
+    params: &[f64],
+    layout: &Layout,
+    tau: f64,
+    tau_m: f64,
+    ph: &[(f64, f64, f64)],
+    i: usize,
+    jac: Option<&mut DMatrix<f64>>,
+) -> f64 {
+    let mut d = 0.0;
+    let mut phase = 0.0;
+    for q in 0..layout.modes {
+        let wq = cp.comb.decay_weight(q);
+        if wq != 0.0 {
+            d += wq * params[layout.decay(q)];
+        }
+        if cp.comb.n[q] != 0 {
+            phase += cp.comb.n[q] as f64 * ph[q].0;
+        }
+    }
+    let ca = params[cp.ia];
+    let Some(ib) = cp.ib else {
+        // zero frequency: A (e^{-d (tau - tau_m)} - 1)
+        let e = (-d * (tau - tau_m)).exp();
+        if let Some(j) = jac {
+            for q in 0..layout.modes {
+                let wq = cp.comb.decay_weight(q);
+                if wq != 0.0 {
+                    j[(i, layout.decay(q))] += -wq * (tau - tau_m) * ca * e;
+                }
+            }
+            j[(i, cp.ia)] = e - 1.0;
+        }
+        return ca * (e - 1.0);
+    };
+    let cb = params[ib];
+    let e = (-d * tau).exp();
+    let (s, co) = phase.sin_cos();
+    let term = e * (ca * co + cb * s);
+    if let Some(j) = jac {
+        let dphase = e * (-ca * s + cb * co);
+        for q in 0..layout.modes {
+            let wq = cp.comb.decay_weight(q);
+            let nq = cp.comb.n[q] as f64;
+            if wq == 0.0 {
+                continue;
+            }
+            j[(i, layout.decay(q))] += -wq * tau * term + nq * ph[q].1 * dphase;
+            j[(i, layout.omega(q))] += nq * tau * dphase;
+            if let Some(g) = layout.drift_index(q) {
+                j[(i, g)] += nq * ph[q].2 * dphase;
+            }
+        }
+        j[(i, cp.ia)] = e * co;
+        j[(i, ib)] = e * s;
+    }
+    term
 }
 
 /// Model values at every observation.
@@ -243,18 +473,19 @@ pub fn model_and_jacobian(obs: &Obs, params: &[f64], layout: &Layout) -> (Vec<f6
     (m, jac)
 }
 
-/// Offsets and coefficients by linear least squares for fixed poles.
+/// Offsets and coefficients by linear least squares for the nonlinear
+/// parameters (poles, drifts) of `params`; returns the whole vector.
 pub fn linear_coefficients(
     obs: &Obs,
-    poles: &[Pole],
-    n_chan: usize,
+    params: &[f64],
+    layout: &Layout,
 ) -> Result<Vec<f64>, NumericalFailure> {
-    let layout = Layout::new(poles.len(), n_chan);
-    let mut params = layout.pack(poles, &[], &[]);
-    // one linear problem per channel, its unknowns the channel's block of
-    // the layout: column j is parameter offset(c) + j
+    let mut params = params.to_vec();
+    // the basis of channel c's block: the model's Jacobian columns of the
+    // offset and the coefficients (the model is linear in them)
+    let (_, jac) = model_and_jacobian(obs, &params, layout);
     let q = layout.channel_block();
-    for c in 0..n_chan {
+    for c in 0..layout.channels {
         let base = layout.offset(c);
         let idx: Vec<usize> = (0..obs.len()).filter(|&i| obs.chan[i] == c).collect();
         if idx.len() < q {
@@ -263,19 +494,8 @@ pub fn linear_coefficients(
                 idx.len()
             )));
         }
-        let mut a = DMatrix::<f64>::zeros(idx.len(), q);
-        let mut b = DVector::<f64>::zeros(idx.len());
-        for (r, &i) in idx.iter().enumerate() {
-            let tau = obs.tau[i];
-            a[(r, 0)] = 1.0;
-            for (k, p) in poles.iter().enumerate() {
-                let e = (-p.decay_per_s * tau).exp();
-                let (s, co) = (p.omega_rad_s * tau).sin_cos();
-                a[(r, layout.cos_coeff(c, k) - base)] = e * co;
-                a[(r, layout.sin_coeff(c, k) - base)] = e * s;
-            }
-            b[r] = obs.y[i];
-        }
+        let a = DMatrix::<f64>::from_fn(idx.len(), q, |r, j| jac[(idx[r], base + j)]);
+        let b = DVector::<f64>::from_fn(idx.len(), |r, _| obs.y[idx[r]]);
         if !(a.iter().all(|v| v.is_finite()) && b.iter().all(|v| v.is_finite())) {
             return Err(NumericalFailure(
                 "linear coefficients: non-finite basis (a pole out of range)".into(),
@@ -302,7 +522,7 @@ fn weighted_cost(obs: &Obs, m: &[f64], w: &[f64]) -> f64 {
 }
 
 /// The Jacobian with every row scaled by its channel's weight.
-fn weighted_jacobian(obs: &Obs, params: &[f64], layout: &Layout, w: &[f64]) -> DMatrix<f64> {
+pub fn weighted_jacobian(obs: &Obs, params: &[f64], layout: &Layout, w: &[f64]) -> DMatrix<f64> {
     let (_, mut j) = model_and_jacobian(obs, params, layout);
     for i in 0..obs.len() {
         let wc = w[obs.chan[i]];
@@ -316,7 +536,7 @@ fn weighted_jacobian(obs: &Obs, params: &[f64], layout: &Layout, w: &[f64]) -> D
 /// The weighted least-squares problem of one pass, for [`lm::solve`].
 struct WeightedFit<'a> {
     obs: &'a Obs,
-    layout: Layout,
+    layout: &'a Layout,
     /// Per-channel weights 1 / sigma_c.
     w: &'a [f64],
 }
@@ -325,13 +545,13 @@ impl lm::LeastSquares<Dyn> for WeightedFit<'_> {
     type Eval = ();
 
     fn evaluate(&self, x: &DVector<f64>) -> (f64, ()) {
-        let m = model(self.obs, x.as_slice(), &self.layout);
+        let m = model(self.obs, x.as_slice(), self.layout);
         (weighted_cost(self.obs, &m, self.w), ())
     }
 
     fn normal_equations(&self, x: &DVector<f64>, _: ()) -> lm::NormalEquations<Dyn> {
         let (obs, w) = (self.obs, self.w);
-        let (m, mut j) = model_and_jacobian(obs, x.as_slice(), &self.layout);
+        let (m, mut j) = model_and_jacobian(obs, x.as_slice(), self.layout);
         let mut r = DVector::<f64>::zeros(obs.len());
         for i in 0..obs.len() {
             let wc = w[obs.chan[i]];
@@ -346,18 +566,26 @@ impl lm::LeastSquares<Dyn> for WeightedFit<'_> {
         }
     }
 
-    /// Every parameter finite, and omega positive (the decay may go
-    /// slightly negative in noise).
+    /// Every parameter finite, and every component's frequency positive
+    /// (the decay may go slightly negative in noise).
     fn admissible(&self, trial: &DVector<f64>) -> bool {
-        !trial.iter().any(|v| !v.is_finite())
-            && !(0..self.layout.components).any(|k| trial[self.layout.omega(k)] <= 0.0)
+        if trial.iter().any(|v| !v.is_finite()) {
+            return false;
+        }
+        let poles = self.layout.poles(trial.as_slice());
+        poles.iter().all(|p| p.omega_rad_s > 0.0)
+            && self
+                .layout
+                .products
+                .iter()
+                .all(|c| c.omega_rad_s(&poles) > 0.0)
     }
 
     /// The cost no longer falls (relative 1e-14) or the poles no longer
     /// move (relative 1e-11).
     fn converged(&self, s: &lm::Step<'_, Dyn>) -> bool {
         let rel = (s.cost_before - s.cost_after) / s.cost_before.max(1e-300);
-        let step_rel = (0..self.layout.pole_params())
+        let step_rel = (0..2 * self.layout.modes)
             .map(|k| (s.delta[k] / s.from[k].abs().max(1e-12)).abs())
             .fold(0.0, f64::max);
         rel < 1e-14 || step_rel < 1e-11
@@ -370,7 +598,7 @@ impl lm::LeastSquares<Dyn> for WeightedFit<'_> {
 fn levenberg_marquardt(
     obs: &Obs,
     params: Vec<f64>,
-    layout: Layout,
+    layout: &Layout,
     w: &[f64],
 ) -> (Vec<f64>, DMatrix<f64>, usize) {
     let problem = WeightedFit { obs, layout, w };
@@ -380,12 +608,14 @@ fn levenberg_marquardt(
         &lm::Schedule::default(),
     );
     let params = out.x.as_slice().to_vec();
-    let j = weighted_jacobian(obs, &params, &layout, w);
+    let j = weighted_jacobian(obs, &params, layout, w);
     (params, j, out.iterations)
 }
 
+/// Residual std per channel (each channel charged its own block and a
+/// share of the shared parameters) and the samples per channel.
 fn residual_std(obs: &Obs, params: &[f64], layout: &Layout) -> (Vec<f64>, Vec<usize>) {
-    let (n, n_chan) = (layout.components, layout.channels);
+    let n_chan = layout.channels;
     let m = model(obs, params, layout);
     let mut ss = vec![0.0; n_chan];
     let mut cnt = vec![0usize; n_chan];
@@ -394,8 +624,7 @@ fn residual_std(obs: &Obs, params: &[f64], layout: &Layout) -> (Vec<f64>, Vec<us
         ss[obs.chan[i]] += r * r;
         cnt[obs.chan[i]] += 1;
     }
-    // each channel carries its own 1 + 2n coefficients and a share of the 2n poles
-    let per = 1.0 + 2.0 * n as f64 + 2.0 * n as f64 / n_chan as f64;
+    let per = layout.channel_block() as f64 + layout.pole_params() as f64 / n_chan as f64;
     let sd = (0..n_chan)
         .map(|c| (ss[c] / (cnt[c] as f64 - per).max(1.0)).sqrt())
         .collect();
@@ -423,7 +652,15 @@ fn weights(sd: &[f64]) -> Vec<f64> {
         .collect()
 }
 
-/// Fit `start` poles (and everything linear) to the channels.
+/// Where a fit starts: the modes' poles and drifts (per mode, rad/s; empty: 0).
+#[derive(Debug, Clone, Default)]
+pub struct Start {
+    pub poles: Vec<Pole>,
+    pub drift_rad_s: Vec<f64>,
+}
+
+/// Fit `start` poles (and everything linear) to the channels: a sum of
+/// damped sinusoids with free poles.
 pub fn fit_damped_sinusoids(
     time_s: &[f64],
     channels: &[&[f64]],
@@ -432,6 +669,21 @@ pub fn fit_damped_sinusoids(
 ) -> Result<Fit, NumericalFailure> {
     let layout = Layout::new(start.len(), channels.len());
     let obs = Obs::new(time_s, channels, t_ref_s);
+    let start = Start {
+        poles: start.to_vec(),
+        drift_rad_s: Vec::new(),
+    };
+    fit_model(&obs, &layout, &start, t_ref_s)
+}
+
+/// Fit the model of `layout` to `obs` from `start` (everything linear by
+/// least squares first), in two weighted passes.
+pub fn fit_model(
+    obs: &Obs,
+    layout: &Layout,
+    start: &Start,
+    t_ref_s: f64,
+) -> Result<Fit, NumericalFailure> {
     let np = layout.len();
     if obs.len() < np + 2 {
         return Err(NumericalFailure(format!(
@@ -439,32 +691,38 @@ pub fn fit_damped_sinusoids(
             obs.len()
         )));
     }
-    let p0 = linear_coefficients(&obs, start, layout.channels)?;
+    let p0 = linear_coefficients(
+        obs,
+        &layout.pack(&start.poles, &start.drift_rad_s, &[], &[]),
+        layout,
+    )?;
     // pass 1: equal weights scaled by the first residual level
-    let (sd0, _) = residual_std(&obs, &p0, &layout);
+    let (sd0, _) = residual_std(obs, &p0, layout);
     let w0 = weights(&sd0);
-    let (p1, _, it1) = levenberg_marquardt(&obs, p0, layout, &w0);
+    let (p1, _, it1) = levenberg_marquardt(obs, p0, layout, &w0);
     // pass 2: weights from the converged residuals
-    let (sd1, _) = residual_std(&obs, &p1, &layout);
+    let (sd1, _) = residual_std(obs, &p1, layout);
     let w1 = weights(&sd1);
-    let (p, j, it2) = levenberg_marquardt(&obs, p1, layout, &w1);
-    let (sd, samples) = residual_std(&obs, &p, &layout);
+    let (p, j, it2) = levenberg_marquardt(obs, p1, layout, &w1);
+    let (sd, samples) = residual_std(obs, &p, layout);
     // covariance: s^2 (J_w^T J_w)^-1 with s^2 the weighted residual variance
-    let m = model(&obs, &p, &layout);
-    let wrss = weighted_cost(&obs, &m, &w1);
+    let m = model(obs, &p, layout);
+    let wrss = weighted_cost(obs, &m, &w1);
     let s2 = wrss / (obs.len() as f64 - np as f64).max(1.0);
     let jtj = j.transpose() * &j;
     let inv = invert_spd(&jtj)?;
     let covariance = inv * s2;
     Ok(Fit {
         poles: layout.poles(&p),
+        drift_rad_s: layout.drifts(&p),
         offsets: layout.offsets(&p),
         coeffs: layout.coeffs(&p),
-        layout,
+        layout: layout.clone(),
         t_ref_s,
         covariance,
         residual_std: sd,
         samples,
+        weights: w1,
         iterations: it1 + it2,
     })
 }
@@ -553,7 +811,7 @@ mod tests {
             assert!(!seen[l.offset(c)]);
             seen[l.offset(c)] = true;
             for k in 0..2 {
-                for i in [l.cos_coeff(c, k), l.sin_coeff(c, k)] {
+                for i in [l.cos_coeff(c, k), l.sin_coeff(c, k).unwrap()] {
                     assert!(!seen[i]);
                     seen[i] = true;
                 }
@@ -565,7 +823,7 @@ mod tests {
         let coeffs: Vec<Vec<(f64, f64)>> = (0..3)
             .map(|c| (0..2).map(|k| (c as f64 + 0.5, k as f64 - 0.25)).collect())
             .collect();
-        let p = l.pack(&poles, &offsets, &coeffs);
+        let p = l.pack(&poles, &[], &offsets, &coeffs);
         assert_eq!(l.poles(&p), poles);
         assert_eq!(l.offsets(&p), offsets);
         assert_eq!(l.coeffs(&p), coeffs);
@@ -573,6 +831,55 @@ mod tests {
         assert_eq!(p[0], poles[0].decay_per_s);
         assert_eq!(p[4], offsets[0]);
         assert_eq!(p[4 + 5], offsets[1]);
+    }
+
+    #[test]
+    fn jacobian_with_products_and_drift_matches_finite_differences() {
+        let l = Layout::new(2, 2)
+            .with_products(vec![
+                Combination::new(vec![2, 0]),
+                Combination::new(vec![-1, 1]),
+                Combination::dc(2, 0),
+            ])
+            .with_drift(vec![true, false], 4.0);
+        let t: Vec<f64> = (0..200).map(|i| i as f64 / 25.0).collect();
+        let zeros = vec![0.0; t.len()];
+        let obs = Obs::new(&t, &[&zeros, &zeros], 0.0);
+        let poles = [Pole::from_modal(0.9, 0.01), Pole::from_modal(1.6, 0.02)];
+        let coeffs: Vec<Vec<(f64, f64)>> = (0..2)
+            .map(|c| {
+                (0..5)
+                    .map(|k| (0.03 + 0.01 * (c + k) as f64, -0.02 + 0.005 * k as f64))
+                    .collect()
+            })
+            .collect();
+        let p = l.pack(&poles, &[0.004, 0.0], &[0.1, -0.2], &coeffs);
+        assert_eq!(l.drift_index(0), Some(4));
+        assert_eq!(l.drift_index(1), None);
+        assert_eq!(l.len(), 5 + 2 * 10);
+        assert_eq!(l.sin_coeff(1, 4), None);
+        let (_, j) = model_and_jacobian(&obs, &p, &l);
+        for k in 0..l.len() {
+            let h = 1e-6 * p[k].abs().max(1e-3);
+            let (mut a, mut b) = (p.clone(), p.clone());
+            a[k] += h;
+            b[k] -= h;
+            let (ma, mb) = (model(&obs, &a, &l), model(&obs, &b, &l));
+            for i in (0..obs.len()).step_by(37) {
+                let fd = (ma[i] - mb[i]) / (2.0 * h);
+                assert!(
+                    (fd - j[(i, k)]).abs() < 1e-6 * (1.0 + fd.abs()),
+                    "param {k} obs {i}: {fd} vs {}",
+                    j[(i, k)]
+                );
+            }
+        }
+        // the drift phase: G(a, tau) has zero slope at tau_m (the frequency
+        // there is w) and vanishes with the decay
+        let (g0, _) = drift_phase(0.05, 4.0 + 1e-4, 4.0);
+        let (g1, _) = drift_phase(0.05, 4.0 - 1e-4, 4.0);
+        assert!(((g0 - g1) / 2e-4).abs() < 1e-6);
+        assert!(drift_phase(0.0, 3.0, 4.0).0.abs() < 1e-12);
     }
 
     #[test]

@@ -21,15 +21,13 @@ pub struct Lines {
     pub spectra: Vec<Spectrum>,
 }
 
-/// The lines to fit: the fundamentals (modes), then strong harmonic lines.
+/// The lines to fit: the fundamentals (modes).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Targets {
-    /// Interpolated spectral frequencies, modes first.
+    /// Interpolated spectral frequencies of the modes.
     pub freq_hz: Vec<f64>,
-    /// How many of `freq_hz` are modes (the leading ones).
+    /// How many modes (`freq_hz.len()`).
     pub modes: usize,
-    /// How many are harmonic lines (the trailing ones).
-    pub harmonics: usize,
 }
 
 /// Amplitude spectra of the channels: Hann-windowed, zero-padded (8x)
@@ -219,32 +217,13 @@ pub fn pick(
     }
 }
 
-/// The lines to fit: every fundamental and, with `fit_harmonics`, up to
-/// four harmonic lines strong enough to matter in the residual (above 2 %
-/// of their channel's strongest line) and more than 1.5 lobes from every
-/// line already taken, so they do not end up in the residual.
-pub fn targets(lines: &Lines, names: &[String], lobe_hz: f64, fit_harmonics: bool) -> Targets {
-    let mut freq_hz: Vec<f64> = lines.fundamentals.iter().map(|p| p.freq_hz).collect();
-    let modes = freq_hz.len();
-    let mut harmonics = 0;
-    if fit_harmonics {
-        for h in lines.harmonics.iter().filter(|h| {
-            let c = names.iter().position(|n| n == &h.channel).unwrap_or(0);
-            h.amplitude > 0.02 * lines.spectra[c].largest_above(DC_BINS)
-        }) {
-            if harmonics < 4
-                && freq_hz
-                    .iter()
-                    .all(|f| (f - h.freq_hz).abs() > 1.5 * lobe_hz)
-            {
-                freq_hz.push(h.freq_hz);
-                harmonics += 1;
-            }
-        }
-    }
+/// The lines to fit: every fundamental (the modes). Harmonic and
+/// combination lines are not targets: the estimator ties them to the
+/// modes ([`super::products`]).
+pub fn targets(lines: &Lines) -> Targets {
+    let freq_hz: Vec<f64> = lines.fundamentals.iter().map(|p| p.freq_hz).collect();
     Targets {
+        modes: freq_hz.len(),
         freq_hz,
-        modes,
-        harmonics,
     }
 }

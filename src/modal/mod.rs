@@ -41,14 +41,22 @@
 //! - `frequency_hz` is the undamped natural frequency |lambda| / 2 pi of
 //!   the fitted pole lambda = -xi w_n + i w_n sqrt(1 - xi^2);
 //!   `damped_frequency_hz` is Im(lambda) / 2 pi.
-//! - `*_std` come from the fit's covariance s^2 (J^T W J)^-1 with s^2 the
-//!   weighted residual variance (delta method to f_n and xi). `crlb_*` is
-//!   the inverse Fisher matrix of the same model with the noise estimated
-//!   *without* the model (high-order differences). With white noise and a
-//!   right model the two agree (sigma / CRLB = 1.00-1.02 over the issue's
-//!   grid, 2.5-sigma coverage 98.5 %); when the residual exceeds the noise
-//!   (drifting frequency, nonlinear damping) sigma grows beyond the CRLB and
-//!   `warnings` says that the white-residual sigma understates the error.
+//! - `*_std` hold for the residual actually found: the sandwich covariance
+//!   (J^T W J)^-1 J^T W Sigma W J (J^T W J)^-1 with Sigma from the
+//!   residual's own smoothed spectrum away from the fitted lines
+//!   ([`sandwich`]), never below the white-residual s^2 (J^T W J)^-1, which
+//!   is reported beside as `white_*_std` (delta method to f_n and xi).
+//!   `crlb_*` is the inverse Fisher matrix of the same model with the noise
+//!   estimated *without* the model (high-order differences). With white
+//!   noise and a right model the three agree; a coloured residual (tracking
+//!   noise correlated in time, a missed line) widens the sandwich sigma
+//!   where it has power, near the mode, as it widens the error.
+//! - `products` are lines at integer combinations of the modes (2 f1,
+//!   f2 - f1, ..: a nonlinear structure's products), each fitted with its
+//!   pole tied to the modes' ([`products`], chosen by [`select`]); a mode's
+//!   frequency drift with amplitude is fitted where the record demands it
+//!   (`drift`). `residual_to_noise` says how far the whole model explains
+//!   each channel (1: down to its noise).
 //! - `offsets` are the per-channel constants the decay settles to: for
 //!   joint-angle channels, the measured posture.
 //! - `shape` is each channel's complex amplitude divided by the reference
@@ -74,8 +82,11 @@ pub mod logdec;
 pub mod pencil;
 pub mod planner;
 pub mod poles;
+pub mod products;
 pub mod records;
+pub mod sandwich;
 pub mod segment;
+pub mod select;
 pub mod shapes;
 pub mod spectrum;
 pub mod uncertainty;
@@ -88,7 +99,7 @@ use crate::warning::Warning;
 use records::Record;
 use rustfft::num_complex::Complex64;
 use serde::Serialize;
-use spectrum::{FftPlans, Harmonic};
+use spectrum::FftPlans;
 
 /// What to identify.
 #[derive(Debug, Clone)]
@@ -101,9 +112,6 @@ pub struct ModalOptions {
     /// Analyse up to this time (s); None: the end of the record.
     pub to_s: Option<f64>,
     pub max_modes: usize,
-    /// Also fit strong harmonic lines (e.g. 2 f1) as extra damped
-    /// sinusoids, so they do not end up in the residual.
-    pub fit_harmonics: bool,
     /// How the poles and amplitudes are estimated (stages 3 and 4).
     pub estimator: Estimator,
 }
@@ -115,7 +123,6 @@ impl Default for ModalOptions {
             from_s: None,
             to_s: None,
             max_modes: 4,
-            fit_harmonics: true,
             estimator: Estimator::default(),
         }
     }
@@ -147,6 +154,21 @@ pub struct ModeEstimate {
     pub period_std_s: f64,
     /// Q = 1 / (2 xi).
     pub quality_factor: f64,
+    /// Where `frequency_hz` holds: the segment's middle (s). A drifting
+    /// mode's frequency is its value there; a constant-frequency fit's is
+    /// about the same (the fit weights the whole segment).
+    pub reference_time_s: f64,
+    /// The mode's amplitude on the reference channel at `reference_time_s`
+    /// (the amplitude at which `frequency_hz` holds).
+    pub amplitude_at_reference: f64,
+    /// The frequency's dependence on amplitude, when the record demands it
+    /// (the fit's drift term; see [`fit`]); None: constant frequency.
+    pub drift: Option<FrequencyDrift>,
+    /// The std values if the residual were white (the fit's covariance);
+    /// `frequency_std_hz` and `damping_ratio_std` hold for the residual
+    /// actually found ([`sandwich`]).
+    pub white_frequency_std_hz: f64,
+    pub white_damping_ratio_std: f64,
     /// Interpolated peak of the Hann-windowed, zero-padded spectrum.
     pub spectrum_peak_hz: f64,
     /// The thesis' estimates on the same segment and channel: largest bin
@@ -158,11 +180,57 @@ pub struct ModeEstimate {
     pub logdec_interpolated_damping_ratio: Option<f64>,
     /// Residual power near this mode's frequency (Welch PSD of the
     /// reference channel's residual within +-2 main lobes) over the
-    /// residual's mean power: about 1 when the residual is white, as the
-    /// std values assume; well above 1 when the model misses something at
-    /// this frequency (a drifting frequency), and then the std values are
-    /// too small by about its square root.
+    /// residual's mean power: about 1 when the residual is white; well
+    /// above 1 when the model misses something at this frequency, and then
+    /// `white_*_std` are too small by about its square root, which the
+    /// reported `*_std` (from the residual's spectrum) take into account.
     pub residual_power_ratio: f64,
+}
+
+/// How a mode's frequency depends on its amplitude within the record: the
+/// instantaneous frequency is linear in the squared envelope, and
+/// extrapolates to `zero_amplitude_frequency_hz` as the motion dies out.
+#[derive(Debug, Clone, Serialize)]
+pub struct FrequencyDrift {
+    /// Natural frequency extrapolated to zero amplitude.
+    pub zero_amplitude_frequency_hz: f64,
+    pub zero_amplitude_frequency_std_hz: f64,
+    /// `frequency_hz` - `zero_amplitude_frequency_hz`: the shift at the
+    /// reference amplitude.
+    pub shift_hz: f64,
+    pub shift_std_hz: f64,
+    /// shift / amplitude_at_reference^2 (Hz per unit^2 of the reference
+    /// channel).
+    pub hz_per_amplitude_squared: f64,
+}
+
+/// A line at an integer combination of the modes (a nonlinear product),
+/// fitted with its pole tied to the modes': frequency sum n_i f_i (damped
+/// frequencies), decay sum |n_i| a_i.
+#[derive(Debug, Clone, Serialize)]
+pub struct ProductLine {
+    /// e.g. "2 f1", "f1 + f2", "f2 - f1" (mode numbers as in `modes`).
+    pub label: String,
+    /// The integer coefficient of each mode, in the order of `modes`.
+    pub combination: Vec<i32>,
+    /// Further pairs lambda_i conj(lambda_i) per mode (f1 - f1: [1, 0] with
+    /// `combination` [0, 0], the zero-frequency product: the motion's
+    /// centre moving with mode 1's squared envelope).
+    pub conjugate_pairs: Vec<u32>,
+    /// Damped frequency of the tied pole / 2 pi (at `reference_time_s` of
+    /// drifting parents).
+    pub frequency_hz: f64,
+    pub decay_per_s: f64,
+    /// Per channel (channel order): amplitude at the segment start, its
+    /// std, and its phase (deg). For a zero-frequency product the channel's
+    /// centre is offset + A (e^{-d (t - reference_time_s)} - 1): amplitude
+    /// |A|, phase 0 or 180 deg by the sign of A.
+    pub amplitude: Vec<f64>,
+    pub amplitude_std: Vec<f64>,
+    pub phase_deg: Vec<f64>,
+    /// Chi-square of its coefficients over all channels (white residuals):
+    /// how far it stands above the noise.
+    pub chi2: f64,
 }
 
 /// A channel's equilibrium (the constant the decay settles to).
@@ -180,8 +248,8 @@ pub struct ModalResult {
     pub modes: Vec<ModeEstimate>,
     pub method: String,
     pub segment_s: [f64; 2],
-    /// Spectral lines explained as harmonics or combinations of the modes.
-    pub harmonics: Vec<Harmonic>,
+    /// Lines at combinations of the modes, fitted with poles tied to theirs.
+    pub products: Vec<ProductLine>,
     pub channels: Vec<String>,
     /// Per channel, in channel order.
     pub offsets: Vec<Offset>,
@@ -189,6 +257,9 @@ pub struct ModalResult {
     pub residual_std: Vec<f64>,
     /// Noise std estimated without the model (differences), per channel.
     pub noise_std: Vec<f64>,
+    /// `residual_std / noise_std` per channel: about 1 when the modes and
+    /// their products explain the record down to its noise.
+    pub residual_to_noise: Vec<f64>,
     /// Finite samples used (all channels).
     pub samples: usize,
     /// 1 / median sample interval.
@@ -323,16 +394,23 @@ fn identify_stages(record: &Record, opts: &ModalOptions) -> Result<ModalResult, 
             to_s: seg.to_s,
         });
     }
-    let targets = lines::targets(&l, &names, seg.lobe_hz(), opts.fit_harmonics);
+    let targets = lines::targets(&l);
     let est = opts.estimator.estimate(&seg, &targets)?;
     let d = diagnostics::diagnose(&seg, &l, &est, opts.modes, &mut plans)?;
     Ok(ModalResult {
         modes: d.modes,
         method: opts.estimator.describe(&est, names.len()),
         segment_s: [seg.from_s, seg.to_s],
-        harmonics: d.harmonics,
+        products: d.products,
         channels: names,
         offsets: d.offsets,
+        residual_to_noise: est
+            .fit
+            .residual_std
+            .iter()
+            .zip(&d.noise_std)
+            .map(|(r, n)| r / n)
+            .collect(),
         residual_std: est.fit.residual_std.clone(),
         noise_std: d.noise_std,
         samples: seg.finite_samples(),

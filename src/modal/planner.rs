@@ -48,7 +48,7 @@ pub fn crlb(c: &Conditions, duration_s: f64) -> Result<Bound> {
     let obs = Obs::new(&t, &[&zeros], 0.0);
     // phase 0: A cos; the bound on (a, w) barely depends on the phase over many cycles
     let layout = Layout::new(1, 1);
-    let params = layout.pack(&[pole], &[0.0], &[vec![(c.amplitude, 0.0)]]);
+    let params = layout.pack(&[pole], &[], &[0.0], &[vec![(c.amplitude, 0.0)]]);
     let cov = crlb_covariance(&obs, &params, &layout, &[c.noise_std])?;
     let (aa, aw, ww) = layout.pole_covariance(&cov, 0);
     let (sf, sx) = modal_std(&pole, aa, aw, ww);

@@ -1,0 +1,271 @@
+//! Sigma that holds when the residual is not white: the sandwich
+//! covariance of the fit with the residual's own spectrum as the meat.
+//!
+//! The least-squares estimate moves with the data as
+//! theta - theta_0 = (J^T J)^-1 J^T e (J the weighted Jacobian, e the
+//! weighted errors), so its covariance is
+//!
+//! Cov = (J^T J)^-1 J^T Sigma J (J^T J)^-1,
+//!
+//! which is the fit's white-residual covariance only when Sigma is
+//! s^2 I. Here Sigma is the residual's covariance as found: stationary per
+//! channel pair, estimated in the frequency domain. The residual (weighted,
+//! on the segment's uniform grid, zero where a sample is missing) gives
+//! cross-periodograms at the Fourier frequencies j / T; the bins within
+//! [`EXCLUDE_LOBES`] / T of a fitted line (and of DC) are left out, because
+//! the fit removed the noise's component along its own columns there (a
+//! residual is always too quiet exactly where the model sits); the rest
+//! are averaged over +-[`HALF_WIDTH_BINS`] bins (a Daniell window: about
+//! 30 degrees of freedom). The meat J^T Sigma J is then the sum over
+//! frequency of the Jacobian's spectrum weighted by that spectral matrix
+//! (zero-padded to 2 N, so no lag wraps around). With several channels the
+//! cross-spectra are kept (angles derived from the same tracked points
+//! share their noise) up to [`MAX_CROSS_CHANNELS`] channels; beyond, each
+//! channel's own spectrum only.
+//!
+//! A line that the model misses (a drift, an unfitted product) shows up as
+//! residual power near the mode and widens that mode's sigma, which is
+//! what it should do: such a residual moves the estimate as noise there
+//! would. What it cannot see is an error the residual does not carry (a
+//! model that fits the record well but means something else).
+//!
+//! Only the rows of the nonlinear parameters and the offsets are computed
+//! ([`reported`]); the coefficients keep the white covariance.
+
+use super::fit::{self, Fit, Obs};
+use super::segment::Segment;
+use super::spectrum::FftPlans;
+use nalgebra::DMatrix;
+use rustfft::num_complex::Complex64;
+
+/// Bins within this many 1 / T of a fitted line or of DC are left out of
+/// the residual's spectrum (the fit removed the noise there).
+pub const EXCLUDE_LOBES: f64 = 1.0;
+/// Half-width of the Daniell window over the residual's periodogram.
+pub const HALF_WIDTH_BINS: usize = 8;
+/// With more channels than this, cross-spectra are left out.
+pub const MAX_CROSS_CHANNELS: usize = 8;
+
+/// The parameters whose sandwich covariance is computed: the modes' poles
+/// and drifts, and the offsets.
+pub fn reported(fit: &Fit) -> Vec<usize> {
+    let l = &fit.layout;
+    (0..l.pole_params())
+        .chain((0..l.channels).map(|c| l.offset(c)))
+        .collect()
+}
+
+/// The sandwich covariance of [`reported`] (in that order), or None when
+/// the record is too short for a spectrum (under 32 grid points).
+pub fn covariance(
+    seg: &Segment,
+    obs: &Obs,
+    fit: &Fit,
+    plans: &mut FftPlans,
+) -> Option<DMatrix<f64>> {
+    let n = seg.grid_s.len();
+    if n < 32 {
+        return None;
+    }
+    let l = &fit.layout;
+    let params = fit.params();
+    let jw = fit::weighted_jacobian(obs, &params, l, &fit.weights);
+    let info = jw.transpose() * &jw;
+    let inv = fit::invert_spd(&info).ok()?;
+    let rows = reported(fit);
+    // influence of every observation on the reported parameters
+    let g = DMatrix::from_fn(rows.len(), l.len(), |r, p| inv[(rows[r], p)]);
+    let z = &jw * g.transpose();
+    let m = fit::model(obs, &params, l);
+    let grid_k: Vec<usize> = obs
+        .tau
+        .iter()
+        .map(|t| ((t / seg.dt_s).round().max(0.0) as usize).min(n - 1))
+        .collect();
+    let spec = residual_spectrum(seg, obs, fit, &m, &grid_k, plans);
+    Some(meat(&spec, &z, obs, &grid_k, n, l.channels, plans))
+}
+
+/// The residual's smoothed cross-spectral matrix on the Fourier grid of
+/// length n: `s[j]` (C x C, per-sample variance units), for j = 0 ..= n / 2.
+struct ResidualSpectrum {
+    n: usize,
+    s: Vec<DMatrix<Complex64>>,
+    cross: bool,
+}
+
+fn residual_spectrum(
+    seg: &Segment,
+    obs: &Obs,
+    fit: &Fit,
+    model: &[f64],
+    grid_k: &[usize],
+    plans: &mut FftPlans,
+) -> ResidualSpectrum {
+    let (n, nc) = (seg.grid_s.len(), fit.layout.channels);
+    let mut e = vec![vec![Complex64::new(0.0, 0.0); n]; nc];
+    let mut present = vec![vec![false; n]; nc];
+    for i in 0..obs.len() {
+        let c = obs.chan[i];
+        e[c][grid_k[i]] += (obs.y[i] - model[i]) * fit.weights[c];
+        present[c][grid_k[i]] = true;
+    }
+    let fft = plans.forward(n);
+    for ec in e.iter_mut() {
+        fft.process(ec);
+    }
+    let cross = nc <= MAX_CROSS_CHANNELS;
+    let joint = |c: usize, d: usize| {
+        (0..n)
+            .filter(|&k| present[c][k] && present[d][k])
+            .count()
+            .max(1) as f64
+    };
+    let half = n / 2;
+    let t = n as f64 * seg.dt_s;
+    let lines_hz: Vec<f64> = fit
+        .component_poles()
+        .iter()
+        .map(|p| p.omega_rad_s / std::f64::consts::TAU)
+        .chain(std::iter::once(0.0))
+        .collect();
+    let keep: Vec<bool> = (0..=half)
+        .map(|j| {
+            let f = j as f64 / t;
+            lines_hz.iter().all(|g| (f - g).abs() * t >= EXCLUDE_LOBES)
+        })
+        .collect();
+    let mut norm = DMatrix::<f64>::zeros(nc, nc);
+    for c in 0..nc {
+        for d in 0..nc {
+            if c == d || cross {
+                norm[(c, d)] = joint(c, d);
+            }
+        }
+    }
+    let raw = |j: usize| {
+        DMatrix::from_fn(nc, nc, |c, d| {
+            if c == d || cross {
+                e[c][j] * e[d][j].conj() / norm[(c, d)]
+            } else {
+                Complex64::new(0.0, 0.0)
+            }
+        })
+    };
+    let raws: Vec<Option<DMatrix<Complex64>>> =
+        (0..=half).map(|j| keep[j].then(|| raw(j))).collect();
+    let s = (0..=half)
+        .map(|j| smoothed(&raws, j, HALF_WIDTH_BINS, nc))
+        .collect();
+    ResidualSpectrum { n, s, cross }
+}
+
+/// The mean of the kept raw matrices within +-`b` bins of `j` (the window
+/// shifted inside the band at its ends, widened until it holds 2 b + 1).
+fn smoothed(
+    raws: &[Option<DMatrix<Complex64>>],
+    j: usize,
+    b: usize,
+    nc: usize,
+) -> DMatrix<Complex64> {
+    let len = raws.len();
+    let want = (2 * b + 1).min(len);
+    let mut acc = DMatrix::<Complex64>::zeros(nc, nc);
+    let mut count = 0usize;
+    let (mut lo, mut hi) = (j as isize, j as isize);
+    let add = |k: isize, acc: &mut DMatrix<Complex64>, count: &mut usize| {
+        if k >= 0 && (k as usize) < len {
+            if let Some(m) = &raws[k as usize] {
+                *acc += m;
+                *count += 1;
+            }
+        }
+    };
+    add(j as isize, &mut acc, &mut count);
+    while count < want && (lo > 0 || (hi as usize) + 1 < len) {
+        lo -= 1;
+        hi += 1;
+        add(lo, &mut acc, &mut count);
+        if count < want {
+            add(hi, &mut acc, &mut count);
+        }
+    }
+    if count > 0 {
+        acc / Complex64::new(count as f64, 0.0)
+    } else {
+        acc
+    }
+}
+
+/// sum over frequency of Z(f)^H S(f) Z(f): the sandwich covariance of the
+/// reported parameters, Z the influence of each observation (rows: the
+/// observations, columns: the reported parameters), zero-padded to 2 n.
+// the frequency index runs over the innermost dimension of zhat
+#[allow(clippy::needless_range_loop)]
+fn meat(
+    spec: &ResidualSpectrum,
+    z: &DMatrix<f64>,
+    obs: &Obs,
+    grid_k: &[usize],
+    n: usize,
+    nc: usize,
+    plans: &mut FftPlans,
+) -> DMatrix<f64> {
+    let nr = z.ncols();
+    let np = 2 * n;
+    let fft = plans.forward(np);
+    // zhat[c][r][j]
+    let mut zhat = vec![vec![vec![Complex64::new(0.0, 0.0); np]; nr]; nc];
+    for i in 0..obs.len() {
+        let c = obs.chan[i];
+        for r in 0..nr {
+            zhat[c][r][grid_k[i]] += z[(i, r)];
+        }
+    }
+    for zc in zhat.iter_mut() {
+        for col in zc.iter_mut() {
+            fft.process(col);
+        }
+    }
+    let mut acc = DMatrix::<Complex64>::zeros(nr, nr);
+    for j in 0..np {
+        // frequency of padded bin j folded to 0 ..= n/2 of the spectrum's grid
+        let jj = if j <= n { j } else { np - j };
+        let s = spectrum_at(spec, jj as f64 / 2.0, j > n);
+        for c in 0..nc {
+            for d in 0..nc {
+                if c != d && !spec.cross {
+                    continue;
+                }
+                let w = s[(c, d)];
+                if w == Complex64::new(0.0, 0.0) {
+                    continue;
+                }
+                for r in 0..nr {
+                    let a = zhat[c][r][j].conj() * w;
+                    for q in 0..nr {
+                        acc[(r, q)] += a * zhat[d][q][j];
+                    }
+                }
+            }
+        }
+    }
+    DMatrix::from_fn(nr, nr, |r, q| acc[(r, q)].re / np as f64)
+}
+
+/// The spectral matrix at fractional bin `x` of the length-n grid (linear
+/// interpolation; beyond n / 2 mirrored); `negative`: the conjugate (the
+/// negative frequency of a real record).
+fn spectrum_at(spec: &ResidualSpectrum, x: f64, negative: bool) -> DMatrix<Complex64> {
+    let half = spec.n / 2;
+    let x = x.min(half as f64);
+    let k = (x.floor() as usize).min(half);
+    let k1 = (k + 1).min(half);
+    let t = x - k as f64;
+    let m = &spec.s[k] * Complex64::new(1.0 - t, 0.0) + &spec.s[k1] * Complex64::new(t, 0.0);
+    if negative {
+        m.map(|v| v.conj())
+    } else {
+        m
+    }
+}
