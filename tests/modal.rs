@@ -725,3 +725,138 @@ fn a_line_shared_by_many_noisy_channels_is_found() {
         r.frequencies_hz()
     );
 }
+
+// ---- issue 13: products, honest sigma ------------------------------------
+
+/// The thesis arm at posture (0, `q2`), both joints released from
+/// `initial`, simulated nonlinearly (20 s at 29 frames/s) with white
+/// noise `noise` rad.
+fn nonlinear_twin(q2: f64, initial: [f64; 2], noise: f64, seed: u64) -> Record {
+    use modecap::model::simulate::{simulate, Simulation};
+    use modecap::model::Arm;
+    let arm = Arm::uniform(2, Arm::thesis_link());
+    let sim = Simulation::free(vec![0.0, q2], initial.to_vec(), 20.0, 29.0);
+    let resp = simulate(&arm, &sim).unwrap();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let nd = Normal::new(0.0, noise).unwrap();
+    let channels = (0..2)
+        .map(|j| Channel {
+            name: format!("q{}_rad", j + 1),
+            values: resp
+                .q_rad
+                .iter()
+                .map(|q| q[j] + nd.sample(&mut rng))
+                .collect(),
+        })
+        .collect();
+    Record::new("twin.csv", resp.time_s.clone(), channels)
+}
+
+#[test]
+fn nonlinear_twin_products_are_tied_to_their_modes_and_the_residual_falls_to_the_noise() {
+    // a coupled posture (both modes on both joints) at 0.05 rad: the
+    // velocity-squared terms put 2 f1, f2 - f1, f1 + f2, .. into the record
+    let rec = nonlinear_twin(1.2, [0.05, 0.05], 1.5e-4, 3);
+    let r = identify(&rec, &ModalOptions::default()).unwrap();
+    assert_eq!(r.modes.len(), 2, "{:?}", r.modes);
+    assert_eq!(r.residual_to_noise.len(), 2);
+    for (c, x) in r.residual_to_noise.iter().enumerate() {
+        assert!(*x <= 1.5, "channel {c}: residual / noise {x}");
+        assert!((x - r.residual_std[c] / r.noise_std[c]).abs() < 1e-12);
+    }
+    assert!(r.warnings.is_empty(), "{:?}", r.warnings);
+    let (m1, m2) = (&r.modes[0], &r.modes[1]);
+    for (label, n) in [("2 f1", [2, 0]), ("f2 - f1", [-1, 1]), ("f1 + f2", [1, 1])] {
+        let p = r
+            .products
+            .iter()
+            .find(|p| p.label == label)
+            .unwrap_or_else(|| panic!("{label} missing: {:?}", r.products));
+        assert_eq!(p.combination, n.to_vec());
+        let f = n[0] as f64 * m1.damped_frequency_hz + n[1] as f64 * m2.damped_frequency_hz;
+        let d = n[0].abs() as f64 * m1.decay_per_s + n[1].abs() as f64 * m2.decay_per_s;
+        assert!((p.frequency_hz - f).abs() < 1e-12, "{p:?}");
+        assert!((p.decay_per_s - d).abs() < 1e-12, "{p:?}");
+        assert!(p.chi2 > 50.0, "{p:?}");
+    }
+    // without the products the same record is not explained: the lines
+    // they take out are well above the noise
+    let strongest = r
+        .products
+        .iter()
+        .flat_map(|p| p.amplitude.iter().zip(&p.amplitude_std))
+        .map(|(a, s)| a / s)
+        .fold(0.0, f64::max);
+    assert!(strongest > 30.0, "{:?}", r.products);
+    assert!(
+        r.method.contains("product line(s) with poles tied"),
+        "{}",
+        r.method
+    );
+}
+
+/// AR(1) noise e_t = phi e_{t-1} + w_t with stationary std `sd`.
+fn ar1_noise(n: usize, phi: f64, sd: f64, rng: &mut rand::rngs::StdRng) -> Vec<f64> {
+    let nd = Normal::new(0.0, sd * (1.0 - phi * phi).sqrt()).unwrap();
+    let mut e = Normal::new(0.0, sd).unwrap().sample(rng);
+    (0..n)
+        .map(|_| {
+            e = phi * e + nd.sample(rng);
+            e
+        })
+        .collect()
+}
+
+#[test]
+fn coloured_residual_widens_sigma_by_the_noise_spectrum_at_each_mode() {
+    // AR(1) noise (phi 0.8 at 25 frames/s) has 4.4x its mean power at
+    // 0.911 Hz and 2.0x at 1.59 Hz: sigma must grow by about the square
+    // root of that over the white-residual sigma, the CRLB of white noise
+    let tr = thesis_truth();
+    let (phi, rate) = (0.8, 25.0);
+    let psd_ratio = |f: f64| {
+        let w = 2.0 * PI * f / rate;
+        (1.0 - phi * phi) / (1.0 + phi * phi - 2.0 * phi * w.cos())
+    };
+    // per mode: sum of sigma / white sigma (frequency, damping) over the seeds
+    let mut sum = [[0.0; 2]; 2];
+    let seeds = 8;
+    for seed in 0..seeds {
+        let mut rec = synth(&tr, 30.0, rate, 0.0, 0.0, seed);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(77 + seed);
+        for ch in rec.channels.iter_mut() {
+            let e = ar1_noise(ch.values.len(), phi, 2e-4, &mut rng);
+            ch.values.iter_mut().zip(e).for_each(|(v, e)| *v += e);
+        }
+        let r = identify(&rec, &ModalOptions::default()).unwrap();
+        assert_eq!(r.modes.len(), 2);
+        // the score test for products reads the residual's colour: no
+        // low-frequency noise taken for a product
+        assert!(r.products.is_empty(), "seed {seed}: {:?}", r.products);
+        for (k, m) in r.modes.iter().enumerate() {
+            let want = psd_ratio(tr.modes[k].0).sqrt();
+            let got = [
+                m.frequency_std_hz / m.white_frequency_std_hz,
+                m.damping_ratio_std / m.white_damping_ratio_std,
+            ];
+            for (j, g) in got.iter().enumerate() {
+                // one record's spectrum near the line: +-30 %
+                assert!(
+                    (g / want - 1.0).abs() < 0.3,
+                    "seed {seed} mode {k} ({j}): sigma ratio {g}, the noise spectrum says {want}"
+                );
+                sum[k][j] += g;
+            }
+        }
+    }
+    for (k, s) in sum.iter().enumerate() {
+        let want = psd_ratio(tr.modes[k].0).sqrt();
+        for g in s {
+            let mean = g / seeds as f64;
+            assert!(
+                (mean / want - 1.0).abs() < 0.1,
+                "mode {k}: mean ratio {mean} vs {want}"
+            );
+        }
+    }
+}

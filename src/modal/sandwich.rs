@@ -77,13 +77,64 @@ pub fn covariance(
     let g = DMatrix::from_fn(rows.len(), l.len(), |r, p| inv[(rows[r], p)]);
     let z = &jw * g.transpose();
     let m = fit::model(obs, &params, l);
-    let grid_k: Vec<usize> = obs
-        .tau
-        .iter()
-        .map(|t| ((t / seg.dt_s).round().max(0.0) as usize).min(n - 1))
-        .collect();
+    let grid_k = grid_indices(seg, obs);
     let spec = residual_spectrum(seg, obs, fit, &m, &grid_k, plans);
     Some(meat(&spec, &z, obs, &grid_k, n, l.channels, plans))
+}
+
+/// Grid index of every observation of `obs` on `seg`'s uniform grid.
+fn grid_indices(seg: &Segment, obs: &Obs) -> Vec<usize> {
+    let n = seg.grid_s.len();
+    obs.tau
+        .iter()
+        .map(|t| ((t / seg.dt_s).round().max(0.0) as usize).min(n - 1))
+        .collect()
+}
+
+/// The weighted residual's power at each of `freqs_hz` (smoothed, summed
+/// over channels, the fitted lines' own bins left out as in
+/// [`covariance`]) over its mean power: 1 everywhere for a white residual;
+/// where it is above 1 a white-residual test there is too eager. 1 for
+/// records too short for a spectrum.
+pub fn power_ratio(
+    seg: &Segment,
+    obs: &Obs,
+    fit: &Fit,
+    freqs_hz: &[f64],
+    plans: &mut FftPlans,
+) -> Vec<f64> {
+    let n = seg.grid_s.len();
+    if n < 32 {
+        return vec![1.0; freqs_hz.len()];
+    }
+    let m = fit::model(obs, &fit.params(), &fit.layout);
+    let grid_k = grid_indices(seg, obs);
+    let spec = residual_spectrum(seg, obs, fit, &m, &grid_k, plans);
+    let tr: Vec<f64> = spec
+        .s
+        .iter()
+        .map(|s| s.diagonal().iter().map(|v| v.re).sum())
+        .collect();
+    let kept: Vec<f64> = (0..tr.len())
+        .filter(|&j| spec.keep[j])
+        .map(|j| tr[j])
+        .collect();
+    let mean = kept.iter().sum::<f64>() / kept.len().max(1) as f64;
+    let t = n as f64 * seg.dt_s;
+    freqs_hz
+        .iter()
+        .map(|&f| {
+            let x = (f * t).clamp(0.0, (tr.len() - 1) as f64);
+            let k = x.floor() as usize;
+            let k1 = (k + 1).min(tr.len() - 1);
+            let v = tr[k] + (tr[k1] - tr[k]) * (x - k as f64);
+            if mean > 0.0 {
+                v / mean
+            } else {
+                1.0
+            }
+        })
+        .collect()
 }
 
 /// The residual's smoothed cross-spectral matrix on the Fourier grid of
@@ -92,6 +143,8 @@ struct ResidualSpectrum {
     n: usize,
     s: Vec<DMatrix<Complex64>>,
     cross: bool,
+    /// Per bin: whether it is away from the fitted lines (and DC).
+    keep: Vec<bool>,
 }
 
 fn residual_spectrum(
@@ -157,7 +210,7 @@ fn residual_spectrum(
     let s = (0..=half)
         .map(|j| smoothed(&raws, j, HALF_WIDTH_BINS, nc))
         .collect();
-    ResidualSpectrum { n, s, cross }
+    ResidualSpectrum { n, s, cross, keep }
 }
 
 /// The mean of the kept raw matrices within +-`b` bins of `j` (the window

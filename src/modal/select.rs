@@ -9,7 +9,10 @@
 //! by a score (Lagrange-multiplier) test: the chi-square of the residual's
 //! projection on the candidate's columns (all channels; the columns
 //! projected off the model's own), beyond the 1 - [`PRODUCT_FALSE_ALARM`]
-//! quantile of its degrees of freedom. Each round adds the significant
+//! quantile of its degrees of freedom, the statistic first divided by the
+//! residual's power near the candidate's frequency over its mean (so that
+//! a coloured residual is not taken for products, [`MIN_COLOUR`]). Each
+//! round adds the significant
 //! candidates strongest first, skipping any within 2 / T of one added in
 //! the same round (two nearly collinear lines would share one line's
 //! evidence; the next round, against the refitted model, decides the
@@ -22,7 +25,9 @@
 
 use super::fit::{self, Fit, Layout, Obs, Start};
 use super::products::{self, Combination};
+use super::sandwich;
 use super::segment::Segment;
+use super::spectrum::FftPlans;
 use nalgebra::{DMatrix, DVector};
 
 /// A candidate product enters when its score statistic exceeds this tail
@@ -36,6 +41,12 @@ pub const MIN_SEPARATION_LOBES: f64 = 0.7;
 
 /// A drift is kept when it stands this many sigma from zero.
 pub const DRIFT_Z: f64 = 4.0;
+
+/// The score statistic is divided by the residual's power at the
+/// candidate's frequency over its mean ([`sandwich::power_ratio`]: a
+/// coloured residual, loud at low frequency, would otherwise pass for
+/// products there), that ratio floored at this.
+pub const MIN_COLOUR: f64 = 0.25;
 
 /// At most this many products in a model.
 pub const MAX_PRODUCTS: usize = 16;
@@ -104,7 +115,18 @@ fn candidates(cur: &Fit, seg: &Segment) -> Vec<Combination> {
 /// u^T A^-1 u / s^2 with u the weighted residual's projection on the
 /// candidate's columns and A their Gram matrix, both with the model's own
 /// columns projected out; and its degrees of freedom.
-fn score_tests(obs: &Obs, cur: &Fit, cands: &[Combination]) -> Vec<(f64, usize)> {
+fn score_tests(
+    obs: &Obs,
+    cur: &Fit,
+    cands: &[Combination],
+    seg: &Segment,
+    plans: &mut FftPlans,
+) -> Vec<(f64, usize)> {
+    let freqs: Vec<f64> = cands
+        .iter()
+        .map(|c| c.omega_rad_s(&cur.poles) / std::f64::consts::TAU)
+        .collect();
+    let colour = sandwich::power_ratio(seg, obs, cur, &freqs, plans);
     let params = cur.params();
     let l = &cur.layout;
     let jw = fit::weighted_jacobian(obs, &params, l, &cur.weights);
@@ -119,7 +141,8 @@ fn score_tests(obs: &Obs, cur: &Fit, cands: &[Combination]) -> Vec<(f64, usize)>
     };
     cands
         .iter()
-        .map(|c| {
+        .enumerate()
+        .map(|(i, c)| {
             let x = candidate_columns(obs, cur, c);
             let jx = jw.transpose() * &x;
             let a = x.transpose() * &x - jx.transpose() * &ginv * &jx;
@@ -128,7 +151,7 @@ fn score_tests(obs: &Obs, cur: &Fit, cands: &[Combination]) -> Vec<(f64, usize)>
                 Ok(ai) => (u.transpose() * ai * &u)[(0, 0)] / s2.max(1e-300),
                 Err(_) => 0.0,
             };
-            (stat, x.ncols())
+            (stat / colour[i].max(MIN_COLOUR), x.ncols())
         })
         .collect()
 }
@@ -154,13 +177,14 @@ pub fn add_products(obs: &Obs, fit: Fit, seg: &Segment) -> Fit {
         return fit;
     }
     let mut cur = fit;
+    let mut plans = FftPlans::new();
     for _ in 0..MAX_ROUNDS {
         let room = MAX_PRODUCTS.saturating_sub(cur.layout.products.len());
         if room == 0 {
             break;
         }
         let cands = candidates(&cur, seg);
-        let stats = score_tests(obs, &cur, &cands);
+        let stats = score_tests(obs, &cur, &cands, seg, &mut plans);
         let mut order: Vec<usize> = (0..cands.len())
             .filter(|&i| stats[i].0 > chi2_quantile(stats[i].1, PRODUCT_FALSE_ALARM))
             .collect();
