@@ -860,3 +860,41 @@ fn coloured_residual_widens_sigma_by_the_noise_spectrum_at_each_mode() {
         }
     }
 }
+
+#[test]
+fn stabilization_diagram_in_the_json_and_as_svg() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("q.csv");
+    let rec = synth(&thesis_truth(), 20.0, 30.0, 1e-4, 0.0, 4);
+    write_csv(&p, &rec, ",", &["time_s", "q1_rad", "q2_rad"], "");
+    let svg = dir.path().join("stab.svg");
+    let out = modecap(&[
+        "modal",
+        p.to_str().unwrap(),
+        "--json",
+        "--stabilization",
+        svg.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let doc = std::fs::read_to_string(&svg).unwrap();
+    assert!(doc.starts_with("<svg") && doc.contains("Stabilization diagram"));
+    assert!(doc.contains("model order") && doc.contains("f2"));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let st = &v["stabilization"];
+    let poles = st["poles"].as_array().unwrap();
+    assert!(st["orders"].as_array().unwrap().len() >= 10);
+    // each true mode stands as a column of stable poles over most orders
+    for (f, _) in thesis_truth().modes {
+        let stable = poles
+            .iter()
+            .filter(|q| {
+                q["stability"] == "stable" && (q["frequency_hz"].as_f64().unwrap() - f).abs() < 0.01
+            })
+            .count();
+        assert!(stable >= 8, "{f} Hz: {stable} stable poles");
+    }
+}

@@ -36,6 +36,10 @@ pub struct ModalArgs {
     /// scale) with the modes and their products marked, as SVG.
     #[arg(long)]
     pub plot: Option<PathBuf>,
+    /// Write the stabilization diagram (the matrix pencil's poles over
+    /// model orders, marked stable by frequency, damping and shape) as SVG.
+    #[arg(long)]
+    pub stabilization: Option<PathBuf>,
 }
 
 /// The SVG spectrum of the analysed segment, modes and their products marked.
@@ -126,6 +130,10 @@ pub fn run(a: ModalArgs) -> anyhow::Result<i32> {
     let r = identify(&rec, &opts)?;
     if let Some(p) = &a.plot {
         plot_spectrum(&rec, &r, p)?;
+    }
+    if let Some(p) = &a.stabilization {
+        let svg = modecap::report::plots::stabilization_plot(&r).to_svg()?;
+        write_atomic(p, svg.as_bytes())?;
     }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&r)?);

@@ -30,6 +30,8 @@
 //! - [`spectrum`]: Hann, zero-padded FFT, interpolated peaks, harmonic
 //!   labels, Welch, band-pass, Lomb-Scargle;
 //! - [`pencil`]: the matrix pencil;
+//! - [`stabilization`]: the pencil's poles over model orders (the
+//!   stabilization diagram, `ModalResult::stabilization`);
 //! - [`uncertainty`]: sigma from the covariance, CRLB from the noise;
 //! - [`shapes`]: complex mode shapes and MAC;
 //! - [`logdec`]: the thesis' logarithmic decrement (corrected), for comparison;
@@ -89,6 +91,7 @@ pub mod segment;
 pub mod select;
 pub mod shapes;
 pub mod spectrum;
+pub mod stabilization;
 pub mod uncertainty;
 
 pub use error::{ModalError, NumericalFailure};
@@ -268,6 +271,9 @@ pub struct ModalResult {
     /// frames, empty cells), all channels.
     pub missing_samples: usize,
     pub iterations: usize,
+    /// The matrix pencil's poles over model orders 3 ..= 31, marked stable
+    /// by frequency, damping and shape ([`stabilization`]).
+    pub stabilization: stabilization::Stabilization,
     /// What the analyst should know (model inadequacy, weak modes).
     pub warnings: Vec<Warning>,
 }
@@ -417,6 +423,16 @@ fn identify_stages(record: &Record, opts: &ModalOptions) -> Result<ModalResult, 
         rate_hz: seg.rate_hz(),
         missing_samples: seg.missing_samples(),
         iterations: est.fit.iterations,
+        stabilization: stabilization::diagram(
+            &seg.grid_channels,
+            seg.dt_s,
+            1.5 * est
+                .fit
+                .component_poles()
+                .iter()
+                .map(|p| p.natural_frequency_hz())
+                .fold(0.0, f64::max),
+        ),
         warnings: d.warnings,
     })
 }

@@ -51,60 +51,90 @@ pub fn matrix_pencil(
     dt_s: f64,
     order: usize,
 ) -> Result<Vec<Pole>, NumericalFailure> {
-    let n = channels.iter().map(|c| c.len()).min().unwrap_or(0);
-    if channels.is_empty() || n < 3 * order.max(1) + 3 {
-        return Err(NumericalFailure(format!(
-            "matrix pencil: {n} samples are too few for order {order}"
-        )));
-    }
-    if channels.iter().any(|c| c.iter().any(|v| !v.is_finite())) {
-        return Err(NumericalFailure("matrix pencil: non-finite samples".into()));
-    }
-    let l = (n / 3).max(order + 1);
-    let rows = n - l;
-    let mut y = DMatrix::<f64>::zeros(rows * channels.len(), l + 1);
-    for (c, ch) in channels.iter().enumerate() {
-        for i in 0..rows {
-            for j in 0..=l {
-                y[(c * rows + i, j)] = ch[i + j];
+    PencilBasis::new(channels, dt_s, order)?.poles(order)
+}
+
+/// The signal subspace of the stacked Hankel matrices, computed once, from
+/// which the poles of every model order up to the one it was made for
+/// follow (for the stabilization diagram, [`super::stabilization`]).
+pub struct PencilBasis {
+    /// Eigenvectors of the Gram matrix, strongest first (columns).
+    vectors: DMatrix<f64>,
+    /// Pencil length L (the basis has L + 1 rows).
+    l: usize,
+    dt_s: f64,
+}
+
+impl PencilBasis {
+    /// The basis for orders up to `max_order`.
+    pub fn new(
+        channels: &[Vec<f64>],
+        dt_s: f64,
+        max_order: usize,
+    ) -> Result<Self, NumericalFailure> {
+        let n = channels.iter().map(|c| c.len()).min().unwrap_or(0);
+        if channels.is_empty() || n < 3 * max_order.max(1) + 3 {
+            return Err(NumericalFailure(format!(
+                "matrix pencil: {n} samples are too few for order {max_order}"
+            )));
+        }
+        if channels.iter().any(|c| c.iter().any(|v| !v.is_finite())) {
+            return Err(NumericalFailure("matrix pencil: non-finite samples".into()));
+        }
+        let l = (n / 3).max(max_order + 1);
+        let rows = n - l;
+        let mut y = DMatrix::<f64>::zeros(rows * channels.len(), l + 1);
+        for (c, ch) in channels.iter().enumerate() {
+            for i in 0..rows {
+                for j in 0..=l {
+                    y[(c * rows + i, j)] = ch[i + j];
+                }
             }
         }
-    }
-    let gram = y.transpose() * &y;
-    if gram.iter().any(|v| !v.is_finite()) {
-        return Err(NumericalFailure("matrix pencil: overflow".into()));
-    }
-    let eig = gram.symmetric_eigen();
-    let mut idx: Vec<usize> = (0..eig.eigenvalues.len()).collect();
-    idx.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
-    let m = order.min(l);
-    let mut v = DMatrix::<f64>::zeros(l + 1, m);
-    for (k, &i) in idx.iter().take(m).enumerate() {
-        v.set_column(k, &eig.eigenvectors.column(i));
-    }
-    let v1 = v.rows(0, l).into_owned();
-    let v2 = v.rows(1, l).into_owned();
-    let p = v1
-        .pseudo_inverse(1e-12)
-        .map_err(|e| NumericalFailure(format!("matrix pencil: {e}")))?;
-    let a = p * v2;
-    if a.iter().any(|v| !v.is_finite()) {
-        return Err(NumericalFailure("matrix pencil: singular subspace".into()));
-    }
-    let z = a.complex_eigenvalues();
-    let mut poles = Vec::new();
-    for zk in z.iter() {
-        if zk.im <= 0.0 || zk.norm() <= 0.0 {
-            continue;
+        let gram = y.transpose() * &y;
+        if gram.iter().any(|v| !v.is_finite()) {
+            return Err(NumericalFailure("matrix pencil: overflow".into()));
         }
-        let s = zk.ln() / dt_s;
-        poles.push(Pole {
-            decay_per_s: -s.re,
-            omega_rad_s: s.im,
-        });
+        let eig = gram.symmetric_eigen();
+        let mut idx: Vec<usize> = (0..eig.eigenvalues.len()).collect();
+        idx.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+        let m = max_order.min(l);
+        let mut vectors = DMatrix::<f64>::zeros(l + 1, m);
+        for (k, &i) in idx.iter().take(m).enumerate() {
+            vectors.set_column(k, &eig.eigenvectors.column(i));
+        }
+        Ok(PencilBasis { vectors, l, dt_s })
     }
-    poles.sort_by(|a, b| a.omega_rad_s.total_cmp(&b.omega_rad_s));
-    Ok(poles)
+
+    /// The oscillating poles (omega > 0) of model order `order` (at most
+    /// the basis' order), sorted by frequency.
+    pub fn poles(&self, order: usize) -> Result<Vec<Pole>, NumericalFailure> {
+        let (l, m) = (self.l, order.min(self.vectors.ncols()));
+        let v = self.vectors.columns(0, m);
+        let v1 = v.rows(0, l).into_owned();
+        let v2 = v.rows(1, l).into_owned();
+        let p = v1
+            .pseudo_inverse(1e-12)
+            .map_err(|e| NumericalFailure(format!("matrix pencil: {e}")))?;
+        let a = p * v2;
+        if a.iter().any(|v| !v.is_finite()) {
+            return Err(NumericalFailure("matrix pencil: singular subspace".into()));
+        }
+        let z = a.complex_eigenvalues();
+        let mut poles = Vec::new();
+        for zk in z.iter() {
+            if zk.im <= 0.0 || zk.norm() <= 0.0 {
+                continue;
+            }
+            let s = zk.ln() / self.dt_s;
+            poles.push(Pole {
+                decay_per_s: -s.re,
+                omega_rad_s: s.im,
+            });
+        }
+        poles.sort_by(|a, b| a.omega_rad_s.total_cmp(&b.omega_rad_s));
+        Ok(poles)
+    }
 }
 
 #[cfg(test)]

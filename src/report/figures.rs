@@ -225,6 +225,7 @@ pub fn figures(inp: &FigureInputs, warnings: &mut Vec<Warning>) -> Figures {
             names: joint_names(n),
             values: q_about_centre.clone(),
         }),
+        stabilization: Some(super::plots::stabilization_plot(inp.modal)),
         ..Figures::default()
     };
     simulated(inp, &q_about_centre, rate, &mut fig, warnings);

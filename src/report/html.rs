@@ -191,6 +191,18 @@ fn sweep_section(s: &mut String, fig: &Figures) {
     );
 }
 
+/// The modal fit's stabilization diagram.
+fn stabilization_section(s: &mut String, fig: &Figures) {
+    let Some(plot) = &fig.stabilization else {
+        return;
+    };
+    section(
+        s,
+        "Stabilization diagram (poles over model orders; stable: frequency within 1 %, damping within 5 %, MAC >= 0.98 from the order below)",
+        plot.to_svg(),
+    );
+}
+
 /// Render the page.
 pub fn render(r: &Report, fig: &Figures) -> String {
     let mut s = String::new();
@@ -226,6 +238,7 @@ th{{background:#f0f0f0}}td:first-child,th:first-child{{text-align:left}}.warn{{c
     angles_section(&mut s, fig);
     tip_section(&mut s, fig);
     spectra_section(&mut s, r, fig);
+    stabilization_section(&mut s, fig);
     sweep_section(&mut s, fig);
     let _ = writeln!(s, "<h2>Recording</h2>{}", table::recording(r).html());
     if !r.link_length_spread_px.is_empty() {

@@ -79,6 +79,8 @@ pub struct Figures {
     pub spectra: Vec<(String, Vec<(f64, f64)>)>,
     /// Natural frequencies against one joint angle with the measured point (Fig. 2.5).
     pub sweep: Option<SweepFigure>,
+    /// The modal fit's stabilization diagram ([`plots::stabilization_plot`]).
+    pub stabilization: Option<plots::ScatterPlot>,
     /// A debug frame as PNG bytes.
     pub thumbnail_png: Option<Vec<u8>>,
 }

@@ -196,6 +196,153 @@ impl LinePlot {
     }
 }
 
+/// Points in groups, one colour and mark each (the stabilization diagram).
+#[derive(Debug, Clone, Default)]
+pub struct ScatterPlot {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    /// Each group's points; the first groups are drawn small and hollow,
+    /// the last (`filled` of them) filled.
+    pub groups: Vec<Series>,
+    pub filled: usize,
+    pub markers: Vec<Marker>,
+    /// The x range; None: from the points.
+    pub x_range: Option<(f64, f64)>,
+    pub width_px: u32,
+    pub height_px: u32,
+}
+
+impl ScatterPlot {
+    /// Render to an SVG document.
+    pub fn to_svg(&self) -> Result<String> {
+        let w = if self.width_px == 0 {
+            720
+        } else {
+            self.width_px
+        };
+        let h = if self.height_px == 0 {
+            400
+        } else {
+            self.height_px
+        };
+        let all = || self.groups.iter().flat_map(|g| g.points.iter());
+        let xs = self
+            .x_range
+            .or_else(|| range(all().map(|p| p.0).chain(self.markers.iter().map(|m| m.x))))
+            .unwrap_or((0.0, 1.0));
+        let ys = range(all().map(|p| p.1)).unwrap_or((0.0, 1.0));
+        let mut svg = String::new();
+        {
+            let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
+            root.fill(&WHITE).map_err(plot_err)?;
+            let mut chart = ChartBuilder::on(&root)
+                .caption(&self.title, ("sans-serif", 16))
+                .margin(8)
+                .x_label_area_size(36)
+                .y_label_area_size(48)
+                .build_cartesian_2d(xs.0..xs.1, ys.0..ys.1)
+                .map_err(plot_err)?;
+            chart
+                .configure_mesh()
+                .x_desc(&self.x_label)
+                .y_desc(&self.y_label)
+                .draw()
+                .map_err(plot_err)?;
+            let hollow = self.groups.len().saturating_sub(self.filled);
+            for (i, g) in self.groups.iter().enumerate() {
+                let c = if i < hollow {
+                    RGBColor(150, 150, 150).mix(0.3 + 0.7 * i as f64 / hollow.max(1) as f64)
+                } else {
+                    PALETTE[(i - hollow) % PALETTE.len()].mix(1.0)
+                };
+                let (size, style) = if i < hollow {
+                    (2, c.stroke_width(1))
+                } else {
+                    (3, c.filled())
+                };
+                let pts = g
+                    .points
+                    .iter()
+                    .filter(|p| p.0 >= xs.0 && p.0 <= xs.1)
+                    .map(move |&p| Circle::new(p, size, style));
+                chart
+                    .draw_series(pts)
+                    .map_err(plot_err)?
+                    .label(&g.name)
+                    .legend(move |(x, y)| Circle::new((x + 8, y), 3, style));
+            }
+            for m in &self.markers {
+                chart
+                    .draw_series(LineSeries::new(
+                        vec![(m.x, ys.0), (m.x, ys.1)],
+                        BLACK.mix(0.4).stroke_width(1),
+                    ))
+                    .map_err(plot_err)?;
+                chart
+                    .draw_series(std::iter::once(Text::new(
+                        m.label.clone(),
+                        (m.x, ys.1),
+                        ("sans-serif", 11),
+                    )))
+                    .map_err(plot_err)?;
+            }
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()
+                .map_err(plot_err)?;
+            root.present().map_err(plot_err)?;
+        }
+        Ok(svg)
+    }
+}
+
+/// The stabilization diagram of a modal result (frequency against model
+/// order, poles marked by their stability), the identified modes marked.
+pub fn stabilization_plot(r: &crate::modal::ModalResult) -> ScatterPlot {
+    use crate::modal::stabilization::Stability;
+    let st = &r.stabilization;
+    let f_top = r.modes.iter().map(|m| m.frequency_hz).fold(0.0, f64::max);
+    let x_max = (1.5 * f_top).clamp(1e-3, st.max_frequency_hz.max(1e-3));
+    let group = |name: &str, want: &[Stability]| Series {
+        name: name.into(),
+        points: st
+            .poles
+            .iter()
+            .filter(|p| want.contains(&p.stability))
+            .map(|p| (p.frequency_hz, p.order as f64))
+            .collect(),
+    };
+    ScatterPlot {
+        title: "Stabilization diagram (matrix pencil)".into(),
+        x_label: "natural frequency (Hz)".into(),
+        y_label: "model order".into(),
+        groups: vec![
+            group("new", &[Stability::New]),
+            group("frequency stable", &[Stability::Frequency]),
+            group(
+                "frequency + damping or shape",
+                &[Stability::FrequencyDamping, Stability::FrequencyShape],
+            ),
+            group("stable (frequency, damping, shape)", &[Stability::Stable]),
+        ],
+        filled: 2,
+        markers: r
+            .modes
+            .iter()
+            .enumerate()
+            .map(|(i, m)| Marker {
+                x: m.frequency_hz,
+                label: format!("f{}", i + 1),
+            })
+            .collect(),
+        x_range: Some((0.0, x_max)),
+        ..Default::default()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
