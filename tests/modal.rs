@@ -288,7 +288,7 @@ fn model_simulation_frequencies_and_super_harmonic() {
     let r = identify(&rec, &ModalOptions::default()).unwrap();
     // q2(0) = 0 is not the particular solution of the 2 w1 forcing, so
     // mode 2 rings too, at about the super-harmonic's amplitude
-    assert_eq!(r.modes.len(), 2, "{:?} {:?}", r.modes, r.harmonics);
+    assert_eq!(r.modes.len(), 2, "{:?} {:?}", r.modes, r.products);
     let m2 = &r.modes[1];
     let f2 = mm.modes[1].natural_frequency_hz;
     assert!(
@@ -305,9 +305,14 @@ fn model_simulation_frequencies_and_super_harmonic() {
         m.frequency_hz
     );
     assert!((m.damping_ratio / mm.modes[0].damping_ratio - 1.0).abs() < 0.05);
-    let h = r.harmonics.iter().find(|h| h.label == "2 x f1").unwrap();
-    assert!((h.freq_hz - 2.0 * m.frequency_hz).abs() < 0.01);
-    assert_eq!(h.channel, "q2_rad");
+    // the super-harmonic is a product tied to mode 1: exactly twice its
+    // damped frequency, twice its decay, and on joint 2
+    let h = r.products.iter().find(|h| h.label == "2 f1").unwrap();
+    assert_eq!(h.combination, vec![2, 0]);
+    assert!((h.frequency_hz - 2.0 * m.damped_frequency_hz).abs() < 1e-12);
+    assert!((h.decay_per_s - 2.0 * m.decay_per_s).abs() < 1e-12);
+    assert!(h.amplitude[1] > 10.0 * h.amplitude[0], "{h:?}");
+    assert!(h.amplitude[1] > 5.0 * h.amplitude_std[1], "{h:?}");
     // the shapes are joint 1 and joint 2 (M is diagonal at this posture)
     assert!(m.shape[0][0] > 0.99 && m.shape[1][0].hypot(m.shape[1][1]) < 0.01);
     assert!(m2.shape[0][0].hypot(m2.shape[0][1]) < 0.05);
@@ -362,7 +367,14 @@ fn cli_json_has_the_issue_fields_sorted_by_frequency() {
     assert!(modes[0]["frequency_hz"].as_f64() < modes[1]["frequency_hz"].as_f64());
     assert!(v["method"].is_string());
     assert_eq!(v["segment_s"].as_array().unwrap().len(), 2);
-    assert!(v["harmonics"].is_array());
+    assert!(v["products"].is_array());
+    let rn = v["residual_to_noise"].as_array().unwrap();
+    assert_eq!(rn.len(), 2);
+    // a linear record: the modes alone explain it to its noise
+    for x in rn {
+        let x = x.as_f64().unwrap();
+        assert!(x > 0.8 && x < 1.2, "{x}");
+    }
     assert!((v["offsets"][1]["value"].as_f64().unwrap() - 2.293).abs() < 1e-4);
 
     // the table, and the spectrum plot
@@ -491,14 +503,25 @@ fn real_tracker_exports_match_the_authors_periods_and_q() {
             "{f}: Q {} vs {q}",
             m.quality_factor
         );
-        // a pendulum's period drifts with amplitude: the fit says so
+        // not a white-noise record of a linear oscillator (air drag, a
+        // swing of 0.2 rad): the fit says so, and its sigma, from the
+        // residual's spectrum, is several times the white-residual one
         assert!(
             r.warnings
                 .iter()
-                .any(|w| matches!(w, Warning::ResidualNotWhite { mode: 1, .. })),
+                .any(|w| matches!(w, Warning::ResidualAboveNoise { .. })),
             "{f}: {:?}",
             r.warnings
         );
+        assert!(
+            m.frequency_std_hz > 3.0 * m.white_frequency_std_hz,
+            "{f}: {m:?}"
+        );
+        // where the frequency drift is fitted, a pendulum's frequency falls
+        // with amplitude (f0 (1 - theta^2 / 16))
+        if let Some(d) = &m.drift {
+            assert!(d.shift_hz < -5.0 * d.shift_std_hz, "{f}: {d:?}");
+        }
         assert!(
             m.residual_power_ratio > 3.0,
             "{f}: {}",
@@ -693,4 +716,177 @@ fn a_line_shared_by_many_noisy_channels_is_found() {
         "{:?}",
         r.frequencies_hz()
     );
+}
+
+// ---- issue 13: products, honest sigma ------------------------------------
+
+/// The thesis arm at posture (0, `q2`), both joints released from
+/// `initial`, simulated nonlinearly (20 s at 29 frames/s) with white
+/// noise `noise` rad.
+fn nonlinear_twin(q2: f64, initial: [f64; 2], noise: f64, seed: u64) -> Record {
+    use modecap::model::simulate::{simulate, Simulation};
+    use modecap::model::Arm;
+    let arm = Arm::uniform(2, Arm::thesis_link());
+    let sim = Simulation::free(vec![0.0, q2], initial.to_vec(), 20.0, 29.0);
+    let resp = simulate(&arm, &sim).unwrap();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let nd = Normal::new(0.0, noise).unwrap();
+    let channels = (0..2)
+        .map(|j| Channel {
+            name: format!("q{}_rad", j + 1),
+            values: resp
+                .q_rad
+                .iter()
+                .map(|q| q[j] + nd.sample(&mut rng))
+                .collect(),
+        })
+        .collect();
+    Record::new("twin.csv", resp.time_s.clone(), channels)
+}
+
+#[test]
+fn nonlinear_twin_products_are_tied_to_their_modes_and_the_residual_falls_to_the_noise() {
+    // a coupled posture (both modes on both joints) at 0.05 rad: the
+    // velocity-squared terms put 2 f1, f2 - f1, f1 + f2, .. into the record
+    let rec = nonlinear_twin(1.2, [0.05, 0.05], 1.5e-4, 3);
+    let r = identify(&rec, &ModalOptions::default()).unwrap();
+    assert_eq!(r.modes.len(), 2, "{:?}", r.modes);
+    assert_eq!(r.residual_to_noise.len(), 2);
+    for (c, x) in r.residual_to_noise.iter().enumerate() {
+        assert!(*x <= 1.5, "channel {c}: residual / noise {x}");
+        assert!((x - r.residual_std[c] / r.noise_std[c]).abs() < 1e-12);
+    }
+    assert!(r.warnings.is_empty(), "{:?}", r.warnings);
+    let (m1, m2) = (&r.modes[0], &r.modes[1]);
+    for (label, n) in [("2 f1", [2, 0]), ("f2 - f1", [-1, 1]), ("f1 + f2", [1, 1])] {
+        let p = r
+            .products
+            .iter()
+            .find(|p| p.label == label)
+            .unwrap_or_else(|| panic!("{label} missing: {:?}", r.products));
+        assert_eq!(p.combination, n.to_vec());
+        let f = n[0] as f64 * m1.damped_frequency_hz + n[1] as f64 * m2.damped_frequency_hz;
+        let d = n[0].abs() as f64 * m1.decay_per_s + n[1].abs() as f64 * m2.decay_per_s;
+        assert!((p.frequency_hz - f).abs() < 1e-12, "{p:?}");
+        assert!((p.decay_per_s - d).abs() < 1e-12, "{p:?}");
+        assert!(p.chi2 > 50.0, "{p:?}");
+    }
+    // without the products the same record is not explained: the lines
+    // they take out are well above the noise
+    let strongest = r
+        .products
+        .iter()
+        .flat_map(|p| p.amplitude.iter().zip(&p.amplitude_std))
+        .map(|(a, s)| a / s)
+        .fold(0.0, f64::max);
+    assert!(strongest > 30.0, "{:?}", r.products);
+    assert!(
+        r.method.contains("product line(s) with poles tied"),
+        "{}",
+        r.method
+    );
+}
+
+/// AR(1) noise e_t = phi e_{t-1} + w_t with stationary std `sd`.
+fn ar1_noise(n: usize, phi: f64, sd: f64, rng: &mut rand::rngs::StdRng) -> Vec<f64> {
+    let nd = Normal::new(0.0, sd * (1.0 - phi * phi).sqrt()).unwrap();
+    let mut e = Normal::new(0.0, sd).unwrap().sample(rng);
+    (0..n)
+        .map(|_| {
+            e = phi * e + nd.sample(rng);
+            e
+        })
+        .collect()
+}
+
+#[test]
+fn coloured_residual_widens_sigma_by_the_noise_spectrum_at_each_mode() {
+    // AR(1) noise (phi 0.8 at 25 frames/s) has 4.4x its mean power at
+    // 0.911 Hz and 2.0x at 1.59 Hz: sigma must grow by about the square
+    // root of that over the white-residual sigma, the CRLB of white noise
+    let tr = thesis_truth();
+    let (phi, rate) = (0.8, 25.0);
+    let psd_ratio = |f: f64| {
+        let w = 2.0 * PI * f / rate;
+        (1.0 - phi * phi) / (1.0 + phi * phi - 2.0 * phi * w.cos())
+    };
+    // per mode: sum of sigma / white sigma (frequency, damping) over the seeds
+    let mut sum = [[0.0; 2]; 2];
+    let seeds = 8;
+    for seed in 0..seeds {
+        let mut rec = synth(&tr, 30.0, rate, 0.0, 0.0, seed);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(77 + seed);
+        for ch in rec.channels.iter_mut() {
+            let e = ar1_noise(ch.values.len(), phi, 2e-4, &mut rng);
+            ch.values.iter_mut().zip(e).for_each(|(v, e)| *v += e);
+        }
+        let r = identify(&rec, &ModalOptions::default()).unwrap();
+        assert_eq!(r.modes.len(), 2);
+        // the score test for products reads the residual's colour: no
+        // low-frequency noise taken for a product
+        assert!(r.products.is_empty(), "seed {seed}: {:?}", r.products);
+        for (k, m) in r.modes.iter().enumerate() {
+            let want = psd_ratio(tr.modes[k].0).sqrt();
+            let got = [
+                m.frequency_std_hz / m.white_frequency_std_hz,
+                m.damping_ratio_std / m.white_damping_ratio_std,
+            ];
+            for (j, g) in got.iter().enumerate() {
+                // one record's spectrum near the line: +-30 %
+                assert!(
+                    (g / want - 1.0).abs() < 0.3,
+                    "seed {seed} mode {k} ({j}): sigma ratio {g}, the noise spectrum says {want}"
+                );
+                sum[k][j] += g;
+            }
+        }
+    }
+    for (k, s) in sum.iter().enumerate() {
+        let want = psd_ratio(tr.modes[k].0).sqrt();
+        for g in s {
+            let mean = g / seeds as f64;
+            assert!(
+                (mean / want - 1.0).abs() < 0.1,
+                "mode {k}: mean ratio {mean} vs {want}"
+            );
+        }
+    }
+}
+
+#[test]
+fn stabilization_diagram_in_the_json_and_as_svg() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("q.csv");
+    let rec = synth(&thesis_truth(), 20.0, 30.0, 1e-4, 0.0, 4);
+    write_csv(&p, &rec, ",", &["time_s", "q1_rad", "q2_rad"], "");
+    let svg = dir.path().join("stab.svg");
+    let out = modecap(&[
+        "modal",
+        p.to_str().unwrap(),
+        "--json",
+        "--stabilization",
+        svg.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let doc = std::fs::read_to_string(&svg).unwrap();
+    assert!(doc.starts_with("<svg") && doc.contains("Stabilization diagram"));
+    assert!(doc.contains("model order") && doc.contains("f2"));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let st = &v["stabilization"];
+    let poles = st["poles"].as_array().unwrap();
+    assert!(st["orders"].as_array().unwrap().len() >= 10);
+    // each true mode stands as a column of stable poles over most orders
+    for (f, _) in thesis_truth().modes {
+        let stable = poles
+            .iter()
+            .filter(|q| {
+                q["stability"] == "stable" && (q["frequency_hz"].as_f64().unwrap() - f).abs() < 0.01
+            })
+            .count();
+        assert!(stable >= 8, "{f} Hz: {stable} stable poles");
+    }
 }
