@@ -340,6 +340,7 @@ mod tests {
                 measured_hz: 0.9,
                 measured_std_hz: 1e-4,
                 predicted_hz: 0.91,
+                predicted_linear_hz: 0.909,
                 error_percent: 1.1,
                 damping_ratio: 0.002,
                 damping_ratio_std: 1e-5,

@@ -81,6 +81,23 @@ pub enum Warning {
     SimulationFailed { message: String },
     /// Too few samples at the segment start to simulate the model.
     TooFewSamplesToSimulate,
+    /// A combination of the modes' frequencies falls near a measured
+    /// mode's: the backbone (the frequency at the measured amplitude) is
+    /// not to be trusted for that mode.
+    InternalResonance {
+        /// e.g. "f1 + f2 ≈ f3".
+        combination: String,
+        /// |f_mode² - (k·f)²| / f_mode².
+        margin: f64,
+    },
+    /// A model mode above the Nyquist frequency of the recording: it cannot
+    /// be measured from it.
+    ModeNotObservable {
+        /// One-based model mode.
+        mode: usize,
+        freq_hz: f64,
+        rate_hz: f64,
+    },
 
     /// A warning read back from a written report (its text only).
     Recorded(String),
@@ -182,7 +199,7 @@ impl fmt::Display for Warning {
             ),
             LargeMotion { centre_shift_deg } => write!(
                 f,
-                "large motion: its centre lies {centre_shift_deg:.3} deg from the rest posture (corrected); at such amplitudes the frequencies themselves depend on the amplitude, which the linear model does not"
+                "large motion: its centre lies {centre_shift_deg:.3} deg from the rest posture (corrected); the model's frequencies are predicted at the measured amplitude (predicted_hz; the linear ones are predicted_linear_hz)"
             ),
             PostureGiven { posture_deg } => write!(
                 f,
@@ -199,6 +216,23 @@ impl fmt::Display for Warning {
             TooFewSamplesToSimulate => {
                 f.write_str("too few samples at the segment start to simulate the model's response")
             }
+            InternalResonance {
+                combination,
+                margin,
+            } => write!(
+                f,
+                "internal resonance {combination} (margin {margin:.3}): the amplitude correction of that mode's predicted frequency is not to be trusted"
+            ),
+            ModeNotObservable {
+                mode,
+                freq_hz,
+                rate_hz,
+            } => write!(
+                f,
+                "model mode {mode} ({freq_hz:.3} Hz) lies above the Nyquist frequency of the recording ({:.3} Hz at {rate_hz:.3} frames/s): not observable; it needs more than {:.1} frames/s",
+                0.5 * rate_hz,
+                2.0 * freq_hz
+            ),
             Recorded(text) => f.write_str(text),
         }
     }

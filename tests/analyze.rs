@@ -286,10 +286,27 @@ fn the_rest_posture_is_the_centre_less_its_amplitude_shift() {
         &[0.0, q2_true.to_radians()],
     )
     .unwrap();
-    let f_pred = r["modes"][0]["predicted_hz"].as_f64().unwrap();
+    let f_pred = r["modes"][0]["predicted_linear_hz"].as_f64().unwrap();
     assert!(
         ((f_pred - f_true[0]) / f_true[0]).abs() < 3e-5,
         "{f_pred} vs {}",
         f_true[0]
     );
+    // both predictions are reported; the error column is against the one at
+    // the measured amplitude (at this decoupled posture the backbone moves
+    // f1 by ~1e-5 and f2 by ~-1e-4 relative: model::backbone's tests check
+    // the values against the nonlinear simulation)
+    for m in r["modes"].as_array().unwrap() {
+        let get = |k: &str| m[k].as_f64().unwrap();
+        let (f, at, lin) = (
+            get("measured_hz"),
+            get("predicted_hz"),
+            get("predicted_linear_hz"),
+        );
+        assert!(at != lin && ((at - lin) / lin).abs() < 1e-3, "{m}");
+        assert!(
+            ((at - f) / at * 100.0 - get("error_percent")).abs() < 1e-9,
+            "{m}"
+        );
+    }
 }

@@ -488,3 +488,129 @@ proptest! {
         }
     }
 }
+
+// ---- the backbone: frequencies at finite amplitude ----------------------------
+
+/// Simulate a free decay from every mode at once (largest joint amplitude
+/// `amp_rad`), fit every mode and every second-order combination line as a
+/// free damped sinusoid, and return per mode: (fitted natural frequency,
+/// backbone prediction from the fitted amplitudes and decays, linear
+/// frequency), rad/s.
+fn backbone_against_simulation(
+    arm: &Arm,
+    q0: &[f64],
+    weights: &[f64],
+    amp_rad: f64,
+) -> Vec<(f64, f64, f64)> {
+    use modecap::modal::fit::fit_damped_sinusoids;
+    use modecap::modal::pencil::Pole;
+    use modecap::model::backbone::{backbone, DecayingAmplitude};
+    use rustfft::num_complex::Complex64;
+    let n = arm.dof();
+    let bb = backbone(arm, q0).unwrap();
+    assert!(
+        bb.near_resonances.is_empty(),
+        "test arm near an internal resonance: {:?}",
+        bb.near_resonances
+    );
+    let mm = modal_model(arm, q0).unwrap();
+    let mut x0 = vec![0.0; n];
+    for (m, w) in mm.modes.iter().zip(weights) {
+        for (x, v) in x0.iter_mut().zip(&m.shape) {
+            *x += w * v;
+        }
+    }
+    let big = x0.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    let x0: Vec<f64> = x0.iter().map(|v| v * amp_rad / big).collect();
+    let w = &bb.omega_rad_s;
+    let duration_s = 25.0 * std::f64::consts::TAU / w[0];
+    let rate_hz = 12.0 * w[n - 1] / std::f64::consts::TAU;
+    let r = simulate(arm, &Simulation::free(q0.to_vec(), x0, duration_s, rate_hz)).unwrap();
+    let chans: Vec<Vec<f64>> = (0..n)
+        .map(|j| r.q_rad.iter().map(|q| q[j]).collect())
+        .collect();
+    let dec: Vec<f64> = mm
+        .modes
+        .iter()
+        .map(|m| m.damping_ratio * m.natural_frequency_rad_s)
+        .collect();
+    let mut start: Vec<Pole> = (0..n)
+        .map(|i| Pole {
+            decay_per_s: dec[i],
+            omega_rad_s: w[i],
+        })
+        .collect();
+    for i in 0..n {
+        for j in i..n {
+            start.push(Pole {
+                decay_per_s: dec[i] + dec[j],
+                omega_rad_s: w[i] + w[j],
+            });
+            if j > i {
+                start.push(Pole {
+                    decay_per_s: dec[i] + dec[j],
+                    omega_rad_s: w[j] - w[i],
+                });
+            }
+        }
+    }
+    let refs: Vec<&[f64]> = chans.iter().map(|c| c.as_slice()).collect();
+    let fit = fit_damped_sinusoids(&r.time_s, &refs, &start, 0.0).unwrap();
+    let amps: Vec<DecayingAmplitude> = (0..n)
+        .map(|i| {
+            let z: Vec<Complex64> = (0..n)
+                .map(|ch| Complex64::new(fit.coeffs[ch][i].0, -fit.coeffs[ch][i].1))
+                .collect();
+            DecayingAmplitude {
+                modal_amplitude: bb.modal_amplitude(i, &z),
+                decay_per_s: fit.poles[i].decay_per_s,
+            }
+        })
+        .collect();
+    (0..n)
+        .map(|i| {
+            let p = &fit.poles[i];
+            (
+                p.decay_per_s.hypot(p.omega_rad_s),
+                bb.fitted_omega_rad_s(i, &amps, p.decay_per_s, duration_s),
+                w[i],
+            )
+        })
+        .collect()
+}
+
+/// The frequency at amplitude (model::backbone, from d2M/dq2) against a fit
+/// of the nonlinear simulation: within 2e-5 on a coupled 2-link and a
+/// 3-link arm, while the linear model misses by several times that.
+#[test]
+fn backbone_matches_the_nonlinear_simulation() {
+    let thesis = rig("thesis-2link.toml");
+    let mut three = Arm::uniform(3, Arm::thesis_link());
+    three.links[0].stiffness_nm_per_rad = 2.0;
+    three.links[2].mass_kg = 0.08;
+    three.links[2].length_m = 0.2;
+    three.links[2].centroid_m = 0.1;
+    let cases: [(&Arm, Vec<f64>, Vec<f64>, f64); 2] = [
+        (&thesis, vec![0.0, 1.9], vec![1.0, 0.6], 0.05),
+        (&three, vec![0.0, 2.2, 1.0], vec![1.0, 0.7, 0.5], 0.04),
+    ];
+    for (arm, q0, weights, amp) in &cases {
+        let rows = backbone_against_simulation(arm, q0, weights, *amp);
+        let mut linear_miss: f64 = 0.0;
+        for (i, (fit, pred, lin)) in rows.iter().enumerate() {
+            let err = (fit - pred) / pred;
+            println!(
+                "{} links, mode {}: fit {fit:.7} backbone {pred:.7} linear {lin:.7} rad/s: {err:+.2e} vs backbone, {:+.2e} vs linear",
+                arm.dof(),
+                i + 1,
+                (fit - lin) / lin
+            );
+            assert!(err.abs() < 2e-5, "mode {}: {err:e}", i + 1);
+            linear_miss = linear_miss.max(((fit - lin) / lin).abs());
+        }
+        assert!(
+            linear_miss > 1e-4,
+            "{linear_miss:e}: the case does not test the shift"
+        );
+    }
+}

@@ -166,6 +166,51 @@ pub fn mass_matrix_derivatives(arm: &Arm, p: &[f64]) -> Vec<DMatrix<f64>> {
         .collect()
 }
 
+/// The second partial derivatives d2M/dp_q dp_s, `d2m[q][s]` (symmetric in
+/// q, s). The second derivative of a point Jacobian's column k is
+/// -(column max(k, q, s) of the Jacobian itself): differentiating
+/// L_r e(phi_r) twice turns it into -L_r e_perp(phi_r), for every r at or
+/// beyond both joints.
+pub fn mass_matrix_second_derivatives(arm: &Arm, p: &[f64]) -> Vec<Vec<DMatrix<f64>>> {
+    let n = arm.dof();
+    let phi = absolute_angles(p);
+    let pts = mass_points(arm);
+    let jv: Vec<Matrix2xX<f64>> = pts
+        .iter()
+        .map(|pt| point_jacobian(arm, pt, &phi, n))
+        .collect();
+    let dj: Vec<Vec<Matrix2xX<f64>>> = pts
+        .iter()
+        .map(|pt| {
+            (0..n)
+                .map(|q| point_jacobian_derivative(arm, pt, &phi, n, q))
+                .collect()
+        })
+        .collect();
+    let mut out = vec![vec![DMatrix::zeros(n, n); n]; n];
+    for q in 0..n {
+        for s in q..n {
+            let mut d = DMatrix::zeros(n, n);
+            for (pi, pt) in pts.iter().enumerate() {
+                let j = &jv[pi];
+                let mut jqs = Matrix2xX::zeros(n);
+                for k in 0..=pt.link {
+                    let c = k.max(q).max(s);
+                    if c <= pt.link {
+                        jqs.set_column(k, &(-j.column(c)));
+                    }
+                }
+                let a = jqs.transpose() * j;
+                let b = dj[pi][q].transpose() * &dj[pi][s];
+                d += pt.mass_kg * (&a + a.transpose() + &b + b.transpose());
+            }
+            out[s][q] = d.clone();
+            out[q][s] = d;
+        }
+    }
+    out
+}
+
 /// Kinetic energy T = 1/2 pd^T M(p) pd.
 pub fn kinetic_energy(arm: &Arm, p: &[f64], pd: &[f64]) -> f64 {
     let m = mass_matrix(arm, p);
@@ -224,6 +269,30 @@ mod tests {
             pm[q] -= h;
             let fd = (mass_matrix(&arm, &pp) - mass_matrix(&arm, &pm)) / (2.0 * h);
             assert!((fd - dq).abs().max() < 1e-9, "q={q}");
+        }
+    }
+
+    #[test]
+    fn second_derivatives_match_finite_differences() {
+        let mut arm = Arm::uniform(3, Arm::thesis_link());
+        arm.payload_mass_kg = 0.05;
+        arm.links[1].centroid_m = 0.09;
+        let p = [0.2, 1.1, -2.0];
+        let d2 = mass_matrix_second_derivatives(&arm, &p);
+        let h = 1e-5;
+        for s in 0..3 {
+            let mut pp = p;
+            let mut pm = p;
+            pp[s] += h;
+            pm[s] -= h;
+            let (dp, dm) = (
+                mass_matrix_derivatives(&arm, &pp),
+                mass_matrix_derivatives(&arm, &pm),
+            );
+            for q in 0..3 {
+                let fd = (&dp[q] - &dm[q]) / (2.0 * h);
+                assert!((fd - &d2[q][s]).abs().max() < 1e-9, "q={q} s={s}");
+            }
         }
     }
 

@@ -3,9 +3,11 @@
 //! - [`arm`]: parameters; [`inertia`]: kinematics, Jacobians, M(q), dM/dq;
 //! - [`coriolis`]: Christoffel symbols; [`modes`]: K v = w^2 M v and damped poles;
 //! - [`sweep`]: frequencies against posture; [`decouple`]: diagonal-M postures;
-//! - [`simulate`]: the nonlinear response.
+//! - [`simulate`]: the nonlinear response; [`equilibrium`]: the motion's centre
+//!   against the rest posture; [`backbone`]: the frequencies at finite amplitude.
 
 pub mod arm;
+pub mod backbone;
 pub mod coriolis;
 pub mod decouple;
 pub mod equilibrium;

@@ -8,6 +8,14 @@ fn nan_if_null<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
     Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
+/// A list of numbers whose NaN entries JSON wrote as null.
+pub(crate) fn nan_vec_if_null<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+    Ok(Vec::<Option<f64>>::deserialize(d)?
+        .into_iter()
+        .map(|v| v.unwrap_or(f64::NAN))
+        .collect())
+}
+
 /// A measured mode as the modal stage reports it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct MeasuredMode {
@@ -22,7 +30,12 @@ pub struct MeasuredMode {
 /// A predicted mode of the model at the measured posture.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PredictedMode {
+    /// At the measured amplitude (the backbone, as the fit over the
+    /// analysed segment sees it); the linear frequency where no amplitude
+    /// is known.
     pub frequency_hz: f64,
+    /// The small-amplitude (linear) natural frequency.
+    pub linear_frequency_hz: f64,
     pub damping_ratio: f64,
     pub shape: Vec<f64>,
 }
@@ -34,8 +47,13 @@ pub struct ModeComparison {
     pub measured_hz: f64,
     #[serde(deserialize_with = "nan_if_null")]
     pub measured_std_hz: f64,
+    /// The model at the measured amplitude (what the error compares with).
     #[serde(deserialize_with = "nan_if_null")]
     pub predicted_hz: f64,
+    /// The model at vanishing amplitude (the linear model).
+    #[serde(default = "nan", deserialize_with = "nan_if_null")]
+    pub predicted_linear_hz: f64,
+    /// (predicted_hz - measured) / predicted_hz x 100 %.
     #[serde(deserialize_with = "nan_if_null")]
     pub error_percent: f64,
     #[serde(deserialize_with = "nan_if_null")]
@@ -49,6 +67,10 @@ pub struct ModeComparison {
     pub mac: f64,
     pub shape_measured: Vec<f64>,
     pub shape_predicted: Vec<f64>,
+}
+
+fn nan() -> f64 {
+    f64::NAN
 }
 
 /// MAC of two real shapes: (a.b)^2 / ((a.a)(b.b)); NaN if either is empty or zero.
@@ -108,16 +130,17 @@ impl Search<'_> {
     }
 }
 
-/// Assign each measured mode to a distinct predicted mode minimising the total
-/// cost (exhaustive over assignments: a handful of modes). Measured modes left
-/// over (more measured than predicted) are not reported.
-pub fn match_modes(measured: &[MeasuredMode], predicted: &[PredictedMode]) -> Vec<ModeComparison> {
+/// Pair each measured mode with a distinct predicted mode minimising the
+/// total cost (exhaustive over assignments: a handful of modes); pairs
+/// `(measured index, predicted index)` in measured order. Measured modes
+/// left over (more measured than predicted) are not paired.
+pub fn pair_modes(measured: &[MeasuredMode], predicted: &[PredictedMode]) -> Vec<(usize, usize)> {
     let (nm, np) = (measured.len(), predicted.len());
     if nm == 0 || np == 0 {
         return Vec::new();
     }
     let k = nm.min(np);
-    let pairs = if nm <= 8 && np <= 8 {
+    let mut pairs = if nm <= 8 && np <= 8 {
         let mut search = Search {
             measured,
             predicted,
@@ -132,26 +155,46 @@ pub fn match_modes(measured: &[MeasuredMode], predicted: &[PredictedMode]) -> Ve
         // many modes: pair in frequency order
         (0..k).map(|i| (i, i)).collect()
     };
+    pairs.sort_unstable();
+    pairs
+}
+
+/// The table row of one pair.
+pub fn compare(m: &MeasuredMode, p: &PredictedMode) -> ModeComparison {
+    ModeComparison {
+        measured_hz: m.frequency_hz,
+        measured_std_hz: m.frequency_std_hz,
+        predicted_hz: p.frequency_hz,
+        predicted_linear_hz: p.linear_frequency_hz,
+        error_percent: (p.frequency_hz - m.frequency_hz) / p.frequency_hz * 100.0,
+        damping_ratio: m.damping_ratio,
+        damping_ratio_std: m.damping_ratio_std,
+        predicted_damping_ratio: p.damping_ratio,
+        mac: mac(&m.shape, &p.shape),
+        shape_measured: m.shape.clone(),
+        shape_predicted: p.shape.clone(),
+    }
+}
+
+/// The rows of the given pairs, in predicted-frequency order.
+pub fn rows(
+    measured: &[MeasuredMode],
+    predicted: &[PredictedMode],
+    pairs: &[(usize, usize)],
+) -> Vec<ModeComparison> {
     let mut rows: Vec<ModeComparison> = pairs
-        .into_iter()
-        .map(|(i, j)| {
-            let (m, p) = (&measured[i], &predicted[j]);
-            ModeComparison {
-                measured_hz: m.frequency_hz,
-                measured_std_hz: m.frequency_std_hz,
-                predicted_hz: p.frequency_hz,
-                error_percent: (p.frequency_hz - m.frequency_hz) / p.frequency_hz * 100.0,
-                damping_ratio: m.damping_ratio,
-                damping_ratio_std: m.damping_ratio_std,
-                predicted_damping_ratio: p.damping_ratio,
-                mac: mac(&m.shape, &p.shape),
-                shape_measured: m.shape.clone(),
-                shape_predicted: p.shape.clone(),
-            }
-        })
+        .iter()
+        .filter(|(i, j)| *i < measured.len() && *j < predicted.len())
+        .map(|&(i, j)| compare(&measured[i], &predicted[j]))
         .collect();
     rows.sort_by(|a, b| a.predicted_hz.total_cmp(&b.predicted_hz));
     rows
+}
+
+/// Pair the modes ([`pair_modes`]) and compare each pair: the table's rows,
+/// in predicted-frequency order.
+pub fn match_modes(measured: &[MeasuredMode], predicted: &[PredictedMode]) -> Vec<ModeComparison> {
+    rows(measured, predicted, &pair_modes(measured, predicted))
 }
 
 #[cfg(test)]
@@ -171,6 +214,7 @@ mod tests {
     fn p(f: f64, shape: &[f64]) -> PredictedMode {
         PredictedMode {
             frequency_hz: f,
+            linear_frequency_hz: f,
             damping_ratio: 0.00175,
             shape: shape.to_vec(),
         }

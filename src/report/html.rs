@@ -217,9 +217,15 @@ th{{background:#f0f0f0}}td:first-child,th:first-child{{text-align:left}}.warn{{c
     );
     let _ = writeln!(
         s,
-        "<h2>Measured vs predicted</h2>{}<p>error = (predicted &minus; measured) / predicted &times; 100 % (thesis A3.4)</p>",
+        "<h2>Measured vs predicted</h2>{}<p>error = (predicted at amplitude &minus; measured) / predicted &times; 100 % (thesis A3.4); predicted at amplitude: the model's frequency at the measured amplitudes as a fit over the segment sees it (the backbone); linear: at vanishing amplitude</p>",
         table::modes(r).html()
     );
+    if let Some(line) = table::residual_line(r) {
+        let _ = writeln!(s, "<p>{}</p>", esc(&line));
+    }
+    if let Some(t) = table::unobservable(r) {
+        let _ = writeln!(s, "<h3>Modes the recording cannot show</h3>{}", t.html());
+    }
     if let Some(t) = table::thesis(r) {
         let _ = writeln!(s, "<h3>Thesis-style estimates</h3>{}", t.html());
     }
@@ -276,6 +282,7 @@ mod tests {
             }],
             &[PredictedMode {
                 frequency_hz: 0.911,
+                linear_frequency_hz: 0.912,
                 damping_ratio: 0.00175,
                 shape: vec![1.0, 0.01],
             }],

@@ -36,8 +36,15 @@ pub fn render(r: &Report) -> String {
     let _ = writeln!(s, "{}", table::modes(r).markdown());
     let _ = writeln!(
         s,
-        "error = (predicted - measured) / predicted x 100 % (thesis A3.4)\n"
+        "error = (predicted at amplitude - measured) / predicted x 100 % (thesis A3.4); predicted at amplitude: the model's frequency at the measured amplitudes, as a fit over the segment sees it (the backbone); linear: at vanishing amplitude\n"
     );
+    if let Some(line) = table::residual_line(r) {
+        let _ = writeln!(s, "{line}\n");
+    }
+    if let Some(t) = table::unobservable(r) {
+        let _ = writeln!(s, "## Modes the recording cannot show\n");
+        let _ = writeln!(s, "{}", t.markdown());
+    }
     if let Some(t) = table::thesis(r) {
         let _ = writeln!(
             s,

@@ -34,6 +34,12 @@ pub struct Report {
     /// The centre the recorded motion oscillates about (deg).
     pub motion_centre_deg: Vec<f64>,
     pub modes: Vec<ModeComparison>,
+    /// Model modes above the recording's Nyquist frequency.
+    pub unobservable_modes: Vec<crate::analyze::predict::UnobservableMode>,
+    /// Per angle channel: the modal fit's residual std over the noise std
+    /// (1 when the fit explains the record to its noise).
+    #[serde(deserialize_with = "compare::nan_vec_if_null")]
+    pub residual_to_noise: Vec<f64>,
     pub warnings: Vec<crate::warning::Warning>,
     /// Spread (standard deviation) of each link's measured length, pixels.
     pub link_length_spread_px: Vec<f64>,

@@ -26,7 +26,8 @@ pub fn modes(r: &Report) -> Table {
             "mode",
             "measured (Hz)",
             "σ (Hz)",
-            "predicted (Hz)",
+            "predicted at amplitude (Hz)",
+            "predicted linear (Hz)",
             "error (%)",
             "damping ratio",
             "σ",
@@ -43,6 +44,7 @@ pub fn modes(r: &Report) -> Table {
                     format!("{:.5}", m.measured_hz),
                     format!("{:.2e}", m.measured_std_hz),
                     format!("{:.5}", m.predicted_hz),
+                    opt(Some(m.predicted_linear_hz), 5),
                     format!("{:+.3}", m.error_percent),
                     format!("{:.5}", m.damping_ratio),
                     format!("{:.1e}", m.damping_ratio_std),
@@ -52,6 +54,45 @@ pub fn modes(r: &Report) -> Table {
             })
             .collect(),
     }
+}
+
+/// Model modes the recording cannot show (above its Nyquist frequency).
+pub fn unobservable(r: &Report) -> Option<Table> {
+    (!r.unobservable_modes.is_empty()).then(|| Table {
+        header: vec![
+            "model mode",
+            "predicted (Hz)",
+            "recorded at (frames/s)",
+            "needs more than (frames/s)",
+        ],
+        rows: r
+            .unobservable_modes
+            .iter()
+            .map(|u| {
+                vec![
+                    u.mode.to_string(),
+                    format!("{:.3}", u.predicted_hz),
+                    format!("{:.3}", u.rate_hz),
+                    format!("{:.1}", u.rate_needed_hz),
+                ]
+            })
+            .collect(),
+    })
+}
+
+/// The fit's residual over the noise, per angle channel.
+pub fn residual_line(r: &Report) -> Option<String> {
+    (!r.residual_to_noise.is_empty()).then(|| {
+        format!(
+            "residual std / noise std per channel: {}",
+            r.residual_to_noise
+                .iter()
+                .enumerate()
+                .map(|(i, v)| format!("q{} {}", i + 1, opt(Some(*v), 2)))
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    })
 }
 
 /// The thesis's own estimates per channel (plain FFT peak, logarithmic

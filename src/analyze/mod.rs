@@ -11,6 +11,8 @@
 //! less the shift the velocity-squared terms give it at the measured
 //! amplitudes ([`crate::model::equilibrium`]).
 
+pub mod predict;
+
 use crate::camera::CameraModel;
 use crate::error::{Error, Result};
 use crate::kinematics::angles::{JointAngles, LinkLengthCheck};
@@ -19,16 +21,16 @@ use crate::modal::records::{Channel, Record};
 use crate::modal::{ModalOptions, ModalResult};
 use crate::model::arm::Arm;
 use crate::model::equilibrium::{centre_offset_rad, decay_mean_square_factor, Oscillation};
-use crate::model::modes::modal_model;
 use crate::output::names::{ANGLES_CSV, POSTURE_JSON, TRACKS_CSV};
 use crate::output::{angles, report as report_files, tracks};
 use crate::pipeline::DebugFrames;
 use crate::progress::Progress;
-use crate::report::compare::{match_modes, MeasuredMode, PredictedMode};
+use crate::report::compare::rows;
 use crate::report::figures::{figures, FigureInputs};
 use crate::report::{FrameStats, Report};
 use crate::rig::Rig;
 use crate::warning::Warning;
+use predict::{measured_modes, predict_at_amplitude, prediction_warnings, unobservable};
 use std::path::{Path, PathBuf};
 
 /// What to analyse and how.
@@ -229,54 +231,13 @@ pub fn rest_posture(arm: &Arm, id: &Identified, warnings: &mut Vec<Warning>) -> 
     }
 }
 
-/// Scale `v` to a largest magnitude of 1 (the sign of the largest kept).
-fn normalise(v: Vec<f64>) -> Vec<f64> {
-    let big = v
-        .iter()
-        .copied()
-        .fold(0.0_f64, |b, x| if x.abs() > b.abs() { x } else { b });
-    if big == 0.0 || !big.is_finite() {
-        return v;
-    }
-    v.into_iter().map(|x| x / big).collect()
-}
-
-/// Real shape from the modal stage's complex shape: the component along the
-/// reference channel's phase, scaled to a largest magnitude of 1.
-fn real_shape(shape: &[[f64; 2]]) -> Vec<f64> {
-    let v: Vec<f64> = shape
-        .iter()
-        .map(|c| c[0].signum() * c[0].hypot(c[1]))
-        .collect();
-    normalise(v)
-}
-
-/// The model's modes at `posture_rad`, shapes scaled like the measured ones.
-pub fn predict(arm: &Arm, posture_rad: &[f64]) -> Result<Vec<PredictedMode>> {
-    let model = modal_model(arm, posture_rad)?;
-    Ok(model
-        .modes
-        .iter()
-        .map(|m| PredictedMode {
-            frequency_hz: m.natural_frequency_hz,
-            damping_ratio: m.damping_ratio,
-            shape: normalise(m.shape.clone()),
-        })
-        .collect())
-}
-
-/// The measured modes as the comparison takes them.
-fn measured_modes(modal: &ModalResult) -> Vec<MeasuredMode> {
+/// Residual std over noise std, per channel (NaN where either is unknown).
+pub fn residual_to_noise(modal: &ModalResult) -> Vec<f64> {
     modal
-        .modes
+        .residual_std
         .iter()
-        .map(|m| MeasuredMode {
-            frequency_hz: m.frequency_hz,
-            frequency_std_hz: m.frequency_std_hz,
-            damping_ratio: m.damping_ratio,
-            damping_ratio_std: m.damping_ratio_std,
-            shape: real_shape(&m.shape),
-        })
+        .zip(&modal.noise_std)
+        .map(|(r, n)| if *n > 0.0 { r / n } else { f64::NAN })
         .collect()
 }
 
@@ -346,8 +307,12 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
     angles::write_posture(&out.join(POSTURE_JSON), &posture)?;
 
     let rest = rest_posture(&arm, &id, &mut warnings);
-    let predicted = predict(&arm, &prediction_posture(opts, &rest, n, &mut warnings)?)?;
-    let rows = match_modes(&measured_modes(&id.modal), &predicted);
+    let posture_rad = prediction_posture(opts, &rest, n, &mut warnings)?;
+    let rate_hz = id.modal.rate_hz;
+    let prediction = predict_at_amplitude(&arm, &posture_rad, &id.modal, rate_hz)?;
+    warnings.extend(prediction_warnings(&prediction, rate_hz));
+    let predicted = &prediction.modes;
+    let rows = rows(&measured_modes(&id.modal), predicted, &prediction.pairs);
     let fig = figures(
         &FigureInputs {
             arm: &arm,
@@ -356,7 +321,7 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
             centre_rad: &id.centre_rad,
             rest_rad: &rest.rest_rad,
             centre_shift_rad: &rest.centre_shift_rad,
-            predicted: &predicted,
+            predicted,
             debug_frames: opts.debug_frames.as_deref(),
         },
         &mut warnings,
@@ -375,6 +340,8 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
         posture_deg: rest.rest_rad.iter().map(|v| v.to_degrees()).collect(),
         motion_centre_deg: id.centre_rad.iter().map(|v| v.to_degrees()).collect(),
         modes: rows,
+        unobservable_modes: unobservable(&prediction, rate_hz),
+        residual_to_noise: residual_to_noise(&id.modal),
         warnings,
         link_length_spread_px: motion.lengths.spread_px.clone(),
         thesis_fft_peak_hz: id
