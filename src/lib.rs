@@ -54,6 +54,7 @@ pub mod pipeline;
 pub mod progress;
 pub mod report;
 pub mod rig;
+pub mod rig_write;
 pub mod source;
 pub mod synth;
 pub mod track;

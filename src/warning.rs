@@ -90,6 +90,16 @@ pub enum Warning {
         /// |f_mode² - (k·f)²| / f_mode².
         margin: f64,
     },
+    /// The measured modes do not determine some joint parameters: they were
+    /// kept at the rig's values in the updated model.
+    ParametersNotDetermined {
+        modes: usize,
+        /// One-based joints.
+        stiffness: Vec<usize>,
+        damping: Vec<usize>,
+    },
+    /// The model could not be updated to the measured modes.
+    UpdateFailed { message: String },
     /// A model mode above the Nyquist frequency of the recording: it cannot
     /// be measured from it.
     ModeNotObservable {
@@ -223,6 +233,18 @@ impl fmt::Display for Warning {
                 f,
                 "internal resonance {combination} (margin {margin:.3}): the amplitude correction of that mode's predicted frequency is not to be trusted"
             ),
+            ParametersNotDetermined {
+                modes,
+                stiffness,
+                damping,
+            } => write!(
+                f,
+                "the {modes} measured mode(s) do not determine {}: kept at the rig's values in the updated model (not fitted)",
+                not_determined(stiffness, damping)
+            ),
+            UpdateFailed { message } => {
+                write!(f, "the model could not be updated to the measured modes: {message}")
+            }
             ModeNotObservable {
                 mode,
                 freq_hz,
@@ -236,6 +258,24 @@ impl fmt::Display for Warning {
             Recorded(text) => f.write_str(text),
         }
     }
+}
+
+/// "the stiffness of joint(s) 1, 2 or the damping ratio of joint(s) 2".
+fn not_determined(stiffness: &[usize], damping: &[usize]) -> String {
+    let list = |v: &[usize]| {
+        v.iter()
+            .map(|j| j.to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let mut parts = Vec::new();
+    if !stiffness.is_empty() {
+        parts.push(format!("the stiffness of joint(s) {}", list(stiffness)));
+    }
+    if !damping.is_empty() {
+        parts.push(format!("the damping ratio of joint(s) {}", list(damping)));
+    }
+    parts.join(" or ")
 }
 
 impl Serialize for Warning {

@@ -310,3 +310,90 @@ fn the_rest_posture_is_the_centre_less_its_amplitude_shift() {
         );
     }
 }
+
+/// A twin whose true joints are off the rig's (stiffness +8 % and -9 %,
+/// damping 0.0022 and 0.0013 against the rig's 0.00175), recorded at a
+/// coupled posture (Q2 = 100 deg: both modes move both joints) and analysed
+/// with the rig: the updated model recovers the stiffnesses within 0.5 %
+/// and 3 sigma and the damping ratios within 10 %, and `--write-rig` writes
+/// a rig that loads with them.
+#[test]
+fn the_model_is_updated_to_a_twin_whose_joints_are_off() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(RIG).unwrap();
+    let nominal = Rig::load(RIG).unwrap();
+    let mut truth = nominal.arm().unwrap().clone();
+    truth.links[0].stiffness_nm_per_rad *= 1.08;
+    truth.links[1].stiffness_nm_per_rad *= 0.91;
+    truth.links[0].damping_ratio = 0.0022;
+    truth.links[1].damping_ratio = 0.0013;
+    let true_rig = tmp.path().join("true.toml");
+    let body =
+        modecap::rig_write::rig_with_joints(&text, Path::new(RIG), &truth, "twin truth").unwrap();
+    std::fs::write(&true_rig, body).unwrap();
+    let rig = Rig::load(&true_rig).unwrap();
+    let mut spec = SynthSpec::new(
+        vec![0.0, 100f64.to_radians()],
+        vec![0.03, -0.02],
+        12.0,
+        29.0,
+    );
+    spec.noise_grey = 2.0;
+    spec.blur_px = 0.8;
+    spec.seed = 11;
+    let rec = tmp.path().join("rec");
+    generate(&rig, &spec, &rec, &|_, _| {}).unwrap();
+    let out = tmp.path().join("out");
+    let updated_rig = tmp.path().join("updated.toml");
+    let o = run_modecap(&[
+        "analyze",
+        rec.join("frames").to_str().unwrap(),
+        "--rig",
+        RIG,
+        "--out",
+        out.to_str().unwrap(),
+        "--write-rig",
+        updated_rig.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r = read_json(&out.join("report.json"));
+    let u = &r["updated_model"];
+    println!("{u:#}");
+    let back = Rig::load(&updated_rig).unwrap();
+    for i in 0..2 {
+        let t = &truth.links[i];
+        let k = u["joint_stiffness_nm_per_rad"][i].as_f64().unwrap();
+        let sd = u["joint_stiffness_std_nm_per_rad"][i].as_f64().unwrap();
+        let z = u["joint_damping_ratio"][i].as_f64().unwrap();
+        let err = (k - t.stiffness_nm_per_rad) / t.stiffness_nm_per_rad;
+        assert!(
+            err.abs() < 5e-3,
+            "joint {}: stiffness {k} vs {}",
+            i + 1,
+            t.stiffness_nm_per_rad
+        );
+        assert!(
+            (k - t.stiffness_nm_per_rad).abs() < 3.0 * sd,
+            "joint {}: stiffness {k} +- {sd} vs {}",
+            i + 1,
+            t.stiffness_nm_per_rad
+        );
+        assert!(
+            ((z - t.damping_ratio) / t.damping_ratio).abs() < 0.1,
+            "joint {}: damping {z} vs {}",
+            i + 1,
+            t.damping_ratio
+        );
+        let l = &back.arm().unwrap().links[i];
+        // the JSON and the TOML each print the shortest round-tripping
+        // decimal of their own parse: equal to the last bits
+        assert!((l.stiffness_nm_per_rad - k).abs() < 1e-12 * k);
+        assert!((l.damping_ratio - z).abs() < 1e-12 * z);
+    }
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        md.contains("## The model updated to the measured modes"),
+        "{md}"
+    );
+}

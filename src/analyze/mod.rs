@@ -12,6 +12,7 @@
 //! amplitudes ([`crate::model::equilibrium`]).
 
 pub mod predict;
+pub mod update;
 
 use crate::camera::CameraModel;
 use crate::error::{Error, Result};
@@ -53,6 +54,8 @@ pub struct AnalyzeOptions {
     pub modes: Option<usize>,
     /// Predict at this posture instead of the measured one (degrees).
     pub posture_deg: Option<Vec<f64>>,
+    /// Write the rig with the updated joint parameters here (TOML).
+    pub write_rig: Option<PathBuf>,
 }
 
 /// The outcome of one analysis: everything is already written to `out_dir`.
@@ -264,6 +267,45 @@ fn prediction_posture(
     }
 }
 
+/// `--write-rig`: the rig with the joint parameters fitted to the measured
+/// modes (those the modes do not determine keep the rig's values).
+fn write_updated_rig(
+    path: &Path,
+    opts: &AnalyzeOptions,
+    arm: &Arm,
+    updated: Option<&crate::model::update::UpdatedModel>,
+) -> Result<()> {
+    let u = updated.ok_or_else(|| {
+        Error::invalid(format!(
+            "--write-rig {}: no measured mode could be compared with the model, nothing to update",
+            path.display()
+        ))
+    })?;
+    let held: Vec<String> = (0..arm.dof())
+        .flat_map(|i| {
+            let k = (!u.stiffness_determined.get(i).copied().unwrap_or(false))
+                .then(|| format!("joint {} stiffness", i + 1));
+            let z = (!u.damping_determined.get(i).copied().unwrap_or(false))
+                .then(|| format!("joint {} damping ratio", i + 1));
+            [k, z].into_iter().flatten()
+        })
+        .collect();
+    let note = format!(
+        "joint stiffnesses and damping ratios updated by modecap analyze to the modes measured in {}\nfrom the rig {}{}",
+        opts.input.display(),
+        opts.rig.display(),
+        if held.is_empty() {
+            String::new()
+        } else {
+            format!(
+                "\nnot determined by the measured modes, kept at the rig's values: {}",
+                held.join(", ")
+            )
+        }
+    );
+    crate::output::rig::write_rig(path, &opts.rig, &u.apply(arm), &note)
+}
+
 /// Run the whole chain on one recording and write every output into
 /// `opts.out_dir` (atomically; `report.json` last, so its presence means the
 /// analysis is complete).
@@ -313,6 +355,8 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
     warnings.extend(prediction_warnings(&prediction, rate_hz));
     let predicted = &prediction.modes;
     let rows = rows(&measured_modes(&id.modal), predicted, &prediction.pairs);
+    let updated_model =
+        update::updated_model(&arm, &posture_rad, &id.modal, &prediction, &mut warnings);
     let fig = figures(
         &FigureInputs {
             arm: &arm,
@@ -342,6 +386,7 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
         modes: rows,
         unobservable_modes: unobservable(&prediction, rate_hz),
         residual_to_noise: residual_to_noise(&id.modal),
+        updated_model,
         warnings,
         link_length_spread_px: motion.lengths.spread_px.clone(),
         thesis_fft_peak_hz: id
@@ -360,6 +405,9 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
         segment_s: id.modal.segment_s,
     };
     let report_html = report_files::write_report(out, &report, &fig)?;
+    if let Some(path) = &opts.write_rig {
+        write_updated_rig(path, opts, &arm, report.updated_model.as_ref())?;
+    }
     Ok(AnalyzeOutcome {
         report,
         report_html,

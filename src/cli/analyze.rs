@@ -21,6 +21,10 @@ pub struct AnalyzeArgs {
     /// Predict at this posture (deg) instead of the measured one.
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub posture_deg: Option<Vec<f64>>,
+    /// Write the rig with its joint stiffnesses and damping ratios updated
+    /// to the measured modes to this TOML file.
+    #[arg(long, value_name = "F.toml")]
+    pub write_rig: Option<std::path::PathBuf>,
 }
 
 impl AnalyzeArgs {
@@ -44,6 +48,7 @@ impl AnalyzeArgs {
             to_s: self.to_s,
             modes: self.modes,
             posture_deg: self.posture_deg.clone(),
+            write_rig: self.write_rig.clone(),
         })
     }
 }
@@ -62,6 +67,9 @@ pub fn print_summary(r: &Report) {
         r.frames.dropped
     );
     println!("{}", modecap::report::table::modes(r).text());
+    if let Some(t) = modecap::report::table::updated(r) {
+        println!("model updated to the measured modes:\n{}", t.text());
+    }
     for w in &r.warnings {
         eprintln!("warning: {w}");
     }
@@ -73,5 +81,8 @@ pub fn run(a: AnalyzeArgs) -> anyhow::Result<i32> {
     let out = analyze(&opts, &progress)?;
     print_summary(&out.report);
     println!("report: {}", out.report_html.display());
+    if let Some(p) = &opts.write_rig {
+        println!("updated rig: {}", p.display());
+    }
     Ok(0)
 }

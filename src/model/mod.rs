@@ -4,7 +4,8 @@
 //! - [`coriolis`]: Christoffel symbols; [`modes`]: K v = w^2 M v and damped poles;
 //! - [`sweep`]: frequencies against posture; [`decouple`]: diagonal-M postures;
 //! - [`simulate`]: the nonlinear response; [`equilibrium`]: the motion's centre
-//!   against the rest posture; [`backbone`]: the frequencies at finite amplitude.
+//!   against the rest posture; [`backbone`]: the frequencies at finite amplitude;
+//! - [`update`]: joint stiffness and damping fitted to measured modes.
 
 pub mod arm;
 pub mod backbone;
@@ -15,5 +16,6 @@ pub mod inertia;
 pub mod modes;
 pub mod simulate;
 pub mod sweep;
+pub mod update;
 
 pub use arm::{Arm, Link};

@@ -8,6 +8,7 @@
 //! | `report.md`, `report.html`, `report.json` (last: the completion marker) | `analyze` | [`report::write_report`] |
 //! | `detections.csv`, `frames.csv`, `detect.json` | `detect` | [`detections::write_detections`], [`detections::write_detect_json`] |
 //! | `summary.csv`, `summary.html` | `batch` | [`summary::write_summary`] |
+//! | the updated rig (`analyze --write-rig F.toml`, the user's name) | `analyze` | [`rig::write_rig`] |
 //! | `frame_NNNNNN.png`, `track_NNNNNN.png` (debug frames) | the pipeline, `track` | [`debug::write_png`] |
 //! | `frames/`, `truth.csv`, `truth_angles.csv`, `timestamps.csv`, `truth.json` | `synth` | [`truth`] |
 //!
@@ -28,6 +29,7 @@ pub mod detections;
 pub mod json;
 pub mod names;
 pub mod report;
+pub mod rig;
 pub mod summary;
 pub mod tracks;
 pub mod truth;

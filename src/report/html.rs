@@ -223,6 +223,14 @@ th{{background:#f0f0f0}}td:first-child,th:first-child{{text-align:left}}.warn{{c
     if let Some(line) = table::residual_line(r) {
         let _ = writeln!(s, "<p>{}</p>", esc(&line));
     }
+    if let (Some(t), Some(m)) = (table::updated(r), table::updated_modes(r)) {
+        let _ = writeln!(
+            s,
+            "<h3>The model updated to the measured modes</h3>{}{}",
+            t.html(),
+            m.html()
+        );
+    }
     if let Some(t) = table::unobservable(r) {
         let _ = writeln!(s, "<h3>Modes the recording cannot show</h3>{}", t.html());
     }

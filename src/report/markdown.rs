@@ -41,6 +41,11 @@ pub fn render(r: &Report) -> String {
     if let Some(line) = table::residual_line(r) {
         let _ = writeln!(s, "{line}\n");
     }
+    if let (Some(t), Some(m)) = (table::updated(r), table::updated_modes(r)) {
+        let _ = writeln!(s, "## The model updated to the measured modes\n");
+        let _ = writeln!(s, "{}", t.markdown());
+        let _ = writeln!(s, "{}", m.markdown());
+    }
     if let Some(t) = table::unobservable(r) {
         let _ = writeln!(s, "## Modes the recording cannot show\n");
         let _ = writeln!(s, "{}", t.markdown());

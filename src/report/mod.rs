@@ -40,6 +40,9 @@ pub struct Report {
     /// (1 when the fit explains the record to its noise).
     #[serde(deserialize_with = "compare::nan_vec_if_null")]
     pub residual_to_noise: Vec<f64>,
+    /// The rig's joint stiffnesses and damping ratios fitted to the
+    /// measured modes (None where no mode was compared).
+    pub updated_model: Option<crate::model::update::UpdatedModel>,
     pub warnings: Vec<crate::warning::Warning>,
     /// Spread (standard deviation) of each link's measured length, pixels.
     pub link_length_spread_px: Vec<f64>,

@@ -56,6 +56,90 @@ pub fn modes(r: &Report) -> Table {
     }
 }
 
+/// The rig's joint parameters beside the ones fitted to the measured
+/// modes; a parameter the modes do not determine says so.
+pub fn updated(r: &Report) -> Option<Table> {
+    let u = r.updated_model.as_ref()?;
+    let cell = |det: Option<&bool>, v: Option<&f64>, sd: Option<&f64>, digits: usize| {
+        if det != Some(&true) {
+            return ("not determined".to_string(), "-".to_string());
+        }
+        let v = v.copied().unwrap_or(f64::NAN);
+        (
+            opt(Some(v), digits),
+            format!("{:.1e}", sd.copied().unwrap_or(f64::NAN)),
+        )
+    };
+    Some(Table {
+        header: vec![
+            "joint",
+            "stiffness, rig (N m/rad)",
+            "updated",
+            "σ",
+            "damping ratio, rig",
+            "updated",
+            "σ",
+        ],
+        rows: (0..u.nominal_stiffness_nm_per_rad.len())
+            .map(|i| {
+                let (k, ks) = cell(
+                    u.stiffness_determined.get(i),
+                    u.joint_stiffness_nm_per_rad.get(i),
+                    u.joint_stiffness_std_nm_per_rad.get(i),
+                    5,
+                );
+                let (z, zs) = cell(
+                    u.damping_determined.get(i),
+                    u.joint_damping_ratio.get(i),
+                    u.joint_damping_ratio_std.get(i),
+                    5,
+                );
+                vec![
+                    (i + 1).to_string(),
+                    opt(u.nominal_stiffness_nm_per_rad.get(i).copied(), 5),
+                    k,
+                    ks,
+                    opt(u.nominal_damping_ratio.get(i).copied(), 5),
+                    z,
+                    zs,
+                ]
+            })
+            .collect(),
+    })
+}
+
+/// The measured modes against the rig's model and the updated one (both at
+/// the measured amplitude).
+pub fn updated_modes(r: &Report) -> Option<Table> {
+    let u = r.updated_model.as_ref()?;
+    Some(Table {
+        header: vec![
+            "measured (Hz)",
+            "rig model (Hz)",
+            "updated model (Hz)",
+            "updated damping",
+        ],
+        rows: u
+            .measured_frequency_hz
+            .iter()
+            .enumerate()
+            .map(|(i, f)| {
+                let rig = r
+                    .modes
+                    .iter()
+                    .find(|m| m.measured_hz == *f)
+                    .map(|m| m.predicted_hz);
+                vec![
+                    opt(Some(*f), 5),
+                    opt(rig, 5),
+                    opt(u.frequency_hz.get(i).copied(), 5),
+                    opt(u.damping_ratio.get(i).copied(), 5),
+                ]
+            })
+            .collect(),
+    })
+}
+
 /// Model modes the recording cannot show (above its Nyquist frequency).
 pub fn unobservable(r: &Report) -> Option<Table> {
     (!r.unobservable_modes.is_empty()).then(|| Table {

@@ -1,0 +1,80 @@
+//! The model updated from the video: the rig's joint stiffnesses and
+//! damping ratios fitted ([`crate::model::update`]) so that the model's
+//! modes at the measured posture and amplitude
+//! ([`super::predict::predict_at_amplitude`]) match the measured ones.
+
+use super::predict::{predict_at_amplitude, Prediction};
+use crate::error::Result;
+use crate::modal::ModalResult;
+use crate::model::arm::Arm;
+use crate::model::update::{update_model, ModePrediction, ModeTarget, UpdatedModel};
+use crate::warning::Warning;
+
+/// The updated model for the measured modes paired in `prediction`, or
+/// None (with a warning) where no mode was paired or the fit failed; a
+/// warning names the parameters the modes do not determine.
+pub fn updated_model(
+    arm: &Arm,
+    posture_rad: &[f64],
+    modal: &ModalResult,
+    prediction: &Prediction,
+    warnings: &mut Vec<Warning>,
+) -> Option<UpdatedModel> {
+    if prediction.pairs.is_empty() {
+        return None;
+    }
+    let rate_hz = modal.rate_hz;
+    let targets: Vec<ModeTarget> = prediction
+        .pairs
+        .iter()
+        .map(|&(m, _)| {
+            let e = &modal.modes[m];
+            ModeTarget {
+                frequency_hz: e.frequency_hz,
+                frequency_std_hz: e.frequency_std_hz,
+                damping_ratio: e.damping_ratio,
+                damping_ratio_std: e.damping_ratio_std,
+            }
+        })
+        .collect();
+    let model_modes: Vec<usize> = prediction.pairs.iter().map(|&(_, j)| j).collect();
+    let predict = |a: &Arm| -> Result<Vec<ModePrediction>> {
+        let p = predict_at_amplitude(a, posture_rad, modal, rate_hz)?;
+        Ok(model_modes
+            .iter()
+            .map(|&j| ModePrediction {
+                frequency_hz: p.modes[j].frequency_hz,
+                damping_ratio: p.modes[j].damping_ratio,
+            })
+            .collect())
+    };
+    match update_model(arm, &targets, &predict) {
+        Ok(u) => {
+            let joints = |d: &[bool]| -> Vec<usize> {
+                d.iter()
+                    .enumerate()
+                    .filter(|(_, d)| !**d)
+                    .map(|(i, _)| i + 1)
+                    .collect()
+            };
+            let (stiffness, damping) = (
+                joints(&u.stiffness_determined),
+                joints(&u.damping_determined),
+            );
+            if !stiffness.is_empty() || !damping.is_empty() {
+                warnings.push(Warning::ParametersNotDetermined {
+                    modes: targets.len(),
+                    stiffness,
+                    damping,
+                });
+            }
+            Some(u)
+        }
+        Err(e) => {
+            warnings.push(Warning::UpdateFailed {
+                message: e.to_string(),
+            });
+            None
+        }
+    }
+}

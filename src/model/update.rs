@@ -1,0 +1,399 @@
+//! Model updating: the joint stiffnesses and joint damping ratios (masses
+//! and lengths kept) that make the model's modes match the measured ones.
+//!
+//! The unknowns are x = (ln k_1 .. ln k_n, ln xi_1 .. ln xi_n) (positive by
+//! construction, steps relative). Each measured mode gives up to two
+//! residuals, (f_model - f_measured) / sigma_f and (zeta_model -
+//! zeta_measured) / sigma_zeta, where the model's values come from a
+//! caller's predictor (in `analyze`: the frequency at the measured amplitude
+//! and posture, [`crate::analyze::predict`]). The weighted least-squares
+//! problem is solved by Levenberg-Marquardt ([`crate::numeric::lm`]) with a
+//! central-difference Jacobian; the covariance of x is (J^T J)^-1 at the
+//! solution with J weighted by the measurement's sigma (not rescaled by the
+//! residual: with as many modes as unknowns the residual is zero), and
+//! std k = k std(ln k) (first order).
+//!
+//! **What the modes do not determine is not invented.** Before fitting, the
+//! weighted Jacobian at the rig's values is decomposed: a direction of x
+//! along which a change of the parameter by a factor e moves every
+//! prediction by less than one sigma (eigenvalue of J^T J below 1), or any
+//! direction beyond the number of residuals, is not determined by the
+//! measurement. A parameter with more than [`UNDETERMINED_SHARE`] of its
+//! unit vector in those directions is held at the rig's value and said so
+//! (`determined = false`, std NaN): one mode seen on a coupled arm
+//! determines neither stiffness alone (only a combination), however weak
+//! the coupling (a stiffness fitted with the other held would carry the
+//! other's error with it); one mode at a decoupled posture determines its
+//! own joint's stiffness and nothing of the other's.
+
+use super::arm::Arm;
+use crate::error::{Error, Result};
+use crate::numeric::lm::{solve, LeastSquares, NormalEquations, Schedule, Step};
+use nalgebra::{DMatrix, DVector, Dyn};
+use serde::{Deserialize, Serialize};
+
+/// A parameter with more than this share of its unit vector in the
+/// undetermined directions is held at the rig's value. A parameter kept
+/// with share s moves by at most sqrt(s / (1 - s)) (here 1e-3) of a held
+/// parameter's error (both in ln): 1e-4 for a held stiffness 10 % off,
+/// under the measurement's sigma of a well-measured mode.
+pub const UNDETERMINED_SHARE: f64 = 1e-6;
+
+/// Relative step of the central-difference Jacobian (in ln of a parameter).
+const STEP: f64 = 1e-6;
+
+/// A measured mode the model is updated to.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ModeTarget {
+    pub frequency_hz: f64,
+    pub frequency_std_hz: f64,
+    pub damping_ratio: f64,
+    pub damping_ratio_std: f64,
+}
+
+/// The model's value for one [`ModeTarget`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ModePrediction {
+    pub frequency_hz: f64,
+    pub damping_ratio: f64,
+}
+
+/// The model's modes for a candidate arm, one per target, in target order.
+pub type Predictor<'a> = &'a dyn Fn(&Arm) -> Result<Vec<ModePrediction>>;
+
+/// The updated joint parameters (`report.json`'s `updated_model`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct UpdatedModel {
+    /// Per joint, base first: updated where determined, else the rig's.
+    pub joint_stiffness_nm_per_rad: Vec<f64>,
+    /// NaN (null) where not determined.
+    #[serde(deserialize_with = "crate::report::compare::nan_vec_if_null")]
+    pub joint_stiffness_std_nm_per_rad: Vec<f64>,
+    pub joint_damping_ratio: Vec<f64>,
+    #[serde(deserialize_with = "crate::report::compare::nan_vec_if_null")]
+    pub joint_damping_ratio_std: Vec<f64>,
+    /// Whether the measured modes determine each joint's stiffness.
+    pub stiffness_determined: Vec<bool>,
+    pub damping_determined: Vec<bool>,
+    /// The rig's values, for the side-by-side table.
+    pub nominal_stiffness_nm_per_rad: Vec<f64>,
+    pub nominal_damping_ratio: Vec<f64>,
+    /// The measured modes used, and the updated model's (at the measured
+    /// amplitude), one per measured mode.
+    pub measured_frequency_hz: Vec<f64>,
+    pub frequency_hz: Vec<f64>,
+    pub damping_ratio: Vec<f64>,
+    /// Sum of squared weighted residuals at the solution, and its degrees
+    /// of freedom (residuals - determined parameters).
+    pub chi_square: f64,
+    pub degrees_of_freedom: i64,
+}
+
+impl UpdatedModel {
+    /// The rig's arm with the updated joint parameters.
+    pub fn apply(&self, arm: &Arm) -> Arm {
+        let mut a = arm.clone();
+        for (i, l) in a.links.iter_mut().enumerate() {
+            if let Some(k) = self.joint_stiffness_nm_per_rad.get(i) {
+                l.stiffness_nm_per_rad = *k;
+            }
+            if let Some(z) = self.joint_damping_ratio.get(i) {
+                l.damping_ratio = *z;
+            }
+        }
+        a
+    }
+}
+
+/// The weighted problem over the determined parameters `free` (indices
+/// into the full x of 2n entries; the others held at `x0`).
+struct Problem<'a> {
+    arm: &'a Arm,
+    targets: &'a [ModeTarget],
+    predict: Predictor<'a>,
+    x0: DVector<f64>,
+    free: Vec<usize>,
+}
+
+fn usable(v: f64, sd: f64) -> bool {
+    v.is_finite() && sd.is_finite() && sd > 0.0
+}
+
+impl Problem<'_> {
+    fn arm_at(&self, x: &DVector<f64>) -> Arm {
+        let n = self.arm.dof();
+        let mut full = self.x0.clone();
+        for (c, &i) in self.free.iter().enumerate() {
+            full[i] = x[c];
+        }
+        let mut a = self.arm.clone();
+        for (i, l) in a.links.iter_mut().enumerate() {
+            l.stiffness_nm_per_rad = full[i].exp();
+            l.damping_ratio = full[n + i].exp();
+        }
+        a
+    }
+
+    /// Weighted residuals (model - measured) / sigma.
+    fn residuals(&self, x: &DVector<f64>) -> Result<DVector<f64>> {
+        let p = (self.predict)(&self.arm_at(x))?;
+        if p.len() != self.targets.len() {
+            return Err(Error::Numerical(format!(
+                "model updating: {} predictions for {} measured modes",
+                p.len(),
+                self.targets.len()
+            )));
+        }
+        let mut r = Vec::new();
+        for (t, m) in self.targets.iter().zip(&p) {
+            if usable(t.frequency_hz, t.frequency_std_hz) {
+                r.push((m.frequency_hz - t.frequency_hz) / t.frequency_std_hz);
+            }
+            if usable(t.damping_ratio, t.damping_ratio_std) {
+                r.push((m.damping_ratio - t.damping_ratio) / t.damping_ratio_std);
+            }
+        }
+        Ok(DVector::from_vec(r))
+    }
+
+    fn jacobian(&self, x: &DVector<f64>, rows: usize) -> Result<DMatrix<f64>> {
+        let mut j = DMatrix::zeros(rows, x.len());
+        for c in 0..x.len() {
+            let (mut xp, mut xm) = (x.clone(), x.clone());
+            xp[c] += STEP;
+            xm[c] -= STEP;
+            let d = (self.residuals(&xp)? - self.residuals(&xm)?) / (2.0 * STEP);
+            j.set_column(c, &d);
+        }
+        Ok(j)
+    }
+}
+
+impl LeastSquares<Dyn> for Problem<'_> {
+    type Eval = Option<DVector<f64>>;
+
+    fn evaluate(&self, x: &DVector<f64>) -> (f64, Self::Eval) {
+        match self.residuals(x) {
+            Ok(r) if r.iter().all(|v| v.is_finite()) => (r.norm_squared(), Some(r)),
+            _ => (f64::INFINITY, None),
+        }
+    }
+
+    fn normal_equations(&self, x: &DVector<f64>, r: Self::Eval) -> NormalEquations<Dyn> {
+        let k = x.len();
+        let fallback = NormalEquations {
+            jtj: DMatrix::identity(k, k),
+            rhs: DVector::zeros(k),
+        };
+        let Some(r) = r else { return fallback };
+        match self.jacobian(x, r.len()) {
+            Ok(j) if j.iter().all(|v| v.is_finite()) => NormalEquations {
+                jtj: j.transpose() * &j,
+                rhs: -(j.transpose() * r),
+            },
+            _ => fallback,
+        }
+    }
+
+    fn converged(&self, step: &Step<'_, Dyn>) -> bool {
+        step.delta.amax() < 1e-10 || step.cost_before - step.cost_after < 1e-12
+    }
+}
+
+/// Which of the 2n parameters the weighted Jacobian `j` determines.
+pub fn determined(j: &DMatrix<f64>) -> Vec<bool> {
+    let p = j.ncols();
+    let eig = (j.transpose() * j).symmetric_eigen();
+    let mut order: Vec<usize> = (0..p).collect();
+    order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+    // directions beyond the number of residuals, and weak ones, are null
+    let null: Vec<usize> = order
+        .iter()
+        .enumerate()
+        .filter(|&(rank, &k)| rank >= j.nrows() || eig.eigenvalues[k] < 1.0)
+        .map(|(_, &k)| k)
+        .collect();
+    (0..p)
+        .map(|i| {
+            let share: f64 = null.iter().map(|&k| eig.eigenvectors[(i, k)].powi(2)).sum();
+            share <= UNDETERMINED_SHARE
+        })
+        .collect()
+}
+
+/// Update the joint stiffnesses and damping ratios of `arm` to the measured
+/// modes `targets`, the model's modes given by `predict`.
+pub fn update_model(
+    arm: &Arm,
+    targets: &[ModeTarget],
+    predict: Predictor<'_>,
+) -> Result<UpdatedModel> {
+    let n = arm.dof();
+    let x0 = DVector::from_iterator(
+        2 * n,
+        arm.links
+            .iter()
+            .map(|l| l.stiffness_nm_per_rad.ln())
+            .chain(arm.links.iter().map(|l| l.damping_ratio.max(1e-6).ln())),
+    );
+    let mut problem = Problem {
+        arm,
+        targets,
+        predict,
+        x0: x0.clone(),
+        free: (0..2 * n).collect(),
+    };
+    let r0 = problem.residuals(&x0)?;
+    let j0 = problem.jacobian(&x0, r0.len())?;
+    let det = determined(&j0);
+    problem.free = (0..2 * n).filter(|&i| det[i]).collect();
+    let start = DVector::from_iterator(problem.free.len(), problem.free.iter().map(|&i| x0[i]));
+    let (x, cov) = if problem.free.is_empty() {
+        (start, DMatrix::zeros(0, 0))
+    } else {
+        let schedule = Schedule {
+            max_iterations: 40,
+            ..Schedule::default()
+        };
+        let out = solve(&problem, start, &schedule);
+        let r = problem.residuals(&out.x)?;
+        let j = problem.jacobian(&out.x, r.len())?;
+        let cov = (j.transpose() * &j)
+            .try_inverse()
+            .unwrap_or_else(|| DMatrix::from_element(out.x.len(), out.x.len(), f64::NAN));
+        (out.x, cov)
+    };
+    let mut sd = vec![f64::NAN; 2 * n];
+    for (c, &i) in problem.free.iter().enumerate() {
+        sd[i] = cov[(c, c)].max(0.0).sqrt();
+    }
+    let updated = problem.arm_at(&x);
+    let r = problem.residuals(&x)?;
+    let pred = predict(&updated)?;
+    let k: Vec<f64> = updated
+        .links
+        .iter()
+        .map(|l| l.stiffness_nm_per_rad)
+        .collect();
+    // a damping parameter held keeps the rig's value exactly (even 0)
+    let z: Vec<f64> = (0..n)
+        .map(|i| {
+            if det[n + i] {
+                updated.links[i].damping_ratio
+            } else {
+                arm.links[i].damping_ratio
+            }
+        })
+        .collect();
+    Ok(UpdatedModel {
+        joint_stiffness_std_nm_per_rad: (0..n).map(|i| k[i] * sd[i]).collect(),
+        joint_damping_ratio_std: (0..n).map(|i| z[i] * sd[n + i]).collect(),
+        joint_stiffness_nm_per_rad: k,
+        joint_damping_ratio: z,
+        stiffness_determined: det[..n].to_vec(),
+        damping_determined: det[n..].to_vec(),
+        nominal_stiffness_nm_per_rad: arm.links.iter().map(|l| l.stiffness_nm_per_rad).collect(),
+        nominal_damping_ratio: arm.links.iter().map(|l| l.damping_ratio).collect(),
+        measured_frequency_hz: targets.iter().map(|t| t.frequency_hz).collect(),
+        frequency_hz: pred.iter().map(|p| p.frequency_hz).collect(),
+        damping_ratio: pred.iter().map(|p| p.damping_ratio).collect(),
+        chi_square: r.norm_squared(),
+        degrees_of_freedom: r.len() as i64 - problem.free.len() as i64,
+    })
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::model::modes::modal_model;
+
+    fn linear(arm: &Arm, q: &[f64], modes: &[usize]) -> Result<Vec<ModePrediction>> {
+        let m = modal_model(arm, q)?;
+        Ok(modes
+            .iter()
+            .map(|&j| ModePrediction {
+                frequency_hz: m.modes[j].natural_frequency_hz,
+                damping_ratio: m.modes[j].damping_ratio,
+            })
+            .collect())
+    }
+
+    fn targets(truth: &Arm, q: &[f64], modes: &[usize]) -> Vec<ModeTarget> {
+        linear(truth, q, modes)
+            .unwrap()
+            .into_iter()
+            .map(|p| ModeTarget {
+                frequency_hz: p.frequency_hz,
+                frequency_std_hz: 1e-4 * p.frequency_hz,
+                damping_ratio: p.damping_ratio,
+                damping_ratio_std: 0.03 * p.damping_ratio,
+            })
+            .collect()
+    }
+
+    fn arms() -> (Arm, Arm) {
+        let nominal = Arm::uniform(2, Arm::thesis_link());
+        let mut truth = nominal.clone();
+        truth.links[0].stiffness_nm_per_rad *= 1.1;
+        truth.links[1].stiffness_nm_per_rad *= 0.92;
+        truth.links[0].damping_ratio = 0.0025;
+        truth.links[1].damping_ratio = 0.0013;
+        (nominal, truth)
+    }
+
+    /// Both modes of a coupled posture determine all four parameters.
+    #[test]
+    fn two_modes_recover_the_true_joints() {
+        let (nominal, truth) = arms();
+        let q = [0.0, 1.7];
+        let t = targets(&truth, &q, &[0, 1]);
+        let u = update_model(&nominal, &t, &|a| linear(a, &q, &[0, 1])).unwrap();
+        assert!(u.stiffness_determined.iter().all(|d| *d), "{u:?}");
+        assert!(u.damping_determined.iter().all(|d| *d), "{u:?}");
+        for i in 0..2 {
+            let (k, kt) = (
+                u.joint_stiffness_nm_per_rad[i],
+                truth.links[i].stiffness_nm_per_rad,
+            );
+            assert!(((k - kt) / kt).abs() < 1e-6, "k{i}: {k} vs {kt}");
+            let (z, zt) = (u.joint_damping_ratio[i], truth.links[i].damping_ratio);
+            assert!(((z - zt) / zt).abs() < 1e-4, "xi{i}: {z} vs {zt}");
+            assert!(u.joint_stiffness_std_nm_per_rad[i] > 0.0);
+        }
+        assert!(u.chi_square < 1e-6, "{}", u.chi_square);
+    }
+
+    /// One mode on a coupled arm determines neither stiffness alone: both
+    /// held at the rig's values, not invented.
+    #[test]
+    fn one_mode_of_a_coupled_arm_determines_no_single_stiffness() {
+        let (nominal, truth) = arms();
+        let q = [0.0, 1.7];
+        let t = targets(&truth, &q, &[0]);
+        let u = update_model(&nominal, &t, &|a| linear(a, &q, &[0])).unwrap();
+        assert_eq!(u.stiffness_determined, vec![false, false], "{u:?}");
+        assert_eq!(u.joint_stiffness_nm_per_rad, u.nominal_stiffness_nm_per_rad);
+        assert!(u.joint_stiffness_std_nm_per_rad.iter().all(|v| v.is_nan()));
+    }
+
+    /// At the decoupling posture one mode is one joint: its stiffness is
+    /// determined, the other joint's is not.
+    #[test]
+    fn one_mode_at_the_decoupled_posture_determines_its_own_joint() {
+        let (nominal, truth) = arms();
+        let q2 = crate::model::decouple::two_link_decoupling_q2(&nominal).unwrap();
+        let q = [0.0, q2];
+        let t = targets(&truth, &q, &[0]);
+        let u = update_model(&nominal, &t, &|a| linear(a, &q, &[0])).unwrap();
+        assert_eq!(u.stiffness_determined, vec![true, false], "{u:?}");
+        let k = u.joint_stiffness_nm_per_rad[0];
+        let kt = truth.links[0].stiffness_nm_per_rad;
+        assert!(((k - kt) / kt).abs() < 1e-5, "{k} vs {kt}");
+        assert_eq!(
+            u.joint_stiffness_nm_per_rad[1],
+            nominal.links[1].stiffness_nm_per_rad
+        );
+    }
+}
