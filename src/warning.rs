@@ -99,6 +99,33 @@ pub enum Warning {
     SimulationFailed { message: String },
     /// Too few samples at the segment start to simulate the model.
     TooFewSamplesToSimulate,
+    /// A combination of the modes' frequencies falls near a measured
+    /// mode's: the backbone (the frequency at the measured amplitude) is
+    /// not to be trusted for that mode.
+    InternalResonance {
+        /// e.g. "f1 + f2 ≈ f3".
+        combination: String,
+        /// |f_mode² - (k·f)²| / f_mode².
+        margin: f64,
+    },
+    /// The measured modes do not determine some joint parameters: they were
+    /// kept at the rig's values in the updated model.
+    ParametersNotDetermined {
+        modes: usize,
+        /// One-based joints.
+        stiffness: Vec<usize>,
+        damping: Vec<usize>,
+    },
+    /// The model could not be updated to the measured modes.
+    UpdateFailed { message: String },
+    /// A model mode above the Nyquist frequency of the recording: it cannot
+    /// be measured from it.
+    ModeNotObservable {
+        /// One-based model mode.
+        mode: usize,
+        freq_hz: f64,
+        rate_hz: f64,
+    },
 
     /// A warning read back from a written report (its text only).
     Recorded(String),
@@ -222,7 +249,7 @@ impl fmt::Display for Warning {
             ),
             LargeMotion { centre_shift_deg } => write!(
                 f,
-                "large motion: its centre lies {centre_shift_deg:.3} deg from the rest posture (corrected); at such amplitudes the frequencies themselves depend on the amplitude, which the linear model does not"
+                "large motion: its centre lies {centre_shift_deg:.3} deg from the rest posture (corrected); the model's frequencies are predicted at the measured amplitude (predicted_hz; the linear ones are predicted_linear_hz)"
             ),
             PostureGiven { posture_deg } => write!(
                 f,
@@ -239,9 +266,56 @@ impl fmt::Display for Warning {
             TooFewSamplesToSimulate => {
                 f.write_str("too few samples at the segment start to simulate the model's response")
             }
+            InternalResonance {
+                combination,
+                margin,
+            } => write!(
+                f,
+                "internal resonance {combination} (margin {margin:.3}): the amplitude correction of that mode's predicted frequency is not to be trusted"
+            ),
+            ParametersNotDetermined {
+                modes,
+                stiffness,
+                damping,
+            } => write!(
+                f,
+                "the {modes} measured mode(s) do not determine {}: kept at the rig's values in the updated model (not fitted)",
+                not_determined(stiffness, damping)
+            ),
+            UpdateFailed { message } => {
+                write!(f, "the model could not be updated to the measured modes: {message}")
+            }
+            ModeNotObservable {
+                mode,
+                freq_hz,
+                rate_hz,
+            } => write!(
+                f,
+                "model mode {mode} ({freq_hz:.3} Hz) lies above the Nyquist frequency of the recording ({:.3} Hz at {rate_hz:.3} frames/s): not observable; it needs more than {:.1} frames/s",
+                0.5 * rate_hz,
+                2.0 * freq_hz
+            ),
             Recorded(text) => f.write_str(text),
         }
     }
+}
+
+/// "the stiffness of joint(s) 1, 2 or the damping ratio of joint(s) 2".
+fn not_determined(stiffness: &[usize], damping: &[usize]) -> String {
+    let list = |v: &[usize]| {
+        v.iter()
+            .map(|j| j.to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let mut parts = Vec::new();
+    if !stiffness.is_empty() {
+        parts.push(format!("the stiffness of joint(s) {}", list(stiffness)));
+    }
+    if !damping.is_empty() {
+        parts.push(format!("the damping ratio of joint(s) {}", list(damping)));
+    }
+    parts.join(" or ")
 }
 
 impl Serialize for Warning {

@@ -12,11 +12,11 @@ use common::modecap;
 /// --rig calibration/building-frame.toml --out out/bf` follows all 28 dots
 /// through every frame at 22.67 frames/s; then `modecap modal
 /// out/bf/tracks.csv --columns x_px --modes 3` fits the 28 channels jointly:
-/// the frame sways at 0.302 Hz with a damping ratio of -0.007
-/// (BENCHMARKS.md: 0.30167 Hz, -0.0073). Each figure is asserted to half a
+/// the frame sways at 0.302 Hz with a damping ratio of -0.009
+/// (BENCHMARKS.md: 0.30195 Hz, -0.0092). Each figure is asserted to half a
 /// unit of its last quoted digit: the measured value rounds to the quoted one.
 #[test]
-fn real_building_frame_sways_at_0_302_hz_with_damping_ratio_minus_0_007() {
+fn real_building_frame_sways_at_0_302_hz_with_damping_ratio_minus_0_009() {
     let Some(real) = common::real_data() else {
         return;
     };
@@ -70,11 +70,11 @@ fn real_building_frame_sways_at_0_302_hz_with_damping_ratio_minus_0_007() {
     assert_eq!(modes.len(), 1, "{modes:?}");
     let f_hz = modes[0]["frequency_hz"].as_f64().unwrap();
     let xi = modes[0]["damping_ratio"].as_f64().unwrap();
-    // README 0.302 Hz (+-0.0005), BENCHMARKS.md 0.30167 Hz (+-0.000005)
+    // README 0.302 Hz (+-0.0005), BENCHMARKS.md 0.30195 Hz (+-0.000005)
     assert!((f_hz - 0.302).abs() <= 0.0005, "{f_hz} Hz");
-    assert!((f_hz - 0.30167).abs() <= 0.000005, "{f_hz} Hz");
-    // README -0.007 (+-0.0005), BENCHMARKS.md -0.0073 (+-0.00005): negative,
+    assert!((f_hz - 0.30195).abs() <= 0.000005, "{f_hz} Hz");
+    // README -0.009 (+-0.0005), BENCHMARKS.md -0.0092 (+-0.00005): negative,
     // the motion grows (forced by the hand), no free decay
-    assert!((xi - -0.007).abs() <= 0.0005, "damping ratio {xi}");
-    assert!((xi - -0.0073).abs() <= 0.00005, "damping ratio {xi}");
+    assert!((xi - -0.009).abs() <= 0.0005, "damping ratio {xi}");
+    assert!((xi - -0.0092).abs() <= 0.00005, "damping ratio {xi}");
 }

@@ -26,7 +26,8 @@ pub fn modes(r: &Report) -> Table {
             "mode",
             "measured (Hz)",
             "σ (Hz)",
-            "predicted (Hz)",
+            "predicted at amplitude (Hz)",
+            "predicted linear (Hz)",
             "error (%)",
             "damping ratio",
             "σ",
@@ -43,6 +44,7 @@ pub fn modes(r: &Report) -> Table {
                     format!("{:.5}", m.measured_hz),
                     format!("{:.2e}", m.measured_std_hz),
                     format!("{:.5}", m.predicted_hz),
+                    opt(Some(m.predicted_linear_hz), 5),
                     format!("{:+.3}", m.error_percent),
                     format!("{:.5}", m.damping_ratio),
                     format!("{:.1e}", m.damping_ratio_std),
@@ -52,6 +54,129 @@ pub fn modes(r: &Report) -> Table {
             })
             .collect(),
     }
+}
+
+/// The rig's joint parameters beside the ones fitted to the measured
+/// modes; a parameter the modes do not determine says so.
+pub fn updated(r: &Report) -> Option<Table> {
+    let u = r.updated_model.as_ref()?;
+    let cell = |det: Option<&bool>, v: Option<&f64>, sd: Option<&f64>, digits: usize| {
+        if det != Some(&true) {
+            return ("not determined".to_string(), "-".to_string());
+        }
+        let v = v.copied().unwrap_or(f64::NAN);
+        (
+            opt(Some(v), digits),
+            format!("{:.1e}", sd.copied().unwrap_or(f64::NAN)),
+        )
+    };
+    Some(Table {
+        header: vec![
+            "joint",
+            "stiffness, rig (N m/rad)",
+            "updated",
+            "σ",
+            "damping ratio, rig",
+            "updated",
+            "σ",
+        ],
+        rows: (0..u.nominal_stiffness_nm_per_rad.len())
+            .map(|i| {
+                let (k, ks) = cell(
+                    u.stiffness_determined.get(i),
+                    u.joint_stiffness_nm_per_rad.get(i),
+                    u.joint_stiffness_std_nm_per_rad.get(i),
+                    5,
+                );
+                let (z, zs) = cell(
+                    u.damping_determined.get(i),
+                    u.joint_damping_ratio.get(i),
+                    u.joint_damping_ratio_std.get(i),
+                    5,
+                );
+                vec![
+                    (i + 1).to_string(),
+                    opt(u.nominal_stiffness_nm_per_rad.get(i).copied(), 5),
+                    k,
+                    ks,
+                    opt(u.nominal_damping_ratio.get(i).copied(), 5),
+                    z,
+                    zs,
+                ]
+            })
+            .collect(),
+    })
+}
+
+/// The measured modes against the rig's model and the updated one (both at
+/// the measured amplitude).
+pub fn updated_modes(r: &Report) -> Option<Table> {
+    let u = r.updated_model.as_ref()?;
+    Some(Table {
+        header: vec![
+            "measured (Hz)",
+            "rig model (Hz)",
+            "updated model (Hz)",
+            "updated damping",
+        ],
+        rows: u
+            .measured_frequency_hz
+            .iter()
+            .enumerate()
+            .map(|(i, f)| {
+                let rig = r
+                    .modes
+                    .iter()
+                    .find(|m| m.measured_hz == *f)
+                    .map(|m| m.predicted_hz);
+                vec![
+                    opt(Some(*f), 5),
+                    opt(rig, 5),
+                    opt(u.frequency_hz.get(i).copied(), 5),
+                    opt(u.damping_ratio.get(i).copied(), 5),
+                ]
+            })
+            .collect(),
+    })
+}
+
+/// Model modes the recording cannot show (above its Nyquist frequency).
+pub fn unobservable(r: &Report) -> Option<Table> {
+    (!r.unobservable_modes.is_empty()).then(|| Table {
+        header: vec![
+            "model mode",
+            "predicted (Hz)",
+            "recorded at (frames/s)",
+            "needs more than (frames/s)",
+        ],
+        rows: r
+            .unobservable_modes
+            .iter()
+            .map(|u| {
+                vec![
+                    u.mode.to_string(),
+                    format!("{:.3}", u.predicted_hz),
+                    format!("{:.3}", u.rate_hz),
+                    format!("{:.1}", u.rate_needed_hz),
+                ]
+            })
+            .collect(),
+    })
+}
+
+/// The fit's residual over the noise, per angle channel.
+pub fn residual_line(r: &Report) -> Option<String> {
+    (!r.residual_to_noise.is_empty()).then(|| {
+        format!(
+            "residual std / noise std per channel: {}",
+            r.residual_to_noise
+                .iter()
+                .enumerate()
+                .map(|(i, v)| format!("q{} {}", i + 1, opt(Some(*v), 2)))
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    })
 }
 
 /// The thesis's own estimates per channel (plain FFT peak, logarithmic
