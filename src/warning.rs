@@ -139,6 +139,43 @@ impl Warning {
 impl fmt::Display for Warning {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         use Warning::*;
+        // every variant is named here (the compiler checks that none is
+        // left out); the text of each is in the function of its stage
+        match self {
+            DuplicateFrameNumber { .. }
+            | UnnumberedFiles
+            | NoFrameRate
+            | TimestampsRepaired { .. }
+            | FrameSkipped { .. }
+            | DroppedFrames { .. }
+            | IrregularTimestamps { .. }
+            | SamplesLeftOut { .. }
+            | PointsBridged { .. }
+            | LinkLengthJumps { .. }
+            | UnpredictableMotion { .. }
+            | AmbiguousIdentities { .. }
+            | PlaneCalibrationResidual { .. } => self.fmt_measurement(f),
+            GapArtifact { .. }
+            | ResidualAboveNoise { .. }
+            | FewerModes { .. }
+            | NonPositiveDamping { .. }
+            | LargeMotion { .. }
+            | PostureGiven { .. }
+            | SimulationFailed { .. }
+            | TooFewSamplesToSimulate
+            | InternalResonance { .. }
+            | ParametersNotDetermined { .. }
+            | UpdateFailed { .. }
+            | ModeNotObservable { .. } => self.fmt_analysis(f),
+            Recorded(text) => f.write_str(text),
+        }
+    }
+}
+
+impl Warning {
+    /// The text of the source, detection and tracking warnings.
+    fn fmt_measurement(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        use Warning::*;
         match self {
             DuplicateFrameNumber { file, frame } => write!(
                 f,
@@ -223,6 +260,14 @@ impl fmt::Display for Warning {
                 f,
                 "[camera] plane calibration: its {points} points are off the fitted homography by up to {max_px:.2} px ({rms_px:.2} px RMS): a point mistyped, measured badly or not on the plane of motion"
             ),
+            _ => unreachable_text(self, f),
+        }
+    }
+
+    /// The text of the modal, model and report warnings.
+    fn fmt_analysis(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        use Warning::*;
+        match self {
             GapArtifact { freq_hz, amplitude } => write!(
                 f,
                 "a spectral line at {freq_hz:.4} Hz has a fitted amplitude of {amplitude:.2e}, under 1 % of the strongest mode's: an artifact of gaps in the record, not a mode"
@@ -295,9 +340,16 @@ impl fmt::Display for Warning {
                 0.5 * rate_hz,
                 2.0 * freq_hz
             ),
-            Recorded(text) => f.write_str(text),
+            _ => unreachable_text(self, f),
         }
     }
+}
+
+/// A variant routed to the wrong stage's text (a bug in
+/// [`Warning`]'s `Display`, caught by the test that renders every variant):
+/// its debug form rather than nothing.
+fn unreachable_text(w: &Warning, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+    write!(f, "{w:?}")
 }
 
 /// "the stiffness of joint(s) 1, 2 or the damping ratio of joint(s) 2".
@@ -355,5 +407,108 @@ mod tests {
         };
         let s = w.to_string();
         assert!(s.starts_with("30 frame(s)") && s.contains("19]") && !s.contains("20]"));
+    }
+
+    /// Every variant (one of each) has its own text, not the debug form the
+    /// stage functions fall back to: a variant routed to the wrong stage in
+    /// `Display` fails here.
+    #[test]
+    fn every_variant_has_its_text() {
+        use crate::source::FrameProblem;
+        let all = vec![
+            Warning::DuplicateFrameNumber {
+                file: "a.png".into(),
+                frame: 1,
+            },
+            Warning::UnnumberedFiles,
+            Warning::NoFrameRate,
+            Warning::TimestampsRepaired { count: 1 },
+            Warning::FrameSkipped {
+                frame: Some(1),
+                file: None,
+                reason: FrameProblem::Unreadable("x".into()),
+            },
+            Warning::DroppedFrames { count: 1 },
+            Warning::IrregularTimestamps {
+                repeated: 1,
+                backwards: 0,
+            },
+            Warning::SamplesLeftOut {
+                count: 1,
+                frames: vec![1],
+            },
+            Warning::PointsBridged {
+                bridged: 1,
+                missing: 0,
+                total: 2,
+            },
+            Warning::LinkLengthJumps {
+                frames: 1,
+                first_frame: 1,
+            },
+            Warning::UnpredictableMotion {
+                frames: 1,
+                first_frame: 1,
+                max_miss_spacings: 1.0,
+            },
+            Warning::AmbiguousIdentities {
+                count: 1,
+                frames: vec![1],
+            },
+            Warning::PlaneCalibrationResidual {
+                points: 4,
+                rms_px: 1.0,
+                max_px: 2.0,
+            },
+            Warning::GapArtifact {
+                freq_hz: 1.0,
+                amplitude: 0.1,
+            },
+            Warning::ResidualAboveNoise {
+                channel: "q1".into(),
+                residual_std: 2.0,
+                noise_std: 1.0,
+            },
+            Warning::FewerModes { asked: 2, found: 1 },
+            Warning::NonPositiveDamping {
+                mode: 1,
+                damping_ratio: -0.1,
+            },
+            Warning::LargeMotion {
+                centre_shift_deg: 0.1,
+            },
+            Warning::PostureGiven {
+                posture_deg: vec![1.0],
+            },
+            Warning::SimulationFailed {
+                message: "x".into(),
+            },
+            Warning::TooFewSamplesToSimulate,
+            Warning::InternalResonance {
+                combination: "2 f1".into(),
+                margin: 0.01,
+            },
+            Warning::ParametersNotDetermined {
+                modes: 1,
+                stiffness: vec![1],
+                damping: vec![],
+            },
+            Warning::UpdateFailed {
+                message: "x".into(),
+            },
+            Warning::ModeNotObservable {
+                mode: 3,
+                freq_hz: 40.0,
+                rate_hz: 30.0,
+            },
+            Warning::Recorded("x".into()),
+        ];
+        for w in &all {
+            let text = w.to_string();
+            assert!(
+                !text.is_empty() && text != format!("{w:?}"),
+                "{w:?}: {text}"
+            );
+        }
     }
 }
