@@ -280,12 +280,14 @@ fn no_test_branches_on_the_build_profile() {
         .filter(|f| f.file_name() != Some(me))
         .filter(|f| {
             let (code, _) = strip(&std::fs::read_to_string(f).unwrap());
-            code.contains("debug_assertions")
+            // the cfg name spelled in two halves, so that this file does
+            // not itself contain it
+            code.contains(concat!("debug", "_assertions"))
         })
         .map(|f| f.display().to_string())
         .collect();
     assert!(
         bad.is_empty(),
-        "tests that branch on debug_assertions: {bad:?}"
+        "tests that branch on the build profile (cfg debug-assertions): {bad:?}"
     );
 }
