@@ -408,22 +408,21 @@ mod tests {
     #[test]
     fn subsampled_chroma_is_taken_per_2x2_block_and_strides_are_honoured() {
         // 4x2 luma with a stride of 6, 2x1 chroma: the left block red, the right blue
-        let yd = [100, 100, 100, 100, 0, 0, 100, 100, 100, 100, 0, 0];
-        let cb = [128, 240];
-        let cr = [240, 128];
-        let planes = Planes::Yuv {
+        const YD: [u8; 12] = [100, 100, 100, 100, 0, 0, 100, 100, 100, 100, 0, 0];
+        let yuv = |y: &'static [u8]| Planes::Yuv {
             y: Plane {
-                data: &yd,
+                data: y,
                 stride: 6,
                 width: 4,
                 height: 2,
             },
-            cb: plane(&cb, 2, 1),
-            cr: plane(&cr, 2, 1),
+            cb: plane(&[128, 240], 2, 1),
+            cr: plane(&[240, 128], 2, 1),
             chroma_shift: (1, 1),
             limited: false,
             matrix: Matrix::Bt601,
         };
+        let planes = yuv(&YD);
         assert!(planes.is_consistent());
         let red = to_channel(&planes, Channel::Red).into_raw();
         let blue = to_channel(&planes, Channel::Blue).into_raw();
@@ -432,19 +431,7 @@ mod tests {
             assert_eq!(&blue[row * 4..row * 4 + 4], &[100, 100, 255, 255]);
         }
         // short planes are refused before conversion
-        let short = Planes::Yuv {
-            y: Plane {
-                data: &yd[..9],
-                stride: 6,
-                width: 4,
-                height: 2,
-            },
-            cb: plane(&cb, 2, 1),
-            cr: plane(&cr, 2, 1),
-            chroma_shift: (1, 1),
-            limited: false,
-            matrix: Matrix::Bt601,
-        };
+        let short = yuv(&YD[..9]);
         assert!(!short.is_consistent());
     }
 
