@@ -33,6 +33,7 @@ use super::pencil::Pole;
 use super::products::Combination;
 use crate::numeric::lm;
 use nalgebra::{DMatrix, DVector, Dyn};
+use std::ops::Range;
 
 /// The fitted model and its statistics.
 #[derive(Debug, Clone)]
@@ -364,26 +365,28 @@ struct Component<'a> {
     ib: Option<usize>,
 }
 
-/// Model values and, if `jac` is given, the Jacobian d model / d params
-/// written into it.
+/// Model values of the observations `rows` and, if `jac` is given (as
+/// many rows as `rows`, zeroed), the Jacobian d model / d params written
+/// into it: row r of both is observation `rows.start + r`.
 fn model_into(
     obs: &Obs,
     params: &[f64],
     layout: &Layout,
+    rows: Range<usize>,
     mut jac: Option<&mut DMatrix<f64>>,
 ) -> Vec<f64> {
     let comps = layout.components();
     let mut ph = vec![(0.0, 0.0, 0.0); layout.modes];
-    let mut m = vec![0.0; obs.len()];
+    let mut m = vec![0.0; rows.len()];
     let tau_m = layout.drift_ref_s;
-    for i in 0..obs.len() {
+    for (r, i) in rows.enumerate() {
         let c = obs.chan[i];
         let tau = obs.tau[i];
         let base = layout.offset(c);
         let mut v = params[base];
         mode_phases(params, layout, tau, &mut ph);
         if let Some(j) = jac.as_mut() {
-            j[(i, base)] = 1.0;
+            j[(r, base)] = 1.0;
         }
         for (k, comb) in comps.iter().enumerate() {
             let cp = Component {
@@ -391,15 +394,15 @@ fn model_into(
                 ia: layout.cos_coeff(c, k),
                 ib: layout.sin_coeff(c, k),
             };
-            v += component_term(&cp, params, layout, tau, tau_m, &ph, i, jac.as_deref_mut());
+            v += component_term(&cp, params, layout, tau, tau_m, &ph, r, jac.as_deref_mut());
         }
-        m[i] = v;
+        m[r] = v;
     }
     m
 }
 
-/// The term of component `cp` at observation `i` (time `tau`), its
-/// derivatives written into row i of `jac`.
+/// The term of component `cp` at time `tau`, its derivatives written into
+/// row i of `jac`.
 #[allow(clippy::too_many_arguments)]
 fn component_term(
     cp: &Component,
@@ -463,53 +466,199 @@ fn component_term(
 
 /// Model values at every observation.
 pub fn model(obs: &Obs, params: &[f64], layout: &Layout) -> Vec<f64> {
-    model_into(obs, params, layout, None)
+    model_into(obs, params, layout, 0..obs.len(), None)
 }
 
-/// Model values and the Jacobian d model / d params.
+/// Model values and the whole Jacobian d model / d params (observations x
+/// parameters: for tests and short records; the fit itself works on
+/// blocks of it, [`for_each_block`]).
 pub fn model_and_jacobian(obs: &Obs, params: &[f64], layout: &Layout) -> (Vec<f64>, DMatrix<f64>) {
     let mut jac = DMatrix::<f64>::zeros(obs.len(), layout.len());
-    let m = model_into(obs, params, layout, Some(&mut jac));
+    let m = model_into(obs, params, layout, 0..obs.len(), Some(&mut jac));
     (m, jac)
+}
+
+/// Observations per block of Jacobian rows. The fit never holds the whole
+/// Jacobian (observations x parameters, tens of MB for a long record with
+/// its products), only one block of it and what it accumulates from the
+/// blocks (J^T J, J^T r, a few columns): its memory does not grow with the
+/// record's length beyond the observations themselves.
+pub const BLOCK_ROWS: usize = 2048;
+
+/// One block of the weighted problem: observations `first..first + n`,
+/// their residuals (y - model) w_c and Jacobian rows scaled by w_c.
+pub struct Block<'a> {
+    pub first: usize,
+    pub residual: &'a DVector<f64>,
+    pub jacobian: &'a DMatrix<f64>,
+}
+
+/// The row ranges of the blocks of `n` observations.
+pub fn blocks(n: usize) -> impl Iterator<Item = Range<usize>> {
+    (0..n)
+        .step_by(BLOCK_ROWS)
+        .map(move |first| first..(first + BLOCK_ROWS).min(n))
+}
+
+/// The weighted residuals (y - model) w_c and Jacobian rows (scaled by
+/// w_c) of the observations `rows`.
+pub fn weighted_block(
+    obs: &Obs,
+    params: &[f64],
+    layout: &Layout,
+    w: &[f64],
+    rows: Range<usize>,
+) -> (DVector<f64>, DMatrix<f64>) {
+    let first = rows.start;
+    let n = rows.len();
+    let mut jac = DMatrix::<f64>::zeros(n, layout.len());
+    let m = model_into(obs, params, layout, rows, Some(&mut jac));
+    let wr = DVector::from_fn(n, |r, _| w[obs.chan[first + r]]);
+    let residual = DVector::from_fn(n, |r, _| (obs.y[first + r] - m[r]) * wr[r]);
+    for mut col in jac.column_iter_mut() {
+        col.component_mul_assign(&wr);
+    }
+    (residual, jac)
+}
+
+/// The weighted residuals and Jacobian of `obs` at `params`, channel
+/// weights `w`, handed to `visit` block by block ([`blocks`], in
+/// observation order).
+pub fn for_each_block(
+    obs: &Obs,
+    params: &[f64],
+    layout: &Layout,
+    w: &[f64],
+    mut visit: impl FnMut(Block<'_>),
+) {
+    for rows in blocks(obs.len()) {
+        let first = rows.start;
+        let (residual, jacobian) = weighted_block(obs, params, layout, w, rows);
+        visit(Block {
+            first,
+            residual: &residual,
+            jacobian: &jacobian,
+        });
+    }
+}
+
+/// J_w^T J_w and J_w^T r_w of the weighted problem, accumulated block by
+/// block ([`for_each_block`]).
+pub fn normal_equations(
+    obs: &Obs,
+    params: &[f64],
+    layout: &Layout,
+    w: &[f64],
+) -> (DMatrix<f64>, DVector<f64>) {
+    let np = layout.len();
+    let mut jtj = DMatrix::<f64>::zeros(np, np);
+    let mut rhs = DVector::<f64>::zeros(np);
+    for_each_block(obs, params, layout, w, |b| {
+        jtj.gemm_tr(1.0, b.jacobian, b.jacobian, 1.0);
+        rhs.gemv_tr(1.0, b.jacobian, b.residual, 1.0);
+    });
+    (jtj, rhs)
+}
+
+/// The weighted information matrix J_w^T J_w.
+pub fn information(obs: &Obs, params: &[f64], layout: &Layout, w: &[f64]) -> DMatrix<f64> {
+    normal_equations(obs, params, layout, w).0
 }
 
 /// Offsets and coefficients by linear least squares for the nonlinear
 /// parameters (poles, drifts) of `params`; returns the whole vector.
-pub fn linear_coefficients(
+/// Channel c's basis is the model's Jacobian columns of its offset and
+/// coefficients (the model is linear in them), taken block by block
+/// ([`for_each_block`]) into a QR factorisation ([`RowsQr`]).
+fn linear_coefficients(
     obs: &Obs,
     params: &[f64],
     layout: &Layout,
 ) -> Result<Vec<f64>, NumericalFailure> {
     let mut params = params.to_vec();
-    // the basis of channel c's block: the model's Jacobian columns of the
-    // offset and the coefficients (the model is linear in them)
-    let (_, jac) = model_and_jacobian(obs, &params, layout);
     let q = layout.channel_block();
-    for c in 0..layout.channels {
-        let base = layout.offset(c);
-        let idx: Vec<usize> = (0..obs.len()).filter(|&i| obs.chan[i] == c).collect();
-        if idx.len() < q {
+    let unit = vec![1.0; layout.channels];
+    let mut per_channel: Vec<RowsQr> = (0..layout.channels).map(|_| RowsQr::new(q)).collect();
+    let mut rows = vec![0usize; layout.channels];
+    let mut finite = true;
+    for_each_block(obs, &params, layout, &unit, |b| {
+        for (c, ls) in per_channel.iter_mut().enumerate() {
+            let base = layout.offset(c);
+            let idx: Vec<usize> = (0..b.residual.len())
+                .filter(|&r| obs.chan[b.first + r] == c)
+                .collect();
+            if idx.is_empty() {
+                continue;
+            }
+            let a = DMatrix::<f64>::from_fn(idx.len(), q, |r, j| b.jacobian[(idx[r], base + j)]);
+            // y = residual + the model, which is a x (linear in these)
+            let x = DVector::<f64>::from_fn(q, |j, _| params[base + j]);
+            let y = DVector::<f64>::from_fn(idx.len(), |r, _| b.residual[idx[r]]) + &a * x;
+            finite &= a.iter().chain(y.iter()).all(|v| v.is_finite());
+            rows[c] += idx.len();
+            ls.push(&a, &y);
+        }
+    });
+    if !finite {
+        return Err(NumericalFailure(
+            "linear coefficients: non-finite basis (a pole out of range)".into(),
+        ));
+    }
+    for (c, ls) in per_channel.iter().enumerate() {
+        if rows[c] < q {
             return Err(NumericalFailure(format!(
                 "channel {c}: {} samples for {q} coefficients",
-                idx.len()
+                rows[c]
             )));
         }
-        let a = DMatrix::<f64>::from_fn(idx.len(), q, |r, j| jac[(idx[r], base + j)]);
-        let b = DVector::<f64>::from_fn(idx.len(), |r, _| obs.y[idx[r]]);
-        if !(a.iter().all(|v| v.is_finite()) && b.iter().all(|v| v.is_finite())) {
-            return Err(NumericalFailure(
-                "linear coefficients: non-finite basis (a pole out of range)".into(),
-            ));
-        }
-        let x = a
-            .svd(true, true)
-            .solve(&b, 1e-12)
+        let x = ls
+            .solve(1e-12)
             .map_err(|e| NumericalFailure(format!("linear coefficients: {e}")))?;
+        let base = layout.offset(c);
         for j in 0..q {
             params[base + j] = x[j];
         }
     }
     Ok(params)
+}
+
+/// Least squares min |A x - y| from blocks of rows of A and y, holding
+/// only the triangle R of A's QR factorisation and Q^T y: the same
+/// solution (to rounding) as a factorisation of the whole A, in memory
+/// independent of its number of rows.
+struct RowsQr {
+    r: DMatrix<f64>,
+    qty: DVector<f64>,
+}
+
+impl RowsQr {
+    fn new(cols: usize) -> Self {
+        RowsQr {
+            r: DMatrix::zeros(0, cols),
+            qty: DVector::zeros(0),
+        }
+    }
+
+    /// Append the rows `a` (with right-hand side `y`).
+    fn push(&mut self, a: &DMatrix<f64>, y: &DVector<f64>) {
+        let (k, n) = (self.r.nrows(), self.r.ncols());
+        let mut m = DMatrix::<f64>::zeros(k + a.nrows(), n);
+        m.rows_mut(0, k).copy_from(&self.r);
+        m.rows_mut(k, a.nrows()).copy_from(a);
+        let mut rhs = DVector::<f64>::zeros(k + a.nrows());
+        rhs.rows_mut(0, k).copy_from(&self.qty);
+        rhs.rows_mut(k, a.nrows()).copy_from(y);
+        let qr = m.qr();
+        qr.q_tr_mul(&mut rhs);
+        let r = qr.r();
+        self.qty = rhs.rows(0, r.nrows()).into_owned();
+        self.r = r;
+    }
+
+    /// The solution, singular values of A below `eps` taken as zero.
+    fn solve(&self, eps: f64) -> Result<DVector<f64>, &'static str> {
+        self.r.clone().svd(true, true).solve(&self.qty, eps)
+    }
 }
 
 fn weighted_cost(obs: &Obs, m: &[f64], w: &[f64]) -> f64 {
@@ -519,18 +668,6 @@ fn weighted_cost(obs: &Obs, m: &[f64], w: &[f64]) -> f64 {
             r * r
         })
         .sum()
-}
-
-/// The Jacobian with every row scaled by its channel's weight.
-pub fn weighted_jacobian(obs: &Obs, params: &[f64], layout: &Layout, w: &[f64]) -> DMatrix<f64> {
-    let (_, mut j) = model_and_jacobian(obs, params, layout);
-    for i in 0..obs.len() {
-        let wc = w[obs.chan[i]];
-        for c in 0..layout.len() {
-            j[(i, c)] *= wc;
-        }
-    }
-    j
 }
 
 /// The weighted least-squares problem of one pass, for [`lm::solve`].
@@ -550,20 +687,8 @@ impl lm::LeastSquares<Dyn> for WeightedFit<'_> {
     }
 
     fn normal_equations(&self, x: &DVector<f64>, _: ()) -> lm::NormalEquations<Dyn> {
-        let (obs, w) = (self.obs, self.w);
-        let (m, mut j) = model_and_jacobian(obs, x.as_slice(), self.layout);
-        let mut r = DVector::<f64>::zeros(obs.len());
-        for i in 0..obs.len() {
-            let wc = w[obs.chan[i]];
-            r[i] = (obs.y[i] - m[i]) * wc;
-            for c in 0..self.layout.len() {
-                j[(i, c)] *= wc;
-            }
-        }
-        lm::NormalEquations {
-            jtj: j.transpose() * &j,
-            rhs: j.transpose() * &r,
-        }
+        let (jtj, rhs) = normal_equations(self.obs, x.as_slice(), self.layout, self.w);
+        lm::NormalEquations { jtj, rhs }
     }
 
     /// Every parameter finite, and every component's frequency positive
@@ -594,7 +719,8 @@ impl lm::LeastSquares<Dyn> for WeightedFit<'_> {
 
 /// Levenberg-Marquardt from `params`, channel weights `w`, on the default
 /// schedule ([`lm::Schedule::default`] is this fit's). Returns the
-/// parameters, the weighted Jacobian at the solution and the iterations.
+/// parameters, the weighted information matrix J_w^T J_w at the solution
+/// and the iterations.
 fn levenberg_marquardt(
     obs: &Obs,
     params: Vec<f64>,
@@ -608,8 +734,8 @@ fn levenberg_marquardt(
         &lm::Schedule::default(),
     );
     let params = out.x.as_slice().to_vec();
-    let j = weighted_jacobian(obs, &params, layout, w);
-    (params, j, out.iterations)
+    let info = information(obs, &params, layout, w);
+    (params, info, out.iterations)
 }
 
 /// Residual std per channel (each channel charged its own block and a
@@ -703,13 +829,12 @@ pub fn fit_model(
     // pass 2: weights from the converged residuals
     let (sd1, _) = residual_std(obs, &p1, layout);
     let w1 = weights(&sd1);
-    let (p, j, it2) = levenberg_marquardt(obs, p1, layout, &w1);
+    let (p, jtj, it2) = levenberg_marquardt(obs, p1, layout, &w1);
     let (sd, samples) = residual_std(obs, &p, layout);
     // covariance: s^2 (J_w^T J_w)^-1 with s^2 the weighted residual variance
     let m = model(obs, &p, layout);
     let wrss = weighted_cost(obs, &m, &w1);
     let s2 = wrss / (obs.len() as f64 - np as f64).max(1.0);
-    let jtj = j.transpose() * &j;
     let inv = invert_spd(&jtj)?;
     let covariance = inv * s2;
     Ok(Fit {
@@ -880,6 +1005,121 @@ mod tests {
         let (g1, _) = drift_phase(0.05, 4.0 - 1e-4, 4.0);
         assert!(((g0 - g1) / 2e-4).abs() < 1e-6);
         assert!(drift_phase(0.0, 3.0, 4.0).0.abs() < 1e-12);
+    }
+
+    /// A layout with products and a drift, and a record of two channels
+    /// longer than two blocks (and not a multiple of one).
+    fn long_problem() -> (Layout, Obs, Vec<f64>) {
+        let l = Layout::new(2, 2)
+            .with_products(vec![Combination::new(vec![2, 0]), Combination::dc(2, 0)])
+            .with_drift(vec![true, false], 4.0);
+        let t: Vec<f64> = (0..2 * BLOCK_ROWS + 517).map(|i| i as f64 / 60.0).collect();
+        let y1: Vec<f64> = t
+            .iter()
+            .map(|t| 0.03 * (5.7 * t).cos() + 1e-3 * (31.0 * t).sin())
+            .collect();
+        let y2: Vec<f64> = t.iter().map(|t| -0.02 * (10.0 * t).sin() + 0.4).collect();
+        let obs = Obs::new(&t, &[&y1, &y2], 0.0);
+        let poles = [Pole::from_modal(0.9, 0.01), Pole::from_modal(1.6, 0.02)];
+        let coeffs: Vec<Vec<(f64, f64)>> = (0..2)
+            .map(|c| {
+                (0..4)
+                    .map(|k| (0.01 * (1 + c + k) as f64, -0.004 * k as f64))
+                    .collect()
+            })
+            .collect();
+        let p = l.pack(&poles, &[0.003, 0.0], &[0.1, 0.3], &coeffs);
+        (l, obs, p)
+    }
+
+    #[test]
+    fn blocks_add_up_to_the_whole_jacobian() {
+        let (l, obs, p) = long_problem();
+        let w = [2.0, 0.5];
+        let (m, mut j) = model_and_jacobian(&obs, &p, &l);
+        let r = DVector::from_fn(obs.len(), |i, _| (obs.y[i] - m[i]) * w[obs.chan[i]]);
+        for i in 0..obs.len() {
+            for c in 0..l.len() {
+                j[(i, c)] *= w[obs.chan[i]];
+            }
+        }
+        let (jtj, rhs) = normal_equations(&obs, &p, &l, &w);
+        let (jtj0, rhs0) = (j.transpose() * &j, j.transpose() * &r);
+        let scale = jtj0.amax();
+        assert!(
+            (&jtj - &jtj0).amax() <= 1e-12 * scale,
+            "{}",
+            (&jtj - &jtj0).amax() / scale
+        );
+        assert!((&rhs - &rhs0).amax() <= 1e-12 * rhs0.amax());
+        let n_blocks = blocks(obs.len()).count();
+        assert_eq!(n_blocks, obs.len().div_ceil(BLOCK_ROWS));
+        assert!(blocks(obs.len()).all(|b| b.len() <= BLOCK_ROWS));
+    }
+
+    #[test]
+    fn least_squares_from_blocks_of_rows_is_the_whole_solution() {
+        // a tall, badly scaled basis fed in uneven blocks (one shorter
+        // than the columns) against the SVD of the whole matrix
+        let (rows, cols) = (3000, 7);
+        let a = DMatrix::from_fn(rows, cols, |i, j| {
+            let t = i as f64 / 100.0;
+            10f64.powi(j as i32 - 3)
+                * ((t * (j + 1) as f64).sin() + 0.1 * ((i * (j + 3)) % 7) as f64)
+        });
+        let y = DVector::from_fn(rows, |i, _| (i as f64 * 0.37).cos() + 0.01 * i as f64);
+        let whole = a.clone().svd(true, true).solve(&y, 1e-12).unwrap();
+        let mut ls = RowsQr::new(cols);
+        let mut start = 0;
+        for len in [3, 1000, 1, 1500, 496] {
+            ls.push(
+                &a.rows(start, len).into_owned(),
+                &y.rows(start, len).into_owned(),
+            );
+            start += len;
+        }
+        assert_eq!(start, rows);
+        let x = ls.solve(1e-12).unwrap();
+        // the same fitted values and residual (the columns' scales span
+        // 1e6, so single small coefficients agree only to ~cond x eps)
+        let (fit, fit0) = (&a * &x, &a * &whole);
+        assert!(
+            (&fit - &fit0).norm() <= 1e-12 * fit0.norm(),
+            "{}",
+            (&fit - &fit0).norm() / fit0.norm()
+        );
+        let (res, res0) = ((&y - &fit).norm(), (&y - &fit0).norm());
+        assert!((res - res0).abs() <= 1e-12 * res0, "{res} vs {res0}");
+        for k in 0..cols {
+            assert!(
+                (x[k] - whole[k]).abs() <= 1e-7 * whole[k].abs(),
+                "{k}: {} vs {}",
+                x[k],
+                whole[k]
+            );
+        }
+    }
+
+    #[test]
+    fn linear_coefficients_recover_a_long_records_amplitudes() {
+        let (l, obs0, p) = long_problem();
+        // the record is the model itself at p: the coefficients come back
+        let y = model(&obs0, &p, &l);
+        let obs = Obs { y, ..obs0 };
+        let n_lin = l.pole_params();
+        let mut start = p.clone();
+        for v in start.iter_mut().skip(n_lin) {
+            *v = 0.0;
+        }
+        let q = linear_coefficients(&obs, &start, &l).unwrap();
+        for k in 0..l.len() {
+            assert!(
+                (q[k] - p[k]).abs() < 1e-9 * (1.0 + p[k].abs()),
+                "{k}: {} vs {}",
+                q[k],
+                p[k]
+            );
+        }
     }
 
     #[test]

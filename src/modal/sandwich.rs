@@ -69,13 +69,18 @@ pub fn covariance(
     }
     let l = &fit.layout;
     let params = fit.params();
-    let jw = fit::weighted_jacobian(obs, &params, l, &fit.weights);
-    let info = jw.transpose() * &jw;
+    let info = fit::information(obs, &params, l, &fit.weights);
     let inv = fit::invert_spd(&info).ok()?;
     let rows = reported(fit);
-    // influence of every observation on the reported parameters
+    // influence of every observation on the reported parameters, J_w G^T,
+    // block by block (the Jacobian is never whole)
     let g = DMatrix::from_fn(rows.len(), l.len(), |r, p| inv[(rows[r], p)]);
-    let z = &jw * g.transpose();
+    let mut z = DMatrix::<f64>::zeros(obs.len(), rows.len());
+    fit::for_each_block(obs, &params, l, &fit.weights, |b| {
+        let n = b.jacobian.nrows();
+        z.rows_mut(b.first, n)
+            .gemm(1.0, b.jacobian, &g.transpose(), 0.0);
+    });
     let m = fit::model(obs, &params, l);
     let grid_k = grid_indices(seg, obs);
     let spec = residual_spectrum(seg, obs, fit, &m, &grid_k, plans);
@@ -253,6 +258,9 @@ fn smoothed(
 /// sum over frequency of Z(f)^H S(f) Z(f): the sandwich covariance of the
 /// reported parameters, Z the influence of each observation (rows: the
 /// observations, columns: the reported parameters), zero-padded to 2 n.
+/// Z is real, so bin 2 n - j is the conjugate of bin j (and so is S
+/// there): only bins 0 ..= n are kept, the others counted by the real
+/// part's symmetry.
 // the frequency index runs over the innermost dimension of zhat
 #[allow(clippy::needless_range_loop)]
 fn meat(
@@ -267,24 +275,27 @@ fn meat(
     let nr = z.ncols();
     let np = 2 * n;
     let fft = plans.forward(np);
-    // zhat[c][r][j]
-    let mut zhat = vec![vec![vec![Complex64::new(0.0, 0.0); np]; nr]; nc];
-    for i in 0..obs.len() {
-        let c = obs.chan[i];
-        for r in 0..nr {
-            zhat[c][r][grid_k[i]] += z[(i, r)];
-        }
-    }
-    for zc in zhat.iter_mut() {
-        for col in zc.iter_mut() {
-            fft.process(col);
-        }
-    }
-    let mut acc = DMatrix::<Complex64>::zeros(nr, nr);
-    for j in 0..np {
-        // frequency of padded bin j folded to 0 ..= n/2 of the spectrum's grid
-        let jj = if j <= n { j } else { np - j };
-        let s = spectrum_at(spec, jj as f64 / 2.0, j > n);
+    // zhat[c][r][j], j = 0 ..= n
+    let mut buf = vec![Complex64::new(0.0, 0.0); np];
+    let zhat: Vec<Vec<Vec<Complex64>>> = (0..nc)
+        .map(|c| {
+            (0..nr)
+                .map(|r| {
+                    buf.fill(Complex64::new(0.0, 0.0));
+                    for i in (0..obs.len()).filter(|&i| obs.chan[i] == c) {
+                        buf[grid_k[i]] += z[(i, r)];
+                    }
+                    fft.process(&mut buf);
+                    buf[..=n].to_vec()
+                })
+                .collect()
+        })
+        .collect();
+    let mut acc = DMatrix::<f64>::zeros(nr, nr);
+    for j in 0..=n {
+        // bin j of the padded grid is bin j / 2 of the spectrum's
+        let s = spectrum_at(spec, j as f64 / 2.0);
+        let fold = if j == 0 || j == n { 1.0 } else { 2.0 };
         for c in 0..nc {
             for d in 0..nc {
                 if c != d && !spec.cross {
@@ -295,30 +306,131 @@ fn meat(
                     continue;
                 }
                 for r in 0..nr {
-                    let a = zhat[c][r][j].conj() * w;
+                    let a = zhat[c][r][j].conj() * w * fold;
                     for q in 0..nr {
-                        acc[(r, q)] += a * zhat[d][q][j];
+                        acc[(r, q)] += (a * zhat[d][q][j]).re;
                     }
                 }
             }
         }
     }
-    DMatrix::from_fn(nr, nr, |r, q| acc[(r, q)].re / np as f64)
+    acc / np as f64
 }
 
-/// The spectral matrix at fractional bin `x` of the length-n grid (linear
-/// interpolation; beyond n / 2 mirrored); `negative`: the conjugate (the
-/// negative frequency of a real record).
-fn spectrum_at(spec: &ResidualSpectrum, x: f64, negative: bool) -> DMatrix<Complex64> {
+/// The spectral matrix at fractional bin `x` (0 ..= n / 2) of the
+/// length-n grid, by linear interpolation.
+fn spectrum_at(spec: &ResidualSpectrum, x: f64) -> DMatrix<Complex64> {
     let half = spec.n / 2;
     let x = x.min(half as f64);
     let k = (x.floor() as usize).min(half);
     let k1 = (k + 1).min(half);
     let t = x - k as f64;
-    let m = &spec.s[k] * Complex64::new(1.0 - t, 0.0) + &spec.s[k1] * Complex64::new(t, 0.0);
-    if negative {
-        m.map(|v| v.conj())
-    } else {
-        m
+    &spec.s[k] * Complex64::new(1.0 - t, 0.0) + &spec.s[k1] * Complex64::new(t, 0.0)
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    /// The meat over every bin of the padded grid, the negative
+    /// frequencies' spectral matrices conjugated: the definition that
+    /// [`meat`] folds in half.
+    #[allow(clippy::needless_range_loop)]
+    fn meat_over_every_bin(
+        spec: &ResidualSpectrum,
+        z: &DMatrix<f64>,
+        obs: &Obs,
+        grid_k: &[usize],
+        nc: usize,
+    ) -> DMatrix<f64> {
+        let (n, nr) = (spec.n, z.ncols());
+        let np = 2 * n;
+        let mut plans = FftPlans::new();
+        let fft = plans.forward(np);
+        let mut zhat = vec![vec![vec![Complex64::new(0.0, 0.0); np]; nr]; nc];
+        for i in 0..obs.len() {
+            for r in 0..nr {
+                zhat[obs.chan[i]][r][grid_k[i]] += z[(i, r)];
+            }
+        }
+        for zc in zhat.iter_mut() {
+            for col in zc.iter_mut() {
+                fft.process(col);
+            }
+        }
+        let mut acc = DMatrix::<Complex64>::zeros(nr, nr);
+        for j in 0..np {
+            let jj = if j <= n { j } else { np - j };
+            let mut s = spectrum_at(spec, jj as f64 / 2.0);
+            if j > n {
+                s = s.map(|v| v.conj());
+            }
+            for c in 0..nc {
+                for d in 0..nc {
+                    for r in 0..nr {
+                        for q in 0..nr {
+                            acc[(r, q)] += zhat[c][r][j].conj() * s[(c, d)] * zhat[d][q][j];
+                        }
+                    }
+                }
+            }
+        }
+        DMatrix::from_fn(nr, nr, |r, q| acc[(r, q)].re / np as f64)
+    }
+
+    #[test]
+    fn folded_meat_is_the_sum_over_every_bin() {
+        // two channels with a gap, three reported parameters, a Hermitian
+        // spectral matrix that varies with frequency
+        let (n, nc, nr) = (101, 2, 3);
+        let mut obs = Obs {
+            chan: Vec::new(),
+            tau: Vec::new(),
+            y: Vec::new(),
+        };
+        let mut grid_k = Vec::new();
+        for c in 0..nc {
+            for k in (0..n).filter(|k| c == 0 || k % 7 != 3) {
+                obs.chan.push(c);
+                obs.tau.push(k as f64 * 0.04);
+                obs.y.push(0.0);
+                grid_k.push(k);
+            }
+        }
+        let z = DMatrix::from_fn(obs.len(), nr, |i, r| {
+            ((i * (r + 2)) as f64 * 0.13).sin() + 0.1 * r as f64
+        });
+        let s = (0..=n / 2)
+            .map(|j| {
+                let f = j as f64 / n as f64;
+                let off = Complex64::new(0.2 * (3.0 * f).cos(), 0.3 * (5.0 * f).sin());
+                DMatrix::from_row_slice(
+                    2,
+                    2,
+                    &[
+                        Complex64::new(1.0 + f, 0.0),
+                        off,
+                        off.conj(),
+                        Complex64::new(2.0 - f, 0.0),
+                    ],
+                )
+            })
+            .collect();
+        let spec = ResidualSpectrum {
+            n,
+            s,
+            cross: true,
+            keep: vec![true; n / 2 + 1],
+        };
+        let mut plans = FftPlans::new();
+        let folded = meat(&spec, &z, &obs, &grid_k, n, nc, &mut plans);
+        let whole = meat_over_every_bin(&spec, &z, &obs, &grid_k, nc);
+        let scale = whole.amax();
+        assert!(scale > 0.0);
+        assert!(
+            (&folded - &whole).amax() <= 1e-12 * scale,
+            "{folded} vs {whole}"
+        );
     }
 }

@@ -29,6 +29,7 @@ use super::sandwich;
 use super::segment::Segment;
 use super::spectrum::FftPlans;
 use nalgebra::{DMatrix, DVector};
+use std::ops::Range;
 
 /// A candidate product enters when its score statistic exceeds this tail
 /// probability's quantile (white residuals): a few percent of pure-noise
@@ -129,45 +130,89 @@ fn score_tests(
     let colour = sandwich::power_ratio(seg, obs, cur, &freqs, plans);
     let params = cur.params();
     let l = &cur.layout;
-    let jw = fit::weighted_jacobian(obs, &params, l, &cur.weights);
-    let m = fit::model(obs, &params, l);
-    let r = DVector::from_fn(obs.len(), |i, _| {
-        (obs.y[i] - m[i]) * cur.weights[obs.chan[i]]
-    });
-    let dof_total = (obs.len() as f64 - l.len() as f64).max(1.0);
-    let s2 = r.norm_squared() / dof_total;
-    let Ok(ginv) = fit::invert_spd(&(jw.transpose() * &jw)) else {
+    let (info, jtr) = fit::normal_equations(obs, &params, l, &cur.weights);
+    let Ok(ginv) = fit::invert_spd(&info) else {
         return cands.iter().map(|_| (0.0, 1)).collect();
     };
-    cands
+    let mut sums: Vec<CandidateSums> = cands
         .iter()
+        .map(|c| CandidateSums::new(cur, c, l.len()))
+        .collect();
+    // one pass over the observations, block by block: the model's weighted
+    // Jacobian and residual, and each candidate's weighted columns there
+    let mut rss = 0.0;
+    for rows in fit::blocks(obs.len()) {
+        let (r, jw) = fit::weighted_block(obs, &params, l, &cur.weights, rows.clone());
+        rss += r.norm_squared();
+        for s in &mut sums {
+            s.add(obs, cur, rows.clone(), &r, &jw);
+        }
+    }
+    let dof_total = (obs.len() as f64 - l.len() as f64).max(1.0);
+    let s2 = rss / dof_total;
+    sums.iter()
         .enumerate()
-        .map(|(i, c)| {
-            let x = candidate_columns(obs, cur, c);
-            let jx = jw.transpose() * &x;
-            let a = x.transpose() * &x - jx.transpose() * &ginv * &jx;
-            let u = x.transpose() * &r - jx.transpose() * &ginv * (jw.transpose() * &r);
+        .map(|(i, s)| {
+            let a = &s.xtx - s.jtx.transpose() * &ginv * &s.jtx;
+            let u = &s.xtr - s.jtx.transpose() * &ginv * &jtr;
             let stat = match fit::invert_spd(&a) {
                 Ok(ai) => (u.transpose() * ai * &u)[(0, 0)] / s2.max(1e-300),
                 Err(_) => 0.0,
             };
-            (stat / colour[i].max(MIN_COLOUR), x.ncols())
+            (stat / colour[i].max(MIN_COLOUR), s.xtx.ncols())
         })
         .collect()
 }
 
-/// The weighted columns candidate `c` would add to `cur`'s model (its
-/// coefficients in every channel), at `cur`'s poles.
-fn candidate_columns(obs: &Obs, cur: &Fit, c: &Combination) -> DMatrix<f64> {
-    let mut products = cur.layout.products.clone();
-    products.push(c.clone());
-    let layout = Layout::new(cur.modes(), cur.layout.channels)
-        .with_products(products)
-        .with_drift(cur.layout.drift.clone(), cur.layout.drift_ref_s);
-    let params = layout.pack(&cur.poles, &cur.drift_rad_s, &cur.offsets, &cur.coeffs);
-    let jw = fit::weighted_jacobian(obs, &params, &layout, &cur.weights);
-    let idx = layout.coeff_indices(layout.component_count() - 1);
-    DMatrix::from_fn(obs.len(), idx.len(), |i, j| jw[(i, idx[j])])
+/// What the score test of one candidate needs from the weighted columns X
+/// it would add to the model (its coefficients in every channel, at the
+/// model's poles), summed block by block: J_w^T X, X^T X, X^T r_w.
+struct CandidateSums {
+    layout: Layout,
+    params: Vec<f64>,
+    /// X's columns in `layout`.
+    cols: Vec<usize>,
+    jtx: DMatrix<f64>,
+    xtx: DMatrix<f64>,
+    xtr: DVector<f64>,
+}
+
+impl CandidateSums {
+    fn new(cur: &Fit, c: &Combination, model_params: usize) -> Self {
+        let mut products = cur.layout.products.clone();
+        products.push(c.clone());
+        let layout = Layout::new(cur.modes(), cur.layout.channels)
+            .with_products(products)
+            .with_drift(cur.layout.drift.clone(), cur.layout.drift_ref_s);
+        let params = layout.pack(&cur.poles, &cur.drift_rad_s, &cur.offsets, &cur.coeffs);
+        let cols = layout.coeff_indices(layout.component_count() - 1);
+        let k = cols.len();
+        CandidateSums {
+            layout,
+            params,
+            cols,
+            jtx: DMatrix::zeros(model_params, k),
+            xtx: DMatrix::zeros(k, k),
+            xtr: DVector::zeros(k),
+        }
+    }
+
+    /// Add the observations `rows` (the model's weighted residual `r` and
+    /// Jacobian `jw` there).
+    fn add(
+        &mut self,
+        obs: &Obs,
+        cur: &Fit,
+        rows: Range<usize>,
+        r: &DVector<f64>,
+        jw: &DMatrix<f64>,
+    ) {
+        let (_, jx) = fit::weighted_block(obs, &self.params, &self.layout, &cur.weights, rows);
+        let x = DMatrix::from_fn(jx.nrows(), self.cols.len(), |i, j| jx[(i, self.cols[j])]);
+        self.jtx.gemm_tr(1.0, jw, &x, 1.0);
+        self.xtx.gemm_tr(1.0, &x, &x, 1.0);
+        self.xtr.gemv_tr(1.0, &x, r, 1.0);
+    }
 }
 
 /// Step 2 of the free-decay model: the products the record demands (see

@@ -7,7 +7,7 @@
 //! nonlinearity, an unmodelled harmonic), sigma exceeds it and says so.
 
 use super::error::NumericalFailure;
-use super::fit::{invert_spd, model_and_jacobian, Layout, Obs};
+use super::fit::{information, invert_spd, Layout, Obs};
 use super::pencil::Pole;
 use nalgebra::DMatrix;
 use std::f64::consts::PI;
@@ -92,14 +92,8 @@ pub fn crlb_covariance(
     layout: &Layout,
     noise_std: &[f64],
 ) -> Result<DMatrix<f64>, NumericalFailure> {
-    let (_, mut j) = model_and_jacobian(obs, params, layout);
-    for i in 0..obs.len() {
-        let w = 1.0 / noise_std[obs.chan[i]].max(1e-300);
-        for c in 0..j.ncols() {
-            j[(i, c)] *= w;
-        }
-    }
-    invert_spd(&(j.transpose() * &j))
+    let w: Vec<f64> = noise_std.iter().map(|s| 1.0 / s.max(1e-300)).collect();
+    invert_spd(&information(obs, params, layout, &w))
 }
 
 #[cfg(test)]
