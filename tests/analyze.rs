@@ -397,3 +397,157 @@ fn the_model_is_updated_to_a_twin_whose_joints_are_off() {
         "{md}"
     );
 }
+
+const RIG_3LINK: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/calibration/thesis-3link.toml");
+
+/// The joint angles (rad) a static tip force `force_n` (world x, y) bends
+/// the arm to at `posture_rad`: q = K^-1 J_tip^T F. Released from there,
+/// the arm rings as a lab's arm does when let go.
+fn static_release(
+    arm: &modecap::model::arm::Arm,
+    posture_rad: &[f64],
+    force_n: [f64; 2],
+) -> Vec<f64> {
+    let p = modecap::model::inertia::joint_positions(arm, posture_rad);
+    let tip = p[arm.dof()];
+    arm.links
+        .iter()
+        .enumerate()
+        .map(|(i, l)| {
+            let r = [tip[0] - p[i][0], tip[1] - p[i][1]];
+            (r[0] * force_n[1] - r[1] * force_n[0]) / l.stiffness_nm_per_rad
+        })
+        .collect()
+}
+
+/// Issue 13 point 7: the thesis's 3-link arm (a stiff clamped base, two
+/// flexible joints) recorded at its nominal 29 frames/s. Its third mode
+/// (~23 Hz, the base) lies above the 14.5 Hz Nyquist frequency: it is
+/// reported as not observable, with the rate it needs, and only the two
+/// modes below it are identified (no "fewer modes than asked" warning).
+/// Those two are measured and compared with the model at the measured
+/// amplitude within 4 of the estimator's sigma (the prediction's own
+/// spread, from the measured posture's ~0.002 deg error, is a fraction of
+/// it; 4 sigma fails a correct fit with odds ~1e-4); the updated model says
+/// which joint parameters two modes do not determine (the stiff base's,
+/// which moves f1 and f2 by < 1e-3 of its own change, and with it one
+/// flexible joint: three stiffnesses, two frequencies) instead of fitting
+/// them.
+#[test]
+fn a_3_link_twin_shows_its_observable_modes_and_names_the_rest() {
+    use modecap::warning::Warning;
+    let tmp = tempfile::tempdir().unwrap();
+    let rig = Rig::load(RIG_3LINK).unwrap();
+    let arm = rig.arm().unwrap().clone();
+    let q = vec![0.0, 60f64.to_radians(), 60f64.to_radians()];
+    // pressed down at the tip: both flexible modes ring at similar strength
+    let mut q0 = static_release(&arm, &q, [0.0, -1.0]);
+    let big = q0.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    q0.iter_mut().for_each(|v| *v *= 0.03 / big);
+    let mut spec = SynthSpec::new(q.clone(), q0, 8.0, 29.0);
+    spec.noise_grey = 2.0;
+    spec.blur_px = 0.8;
+    spec.seed = 13;
+    let rec = tmp.path().join("rec");
+    generate(&rig, &spec, &rec, &|_, _| {}).unwrap();
+    let out = modecap::analyze::analyze(
+        &modecap::analyze::AnalyzeOptions {
+            input: rec.join("frames"),
+            rig: RIG_3LINK.into(),
+            out_dir: tmp.path().join("out"),
+            ..Default::default()
+        },
+        &modecap::progress::Silent,
+    )
+    .unwrap();
+    let r = &out.report;
+    println!("posture {:?} deg", r.posture_deg);
+    let f_true = modecap::model::modes::natural_frequencies_hz(&arm, &q).unwrap();
+    assert!(f_true[2] > 14.5 && f_true[1] < 14.5, "{f_true:?}");
+    // mode 3 not observable, with the rate it needs
+    assert_eq!(r.unobservable_modes.len(), 1, "{:?}", r.unobservable_modes);
+    let u = &r.unobservable_modes[0];
+    assert_eq!(u.mode, 3);
+    assert!((u.rate_hz - 29.0).abs() < 1e-6, "{u:?}");
+    assert!(
+        ((u.rate_needed_hz - 2.0 * f_true[2]) / f_true[2]).abs() < 1e-3,
+        "{u:?} vs {}",
+        2.0 * f_true[2]
+    );
+    assert!(
+        r.warnings.iter().any(|w| matches!(
+            w,
+            Warning::ModeNotObservable { mode: 3, freq_hz, rate_hz }
+                if (freq_hz - f_true[2]).abs() < 1e-3 * f_true[2] && (rate_hz - 29.0).abs() < 1e-6
+        )),
+        "{:?}",
+        r.warnings
+    );
+    assert!(
+        !r.warnings
+            .iter()
+            .any(|w| matches!(w, Warning::FewerModes { .. })),
+        "{:?}",
+        r.warnings
+    );
+    // the two observable modes measured and compared at amplitude
+    assert_eq!(r.modes.len(), 2, "{:?}", r.modes);
+    for (j, m) in r.modes.iter().enumerate() {
+        let tol = 4.0 * m.measured_std_hz;
+        println!(
+            "mode {}: measured {} +- {} Hz, predicted {} (linear {}), {:.2} sigma",
+            j + 1,
+            m.measured_hz,
+            m.measured_std_hz,
+            m.predicted_hz,
+            m.predicted_linear_hz,
+            (m.measured_hz - m.predicted_hz) / m.measured_std_hz
+        );
+        assert!(
+            ((m.measured_hz - f_true[j]) / f_true[j]).abs() < 1e-3,
+            "mode {}: {} vs {}",
+            j + 1,
+            m.measured_hz,
+            f_true[j]
+        );
+        assert!(
+            (m.measured_hz - m.predicted_hz).abs() < tol,
+            "mode {}: measured {} vs predicted {} (tolerance {tol})",
+            j + 1,
+            m.measured_hz,
+            m.predicted_hz
+        );
+        assert!(m.mac > 0.99, "{m:?}");
+    }
+    // the update names what two modes do not determine
+    let w = r
+        .warnings
+        .iter()
+        .find_map(|w| match w {
+            Warning::ParametersNotDetermined {
+                modes,
+                stiffness,
+                damping,
+            } => Some((*modes, stiffness.clone(), damping.clone())),
+            _ => None,
+        })
+        .unwrap_or_else(|| panic!("{:?}", r.warnings));
+    println!("not determined: {w:?}");
+    let um = r.updated_model.as_ref().unwrap();
+    println!("{um:?}");
+    assert_eq!(w.0, 2);
+    assert!(w.1.contains(&1) && w.2.contains(&1), "{w:?}");
+    for i in 0..3 {
+        let held = !um.stiffness_determined[i];
+        assert_eq!(held, w.1.contains(&(i + 1)));
+        if held {
+            assert_eq!(
+                um.joint_stiffness_nm_per_rad[i],
+                arm.links[i].stiffness_nm_per_rad
+            );
+            assert!(um.joint_stiffness_std_nm_per_rad[i].is_nan());
+        }
+    }
+    // three stiffnesses, two frequencies: at least one held
+    assert!(!w.1.is_empty());
+}

@@ -31,7 +31,10 @@ use crate::report::figures::{figures, FigureInputs};
 use crate::report::{FrameStats, Report};
 use crate::rig::Rig;
 use crate::warning::Warning;
-use predict::{measured_modes, predict_at_amplitude, prediction_warnings, unobservable};
+use predict::{
+    measured_modes, observable_count, predict_at_amplitude, prediction_warnings, sample_rate_hz,
+    unobservable,
+};
 use std::path::{Path, PathBuf};
 
 /// What to analyse and how.
@@ -50,7 +53,9 @@ pub struct AnalyzeOptions {
     /// Analysis window (default: the detected free decay to the end).
     pub from_s: Option<f64>,
     pub to_s: Option<f64>,
-    /// Number of modes to identify (default: the arm's degrees of freedom).
+    /// Number of modes to identify (default: the model's modes below the
+    /// Nyquist frequency at the measured posture; a mode above it cannot
+    /// show in the record).
     pub modes: Option<usize>,
     /// Predict at this posture instead of the measured one (degrees).
     pub posture_deg: Option<Vec<f64>>,
@@ -331,7 +336,16 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
     angles::write_angles(&out.join(ANGLES_CSV), motion.angles)?;
 
     let mut warnings = m.warnings.clone();
-    let id = identify(motion.angles, opts, n, &mut warnings)?;
+    let measured_rad: Vec<f64> = motion
+        .angles
+        .posture_deg
+        .iter()
+        .map(|v| v.to_radians())
+        .collect();
+    let n_modes = sample_rate_hz(&motion.angles.times_s)
+        .and_then(|rate_hz| observable_count(&arm, &measured_rad, rate_hz).ok())
+        .map_or(n, |k| k.max(1));
+    let id = identify(motion.angles, opts, n_modes, &mut warnings)?;
     report_files::write_modes(out, &id.modal)?;
     warnings.extend(id.modal.warnings.iter().cloned());
     let mut posture = angles::PostureReport::new(motion.angles, motion.lengths);

@@ -90,6 +90,14 @@ pub fn observable(modes: &[PredictedMode], rate_hz: f64) -> Vec<bool> {
         .collect()
 }
 
+/// How many of the model's modes at `posture_rad` lie below the Nyquist
+/// frequency of `rate_hz`: the modes a record at that rate can show, and so
+/// the number `analyze` identifies.
+pub fn observable_count(arm: &Arm, posture_rad: &[f64], rate_hz: f64) -> Result<usize> {
+    let modes = predict(arm, posture_rad)?;
+    Ok(observable(&modes, rate_hz).iter().filter(|o| **o).count())
+}
+
 /// The model's modes against the measured ones.
 #[derive(Debug, Clone)]
 pub struct Prediction {
