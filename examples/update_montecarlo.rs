@@ -97,18 +97,20 @@ fn one(seed: u64, dir: &Path, true_posture: bool) -> Result<(String, Errors), St
         let k = u.joint_stiffness_nm_per_rad[i];
         let sd = u.joint_stiffness_std_nm_per_rad[i];
         let z = u.joint_damping_ratio[i];
+        let zsd = u.joint_damping_ratio_std[i];
         let ek = (k - t.stiffness_nm_per_rad) / t.stiffness_nm_per_rad;
         let zk = (k - t.stiffness_nm_per_rad) / sd;
         let ez = (z - t.damping_ratio) / t.damping_ratio;
         line += &format!(
-            " k{}: {:+5.1} % off rig, err {:+.4} % ({:+5.2} sigma), xi {:.5} err {:+5.1} % |",
+            " k{}: {:+5.1} % off rig, err {:+.4} % ({:+5.2} sigma), xi {:.5} err {:+5.1} % ({:+5.2} sigma) |",
             i + 1,
             (t.stiffness_nm_per_rad / nominal.arm().unwrap().links[i].stiffness_nm_per_rad - 1.0)
                 * 100.0,
             ek * 100.0,
             zk,
             t.damping_ratio,
-            ez * 100.0
+            ez * 100.0,
+            (z - t.damping_ratio) / zsd
         );
         errs.push((ek, zk, ez));
     }
