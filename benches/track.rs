@@ -20,6 +20,7 @@ fn grid(f: u64) -> Vec<Detection> {
                 diameter_px: 20.0,
                 circularity: 0.95,
                 contrast: 100.0,
+                color: None,
             });
         }
     }
@@ -31,6 +32,7 @@ fn grid(f: u64) -> Vec<Detection> {
             diameter_px: 10.0,
             circularity: 0.5,
             contrast: 50.0,
+            color: None,
         });
     }
     v.reverse();

@@ -107,7 +107,7 @@ fn work(p: Pending, detector: &Detector, debug: Option<&DebugFrames>, seq: u64) 
     let frame = p.resolve()?;
     let write_debug = debug.is_some_and(|d| seq % d.every.max(1) == 0);
     if let (true, Some(d)) = (write_debug, debug) {
-        let a = detector.detect(&frame.image);
+        let a = detector.analyse_frame(&frame);
         let img = debug::render(&frame.image, &a);
         crate::output::debug::write_png(&detect_debug_frame(&d.dir, frame.frame), &img)?;
         Ok((FrameDetections::from_analysis(&frame, a), true))

@@ -61,6 +61,80 @@ pub enum TargetShape {
     Ellipse,
 }
 
+/// A target colour: a hue and how far from it a pixel's hue may be and
+/// still count as that colour. Hues are measured in the opponent plane
+/// a = R - (G + B) / 2, b = sqrt(3) / 2 (G - B): 0 deg red, 60 yellow, 120
+/// green, 180 cyan, 240 blue, 300 magenta.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Hue {
+    pub hue_deg: f64,
+    /// Largest hue difference still counted as this colour (degrees,
+    /// `[targets] color_tolerance_deg`, default
+    /// [`DEFAULT_COLOR_TOLERANCE_DEG`]).
+    pub tolerance_deg: f64,
+}
+
+/// The default `[targets] color_tolerance_deg`.
+pub const DEFAULT_COLOR_TOLERANCE_DEG: f64 = 30.0;
+
+/// Below this chroma (grey levels in the opponent plane) a colour given as
+/// RGB has no hue to select by.
+pub const MIN_COLOR_CHROMA: f64 = 24.0;
+
+/// Named colours of `[targets] color` and `order` and their hues (deg).
+pub const NAMED_COLORS: [(&str, f64); 8] = [
+    ("red", 0.0),
+    ("orange", 30.0),
+    ("yellow", 60.0),
+    ("green", 120.0),
+    ("cyan", 180.0),
+    ("blue", 240.0),
+    ("purple", 270.0),
+    ("magenta", 300.0),
+];
+
+impl Hue {
+    /// The hue (deg, 0-360) and chroma (grey levels) of an RGB colour.
+    pub fn of_rgb(rgb: [u8; 3]) -> (f64, f64) {
+        let [r, g, b] = rgb.map(f64::from);
+        let a = r - 0.5 * (g + b);
+        let bb = 0.75f64.sqrt() * (g - b);
+        (bb.atan2(a).to_degrees().rem_euclid(360.0), a.hypot(bb))
+    }
+
+    /// Smallest angle between two hues, degrees (0-180).
+    pub fn distance_deg(&self, other: &Hue) -> f64 {
+        let d = (self.hue_deg - other.hue_deg).rem_euclid(360.0);
+        d.min(360.0 - d)
+    }
+}
+
+/// Targets selected by colour (`[targets] color` or an `order` of colours).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TargetColors {
+    /// `color`: every target has this colour; identities as without colour.
+    All(Hue),
+    /// `order = ["blue", "red", "green"]`: target i (base pivot first, the
+    /// tip last) has colour i, so the colours fix the identities.
+    PerTarget(Vec<Hue>),
+}
+
+impl TargetColors {
+    /// The colours to make a colour image of, one per image.
+    pub fn hues(&self) -> Vec<Hue> {
+        match self {
+            TargetColors::All(h) => vec![*h],
+            TargetColors::PerTarget(h) => h.clone(),
+        }
+    }
+
+    /// Whether each target has its own colour (which fixes its identity).
+    pub fn per_target(&self) -> bool {
+        matches!(self, TargetColors::PerTarget(_))
+    }
+}
+
 /// Threshold: automatic (background-relative) or a fixed grey level.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
 pub enum Threshold {
@@ -157,6 +231,11 @@ pub struct Targets {
     /// calibration, else disk).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub shape: Option<TargetShape>,
+    /// Targets by colour (`color`, or an `order` of colours): then the
+    /// detector reads a colour image per colour, where a target is light
+    /// (`polarity` is then light).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub colors: Option<TargetColors>,
 }
 
 /// The default target diameter: the thesis's 1-inch disks.
@@ -228,8 +307,10 @@ struct RawTargets {
     diameter_px: Option<f64>,
     threshold: Option<toml::Value>,
     roi_px: Option<[i64; 4]>,
-    order: Option<Vec<i64>>,
+    order: Option<Vec<toml::Value>>,
     shape: Option<TargetShape>,
+    color: Option<toml::Value>,
+    color_tolerance_deg: Option<f64>,
 }
 
 struct Ctx<'a> {
@@ -331,6 +412,19 @@ impl Rig {
                     ));
                 }
             }
+            if let Some(TargetColors::PerTarget(h)) = &t.colors {
+                if h.len() != arm.links.len() + 1 {
+                    return Err(ctx.err(
+                        "targets.order",
+                        format!(
+                            "the arm has {} links, so {} targets (base pivot, joints, tip), one colour each; got {} colours",
+                            arm.links.len(),
+                            arm.links.len() + 1,
+                            h.len()
+                        ),
+                    ));
+                }
+            }
         }
         Ok(Rig {
             path: path.to_path_buf(),
@@ -371,11 +465,17 @@ impl Rig {
         })
     }
 
-    /// How many targets to expect: `[targets] count`, else links + 1.
+    /// How many targets to expect: `[targets] count`, else one per colour
+    /// of an `order` of colours, else links + 1.
     pub fn expected_target_count(&self) -> Option<usize> {
         self.targets
             .as_ref()
-            .and_then(|t| t.count)
+            .and_then(|t| {
+                t.count.or(match &t.colors {
+                    Some(TargetColors::PerTarget(h)) => Some(h.len()),
+                    _ => None,
+                })
+            })
             .or_else(|| self.arm.as_ref().map(|a| a.links.len() + 1))
     }
 
@@ -560,7 +660,7 @@ fn parse_targets(ctx: &Ctx, t: RawTargets) -> Result<Targets> {
         .diameter_px
         .map(|v| ctx.positive("targets.diameter_px", v))
         .transpose()?;
-    let threshold = match t.threshold {
+    let threshold = match t.threshold.clone() {
         None => Threshold::Auto,
         Some(toml::Value::String(s)) if s == "auto" => Threshold::Auto,
         Some(toml::Value::Integer(i)) if (0..=255).contains(&i) => Threshold::Level(i as u8),
@@ -583,26 +683,24 @@ fn parse_targets(ctx: &Ctx, t: RawTargets) -> Result<Targets> {
             Some([r[0] as u32, r[1] as u32, r[2] as u32, r[3] as u32])
         }
     };
-    let order = match t.order {
-        None => None,
-        Some(o) => {
-            let n = o.len();
-            let mut seen = vec![false; n];
-            for &v in &o {
-                if v < 0 || v as usize >= n || seen[v as usize] {
-                    return Err(ctx.err(
-                        "targets.order",
-                        format!("must be a permutation of 0..{n}, got {o:?}"),
-                    ));
-                }
-                seen[v as usize] = true;
-            }
-            Some(o.into_iter().map(|v| v as usize).collect())
-        }
+    let (order, colors) = parse_order_and_colors(ctx, &t, count)?;
+    let polarity = match (&colors, t.polarity) {
+        (Some(_), Some(_)) => return Err(ctx.err(
+            "targets.polarity",
+            "colour targets are found as bright spots in their colour's image: leave polarity out",
+        )),
+        (Some(_), None) => Polarity::Light,
+        (None, p) => p.unwrap_or_default(),
     };
+    if colors.is_some() && t.channel.is_some() {
+        return Err(ctx.err(
+            "targets.channel",
+            "colour targets (color, or an order of colours) replace the channel: give one or the other",
+        ));
+    }
     Ok(Targets {
         count,
-        polarity: t.polarity.unwrap_or_default(),
+        polarity,
         channel: t.channel.unwrap_or_default(),
         diameter_m,
         diameter_px,
@@ -610,7 +708,196 @@ fn parse_targets(ctx: &Ctx, t: RawTargets) -> Result<Targets> {
         roi_px,
         order,
         shape: t.shape,
+        colors,
     })
+}
+
+/// `[targets] order` (a permutation of target numbers, or one colour per
+/// target), `color` and `color_tolerance_deg`.
+fn parse_order_and_colors(
+    ctx: &Ctx,
+    t: &RawTargets,
+    count: Option<usize>,
+) -> Result<(Option<Vec<usize>>, Option<TargetColors>)> {
+    let tolerance_deg = ctx.positive(
+        "targets.color_tolerance_deg",
+        t.color_tolerance_deg.unwrap_or(DEFAULT_COLOR_TOLERANCE_DEG),
+    )?;
+    if tolerance_deg >= 90.0 {
+        return Err(ctx.err(
+            "targets.color_tolerance_deg",
+            format!("must be below 90 deg, got {tolerance_deg}"),
+        ));
+    }
+    if t.color_tolerance_deg.is_some() && t.color.is_none() && !order_has_colors(&t.order) {
+        return Err(ctx.err(
+            "targets.color_tolerance_deg",
+            "applies to colour targets only: give color, or an order of colours",
+        ));
+    }
+    let all = t
+        .color
+        .as_ref()
+        .map(|v| parse_color(ctx, "targets.color", v, true, tolerance_deg))
+        .transpose()?;
+    let Some(o) = &t.order else {
+        return Ok((None, all.map(TargetColors::All)));
+    };
+    if !order_has_colors(&t.order) {
+        let n = o.len();
+        let mut seen = vec![false; n];
+        let mut out = Vec::with_capacity(n);
+        for v in o {
+            match v.as_integer() {
+                Some(i) if i >= 0 && (i as usize) < n && !seen[i as usize] => {
+                    seen[i as usize] = true;
+                    out.push(i as usize);
+                }
+                _ => {
+                    return Err(ctx.err(
+                        "targets.order",
+                        format!(
+                            "must be a permutation of 0..{n} (or one colour per target), got {o:?}"
+                        ),
+                    ))
+                }
+            }
+        }
+        return Ok((Some(out), all.map(TargetColors::All)));
+    }
+    if all.is_some() {
+        return Err(ctx.err(
+            "targets.color",
+            "give either color (every target one colour) or an order of colours (one per target), not both",
+        ));
+    }
+    let hues = o
+        .iter()
+        .enumerate()
+        .map(|(i, v)| {
+            parse_color(
+                ctx,
+                &format!("targets.order[{}]", i + 1),
+                v,
+                false,
+                tolerance_deg,
+            )
+        })
+        .collect::<Result<Vec<Hue>>>()?;
+    if let Some(c) = count.filter(|&c| c != hues.len()) {
+        return Err(ctx.err(
+            "targets.order",
+            format!("lists {} colours for count = {c} targets: give one colour per target, base pivot first", hues.len()),
+        ));
+    }
+    for (i, a) in hues.iter().enumerate() {
+        for (j, b) in hues.iter().enumerate().skip(i + 1) {
+            let d = a.distance_deg(b);
+            if d <= tolerance_deg {
+                return Err(ctx.err(
+                    "targets.order",
+                    format!(
+                        "colours {} and {} are {d:.0} deg apart in hue, within color_tolerance_deg = {tolerance_deg}: each would be taken for the other (give colours further apart or a smaller tolerance)",
+                        i + 1,
+                        j + 1
+                    ),
+                ));
+            }
+        }
+    }
+    Ok((None, Some(TargetColors::PerTarget(hues))))
+}
+
+/// Whether `order` lists colours (strings or RGB arrays) rather than numbers.
+fn order_has_colors(order: &Option<Vec<toml::Value>>) -> bool {
+    order
+        .as_ref()
+        .is_some_and(|o| o.iter().any(|v| !v.is_integer()))
+}
+
+/// One colour: a name ([`NAMED_COLORS`]), `"#rrggbb"`, `[r, g, b]`, or
+/// (where `hue_number`) a hue in degrees.
+fn parse_color(
+    ctx: &Ctx,
+    key: &str,
+    v: &toml::Value,
+    hue_number: bool,
+    tolerance_deg: f64,
+) -> Result<Hue> {
+    let names = NAMED_COLORS.map(|(n, _)| n).join(", ");
+    let hue = |hue_deg: f64| Hue {
+        hue_deg: hue_deg.rem_euclid(360.0),
+        tolerance_deg,
+    };
+    let from_rgb = |rgb: [u8; 3]| {
+        let (h, chroma) = Hue::of_rgb(rgb);
+        if chroma < MIN_COLOR_CHROMA {
+            Err(ctx.err(
+                key,
+                format!("{rgb:?} is nearly grey (chroma {chroma:.0}, at least {MIN_COLOR_CHROMA} needed): it has no hue to find targets by"),
+            ))
+        } else {
+            Ok(hue(h))
+        }
+    };
+    match v {
+        toml::Value::String(s) => {
+            let s = s.trim().to_ascii_lowercase();
+            if let Some((_, h)) = NAMED_COLORS.iter().find(|(n, _)| *n == s) {
+                return Ok(hue(*h));
+            }
+            let hex = s
+                .strip_prefix('#')
+                .filter(|h| h.len() == 6 && h.bytes().all(|c| c.is_ascii_hexdigit()));
+            match hex {
+                Some(h) => {
+                    let c = |i: usize| u8::from_str_radix(&h[i..i + 2], 16).unwrap_or(0);
+                    from_rgb([c(0), c(2), c(4)])
+                }
+                None => Err(ctx.err(
+                    key,
+                    format!(
+                        "unknown colour \"{s}\": give one of {names}, \"#rrggbb\" or [r, g, b]"
+                    ),
+                )),
+            }
+        }
+        toml::Value::Array(a) if a.len() == 3 => {
+            let c: Vec<Option<u8>> = a
+                .iter()
+                .map(|x| x.as_integer().and_then(|i| u8::try_from(i).ok()))
+                .collect();
+            match c[..] {
+                [Some(r), Some(g), Some(b)] => from_rgb([r, g, b]),
+                _ => Err(ctx.err(
+                    key,
+                    format!("an RGB colour is three integers 0-255, got {v}"),
+                )),
+            }
+        }
+        toml::Value::Integer(_) | toml::Value::Float(_) if hue_number => {
+            let h = v
+                .as_float()
+                .or(v.as_integer().map(|i| i as f64))
+                .unwrap_or(f64::NAN);
+            if (0.0..=360.0).contains(&h) {
+                Ok(hue(h))
+            } else {
+                Err(ctx.err(key, format!("a hue is 0 to 360 deg, got {v}")))
+            }
+        }
+        _ => Err(ctx.err(
+            key,
+            format!(
+                "must be a colour ({names}, \"#rrggbb\" or [r, g, b]{}), got {v}",
+                if hue_number {
+                    ", or a hue in degrees"
+                } else {
+                    ""
+                }
+            ),
+        )),
+    }
 }
 
 #[cfg(test)]
@@ -761,5 +1048,103 @@ mod tests {
         let r = rig("[targets]\nshape = \"ellipse\"\n").unwrap();
         assert_eq!(r.targets.unwrap().shape, Some(TargetShape::Ellipse));
         assert!(rig("[targets]\nshape = \"oval\"\n").is_err());
+    }
+
+    #[test]
+    fn colour_keys() {
+        let t = |extra: &str| rig(&format!("[targets]\n{extra}")).map(|r| r.targets.unwrap());
+        let all = t("color = \"red\"\n").unwrap();
+        assert_eq!(all.polarity, Polarity::Light);
+        assert_eq!(
+            all.colors,
+            Some(TargetColors::All(Hue {
+                hue_deg: 0.0,
+                tolerance_deg: DEFAULT_COLOR_TOLERANCE_DEG
+            }))
+        );
+        // RGB and hex give the hue of the opponent plane; a number is a hue
+        let hue = |extra: &str| match t(extra).unwrap().colors {
+            Some(TargetColors::All(h)) => h.hue_deg,
+            c => panic!("{c:?}"),
+        };
+        assert!((hue("color = [0, 200, 0]\n") - 120.0).abs() < 1e-9);
+        assert!((hue("color = \"#0000ff\"\n") - 240.0).abs() < 1e-9);
+        assert_eq!(hue("color = 200\ncolor_tolerance_deg = 15\n"), 200.0);
+        // one colour per target fixes the identities, base first
+        let per = Rig::from_toml_str(
+            "[targets]\norder = [\"blue\", \"red\", [0, 160, 0]]\n",
+            "c.toml",
+        )
+        .unwrap()
+        .targets
+        .unwrap();
+        let Some(TargetColors::PerTarget(h)) = &per.colors else {
+            panic!("{per:?}")
+        };
+        assert_eq!(
+            h.iter().map(|h| h.hue_deg.round()).collect::<Vec<_>>(),
+            [240.0, 0.0, 120.0]
+        );
+        assert_eq!(per.order, None);
+        let r = Rig::from_toml_str("[targets]\norder = [\"red\", \"green\"]\n", "c.toml").unwrap();
+        assert_eq!(r.expected_target_count(), Some(2));
+        // numbers stay a permutation
+        assert_eq!(t("order = [1, 0]\n").unwrap().order, Some(vec![1, 0]));
+        let bad = |extra: &str, key: &str, words: &str| {
+            let e = t(extra).unwrap_err().to_string();
+            assert!(
+                e.contains("t.toml") && e.contains(key) && e.contains(words),
+                "{key}: {e}"
+            );
+        };
+        bad("color = \"mauve\"\n", "targets.color", "unknown colour");
+        bad("color = [120, 120, 128]\n", "targets.color", "nearly grey");
+        bad("color = [300, 0, 0]\n", "targets.color", "three integers");
+        bad("color = 400\n", "targets.color", "0 to 360");
+        bad(
+            "color = \"red\"\npolarity = \"dark\"\n",
+            "targets.polarity",
+            "leave polarity out",
+        );
+        bad(
+            "color = \"red\"\nchannel = \"red\"\n",
+            "targets.channel",
+            "one or the other",
+        );
+        bad(
+            "color_tolerance_deg = 20\n",
+            "targets.color_tolerance_deg",
+            "colour targets only",
+        );
+        bad(
+            "color = \"red\"\ncolor_tolerance_deg = 95\n",
+            "targets.color_tolerance_deg",
+            "below 90",
+        );
+        bad(
+            "order = [\"red\", \"orange\"]\n",
+            "targets.order",
+            "30 deg apart",
+        );
+        bad(
+            "order = [\"red\", \"green\", \"blue\"]\n",
+            "targets.order",
+            "one colour each",
+        );
+        bad(
+            "order = [\"red\", 1]\n",
+            "targets.order[2]",
+            "must be a colour",
+        );
+        bad(
+            "color = \"red\"\norder = [\"red\", \"green\"]\n",
+            "targets.color",
+            "not both",
+        );
+        bad(
+            "count = 2\norder = [\"red\", \"green\", \"blue\"]\n",
+            "targets.order",
+            "count = 2",
+        );
     }
 }

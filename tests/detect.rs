@@ -177,6 +177,7 @@ fn subpixel_rms_with_bars_noise_blur_and_gradient() {
                     diameter_px: 0.0,
                     circularity: 0.0,
                     contrast: 0.0,
+                    color: None,
                 }
             })
             .collect()
@@ -398,6 +399,7 @@ fn light_targets_and_windows() {
         frame: 3,
         time_s: 0.1,
         image: img,
+        colors: Vec::new(),
     };
     let w = modecap::detect::label::Rect {
         x0: 20,

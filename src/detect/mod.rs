@@ -49,6 +49,10 @@ pub struct Detection {
     pub circularity: f64,
     /// Mean grey-level difference between background and target (>= 0).
     pub contrast: f64,
+    /// With per-target colours: the target's colour (its number in
+    /// `[targets] order`, 0 = the base pivot's), which fixes its identity.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub color: Option<usize>,
 }
 
 #[cfg(test)]
@@ -62,6 +66,7 @@ impl Detection {
             diameter_px: 20.0,
             circularity: 1.0,
             contrast: 100.0,
+            color: None,
         }
     }
 }
@@ -164,6 +169,14 @@ pub struct DetectorConfig {
     /// it by a fraction of that).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub vanishing_line_px: Option<[f64; 3]>,
+    /// With per-target colours (`[targets] order` of colours): how many;
+    /// each colour's image ([`Frame::colors`]) then holds its one target.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub per_target_colors: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 fn is_false(b: &bool) -> bool {
@@ -212,6 +225,10 @@ impl DetectorConfig {
             fit: true,
             ellipse,
             vanishing_line_px,
+            per_target_colors: match &t.colors {
+                Some(crate::rig::TargetColors::PerTarget(h)) => h.len(),
+                _ => 0,
+            },
         })
     }
 }
@@ -253,11 +270,48 @@ impl Detector {
 
     /// Detect targets in a whole frame.
     pub fn detect_frame(&self, frame: &Frame) -> FrameDetections {
-        FrameDetections::from_analysis(frame, self.detect(&frame.image))
+        FrameDetections::from_analysis(frame, self.analyse_frame(frame))
+    }
+
+    /// Detect in a frame: in its image, or with per-target colours in each
+    /// colour's image (one target each, tagged with its colour).
+    pub fn analyse_frame(&self, frame: &Frame) -> Analysis {
+        let n = self.config.per_target_colors;
+        if n == 0 || frame.colors.len() != n {
+            return self.detect(&frame.image);
+        }
+        let mut out: Option<Analysis> = None;
+        for (k, img) in frame.colors.iter().enumerate() {
+            let mut a = self.detect_counted(img, Some(1));
+            for t in &mut a.targets {
+                t.color = Some(k);
+            }
+            match out.as_mut() {
+                None => out = Some(a),
+                Some(o) => {
+                    o.targets.append(&mut a.targets);
+                    o.rejected.append(&mut a.rejected);
+                    o.runs.append(&mut a.runs);
+                    o.radii_px.append(&mut a.radii_px);
+                    o.summary.blobs += a.summary.blobs;
+                    o.summary.moment_fallbacks += a.summary.moment_fallbacks;
+                    o.summary.noise_sigma = o.summary.noise_sigma.max(a.summary.noise_sigma);
+                }
+            }
+        }
+        let mut a = out.unwrap_or_else(|| self.detect(&frame.image));
+        a.summary.accepted = a.targets.len();
+        self.summarise(&a.targets, &mut a.summary);
+        a
     }
 
     /// Detect targets in an image.
     pub fn detect(&self, img: &GrayImage) -> Analysis {
+        self.detect_counted(img, self.config.filter.count)
+    }
+
+    /// [`Detector::detect`] keeping at most `count` targets.
+    fn detect_counted(&self, img: &GrayImage, count: Option<usize>) -> Analysis {
         let (w, h) = img.dimensions();
         let levels = threshold::Levels::estimate(
             img,
@@ -274,7 +328,7 @@ impl Detector {
                 y1: h,
             },
         };
-        self.detect_in(img, levels, rect, self.config.filter.count)
+        self.detect_in(img, levels, rect, count)
     }
 
     /// Tracker fast path: detect only inside the given windows (each of a
@@ -282,6 +336,10 @@ impl Detector {
     /// no count limit. Detections found in two overlapping windows are
     /// reported once.
     pub fn detect_in_windows(&self, frame: &Frame, windows: &[Rect]) -> FrameDetections {
+        if self.config.per_target_colors > 0 {
+            // each colour's image holds one target: no window needed
+            return self.detect_frame(frame);
+        }
         let img = &frame.image;
         let (w, h) = img.dimensions();
         let mut targets: Vec<Detection> = Vec::new();
@@ -489,6 +547,7 @@ impl Detector {
                         Polarity::Light => 255.0 - bg,
                     })
                 .max(0.0),
+                color: None,
             });
         }
         let mut summary = FrameSummary {

@@ -7,8 +7,8 @@
 
 use super::FrameProblem;
 use super::{
-    check_dimensions, to_channel, Frame, FrameSource, Pending, SourceInfo, SourceKind,
-    SourceOptions, TimeSource,
+    check_dimensions, to_frame_images, Frame, FrameImages, FrameSource, Pending, SourceInfo,
+    SourceKind, SourceOptions, TimeSource,
 };
 use crate::error::{Error, Result};
 use crate::warning::Warning;
@@ -226,7 +226,7 @@ pub fn decode_file(
     frame: u64,
     expect: Option<(u32, u32)>,
     opts: &SourceOptions,
-) -> Result<image::GrayImage> {
+) -> Result<FrameImages> {
     // one read of the file: header, truncation check and decode from memory
     let bytes = std::fs::read(p).map_err(|e| Error::Frame {
         path: p.to_path_buf(),
@@ -246,7 +246,7 @@ pub fn decode_bytes(
     frame: u64,
     expect: Option<((u32, u32), &'static str)>,
     opts: &SourceOptions,
-) -> Result<image::GrayImage> {
+) -> Result<FrameImages> {
     let ferr = |problem: FrameProblem| Error::Frame {
         path: p.to_path_buf(),
         frame,
@@ -284,7 +284,7 @@ pub fn decode_bytes(
     let img = r
         .decode()
         .map_err(|e| ferr(FrameProblem::Undecodable(e.to_string())))?;
-    Ok(to_channel(img, opts.channel))
+    Ok(to_frame_images(img, opts))
 }
 
 impl FrameSource for ImageSequence {
@@ -316,11 +316,12 @@ impl FrameSource for ImageSequence {
         let expect = Some((self.info.width, self.info.height));
         let opts = self.opts.clone();
         Some(Pending::Decode(Box::new(move || {
-            let image = decode_file(&path, frame, expect, &opts)?;
+            let (image, colors) = decode_file(&path, frame, expect, &opts)?;
             Ok(Frame {
                 frame,
                 time_s,
                 image,
+                colors,
             })
         })))
     }

@@ -46,13 +46,25 @@ pub struct Frame {
     /// Presentation time in seconds.
     pub time_s: f64,
     pub image: image::GrayImage,
+    /// With per-target colours (`[targets] order` of colours): each
+    /// colour's image, in the order given (`image` is then their brightest);
+    /// else empty.
+    pub colors: Vec<image::GrayImage>,
 }
+
+/// A frame's images: what the detector reads and, with per-target colours,
+/// each colour's image ([`Frame::colors`]).
+pub type FrameImages = (image::GrayImage, Vec<image::GrayImage>);
 
 /// How to read a source.
 #[derive(Debug, Clone)]
 pub struct SourceOptions {
     /// Which channel becomes the grey frame.
     pub channel: Channel,
+    /// Colour targets (`[targets] color` or an `order` of colours): the
+    /// frame is then made of colour images instead of the channel
+    /// ([`planes::frame_images`]).
+    pub colors: Option<crate::rig::TargetColors>,
     /// Frame rate override (`--fps`): time = frame / fps for every source.
     pub fps_override: Option<f64>,
     /// Rate for sources without timing (image sequences), e.g. `[camera] fps`.
@@ -69,6 +81,7 @@ impl Default for SourceOptions {
     fn default() -> Self {
         SourceOptions {
             channel: Channel::Gray,
+            colors: None,
             fps_override: None,
             fps_default: None,
             timestamps: None,
@@ -88,6 +101,7 @@ impl SourceOptions {
     ) -> Self {
         SourceOptions {
             channel: rig.targets_or_default().channel,
+            colors: rig.targets_or_default().colors,
             fps_override,
             fps_default: rig.camera.as_ref().and_then(|c| c.fps),
             timestamps,
@@ -166,7 +180,7 @@ pub trait FrameSource: Send {
 ///
 /// ```
 /// use modecap::source::{Frame, FrameSource, IterSource};
-/// let frames = (0..3u64).map(|i| Frame { frame: i, time_s: i as f64 / 10.0, image: image::GrayImage::new(8, 8) });
+/// let frames = (0..3u64).map(|i| Frame { frame: i, time_s: i as f64 / 10.0, image: image::GrayImage::new(8, 8), colors: Vec::new() });
 /// let mut src = IterSource::new(frames, 8, 8, Some(10.0));
 /// assert_eq!(src.next_pending().unwrap().resolve().unwrap().frame, 0);
 /// ```
@@ -278,6 +292,30 @@ pub fn check_dimensions(
 /// Luma (BT.601, integer weights 77/150/29 that sum to 256, so a grey
 /// pixel stays exactly itself) or one channel of an RGB pixel.
 pub use planes::rgb_channel as channel_value;
+
+/// A decoded image's frame images: the chosen channel, or with colour
+/// targets their colour images ([`planes::frame_images`]).
+pub fn to_frame_images(img: image::DynamicImage, opts: &SourceOptions) -> FrameImages {
+    match &opts.colors {
+        None => (to_channel(img, opts.channel), Vec::new()),
+        Some(colors) => {
+            let rgb = img.into_rgb8();
+            let (w, h) = rgb.dimensions();
+            let plane = planes::Plane {
+                data: rgb.as_raw(),
+                stride: w as usize * 3,
+                width: w,
+                height: h,
+            };
+            let packed = planes::Planes::Packed {
+                plane,
+                bytes_per_pixel: 3,
+                rgb: [0, 1, 2],
+            };
+            planes::frame_images(&packed, opts.channel, Some(colors))
+        }
+    }
+}
 
 /// Convert a decoded image to the chosen channel (16-bit images are scaled
 /// to 8 bits; alpha is ignored), through [`planes::to_channel`].

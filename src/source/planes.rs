@@ -13,11 +13,19 @@
 //!   is (nearest, as FFmpeg's unscaled YUV-to-RGB conversion does), so red
 //!   reads only Y and V, blue only Y and U.
 //!
-//! A later stage that wants more than one channel of a frame (per-target
-//! colours) calls [`to_channel`] once per channel on the same planes, or
-//! adds its own function of [`Planes`] here; the decoders need not change.
+//!
+//! Colour targets (`[targets] color`, or an `order` of colours) are read
+//! from a colour image instead ([`to_hue`], [`frame_images`]): per pixel,
+//! its chroma towards the colour's hue less a penalty for the hue
+//! difference, so a pixel of that hue is light, a grey, white or black one
+//! sits at [`HUE_IMAGE_OFFSET`] and one of another hue below it. The value
+//! is a linear function of R'G'B' on each side of the hue, so a disk's
+//! edge, mixed with a neutral link or background, keeps its shape: the
+//! detector's disk fit works on it as on a grey image. From Y'CbCr it is a
+//! function of the chroma planes alone (the luma cancels), sample for
+//! sample the same as from the R'G'B' those planes encode.
 
-use crate::rig::Channel;
+use crate::rig::{Channel, Hue, TargetColors};
 use image::GrayImage;
 
 /// One 8-bit plane: `height` rows of `width` samples, `stride` bytes apart.
@@ -302,6 +310,112 @@ pub fn to_channel(planes: &Planes, channel: Channel) -> GrayImage {
         }
     }
     GrayImage::from_raw(w, h, out).unwrap_or_else(|| GrayImage::new(w, h))
+}
+
+/// The level of a neutral (grey, white or black) pixel in a colour image.
+pub const HUE_IMAGE_OFFSET: f64 = 32.0;
+
+/// Weights of R', G', B' in the hue image's two parts: `along` (the chroma
+/// towards the hue) and `across` (the chroma perpendicular to it); each
+/// set sums to zero, so a neutral pixel gives 0 in both.
+fn hue_weights(h: Hue) -> ([f64; 3], [f64; 3]) {
+    let (s, c) = h.hue_deg.to_radians().sin_cos();
+    let r3 = 0.75f64.sqrt();
+    (
+        [c, -0.5 * c + r3 * s, -0.5 * c - r3 * s],
+        [-s, 0.5 * s + r3 * c, 0.5 * s - r3 * c],
+    )
+}
+
+/// One colour-image value from its two chroma parts: along - |across| /
+/// tan(tolerance), offset and clamped to 0-255, so that a hue beyond the
+/// tolerance falls below the neutral level.
+#[inline]
+fn hue_value(along: f64, across: f64, k: f64) -> u8 {
+    (HUE_IMAGE_OFFSET + along - k * across.abs())
+        .round()
+        .clamp(0.0, 255.0) as u8
+}
+
+/// The colour image of `hue` of a decoded frame (see the module
+/// documentation), the size of the picture. The planes must be consistent.
+pub fn to_hue(planes: &Planes, hue: Hue) -> GrayImage {
+    let (w, h) = planes.dimensions();
+    let (wu, hu) = (w as usize, h as usize);
+    let (along, across) = hue_weights(hue);
+    let k = 1.0 / hue.tolerance_deg.to_radians().tan();
+    let dot = |w: &[f64; 3], v: [f64; 3]| w[0] * v[0] + w[1] * v[1] + w[2] * v[2];
+    let mut out = vec![0u8; wu * hu];
+    match *planes {
+        Planes::Gray(_) => out.fill(hue_value(0.0, 0.0, k)),
+        Planes::Packed {
+            plane,
+            bytes_per_pixel,
+            rgb: [r, g, b],
+        } => {
+            for (row, o) in out.chunks_exact_mut(wu.max(1)).enumerate() {
+                let src = &plane.data[row * plane.stride..][..wu * bytes_per_pixel];
+                for (o, p) in o.iter_mut().zip(src.chunks_exact(bytes_per_pixel)) {
+                    let v = [p[r], p[g], p[b]].map(f64::from);
+                    *o = hue_value(dot(&along, v), dot(&across, v), k);
+                }
+            }
+        }
+        Planes::Yuv {
+            cb,
+            cr,
+            chroma_shift: (sx, sy),
+            limited,
+            matrix,
+            ..
+        } => {
+            // each channel is Y'e + kb (Cb - 128) + kr (Cr - 128); the
+            // weights sum to zero, so Y'e cancels
+            let ch = [Channel::Red, Channel::Green, Channel::Blue]
+                .map(|c| coefficients(c, matrix, limited));
+            let kb = ch.map(|c| c.kb);
+            let kr = ch.map(|c| c.kr);
+            let (ab, ar) = (dot(&along, kb), dot(&along, kr));
+            let (xb, xr) = (dot(&across, kb), dot(&across, kr));
+            for (row, o) in out.chunks_exact_mut(wu.max(1)).enumerate() {
+                let (cbr, crr) = (cb.row(row >> sy), cr.row(row >> sy));
+                for (x, o) in o.iter_mut().enumerate() {
+                    let (u, v) = (
+                        f64::from(cbr[x >> sx]) - 128.0,
+                        f64::from(crr[x >> sx]) - 128.0,
+                    );
+                    *o = hue_value(ab * u + ar * v, xb * u + xr * v, k);
+                }
+            }
+        }
+    }
+    GrayImage::from_raw(w, h, out).unwrap_or_else(|| GrayImage::new(w, h))
+}
+
+/// What the detector reads of a frame: the image (the channel, or with
+/// colour targets the colour image; with per-target colours the brightest
+/// of their colour images) and, with per-target colours, each colour's
+/// image in the order given.
+pub fn frame_images(
+    planes: &Planes,
+    channel: Channel,
+    colors: Option<&TargetColors>,
+) -> (GrayImage, Vec<GrayImage>) {
+    match colors {
+        None => (to_channel(planes, channel), Vec::new()),
+        Some(TargetColors::All(h)) => (to_hue(planes, *h), Vec::new()),
+        Some(TargetColors::PerTarget(hues)) => {
+            let images: Vec<GrayImage> = hues.iter().map(|h| to_hue(planes, *h)).collect();
+            let (w, h) = planes.dimensions();
+            let mut max = GrayImage::new(w, h);
+            for img in &images {
+                for (m, v) in max.iter_mut().zip(img.iter()) {
+                    *m = (*m).max(*v);
+                }
+            }
+            (max, images)
+        }
+    }
 }
 
 #[cfg(test)]

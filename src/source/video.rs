@@ -323,11 +323,13 @@ impl VideoSource {
         let expect = ((self.info.width, self.info.height), "video's");
         let opts = self.opts.clone();
         Some(Pending::Decode(Box::new(move || {
-            let image = super::images::decode_bytes(&bytes, &path, frame, Some(expect), &opts)?;
+            let (image, colors) =
+                super::images::decode_bytes(&bytes, &path, frame, Some(expect), &opts)?;
             Ok(Frame {
                 frame,
                 time_s,
                 image,
+                colors,
             })
         })))
     }
@@ -365,7 +367,7 @@ impl VideoSource {
 
     /// A frame of an unusual pixel format (10-bit, NV12, ...) through
     /// libswscale to RGB, then the requested channel.
-    fn convert_scaled(&mut self, frame: u64) -> Result<image::GrayImage> {
+    fn convert_scaled(&mut self, frame: u64) -> Result<super::FrameImages> {
         let (w, h) = (self.frame.width(), self.frame.height());
         let fmt = self.frame.format();
         let stale = self.scaler.as_ref().is_none_or(|(s, _)| {
@@ -395,7 +397,12 @@ impl VideoSource {
             bytes_per_pixel: 3,
             rgb: [0, 1, 2],
         };
-        channel_of(&p, self.channel, &self.path, frame)
+        channel_of(
+            &p,
+            (self.channel, self.opts.colors.as_ref()),
+            &self.path,
+            frame,
+        )
     }
 
     /// The frame just decoded: its time and its size checked here, its
@@ -430,26 +437,29 @@ impl VideoSource {
             return Pending::Ready(Err(e));
         }
         if planes_of(&self.frame).is_none() {
-            let r = self.convert_scaled(frame).map(|image| Frame {
+            let r = self.convert_scaled(frame).map(|(image, colors)| Frame {
                 frame,
                 time_s,
                 image,
+                colors,
             });
             return Pending::Ready(r);
         }
         let decoded = std::mem::replace(&mut self.frame, AvFrame::empty());
         let (path, channel) = (self.path.clone(), self.channel);
+        let colors = self.opts.colors.clone();
         Pending::Decode(Box::new(move || {
             let planes = planes_of(&decoded).ok_or_else(|| Error::Frame {
                 path: path.clone(),
                 frame,
                 problem: FrameProblem::Buffer("pixel format changed".into()),
             })?;
-            let image = channel_of(&planes, channel, &path, frame)?;
+            let (image, colors) = channel_of(&planes, (channel, colors.as_ref()), &path, frame)?;
             Ok(Frame {
                 frame,
                 time_s,
                 image,
+                colors,
             })
         }))
     }
@@ -503,8 +513,14 @@ fn planes_of(frame: &AvFrame) -> Option<Planes<'_>> {
     })
 }
 
-/// The requested channel of consistent planes (else a named frame error).
-fn channel_of(p: &Planes, channel: Channel, path: &Path, frame: u64) -> Result<image::GrayImage> {
+/// The requested channel (or colour images) of consistent planes (else a
+/// named frame error).
+fn channel_of(
+    p: &Planes,
+    (channel, colors): (Channel, Option<&crate::rig::TargetColors>),
+    path: &Path,
+    frame: u64,
+) -> Result<super::FrameImages> {
     if !p.is_consistent() {
         return Err(Error::Frame {
             path: path.to_path_buf(),
@@ -512,7 +528,7 @@ fn channel_of(p: &Planes, channel: Channel, path: &Path, frame: u64) -> Result<i
             problem: FrameProblem::Buffer("short frame buffer".into()),
         });
     }
-    Ok(super::planes::to_channel(p, channel))
+    Ok(super::planes::frame_images(p, channel, colors))
 }
 
 impl FrameSource for VideoSource {

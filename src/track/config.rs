@@ -73,6 +73,11 @@ pub struct TrackerConfig {
     /// `[targets] order`: identity i = target `order[i]` in first-frame
     /// reading order.
     pub order: Option<Vec<usize>>,
+    /// Per-target colours (`[targets] order` of colours): how many; then
+    /// identity i is the detection of colour i in every frame
+    /// ([`crate::detect::Detection::color`]), with or without motion
+    /// prediction.
+    pub color_identities: Option<usize>,
     /// When the first frame with enough detections has more than `count`,
     /// the targets are chosen after this many frames: those followed through
     /// most of them (clutter comes and goes), then the roundest.
@@ -141,6 +146,7 @@ impl Default for TrackerConfig {
             link_tolerance_fraction: 0.05,
             link_tolerance_px: 5.0,
             order: None,
+            color_identities: None,
             warmup_frames: 10,
             warmup_follow_fraction: 0.45,
             warmup_min_spacing_px: 2.0,
@@ -170,6 +176,10 @@ impl TrackerConfig {
                 .map(|a| a.links.iter().map(|l| l.length_m).collect()),
             scale_px_per_m: rig.camera.as_ref().and_then(|c| c.nominal_scale_px_per_m()),
             order: rig.targets.as_ref().and_then(|t| t.order.clone()),
+            color_identities: match rig.targets.as_ref().and_then(|t| t.colors.as_ref()) {
+                Some(crate::rig::TargetColors::PerTarget(h)) => Some(h.len()),
+                _ => None,
+            },
             plane: rig
                 .camera
                 .as_ref()

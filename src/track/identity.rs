@@ -11,6 +11,10 @@
 //!   scale, or up to a fitted scale when there is none).
 //! - `[targets] order` overrides both: identity i is the target numbered
 //!   `order[i]` in first-frame reading order.
+//! - **Colours** (`[targets] order` of colours) override everything:
+//!   identity i is the detection of colour i in every frame
+//!   ([`by_color`]); no prediction, chain or link check is needed, so
+//!   sparse or fast footage keeps its identities.
 //!
 //! With an arm, the link lengths also check the detections:
 //!
@@ -83,6 +87,31 @@ pub fn reading_order(points: &[[f64; 2]], row_tolerance_px: f64) -> Vec<usize> {
     row.sort_by(|&a, &b| points[a][0].total_cmp(&points[b][0]));
     out.append(&mut row);
     out
+}
+
+/// Per-target colours fix the identities: identity i takes the detection of
+/// colour i, the one nearest `predicted_px[i]` when there are several (the
+/// highest contrast without a prediction); an identity whose colour is not
+/// seen stays unmatched.
+pub fn by_color(
+    n: usize,
+    detections: &[Detection],
+    predicted_px: Option<&[[f64; 2]]>,
+) -> Vec<Option<usize>> {
+    (0..n)
+        .map(|i| {
+            let cost = |d: &Detection| match predicted_px.and_then(|p| p.get(i)) {
+                Some(p) => (d.x_px - p[0]).hypot(d.y_px - p[1]),
+                None => -d.contrast,
+            };
+            detections
+                .iter()
+                .enumerate()
+                .filter(|(_, d)| d.color == Some(i))
+                .min_by(|a, b| cost(a.1).total_cmp(&cost(b.1)))
+                .map(|(j, _)| j)
+        })
+        .collect()
 }
 
 /// Apply a `[targets] order` to points numbered in reading order: returns the

@@ -27,7 +27,7 @@
 //! use modecap::detect::{Detection, FrameDetections};
 //! use modecap::track::{Tracker, TrackerConfig, PointFlag};
 //! let det = |x: f64, y: f64| Detection { x_px: x, y_px: y, area_px: 300.0,
-//!     diameter_px: 20.0, circularity: 1.0, contrast: 100.0 };
+//!     diameter_px: 20.0, circularity: 1.0, contrast: 100.0, color: None };
 //! let mut t = Tracker::new(TrackerConfig { count: Some(2), ..TrackerConfig::default() });
 //! for k in 0..5u64 {
 //!     let dx = k as f64;
@@ -362,6 +362,18 @@ impl Tracker {
         self.frames.push(det.frame);
         self.times_s.push(det.time_s);
         if self.slots.is_empty() {
+            if let Some(n) = self.cfg.color_identities {
+                // the tracks start at the first frame that shows every colour
+                let first = identity::by_color(n, &det.targets, None);
+                if first.iter().any(Option::is_none) {
+                    self.history.push(Vec::new());
+                    return Ok(Vec::new());
+                }
+                let chosen = first.iter().flatten().map(|&j| det.targets[j].clone());
+                let row = self.initialise(det, chosen.collect());
+                self.history.push(row);
+                return self.last_row();
+            }
             let want = self.cfg.count.unwrap_or(det.targets.len());
             if self.pending.is_empty() {
                 if want == 0 || det.targets.len() < want {
@@ -420,7 +432,11 @@ impl Tracker {
         // slots in first-frame reading order
         let refs: Vec<&Detection> = chosen.iter().collect();
         let tol = row_tolerance(&refs);
-        let order = identity::reading_order(&pts, tol);
+        let order = match self.cfg.color_identities {
+            // chosen in colour order: the slots are the identities
+            Some(_) => (0..pts.len()).collect(),
+            None => identity::reading_order(&pts, tol),
+        };
         self.slots = order
             .iter()
             .map(|&i| {
@@ -440,7 +456,7 @@ impl Tracker {
         self.spacing_px = median_nn_distance(&pts);
         let slot_pts: Vec<[f64; 2]> = order.iter().map(|&i| pts[i]).collect();
         self.links = identity::first_frame_links(&slot_pts, &self.cfg);
-        self.chain = if self.cfg.chain_identities {
+        self.chain = if self.cfg.chain_identities && self.cfg.color_identities.is_none() {
             ChainIdentity::new(&slot_pts, self.spacing_px, &self.cfg)
         } else {
             None
@@ -484,10 +500,13 @@ impl Tracker {
         let gmax = gates.iter().cloned().fold(0.0, f64::max);
         let cost = CostMatrix::squared_distances(&preds, &det.targets, gmax);
         let gates_sq: Vec<f64> = gates.iter().map(|g| g * g).collect();
-        let mut a = assign::gated_assignment(&cost.cost, n, cost.cols, &gates_sq)?;
-        identity::enforce_links(&mut a, &cost, &det.targets, &self.links, &self.cfg);
-        let mut chosen: Vec<Option<usize>> =
-            a.iter().map(|c| c.map(|jj| cost.candidates[jj])).collect();
+        let mut chosen: Vec<Option<usize>> = if self.cfg.color_identities.is_some() {
+            identity::by_color(n, &det.targets, Some(&cv))
+        } else {
+            let mut a = assign::gated_assignment(&cost.cost, n, cost.cols, &gates_sq)?;
+            identity::enforce_links(&mut a, &cost, &det.targets, &self.links, &self.cfg);
+            a.iter().map(|c| c.map(|jj| cost.candidates[jj])).collect()
+        };
         if let Some(chain) = self.chain.as_mut() {
             let px: Vec<[f64; 2]> = det.targets.iter().map(|d| [d.x_px, d.y_px]).collect();
             let (chain_pts, _) = self.cfg.chain_points(&px);
@@ -542,6 +561,9 @@ impl Tracker {
     pub fn identities(&self) -> Result<Vec<usize>> {
         let n = self.slots.len();
         let reading: Vec<usize> = (0..n).collect();
+        if self.cfg.color_identities.is_some() {
+            return Ok(reading);
+        }
         if let Some(order) = &self.cfg.order {
             return Ok(identity::apply_order(&reading, order)?);
         }
@@ -579,7 +601,10 @@ impl Tracker {
         } else {
             Vec::new()
         };
-        if n > 0 && self.chain.as_ref().is_none_or(|c| c.identities().is_none()) {
+        if n > 0
+            && self.cfg.color_identities.is_none()
+            && self.chain.as_ref().is_none_or(|c| c.identities().is_none())
+        {
             // tracked smoothly: check the chain order against the rivals
             // the mean positions allow
             let mean: Vec<[f64; 2]> = self.slots.iter().map(|s| s.mean).collect();

@@ -57,6 +57,7 @@ pub fn det(p: [f64; 2]) -> Detection {
         diameter_px: 24.0,
         circularity: 0.98,
         contrast: 120.0,
+        color: None,
     }
 }
 
