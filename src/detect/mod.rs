@@ -213,9 +213,21 @@ impl DetectorConfig {
                 });
             }
         }
+        // a colour image's background is known (neutral pixels sit at
+        // HUE_IMAGE_OFFSET): the automatic level is a chroma above it, not
+        // half the span to white, which a target of moderate chroma never
+        // reaches
+        let threshold = match (&t.colors, t.threshold) {
+            (Some(_), Threshold::Auto) => Threshold::Level(
+                (crate::source::planes::HUE_IMAGE_OFFSET
+                    + crate::source::planes::HUE_THRESHOLD_CHROMA)
+                    .round() as u8,
+            ),
+            (_, th) => th,
+        };
         Ok(DetectorConfig {
             polarity: t.polarity,
-            threshold: t.threshold,
+            threshold,
             roi_px: t.roi_px,
             filter: filter::FilterConfig {
                 expected_diameter_px: expected,

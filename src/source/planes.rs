@@ -315,6 +315,10 @@ pub fn to_channel(planes: &Planes, channel: Channel) -> GrayImage {
 /// The level of a neutral (grey, white or black) pixel in a colour image.
 pub const HUE_IMAGE_OFFSET: f64 = 32.0;
 
+/// The detector's automatic threshold on a colour image: this chroma
+/// (grey levels towards the hue) above [`HUE_IMAGE_OFFSET`].
+pub const HUE_THRESHOLD_CHROMA: f64 = 40.0;
+
 /// Weights of R', G', B' in the hue image's two parts: `along` (the chroma
 /// towards the hue) and `across` (the chroma perpendicular to it); each
 /// set sums to zero, so a neutral pixel gives 0 in both.
@@ -327,12 +331,18 @@ fn hue_weights(h: Hue) -> ([f64; 3], [f64; 3]) {
     )
 }
 
-/// One colour-image value from its two chroma parts: along - |across| /
-/// tan(tolerance), offset and clamped to 0-255, so that a hue beyond the
-/// tolerance falls below the neutral level.
+/// Chroma across the hue (grey levels) not yet penalised: the sensor
+/// noise's, so that a pixel of the target's own hue is not made noisier by
+/// the penalty (a rectified noise) while another hue, of any real chroma,
+/// still is.
+pub const HUE_ACROSS_DEAD_ZONE: f64 = 10.0;
+
+/// One colour-image value from its two chroma parts: along - (|across| -
+/// [`HUE_ACROSS_DEAD_ZONE`]) / tan(tolerance), offset and clamped to
+/// 0-255, so that a hue beyond the tolerance falls below the neutral level.
 #[inline]
 fn hue_value(along: f64, across: f64, k: f64) -> u8 {
-    (HUE_IMAGE_OFFSET + along - k * across.abs())
+    (HUE_IMAGE_OFFSET + along - k * (across.abs() - HUE_ACROSS_DEAD_ZONE).max(0.0))
         .round()
         .clamp(0.0, 255.0) as u8
 }
@@ -581,6 +591,110 @@ mod tests {
                 ch,
             );
             assert_eq!(a, b, "{ch:?}");
+        }
+    }
+
+    #[test]
+    fn colour_images_from_rgb_and_from_ycbcr_agree_and_select_the_hue() {
+        use crate::rig::Hue;
+        let px: [[u8; 3]; 6] = [
+            [215, 40, 35],
+            [40, 190, 60],
+            [40, 70, 220],
+            [128, 128, 128],
+            [250, 250, 250],
+            [230, 140, 30],
+        ];
+        let rgb: Vec<u8> = px.iter().flatten().copied().collect();
+        let packed = Planes::Packed {
+            plane: plane(&rgb, 6, 1),
+            bytes_per_pixel: 3,
+            rgb: [0, 1, 2],
+        };
+        // full-range BT.601 Y'CbCr of the same pixels, 4:4:4
+        let (kr, kb) = Matrix::Bt601.weights();
+        let ycc = |p: &[u8; 3]| {
+            let [r, g, b] = p.map(f64::from);
+            let y = kr * r + (1.0 - kr - kb) * g + kb * b;
+            let q = |v: f64| v.round().clamp(0.0, 255.0) as u8;
+            [
+                q(y),
+                q(128.0 + (b - y) / (2.0 * (1.0 - kb))),
+                q(128.0 + (r - y) / (2.0 * (1.0 - kr))),
+            ]
+        };
+        let c: Vec<[u8; 3]> = px.iter().map(ycc).collect();
+        let (yd, bd, rd): (Vec<u8>, Vec<u8>, Vec<u8>) = (
+            c.iter().map(|v| v[0]).collect(),
+            c.iter().map(|v| v[1]).collect(),
+            c.iter().map(|v| v[2]).collect(),
+        );
+        let yuv = Planes::Yuv {
+            y: plane(&yd, 6, 1),
+            cb: plane(&bd, 6, 1),
+            cr: plane(&rd, 6, 1),
+            chroma_shift: (0, 0),
+            limited: false,
+            matrix: Matrix::Bt601,
+        };
+        for hue_deg in [0.0, 120.0, 240.0, 30.0] {
+            let h = Hue {
+                hue_deg,
+                tolerance_deg: 30.0,
+            };
+            let a = to_hue(&packed, h).into_raw();
+            let b = to_hue(&yuv, h).into_raw();
+            for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+                // the chroma planes' rounding: at most a few levels
+                assert!(x.abs_diff(*y) <= 4, "hue {hue_deg} pixel {i}: {x} vs {y}");
+            }
+            // grey and white sit at the neutral level
+            for i in [3, 4] {
+                assert!(
+                    a[i].abs_diff(HUE_IMAGE_OFFSET as u8) <= 1,
+                    "{hue_deg}: {a:?}"
+                );
+            }
+        }
+        let red = to_hue(
+            &packed,
+            Hue {
+                hue_deg: 0.0,
+                tolerance_deg: 30.0,
+            },
+        )
+        .into_raw();
+        // the red disk far above the threshold, green and blue below neutral
+        assert!(
+            red[0] as f64 > HUE_IMAGE_OFFSET + 3.0 * HUE_THRESHOLD_CHROMA,
+            "{red:?}"
+        );
+        assert!(
+            red[1] < HUE_IMAGE_OFFSET as u8 && red[2] < HUE_IMAGE_OFFSET as u8,
+            "{red:?}"
+        );
+        // orange (30 deg) is red's neighbour, not red
+        assert!(
+            (red[5] as f64) < HUE_IMAGE_OFFSET + HUE_THRESHOLD_CHROMA,
+            "{red:?}"
+        );
+        // per-target colours: one image each, the frame image their brightest
+        let hues = vec![
+            Hue {
+                hue_deg: 0.0,
+                tolerance_deg: 30.0,
+            },
+            Hue {
+                hue_deg: 120.0,
+                tolerance_deg: 30.0,
+            },
+        ];
+        let (img, each) =
+            frame_images(&packed, Channel::Gray, Some(&TargetColors::PerTarget(hues)));
+        assert_eq!(each.len(), 2);
+        assert_eq!(each[0].as_raw(), &red);
+        for (i, m) in img.as_raw().iter().enumerate() {
+            assert_eq!(*m, each[0].as_raw()[i].max(each[1].as_raw()[i]));
         }
     }
 }

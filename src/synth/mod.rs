@@ -40,6 +40,7 @@
 //! # Ok::<(), modecap::Error>(())
 //! ```
 
+pub mod colour;
 pub mod noise;
 pub mod render;
 pub mod scenario;
