@@ -11,7 +11,8 @@ use common::modecap;
 /// README, "Real recordings": `modecap track ../shared/real/building-frame
 /// --rig calibration/building-frame.toml --out out/bf` follows all 28 dots
 /// through every frame at 22.67 frames/s; then `modecap modal
-/// out/bf/tracks.csv --columns x_px --modes 3` fits the 28 channels jointly:
+/// out/bf/tracks.csv --columns x_px --modes 3 --method free-decay` fits the
+/// 28 channels jointly as a free decay (auto sends it to output-only):
 /// the frame sways at 0.302 Hz with a damping ratio of -0.009
 /// (BENCHMARKS.md: 0.30195 Hz, -0.0092). Each figure is asserted to half a
 /// unit of its last quoted digit: the measured value rounds to the quoted one.
@@ -58,7 +59,15 @@ fn real_building_frame_sways_at_0_302_hz_with_damping_ratio_minus_0_009() {
     let o = modecap()
         .arg("modal")
         .arg(out.join("tracks.csv"))
-        .args(["--columns", "x_px", "--modes", "3", "--json"])
+        .args([
+            "--columns",
+            "x_px",
+            "--modes",
+            "3",
+            "--method",
+            "free-decay",
+            "--json",
+        ])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));

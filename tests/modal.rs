@@ -10,7 +10,8 @@ mod common;
 use modecap::modal::pencil::Pole;
 use modecap::modal::records::{read_record, Channel, ReadOptions, Record};
 use modecap::modal::shapes::mac;
-use modecap::modal::{identify, ModalError, ModalOptions};
+use modecap::modal::stabilization::Stability;
+use modecap::modal::{identify, Estimator, ModalError, ModalOptions};
 use modecap::warning::Warning;
 use modecap::Error;
 use rand::{Rng, SeedableRng};
@@ -889,4 +890,163 @@ fn stabilization_diagram_in_the_json_and_as_svg() {
             .count();
         assert!(stable >= 8, "{f} Hz: {stable} stable poles");
     }
+}
+
+// ---- issue 13 point 5: output-only ---------------------------------------
+
+/// The thesis arm stiffened 25x (modes near 4.5 and 8 Hz) with joint
+/// damping ratios 0.006 at posture (0, 1.2 rad), driven at joint 1 by a
+/// random torque (B-spline of white knots at 50 Hz, flat past both modes)
+/// for `duration_s` at 30 frames/s, nonlinearly simulated, with white
+/// angle noise 1e-4 rad; and the linear model's (frequency, damping ratio)
+/// of each mode.
+fn random_twin(duration_s: f64, seed: u64) -> (Record, Vec<(f64, f64)>) {
+    use modecap::model::modes::modal_model;
+    use modecap::model::simulate::{simulate, RandomTorque, Simulation};
+    use modecap::model::Arm;
+    let mut link = Arm::thesis_link();
+    link.stiffness_nm_per_rad *= 25.0;
+    link.damping_ratio = 0.006;
+    let arm = Arm::uniform(2, link);
+    let posture = vec![0.0, 1.2];
+    let mut sim = Simulation::free(posture.clone(), vec![0.0, 0.0], duration_s, 30.0);
+    sim.random_torque = Some(RandomTorque {
+        joint: 0,
+        rms_nm: 0.01,
+        knot_rate_hz: 50.0,
+        seed,
+    });
+    sim.rtol = 1e-8;
+    sim.atol = 1e-11;
+    let resp = simulate(&arm, &sim).unwrap();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x5eed);
+    let nd = Normal::new(0.0, 1e-4).unwrap();
+    let channels = (0..2)
+        .map(|j| Channel {
+            name: format!("q{}_rad", j + 1),
+            values: resp
+                .q_rad
+                .iter()
+                .map(|q| q[j] + nd.sample(&mut rng))
+                .collect(),
+        })
+        .collect();
+    let truth = modal_model(&arm, &posture)
+        .unwrap()
+        .modes
+        .iter()
+        .map(|m| (m.natural_frequency_hz, m.damping_ratio))
+        .collect();
+    (
+        Record::new("random.csv", resp.time_s.clone(), channels),
+        truth,
+    )
+}
+
+#[test]
+fn random_torque_twin_output_only_frequencies_and_damping() {
+    // 1800 s: 5600 cycles of the first mode, whose statistical std is then
+    // about 5.6e-4 (frequency, relative) and 7 % (damping); the targets
+    // 1e-3 and 15 % sit near 2 sigma of it (scripts/output-only-accuracy
+    // gives the spread over seeds, BENCHMARKS.md)
+    let (rec, truth) = random_twin(1800.0, 1);
+    let opts = ModalOptions {
+        estimator: Estimator::OutputOnly,
+        ..ModalOptions::default()
+    };
+    let r = identify(&rec, &opts).unwrap();
+    assert_eq!(r.estimator, Estimator::OutputOnly);
+    assert_eq!(r.estimator_reason, "asked for");
+    assert!(r.method.starts_with("output-only"), "{}", r.method);
+    assert_eq!(r.modes.len(), 2, "{:?}", r.modes);
+    for (m, (f, xi)) in r.modes.iter().zip(&truth) {
+        let (ef, ex) = (m.frequency_hz / f - 1.0, m.damping_ratio / xi - 1.0);
+        assert!(ef.abs() <= 1e-3, "{} Hz vs {f}: {ef:e}", m.frequency_hz);
+        assert!(ex.abs() <= 0.15, "xi {} vs {xi}: {ex}", m.damping_ratio);
+        // the frequency's jackknife sigma holds: the error within 3 sigma
+        // (the damping ratio's does not on mode 2 of this seed: -10 %, 3.5
+        // sigma; see BENCHMARKS.md, output-only)
+        let zf = (m.frequency_hz - f) / m.frequency_std_hz;
+        assert!(zf.abs() <= 3.0, "{f} Hz: z {zf}, {m:?}");
+    }
+    // both modes on both joints: the shapes are not degenerate
+    assert!(r.modes.iter().all(|m| m.shape.len() == 2));
+    // the posture: the channels' means, near zero (the spring's rest)
+    for o in &r.offsets {
+        assert!(o.value.abs() < 5.0 * o.std + 1e-4, "{o:?}");
+    }
+    // the stabilization diagram holds the SSI poles: both modes stand as
+    // stable columns
+    for (f, _) in &truth {
+        let stable = r
+            .stabilization
+            .poles
+            .iter()
+            .filter(|p| p.stability == Stability::Stable && (p.frequency_hz / f - 1.0).abs() < 0.01)
+            .count();
+        assert!(stable >= 5, "{f} Hz: {stable} stable poles");
+    }
+}
+
+#[test]
+fn auto_picks_output_only_for_a_random_record_and_free_decay_for_a_decay() {
+    let (rec, _) = random_twin(120.0, 2);
+    let r = identify(&rec, &ModalOptions::default()).unwrap();
+    assert_eq!(r.estimator, Estimator::OutputOnly, "{}", r.estimator_reason);
+    assert!(
+        r.estimator_reason.starts_with("auto: not a free decay"),
+        "{}",
+        r.estimator_reason
+    );
+    let rec = synth(&thesis_truth(), 20.0, 30.0, 1e-4, 0.0, 4);
+    let r = identify(&rec, &ModalOptions::default()).unwrap();
+    assert_eq!(r.estimator, Estimator::FreeDecay, "{}", r.estimator_reason);
+    assert!(r.estimator_reason.starts_with("auto: a free decay"));
+    // asked for: free decay on the random record is what it was before
+    let (rec, _) = random_twin(120.0, 2);
+    let opts = ModalOptions {
+        estimator: Estimator::FreeDecay,
+        ..ModalOptions::default()
+    };
+    let r = identify(&rec, &opts).unwrap();
+    assert_eq!(r.estimator, Estimator::FreeDecay);
+    assert_eq!(r.estimator_reason, "asked for");
+}
+
+#[test]
+fn cli_method_flag_overrides_and_says_which() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("q.csv");
+    let rec = synth(&thesis_truth(), 20.0, 30.0, 1e-4, 0.0, 4);
+    write_csv(&p, &rec, ",", &["time_s", "q1_rad", "q2_rad"], "");
+    let out = modecap(&["modal", p.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("estimator: free-decay (auto: "), "{text}");
+    // a free decay forced through the output-only estimator: too few
+    // periods of its lowest line for the covariances, a clear error
+    let out = modecap(&["modal", p.to_str().unwrap(), "--method", "output-only"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("q.csv") && err.contains("output-only"),
+        "{err}"
+    );
+    let out = modecap(&[
+        "modal",
+        p.to_str().unwrap(),
+        "--method",
+        "free-decay",
+        "--json",
+    ]);
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["estimator"], "free-decay");
+    assert_eq!(v["estimator_reason"], "asked for");
+    let out = modecap(&["modal", p.to_str().unwrap(), "--method", "bogus"]);
+    assert!(!out.status.success());
 }

@@ -1,10 +1,10 @@
 //! `modecap modal FILE.csv ...`: frequencies, damping ratios, shapes.
 
-use clap::Args;
+use clap::{Args, ValueEnum};
 use modecap::modal::records::Record;
 use modecap::modal::records::{read_record, ReadOptions};
 use modecap::modal::spectrum::SpectrumAnalyzer;
-use modecap::modal::{identify, resample, ModalOptions, ModalResult};
+use modecap::modal::{identify, resample, Estimator, ModalOptions, ModalResult};
 use modecap::output::atomic::write_atomic;
 use modecap::report::plots::{LinePlot, Marker, Series};
 use std::path::PathBuf;
@@ -29,6 +29,14 @@ pub struct ModalArgs {
     /// Analyse up to this time, s (default: the end).
     #[arg(long, allow_hyphen_values = true)]
     pub to_s: Option<f64>,
+    /// How the modes are estimated: `free-decay` (damped sinusoids fitted
+    /// from the detected free-decay start), `output-only` (covariance-driven
+    /// stochastic subspace identification of the whole window: a motion
+    /// driven by hand or by motors, a random excitation), or `auto` (free
+    /// decay unless its fit says the record is not one). The choice and its
+    /// reason are printed (`estimator`, `estimator_reason` in the JSON).
+    #[arg(long, value_enum, default_value_t = Method::Auto)]
+    pub method: Method,
     /// Print one JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -40,6 +48,24 @@ pub struct ModalArgs {
     /// model orders, marked stable by frequency, damping and shape) as SVG.
     #[arg(long)]
     pub stabilization: Option<PathBuf>,
+}
+
+/// `--method`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Method {
+    Auto,
+    FreeDecay,
+    OutputOnly,
+}
+
+impl From<Method> for Estimator {
+    fn from(m: Method) -> Self {
+        match m {
+            Method::Auto => Estimator::Auto,
+            Method::FreeDecay => Estimator::FreeDecay,
+            Method::OutputOnly => Estimator::OutputOnly,
+        }
+    }
 }
 
 /// The SVG spectrum of the analysed segment, modes and their products marked.
@@ -125,6 +151,7 @@ pub fn run(a: ModalArgs) -> anyhow::Result<i32> {
         modes: a.modes,
         from_s: a.from_s,
         to_s: a.to_s,
+        estimator: a.method.into(),
         ..ModalOptions::default()
     };
     let r = identify(&rec, &opts)?;
@@ -149,6 +176,7 @@ pub fn run(a: ModalArgs) -> anyhow::Result<i32> {
         r.missing_samples,
         r.channels.len()
     );
+    println!("estimator: {} ({})", r.estimator.name(), r.estimator_reason);
     println!("method: {}", r.method);
     println!();
     println!(

@@ -480,7 +480,11 @@ fn drop_gap_artifacts(
 
 /// A channel whose residual std is over twice its noise std: the model does
 /// not explain it.
-fn residual_warnings(names: &[String], residual_std: &[f64], noise: &[f64]) -> Vec<Warning> {
+pub(crate) fn residual_warnings(
+    names: &[String],
+    residual_std: &[f64],
+    noise: &[f64],
+) -> Vec<Warning> {
     names
         .iter()
         .enumerate()

@@ -112,6 +112,23 @@ pub enum ModalError {
     /// Fewer finite samples than the fit has parameters (plus ten).
     #[error("{samples} samples for {params} parameters: too short to analyse")]
     TooFewSamplesForParameters { samples: usize, params: usize },
+    /// Too few samples for the output-only estimator's covariances.
+    #[error(
+        "segment {from_s:.3} .. {to_s:.3} s: {samples} samples after decimation, the output-only \
+         estimator needs {needed} (a record of many periods of its lowest line)"
+    )]
+    TooShortForOutputOnly {
+        from_s: f64,
+        to_s: f64,
+        samples: usize,
+        needed: usize,
+    },
+    /// No column of stable poles in the output-only stabilization diagram.
+    #[error(
+        "segment {from_s:.3} .. {to_s:.3} s: no mode stable over the output-only estimator's \
+         model orders (is the motion a free decay? try --method free-decay)"
+    )]
+    NoStableMode { from_s: f64, to_s: f64 },
     /// The fit or its uncertainty failed numerically on the segment.
     #[error("segment {from_s:.3} .. {to_s:.3} s: {source}")]
     Fit {

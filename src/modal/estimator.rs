@@ -18,13 +18,22 @@ use super::segment::Segment;
 use super::select;
 
 /// How the modes are estimated from the segment.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum Estimator {
+    /// Free decay unless the record says otherwise ([`super::identify`]:
+    /// the free-decay fit first; output-only when it fails or a mode does
+    /// not decay). A result never holds `Auto`.
+    #[default]
+    Auto,
     /// Free decay: matrix-pencil start poles ([`poles::start_poles`])
     /// refined by joint nonlinear least squares of the modes and their
     /// products on the real sample times ([`fit::fit_model`]).
-    #[default]
     FreeDecay,
+    /// Output-only: covariance-driven stochastic subspace identification
+    /// ([`super::ssi`], [`super::output_only`]), for records that are not
+    /// free decays (random or hand excitation).
+    OutputOnly,
 }
 
 /// What an estimator found on a segment.
@@ -51,38 +60,41 @@ impl Estimate {
 }
 
 impl Estimator {
-    /// Estimate the modes of `seg` at the lines `targets`.
+    /// The free-decay estimate of the modes of `seg` at the lines `targets`.
     pub fn estimate(&self, seg: &Segment, targets: &Targets) -> Result<Estimate, ModalError> {
+        free_decay(seg, targets)
+    }
+
+    /// The name used by `--method` and in the JSON.
+    pub fn name(&self) -> &'static str {
         match self {
-            Estimator::FreeDecay => free_decay(seg, targets),
+            Estimator::Auto => "auto",
+            Estimator::FreeDecay => "free-decay",
+            Estimator::OutputOnly => "output-only",
         }
     }
 
-    /// One line for the result's `method`.
+    /// One line for the free-decay result's `method`.
     pub fn describe(&self, est: &Estimate, channels: usize) -> String {
-        match self {
-            Estimator::FreeDecay => {
-                let drifting = est.fit.layout.drift_count();
+        let drifting = est.fit.layout.drift_count();
+        format!(
+            "free decay: matrix pencil start + joint nonlinear least squares ({} damped sinusoids{}{}, shared poles, per-channel amplitude/phase/offset, {} channels)",
+            est.modes(),
+            if est.products().is_empty() {
+                String::new()
+            } else {
                 format!(
-                    "free decay: matrix pencil start + joint nonlinear least squares ({} damped sinusoids{}{}, shared poles, per-channel amplitude/phase/offset, {} channels)",
-                    est.modes(),
-                    if est.products().is_empty() {
-                        String::new()
-                    } else {
-                        format!(
-                            " + {} product line(s) with poles tied to the modes'",
-                            est.products().len()
-                        )
-                    },
-                    if drifting > 0 {
-                        format!(", frequency drift with amplitude fitted for {drifting} mode(s)")
-                    } else {
-                        String::new()
-                    },
-                    channels
+                    " + {} product line(s) with poles tied to the modes'",
+                    est.products().len()
                 )
-            }
-        }
+            },
+            if drifting > 0 {
+                format!(", frequency drift with amplitude fitted for {drifting} mode(s)")
+            } else {
+                String::new()
+            },
+            channels
+        )
     }
 }
 

@@ -81,6 +81,7 @@ pub mod estimator;
 pub mod fit;
 pub mod lines;
 pub mod logdec;
+pub mod output_only;
 pub mod pencil;
 pub mod planner;
 pub mod poles;
@@ -91,6 +92,7 @@ pub mod segment;
 pub mod select;
 pub mod shapes;
 pub mod spectrum;
+pub mod ssi;
 pub mod stabilization;
 pub mod uncertainty;
 
@@ -115,7 +117,8 @@ pub struct ModalOptions {
     /// Analyse up to this time (s); None: the end of the record.
     pub to_s: Option<f64>,
     pub max_modes: usize,
-    /// How the poles and amplitudes are estimated (stages 3 and 4).
+    /// How the modes are estimated: free decay (stages 3 and 4), output-only
+    /// ([`output_only`]), or chosen from the record ([`Estimator::Auto`]).
     pub estimator: Estimator,
 }
 
@@ -249,7 +252,12 @@ pub struct Offset {
 pub struct ModalResult {
     /// Sorted by frequency.
     pub modes: Vec<ModeEstimate>,
+    /// The estimator used, in words.
     pub method: String,
+    /// The estimator used: "free-decay" or "output-only" (never "auto").
+    pub estimator: Estimator,
+    /// Why: "asked for", or what the automatic choice saw in the record.
+    pub estimator_reason: String,
     pub segment_s: [f64; 2],
     /// Lines at combinations of the modes, fitted with poles tied to theirs.
     pub products: Vec<ProductLine>,
@@ -381,14 +389,83 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-/// Identify the modes of `record` (all its channels jointly).
+/// Identify the modes of `record` (all its channels jointly), with the
+/// estimator `opts.estimator` says; [`Estimator::Auto`] takes the free-decay
+/// result unless it fails or has a mode that does not decay (damping ratio
+/// <= 0): the sign of a forced or randomly excited record (a stationary
+/// response has no decaying envelope), which then goes to the output-only
+/// estimator (if that fails too, the free-decay result stands, saying so).
+/// A residual above the noise alone is no such sign: free decays with
+/// amplitude-dependent damping (the pendulum exports) show it too.
+/// `estimator` and `estimator_reason` say which was used and why.
 pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
-    identify_stages(record, opts).map_err(|e| e.at(&record.source))
+    choose_estimator(record, opts).map_err(|e| e.at(&record.source))
 }
 
-/// The five stages (see the module documentation).
-fn identify_stages(record: &Record, opts: &ModalOptions) -> Result<ModalResult, ModalError> {
+/// [`identify`]'s choice of estimator.
+fn choose_estimator(record: &Record, opts: &ModalOptions) -> Result<ModalResult, ModalError> {
     record.validate()?;
+    let asked = |mut r: ModalResult| {
+        r.estimator_reason = "asked for".into();
+        r
+    };
+    match opts.estimator {
+        Estimator::FreeDecay => identify_stages(record, opts).map(asked),
+        Estimator::OutputOnly => {
+            output_only::identify(record, opts, &mut FftPlans::new()).map(asked)
+        }
+        Estimator::Auto => {
+            let fd = identify_stages(record, opts);
+            let why = match &fd {
+                Ok(r) => not_a_free_decay(r),
+                Err(e) => Some(format!("the free-decay fit failed ({e})")),
+            };
+            let Some(why) = why else {
+                return fd.map(|mut r| {
+                    r.estimator_reason =
+                        "auto: a free decay (every mode of the free-decay fit decays)".into();
+                    r
+                });
+            };
+            match (
+                output_only::identify(record, opts, &mut FftPlans::new()),
+                fd,
+            ) {
+                (Ok(mut r), _) => {
+                    r.estimator_reason = format!("auto: not a free decay: {why}");
+                    Ok(r)
+                }
+                (Err(e), Ok(mut r)) => {
+                    r.estimator_reason = format!(
+                        "auto: {why}, but the output-only estimator failed too ({e}): the free-decay result"
+                    );
+                    Ok(r)
+                }
+                (Err(_), Err(e)) => Err(e),
+            }
+        }
+    }
+}
+
+/// Why a free-decay result says the record is no free decay, if it does.
+fn not_a_free_decay(r: &ModalResult) -> Option<String> {
+    if let Some((k, m)) = r
+        .modes
+        .iter()
+        .enumerate()
+        .find(|(_, m)| m.damping_ratio <= 0.0)
+    {
+        return Some(format!(
+            "mode {} grows (free-decay damping ratio {:.4})",
+            k + 1,
+            m.damping_ratio
+        ));
+    }
+    None
+}
+
+/// The five stages of the free-decay path (see the module documentation).
+fn identify_stages(record: &Record, opts: &ModalOptions) -> Result<ModalResult, ModalError> {
     let mut plans = FftPlans::new();
     let seg = segment::choose(record, opts.from_s, opts.to_s, &mut plans)?;
     let names = seg.names();
@@ -406,6 +483,8 @@ fn identify_stages(record: &Record, opts: &ModalOptions) -> Result<ModalResult, 
     Ok(ModalResult {
         modes: d.modes,
         method: opts.estimator.describe(&est, names.len()),
+        estimator: Estimator::FreeDecay,
+        estimator_reason: String::new(),
         segment_s: [seg.from_s, seg.to_s],
         products: d.products,
         channels: names,

@@ -149,7 +149,7 @@ pub fn diagram(grid_channels: &[Vec<f64>], dt_s: f64, f_top_hz: f64) -> Stabiliz
 }
 
 /// `p` (shape `s`) against the nearest pole of the order below.
-fn stability(p: &Pole, s: &[Complex64], prev: &[(Pole, Vec<Complex64>)]) -> Stability {
+pub fn stability(p: &Pole, s: &[Complex64], prev: &[(Pole, Vec<Complex64>)]) -> Stability {
     let f = p.natural_frequency_hz();
     let Some((q, qs)) = prev.iter().min_by(|a, b| {
         (a.0.natural_frequency_hz() - f)

@@ -23,6 +23,66 @@ pub struct Torque {
     pub duration_s: f64,
 }
 
+/// A random joint torque for the whole simulation (an arm driven by its
+/// motors or shaken by hand, for output-only identification): Gaussian
+/// white control points `1 / knot_rate_hz` apart joined by a uniform cubic
+/// B-spline, so the torque is twice continuously differentiable (the
+/// integrator steps through it at its usual accuracy) and band-limited: its
+/// spectrum is flat to about 0.2 `knot_rate_hz` and falls as sinc^8 above.
+/// `rms_nm` is its RMS over time; the same `seed` gives the same torque.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct RandomTorque {
+    /// Zero-based joint index.
+    pub joint: usize,
+    pub rms_nm: f64,
+    pub knot_rate_hz: f64,
+    pub seed: u64,
+}
+
+/// Mean over a knot interval of the squared cubic B-spline weights
+/// (the integral of B3^2): the control points' variance per unit torque
+/// variance.
+const BSPLINE_MEAN_SQUARE: f64 = 151.0 / 315.0;
+
+impl RandomTorque {
+    /// Control points for `0 <= t <= duration_s` (and the spline's support
+    /// past both ends).
+    fn knots(&self, duration_s: f64) -> Vec<f64> {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, StandardNormal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(self.seed);
+        let scale = self.rms_nm / BSPLINE_MEAN_SQUARE.sqrt();
+        let n = (duration_s * self.knot_rate_hz).ceil() as usize + 4;
+        (0..n)
+            .map(|_| {
+                let z: f64 = StandardNormal.sample(&mut rng);
+                scale * z
+            })
+            .collect()
+    }
+
+    /// The torque at `t` from the control points `knots`.
+    fn at(&self, knots: &[f64], t: f64) -> f64 {
+        let u = (t * self.knot_rate_hz).max(0.0);
+        let i = (u.floor() as usize).min(knots.len().saturating_sub(4));
+        let s = (u - i as f64).clamp(0.0, 1.0);
+        let c = |k: usize| knots.get(i + k).copied().unwrap_or(0.0);
+        let s2 = s * s;
+        let s3 = s2 * s;
+        ((1.0 - s).powi(3) * c(0)
+            + (3.0 * s3 - 6.0 * s2 + 4.0) * c(1)
+            + (-3.0 * s3 + 3.0 * s2 + 3.0 * s + 1.0) * c(2)
+            + s3 * c(3))
+            / 6.0
+    }
+
+    /// The torque sampled at `time_s` (for tests and plots).
+    pub fn sample(&self, duration_s: f64, time_s: &[f64]) -> Vec<f64> {
+        let k = self.knots(duration_s);
+        time_s.iter().map(|&t| self.at(&k, t)).collect()
+    }
+}
+
 /// What to simulate.
 #[derive(Debug, Clone)]
 pub struct Simulation {
@@ -33,6 +93,8 @@ pub struct Simulation {
     /// q'(0) (rad/s).
     pub initial_rad_s: Vec<f64>,
     pub torque: Option<Torque>,
+    /// A random torque over the whole simulation (added to `torque`).
+    pub random_torque: Option<RandomTorque>,
     pub duration_s: f64,
     /// Output samples at t = k / rate_hz, k = 0 .. floor(duration * rate).
     pub rate_hz: f64,
@@ -55,6 +117,7 @@ impl Simulation {
             initial_rad,
             initial_rad_s: vec![0.0; n],
             torque: None,
+            random_torque: None,
             duration_s,
             rate_hz,
             rtol: 1e-11,
@@ -92,6 +155,8 @@ struct Dynamics<'a> {
     k: DMatrix<f64>,
     c: DMatrix<f64>,
     torque: Option<Torque>,
+    /// The random torque and its control points.
+    random: Option<(RandomTorque, &'a [f64])>,
 }
 
 impl Dynamics<'_> {
@@ -112,6 +177,11 @@ impl Dynamics<'_> {
             if tq.joint < n {
                 rhs[tq.joint] +=
                     tq.amplitude_nm * (std::f64::consts::TAU * tq.frequency_hz * t).sin();
+            }
+        }
+        if let Some((rt, knots)) = self.random {
+            if rt.joint < n {
+                rhs[rt.joint] += rt.at(knots, t);
             }
         }
         m.cholesky().map(|ch| ch.solve(&rhs))
@@ -169,6 +239,7 @@ fn integrate(
             k: dynamics.k.clone(),
             c: dynamics.c.clone(),
             torque: if forced { dynamics.torque } else { None },
+            random: dynamics.random,
         },
         t0,
         t1,
@@ -242,6 +313,23 @@ fn validate(arm: &Arm, sim: &Simulation) -> Result<()> {
         {
             return Err(Error::invalid(
                 "torque values must be finite, duration >= 0",
+            ));
+        }
+    }
+    if let Some(t) = sim.random_torque {
+        if t.joint >= n {
+            return Err(Error::invalid(format!(
+                "random torque joint {}: the arm has joints 1 to {n}",
+                t.joint + 1
+            )));
+        }
+        if !(t.rms_nm.is_finite()
+            && t.rms_nm >= 0.0
+            && t.knot_rate_hz.is_finite()
+            && t.knot_rate_hz > 0.0)
+        {
+            return Err(Error::invalid(
+                "random torque: rms must be finite and >= 0, knot rate positive",
             ));
         }
     }
@@ -381,12 +469,17 @@ pub fn simulate(arm: &Arm, sim: &Simulation) -> Result<Response> {
     let n = arm.dof();
     validate(arm, sim)?;
     let m0 = mass_matrix(arm, &sim.posture_rad);
+    let knots = sim
+        .random_torque
+        .map(|r| r.knots(sim.duration_s))
+        .unwrap_or_default();
     let dynamics = Dynamics {
         arm,
         posture: &sim.posture_rad,
         k: stiffness_matrix(arm),
         c: damping_matrix(arm, &m0),
         torque: sim.torque,
+        random: sim.random_torque.map(|r| (r, knots.as_slice())),
     };
     let dt = 1.0 / sim.rate_hz;
     let n_samples = (sim.duration_s * sim.rate_hz + 1e-9).floor() as usize + 1;
@@ -410,4 +503,36 @@ pub fn energy(arm: &Arm, posture_rad: &[f64], q: &[f64], qd: &[f64]) -> f64 {
         .map(|(l, v)| 0.5 * l.stiffness_nm_per_rad * v * v)
         .sum();
     kinetic_energy(arm, &p, qd) + u
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn random_torque_is_deterministic_smooth_and_has_its_rms() {
+        let rt = RandomTorque {
+            joint: 0,
+            rms_nm: 0.3,
+            knot_rate_hz: 10.0,
+            seed: 7,
+        };
+        let t: Vec<f64> = (0..200_000).map(|k| k as f64 * 0.005).collect();
+        let a = rt.sample(1000.0, &t);
+        assert_eq!(a, rt.sample(1000.0, &t), "same seed, same torque");
+        let other = RandomTorque { seed: 8, ..rt }.sample(1000.0, &t);
+        assert_ne!(a, other);
+        let rms = (a.iter().map(|x| x * x).sum::<f64>() / a.len() as f64).sqrt();
+        // 10000 knots: the RMS within a few % of the asked one
+        assert!((rms / 0.3 - 1.0).abs() < 0.03, "rms {rms}");
+        // continuous across knots: over 5 ms (1/20 of a knot interval) the
+        // largest change is a slope's, far below the jumps (up to ~2.4 N m
+        // over 10000 white knots) a piecewise-constant torque would make
+        let max_step = a
+            .windows(2)
+            .map(|w| (w[1] - w[0]).abs())
+            .fold(0.0, f64::max);
+        assert!(max_step < 0.15, "largest step {max_step}");
+    }
 }

@@ -1,0 +1,141 @@
+//! Accuracy and sigma coverage of the output-only estimator (issue 13,
+//! point 5) on twins driven by random joint torque, several seeds.
+//!
+//! The twin: the thesis arm stiffened 25x (modes near 4.5 and 8 Hz) with
+//! joint damping ratios 0.006 at posture (0, 1.2 rad), driven at joint 1 by
+//! a random torque (cubic B-spline of white knots at 50 Hz, RMS 0.01 N m,
+//! flat past both modes), simulated nonlinearly at 30 frames/s, white
+//! angle noise 1e-4 rad; truth: the linear model's modes (the response is
+//! about 1e-3 rad RMS, where the amplitude dependence is below 1e-6).
+//! `--method auto` must choose output-only on every record.
+//!
+//! Prints per seed the relative errors and z = error / sigma, then per
+//! mode the worst and 95th-percentile errors, the fraction within the
+//! targets (frequency 1e-3 relative, damping 15 %) and the 2-sigma
+//! coverage.
+//!
+//! cargo run --release --example output_only_accuracy [-- SEEDS [DURATION_S]]
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use modecap::modal::records::{Channel, Record};
+use modecap::modal::{identify, Estimator, ModalOptions};
+use modecap::model::modes::modal_model;
+use modecap::model::simulate::{simulate, RandomTorque, Simulation};
+use modecap::model::Arm;
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+
+/// The twin of tests/modal.rs's `random_twin`.
+fn random_twin(duration_s: f64, seed: u64) -> (Record, Vec<(f64, f64)>) {
+    let mut link = Arm::thesis_link();
+    link.stiffness_nm_per_rad *= 25.0;
+    link.damping_ratio = 0.006;
+    let arm = Arm::uniform(2, link);
+    let posture = vec![0.0, 1.2];
+    let mut sim = Simulation::free(posture.clone(), vec![0.0, 0.0], duration_s, 30.0);
+    sim.random_torque = Some(RandomTorque {
+        joint: 0,
+        rms_nm: 0.01,
+        knot_rate_hz: 50.0,
+        seed,
+    });
+    sim.rtol = 1e-8;
+    sim.atol = 1e-11;
+    let resp = simulate(&arm, &sim).unwrap();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x5eed);
+    let nd = Normal::new(0.0, 1e-4).unwrap();
+    let channels = (0..2)
+        .map(|j| Channel {
+            name: format!("q{}_rad", j + 1),
+            values: resp
+                .q_rad
+                .iter()
+                .map(|q| q[j] + nd.sample(&mut rng))
+                .collect(),
+        })
+        .collect();
+    let truth = modal_model(&arm, &posture)
+        .unwrap()
+        .modes
+        .iter()
+        .map(|m| (m.natural_frequency_hz, m.damping_ratio))
+        .collect();
+    (
+        Record::new("random.csv", resp.time_s.clone(), channels),
+        truth,
+    )
+}
+
+fn percentile(mut v: Vec<f64>, p: f64) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[((v.len() as f64 - 1.0) * p).round() as usize]
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let seeds: u64 = args.get(1).map_or(20, |s| s.parse().unwrap());
+    let duration: f64 = args.get(2).map_or(1800.0, |s| s.parse().unwrap());
+    println!("# output-only (SSI-cov) on random-torque twins: {seeds} seeds, {duration} s at 30 frames/s");
+    println!("# seed mode   f_true_hz   f_err_rel   z_f   xi_true   xi_err_rel   z_xi  estimator");
+    let mut errs: Vec<Vec<(f64, f64, f64, f64)>> = vec![Vec::new(); 2];
+    let (mut missed, mut not_oo) = (0, 0);
+    for seed in 1..=seeds {
+        let (rec, truth) = random_twin(duration, seed);
+        let r = identify(
+            &rec,
+            &ModalOptions {
+                estimator: Estimator::Auto,
+                ..ModalOptions::default()
+            },
+        )
+        .unwrap();
+        if r.estimator != Estimator::OutputOnly {
+            not_oo += 1;
+        }
+        for (k, (f, xi)) in truth.iter().enumerate() {
+            let Some(m) = r
+                .modes
+                .iter()
+                .find(|m| (m.frequency_hz / f - 1.0).abs() < 0.02)
+            else {
+                missed += 1;
+                println!("{seed:>6} {:>4}  not found", k + 1);
+                continue;
+            };
+            let ef = m.frequency_hz / f - 1.0;
+            let ex = m.damping_ratio / xi - 1.0;
+            let zf = (m.frequency_hz - f) / m.frequency_std_hz;
+            let zx = (m.damping_ratio - xi) / m.damping_ratio_std;
+            println!(
+                "{seed:>6} {:>4} {f:>11.6} {ef:>+11.2e} {zf:>+5.2} {xi:>9.6} {ex:>+11.2e} {zx:>+6.2}  {}",
+                k + 1,
+                r.estimator.name()
+            );
+            errs[k].push((ef, zf, ex, zx));
+        }
+    }
+    println!("# mode  n  |f_err|max  |f_err|95  within1e-3  cov2s_f  |xi_err|max  |xi_err|95  within15%  cov2s_xi");
+    for (k, e) in errs.iter().enumerate() {
+        if e.is_empty() {
+            continue;
+        }
+        let n = e.len() as f64;
+        let af: Vec<f64> = e.iter().map(|v| v.0.abs()).collect();
+        let ax: Vec<f64> = e.iter().map(|v| v.2.abs()).collect();
+        println!(
+            "# {:>4} {:>2}  {:>9.2e}  {:>9.2e}  {:>9.1}%  {:>6.1}%  {:>10.1}%  {:>9.1}%  {:>8.1}%  {:>7.1}%",
+            k + 1,
+            e.len(),
+            af.iter().cloned().fold(0.0, f64::max),
+            percentile(af.clone(), 0.95),
+            100.0 * af.iter().filter(|v| **v <= 1e-3).count() as f64 / n,
+            100.0 * e.iter().filter(|v| v.1.abs() <= 2.0).count() as f64 / n,
+            100.0 * ax.iter().cloned().fold(0.0, f64::max),
+            100.0 * percentile(ax.clone(), 0.95),
+            100.0 * ax.iter().filter(|v| **v <= 0.15).count() as f64 / n,
+            100.0 * e.iter().filter(|v| v.3.abs() <= 2.0).count() as f64 / n,
+        );
+    }
+    println!("# modes not found: {missed}; records not sent to output-only by auto: {not_oo}");
+}
