@@ -7,7 +7,8 @@
 //! flat past both modes), simulated nonlinearly at 30 frames/s, white
 //! angle noise 1e-4 rad; truth: the linear model's modes (the response is
 //! about 1e-3 rad RMS, where the amplitude dependence is below 1e-6).
-//! `--method auto` must choose output-only on every record.
+//! The estimator is asked for (`Estimator::OutputOnly`); the automatic
+//! choice is tested in tests/modal.rs.
 //!
 //! Prints per seed the relative errors and z = error / sigma, then per
 //! mode the worst and 95th-percentile errors, the fraction within the
@@ -79,20 +80,17 @@ fn main() {
     println!("# output-only (SSI-cov) on random-torque twins: {seeds} seeds, {duration} s at 30 frames/s");
     println!("# seed mode   f_true_hz   f_err_rel   z_f   xi_true   xi_err_rel   z_xi  estimator");
     let mut errs: Vec<Vec<(f64, f64, f64, f64)>> = vec![Vec::new(); 2];
-    let (mut missed, mut not_oo) = (0, 0);
+    let mut missed = 0;
     for seed in 1..=seeds {
         let (rec, truth) = random_twin(duration, seed);
         let r = identify(
             &rec,
             &ModalOptions {
-                estimator: Estimator::Auto,
+                estimator: Estimator::OutputOnly,
                 ..ModalOptions::default()
             },
         )
         .unwrap();
-        if r.estimator != Estimator::OutputOnly {
-            not_oo += 1;
-        }
         for (k, (f, xi)) in truth.iter().enumerate() {
             let Some(m) = r
                 .modes
@@ -137,5 +135,5 @@ fn main() {
             100.0 * e.iter().filter(|v| v.3.abs() <= 2.0).count() as f64 / n,
         );
     }
-    println!("# modes not found: {missed}; records not sent to output-only by auto: {not_oo}");
+    println!("# modes not found: {missed}");
 }

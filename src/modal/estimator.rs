@@ -22,8 +22,9 @@ use super::select;
 #[serde(rename_all = "kebab-case")]
 pub enum Estimator {
     /// Free decay unless the record says otherwise ([`super::identify`]:
-    /// the free-decay fit first; output-only when it fails or a mode does
-    /// not decay). A result never holds `Auto`.
+    /// the free-decay fit first; output-only when it fails, a mode does not
+    /// decay, or its residual stands above the noise while the motion does
+    /// not die out). A result never holds `Auto`.
     #[default]
     Auto,
     /// Free decay: matrix-pencil start poles ([`poles::start_poles`])

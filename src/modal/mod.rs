@@ -394,8 +394,11 @@ fn median(mut v: Vec<f64>) -> f64 {
 /// result unless it fails or has a mode that does not decay (damping ratio
 /// <= 0): the sign of a forced or randomly excited record (a stationary
 /// response has no decaying envelope), which then goes to the output-only
-/// estimator (if that fails too, the free-decay result stands, saying so).
-/// A residual above the noise alone is no such sign: free decays with
+/// estimator (if that fails too, the free-decay result stands, saying so);
+/// or when its residual stands above the noise on a channel (std > 2 x the
+/// noise's, the `ResidualAboveNoise` criterion) while the motion does not
+/// die out (RMS of the segment's last quarter >= 0.8 x its first's). A
+/// residual above the noise alone is no such sign: free decays with
 /// amplitude-dependent damping (the pendulum exports) show it too.
 /// `estimator` and `estimator_reason` say which was used and why.
 pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
@@ -417,7 +420,7 @@ fn choose_estimator(record: &Record, opts: &ModalOptions) -> Result<ModalResult,
         Estimator::Auto => {
             let fd = identify_stages(record, opts);
             let why = match &fd {
-                Ok(r) => not_a_free_decay(r),
+                Ok(r) => not_a_free_decay(record, r),
                 Err(e) => Some(format!("the free-decay fit failed ({e})")),
             };
             let Some(why) = why else {
@@ -448,7 +451,7 @@ fn choose_estimator(record: &Record, opts: &ModalOptions) -> Result<ModalResult,
 }
 
 /// Why a free-decay result says the record is no free decay, if it does.
-fn not_a_free_decay(r: &ModalResult) -> Option<String> {
+fn not_a_free_decay(record: &Record, r: &ModalResult) -> Option<String> {
     if let Some((k, m)) = r
         .modes
         .iter()
@@ -461,7 +464,46 @@ fn not_a_free_decay(r: &ModalResult) -> Option<String> {
             m.damping_ratio
         ));
     }
-    None
+    let (c, worst) = r
+        .residual_to_noise
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(b.1))?;
+    let held = envelope_held(record, r.segment_s);
+    (*worst > 2.0 && held >= 0.8).then(|| {
+        format!(
+            "the free-decay fit's residual is {worst:.1} x the noise on {} and the motion does not die out (RMS of the last quarter {held:.2} x the first's)",
+            r.channels[c]
+        )
+    })
+}
+
+/// RMS about the mean of the last quarter of `seg_s` over the first's
+/// (all channels pooled): well below 1 in a free decay, about 1 in a
+/// stationary (forced or random) response.
+fn envelope_held(record: &Record, seg_s: [f64; 2]) -> f64 {
+    let q = 0.25 * (seg_s[1] - seg_s[0]);
+    let energy = |a: f64, b: f64| -> f64 {
+        let part = record.slice(a, b);
+        part.channels
+            .iter()
+            .map(|c| {
+                let v: Vec<f64> = c.values.iter().copied().filter(|x| x.is_finite()).collect();
+                let n = v.len().max(1) as f64;
+                let m = v.iter().sum::<f64>() / n;
+                v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n
+            })
+            .sum()
+    };
+    let (first, last) = (
+        energy(seg_s[0], seg_s[0] + q),
+        energy(seg_s[1] - q, seg_s[1]),
+    );
+    if first > 0.0 {
+        (last / first).sqrt()
+    } else {
+        0.0
+    }
 }
 
 /// The five stages of the free-decay path (see the module documentation).
