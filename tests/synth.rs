@@ -96,6 +96,8 @@ fn isolated_disk_centroid_equals_truth_at_fractional_positions() {
             blur_px,
             noise_grey: 0.0,
             distractors: vec![],
+            vignetting: 0.0,
+            clutter: vec![],
         };
         let bg = params.palette.background_grey as f64;
         let r = Renderer::new(params);
@@ -857,4 +859,130 @@ fn committed_fixture_is_consistent_and_its_targets_are_where_truth_says() {
     let rms = (sum2 / count as f64).sqrt();
     eprintln!("fixture: naive thresholded centroid RMS error {rms:.4} px over {count} targets");
     assert!(rms < 0.1, "RMS {rms}");
+}
+
+/// A blank frame's renderer with the given palette, links and vignetting.
+fn blank_renderer(palette: Palette, draw_links: bool, vignetting: f64) -> Renderer {
+    Renderer::new(RenderParams {
+        width_px: 101,
+        height_px: 81,
+        disk_radius_px: 8.0,
+        palette,
+        draw_links,
+        gradient: 0.0,
+        gradient_angle_rad: 0.0,
+        blur_px: 0.0,
+        noise_grey: 0.0,
+        distractors: vec![],
+        vignetting,
+        clutter: vec![],
+    })
+}
+
+#[test]
+fn vignetting_darkens_the_corners_by_its_fraction() {
+    let r = blank_renderer(Palette::default(), false, 0.4);
+    let f = r.radiance(&[]);
+    let bg = Palette::default().background_grey;
+    // the centre keeps all the light, the corners lose 40 %, half way out
+    // along the diagonal (a quarter of r^2) 10 %
+    assert!((f[40 * 101 + 50] - bg).abs() < 1e-3);
+    for i in [0, 100, 80 * 101, 80 * 101 + 100] {
+        assert!((f[i] - 0.6 * bg).abs() < 1e-3, "{}", f[i]);
+    }
+    assert!(
+        (f[20 * 101 + 25] - 0.9 * bg).abs() < 1e-3,
+        "{}",
+        f[20 * 101 + 25]
+    );
+}
+
+#[test]
+fn a_link_wider_than_its_disks_rims_every_disk() {
+    let palette = Palette {
+        background_grey: 15.0,
+        link_grey: 210.0,
+        disk_grey: 80.0,
+        link_width_frac: 1.5,
+    };
+    let r = blank_renderer(palette, true, 0.0);
+    let pose = [[30.0, 40.0], [70.0, 40.0]];
+    let f = r.radiance(&[&pose]);
+    for c in pose {
+        for k in 0..16 {
+            let a = k as f64 * std::f64::consts::TAU / 16.0;
+            // 8 px disk, rim out to 12 px: the link's grey at 10 px all round
+            let at = |d: f64| {
+                let (x, y) = (c[0] + d * a.cos(), c[1] + d * a.sin());
+                f[y.round() as usize * 101 + x.round() as usize]
+            };
+            assert_eq!(at(4.0), 80.0);
+            assert_eq!(at(10.0), 210.0, "angle {a}");
+            if a.sin().abs() > 0.5
+                && ((a.cos() < -0.3 && c[0] < 50.0) || (a.cos() > 0.3 && c[0] > 50.0))
+            {
+                assert_eq!(at(14.0), 15.0, "angle {a}");
+            }
+        }
+    }
+}
+
+#[test]
+fn clutter_and_the_overlay_never_touch_a_target() {
+    let mut spec = decoupling_spec(0.5);
+    spec.width_px = 480;
+    spec.height_px = 400;
+    spec.clutter = 3;
+    spec.overlay = true;
+    spec.seed = 5;
+    spec.blur_px = 1.0;
+    let sc = modecap::synth::scenario::build(&rig(), &spec).unwrap();
+    assert_eq!(sc.clutter.len(), 3);
+    let o = sc.overlay.as_ref().unwrap();
+    let reach = sc.disk_radius_px + 3.0;
+    for pose in &sc.targets_px {
+        for t in pose {
+            for c in &sc.clutter {
+                for (q, e) in c.clearance_points() {
+                    assert!(
+                        (q[0] - t[0]).hypot(q[1] - t[1]) > e + reach,
+                        "{c:?} vs {t:?}"
+                    );
+                }
+            }
+            for r in o.regions_px() {
+                let inside_x = t[0] > r[0] as f64 - reach && t[0] < r[2] as f64 + reach;
+                let inside_y = t[1] > r[1] as f64 - reach && t[1] < r[3] as f64 + reach;
+                assert!(
+                    !(inside_x && inside_y),
+                    "target {t:?} under the overlay {r:?}"
+                );
+            }
+        }
+    }
+    // both are in the picture: the first frame differs from a clean one,
+    // and the overlay's clock and counter change from frame to frame
+    let renderer = modecap::synth::renderer_for(&spec, &sc);
+    let a = modecap::synth::render_frame(&renderer, &sc, 0, spec.seed);
+    let b = modecap::synth::render_frame(&renderer, &sc, 1, spec.seed);
+    let mut clean = spec.clone();
+    clean.clutter = 0;
+    clean.overlay = false;
+    let csc = modecap::synth::scenario::build(&rig(), &clean).unwrap();
+    let cr = modecap::synth::renderer_for(&clean, &csc);
+    let c = modecap::synth::render_frame(&cr, &csc, 0, clean.seed);
+    let differ = |p: &image::GrayImage, q: &image::GrayImage, reg: [u32; 4]| {
+        (reg[1]..reg[3]).any(|y| (reg[0]..reg[2]).any(|x| p.get_pixel(x, y) != q.get_pixel(x, y)))
+    };
+    let text = o.regions_px()[0];
+    assert!(differ(&a, &c, text));
+    assert!(differ(&a, &b, text));
+    let (cc, cr_px) = sc.clutter[0].bounds_px();
+    let bb = [
+        (cc[0] - cr_px) as u32,
+        (cc[1] - cr_px) as u32,
+        (cc[0] + cr_px) as u32,
+        (cc[1] + cr_px) as u32,
+    ];
+    assert!(differ(&a, &c, bb));
 }

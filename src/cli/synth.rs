@@ -52,6 +52,29 @@ pub struct SynthArgs {
     /// Draw the targets only, without link bars.
     #[arg(long)]
     pub no_links: bool,
+    /// Grey level of the table (background), 0-255 [default: 200].
+    #[arg(long)]
+    pub background_grey: Option<f32>,
+    /// Grey level of the links, 0-255 [default: 150].
+    #[arg(long)]
+    pub link_grey: Option<f32>,
+    /// Grey level of the target disks, 0-255 [default: 30].
+    #[arg(long)]
+    pub disk_grey: Option<f32>,
+    /// Link width in target diameters; above 1 the links have round ends,
+    /// a rim of the link's grey around every disk [default: 0.45].
+    #[arg(long)]
+    pub link_width: Option<f64>,
+    /// Vignetting: the fraction of the light lost in the frame's corners.
+    #[arg(long, default_value_t = 0.0)]
+    pub vignetting: f64,
+    /// Burn a date and time, a frame counter and a logo into every frame
+    /// (white with a black outline, in two corners).
+    #[arg(long)]
+    pub overlay: bool,
+    /// Lab clutter that is not a target (cycling: cable, cable, stopwatch), away from the arm.
+    #[arg(long, default_value_t = 0)]
+    pub clutter: usize,
     /// Image scale, px/m (default: the rig's [camera] pixels_per_meter; with
     /// none, the motion fills 80 % of the frame).
     #[arg(long)]
@@ -138,6 +161,14 @@ pub fn run(a: SynthArgs) -> anyhow::Result<i32> {
     spec.motion_blur = a.motion_blur;
     spec.interlace = a.interlace;
     spec.draw_links = !a.no_links;
+    let p = &mut spec.palette;
+    p.background_grey = a.background_grey.unwrap_or(p.background_grey);
+    p.link_grey = a.link_grey.unwrap_or(p.link_grey);
+    p.disk_grey = a.disk_grey.unwrap_or(p.disk_grey);
+    p.link_width_frac = a.link_width.unwrap_or(p.link_width_frac);
+    spec.vignetting = a.vignetting;
+    spec.overlay = a.overlay;
+    spec.clutter = a.clutter;
     spec.seed = a.seed;
     spec.scale_px_per_m = a.pixels_per_meter;
     spec.video = a.video.clone();

@@ -20,7 +20,10 @@
 //! Realism, each optional and off by default ([`SynthSpec::new`] is a clean
 //! recording): sensor noise, optics blur, an illumination gradient, JPEG,
 //! dropped frames, distractors (dark blob, faint smudge, small speck, never
-//! near the arm), occlusions (a hand over a target for a few frames), motion
+//! near the arm), lab clutter (cables, a stopwatch, never near the arm),
+//! vignetting, a burned-in overlay (date and time, frame counter, logo),
+//! links lighter or darker than the table with round ends (a rim around
+//! each disk when a link is wider than its disks), occlusions (a hand over a target for a few frames), motion
 //! blur (exposure centred on the frame time) and interlacing (two fields a
 //! quarter frame interval either side of the frame time). The truth is always
 //! the target centres at the frame time.
@@ -41,6 +44,7 @@
 //! ```
 
 pub mod noise;
+pub mod overlay;
 pub mod render;
 pub mod scenario;
 
@@ -53,8 +57,9 @@ use crate::output::json::write_json;
 use crate::output::{names, truth};
 use crate::rig::Rig;
 use image::GrayImage;
+use overlay::Overlay;
 use rayon::prelude::*;
-use render::{Distractor, Occluder, Palette, RenderParams, Renderer};
+use render::{Clutter, Distractor, Occluder, Palette, RenderParams, Renderer};
 use scenario::{stream_seed, Scenario, Stream};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -130,6 +135,12 @@ pub struct SynthSpec {
     /// Interlaced analog video: even rows are a field exposed a quarter frame
     /// interval before the frame time, odd rows a quarter after.
     pub interlace: bool,
+    /// Fraction of the light lost in the frame's corners (0 = none).
+    pub vignetting: f64,
+    /// Burn a date and time, a frame counter and a logo into every frame.
+    pub overlay: bool,
+    /// Number of clutter objects (cycling cable, cable, stopwatch).
+    pub clutter: usize,
     pub seed: u64,
     /// Also write an MJPG AVI here (feature `opencv`).
     pub video: Option<PathBuf>,
@@ -195,6 +206,9 @@ impl SynthSpec {
             occlusions: 0,
             motion_blur: 0.0,
             interlace: false,
+            vignetting: 0.0,
+            overlay: false,
+            clutter: 0,
             seed: 0,
             video: None,
             scale_px_per_m: None,
@@ -274,6 +288,38 @@ impl SynthSpec {
             return bad(
                 "distractors",
                 format!("at most 60, got {}", self.distractors),
+            );
+        }
+        if !(self.vignetting.is_finite() && (0.0..0.95).contains(&self.vignetting)) {
+            return bad(
+                "vignetting",
+                format!(
+                    "must be 0 to below 0.95 (the light lost in the corners), got {}",
+                    self.vignetting
+                ),
+            );
+        }
+        if self.clutter > 30 {
+            return bad("clutter", format!("at most 30, got {}", self.clutter));
+        }
+        for (name, v) in [
+            ("background-grey", self.palette.background_grey),
+            ("link-grey", self.palette.link_grey),
+            ("disk-grey", self.palette.disk_grey),
+        ] {
+            if !(v.is_finite() && (0.0..=255.0).contains(&v)) {
+                return bad(name, format!("must be a grey level 0 to 255, got {v}"));
+            }
+        }
+        if !(self.palette.link_width_frac.is_finite()
+            && (0.0..=4.0).contains(&self.palette.link_width_frac))
+        {
+            return bad(
+                "link-width",
+                format!(
+                    "must be 0 to 4 target diameters, got {}",
+                    self.palette.link_width_frac
+                ),
             );
         }
         if !(self.motion_blur.is_finite() && (0.0..=1.0).contains(&self.motion_blur)) {
@@ -381,6 +427,8 @@ struct TruthJson<'a> {
     targets_outside_frame: usize,
     gradient_angle_rad: f64,
     distractors: &'a [Distractor],
+    clutter: &'a [Clutter],
+    overlay: Option<&'a Overlay>,
     occluders: &'a [Occluder],
     motion_blur_samples: usize,
     /// A tilted camera: the plane -> image homography, and calibration
@@ -511,6 +559,8 @@ pub fn generate(
         targets_outside_frame: sc.targets_outside_frame,
         gradient_angle_rad: sc.gradient_angle_rad,
         distractors: &sc.distractors,
+        clutter: &sc.clutter,
+        overlay: sc.overlay.as_ref(),
         occluders: &sc.occluders,
         motion_blur_samples: 2 * sc.exposure_half_substeps + 1,
         plane_homography: sc.projection.as_ref().map(|p| &p.homography),
@@ -551,6 +601,8 @@ pub fn renderer_for(spec: &SynthSpec, sc: &Scenario) -> Renderer {
         blur_px: spec.blur_px,
         noise_grey: spec.noise_grey,
         distractors: sc.distractors.clone(),
+        vignetting: spec.vignetting,
+        clutter: sc.clutter.clone(),
     });
     match sc.projection {
         Some(p) => r.with_projection(p),
@@ -558,24 +610,31 @@ pub fn renderer_for(spec: &SynthSpec, sc: &Scenario) -> Renderer {
     }
 }
 
-/// Render frame `k` of a scenario (noise seeded by the spec's seed and `k`).
+/// Render frame `k` of a scenario (noise seeded by the spec's seed and
+/// `k`), with its overlay burned in.
 pub fn render_frame(renderer: &Renderer, sc: &Scenario, k: usize, seed: u64) -> GrayImage {
     let occluders = sc.occluders_at(k);
-    if sc.interlace {
+    let mut img = if sc.interlace {
         let q = (scenario::MOTION_SUBSTEPS / 4) as i64;
-        return renderer.render_interlaced(
+        renderer.render_interlaced(
             &sc.exposure_poses_at(k, -q),
             &sc.exposure_poses_at(k, q),
             &occluders,
             stream_seed(seed, Stream::Noise, k as u64),
-        );
+        )
+    } else {
+        let poses = sc.exposure_poses(k);
+        renderer.render_with(
+            &poses,
+            &occluders,
+            stream_seed(seed, Stream::Noise, k as u64),
+        )
+    };
+    if let Some(o) = &sc.overlay {
+        let t = sc.response.time_s.get(k).copied().unwrap_or(k as f64);
+        o.draw(&mut img, k as u64, t);
     }
-    let poses = sc.exposure_poses(k);
-    renderer.render_with(
-        &poses,
-        &occluders,
-        stream_seed(seed, Stream::Noise, k as u64),
-    )
+    img
 }
 
 fn encode(img: &GrayImage, spec: &SynthSpec, path: &Path) -> Result<Vec<u8>> {

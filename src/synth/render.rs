@@ -3,13 +3,17 @@
 //! The image model, in the order light goes through it:
 //!
 //! 1. **Reflectance** of the scene (0-255 grey levels under uniform light):
-//!    the lit background, static distractors, the links as lighter grey bars
-//!    from target centre to target centre, and the dark target disks on top.
+//!    the lit background, static distractors and clutter (cables, a
+//!    stopwatch), the links as bars from target centre to target centre
+//!    (with round ends when they are wider than the disks: a rim of the
+//!    link's grey around each disk), and the target disks on top.
 //!    Disks are anti-aliased *exactly*: each pixel gets the area of the disk
 //!    inside its square (analytic, [`disk_coverage`]), so the grey-level
 //!    centroid of an isolated disk is its true centre.
 //! 2. **Illumination**: an optional linear gradient multiplies the
-//!    reflectance (`1 +- gradient / 2` from one side of the frame to the other).
+//!    reflectance (`1 +- gradient / 2` from one side of the frame to the
+//!    other), and optional vignetting (`1 - v r^2 / r_corner^2`, r from the
+//!    frame's centre: the corners get `1 - v` of the light).
 //! 3. **Optics**: a separable Gaussian blur (`blur_px` = sigma, clamp-to-edge).
 //! 4. **Sensor**: additive Gaussian noise (`noise_grey` = sigma in grey levels),
 //!    then rounding to 8 bits with clipping to 0-255.
@@ -145,6 +149,171 @@ pub struct RenderParams {
     /// Sensor noise sigma in grey levels (0 = none).
     pub noise_grey: f64,
     pub distractors: Vec<Distractor>,
+    /// Fraction of the light lost in the frame's corners, falling off with
+    /// the square of the distance from the centre (0 = none).
+    pub vignetting: f64,
+    /// Static objects that are not targets: cables, a stopwatch.
+    pub clutter: Vec<Clutter>,
+}
+
+/// A static object in the scene that is not a target (lab clutter).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+pub enum Clutter {
+    /// A cable: a quadratic Bezier curve of constant width.
+    Cable {
+        /// Start, control and end point.
+        points_px: [[f64; 2]; 3],
+        width_px: f64,
+        grey: f32,
+    },
+    /// A stopwatch seen from above: a light face in a dark bezel, two dark
+    /// hands and a hub, a crown on top.
+    Stopwatch {
+        x_px: f64,
+        y_px: f64,
+        radius_px: f64,
+        /// Directions of the long and the short hand, from the image x axis.
+        hand_angles_rad: [f64; 2],
+    },
+}
+
+/// Points along a cable's curve, one or more per pixel of its length.
+fn bezier_points(p: &[[f64; 2]; 3]) -> Vec<[f64; 2]> {
+    let len =
+        (p[1][0] - p[0][0]).hypot(p[1][1] - p[0][1]) + (p[2][0] - p[1][0]).hypot(p[2][1] - p[1][1]);
+    let n = (len.ceil() as usize).clamp(2, 100_000);
+    (0..=n)
+        .map(|i| {
+            let t = i as f64 / n as f64;
+            let (a, b, c) = ((1.0 - t) * (1.0 - t), 2.0 * t * (1.0 - t), t * t);
+            [
+                a * p[0][0] + b * p[1][0] + c * p[2][0],
+                a * p[0][1] + b * p[1][1] + c * p[2][1],
+            ]
+        })
+        .collect()
+}
+
+impl Clutter {
+    /// The centre and radius of a circle holding the whole object.
+    pub fn bounds_px(&self) -> ([f64; 2], f64) {
+        match self {
+            Clutter::Cable {
+                points_px,
+                width_px,
+                ..
+            } => {
+                let pts = bezier_points(points_px);
+                let c = [
+                    0.5 * (points_px[0][0] + points_px[2][0]),
+                    0.5 * (points_px[0][1] + points_px[2][1]),
+                ];
+                let r = pts
+                    .iter()
+                    .map(|q| (q[0] - c[0]).hypot(q[1] - c[1]))
+                    .fold(0.0, f64::max);
+                (c, r + 0.5 * width_px + 1.0)
+            }
+            Clutter::Stopwatch {
+                x_px,
+                y_px,
+                radius_px,
+                ..
+            } => ([*x_px, *y_px], 1.3 * radius_px + 1.0),
+        }
+    }
+
+    /// Points along the object for clearance checks, with the distance
+    /// they stand for (the object lies within that distance of them).
+    pub fn clearance_points(&self) -> Vec<([f64; 2], f64)> {
+        match self {
+            Clutter::Cable {
+                points_px,
+                width_px,
+                ..
+            } => bezier_points(points_px)
+                .into_iter()
+                .map(|q| (q, 0.5 * width_px + 1.0))
+                .collect(),
+            _ => {
+                let (c, r) = self.bounds_px();
+                vec![(c, r)]
+            }
+        }
+    }
+}
+
+fn paint_clutter(refl: &mut Vec<f32>, w: usize, h: usize, c: &Clutter) {
+    let mut patch = Patch {
+        rect: Rect {
+            x0: 0,
+            y0: 0,
+            x1: w,
+            y1: h,
+        },
+        data: std::mem::take(refl),
+    };
+    match c {
+        Clutter::Cable {
+            points_px,
+            width_px,
+            grey,
+        } => {
+            let pts = bezier_points(points_px);
+            let half = 0.5 * width_px;
+            let (centre, r) = c.bounds_px();
+            let rect = rect_around(centre[0], centre[0], centre[1], centre[1], r + 1.0, w, h);
+            for y in rect.y0..rect.y1 {
+                for x in rect.x0..rect.x1 {
+                    let d = pts
+                        .windows(2)
+                        .map(|s| segment_distance([x as f64, y as f64], s[0], s[1]))
+                        .fold(f64::MAX, f64::min);
+                    let cov = (0.5 - (d - half)).clamp(0.0, 1.0) as f32;
+                    if cov > 0.0 {
+                        let v = &mut patch.data[y * w + x];
+                        *v += (grey - *v) * cov;
+                    }
+                }
+            }
+        }
+        Clutter::Stopwatch {
+            x_px,
+            y_px,
+            radius_px,
+            hand_angles_rad,
+        } => {
+            let (cx, cy, r) = (*x_px, *y_px, *radius_px);
+            paint_bar(
+                &mut patch,
+                [cx, cy - r],
+                [cx, cy - 1.25 * r],
+                0.12 * r,
+                60.0,
+            );
+            paint_disk(&mut patch, [cx, cy], r, 35.0);
+            paint_disk(&mut patch, [cx, cy], 0.86 * r, 225.0);
+            for (a, len) in hand_angles_rad.iter().zip([0.78, 0.55]) {
+                let tip = [cx + len * r * a.cos(), cy + len * r * a.sin()];
+                paint_bar(&mut patch, [cx, cy], tip, 0.03 * r + 0.5, 30.0);
+            }
+            paint_disk(&mut patch, [cx, cy], 0.07 * r + 0.5, 30.0);
+        }
+    }
+    *refl = patch.data;
+}
+
+/// Distance from `p` to the segment `a`-`b`.
+fn segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    let d = [b[0] - a[0], b[1] - a[1]];
+    let l2 = d[0] * d[0] + d[1] * d[1];
+    let t = if l2 > 0.0 {
+        (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (p[0] - a[0] - t * d[0]).hypot(p[1] - a[1] - t * d[1])
 }
 
 /// Area of the disk (centre `c`, radius `r`) inside the pixel square
@@ -382,6 +551,9 @@ impl Renderer {
         for d in &params.distractors {
             paint_distractor(&mut refl, w, h, d);
         }
+        for c in &params.clutter {
+            paint_clutter(&mut refl, w, h, c);
+        }
         let illumination = illumination_field(&params);
         let kernel = gaussian_kernel(params.blur_px);
         let mut full = Patch {
@@ -415,11 +587,17 @@ impl Renderer {
         &self.params
     }
 
-    /// How far (px) a target's disk reaches from its centre's image, at
-    /// most, over `poses`.
+    /// How far (px) a target's disk (or the round end of a link wider than
+    /// it) reaches from its centre's image, at most, over `poses`.
     fn disk_reach_px(&self, poses: &[&Pose]) -> f64 {
         let Some(pr) = &self.projection else {
-            return self.params.disk_radius_px;
+            let r = self.params.disk_radius_px;
+            let link_half_w = self.params.palette.link_width_frac * r;
+            return if self.params.draw_links {
+                r.max(link_half_w)
+            } else {
+                r
+            };
         };
         let mut reach = self.params.disk_radius_px;
         for pose in poses {
@@ -588,9 +766,17 @@ impl Renderer {
         let pal = &self.params.palette;
         let r = self.params.disk_radius_px;
         if self.params.draw_links {
-            let half_w = 0.5 * pal.link_width_frac * 2.0 * r;
+            let half_w = pal.link_width_frac * r;
             for seg in pose.windows(2) {
                 paint_bar(patch, seg[0], seg[1], half_w, pal.link_grey);
+            }
+            // a link wider than its disks has round ends: a light rim of
+            // the link's grey all around each disk (a narrower link's ends
+            // lie under the disk, so nothing is drawn)
+            if half_w > r && pose.len() >= 2 {
+                for p in pose.iter() {
+                    paint_disk(patch, *p, half_w, pal.link_grey);
+                }
             }
         }
         for p in pose.iter() {
@@ -951,6 +1137,24 @@ fn paint_distractor(refl: &mut [f32], w: usize, h: usize, d: &Distractor) {
 }
 
 fn illumination_field(p: &RenderParams) -> Vec<f32> {
+    let mut field = gradient_field(p);
+    let w = p.width_px as usize;
+    let h = p.height_px as usize;
+    if p.vignetting > 0.0 && w > 0 && h > 0 {
+        let cx = 0.5 * (w as f64 - 1.0);
+        let cy = 0.5 * (h as f64 - 1.0);
+        let corner2 = (cx * cx + cy * cy).max(1.0);
+        for y in 0..h {
+            for x in 0..w {
+                let r2 = (x as f64 - cx).powi(2) + (y as f64 - cy).powi(2);
+                field[y * w + x] *= (1.0 - p.vignetting * r2 / corner2) as f32;
+            }
+        }
+    }
+    field
+}
+
+fn gradient_field(p: &RenderParams) -> Vec<f32> {
     let w = p.width_px as usize;
     let h = p.height_px as usize;
     if p.gradient == 0.0 || w == 0 || h == 0 {
@@ -1135,6 +1339,8 @@ mod tests {
             blur_px: 1.2,
             noise_grey: 0.0,
             distractors: vec![],
+            vignetting: 0.0,
+            clutter: vec![],
         }
     }
 

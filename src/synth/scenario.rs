@@ -5,7 +5,8 @@
 //! camera ([`tilted_homography`]), picks the dropped frames and places the
 //! distractors.
 
-use super::render::{Distractor, DistractorKind, Occluder, Projection};
+use super::overlay::Overlay;
+use super::render::{Clutter, Distractor, DistractorKind, Occluder, Projection};
 use super::{SynthSpec, Tilt};
 use crate::camera::{CameraModel, Homography};
 use crate::error::{Error, Result};
@@ -30,6 +31,7 @@ pub(crate) enum Stream {
     Scene = 2,
     Noise = 3,
     Occlusions = 4,
+    Clutter = 5,
 }
 
 /// SplitMix64 finaliser: decorrelates nearby seeds.
@@ -89,6 +91,10 @@ pub struct Scenario {
     pub interlace: bool,
     /// Number of (frame, target) pairs whose disk is not wholly inside the image.
     pub targets_outside_frame: usize,
+    /// Static lab clutter (cables, a stopwatch), away from the arm.
+    pub clutter: Vec<Clutter>,
+    /// Text burned into every frame after the camera.
+    pub overlay: Option<Overlay>,
 }
 
 impl Scenario {
@@ -355,19 +361,7 @@ fn place_distractors(
     let disk_grey = spec.palette.disk_grey;
     // thin the envelope: every segment of every frame is too many for
     // thousands of tries on long recordings, and consecutive frames overlap
-    let step = (targets_px.len() / 2000).max(1);
-    let segments: Vec<([f64; 2], [f64; 2])> = targets_px
-        .iter()
-        .step_by(step)
-        .chain(targets_px.last())
-        .flat_map(|pose| {
-            let mut s: Vec<([f64; 2], [f64; 2])> = pose.windows(2).map(|w| (w[0], w[1])).collect();
-            if pose.len() == 1 {
-                s.push((pose[0], pose[0]));
-            }
-            s
-        })
-        .collect();
+    let segments = arm_segments(targets_px);
     let mut out: Vec<Distractor> = Vec::with_capacity(n);
     for i in 0..n {
         let kind = match i % 3 {
@@ -430,6 +424,117 @@ fn place_distractors(
                 return Err(Error::invalid(format!(
                     "no room for distractor {} ({kind:?}) away from the arm in a {}x{} frame; \
                      ask for fewer distractors or a larger frame",
+                    i + 1,
+                    spec.width_px,
+                    spec.height_px
+                )))
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// The arm's envelope as segments: every link of every frame, or of every
+/// `len / 2000`-th frame (and the last) in long recordings.
+fn arm_segments(targets_px: &[Vec<[f64; 2]>]) -> Vec<([f64; 2], [f64; 2])> {
+    let step = (targets_px.len() / 2000).max(1);
+    targets_px
+        .iter()
+        .step_by(step)
+        .chain(targets_px.last())
+        .flat_map(|pose| {
+            let mut s: Vec<([f64; 2], [f64; 2])> = pose.windows(2).map(|w| (w[0], w[1])).collect();
+            if pose.len() == 1 {
+                s.push((pose[0], pose[0]));
+            }
+            s
+        })
+        .collect()
+}
+
+/// Place `n` clutter objects (cable, cable, stopwatch, ...) where none
+/// comes within `clearance` of the arm at any frame, of a distractor, of
+/// the overlay's text or of another object.
+fn place_clutter(
+    n: usize,
+    rng: &mut ChaCha8Rng,
+    spec: &SynthSpec,
+    targets_px: &[Vec<[f64; 2]>],
+    r_disk: f64,
+    avoid: &[([f64; 2], f64)],
+) -> Result<Vec<Clutter>> {
+    let (w, h) = (spec.width_px as f64, spec.height_px as f64);
+    let clearance = r_disk + 3.0 * spec.blur_px + 4.0;
+    let segments = arm_segments(targets_px);
+    // cables stand out from the table: dark on a light one, light on a dark one
+    let cable_grey = if spec.palette.background_grey > 127.0 {
+        25.0
+    } else {
+        170.0
+    };
+    let mut out: Vec<Clutter> = Vec::with_capacity(n);
+    for i in 0..n {
+        let mut placed = None;
+        for _ in 0..4000 {
+            let c = if i % 3 == 2 {
+                let r = r_disk * rng.gen_range(1.8..2.6);
+                Clutter::Stopwatch {
+                    x_px: rng.gen_range(0.0..w),
+                    y_px: rng.gen_range(0.0..h),
+                    radius_px: r,
+                    hand_angles_rad: [
+                        rng.gen_range(0.0..std::f64::consts::TAU),
+                        rng.gen_range(0.0..std::f64::consts::TAU),
+                    ],
+                }
+            } else {
+                let len = r_disk * rng.gen_range(6.0..16.0);
+                let a = rng.gen_range(0.0..std::f64::consts::TAU);
+                let p0 = [rng.gen_range(0.0..w), rng.gen_range(0.0..h)];
+                let p2 = [p0[0] + len * a.cos(), p0[1] + len * a.sin()];
+                let bend = rng.gen_range(-0.4..0.4) * len;
+                let p1 = [
+                    0.5 * (p0[0] + p2[0]) - bend * a.sin(),
+                    0.5 * (p0[1] + p2[1]) + bend * a.cos(),
+                ];
+                Clutter::Cable {
+                    points_px: [p0, p1, p2],
+                    width_px: (0.3 * r_disk).max(2.0) * rng.gen_range(0.8..1.3),
+                    grey: cable_grey,
+                }
+            };
+            let (centre, r) = c.bounds_px();
+            let inside = centre[0] - r > 1.0
+                && centre[1] - r > 1.0
+                && centre[0] + r < w - 2.0
+                && centre[1] + r < h - 2.0;
+            if !inside {
+                continue;
+            }
+            let pts = c.clearance_points();
+            let clear = pts.iter().all(|(q, e)| {
+                segments
+                    .iter()
+                    .all(|(a, b)| point_segment_distance(*q, *a, *b) > e + clearance)
+                    && avoid
+                        .iter()
+                        .all(|(p, pr)| (p[0] - q[0]).hypot(p[1] - q[1]) > pr + e + 2.0)
+            });
+            let apart = out.iter().all(|o| {
+                let (oc, or) = o.bounds_px();
+                (oc[0] - centre[0]).hypot(oc[1] - centre[1]) > or + r + 2.0
+            });
+            if clear && apart {
+                placed = Some(c);
+                break;
+            }
+        }
+        match placed {
+            Some(c) => out.push(c),
+            None => {
+                return Err(Error::invalid(format!(
+                    "no room for clutter object {} away from the arm in a {}x{} frame; \
+                     ask for less clutter or a larger frame",
                     i + 1,
                     spec.width_px,
                     spec.height_px
@@ -617,6 +722,28 @@ pub fn build(rig: &Rig, spec: &SynthSpec) -> Result<Scenario> {
         disk_radius_px,
     )?;
 
+    let overlay = spec
+        .overlay
+        .then(|| Overlay::for_frame_size(spec.width_px, spec.height_px));
+    // clutter keeps clear of the distractors and of the overlay's text
+    let mut avoid: Vec<([f64; 2], f64)> = distractors
+        .iter()
+        .map(|d| ([d.x_px, d.y_px], d.extent_px()))
+        .collect();
+    for r in overlay.iter().flat_map(|o| o.regions_px()) {
+        let c = [0.5 * (r[0] + r[2]) as f64, 0.5 * (r[1] + r[3]) as f64];
+        avoid.push((c, 0.5 * ((r[2] - r[0]) as f64).hypot((r[3] - r[1]) as f64)));
+    }
+    let mut clutter_rng = ChaCha8Rng::seed_from_u64(stream_seed(spec.seed, Stream::Clutter, 0));
+    let clutter = place_clutter(
+        spec.clutter,
+        &mut clutter_rng,
+        spec,
+        &targets_px,
+        disk_radius_px,
+        &avoid,
+    )?;
+
     let mut occ = ChaCha8Rng::seed_from_u64(stream_seed(spec.seed, Stream::Occlusions, 0));
     // a hand: lighter than the targets and the links, darker than the table
     let hand_grey = 0.5 * (spec.palette.link_grey + spec.palette.background_grey);
@@ -655,6 +782,8 @@ pub fn build(rig: &Rig, spec: &SynthSpec) -> Result<Scenario> {
         exposure_half_substeps,
         interlace: spec.interlace,
         targets_outside_frame,
+        clutter,
+        overlay,
     })
 }
 
