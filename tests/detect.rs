@@ -617,3 +617,241 @@ fn cli_detect_names_a_missing_input() {
     assert!(err.contains("missing.mp4"), "{err}");
     assert!(!dir.path().join("out/detections.csv").exists());
 }
+
+/// What detection found on a twin recording, against its exact truth.
+#[derive(Debug, Default)]
+struct TwinScore {
+    frames: usize,
+    /// True targets with no detection within 2 px.
+    missed: usize,
+    /// Detections within 2 px of no true target.
+    false_targets: usize,
+    /// Per-axis RMS of the matched centres, px.
+    rms_px: f64,
+    /// Largest joint-angle error (relative angles from the centres), rad.
+    max_angle_err_rad: f64,
+}
+
+/// Relative joint angles of a chain of image points (base first).
+fn chain_angles(p: &[[f64; 2]]) -> Vec<f64> {
+    let abs: Vec<f64> = p
+        .windows(2)
+        .map(|w| (w[1][1] - w[0][1]).atan2(w[1][0] - w[0][0]))
+        .collect();
+    let mut out = vec![abs[0]];
+    for w in abs.windows(2) {
+        let d = w[1] - w[0];
+        out.push(
+            (d + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI,
+        );
+    }
+    out
+}
+
+/// The twin scene of issue 12's grey conditions: the thesis 2-link arm
+/// (three targets) vibrating at 131 deg, 1000 px/m (links 277 px, disks
+/// 25.4 px), 640 x 480 px, noise 3, blur 1, six frames; `scene` changes the spec, `light`
+/// asks for light targets. Detects every frame with the rig's three keys
+/// (`counted`: the count the arm implies, else none) and scores it
+/// against the truth.
+fn twin_score_with(
+    scene: &dyn Fn(&mut modecap::synth::SynthSpec),
+    light: bool,
+    counted: bool,
+) -> TwinScore {
+    use modecap::synth::{render_frame, renderer_for, scenario, SynthSpec};
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/calibration/thesis-2link.toml");
+    let mut text = std::fs::read_to_string(path).unwrap();
+    if light {
+        text = text.replace("polarity = \"dark\"", "polarity = \"light\"");
+    }
+    let rig = Rig::from_toml_str(&text, path).unwrap();
+    let mut spec = SynthSpec::new(
+        vec![0.4, 131.38f64.to_radians()],
+        vec![0.05, 0.03],
+        5.0 / 29.0,
+        29.0,
+    );
+    spec.noise_grey = 3.0;
+    spec.blur_px = 1.0;
+    scene(&mut spec);
+    let sc = scenario::build(&rig, &spec).unwrap();
+    let renderer = renderer_for(&spec, &sc);
+    let mut det = Detector::from_rig(&rig).unwrap();
+    if !counted {
+        det.config.filter.count = None;
+    }
+    let mut s = TwinScore::default();
+    let (mut ss, mut n) = (0.0, 0usize);
+    for k in 0..sc.targets_px.len() {
+        // what the frame shows: the mean of the centres over the exposure
+        // (the centres at the frame time without motion blur)
+        let poses = sc.exposure_poses(k);
+        let truth: Vec<[f64; 2]> = (0..poses[0].len())
+            .map(|j| {
+                let n = poses.len() as f64;
+                let x = poses.iter().map(|p| p[j][0]).sum::<f64>() / n;
+                let y = poses.iter().map(|p| p[j][1]).sum::<f64>() / n;
+                [x, y]
+            })
+            .collect();
+        let truth = &truth;
+        let img = render_frame(&renderer, &sc, k, spec.seed);
+        let found = det.detect(&img).targets;
+        s.frames += 1;
+        let mut matched = Vec::new();
+        for t in truth {
+            match found
+                .iter()
+                .find(|d| (d.x_px - t[0]).hypot(d.y_px - t[1]) < 2.0)
+            {
+                Some(d) => {
+                    ss += (d.x_px - t[0]).powi(2) + (d.y_px - t[1]).powi(2);
+                    n += 2;
+                    matched.push([d.x_px, d.y_px]);
+                }
+                None => s.missed += 1,
+            }
+        }
+        s.false_targets += found
+            .iter()
+            .filter(|d| {
+                truth
+                    .iter()
+                    .all(|t| (d.x_px - t[0]).hypot(d.y_px - t[1]) >= 2.0)
+            })
+            .count();
+        if matched.len() == truth.len() {
+            for (a, b) in chain_angles(&matched).iter().zip(chain_angles(truth)) {
+                s.max_angle_err_rad = s.max_angle_err_rad.max((a - b).abs());
+            }
+        }
+    }
+    s.rms_px = (ss / n.max(1) as f64).sqrt();
+    s
+}
+
+fn twin_score(scene: &dyn Fn(&mut modecap::synth::SynthSpec), light: bool) -> TwinScore {
+    twin_score_with(scene, light, true)
+}
+
+/// Issue 12 point 7's bar for every grey condition.
+fn assert_twin_exact(name: &str, s: &TwinScore) {
+    eprintln!("{name}: {s:?}");
+    assert_eq!(s.missed, 0, "{name}: {s:?}");
+    assert_eq!(s.false_targets, 0, "{name}: {s:?}");
+    assert!(s.rms_px <= 0.03, "{name}: {s:?}");
+    assert!(s.max_angle_err_rad <= 2e-4, "{name}: {s:?}");
+}
+
+#[test]
+fn twin_default_scene_is_exact() {
+    assert_twin_exact("default", &twin_score(&|_| {}, false));
+}
+
+/// Dark disks set in light links (a rim of 3 px) over a near-black table.
+#[test]
+fn twin_dark_disks_in_light_links_over_a_dark_table() {
+    let s = twin_score(
+        &|s| {
+            s.palette.background_grey = 15.0;
+            s.palette.link_grey = 210.0;
+            s.palette.disk_grey = 80.0;
+            s.palette.link_width_frac = 1.5;
+        },
+        false,
+    );
+    assert_twin_exact("dark disks in light links, dark table", &s);
+}
+
+/// Light disks on dark links (a rim of 3 px) over a light table.
+#[test]
+fn twin_light_disks_in_dark_links_over_a_light_table() {
+    let s = twin_score(
+        &|s| {
+            s.palette.background_grey = 220.0;
+            s.palette.link_grey = 40.0;
+            s.palette.disk_grey = 200.0;
+            s.palette.link_width_frac = 1.5;
+        },
+        true,
+    );
+    assert_twin_exact("light disks in dark links, light table", &s);
+}
+
+#[test]
+fn twin_light_disks_on_a_dark_table() {
+    let s = twin_score(&light_disks_on_a_dark_table, true);
+    assert_twin_exact("light disks, dark table", &s);
+}
+
+/// Vignetting (half the light lost in the corners) and a 20 % gradient.
+#[test]
+fn twin_vignetting() {
+    let s = twin_score(
+        &|s| {
+            s.vignetting = 0.5;
+            s.gradient = 0.2;
+        },
+        false,
+    );
+    assert_twin_exact("vignetting 0.5, gradient 0.2", &s);
+}
+
+/// Light disks on darker, narrow links over a dark table.
+fn light_disks_on_a_dark_table(s: &mut modecap::synth::SynthSpec) {
+    s.palette.background_grey = 30.0;
+    s.palette.link_grey = 90.0;
+    s.palette.disk_grey = 220.0;
+}
+
+/// A burned-in date, time, frame counter and logo (white strokes, black
+/// outline), with no mask, for dark and light targets, with the count the
+/// arm implies and without any count.
+#[test]
+fn twin_text_overlay_is_never_a_target() {
+    for counted in [true, false] {
+        let s = twin_score_with(&|s| s.overlay = true, false, counted);
+        assert_twin_exact(&format!("text overlay, counted {counted}"), &s);
+        let s = twin_score_with(
+            &|s| {
+                light_disks_on_a_dark_table(s);
+                s.overlay = true;
+            },
+            true,
+            counted,
+        );
+        assert_twin_exact(&format!("text overlay, light disks, counted {counted}"), &s);
+    }
+}
+
+/// Cables and a stopwatch on the table.
+#[test]
+fn twin_clutter_is_never_a_target() {
+    let s = twin_score(&|s| s.clutter = 3, false);
+    assert_twin_exact("clutter", &s);
+    let s = twin_score_with(&|s| s.clutter = 3, false, false);
+    assert_twin_exact("clutter, no count", &s);
+}
+
+/// Motion blur (half the frame interval) in the default scene and in the
+/// dark-table one. The truth is the mean of the centres over the exposure
+/// (tests/synth.rs `motion_blur_is_centred_on_the_frame_time`): the arm's
+/// curved, accelerating path puts it up to a few hundredths of a pixel
+/// from the centre at the frame time.
+#[test]
+fn twin_motion_blur_in_light_links_over_a_dark_table() {
+    let s = twin_score(&|s| s.motion_blur = 0.5, false);
+    assert_twin_exact("motion blur", &s);
+    let s = twin_score(
+        &|s| {
+            s.palette.background_grey = 15.0;
+            s.palette.link_grey = 210.0;
+            s.palette.disk_grey = 80.0;
+            s.palette.link_width_frac = 1.5;
+            s.motion_blur = 0.5;
+        },
+        false,
+    );
+    assert_twin_exact("motion blur, light links, dark table", &s);
+}

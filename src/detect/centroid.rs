@@ -63,6 +63,11 @@ const SECTORS: usize = 36;
 /// must be seen over a third of the circle or more).
 pub const MAX_EXCLUDED_SECTORS: u32 = 24;
 
+/// Another blob's pixel this close to the disk's initial edge (px) leaves
+/// its whole sector out of the fit; one further out leaves out only itself
+/// and the pixels within 2 px of it.
+pub const FOREIGN_TOUCH_PX: f64 = 3.0;
+
 /// erfc with the Numerical Recipes Chebyshev approximation (relative error
 /// below 1.2e-7 everywhere).
 pub fn erfc(x: f64) -> f64 {
@@ -319,7 +324,11 @@ fn window_samples(
                             foreign[yy * ww + xx] = true;
                         }
                     }
-                    if r0 <= reach + 2.0 {
+                    // touching the disk's edge zone: the sector's edge is
+                    // not the disk's; further out (a dark table beyond the
+                    // light rim a disk is set in) its dilated pixels are
+                    // left out and the sector's edge kept
+                    if r0 <= (r_init + FOREIGN_TOUCH_PX).min(reach + 2.0) {
                         foreign_near[sector_of(dx, dy)] = true;
                     }
                 }

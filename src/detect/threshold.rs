@@ -5,6 +5,10 @@
 //! 90th percentile for dark targets (10th for light ones): the surface the
 //! targets sit on, even where it is only a patch around each target in a
 //! darker scene, and robust while targets cover less than 90 % of a tile.
+//! Where a tile's background is darker than the level of a neighbouring
+//! tile's, that neighbour's is taken (a light link over a dark table: the
+//! targets on the link differ from the link around them, not from the
+//! table; see `envelope`).
 //! The noise comes from the tiles' median absolute deviation, and a pixel is foreground when
 //! it is darker (lighter, for `light` targets) than its local background by
 //! half the available span (background to black, or to white) and by at
@@ -98,6 +102,42 @@ fn median_of_hist(hist: &[u32; 256], n: u32) -> (u8, f32) {
     (med, mad)
 }
 
+/// Each tile's background, or where that is darker (dark targets; lighter
+/// for light ones) than the automatic level of its brightest (darkest)
+/// neighbour among the eight, that neighbour's: the surround of a target is
+/// the surface it sits on, even where that is a light link across a dark
+/// scene that fills most of the tiles around it (issue 12). Interpolating
+/// between the link's tile and a dark one would put the level between the
+/// two and lose the targets on the link. Tiles that differ by less (a
+/// gradient, vignetting, a patchy table) keep their own background.
+fn envelope(map: &[f32], tiles_x: u32, tiles_y: u32, polarity: Polarity) -> Vec<f32> {
+    let (tx, ty) = (tiles_x as usize, tiles_y as usize);
+    // the span from the background to black (dark) or white (light)
+    let span = |b: f32| match polarity {
+        Polarity::Dark => b,
+        Polarity::Light => 255.0 - b,
+    };
+    let mut out = map.to_vec();
+    for y in 0..ty {
+        for x in 0..tx {
+            let own = map[y * tx + x];
+            let mut best = own;
+            for yy in y.saturating_sub(1)..(y + 2).min(ty) {
+                for xx in x.saturating_sub(1)..(x + 2).min(tx) {
+                    let v = map[yy * tx + xx];
+                    if span(v) > span(best) {
+                        best = v;
+                    }
+                }
+            }
+            if span(own) < (1.0 - AUTO_SPAN_FRACTION) * span(best) {
+                out[y * tx + x] = best;
+            }
+        }
+    }
+    out
+}
+
 impl Levels {
     /// Estimate the levels of `img`. `tile_px` is the background tile size
     /// (use a few target diameters).
@@ -150,6 +190,7 @@ impl Levels {
                 mads.push(mad);
             }
         }
+        let background = envelope(&background, tiles_x, tiles_y, polarity);
         mads.sort_by(f32::total_cmp);
         let noise_sigma = (1.4826 * mads.get(mads.len() / 2).copied().unwrap_or(0.0)).max(0.5);
         let (level, fixed) = match threshold {
