@@ -63,9 +63,11 @@ const SECTORS: usize = 36;
 /// must be seen over a third of the circle or more).
 pub const MAX_EXCLUDED_SECTORS: u32 = 24;
 
-/// Another blob's pixel this close to the disk's initial edge (px) leaves
-/// its whole sector out of the fit; one further out leaves out only itself
-/// and the pixels within 2 px of it.
+/// Where another blob would leave more than [`MAX_EXCLUDED_SECTORS`]
+/// sectors out (it surrounds the disk: a dark table beyond the light rim
+/// a disk is set in), only its pixels this close to the disk's initial
+/// edge (px) leave their sector out; further ones leave out only
+/// themselves and the pixels within 2 px of them.
 pub const FOREIGN_TOUCH_PX: f64 = 3.0;
 
 /// erfc with the Numerical Recipes Chebyshev approximation (relative error
@@ -228,6 +230,9 @@ struct Window {
     own_far: [bool; SECTORS],
     /// Sectors where another blob's pixels come near.
     foreign_near: [bool; SECTORS],
+    /// Sectors where another blob's pixels come within
+    /// [`FOREIGN_TOUCH_PX`] of the disk's edge.
+    foreign_touch: [bool; SECTORS],
 }
 
 /// The initial ellipse of an ellipse fit as a metric: the elliptical
@@ -309,6 +314,7 @@ fn window_samples(
     let mut foreign = vec![false; ww * wh];
     let mut own_far = [false; SECTORS];
     let mut foreign_near = [false; SECTORS];
+    let mut foreign_touch = [false; SECTORS];
     for y in y0..y1 {
         for x in x0..x1 {
             let (r0, dx, dy) = radial(x as f64 - req.x_px, y as f64 - req.y_px, metric);
@@ -324,12 +330,11 @@ fn window_samples(
                             foreign[yy * ww + xx] = true;
                         }
                     }
-                    // touching the disk's edge zone: the sector's edge is
-                    // not the disk's; further out (a dark table beyond the
-                    // light rim a disk is set in) its dilated pixels are
-                    // left out and the sector's edge kept
-                    if r0 <= (r_init + FOREIGN_TOUCH_PX).min(reach + 2.0) {
+                    if r0 <= reach + 2.0 {
                         foreign_near[sector_of(dx, dy)] = true;
+                    }
+                    if r0 <= (r_init + FOREIGN_TOUCH_PX).min(reach + 2.0) {
+                        foreign_touch[sector_of(dx, dy)] = true;
                     }
                 }
                 PixelClass::Own if r0 > r_init + 2.0 => own_far[sector_of(dx, dy)] = true,
@@ -363,6 +368,7 @@ fn window_samples(
         pixels: ((x1 - x0) * (y1 - y0)).max(1) as f64,
         own_far,
         foreign_near,
+        foreign_touch,
     }
 }
 
@@ -444,6 +450,18 @@ fn fit_disk_window(
     })
 }
 
+/// The sectors `ex` and their neighbours.
+fn dilate(ex: &[bool; SECTORS]) -> [bool; SECTORS] {
+    let mut out = *ex;
+    for k in 0..SECTORS {
+        if ex[k] {
+            out[(k + 1) % SECTORS] = true;
+            out[(k + SECTORS - 1) % SECTORS] = true;
+        }
+    }
+    out
+}
+
 /// A fitted edge model, as the window fit's residual check sees it.
 trait EdgeFit: Copy {
     /// Signed distance from (x, y) to the fitted edge, px (negative inside).
@@ -495,19 +513,17 @@ fn fit_window<F: EdgeFit>(
         pixels: window,
         own_far,
         foreign_near,
+        foreign_touch,
     } = window_samples(img, req, class, margin, metric);
     let sign = polarity_sign(req.polarity);
-    let (mut excluded, contrast) = ring_exclusions(&all, req, margin, &own_far, &foreign_near);
-    let dilate = |ex: &[bool; SECTORS]| {
-        let mut out = *ex;
-        for k in 0..SECTORS {
-            if ex[k] {
-                out[(k + 1) % SECTORS] = true;
-                out[(k + SECTORS - 1) % SECTORS] = true;
-            }
-        }
-        out
-    };
+    let (mut excluded, mut contrast) = ring_exclusions(&all, req, margin, &own_far, &foreign_near);
+    let count = |ex: &[bool; SECTORS]| dilate(ex).iter().filter(|&&e| e).count() as u32;
+    if count(&excluded) > MAX_EXCLUDED_SECTORS {
+        // another blob all round, but beyond the disk's edge zone: a disk
+        // set in a light rim narrower than the window (a link over a dark
+        // table); its pixels are left out, the sectors' edges kept
+        (excluded, contrast) = ring_exclusions(&all, req, margin, &own_far, &foreign_touch);
+    }
     let mut excl = dilate(&excluded);
     let inner = (r_init - 3.0).max(0.0);
     let mut out = None;

@@ -274,7 +274,23 @@ impl Detector {
                 y1: h,
             },
         };
-        self.detect_in(img, levels, rect, self.config.filter.count)
+        let count = self.config.filter.count;
+        let surround = levels.with_surround();
+        let a = self.detect_in(img, levels, rect, count);
+        // too few targets: those on a light link over a dark table (dark
+        // targets; the converse for light ones) differ from the link, not
+        // from the table
+        match (count, surround) {
+            (Some(c), Some(l)) if a.targets.len() < c => {
+                let b = self.detect_in(img, l, rect, count);
+                if b.targets.len() > a.targets.len() {
+                    b
+                } else {
+                    a
+                }
+            }
+            _ => a,
+        }
     }
 
     /// Tracker fast path: detect only inside the given windows (each of a

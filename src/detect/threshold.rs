@@ -5,10 +5,11 @@
 //! 90th percentile for dark targets (10th for light ones): the surface the
 //! targets sit on, even where it is only a patch around each target in a
 //! darker scene, and robust while targets cover less than 90 % of a tile.
-//! Where a tile's background is darker than the level of a neighbouring
-//! tile's, that neighbour's is taken (a light link over a dark table: the
-//! targets on the link differ from the link around them, not from the
-//! table; see `envelope`).
+//! When these levels do not find the targets' count, the detector tries
+//! [`Levels::with_surround`]: where a tile's background is darker than the
+//! level of a neighbouring tile's, that neighbour's is taken (a light link
+//! over a dark table: the targets on the link differ from the link around
+//! them, not from the table).
 //! The noise comes from the tiles' median absolute deviation, and a pixel is foreground when
 //! it is darker (lighter, for `light` targets) than its local background by
 //! half the available span (background to black, or to white) and by at
@@ -138,7 +139,44 @@ fn envelope(map: &[f32], tiles_x: u32, tiles_y: u32, polarity: Polarity) -> Vec<
     out
 }
 
+/// The automatic level of each tile's background.
+fn auto_levels(background: &[f32], polarity: Polarity, noise_sigma: f32) -> Vec<f32> {
+    background
+        .iter()
+        .map(|&b| match polarity {
+            Polarity::Dark => {
+                let d = (AUTO_SPAN_FRACTION * b).max(AUTO_NOISE_SIGMAS * noise_sigma);
+                b - d
+            }
+            Polarity::Light => {
+                let d = (AUTO_SPAN_FRACTION * (255.0 - b)).max(AUTO_NOISE_SIGMAS * noise_sigma);
+                b + d
+            }
+        })
+        .collect()
+}
+
 impl Levels {
+    /// The automatic levels with each tile's surround taken from its
+    /// neighbours where they are much lighter (dark targets; darker for
+    /// light ones): see `envelope`. None where nothing changes (or with a
+    /// fixed level). The detector uses them when the tiles' own levels do
+    /// not find `[targets] count`.
+    pub fn with_surround(&self) -> Option<Levels> {
+        if self.fixed.is_some() {
+            return None;
+        }
+        let background = envelope(&self.background, self.tiles_x, self.tiles_y, self.polarity);
+        if background == self.background {
+            return None;
+        }
+        Some(Levels {
+            level: auto_levels(&background, self.polarity, self.noise_sigma),
+            background,
+            ..self.clone()
+        })
+    }
+
     /// Estimate the levels of `img`. `tile_px` is the background tile size
     /// (use a few target diameters).
     pub fn estimate(
@@ -190,28 +228,11 @@ impl Levels {
                 mads.push(mad);
             }
         }
-        let background = envelope(&background, tiles_x, tiles_y, polarity);
         mads.sort_by(f32::total_cmp);
         let noise_sigma = (1.4826 * mads.get(mads.len() / 2).copied().unwrap_or(0.0)).max(0.5);
         let (level, fixed) = match threshold {
             Threshold::Level(l) => (vec![l as f32; n_tiles], Some(l)),
-            Threshold::Auto => {
-                let level = background
-                    .iter()
-                    .map(|&b| match polarity {
-                        Polarity::Dark => {
-                            let d = (AUTO_SPAN_FRACTION * b).max(AUTO_NOISE_SIGMAS * noise_sigma);
-                            b - d
-                        }
-                        Polarity::Light => {
-                            let d = (AUTO_SPAN_FRACTION * (255.0 - b))
-                                .max(AUTO_NOISE_SIGMAS * noise_sigma);
-                            b + d
-                        }
-                    })
-                    .collect();
-                (level, None)
-            }
+            Threshold::Auto => (auto_levels(&background, polarity, noise_sigma), None),
         };
         Levels {
             polarity,
