@@ -5,6 +5,11 @@
 //! 90th percentile for dark targets (10th for light ones): the surface the
 //! targets sit on, even where it is only a patch around each target in a
 //! darker scene, and robust while targets cover less than 90 % of a tile.
+//! When these levels do not find the targets' count, the detector tries
+//! [`Levels::with_surround`]: where a tile's background is darker than the
+//! level of a neighbouring tile's, that neighbour's is taken (a light link
+//! over a dark table: the targets on the link differ from the link around
+//! them, not from the table).
 //! The noise comes from the tiles' median absolute deviation, and a pixel is foreground when
 //! it is darker (lighter, for `light` targets) than its local background by
 //! half the available span (background to black, or to white) and by at
@@ -98,7 +103,80 @@ fn median_of_hist(hist: &[u32; 256], n: u32) -> (u8, f32) {
     (med, mad)
 }
 
+/// Each tile's background, or where that is darker (dark targets; lighter
+/// for light ones) than the automatic level of its brightest (darkest)
+/// neighbour among the eight, that neighbour's: the surround of a target is
+/// the surface it sits on, even where that is a light link across a dark
+/// scene that fills most of the tiles around it (issue 12). Interpolating
+/// between the link's tile and a dark one would put the level between the
+/// two and lose the targets on the link. Tiles that differ by less (a
+/// gradient, vignetting, a patchy table) keep their own background.
+fn envelope(map: &[f32], tiles_x: u32, tiles_y: u32, polarity: Polarity) -> Vec<f32> {
+    let (tx, ty) = (tiles_x as usize, tiles_y as usize);
+    // the span from the background to black (dark) or white (light)
+    let span = |b: f32| match polarity {
+        Polarity::Dark => b,
+        Polarity::Light => 255.0 - b,
+    };
+    let mut out = map.to_vec();
+    for y in 0..ty {
+        for x in 0..tx {
+            let own = map[y * tx + x];
+            let mut best = own;
+            for yy in y.saturating_sub(1)..(y + 2).min(ty) {
+                for xx in x.saturating_sub(1)..(x + 2).min(tx) {
+                    let v = map[yy * tx + xx];
+                    if span(v) > span(best) {
+                        best = v;
+                    }
+                }
+            }
+            if span(own) < (1.0 - AUTO_SPAN_FRACTION) * span(best) {
+                out[y * tx + x] = best;
+            }
+        }
+    }
+    out
+}
+
+/// The automatic level of each tile's background.
+fn auto_levels(background: &[f32], polarity: Polarity, noise_sigma: f32) -> Vec<f32> {
+    background
+        .iter()
+        .map(|&b| match polarity {
+            Polarity::Dark => {
+                let d = (AUTO_SPAN_FRACTION * b).max(AUTO_NOISE_SIGMAS * noise_sigma);
+                b - d
+            }
+            Polarity::Light => {
+                let d = (AUTO_SPAN_FRACTION * (255.0 - b)).max(AUTO_NOISE_SIGMAS * noise_sigma);
+                b + d
+            }
+        })
+        .collect()
+}
+
 impl Levels {
+    /// The automatic levels with each tile's surround taken from its
+    /// neighbours where they are much lighter (dark targets; darker for
+    /// light ones): see `envelope`. None where nothing changes (or with a
+    /// fixed level). The detector uses them when the tiles' own levels do
+    /// not find `[targets] count`.
+    pub fn with_surround(&self) -> Option<Levels> {
+        if self.fixed.is_some() {
+            return None;
+        }
+        let background = envelope(&self.background, self.tiles_x, self.tiles_y, self.polarity);
+        if background == self.background {
+            return None;
+        }
+        Some(Levels {
+            level: auto_levels(&background, self.polarity, self.noise_sigma),
+            background,
+            ..self.clone()
+        })
+    }
+
     /// Estimate the levels of `img`. `tile_px` is the background tile size
     /// (use a few target diameters).
     pub fn estimate(
@@ -154,23 +232,7 @@ impl Levels {
         let noise_sigma = (1.4826 * mads.get(mads.len() / 2).copied().unwrap_or(0.0)).max(0.5);
         let (level, fixed) = match threshold {
             Threshold::Level(l) => (vec![l as f32; n_tiles], Some(l)),
-            Threshold::Auto => {
-                let level = background
-                    .iter()
-                    .map(|&b| match polarity {
-                        Polarity::Dark => {
-                            let d = (AUTO_SPAN_FRACTION * b).max(AUTO_NOISE_SIGMAS * noise_sigma);
-                            b - d
-                        }
-                        Polarity::Light => {
-                            let d = (AUTO_SPAN_FRACTION * (255.0 - b))
-                                .max(AUTO_NOISE_SIGMAS * noise_sigma);
-                            b + d
-                        }
-                    })
-                    .collect();
-                (level, None)
-            }
+            Threshold::Auto => (auto_levels(&background, polarity, noise_sigma), None),
         };
         Levels {
             polarity,
