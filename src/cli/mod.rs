@@ -7,6 +7,7 @@ mod calibrate;
 mod common;
 mod demo;
 mod detect;
+mod inspect;
 mod modal;
 mod model;
 mod progress;
@@ -37,6 +38,8 @@ pub enum Command {
     Demo(demo::DemoArgs),
     /// Find the targets in every frame of a video or image sequence.
     Detect(detect::DetectArgs),
+    /// Look at one frame and propose the rig's [targets] section.
+    Inspect(inspect::InspectArgs),
     /// Lens distortion from checkerboard images (writes a lens file for
     /// `[camera] distortion_file`).
     #[cfg(feature = "opencv")]
@@ -57,6 +60,7 @@ pub fn run(cli: Cli) -> anyhow::Result<i32> {
         Command::Batch(a) => batch::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Detect(a) => detect::run(a),
+        Command::Inspect(a) => inspect::run(a),
         #[cfg(feature = "opencv")]
         Command::Calibrate(a) => calibrate::run(a),
         Command::Synth(a) => synth::run(a),

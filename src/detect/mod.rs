@@ -22,6 +22,7 @@
 pub mod centroid;
 pub mod debug;
 pub mod filter;
+pub mod inspect;
 pub mod label;
 pub mod threshold;
 

@@ -28,6 +28,10 @@ pub const FRAMES_CSV: &str = "frames.csv";
 /// Source, timing, skipped frames, target statistics.
 pub const DETECT_JSON: &str = "detect.json";
 
+// ---- inspect ------------------------------------------------------------------
+/// `inspect`'s annotated frame: what it found and why other blobs were rejected.
+pub const INSPECT_PNG: &str = "inspect.png";
+
 // ---- batch ------------------------------------------------------------------------
 pub const SUMMARY_CSV: &str = "summary.csv";
 pub const SUMMARY_HTML: &str = "summary.html";

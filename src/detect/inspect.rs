@@ -1,0 +1,428 @@
+//! `inspect`: look at one frame and propose the `[targets]` section.
+//!
+//! Every reading of the frame (the grey image; with a colour frame also
+//! the red, green and blue channels and each named colour's image) is
+//! searched in both polarities with no count and no expected size, so only
+//! the hard tests (round, contrasted, not on the border) decide. The round
+//! blobs of each reading are grouped by size (diameters within 25 % of
+//! each other), and the group kept is, in this order: of the expected
+//! count when the rig's `[arm]` gives one (links + 1), the largest, the
+//! most contrasted. Its size is `count`, its median diameter
+//! `diameter_px`. The proposal is then run as a rig would run it (count
+//! and diameter set), and the result (targets, rejected blobs and why) is
+//! returned for the debug image.
+
+use super::{filter, Analysis, Detection, Detector, DetectorConfig};
+use crate::rig::{Channel, Hue, Polarity, Rig, TargetColors, Threshold, NAMED_COLORS};
+use crate::source::{self, SourceOptions};
+use image::GrayImage;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// Why a frame could not be inspected.
+#[derive(Debug, thiserror::Error)]
+pub enum InspectError {
+    /// The input cannot be opened or the frame cannot be read.
+    #[error(transparent)]
+    Source(#[from] crate::Error),
+    /// The input has no frame of that number.
+    #[error("{}: no frame {frame} (the input ends before it)", path.display())]
+    NoSuchFrame { path: PathBuf, frame: u64 },
+    /// No reading of the frame holds a round, contrasted blob.
+    #[error("{}: frame {frame}: no round blob found in any channel or colour, dark or light: nothing to propose (is the frame in focus, are the targets in view?)", path.display())]
+    NoTargets { path: PathBuf, frame: u64 },
+}
+
+/// How the detector reads the frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Reading {
+    /// A channel (`[targets] channel`), grey for a grey frame.
+    Channel(Channel),
+    /// A named colour's image (`[targets] color`).
+    Color(&'static str),
+}
+
+impl Reading {
+    fn options(&self) -> SourceOptions {
+        match *self {
+            Reading::Channel(c) => SourceOptions {
+                channel: c,
+                ..SourceOptions::default()
+            },
+            Reading::Color(name) => SourceOptions {
+                colors: Some(TargetColors::All(Hue {
+                    hue_deg: NAMED_COLORS
+                        .iter()
+                        .find(|(n, _)| *n == name)
+                        .map_or(0.0, |(_, h)| *h),
+                    tolerance_deg: crate::rig::DEFAULT_COLOR_TOLERANCE_DEG,
+                })),
+                ..SourceOptions::default()
+            },
+        }
+    }
+
+    /// The TOML value's text (`"gray"`, `"red"`).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Reading::Channel(Channel::Gray) => "gray",
+            Reading::Channel(Channel::Red) => "red",
+            Reading::Channel(Channel::Green) => "green",
+            Reading::Channel(Channel::Blue) => "blue",
+            Reading::Color(n) => n,
+        }
+    }
+}
+
+/// The proposed `[targets]` keys.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Proposal {
+    pub count: usize,
+    /// Light for colour readings (a colour's image is light where it is).
+    pub polarity: Polarity,
+    pub reading: Reading,
+    /// Median fitted diameter of the group.
+    pub diameter_px: f64,
+    /// Kept from the rig (`[targets] roi_px`).
+    pub roi_px: Option<[u32; 4]>,
+}
+
+impl Proposal {
+    /// The `[targets]` section, as TOML.
+    pub fn to_toml(&self) -> String {
+        let mut s = String::from("[targets]\n");
+        let _ = writeln!(s, "count = {}", self.count);
+        match self.reading {
+            Reading::Color(n) => {
+                let _ = writeln!(s, "color = \"{n}\"");
+            }
+            Reading::Channel(c) => {
+                let _ = writeln!(s, "polarity = \"{}\"", polarity_name(self.polarity));
+                if c != Channel::Gray {
+                    let _ = writeln!(s, "channel = \"{}\"", self.reading.name());
+                }
+            }
+        }
+        let _ = writeln!(s, "diameter_px = {:.1}", self.diameter_px);
+        if let Some([x, y, w, h]) = self.roi_px {
+            let _ = writeln!(s, "roi_px = [{x}, {y}, {w}, {h}]");
+        }
+        s
+    }
+}
+
+fn polarity_name(p: Polarity) -> &'static str {
+    match p {
+        Polarity::Dark => "dark",
+        Polarity::Light => "light",
+    }
+}
+
+/// One reading and polarity searched: what it held.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CandidateSummary {
+    pub reading: Reading,
+    pub polarity: Polarity,
+    /// Blobs that passed the hard tests (round, contrasted, inside).
+    pub round_blobs: usize,
+    /// The best size group's size and median diameter.
+    pub group: usize,
+    pub diameter_px: f64,
+}
+
+/// A `[targets]` key the proposal changes in the given rig.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Change {
+    pub key: &'static str,
+    /// The rig's value (or what it leaves to the default), as TOML text.
+    pub from: String,
+    pub to: String,
+}
+
+/// What `inspect` found in one frame.
+#[derive(Debug, Clone)]
+pub struct Inspection {
+    pub path: PathBuf,
+    pub frame: u64,
+    pub proposal: Proposal,
+    /// Every reading and polarity searched, in the order tried.
+    pub candidates: Vec<CandidateSummary>,
+    /// The expected count the choice preferred (the rig's `[arm]`), if any.
+    pub expected_count: Option<usize>,
+    /// The proposal run as a rig would run it on this frame.
+    pub analysis: Analysis,
+    /// The image it read (for the debug image).
+    pub image: GrayImage,
+    /// With a rig: the keys the proposal changes.
+    pub changes: Vec<Change>,
+}
+
+/// Look at frame `frame` of `input` (the first frame when `None`) and
+/// propose the `[targets]` section; with `rig`, its `[arm]` gives the
+/// expected count, its `roi_px` is kept, and the changes are listed.
+pub fn inspect(
+    input: &Path,
+    frame: Option<u64>,
+    rig: Option<&Rig>,
+) -> Result<Inspection, InspectError> {
+    let roi_px = rig.and_then(|r| r.targets.as_ref()).and_then(|t| t.roi_px);
+    let expected = rig.and_then(|r| r.arm.as_ref()).map(|a| a.links.len() + 1);
+    let first = read_frame(input, frame, Reading::Channel(Channel::Gray))?;
+    let number = first.frame;
+    let mut readings = vec![(Reading::Channel(Channel::Gray), first.image)];
+    let rgb: Vec<GrayImage> = [Channel::Red, Channel::Green, Channel::Blue]
+        .iter()
+        .map(|&c| read_frame(input, Some(number), Reading::Channel(c)).map(|f| f.image))
+        .collect::<Result<_, _>>()?;
+    if !is_grey(&rgb) {
+        for (c, img) in [Channel::Red, Channel::Green, Channel::Blue]
+            .into_iter()
+            .zip(rgb)
+        {
+            readings.push((Reading::Channel(c), img));
+        }
+        for (name, _) in NAMED_COLORS {
+            let f = read_frame(input, Some(number), Reading::Color(name))?;
+            readings.push((Reading::Color(name), f.image));
+        }
+    }
+    let mut candidates = Vec::new();
+    let mut best: Option<(GroupKey, usize, Polarity, Vec<Detection>)> = None;
+    for (k, (reading, img)) in readings.iter().enumerate() {
+        let polarities: &[Polarity] = match reading {
+            Reading::Color(_) => &[Polarity::Light],
+            Reading::Channel(_) => &[Polarity::Dark, Polarity::Light],
+        };
+        for &pol in polarities {
+            let det = Detector::new(search_config(*reading, pol, roi_px, None, None));
+            let a = det.detect(img);
+            let group = best_group(&a.targets, expected);
+            candidates.push(CandidateSummary {
+                reading: *reading,
+                polarity: pol,
+                round_blobs: a.targets.len(),
+                group: group.len(),
+                diameter_px: median_diameter(&group),
+            });
+            if group.is_empty() {
+                continue;
+            }
+            let key = GroupKey::of(&group, expected);
+            if best.as_ref().is_none_or(|(b, ..)| key.better_than(b)) {
+                best = Some((key, k, pol, group));
+            }
+        }
+    }
+    let Some((_, k, polarity, group)) = best else {
+        return Err(InspectError::NoTargets {
+            path: input.to_path_buf(),
+            frame: number,
+        });
+    };
+    let (reading, image) = readings.swap_remove(k);
+    let proposal = Proposal {
+        count: group.len(),
+        polarity,
+        reading,
+        diameter_px: median_diameter(&group),
+        roi_px,
+    };
+    let det = Detector::new(search_config(
+        reading,
+        polarity,
+        roi_px,
+        Some(proposal.count),
+        Some(proposal.diameter_px),
+    ));
+    let analysis = det.detect(&image);
+    let changes = rig.map_or_else(Vec::new, |r| changes(r, &proposal));
+    Ok(Inspection {
+        path: input.to_path_buf(),
+        frame: number,
+        proposal,
+        candidates,
+        expected_count: expected,
+        analysis,
+        image,
+        changes,
+    })
+}
+
+/// The frame numbered `frame` (the first when `None`), read as `reading`.
+fn read_frame(
+    input: &Path,
+    frame: Option<u64>,
+    reading: Reading,
+) -> Result<source::Frame, InspectError> {
+    let mut src = source::open(input, &reading.options())?;
+    while let Some(p) = src.next_pending() {
+        let f = p.resolve()?;
+        if frame.is_none_or(|n| f.frame == n) {
+            return Ok(f);
+        }
+        if frame.is_some_and(|n| f.frame > n) {
+            break;
+        }
+    }
+    Err(InspectError::NoSuchFrame {
+        path: input.to_path_buf(),
+        frame: frame.unwrap_or(0),
+    })
+}
+
+/// Whether the red, green and blue channels agree (a grey frame).
+fn is_grey(rgb: &[GrayImage]) -> bool {
+    let [r, g, b] = rgb else {
+        return true;
+    };
+    r.iter()
+        .zip(g.iter())
+        .zip(b.iter())
+        .all(|((&r, &g), &b)| r.abs_diff(g) <= 2 && g.abs_diff(b) <= 2)
+}
+
+/// The detector of one reading: the rig's thresholds (a colour image's
+/// fixed chroma level), no count or size unless given.
+fn search_config(
+    reading: Reading,
+    polarity: Polarity,
+    roi_px: Option<[u32; 4]>,
+    count: Option<usize>,
+    diameter_px: Option<f64>,
+) -> DetectorConfig {
+    let threshold = match reading {
+        Reading::Color(_) => Threshold::Level(
+            (source::planes::HUE_IMAGE_OFFSET + source::planes::HUE_THRESHOLD_CHROMA).round() as u8,
+        ),
+        Reading::Channel(_) => Threshold::Auto,
+    };
+    DetectorConfig {
+        polarity,
+        threshold,
+        roi_px,
+        filter: filter::FilterConfig {
+            expected_diameter_px: diameter_px,
+            count,
+            ..filter::FilterConfig::default()
+        },
+        fit: true,
+        ellipse: false,
+        vanishing_line_px: None,
+        per_target_colors: 0,
+    }
+}
+
+/// Largest ratio of diameters within one group.
+const GROUP_RATIO: f64 = 1.25;
+
+/// The most consistent group of similar-sized blobs: for each blob, those
+/// within [`GROUP_RATIO`] of its diameter; the best by [`GroupKey`].
+fn best_group(blobs: &[Detection], expected: Option<usize>) -> Vec<Detection> {
+    let mut best: Option<(GroupKey, Vec<Detection>)> = None;
+    for seed in blobs {
+        let g: Vec<Detection> = blobs
+            .iter()
+            .filter(|b| (b.diameter_px / seed.diameter_px).ln().abs() <= GROUP_RATIO.ln())
+            .cloned()
+            .collect();
+        let key = GroupKey::of(&g, expected);
+        if best.as_ref().is_none_or(|(b, _)| key.better_than(b)) {
+            best = Some((key, g));
+        }
+    }
+    best.map(|(_, g)| g).unwrap_or_default()
+}
+
+/// How good a group is: off the expected count (fewer is better), its
+/// size (more), its mean contrast times circularity (more).
+#[derive(Debug, Clone, Copy)]
+struct GroupKey {
+    off_count: usize,
+    len: usize,
+    quality: f64,
+}
+
+impl GroupKey {
+    fn of(g: &[Detection], expected: Option<usize>) -> Self {
+        let n = g.len().max(1) as f64;
+        GroupKey {
+            off_count: expected.map_or(0, |e| e.abs_diff(g.len())),
+            len: g.len(),
+            quality: g.iter().map(|d| d.contrast * d.circularity).sum::<f64>() / n,
+        }
+    }
+
+    fn better_than(&self, o: &GroupKey) -> bool {
+        match o.off_count.cmp(&self.off_count).then(self.len.cmp(&o.len)) {
+            std::cmp::Ordering::Greater => true,
+            std::cmp::Ordering::Less => false,
+            std::cmp::Ordering::Equal => self.quality > o.quality,
+        }
+    }
+}
+
+fn median_diameter(g: &[Detection]) -> f64 {
+    let mut d: Vec<f64> = g.iter().map(|t| t.diameter_px).collect();
+    d.sort_by(f64::total_cmp);
+    match d.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => d[n / 2],
+        n => 0.5 * (d[n / 2 - 1] + d[n / 2]),
+    }
+}
+
+/// The `[targets]` keys of `rig` the proposal changes.
+fn changes(rig: &Rig, p: &Proposal) -> Vec<Change> {
+    let t = rig.targets_or_default();
+    let mut out = Vec::new();
+    let mut change = |key, from: String, to: String| {
+        if from != to {
+            out.push(Change { key, from, to });
+        }
+    };
+    change(
+        "count",
+        rig.expected_target_count()
+            .map_or("(unset)".into(), |c| c.to_string()),
+        p.count.to_string(),
+    );
+    let rig_color = match &t.colors {
+        Some(TargetColors::All(h)) => Some(format!("{:.0} deg", h.hue_deg)),
+        Some(TargetColors::PerTarget(_)) => Some("(an order of colours)".into()),
+        None => None,
+    };
+    match p.reading {
+        Reading::Color(name) => {
+            let hue = NAMED_COLORS
+                .iter()
+                .find(|(n, _)| *n == name)
+                .map_or(0.0, |(_, h)| *h);
+            change(
+                "color",
+                rig_color.unwrap_or("(unset)".into()),
+                format!("{hue:.0} deg (\"{name}\")"),
+            );
+        }
+        Reading::Channel(c) => {
+            if let Some(rc) = rig_color {
+                change("color", rc, "(unset)".into());
+            }
+            change(
+                "polarity",
+                polarity_name(t.polarity).into(),
+                polarity_name(p.polarity).into(),
+            );
+            change(
+                "channel",
+                Reading::Channel(t.channel).name().into(),
+                Reading::Channel(c).name().into(),
+            );
+        }
+    }
+    let scale = rig.camera.as_ref().and_then(|c| c.nominal_scale_px_per_m());
+    let d = t.diameter_px.or(scale.map(|s| s * t.diameter_m));
+    let from = d.map_or("(unset)".into(), |d| format!("{d:.1}"));
+    let to = format!("{:.1}", p.diameter_px);
+    change("diameter_px", from, to);
+    out
+}
