@@ -29,13 +29,13 @@ pub fn run(a: InspectArgs) -> anyhow::Result<i32> {
     let ins = inspect(&a.input, a.frame, rig.as_ref())?;
     let png = modecap::output::debug::write_inspect_png(&a.out, &ins)?;
     eprintln!(
-        "inspect: {} frame {}: readings tried (round blobs, best size group, its diameter):",
+        "inspect: {} frame {}: readings tried (round blobs, best size group: its diameter and quality):",
         ins.path.display(),
         ins.frame
     );
     for c in &ins.candidates {
         eprintln!(
-            "  {:>7} {:<5} {:>4} round, group of {:>3} at {:.1} px",
+            "  {:>7} {:<5} {:>4} round, group of {:>3} at {:.1} px, contrast x circularity {:.0}",
             c.reading.name(),
             match (c.reading, c.polarity) {
                 (Reading::Color(_), _) => "",
@@ -44,7 +44,8 @@ pub fn run(a: InspectArgs) -> anyhow::Result<i32> {
             },
             c.round_blobs,
             c.group,
-            c.diameter_px
+            c.diameter_px,
+            c.quality
         );
     }
     if let Some(e) = ins.expected_count {

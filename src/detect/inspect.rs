@@ -7,7 +7,9 @@
 //! blobs of each reading are grouped by size (diameters within 25 % of
 //! each other), and the group kept is, in this order: of the expected
 //! count when the rig's `[arm]` gives one (links + 1), the largest, the
-//! most contrasted. Its size is `count`, its median diameter
+//! most contrasted; the grey image's group is kept unless another
+//! reading's is closer to the expected count or half as large again
+//! ([`OTHER_READING_FACTOR`]). Its size is `count`, its median diameter
 //! `diameter_px`. The proposal is then run as a rig would run it (count
 //! and diameter set), and the result (targets, rejected blobs and why) is
 //! returned for the debug image.
@@ -128,6 +130,8 @@ pub struct CandidateSummary {
     /// The best size group's size and median diameter.
     pub group: usize,
     pub diameter_px: f64,
+    /// The group's mean contrast (grey levels) times circularity.
+    pub quality: f64,
 }
 
 /// A `[targets]` key the proposal changes in the given rig.
@@ -203,12 +207,20 @@ pub fn inspect(
                 round_blobs: a.targets.len(),
                 group: group.len(),
                 diameter_px: median_diameter(&group),
+                quality: GroupKey::of(&group, expected).quality,
             });
             if group.is_empty() {
                 continue;
             }
             let key = GroupKey::of(&group, expected);
-            if best.as_ref().is_none_or(|(b, ..)| key.better_than(b)) {
+            let beats = |(b, bk, ..): &(GroupKey, usize, Polarity, Vec<Detection>)| {
+                if *bk == 0 && k != 0 && key.off_count == b.off_count {
+                    key.len as f64 >= OTHER_READING_FACTOR * b.len as f64
+                } else {
+                    key.better_than(b)
+                }
+            };
+            if best.as_ref().is_none_or(beats) {
                 best = Some((key, k, pol, group));
             }
         }
@@ -314,6 +326,11 @@ fn search_config(
 
 /// Largest ratio of diameters within one group.
 const GROUP_RATIO: f64 = 1.25;
+/// How much larger a channel's or colour's group must be to win over the
+/// grey image's at the same distance from the expected count: a channel
+/// picks up a few stray blobs of the targets' size that grey does not
+/// (coloured connectors, cables), so a few more is no reason to prefer it.
+const OTHER_READING_FACTOR: f64 = 1.5;
 
 /// The most consistent group of similar-sized blobs: for each blob, those
 /// within [`GROUP_RATIO`] of its diameter; the best by [`GroupKey`].

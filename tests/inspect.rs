@@ -1,0 +1,241 @@
+//! `modecap inspect`: the proposed `[targets]`, written into a rig, makes
+//! `modecap detect` find every target of every frame of a twin; bad input
+//! is a clear error naming the file; a real recording's known count.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use common::run_modecap;
+use modecap::rig::Rig;
+use modecap::synth::colour::{write_colour_frames, ColourScene};
+use modecap::synth::render::Palette;
+use modecap::synth::{generate, SynthSpec};
+use std::path::Path;
+
+const RIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/calibration/thesis-2link.toml");
+
+/// A twin of the thesis arm: noise 3, blur 1, a 20 % light gradient and
+/// three distractor blobs (the hardest grey scene).
+fn spec() -> SynthSpec {
+    let posture = vec![20f64.to_radians(), 131.38f64.to_radians()];
+    let mut spec = SynthSpec::new(posture, vec![0.05, 0.03], 0.4, 20.0);
+    spec.width_px = 480;
+    spec.height_px = 360;
+    spec.noise_grey = 3.0;
+    spec.blur_px = 1.0;
+    spec.gradient = 0.2;
+    spec.distractors = 3;
+    spec.seed = 21;
+    spec
+}
+
+/// `modecap inspect ARGS`: its stdout (the TOML), asserting success.
+fn inspect(args: &[&str]) -> String {
+    let out = run_modecap(&[&["inspect"], args].concat());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "inspect failed: {stderr}");
+    println!("{stderr}");
+    String::from_utf8(out.stdout).unwrap()
+}
+
+/// The thesis rig with its `[targets]` replaced by `targets`, in `dir`.
+fn rig_with(targets: &str, dir: &Path) -> std::path::PathBuf {
+    let mut doc: toml_edit::DocumentMut = std::fs::read_to_string(RIG).unwrap().parse().unwrap();
+    doc.remove("targets");
+    let text = format!("{doc}\n{targets}");
+    let path = dir.join("proposed.toml");
+    std::fs::write(&path, &text).unwrap();
+    Rig::load(&path).unwrap_or_else(|e| panic!("the proposal is no valid rig: {e}\n{text}"));
+    path
+}
+
+/// `modecap detect` with `rig` on `twin`'s frames: every frame has each
+/// true target within 0.3 px of a detection, and nothing else.
+fn detect_finds_every_target(twin: &Path, rig: &Path, out: &Path) {
+    let frames = twin.join("frames");
+    let o = run_modecap(&[
+        "detect",
+        frames.to_str().unwrap(),
+        "--rig",
+        rig.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows = |f: &str| -> Vec<Vec<f64>> {
+        std::fs::read_to_string(f)
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| {
+                l.split(',')
+                    .take(5)
+                    .map(|v| v.parse().unwrap_or(f64::NAN))
+                    .collect()
+            })
+            .collect()
+    };
+    let truth = rows(twin.join("truth.csv").to_str().unwrap());
+    let found = rows(out.join("detections.csv").to_str().unwrap());
+    let n_frames = truth.iter().map(|r| r[0] as u64).max().unwrap() + 1;
+    assert_eq!(found.len(), truth.len(), "detections vs true targets");
+    let mut worst: f64 = 0.0;
+    for t in &truth {
+        let d = found
+            .iter()
+            .filter(|f| f[0] == t[0])
+            .map(|f| (f[3] - t[3]).hypot(f[4] - t[4]))
+            .fold(f64::INFINITY, f64::min);
+        worst = worst.max(d);
+    }
+    println!(
+        "{} targets in {n_frames} frames found, largest miss {worst:.3} px",
+        truth.len()
+    );
+    assert!(worst < 0.3, "a true target {worst} px from any detection");
+}
+
+#[test]
+fn grey_twin_dark_targets_with_distractors() {
+    let dir = tempfile::tempdir().unwrap();
+    let twin = dir.path().join("twin");
+    generate(&Rig::load(RIG).unwrap(), &spec(), &twin, &|_, _| {}).unwrap();
+    let first = twin.join("frames/frame_000000.png");
+    // without a rig: the count comes from the frame alone
+    let alone = inspect(&[
+        first.to_str().unwrap(),
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(alone.contains("polarity = \"dark\""), "{alone}");
+    assert!(dir.path().join("inspect.png").is_file());
+    // with the rig (its arm: 3 targets), a later frame of the sequence
+    let toml = inspect(&[
+        twin.join("frames").to_str().unwrap(),
+        "--frame",
+        "4",
+        "--rig",
+        RIG,
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(toml.contains("count = 3\n"), "{toml}");
+    assert!(toml.contains("polarity = \"dark\""), "{toml}");
+    let d: f64 = toml
+        .lines()
+        .find_map(|l| l.strip_prefix("diameter_px = "))
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!((d - 25.4).abs() < 1.0, "diameter_px {d}, true 25.4");
+    let rig = rig_with(&toml, dir.path());
+    detect_finds_every_target(&twin, &rig, &dir.path().join("det"));
+}
+
+#[test]
+fn grey_twin_light_targets_on_dark() {
+    let dir = tempfile::tempdir().unwrap();
+    let twin = dir.path().join("twin");
+    let mut s = spec();
+    s.palette = Palette {
+        background_grey: 30.0,
+        link_grey: 70.0,
+        disk_grey: 220.0,
+        ..Palette::default()
+    };
+    generate(&Rig::load(RIG).unwrap(), &s, &twin, &|_, _| {}).unwrap();
+    let toml = inspect(&[
+        twin.join("frames/frame_000000.png").to_str().unwrap(),
+        "--rig",
+        RIG,
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(toml.contains("count = 3\n"), "{toml}");
+    assert!(toml.contains("polarity = \"light\""), "{toml}");
+    let rig = rig_with(&toml, dir.path());
+    detect_finds_every_target(&twin, &rig, &dir.path().join("det"));
+}
+
+#[test]
+fn colour_twin_red_disks_on_light_links_over_black() {
+    // the lab: red disks, darker than their light link and lighter
+    // than the near-black background, so no grey polarity isolates them
+    let dir = tempfile::tempdir().unwrap();
+    let twin = dir.path().join("twin");
+    let r = Rig::load(RIG).unwrap();
+    let mut s = spec();
+    s.distractors = 0;
+    s.gradient = 0.0;
+    generate(&r, &s, &twin, &|_, _| {}).unwrap();
+    let red = [215, 40, 35];
+    write_colour_frames(&r, &s, &[red; 3], ColourScene::default(), &twin).unwrap();
+    let toml = inspect(&[
+        twin.join("frames/frame_000002.png").to_str().unwrap(),
+        "--rig",
+        RIG,
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(toml.contains("count = 3\n"), "{toml}");
+    assert!(toml.contains("color = \"red\""), "{toml}");
+    let rig = rig_with(&toml, dir.path());
+    detect_finds_every_target(&twin, &rig, &dir.path().join("det"));
+}
+
+/// `modecap inspect ARGS` fails with exit 2, one line naming `name`, no panic.
+fn fails_naming(args: &[&str], name: &str) -> String {
+    let out = run_modecap(&[&["inspect"], args].concat());
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(stderr.contains(name), "{stderr} does not name {name}");
+    assert!(out.stdout.is_empty());
+    stderr
+}
+
+#[test]
+fn bad_input_is_a_clear_error_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path().to_str().unwrap();
+    let missing = dir.path().join("nothing-here.png");
+    fails_naming(&[missing.to_str().unwrap(), "--out", d], "nothing-here.png");
+    let junk = dir.path().join("junk.png");
+    std::fs::write(&junk, b"\x89PNG\r\n\x1a\nnot really").unwrap();
+    fails_naming(&[junk.to_str().unwrap(), "--out", d], "junk.png");
+    let flat = dir.path().join("flat.png");
+    image::GrayImage::from_pixel(64, 48, image::Luma([128]))
+        .save(&flat)
+        .unwrap();
+    let e = fails_naming(&[flat.to_str().unwrap(), "--out", d], "flat.png");
+    assert!(e.contains("no round blob"), "{e}");
+    let e = fails_naming(
+        &[flat.to_str().unwrap(), "--frame", "7", "--out", d],
+        "flat.png",
+    );
+    assert!(e.contains("no frame 7"), "{e}");
+}
+
+#[test]
+fn real_building_frame_has_its_28_dots() {
+    let Some(real) = common::real_data() else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let frames = real.join("building-frame");
+    let first = std::fs::read_dir(&frames)
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "jpg" || x == "JPG"))
+        .min()
+        .unwrap();
+    let toml = inspect(&[
+        first.to_str().unwrap(),
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(toml.contains("count = 28\n"), "{toml}");
+    assert!(toml.contains("polarity = \"dark\""), "{toml}");
+}
