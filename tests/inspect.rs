@@ -52,7 +52,7 @@ fn rig_with(targets: &str, dir: &Path) -> std::path::PathBuf {
 
 /// `modecap detect` with `rig` on `twin`'s frames: every frame has each
 /// true target within 0.3 px of a detection, and nothing else.
-fn detect_finds_every_target(twin: &Path, rig: &Path, out: &Path) {
+fn detect_finds_every_target(twin: &Path, rig: &Path, out: &Path) -> u64 {
     let frames = twin.join("frames");
     let o = run_modecap(&[
         "detect",
@@ -95,13 +95,39 @@ fn detect_finds_every_target(twin: &Path, rig: &Path, out: &Path) {
         truth.len()
     );
     assert!(worst < 0.3, "a true target {worst} px from any detection");
+    n_frames
 }
 
 #[test]
 fn grey_twin_dark_targets_with_distractors() {
+    // the README's worked example ("Pointing modecap at a new lab's footage")
     let dir = tempfile::tempdir().unwrap();
     let twin = dir.path().join("twin");
-    generate(&Rig::load(RIG).unwrap(), &spec(), &twin, &|_, _| {}).unwrap();
+    let o = run_modecap(&[
+        "synth",
+        "--rig",
+        RIG,
+        "--posture-deg=20,131.38",
+        "--initial-rad",
+        "0.05,0.03",
+        "--duration-s",
+        "1",
+        "--fps",
+        "29",
+        "--size",
+        "640x480",
+        "--noise",
+        "3",
+        "--blur",
+        "1",
+        "--gradient",
+        "0.2",
+        "--distractors",
+        "3",
+        "--out",
+        twin.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let first = twin.join("frames/frame_000000.png");
     // without a rig: the count comes from the frame alone
     let alone = inspect(&[
@@ -131,7 +157,10 @@ fn grey_twin_dark_targets_with_distractors() {
         .unwrap();
     assert!((d - 25.4).abs() < 1.0, "diameter_px {d}, true 25.4");
     let rig = rig_with(&toml, dir.path());
-    detect_finds_every_target(&twin, &rig, &dir.path().join("det"));
+    assert_eq!(
+        detect_finds_every_target(&twin, &rig, &dir.path().join("det")),
+        30
+    );
 }
 
 #[test]
@@ -156,7 +185,7 @@ fn grey_twin_light_targets_on_dark() {
     assert!(toml.contains("count = 3\n"), "{toml}");
     assert!(toml.contains("polarity = \"light\""), "{toml}");
     let rig = rig_with(&toml, dir.path());
-    detect_finds_every_target(&twin, &rig, &dir.path().join("det"));
+    assert!(detect_finds_every_target(&twin, &rig, &dir.path().join("det")) > 5);
 }
 
 #[test]
@@ -182,7 +211,7 @@ fn colour_twin_red_disks_on_light_links_over_black() {
     assert!(toml.contains("count = 3\n"), "{toml}");
     assert!(toml.contains("color = \"red\""), "{toml}");
     let rig = rig_with(&toml, dir.path());
-    detect_finds_every_target(&twin, &rig, &dir.path().join("det"));
+    assert!(detect_finds_every_target(&twin, &rig, &dir.path().join("det")) > 5);
 }
 
 /// `modecap inspect ARGS` fails with exit 2, one line naming `name`, no panic.
