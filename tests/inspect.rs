@@ -268,3 +268,25 @@ fn real_building_frame_has_its_28_dots() {
     assert!(toml.contains("count = 28\n"), "{toml}");
     assert!(toml.contains("polarity = \"dark\""), "{toml}");
 }
+
+#[test]
+fn the_library_returns_typed_errors() {
+    use modecap::detect::inspect::{inspect, InspectError};
+    let dir = tempfile::tempdir().unwrap();
+    let flat = dir.path().join("flat.png");
+    image::GrayImage::from_pixel(64, 48, image::Luma([128]))
+        .save(&flat)
+        .unwrap();
+    assert!(matches!(
+        inspect(&flat, None, None),
+        Err(InspectError::NoTargets { frame: 0, .. })
+    ));
+    assert!(matches!(
+        inspect(&flat, Some(3), None),
+        Err(InspectError::NoSuchFrame { frame: 3, .. })
+    ));
+    assert!(matches!(
+        inspect(&dir.path().join("absent.png"), None, None),
+        Err(InspectError::Source(modecap::Error::Input { .. }))
+    ));
+}

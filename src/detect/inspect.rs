@@ -443,3 +443,34 @@ fn changes(rig: &Rig, p: &Proposal) -> Vec<Change> {
     change("diameter_px", from, to);
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn blob(d: f64, contrast: f64) -> Detection {
+        Detection {
+            diameter_px: d,
+            contrast,
+            ..Detection::at(0.0, 0.0)
+        }
+    }
+
+    #[test]
+    fn the_group_of_the_expected_count_wins_over_a_larger_one() {
+        // four specks of 6 px, three disks of 25 px (one 20 % larger)
+        let blobs = [6.0, 6.2, 5.9, 6.1, 25.0, 25.3, 30.0].map(|d| blob(d, 100.0));
+        let alone = best_group(&blobs, None);
+        assert_eq!(alone.len(), 4);
+        let counted = best_group(&blobs, Some(3));
+        assert_eq!(counted.len(), 3);
+        assert!((median_diameter(&counted) - 25.3).abs() < 1e-12);
+    }
+
+    #[test]
+    fn at_equal_size_the_more_contrasted_group_wins() {
+        let blobs = [10.0, 10.0, 40.0, 40.0].map(|d| blob(d, if d > 20.0 { 150.0 } else { 30.0 }));
+        let g = best_group(&blobs, None);
+        assert!(g.iter().all(|b| b.diameter_px == 40.0), "{g:?}");
+    }
+}
