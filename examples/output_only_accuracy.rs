@@ -19,54 +19,12 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use modecap::modal::records::{Channel, Record};
 use modecap::modal::{identify, Estimator, ModalOptions};
-use modecap::model::modes::modal_model;
-use modecap::model::simulate::{simulate, RandomTorque, Simulation};
-use modecap::model::Arm;
-use rand::SeedableRng;
-use rand_distr::{Distribution, Normal};
 
-/// The twin of tests/modal.rs's `random_twin`.
-fn random_twin(duration_s: f64, seed: u64) -> (Record, Vec<(f64, f64)>) {
-    let mut link = Arm::thesis_link();
-    link.stiffness_nm_per_rad *= 25.0;
-    link.damping_ratio = 0.006;
-    let arm = Arm::uniform(2, link);
-    let posture = vec![0.0, 1.2];
-    let mut sim = Simulation::free(posture.clone(), vec![0.0, 0.0], duration_s, 30.0);
-    sim.random_torque = Some(RandomTorque {
-        joint: 0,
-        rms_nm: 0.01,
-        knot_rate_hz: 50.0,
-        seed,
-    });
-    sim.rtol = 1e-8;
-    sim.atol = 1e-11;
-    let resp = simulate(&arm, &sim).unwrap();
-    let mut rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x5eed);
-    let nd = Normal::new(0.0, 1e-4).unwrap();
-    let channels = (0..2)
-        .map(|j| Channel {
-            name: format!("q{}_rad", j + 1),
-            values: resp
-                .q_rad
-                .iter()
-                .map(|q| q[j] + nd.sample(&mut rng))
-                .collect(),
-        })
-        .collect();
-    let truth = modal_model(&arm, &posture)
-        .unwrap()
-        .modes
-        .iter()
-        .map(|m| (m.natural_frequency_hz, m.damping_ratio))
-        .collect();
-    (
-        Record::new("random.csv", resp.time_s.clone(), channels),
-        truth,
-    )
-}
+/// The twin (shared with tests/modal.rs).
+#[path = "../tests/common/random_twin.rs"]
+mod random_twin;
+use random_twin::random_twin;
 
 fn percentile(mut v: Vec<f64>, p: f64) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));

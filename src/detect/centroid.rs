@@ -24,7 +24,7 @@
 use crate::numeric::lm;
 use crate::rig::Polarity;
 use image::GrayImage;
-use nalgebra::{SMatrix, SVector, U10, U8};
+use nalgebra::{Const, SMatrix, SVector, U10, U8};
 
 /// The fitted disk.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -634,6 +634,36 @@ const DISK_SCHEDULE: lm::Schedule = lm::Schedule {
     cost_target: None,
 };
 
+/// The cost and the normal equations (J^T J, J^T r) of a model over the
+/// window's samples, `model(s)` giving its value and gradient at one
+/// sample: the one pass the disk and the ellipse fits share.
+#[inline]
+fn normal_sums<const N: usize>(
+    samples: &[Sample],
+    model: impl Fn(&Sample) -> (f64, [f64; N]),
+) -> (f64, lm::NormalEquations<Const<N>>) {
+    let mut jtj = SMatrix::<f64, N, N>::zeros();
+    let mut jtr = SVector::<f64, N>::zeros();
+    let mut c = 0.0;
+    for s in samples {
+        let (m, g) = model(s);
+        let r = s.v - m;
+        c += r * r;
+        for i in 0..N {
+            jtr[i] += g[i] * r;
+            for j in i..N {
+                jtj[(i, j)] += g[i] * g[j];
+            }
+        }
+    }
+    for i in 0..N {
+        for j in 0..i {
+            jtj[(i, j)] = jtj[(j, i)];
+        }
+    }
+    (c, lm::NormalEquations { jtj, rhs: jtr })
+}
+
 /// The blurred-disk model on the window's samples, for [`lm::solve`].
 struct DiskProblem<'a> {
     samples: &'a [Sample],
@@ -649,26 +679,7 @@ impl lm::LeastSquares<U8> for DiskProblem<'_> {
 
     fn evaluate(&self, p: &P) -> (f64, lm::NormalEquations<U8>) {
         let (ox, oy) = self.origin;
-        let mut jtj = SMatrix::<f64, 8, 8>::zeros();
-        let mut jtr = P::zeros();
-        let mut c = 0.0;
-        for s in self.samples {
-            let (m, g) = eval(p, s, ox, oy);
-            let r = s.v - m;
-            c += r * r;
-            for i in 0..8 {
-                jtr[i] += g[i] * r;
-                for j in i..8 {
-                    jtj[(i, j)] += g[i] * g[j];
-                }
-            }
-        }
-        for i in 0..8 {
-            for j in 0..i {
-                jtj[(i, j)] = jtj[(j, i)];
-            }
-        }
-        (c, lm::NormalEquations { jtj, rhs: jtr })
+        normal_sums(self.samples, |s| eval(p, s, ox, oy))
     }
 
     fn normal_equations(&self, _: &P, eval: lm::NormalEquations<U8>) -> lm::NormalEquations<U8> {
@@ -960,26 +971,7 @@ impl lm::LeastSquares<U10> for EllipseProblem<'_> {
 
     fn evaluate(&self, p: &P10) -> (f64, lm::NormalEquations<U10>) {
         let (ox, oy) = self.origin;
-        let mut jtj = SMatrix::<f64, 10, 10>::zeros();
-        let mut jtr = P10::zeros();
-        let mut c = 0.0;
-        for s in self.samples {
-            let (m, g) = eval_ellipse(p, s, ox, oy);
-            let r = s.v - m;
-            c += r * r;
-            for i in 0..10 {
-                jtr[i] += g[i] * r;
-                for j in i..10 {
-                    jtj[(i, j)] += g[i] * g[j];
-                }
-            }
-        }
-        for i in 0..10 {
-            for j in 0..i {
-                jtj[(i, j)] = jtj[(j, i)];
-            }
-        }
-        (c, lm::NormalEquations { jtj, rhs: jtr })
+        normal_sums(self.samples, |s| eval_ellipse(p, s, ox, oy))
     }
 
     fn normal_equations(

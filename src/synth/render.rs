@@ -304,8 +304,8 @@ fn paint_clutter(refl: &mut Vec<f32>, w: usize, h: usize, c: &Clutter) {
     *refl = patch.data;
 }
 
-/// Distance from `p` to the segment `a`-`b`.
-fn segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+/// Distance from `p` to the segment `a`-`b` (a point where they coincide).
+pub(crate) fn segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     let d = [b[0] - a[0], b[1] - a[1]];
     let l2 = d[0] * d[0] + d[1] * d[1];
     let t = if l2 > 0.0 {

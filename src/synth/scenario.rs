@@ -6,7 +6,7 @@
 //! distractors.
 
 use super::overlay::Overlay;
-use super::render::{Clutter, Distractor, DistractorKind, Occluder, Projection};
+use super::render::{segment_distance, Clutter, Distractor, DistractorKind, Occluder, Projection};
 use super::{SynthSpec, Tilt};
 use crate::camera::{CameraModel, Homography};
 use crate::error::{Error, Result};
@@ -334,17 +334,6 @@ fn plane_marks(h: &Homography, world: &[Vec<[f64; 2]>], margin_m: f64) -> PlaneM
     }
 }
 
-fn point_segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
-    let d = [b[0] - a[0], b[1] - a[1]];
-    let l2 = d[0] * d[0] + d[1] * d[1];
-    let t = if l2 > 0.0 {
-        (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / l2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    (p[0] - a[0] - t * d[0]).hypot(p[1] - a[1] - t * d[1])
-}
-
 /// Place `n` distractors (blob, smudge, speck, blob, ...) where none comes
 /// within `clearance_px` (plus its own extent) of the arm, links included, at
 /// any frame.
@@ -405,7 +394,7 @@ fn place_distractors(
             let y = rng.gen_range(ext + 2.0..h - ext - 2.0);
             let far_from_arm = segments
                 .iter()
-                .all(|(p, q)| point_segment_distance([x, y], *p, *q) > ext + clearance);
+                .all(|(p, q)| segment_distance([x, y], *p, *q) > ext + clearance);
             let far_from_others = out
                 .iter()
                 .all(|o| (o.x_px - x).hypot(o.y_px - y) > o.extent_px() + ext + 2.0);
@@ -515,7 +504,7 @@ fn place_clutter(
             let clear = pts.iter().all(|(q, e)| {
                 segments
                     .iter()
-                    .all(|(a, b)| point_segment_distance(*q, *a, *b) > e + clearance)
+                    .all(|(a, b)| segment_distance(*q, *a, *b) > e + clearance)
                     && avoid
                         .iter()
                         .all(|(p, pr)| (p[0] - q[0]).hypot(p[1] - q[1]) > pr + e + 2.0)
@@ -801,10 +790,10 @@ mod tests {
     }
 
     #[test]
-    fn segment_distance() {
-        assert!((point_segment_distance([0.0, 1.0], [-1.0, 0.0], [1.0, 0.0]) - 1.0).abs() < 1e-12);
-        assert!((point_segment_distance([3.0, 4.0], [0.0, 0.0], [0.0, 0.0]) - 5.0).abs() < 1e-12);
-        assert!((point_segment_distance([2.0, 0.0], [-1.0, 0.0], [1.0, 0.0]) - 1.0).abs() < 1e-12);
+    fn distance_to_a_segment() {
+        assert!((segment_distance([0.0, 1.0], [-1.0, 0.0], [1.0, 0.0]) - 1.0).abs() < 1e-12);
+        assert!((segment_distance([3.0, 4.0], [0.0, 0.0], [0.0, 0.0]) - 5.0).abs() < 1e-12);
+        assert!((segment_distance([2.0, 0.0], [-1.0, 0.0], [1.0, 0.0]) - 1.0).abs() < 1e-12);
     }
 
     #[test]

@@ -3,6 +3,7 @@
 #![allow(dead_code)]
 
 pub mod frames;
+pub mod random_twin;
 pub mod render;
 pub mod tracking;
 
