@@ -697,13 +697,11 @@ impl lm::LeastSquares<U8> for DiskProblem<'_> {
     }
 }
 
-fn lm_fit(samples: &[Sample], req: &FitRequest, r_init: f64) -> Result<DiskFit, FitFailure> {
-    if samples.len() < 30 {
-        return Err(FitFailure::TooFewPixels);
-    }
-    let (ox, oy) = (req.x_px, req.y_px);
+/// The fits' starting background and depth: the request's background, and
+/// the depth of the mean of the samples near the centre (all samples when
+/// none is that near).
+fn initial_levels(samples: &[Sample], req: &FitRequest, r_init: f64) -> (f64, f64) {
     let bg0 = req.background.max(1.0);
-    // initial depth from the darkest (brightest) samples near the centre
     let inner: Vec<f64> = samples
         .iter()
         .filter(|s| s.r0 < (r_init - 3.0).max(0.5 * r_init))
@@ -714,7 +712,15 @@ fn lm_fit(samples: &[Sample], req: &FitRequest, r_init: f64) -> Result<DiskFit, 
     } else {
         inner.iter().sum::<f64>() / inner.len() as f64
     };
-    let a0 = 1.0 - core / bg0;
+    (bg0, 1.0 - core / bg0)
+}
+
+fn lm_fit(samples: &[Sample], req: &FitRequest, r_init: f64) -> Result<DiskFit, FitFailure> {
+    if samples.len() < 30 {
+        return Err(FitFailure::TooFewPixels);
+    }
+    let (ox, oy) = (req.x_px, req.y_px);
+    let (bg0, a0) = initial_levels(samples, req, r_init);
     let p0 = P::from_column_slice(&[ox, oy, r_init, 1.0, a0, bg0, 0.0, 0.0]);
     let problem = DiskProblem {
         samples,
@@ -1009,18 +1015,7 @@ fn lm_fit_ellipse(
         return Err(FitFailure::TooFewPixels);
     }
     let (ox, oy) = (req.x_px, req.y_px);
-    let bg0 = req.background.max(1.0);
-    let inner: Vec<f64> = samples
-        .iter()
-        .filter(|s| s.r0 < (r_init - 3.0).max(0.5 * r_init))
-        .map(|s| s.v)
-        .collect();
-    let core = if inner.is_empty() {
-        samples.iter().map(|s| s.v).sum::<f64>() / samples.len() as f64
-    } else {
-        inner.iter().sum::<f64>() / inner.len() as f64
-    };
-    let a0 = 1.0 - core / bg0;
+    let (bg0, a0) = initial_levels(samples, req, r_init);
     let p0 = P10::from_column_slice(&[
         ox,
         oy,
