@@ -56,6 +56,32 @@ fn range(vals: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
     Some((lo - pad, hi + pad))
 }
 
+/// Vertical lines at the markers across `ys` (black at opacity `shade`),
+/// each labelled at its top.
+fn draw_markers<DB: DrawingBackend, Y: Ranged<ValueType = f64>>(
+    chart: &mut ChartContext<'_, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, Y>>,
+    markers: &[Marker],
+    ys: (f64, f64),
+    shade: f64,
+) -> Result<()> {
+    for m in markers {
+        chart
+            .draw_series(LineSeries::new(
+                vec![(m.x, ys.0), (m.x, ys.1)],
+                BLACK.mix(shade).stroke_width(1),
+            ))
+            .map_err(plot_err)?;
+        chart
+            .draw_series(std::iter::once(Text::new(
+                m.label.clone(),
+                (m.x, ys.1),
+                ("sans-serif", 11),
+            )))
+            .map_err(plot_err)?;
+    }
+    Ok(())
+}
+
 fn plot_err<E: std::fmt::Debug>(e: E) -> Error {
     Error::Numerical(format!("plot: {e:?}"))
 }
@@ -118,23 +144,12 @@ impl LinePlot {
                         .label(&s.name)
                         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c));
                 }
-                for m in &self.markers {
-                    let y0 = 10f64.powf(lo);
-                    let y1 = 10f64.powf(hi);
-                    chart
-                        .draw_series(LineSeries::new(
-                            vec![(m.x, y0), (m.x, y1)],
-                            BLACK.mix(0.5).stroke_width(1),
-                        ))
-                        .map_err(plot_err)?;
-                    chart
-                        .draw_series(std::iter::once(Text::new(
-                            m.label.clone(),
-                            (m.x, y1),
-                            ("sans-serif", 11),
-                        )))
-                        .map_err(plot_err)?;
-                }
+                draw_markers(
+                    &mut chart,
+                    &self.markers,
+                    (10f64.powf(lo), 10f64.powf(hi)),
+                    0.5,
+                )?;
                 if self.series.len() > 1 {
                     chart
                         .configure_series_labels()
@@ -166,21 +181,7 @@ impl LinePlot {
                         .label(&s.name)
                         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c));
                 }
-                for m in &self.markers {
-                    chart
-                        .draw_series(LineSeries::new(
-                            vec![(m.x, ys.0), (m.x, ys.1)],
-                            BLACK.mix(0.5).stroke_width(1),
-                        ))
-                        .map_err(plot_err)?;
-                    chart
-                        .draw_series(std::iter::once(Text::new(
-                            m.label.clone(),
-                            (m.x, ys.1),
-                            ("sans-serif", 11),
-                        )))
-                        .map_err(plot_err)?;
-                }
+                draw_markers(&mut chart, &self.markers, ys, 0.5)?;
                 if self.series.len() > 1 {
                     chart
                         .configure_series_labels()
@@ -272,21 +273,7 @@ impl ScatterPlot {
                     .label(&g.name)
                     .legend(move |(x, y)| Circle::new((x + 8, y), 3, style));
             }
-            for m in &self.markers {
-                chart
-                    .draw_series(LineSeries::new(
-                        vec![(m.x, ys.0), (m.x, ys.1)],
-                        BLACK.mix(0.4).stroke_width(1),
-                    ))
-                    .map_err(plot_err)?;
-                chart
-                    .draw_series(std::iter::once(Text::new(
-                        m.label.clone(),
-                        (m.x, ys.1),
-                        ("sans-serif", 11),
-                    )))
-                    .map_err(plot_err)?;
-            }
+            draw_markers(&mut chart, &self.markers, ys, 0.4)?;
             chart
                 .configure_series_labels()
                 .background_style(WHITE.mix(0.8))
