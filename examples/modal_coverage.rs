@@ -16,7 +16,11 @@
 //! the white-residual sigma for frequency and damping ratio, and
 //! residual_to_noise.
 //!
-//! cargo run --release --example modal_coverage [-- SEEDS]
+//! cargo run --release --example modal_coverage [-- SEEDS [--misses]]
+//!
+//! `--misses` runs only the nonlinear twins and lists every estimate outside
+//! 2 sigma: seed, posture, mode, z, residual_to_noise and the products of
+//! the noisy and the noise-free fits.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -27,19 +31,12 @@ use modecap::model::modes::modal_model;
 use modecap::model::simulate::{simulate, Simulation};
 use modecap::model::Arm;
 use rand::{Rng, SeedableRng};
-use rand_distr::{Distribution, Normal};
 use std::f64::consts::PI;
 
-fn ar1(n: usize, phi: f64, sd: f64, rng: &mut rand::rngs::StdRng) -> Vec<f64> {
-    let nd = Normal::new(0.0, sd * (1.0 - phi * phi).sqrt()).unwrap();
-    let mut e = Normal::new(0.0, sd).unwrap().sample(rng);
-    (0..n)
-        .map(|_| {
-            e = phi * e + nd.sample(rng);
-            e
-        })
-        .collect()
-}
+/// The noise (shared with tests/modal.rs).
+#[path = "../tests/common/noise.rs"]
+mod noise;
+use noise::ar1_noise as ar1;
 
 /// z values (error / sigma) of frequency and damping, sandwich and white.
 #[derive(Default)]
@@ -178,14 +175,41 @@ fn twin_records(phi: f64, seed: u64) -> Option<(Record, Record, Vec<f64>)> {
     ))
 }
 
+/// The estimates of `noisy` more than 2 sigma from the noise-free fit `clean`.
+fn print_misses(seed: u64, noisy: &ModalResult, clean: &ModalResult) {
+    let labels = |r: &ModalResult| {
+        r.products
+            .iter()
+            .map(|p| p.label.clone())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    for (k, (m, c)) in noisy.modes.iter().zip(&clean.modes).enumerate() {
+        let z = (m.frequency_hz - c.frequency_hz) / m.frequency_std_hz;
+        if z.abs() > 2.0 {
+            println!(
+                "miss: seed {seed} mode {} z {z:+.2} ({:.6} vs {:.6} Hz, xi {:.5}) residual_to_noise {:?}\n      noisy products [{}]\n      clean products [{}]",
+                k + 1,
+                m.frequency_hz,
+                c.frequency_hz,
+                c.damping_ratio,
+                noisy.residual_to_noise,
+                labels(noisy),
+                labels(clean)
+            );
+        }
+    }
+}
+
 fn main() {
     let seeds: u64 = std::env::args()
         .nth(1)
         .map_or(100, |s| s.parse().expect("SEEDS"));
+    let misses = std::env::args().any(|a| a == "--misses");
     let opts = ModalOptions::default();
     println!("| case | records | failures | 2-sigma coverage f / xi | sd(z) f / xi | white sigma: coverage f / xi | white sd(z) f / xi | residual_to_noise median / max |");
     println!("|---|---|---|---|---|---|---|---|");
-    for phi in [0.0, 0.5, 0.8] {
+    for phi in [0.0, 0.5, 0.8].into_iter().filter(|_| !misses) {
         let mut t = Tally::default();
         for s in 0..seeds {
             let r = identify(&linear_record(phi, 1000 + s), &opts).unwrap();
@@ -216,7 +240,12 @@ fn main() {
                     .extend(truth.iter().zip(&lin).map(|(m, f)| m.0 / f - 1.0));
             }
             match identify(&noisy, &opts) {
-                Ok(r) => t.add(&r, &truth),
+                Ok(r) => {
+                    if misses {
+                        print_misses(5000 + s, &r, &rc);
+                    }
+                    t.add(&r, &truth)
+                }
                 Err(_) => {
                     t.records += 1;
                     t.failures += 1;

@@ -21,7 +21,9 @@
 
 use modecap::modal::{identify, Estimator, ModalOptions};
 
-/// The twin (shared with tests/modal.rs).
+/// The twin and its noise (shared with tests/modal.rs).
+#[path = "../tests/common/noise.rs"]
+mod noise;
 #[path = "../tests/common/random_twin.rs"]
 mod random_twin;
 use random_twin::random_twin;

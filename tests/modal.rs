@@ -7,6 +7,7 @@
 
 mod common;
 
+use common::noise::{ar1_noise, noisy_angles};
 use common::random_twin::random_twin;
 use modecap::modal::pencil::Pole;
 use modecap::modal::records::{read_record, Channel, ReadOptions, Record};
@@ -275,18 +276,7 @@ fn model_simulation_frequencies_and_super_harmonic() {
     let sim = Simulation::free(vec![0.0, q2], vec![0.05, 0.0], 30.0, 30.0);
     let resp = simulate(&arm, &sim).unwrap();
     let mut rng = rand::rngs::StdRng::seed_from_u64(9);
-    let nd = Normal::new(0.0, 1.5e-4).unwrap();
-    let channels = (0..2)
-        .map(|j| Channel {
-            name: format!("q{}_rad", j + 1),
-            values: resp
-                .q_rad
-                .iter()
-                .map(|q| q[j] + nd.sample(&mut rng))
-                .collect(),
-        })
-        .collect();
-    let rec = Record::new("sim.csv", resp.time_s.clone(), channels);
+    let rec = noisy_angles("sim.csv", &resp, 1.5e-4, &mut rng);
     let r = identify(&rec, &ModalOptions::default()).unwrap();
     // q2(0) = 0 is not the particular solution of the 2 w1 forcing, so
     // mode 2 rings too, at about the super-harmonic's amplitude
@@ -732,18 +722,7 @@ fn nonlinear_twin(q2: f64, initial: [f64; 2], noise: f64, seed: u64) -> Record {
     let sim = Simulation::free(vec![0.0, q2], initial.to_vec(), 20.0, 29.0);
     let resp = simulate(&arm, &sim).unwrap();
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
-    let nd = Normal::new(0.0, noise).unwrap();
-    let channels = (0..2)
-        .map(|j| Channel {
-            name: format!("q{}_rad", j + 1),
-            values: resp
-                .q_rad
-                .iter()
-                .map(|q| q[j] + nd.sample(&mut rng))
-                .collect(),
-        })
-        .collect();
-    Record::new("twin.csv", resp.time_s.clone(), channels)
+    noisy_angles("twin.csv", &resp, noise, &mut rng)
 }
 
 #[test]
@@ -787,18 +766,6 @@ fn nonlinear_twin_products_are_tied_to_their_modes_and_the_residual_falls_to_the
         "{}",
         r.method
     );
-}
-
-/// AR(1) noise e_t = phi e_{t-1} + w_t with stationary std `sd`.
-fn ar1_noise(n: usize, phi: f64, sd: f64, rng: &mut rand::rngs::StdRng) -> Vec<f64> {
-    let nd = Normal::new(0.0, sd * (1.0 - phi * phi).sqrt()).unwrap();
-    let mut e = Normal::new(0.0, sd).unwrap().sample(rng);
-    (0..n)
-        .map(|_| {
-            e = phi * e + nd.sample(rng);
-            e
-        })
-        .collect()
 }
 
 #[test]

@@ -3,6 +3,7 @@
 #![allow(dead_code)]
 
 pub mod frames;
+pub mod noise;
 pub mod random_twin;
 pub mod render;
 pub mod tracking;

@@ -1,14 +1,15 @@
 //! The output-only twin, shared by tests/modal.rs and
-//! examples/output_only_accuracy.rs (which includes this file by path).
+//! examples/output_only_accuracy.rs (which includes this file and
+//! noise.rs by path).
 
 #![allow(clippy::unwrap_used)]
 
-use modecap::modal::records::{Channel, Record};
+use super::noise::noisy_angles;
+use modecap::modal::records::Record;
 use modecap::model::modes::modal_model;
 use modecap::model::simulate::{simulate, RandomTorque, Simulation};
 use modecap::model::Arm;
 use rand::SeedableRng;
-use rand_distr::{Distribution, Normal};
 
 /// The thesis arm stiffened 25x (modes near 4.5 and 8 Hz) with joint
 /// damping ratios 0.006 at posture (0, 1.2 rad), driven at joint 1 by a
@@ -33,25 +34,11 @@ pub fn random_twin(duration_s: f64, seed: u64) -> (Record, Vec<(f64, f64)>) {
     sim.atol = 1e-11;
     let resp = simulate(&arm, &sim).unwrap();
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x5eed);
-    let nd = Normal::new(0.0, 1e-4).unwrap();
-    let channels = (0..2)
-        .map(|j| Channel {
-            name: format!("q{}_rad", j + 1),
-            values: resp
-                .q_rad
-                .iter()
-                .map(|q| q[j] + nd.sample(&mut rng))
-                .collect(),
-        })
-        .collect();
     let truth = modal_model(&arm, &posture)
         .unwrap()
         .modes
         .iter()
         .map(|m| (m.natural_frequency_hz, m.damping_ratio))
         .collect();
-    (
-        Record::new("random.csv", resp.time_s.clone(), channels),
-        truth,
-    )
+    (noisy_angles("random.csv", &resp, 1e-4, &mut rng), truth)
 }
