@@ -766,6 +766,23 @@ fn twin_dark_disks_in_light_links_over_a_dark_table() {
     assert_twin_exact("dark disks in light links, dark table", &s);
 }
 
+/// Light disks set in dark links (a rim of 6 px) over a light table: the
+/// tiles' levels come from the table, the disks differ from the link
+/// around them (src/detect/ring.rs).
+#[test]
+fn twin_light_disks_in_dark_links_over_a_light_table() {
+    let s = twin_score(
+        &|s| {
+            s.palette.background_grey = 220.0;
+            s.palette.link_grey = 40.0;
+            s.palette.disk_grey = 200.0;
+            s.palette.link_width_frac = 1.5;
+        },
+        true,
+    );
+    assert_twin_exact("light disks in dark links, light table", &s);
+}
+
 #[test]
 fn twin_light_disks_on_a_dark_table() {
     let s = twin_score(&light_disks_on_a_dark_table, true);

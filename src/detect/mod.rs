@@ -24,6 +24,7 @@ pub mod debug;
 pub mod filter;
 pub mod inspect;
 pub mod label;
+pub mod ring;
 pub mod threshold;
 
 use crate::error::{Error, Result};
@@ -342,13 +343,13 @@ impl Detector {
             },
         };
         let surround = levels.with_surround();
-        let a = self.detect_in(img, levels, rect, count);
+        let a = self.detect_in(img, levels, rect, count, true);
         // too few targets: those on a light link over a dark table (dark
         // targets; the converse for light ones) differ from the link, not
         // from the table
         match (count, surround) {
             (Some(c), Some(l)) if a.targets.len() < c => {
-                let b = self.detect_in(img, l, rect, count);
+                let b = self.detect_in(img, l, rect, count, true);
                 if b.targets.len() > a.targets.len() {
                     b
                 } else {
@@ -403,6 +404,7 @@ impl Detector {
                     y1: sh,
                 },
                 None,
+                true,
             );
             summary.blobs += a.summary.blobs;
             summary.noise_sigma = summary.noise_sigma.max(a.summary.noise_sigma);
@@ -456,6 +458,7 @@ impl Detector {
         levels: threshold::Levels,
         rect: Rect,
         count: Option<usize>,
+        ring_check: bool,
     ) -> Analysis {
         let pol = self.config.polarity;
         let mut runs = Vec::new();
@@ -522,46 +525,23 @@ impl Detector {
                 rejected.push(reject(b, m, Reason::Surplus, bg, pol));
                 continue;
             }
-            let r_eq = (b.area as f64 / std::f64::consts::PI).sqrt();
-            let (x, y, d) = if self.config.fit {
-                let req = centroid::FitRequest {
-                    x_px: cx,
-                    y_px: cy,
-                    radius_px: r_eq,
-                    background: bg,
-                    noise_sigma: levels.noise_sigma as f64,
-                    polarity: pol,
-                    blob_extent_px: Some([
-                        b.bbox.x0 as f64,
-                        b.bbox.y0 as f64,
-                        b.bbox.x1 as f64 - 1.0,
-                        b.bbox.y1 as f64 - 1.0,
-                    ]),
-                };
-                let class = |px: u32, py: u32| match rows.label(&runs, &labels, px, py) {
-                    None => centroid::PixelClass::Background,
-                    Some(l) if l as usize == *i => centroid::PixelClass::Own,
-                    Some(_) => centroid::PixelClass::Foreign,
-                };
-                if self.config.ellipse {
-                    let (x, y, d, fell_back) = self.fit_ellipse(img, &req, b, r_eq, &class);
-                    fallbacks += fell_back as usize;
-                    (x, y, d)
-                } else {
-                    match centroid::fit_disk(img, &req, &class) {
-                        Ok(f) => (f.x_px, f.y_px, 2.0 * f.radius_px),
-                        Err(_) => {
-                            fallbacks += 1;
-                            (cx, cy, 2.0 * r_eq)
-                        }
-                    }
-                }
-            } else {
-                match centroid::weighted_centroid(img, cx, cy, r_eq + 2.0, bg, pol) {
-                    Some((x, y)) => (x, y, 2.0 * r_eq),
-                    None => (cx, cy, 2.0 * r_eq),
-                }
+            let lab = Labelling {
+                runs: &runs,
+                labels: &labels,
+                rows: &rows,
             };
+            let (x, y, d, fell_back) = self.fit_blob(img, b, *i, bg, &levels, &lab);
+            // a fit that failed where the ring around the disk is not the
+            // tile's background: the disk measured against its ring
+            if fell_back && ring_check {
+                if let Some((t, fell_back)) = self.against_ring(img, b, &levels, rect) {
+                    fallbacks += fell_back as usize;
+                    radii.push(t.diameter_px / 2.0);
+                    targets.push(t);
+                    continue;
+                }
+            }
+            fallbacks += fell_back as usize;
             radii.push(d / 2.0);
             targets.push(Detection {
                 x_px: x,
@@ -595,6 +575,125 @@ impl Detector {
             runs,
             radii_px: radii,
         }
+    }
+}
+
+/// A frame's labelled runs, for the fits' "own" and "foreign" pixels.
+struct Labelling<'a> {
+    runs: &'a [Run],
+    labels: &'a [u32],
+    rows: &'a RowIndex,
+}
+
+impl Detector {
+    /// The centre of blob `i` (`b`): the grey-level fit (disk or ellipse),
+    /// or its moments where that fails. Returns (x, y, diameter, whether it
+    /// fell back to the moments).
+    fn fit_blob(
+        &self,
+        img: &GrayImage,
+        b: &Blob,
+        i: usize,
+        bg: f64,
+        levels: &threshold::Levels,
+        lab: &Labelling,
+    ) -> (f64, f64, f64, bool) {
+        let r_eq = (b.area as f64 / std::f64::consts::PI).sqrt();
+        let (cx, cy) = b.centroid();
+        let pol = self.config.polarity;
+        if self.config.fit {
+            let req = centroid::FitRequest {
+                x_px: cx,
+                y_px: cy,
+                radius_px: r_eq,
+                background: bg,
+                noise_sigma: levels.noise_sigma as f64,
+                polarity: pol,
+                blob_extent_px: Some([
+                    b.bbox.x0 as f64,
+                    b.bbox.y0 as f64,
+                    b.bbox.x1 as f64 - 1.0,
+                    b.bbox.y1 as f64 - 1.0,
+                ]),
+            };
+            let class = |px: u32, py: u32| match lab.rows.label(lab.runs, lab.labels, px, py) {
+                None => centroid::PixelClass::Background,
+                Some(l) if l as usize == i => centroid::PixelClass::Own,
+                Some(_) => centroid::PixelClass::Foreign,
+            };
+            if self.config.ellipse {
+                self.fit_ellipse(img, &req, b, r_eq, &class)
+            } else {
+                match centroid::fit_disk(img, &req, &class) {
+                    Ok(f) => (f.x_px, f.y_px, 2.0 * f.radius_px, false),
+                    Err(_) => (cx, cy, 2.0 * r_eq, true),
+                }
+            }
+        } else {
+            match centroid::weighted_centroid(img, cx, cy, r_eq + 2.0, bg, pol) {
+                Some((x, y)) => (x, y, 2.0 * r_eq, false),
+                None => (cx, cy, 2.0 * r_eq, false),
+            }
+        }
+    }
+
+    /// A target measured against the ring around it where that is not the
+    /// tile's background ([`ring::differs`]): thresholded again in a window
+    /// around it at the ring's automatic level and fitted there. `None`
+    /// where the ring agrees (or no target is found again near the blob).
+    /// Returns the target and whether its fit fell back to the moments.
+    fn against_ring(
+        &self,
+        img: &GrayImage,
+        b: &Blob,
+        levels: &threshold::Levels,
+        rect: Rect,
+    ) -> Option<(Detection, bool)> {
+        if levels.fixed.is_some() {
+            return None;
+        }
+        let pol = self.config.polarity;
+        let (cx, cy) = b.centroid();
+        let r_eq = (b.area as f64 / std::f64::consts::PI).sqrt();
+        let r = self
+            .config
+            .filter
+            .expected_diameter_px
+            .map_or(r_eq, |d| 0.5 * d)
+            .max(r_eq);
+        let ring_grey = ring::ring_level(img, cx, cy, r)?;
+        let bg = levels.background_at(cx, cy);
+        if !ring::differs(pol, bg, ring_grey, b.mean_grey() as f32, levels.noise_sigma) {
+            return None;
+        }
+        let half = 1.5 * r + 10.0;
+        let x0 = ((cx - half).floor().max(rect.x0 as f64) as u32).min(rect.x1);
+        let y0 = ((cy - half).floor().max(rect.y0 as f64) as u32).min(rect.y1);
+        let x1 = ((cx + half).ceil() as u32 + 1).clamp(x0, rect.x1);
+        let y1 = ((cy + half).ceil() as u32 + 1).clamp(y0, rect.y1);
+        let (w, h) = (x1 - x0, y1 - y0);
+        let sub = image::imageops::crop_imm(img, x0, y0, w, h).to_image();
+        let lv = ring::levels(pol, ring_grey, levels.noise_sigma, w.max(h));
+        let whole = Rect {
+            x0: 0,
+            y0: 0,
+            x1: w,
+            y1: h,
+        };
+        let a = self.detect_in(&sub, lv, whole, None, false);
+        let (lx, ly) = (cx - x0 as f64, cy - y0 as f64);
+        let mut t = a
+            .targets
+            .into_iter()
+            .filter(|t| (t.x_px - lx).hypot(t.y_px - ly) <= r)
+            .min_by(|p, q| {
+                let dp = (p.x_px - lx).hypot(p.y_px - ly);
+                let dq = (q.x_px - lx).hypot(q.y_px - ly);
+                dp.total_cmp(&dq)
+            })?;
+        t.x_px += x0 as f64;
+        t.y_px += y0 as f64;
+        Some((t, a.summary.moment_fallbacks > 0))
     }
 }
 
