@@ -986,3 +986,67 @@ fn clutter_and_the_overlay_never_touch_a_target() {
     ];
     assert!(differ(&a, &c, bb));
 }
+
+/// `synth --colors`: RGB frames of the same motion and truth, each disk in
+/// its colour at its true centre, neutral links and table; a wrong number
+/// of colours, an unknown one, or an option the colour frames do not
+/// render is refused naming the flag.
+#[test]
+fn cli_colors_writes_rgb_frames_with_each_target_in_its_colour() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("rec");
+    let synth = |extra: &[&str], out: &Path| {
+        common::modecap()
+            .args(["synth", "--rig", RIG_2LINK, "--posture-deg", "20,131.38"])
+            .args(["--initial-rad", "0.05,0.03", "--duration-s", "0.1"])
+            .args(["--fps", "30", "--size", "480x360"])
+            .args(extra)
+            .arg("--out")
+            .arg(out)
+            .output()
+            .unwrap()
+    };
+    let o = synth(&["--colors", "blue,#d72823,green"], &out);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(frame_numbers(&out, "png"), (0..4).collect());
+    let (_, truth) = read_csv(&out.join("truth.csv"));
+    let want = [[40u8, 70, 220], [0xd7, 0x28, 0x23], [40, 190, 60]];
+    for f in 0..4u64 {
+        let img = image::open(out.join(format!("frames/frame_{f:06}.png")))
+            .unwrap()
+            .into_rgb8();
+        for row in truth.iter().filter(|r| r[0] as u64 == f) {
+            let (x, y) = (row[3].round() as u32, row[4].round() as u32);
+            assert_eq!(
+                img.get_pixel(x, y).0,
+                want[row[2] as usize],
+                "frame {f} {row:?}"
+            );
+        }
+        // the table, neutral near-black (no noise asked for)
+        assert_eq!(img.get_pixel(2, 2).0, [25, 25, 25]);
+    }
+    for (extra, says) in [
+        (
+            &["--colors", "red,green"][..],
+            "2 colours for the 3 targets",
+        ),
+        (&["--colors", "red,pink,blue"][..], "pink"),
+        (
+            &["--colors", "red,green,blue", "--overlay"][..],
+            "--overlay",
+        ),
+        (
+            &["--colors", "red,green,blue", "--video", "v.mp4"][..],
+            "--video",
+        ),
+    ] {
+        let o = synth(extra, &dir.path().join("bad"));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{extra:?}: {err}");
+        assert!(
+            err.contains(says) && err.contains("--colors"),
+            "{extra:?}: {err}"
+        );
+    }
+}

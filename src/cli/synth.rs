@@ -3,6 +3,7 @@
 use super::common::MotionArgs;
 use anyhow::Context;
 use clap::Args;
+use modecap::synth::colour::{parse_colour, write_colour_frames, ColourScene};
 use modecap::synth::{generate, FrameFormat, SynthSpec};
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -65,6 +66,14 @@ pub struct SynthArgs {
     /// a rim of the link's grey around every disk [default: 0.45].
     #[arg(long)]
     pub link_width: Option<f64>,
+    /// Coloured targets, one colour per target, base pivot first: names
+    /// (red, orange, yellow, green, cyan, blue, purple, magenta) or
+    /// #rrggbb, e.g. `blue,red,green`. The frames are then RGB PNGs of the
+    /// same motion and truth: neutral links (--link-grey, default 215)
+    /// over a neutral table (--background-grey, default 25), sharp, for a
+    /// square camera.
+    #[arg(long, value_delimiter = ',')]
+    pub colors: Option<Vec<String>>,
     /// Vignetting: the fraction of the light lost in the frame's corners.
     #[arg(long, default_value_t = 0.0)]
     pub vignetting: f64,
@@ -125,6 +134,60 @@ fn parse_size(s: &str) -> anyhow::Result<(u32, u32)> {
     Ok((w, h))
 }
 
+/// With `--colors`: the colours (one per target) and the scene's greys;
+/// refused with the options the colour frames do not render.
+fn colour_setup(
+    a: &SynthArgs,
+    rig: &modecap::rig::Rig,
+) -> anyhow::Result<Option<(Vec<[u8; 3]>, ColourScene)>> {
+    let Some(names) = &a.colors else {
+        return Ok(None);
+    };
+    let colours = names
+        .iter()
+        .map(|n| parse_colour(n).with_context(|| format!("--colors {}", names.join(","))))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    if let Ok(arm) = rig.arm() {
+        if colours.len() != arm.links.len() + 1 {
+            anyhow::bail!(
+                "--colors {}: {} colours for the {} targets of a {}-link arm (one per target, base pivot first)",
+                names.join(","),
+                colours.len(),
+                arm.links.len() + 1,
+                arm.links.len()
+            );
+        }
+    }
+    let refused = [
+        (a.video.is_some(), "--video"),
+        (a.tilt_deg.is_some(), "--tilt-deg"),
+        (a.motion_blur > 0.0, "--motion-blur"),
+        (a.interlace, "--interlace"),
+        (a.distractors > 0, "--distractors"),
+        (a.occlusions > 0, "--occlusions"),
+        (a.clutter > 0, "--clutter"),
+        (a.overlay, "--overlay"),
+        (a.vignetting != 0.0, "--vignetting"),
+        (a.gradient != 0.0, "--gradient"),
+        (a.no_links, "--no-links"),
+        (a.disk_grey.is_some(), "--disk-grey"),
+        (a.jpeg_quality.is_some(), "--jpeg-quality"),
+        (!a.format.eq_ignore_ascii_case("png"), "--format"),
+    ];
+    if let Some((_, flag)) = refused.iter().find(|(on, _)| *on) {
+        anyhow::bail!(
+            "--colors renders sharp RGB PNG frames of a square camera (links and table only): it cannot go with {flag}"
+        );
+    }
+    let d = ColourScene::default();
+    let scene = ColourScene {
+        background_grey: a.background_grey.unwrap_or(d.background_grey),
+        link_grey: a.link_grey.unwrap_or(d.link_grey),
+        link_width_frac: a.link_width.unwrap_or(d.link_width_frac),
+    };
+    Ok(Some((colours, scene)))
+}
+
 pub fn run(a: SynthArgs) -> anyhow::Result<i32> {
     let m = a.motion.resolve()?;
     let rig = m.rig;
@@ -178,6 +241,8 @@ pub fn run(a: SynthArgs) -> anyhow::Result<i32> {
         distance_m: a.camera_distance_m,
     });
 
+    let colours = colour_setup(&a, &rig)?;
+
     let bar = if std::io::stderr().is_terminal() {
         let b = indicatif::ProgressBar::new(0);
         b.set_style(
@@ -208,6 +273,10 @@ pub fn run(a: SynthArgs) -> anyhow::Result<i32> {
         None => generate(&rig, &spec, &a.out, &progress),
     }
     .context("synth failed")?;
+    if let Some((colours, scene)) = &colours {
+        write_colour_frames(&rig, &spec, colours, *scene, &a.out)
+            .context("synth failed: the colour frames")?;
+    }
     bar.finish_and_clear();
     eprintln!(
         "wrote {} frames ({} dropped) of {}x{} to {}; camera {:.3} px/m, origin ({:.2}, {:.2}) px, rotation {:.3} deg; target diameter {:.2} px",

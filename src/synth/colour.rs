@@ -40,6 +40,37 @@ impl Default for ColourScene {
     }
 }
 
+/// The twin's RGB for each of `[targets]`'s named colours
+/// ([`crate::rig::NAMED_COLORS`]): saturated, each within 10 degrees of
+/// its name's hue, chroma 139-178.
+pub const NAMED_RGB: [(&str, [u8; 3]); 8] = [
+    ("red", [215, 40, 35]),
+    ("orange", [230, 130, 30]),
+    ("yellow", [215, 205, 40]),
+    ("green", [40, 190, 60]),
+    ("cyan", [40, 190, 200]),
+    ("blue", [40, 70, 220]),
+    ("purple", [140, 50, 210]),
+    ("magenta", [210, 50, 200]),
+];
+
+/// A colour to render: a name of [`NAMED_RGB`] or `#rrggbb`.
+pub fn parse_colour(text: &str) -> Result<[u8; 3]> {
+    let t = text.trim().to_ascii_lowercase();
+    if let Some((_, rgb)) = NAMED_RGB.iter().find(|(n, _)| *n == t) {
+        return Ok(*rgb);
+    }
+    let hex = t.strip_prefix('#').filter(|h| h.len() == 6);
+    let byte = |h: &str, i: usize| u8::from_str_radix(&h[2 * i..2 * i + 2], 16).ok();
+    match hex.and_then(|h| Some([byte(h, 0)?, byte(h, 1)?, byte(h, 2)?])) {
+        Some(rgb) => Ok(rgb),
+        None => Err(Error::invalid(format!(
+            "colour {text:?}: use a name ({}) or #rrggbb",
+            NAMED_RGB.map(|(n, _)| n).join(", ")
+        ))),
+    }
+}
+
 /// Write the RGB frames of `rig` + `spec` into `out_dir`'s frames
 /// directory, target i (base first) in `colours[i]`; returns how many.
 pub fn write_colour_frames(
@@ -198,4 +229,38 @@ fn blur(v: &[f32], w: usize, h: usize, k: &[f32]) -> Vec<f32> {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rig::{Hue, NAMED_COLORS};
+
+    #[test]
+    fn named_colours_have_their_names_hues() {
+        for ((n, rgb), (name, hue_deg)) in NAMED_RGB.iter().zip(NAMED_COLORS) {
+            assert_eq!(*n, name);
+            let (h, chroma) = Hue::of_rgb(*rgb);
+            let named = Hue {
+                hue_deg,
+                tolerance_deg: 0.0,
+            };
+            let got = Hue {
+                hue_deg: h,
+                tolerance_deg: 0.0,
+            };
+            assert!(got.distance_deg(&named) < 10.0, "{name}: {h}");
+            assert!(chroma > 130.0, "{name}: {chroma}");
+        }
+    }
+
+    #[test]
+    fn colours_parse_by_name_or_hex() {
+        assert_eq!(parse_colour("Red").unwrap(), [215, 40, 35]);
+        assert_eq!(parse_colour("#0a10ff").unwrap(), [10, 16, 255]);
+        for bad in ["pink", "#12345", "#12345g", ""] {
+            let e = parse_colour(bad).unwrap_err().to_string();
+            assert!(e.contains("#rrggbb"), "{bad}: {e}");
+        }
+    }
 }
