@@ -214,6 +214,77 @@ fn colour_twin_red_disks_on_light_links_over_black() {
     assert!(detect_finds_every_target(&twin, &rig, &dir.path().join("det")) > 5);
 }
 
+/// Each target a distinct colour (base blue, elbow red, tip green) over
+/// light links on near-black: inspecting the sequence proposes `order`
+/// base pivot first (the target that moves least over the next frames,
+/// then the chain), and `track` with it names every target by its colour,
+/// each on its own truth.
+#[test]
+fn colour_twin_distinct_colours_propose_the_order_base_first() {
+    let dir = tempfile::tempdir().unwrap();
+    let twin = dir.path().join("twin");
+    let r = Rig::load(RIG).unwrap();
+    let mut s = spec();
+    s.distractors = 0;
+    s.gradient = 0.0;
+    generate(&r, &s, &twin, &|_, _| {}).unwrap();
+    let colours = [[40, 70, 220], [215, 40, 35], [40, 190, 60]];
+    write_colour_frames(&r, &s, &colours, ColourScene::default(), &twin).unwrap();
+    let frames = twin.join("frames");
+    let toml = inspect(&[
+        frames.to_str().unwrap(),
+        "--rig",
+        RIG,
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(toml.contains("count = 3\n"), "{toml}");
+    assert!(
+        toml.contains("order = [\"blue\", \"red\", \"green\"]\n"),
+        "{toml}"
+    );
+    assert!(
+        !toml.contains("polarity") && !toml.contains("color ="),
+        "{toml}"
+    );
+    let rig = rig_with(&toml, dir.path());
+    let out = dir.path().join("track");
+    let o = run_modecap(&[
+        "track",
+        frames.to_str().unwrap(),
+        "--rig",
+        rig.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows = |f: &Path| -> Vec<Vec<f64>> {
+        std::fs::read_to_string(f)
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| {
+                l.split(',')
+                    .map(|v| v.parse().unwrap_or(f64::NAN))
+                    .collect()
+            })
+            .collect()
+    };
+    let truth = rows(&twin.join("truth.csv"));
+    let tracks = rows(&out.join("tracks.csv"));
+    assert_eq!(tracks.len(), truth.len());
+    for t in &tracks {
+        let p = truth.iter().find(|p| p[0] == t[0] && p[2] == t[2]).unwrap();
+        let miss = (t[3] - p[3]).hypot(t[4] - p[4]);
+        assert!(
+            miss < 0.3,
+            "frame {} identity {}: {miss} px off its truth",
+            t[0],
+            t[2]
+        );
+    }
+}
+
 /// `modecap inspect ARGS` fails with exit 2, one line naming `name`, no panic.
 fn fails_naming(args: &[&str], name: &str) -> String {
     let out = run_modecap(&[&["inspect"], args].concat());

@@ -5,7 +5,7 @@
 //! the changes to its `[targets]` are listed.
 
 use clap::Args;
-use modecap::detect::inspect::{inspect, Reading};
+use modecap::detect::inspect::{inspect, BaseBy, Reading};
 use modecap::rig::{Polarity, Rig};
 use std::path::PathBuf;
 
@@ -59,6 +59,19 @@ pub fn run(a: InspectArgs) -> anyhow::Result<i32> {
         ins.analysis.rejected.len(),
         png.display()
     );
+    if let Some(o) = &p.order {
+        let how = match o.base {
+            BaseBy::Motion { frames } => {
+                format!("chain order, the base pivot the target that moves least over {frames} frames")
+            }
+            BaseBy::OneFrame => "chain order from one frame: the base pivot is a guess (check it, or inspect the sequence or video to tell it by motion)".into(),
+            BaseBy::ReadingOrder => "reading order (no [arm] of as many targets: put the base pivot first)".into(),
+        };
+        eprintln!(
+            "inspect: each target is a distinct colour: order = [{}] in {how}",
+            o.names.join(", ")
+        );
+    }
     if let Some(r) = &a.rig {
         if ins.changes.is_empty() {
             eprintln!("inspect: {} [targets] needs no change", r.display());

@@ -52,13 +52,7 @@ impl Reading {
                 ..SourceOptions::default()
             },
             Reading::Color(name) => SourceOptions {
-                colors: Some(TargetColors::All(Hue {
-                    hue_deg: NAMED_COLORS
-                        .iter()
-                        .find(|(n, _)| *n == name)
-                        .map_or(0.0, |(_, h)| *h),
-                    tolerance_deg: crate::rig::DEFAULT_COLOR_TOLERANCE_DEG,
-                })),
+                colors: Some(TargetColors::All(named_hue(name))),
                 ..SourceOptions::default()
             },
         }
@@ -87,6 +81,32 @@ pub struct Proposal {
     pub diameter_px: f64,
     /// Kept from the rig (`[targets] roi_px`).
     pub roi_px: Option<[u32; 4]>,
+    /// When each target is a distinct colour: `[targets] order`, the
+    /// colours' names base pivot first ([`colour_order`]); it replaces
+    /// `color`, `channel` and `polarity`.
+    pub order: Option<ColourOrder>,
+}
+
+/// Per-target colours proposed as `[targets] order`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ColourOrder {
+    /// Colour names, base pivot first (chain order with an `[arm]`, else
+    /// reading order).
+    pub names: Vec<&'static str>,
+    /// How the first was told to be the base pivot.
+    pub base: BaseBy,
+}
+
+/// How a proposed `order` found its base pivot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BaseBy {
+    /// The target that moves least over the following frames (chain order).
+    Motion { frames: usize },
+    /// One frame only: the chain's order from its link lengths, its base
+    /// a guess (check it).
+    OneFrame,
+    /// No `[arm]`: top to bottom, left to right.
+    ReadingOrder,
 }
 
 impl Proposal {
@@ -94,7 +114,12 @@ impl Proposal {
     pub fn to_toml(&self) -> String {
         let mut s = String::from("[targets]\n");
         let _ = writeln!(s, "count = {}", self.count);
+        if let Some(o) = &self.order {
+            let names: Vec<String> = o.names.iter().map(|n| format!("\"{n}\"")).collect();
+            let _ = writeln!(s, "order = [{}]", names.join(", "));
+        }
         match self.reading {
+            _ if self.order.is_some() => {}
             Reading::Color(n) => {
                 let _ = writeln!(s, "color = \"{n}\"");
             }
@@ -191,6 +216,7 @@ pub fn inspect(
         }
     }
     let mut candidates = Vec::new();
+    let mut colour_blobs: Vec<(&'static str, Vec<Detection>)> = Vec::new();
     let mut best: Option<(GroupKey, usize, Polarity, Vec<Detection>)> = None;
     for (k, (reading, img)) in readings.iter().enumerate() {
         let polarities: &[Polarity] = match reading {
@@ -200,6 +226,9 @@ pub fn inspect(
         for &pol in polarities {
             let det = Detector::new(search_config(*reading, pol, roi_px, None, None));
             let a = det.detect(img);
+            if let Reading::Color(name) = reading {
+                colour_blobs.push((name, a.targets.clone()));
+            }
             let group = best_group(&a.targets, expected);
             candidates.push(CandidateSummary {
                 reading: *reading,
@@ -232,21 +261,45 @@ pub fn inspect(
         });
     };
     let (reading, image) = readings.swap_remove(k);
+    let mut count = group.len();
+    let mut diameter_px = median_diameter(&group);
+    let mut order = None;
+    let mut ran = None;
+    if let Some((colours, d)) = distinct_colours(&colour_blobs, expected) {
+        // one target per colour, as many as or closer to the count than the
+        // best single reading's group: an `order` of colours
+        let off = |n: usize| expected.map_or(0, |e| e.abs_diff(n));
+        if off(colours.len()) < off(count)
+            || (off(colours.len()) == off(count) && colours.len() >= count)
+        {
+            count = colours.len();
+            diameter_px = d;
+            let (o, a, img) = colour_order(input, number, rig, colours, d)?;
+            order = Some(o);
+            ran = Some((a, img));
+        }
+    }
     let proposal = Proposal {
-        count: group.len(),
+        count,
         polarity,
         reading,
-        diameter_px: median_diameter(&group),
+        diameter_px,
         roi_px,
+        order,
     };
-    let det = Detector::new(search_config(
-        reading,
-        polarity,
-        roi_px,
-        Some(proposal.count),
-        Some(proposal.diameter_px),
-    ));
-    let analysis = det.detect(&image);
+    let (analysis, image) = match ran {
+        Some(r) => r,
+        None => {
+            let det = Detector::new(search_config(
+                reading,
+                polarity,
+                roi_px,
+                Some(proposal.count),
+                Some(proposal.diameter_px),
+            ));
+            (det.detect(&image), image)
+        }
+    };
     let changes = rig.map_or_else(Vec::new, |r| changes(r, &proposal));
     Ok(Inspection {
         path: input.to_path_buf(),
@@ -258,6 +311,157 @@ pub fn inspect(
         image,
         changes,
     })
+}
+
+/// Targets each of a distinct colour: the blobs of every named colour's
+/// image, each place kept in the colour that sees it most contrasted (a
+/// red disk also shows in the orange image, less contrasted), grouped by
+/// size as the readings are ([`best_group`]). Returns the group's colours
+/// and positions and its median diameter when it has two or more places,
+/// each of its own colour.
+fn distinct_colours(
+    colour_blobs: &[(&'static str, Vec<Detection>)],
+    expected: Option<usize>,
+) -> Option<(Vec<(&'static str, [f64; 2])>, f64)> {
+    let mut places: Vec<(&'static str, Detection)> = Vec::new();
+    for (name, blobs) in colour_blobs {
+        for b in blobs {
+            match places.iter_mut().find(|(_, q)| {
+                (b.x_px - q.x_px).hypot(b.y_px - q.y_px) < 0.5 * b.diameter_px.max(q.diameter_px)
+            }) {
+                Some(place) if b.contrast > place.1.contrast => *place = (name, b.clone()),
+                Some(_) => {}
+                None => places.push((name, b.clone())),
+            }
+        }
+    }
+    let all: Vec<Detection> = places.iter().map(|(_, d)| d.clone()).collect();
+    let group = best_group(&all, expected);
+    let chosen: Vec<(&'static str, [f64; 2])> = places
+        .iter()
+        .filter(|(_, d)| group.iter().any(|g| g == d))
+        .map(|(n, d)| (*n, [d.x_px, d.y_px]))
+        .collect();
+    let mut names: Vec<&str> = chosen.iter().map(|(n, _)| *n).collect();
+    names.sort_unstable();
+    names.dedup();
+    (chosen.len() >= 2 && names.len() == chosen.len()).then(|| (chosen, median_diameter(&group)))
+}
+
+/// How many frames after the inspected one tell the base pivot by motion.
+pub const ORDER_MOTION_FRAMES: usize = 12;
+
+/// The distinct colours in chain order (an `[arm]` of as many targets):
+/// the base pivot the one that moves least over the next
+/// [`ORDER_MOTION_FRAMES`] frames of the input (each colour's target found
+/// in its colour's image), then the order whose consecutive distances best
+/// match the links; from one frame the chain's order by the links alone.
+/// Without such an arm, reading order.
+fn colour_order(
+    input: &Path,
+    number: u64,
+    rig: Option<&Rig>,
+    colours: Vec<(&'static str, [f64; 2])>,
+    diameter_px: f64,
+) -> Result<(ColourOrder, Analysis, GrayImage), InspectError> {
+    let n = colours.len();
+    let pts: Vec<[f64; 2]> = colours.iter().map(|(_, p)| *p).collect();
+    let arm = rig
+        .and_then(|r| r.arm.as_ref())
+        .filter(|a| a.links.len() + 1 == n);
+    let hues: Vec<Hue> = colours.iter().map(|(name, _)| named_hue(name)).collect();
+    let opts = SourceOptions {
+        colors: Some(TargetColors::PerTarget(hues)),
+        ..SourceOptions::default()
+    };
+    let mut cfg = search_config(
+        Reading::Color(colours[0].0),
+        Polarity::Light,
+        None,
+        None,
+        Some(diameter_px),
+    );
+    cfg.per_target_colors = n;
+    let det = Detector::new(cfg);
+    let mut src = source::open(input, &opts)?;
+    let mut seen: Vec<Vec<[f64; 2]>> = vec![Vec::new(); n];
+    let mut frames = 0;
+    let mut first: Option<(Analysis, GrayImage)> = None;
+    while let Some(p) = src.next_pending() {
+        let f = p.resolve()?;
+        if f.frame < number {
+            continue;
+        }
+        let a = det.analyse_frame(&f);
+        if first.is_none() {
+            first = Some((a.clone(), f.image.clone()));
+        }
+        for t in &a.targets {
+            if let Some(k) = t.color.filter(|&k| k < n) {
+                seen[k].push([t.x_px, t.y_px]);
+            }
+        }
+        frames += 1;
+        if frames > ORDER_MOTION_FRAMES {
+            break;
+        }
+    }
+    let motion: Vec<f64> = seen
+        .iter()
+        .map(|v| {
+            let m = v.len().max(1) as f64;
+            let c = [
+                v.iter().map(|p| p[0]).sum::<f64>() / m,
+                v.iter().map(|p| p[1]).sum::<f64>() / m,
+            ];
+            (v.iter()
+                .map(|p| (p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2))
+                .sum::<f64>()
+                / m)
+                .sqrt()
+        })
+        .collect();
+    let (analysis, image) = first.ok_or_else(|| InspectError::NoSuchFrame {
+        path: input.to_path_buf(),
+        frame: number,
+    })?;
+    let Some(arm) = arm else {
+        let idx = crate::track::identity::reading_order(&pts, 0.5 * diameter_px);
+        let names = idx.iter().map(|&i| colours[i].0).collect();
+        let o = ColourOrder {
+            names,
+            base: BaseBy::ReadingOrder,
+        };
+        return Ok((o, analysis, image));
+    };
+    let moved = frames > 1 && seen.iter().all(|v| v.len() == frames);
+    let motion = if moved { motion } else { vec![0.0; n] };
+    let lengths: Vec<f64> = arm.links.iter().map(|l| l.length_m).collect();
+    let scale = rig
+        .and_then(|r| r.camera.as_ref())
+        .and_then(|c| c.nominal_scale_px_per_m());
+    let idx = crate::track::identity::chain_order(&pts, &motion, &lengths, scale)
+        .map_err(|e| InspectError::Source(crate::Error::invalid(e.to_string())))?;
+    let o = ColourOrder {
+        names: idx.iter().map(|&i| colours[i].0).collect(),
+        base: if moved {
+            BaseBy::Motion { frames }
+        } else {
+            BaseBy::OneFrame
+        },
+    };
+    Ok((o, analysis, image))
+}
+
+/// The hue of a named colour, with the default tolerance.
+fn named_hue(name: &str) -> Hue {
+    Hue {
+        hue_deg: NAMED_COLORS
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map_or(0.0, |(_, h)| *h),
+        tolerance_deg: crate::rig::DEFAULT_COLOR_TOLERANCE_DEG,
+    }
 }
 
 /// The frame numbered `frame` (the first when `None`), read as `reading`.
@@ -409,6 +613,17 @@ fn changes(rig: &Rig, p: &Proposal) -> Vec<Change> {
         None => None,
     };
     match p.reading {
+        _ if p.order.is_some() => {
+            let names = p
+                .order
+                .as_ref()
+                .map_or(String::new(), |o| o.names.join(", "));
+            change(
+                "order",
+                rig_color.unwrap_or("(unset)".into()),
+                format!("[{names}]"),
+            );
+        }
         Reading::Color(name) => {
             let hue = NAMED_COLORS
                 .iter()
