@@ -6,6 +6,8 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
 use modecap::detect::{Detection, Detector};
 use modecap::kinematics::angles::angles_from_tracks;
 use modecap::pipeline::{run_detection, FrameOutcome, PipelineOptions};
@@ -71,9 +73,14 @@ fn truth_angles(dir: &Path) -> HashMap<u64, Vec<f64>> {
 
 /// Detect every frame (the rig's source options: its colours) and track.
 fn detect_and_track(dir: &Path, r: &Rig) -> (Vec<(u64, Vec<Detection>)>, Tracks) {
+    detect_and_track_input(&dir.join("frames"), r)
+}
+
+/// [`detect_and_track`] on any input (a sequence, a video).
+fn detect_and_track_input(input: &Path, r: &Rig) -> (Vec<(u64, Vec<Detection>)>, Tracks) {
     let detector = Detector::from_rig(r).unwrap();
     let opts = modecap::source::SourceOptions::for_rig(r, None, None);
-    let mut src = modecap::source::open(&dir.join("frames"), &opts).unwrap();
+    let mut src = modecap::source::open(input, &opts).unwrap();
     let mut tracker = Tracker::new(TrackerConfig::from_rig(r));
     let mut seen = Vec::new();
     run_detection(
@@ -241,5 +248,83 @@ fn one_colour_for_every_target_is_found_by_it() {
                 .fold(f64::INFINITY, f64::min);
             assert!(d < 0.1, "frame {f}: {t:?} is {d} px from every target");
         }
+    }
+}
+
+/// The mean error (x, y) and the per-axis RMS of the detections against
+/// the truth, each detection matched by its colour.
+fn bias_and_rms(
+    seen: &[(u64, Vec<Detection>)],
+    truth: &HashMap<(u64, usize), [f64; 2]>,
+) -> ([f64; 2], f64) {
+    let (mut sx, mut sy, mut ss, mut n) = (0.0, 0.0, 0.0, 0.0);
+    for (f, targets) in seen {
+        for t in targets {
+            let p = truth[&(*f, t.color.unwrap())];
+            let (dx, dy) = (t.x_px - p[0], t.y_px - p[1]);
+            sx += dx;
+            sy += dy;
+            ss += dx * dx + dy * dy;
+            n += 1.0;
+        }
+    }
+    ([sx / n, sy / n], (ss / (2.0 * n)).sqrt())
+}
+
+/// A 4:2:0 colour video: the colour twin's frames encoded by ffmpeg to
+/// H.264 (libx264, yuv420p: chroma at half resolution in x and y, which
+/// is all the colour image reads), decoded and detected by the colours of
+/// an `order`: every target in every frame within 0.5 px, identities by
+/// colour. Lossless (CRF 0) isolates the subsampling: 0.018 px per axis,
+/// angles 1.3e-4 rad; CRF 18 (a good camera's quality) adds the codec's
+/// chroma quantisation: 0.076 px, 8.1e-4 rad (measured; BENCHMARKS.md).
+#[test]
+fn colour_video_h264_yuv420p() {
+    let ffmpeg_ok = std::process::Command::new("ffmpeg")
+        .arg("-version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ffmpeg_ok || !cfg!(feature = "ffmpeg") {
+        common::skip("ffmpeg is not on PATH, or modecap was built without video");
+        return;
+    }
+    let r = rig("order = [\"blue\", \"red\", \"green\"]\n");
+    let dir = tempfile::tempdir().unwrap();
+    let posture = vec![20f64.to_radians(), 131.38f64.to_radians()];
+    let mut spec = SynthSpec::new(posture.clone(), vec![0.05, 0.03], 0.6, 29.0);
+    spec.width_px = 480;
+    spec.height_px = 360;
+    spec.noise_grey = 3.0;
+    spec.blur_px = 1.0;
+    spec.seed = 15;
+    let summary = colour_twin(&r, &spec, dir.path());
+    let truth = truth_px(dir.path());
+    // CRF, largest per-axis RMS (px), largest joint-angle RMS (rad)
+    for (crf, max_rms_px, max_angle_rad) in [("0", 0.025, 2e-4), ("18", 0.1, 1.2e-3)] {
+        let video = dir.path().join(format!("colour-crf{crf}.mp4"));
+        let st = std::process::Command::new("ffmpeg")
+            .args(["-loglevel", "error", "-y", "-framerate", "29", "-i"])
+            .arg(dir.path().join("frames/frame_%06d.png"))
+            .args(["-c:v", "libx264", "-pix_fmt", "yuv420p", "-crf", crf])
+            .arg(&video)
+            .status()
+            .unwrap();
+        assert!(st.success());
+        let (seen, tracks) = detect_and_track_input(&video, &r);
+        assert_eq!(seen.len(), summary.frames_written);
+        check_detections(&seen, &truth);
+        let (bias, rms) = bias_and_rms(&seen, &truth);
+        let angles = check_tracks(&tracks, &summary, dir.path(), &posture);
+        println!(
+            "colour twin as H.264 yuv420p CRF {crf}: {rms:.4} px RMS per axis, mean error x {:.4} y {:.4} px over {} frames, angle RMS {angles:?} rad",
+            bias[0],
+            bias[1],
+            seen.len()
+        );
+        assert!(rms <= max_rms_px, "CRF {crf}: {rms} px");
+        assert!(
+            angles.iter().all(|e| *e <= max_angle_rad),
+            "CRF {crf}: {angles:?}"
+        );
     }
 }
