@@ -313,6 +313,9 @@ pub fn inspect(
     })
 }
 
+/// Colour names and the positions of their targets (px).
+type Places = Vec<(&'static str, [f64; 2])>;
+
 /// Targets each of a distinct colour: the blobs of every named colour's
 /// image, each place kept in the colour that sees it most contrasted (a
 /// red disk also shows in the orange image, less contrasted), grouped by
@@ -322,7 +325,7 @@ pub fn inspect(
 fn distinct_colours(
     colour_blobs: &[(&'static str, Vec<Detection>)],
     expected: Option<usize>,
-) -> Option<(Vec<(&'static str, [f64; 2])>, f64)> {
+) -> Option<(Places, f64)> {
     let mut places: Vec<(&'static str, Detection)> = Vec::new();
     for (name, blobs) in colour_blobs {
         for b in blobs {
@@ -337,7 +340,7 @@ fn distinct_colours(
     }
     let all: Vec<Detection> = places.iter().map(|(_, d)| d.clone()).collect();
     let group = best_group(&all, expected);
-    let chosen: Vec<(&'static str, [f64; 2])> = places
+    let chosen: Places = places
         .iter()
         .filter(|(_, d)| group.iter().any(|g| g == d))
         .map(|(n, d)| (*n, [d.x_px, d.y_px]))
@@ -361,7 +364,7 @@ fn colour_order(
     input: &Path,
     number: u64,
     rig: Option<&Rig>,
-    colours: Vec<(&'static str, [f64; 2])>,
+    colours: Places,
     diameter_px: f64,
 ) -> Result<(ColourOrder, Analysis, GrayImage), InspectError> {
     let n = colours.len();
