@@ -189,14 +189,18 @@ fn main() {
                 .modes
                 .iter()
                 .min_by(|x, y| {
-                    (x.natural_frequency_hz - m.predicted_hz)
+                    (x.natural_frequency_hz - m.predicted_linear_hz)
                         .abs()
-                        .total_cmp(&(y.natural_frequency_hz - m.predicted_hz).abs())
+                        .total_cmp(&(y.natural_frequency_hz - m.predicted_linear_hz).abs())
                 })
                 .expect("mode");
             z_err = z_err.max(((m.damping_ratio - tm.damping_ratio) / tm.damping_ratio).abs());
-            p_err = p_err
-                .max(((m.predicted_hz - tm.natural_frequency_hz) / tm.natural_frequency_hz).abs());
+            // like with like: the linear model at the measured posture
+            // against the linear model at the true one (predicted_hz adds
+            // the backbone's amplitude shift, up to 7e-5 here)
+            p_err = p_err.max(
+                ((m.predicted_linear_hz - tm.natural_frequency_hz) / tm.natural_frequency_hz).abs(),
+            );
         }
         #[cfg_attr(not(all(feature = "opencv", feature = "ffmpeg")), allow(unused_mut))]
         let mut avi_err = f64::NAN;

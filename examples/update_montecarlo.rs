@@ -15,12 +15,17 @@
 //! one-seed test's recording, `tests/analyze.rs`).
 //!
 //! Prints one line per seed and the fractions: stiffness within 0.5 %,
-//! within 3 sigma, damping ratio within 10 % (per joint and all joints),
-//! with the rms of error / sigma (1 for an honest sigma).
+//! within 3 sigma, damping ratio within 10 % and within 10 % or named
+//! poorly determined by the report (`DampingPoorlyDetermined`), per joint
+//! and all joints, with the rms of error / sigma (1 for an honest sigma).
+//! The sigma carries the measured posture's error
+//! (`analyze::posture`: the offsets' std and the centroids' systematic
+//! error).
 //!
 //! With `--true-posture` the model is evaluated at the twin's true rest
-//! posture instead of the measured one (`analyze --posture-deg`): the
-//! share of the error that the measured posture brings.
+//! posture instead of the measured one (`analyze --posture-deg`, taken as
+//! exact: no posture term in the sigma): the share of the error that the
+//! measured posture brings.
 //!
 //! cargo run --release --example update_montecarlo [-- SEEDS [FIRST] [--true-posture]]
 
@@ -30,14 +35,17 @@ use modecap::analyze::{analyze, AnalyzeOptions};
 use modecap::progress::Silent;
 use modecap::rig::Rig;
 use modecap::synth::{generate, SynthSpec};
+use modecap::warning::Warning;
 use rand::{Rng, SeedableRng};
 use std::path::Path;
 
 const RIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/calibration/thesis-2link.toml");
 
 /// Per joint of one twin: stiffness relative error, its error / sigma,
-/// damping ratio relative error.
-type Errors = Vec<(f64, f64, f64)>;
+/// damping ratio relative error, and whether the report warned that the
+/// damping ratio is poorly determined (`DampingPoorlyDetermined`).
+type Joint = (f64, f64, f64, bool);
+type Errors = Vec<Joint>;
 
 fn one(seed: u64, dir: &Path, true_posture: bool) -> Result<(String, Errors), String> {
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
@@ -84,6 +92,15 @@ fn one(seed: u64, dir: &Path, true_posture: bool) -> Result<(String, Errors), St
         .as_ref()
         .ok_or("no updated model")?;
     let mut errs = Vec::new();
+    let poor: Vec<usize> = out
+        .report
+        .warnings
+        .iter()
+        .flat_map(|w| match w {
+            Warning::DampingPoorlyDetermined { joints, .. } => joints.clone(),
+            _ => Vec::new(),
+        })
+        .collect();
     let rest = &out.report.posture_deg;
     let mut line = format!(
         "Q2 {:6.2} deg  q0 ({:+.4}, {:+.4}) rad  rest posture error ({:+.4}, {:+.4}) deg |",
@@ -102,7 +119,7 @@ fn one(seed: u64, dir: &Path, true_posture: bool) -> Result<(String, Errors), St
         let zk = (k - t.stiffness_nm_per_rad) / sd;
         let ez = (z - t.damping_ratio) / t.damping_ratio;
         line += &format!(
-            " k{}: {:+5.1} % off rig, err {:+.4} % ({:+5.2} sigma), xi {:.5} err {:+5.1} % ({:+5.2} sigma) |",
+            " k{}: {:+5.1} % off rig, err {:+.4} % ({:+5.2} sigma), xi {:.5} err {:+5.1} % ({:+5.2} sigma){} |",
             i + 1,
             (t.stiffness_nm_per_rad / nominal.arm().unwrap().links[i].stiffness_nm_per_rad - 1.0)
                 * 100.0,
@@ -110,9 +127,14 @@ fn one(seed: u64, dir: &Path, true_posture: bool) -> Result<(String, Errors), St
             zk,
             t.damping_ratio,
             ez * 100.0,
-            (z - t.damping_ratio) / zsd
+            (z - t.damping_ratio) / zsd,
+            if poor.contains(&(i + 1)) {
+                " poorly determined"
+            } else {
+                ""
+            }
         );
-        errs.push((ek, zk, ez));
+        errs.push((ek, zk, ez, poor.contains(&(i + 1))));
     }
     Ok((line, errs))
 }
@@ -137,7 +159,7 @@ fn main() {
             }
         }
     }
-    let frac = |f: &dyn Fn(&(f64, f64, f64)) -> bool, joint: Option<usize>| -> f64 {
+    let frac = |f: &dyn Fn(&Joint) -> bool, joint: Option<usize>| -> f64 {
         let v: Vec<bool> = all
             .iter()
             .flat_map(|e| e.iter().enumerate())
@@ -168,12 +190,14 @@ fn main() {
             .filter(|(i, _)| joint.is_none_or(|j| j == *i))
             .fold(0.0f64, |a, (_, x)| a.max(x.0.abs()));
         println!(
-            "{name}: stiffness within 0.5 %: {:.1} % (worst {:.3} %), within 3 sigma: {:.1} % (rms error/sigma {:.2}), damping within 10 %: {:.1} %",
+            "{name}: stiffness within 0.5 %: {:.1} % (worst {:.3} %), within 3 sigma: {:.1} % (rms error/sigma {:.2}), damping within 10 %: {:.1} %, within 10 % or warned poorly determined: {:.1} % (warned: {:.1} %)",
             frac(&|x| x.0.abs() < 5e-3, joint),
             worst_k * 100.0,
             frac(&|x| x.1.abs() < 3.0, joint),
             rms_z,
             frac(&|x| x.2.abs() < 0.1, joint),
+            frac(&|x| x.2.abs() < 0.1 || x.3, joint),
+            frac(&|x| x.3, joint),
         );
     }
 }

@@ -116,6 +116,17 @@ pub enum Warning {
         stiffness: Vec<usize>,
         damping: Vec<usize>,
     },
+    /// The measured modes determine some joints' damping ratios only
+    /// loosely: their relative std exceeds
+    /// [`crate::model::update::DAMPING_RELATIVE_STD_LIMIT`], so the fitted
+    /// value may be off by more than 10 % (typically a release that hardly
+    /// excites a mode the joint's damping shows in).
+    DampingPoorlyDetermined {
+        /// One-based joints.
+        joints: Vec<usize>,
+        /// Their damping ratios' std over the value, one per joint.
+        relative_std: Vec<f64>,
+    },
     /// The model could not be updated to the measured modes.
     UpdateFailed { message: String },
     /// A model mode above the Nyquist frequency of the recording: it cannot
@@ -165,6 +176,7 @@ impl fmt::Display for Warning {
             | TooFewSamplesToSimulate
             | InternalResonance { .. }
             | ParametersNotDetermined { .. }
+            | DampingPoorlyDetermined { .. }
             | UpdateFailed { .. }
             | ModeNotObservable { .. } => self.fmt_analysis(f),
             Recorded(text) => f.write_str(text),
@@ -326,6 +338,23 @@ impl Warning {
                 f,
                 "the {modes} measured mode(s) do not determine {}: kept at the rig's values in the updated model (not fitted)",
                 not_determined(stiffness, damping)
+            ),
+            DampingPoorlyDetermined {
+                joints,
+                relative_std,
+            } => write!(
+                f,
+                "the measured modes determine the damping ratio of {} only to {} (1 sigma): not to 10 %; a longer record or a release exciting every mode pins it",
+                joints
+                    .iter()
+                    .map(|j| format!("joint {j}"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                relative_std
+                    .iter()
+                    .map(|v| format!("+-{:.1} %", 100.0 * v))
+                    .collect::<Vec<_>>()
+                    .join(", ")
             ),
             UpdateFailed { message } => {
                 write!(f, "the model could not be updated to the measured modes: {message}")
@@ -492,6 +521,10 @@ mod tests {
                 modes: 1,
                 stiffness: vec![1],
                 damping: vec![],
+            },
+            Warning::DampingPoorlyDetermined {
+                joints: vec![1],
+                relative_std: vec![0.08],
             },
             Warning::UpdateFailed {
                 message: "x".into(),

@@ -361,6 +361,19 @@ fn the_model_is_updated_to_a_twin_whose_joints_are_off() {
     let u = &r["updated_model"];
     println!("{u:#}");
     let back = Rig::load(&updated_rig).unwrap();
+    // the measured posture's error is in the sigma: its std is reported and
+    // widens the stiffness std beyond the modes' alone
+    for i in 0..2 {
+        let p = u["posture_std_deg"][i].as_f64().unwrap();
+        assert!(p > 1e-4 && p < 0.01, "posture std {p} deg");
+        let (sd, sd_modes) = (
+            u["joint_stiffness_std_nm_per_rad"][i].as_f64().unwrap(),
+            u["joint_stiffness_std_modes_only_nm_per_rad"][i]
+                .as_f64()
+                .unwrap(),
+        );
+        assert!(sd > 1.05 * sd_modes, "joint {}: {sd} vs {sd_modes}", i + 1);
+    }
     for i in 0..2 {
         let t = &truth.links[i];
         let k = u["joint_stiffness_nm_per_rad"][i].as_f64().unwrap();
@@ -550,4 +563,65 @@ fn a_3_link_twin_shows_its_observable_modes_and_names_the_rest() {
     }
     // three stiffnesses, two frequencies: at least one held
     assert!(!w.1.is_empty());
+}
+
+/// `analyze --method` picks the modal estimator as `modal --method` does,
+/// and the report says which and why: the automatic choice sees a free
+/// decay; `free-decay` is taken as asked; `output-only` is tried and, on a
+/// free decay too short for its covariances, fails naming the estimator
+/// and the segment (nothing is reported as measured).
+#[test]
+fn the_method_flag_chooses_the_estimator_and_the_report_says_which() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (frames, _) = twin(&tmp.path().join("rec"), 5, 0.0);
+    let run = |method: Option<&str>, out: &Path| {
+        let mut args = vec![
+            "analyze",
+            frames.to_str().unwrap(),
+            "--rig",
+            RIG,
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ];
+        if let Some(m) = method {
+            args.extend(["--method", m]);
+        }
+        run_modecap(&args)
+    };
+    let auto = tmp.path().join("auto");
+    let o = run(None, &auto);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("estimator: free-decay (auto: "), "{stdout}");
+    let r = read_json(&auto.join("report.json"));
+    assert_eq!(r["estimator"], "free-decay");
+    assert!(
+        r["estimator_reason"]
+            .as_str()
+            .unwrap()
+            .starts_with("auto: "),
+        "{r:#}"
+    );
+    let fd = tmp.path().join("free-decay");
+    let o = run(Some("free-decay"), &fd);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r2 = read_json(&fd.join("report.json"));
+    assert_eq!(r2["estimator"], "free-decay");
+    assert_eq!(r2["estimator_reason"], "asked for");
+    assert_eq!(r2["modes"], r["modes"]);
+    let md = std::fs::read_to_string(fd.join("report.md")).unwrap();
+    assert!(md.contains("- estimator: free-decay (asked for)"), "{md}");
+    let oo = tmp.path().join("output-only");
+    let o = run(Some("output-only"), &oo);
+    assert_eq!(o.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("the output-only estimator needs") && stderr.contains("frames"),
+        "{stderr}"
+    );
+    assert!(!oo.join("report.json").exists());
+    let o = run(Some("modal-fit"), &oo);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("free-decay"));
 }

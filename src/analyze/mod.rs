@@ -11,6 +11,7 @@
 //! less the shift the velocity-squared terms give it at the measured
 //! amplitudes ([`crate::model::equilibrium`]).
 
+pub mod posture;
 pub mod predict;
 pub mod update;
 
@@ -19,7 +20,7 @@ use crate::error::{Error, Result};
 use crate::kinematics::angles::{JointAngles, LinkLengthCheck};
 use crate::measure::{measure, MeasureOptions, Measurement};
 use crate::modal::records::{Channel, Record};
-use crate::modal::{ModalOptions, ModalResult};
+use crate::modal::{Estimator, ModalOptions, ModalResult};
 use crate::model::arm::Arm;
 use crate::model::equilibrium::{centre_offset_rad, decay_mean_square_factor, Oscillation};
 use crate::output::names::{ANGLES_CSV, POSTURE_JSON, TRACKS_CSV};
@@ -61,6 +62,9 @@ pub struct AnalyzeOptions {
     pub posture_deg: Option<Vec<f64>>,
     /// Write the rig with the updated joint parameters here (TOML).
     pub write_rig: Option<PathBuf>,
+    /// How the modes are estimated (default: chosen from the record; the
+    /// report's `estimator` and `estimator_reason` say which and why).
+    pub estimator: Estimator,
 }
 
 /// The outcome of one analysis: everything is already written to `out_dir`.
@@ -178,6 +182,7 @@ pub fn identify(
             modes: Some(opts.modes.unwrap_or(n_modes)),
             from_s: opts.from_s,
             to_s: opts.to_s,
+            estimator: opts.estimator,
             ..ModalOptions::default()
         },
     )?;
@@ -359,8 +364,24 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
     warnings.extend(prediction_warnings(&prediction, rate_hz));
     let predicted = &prediction.modes;
     let rows = rows(&measured_modes(&id.modal), predicted, &prediction.pairs);
-    let updated_model =
-        update::updated_model(&arm, &posture_rad, &id.modal, &prediction, &mut warnings);
+    // a posture given (`--posture-deg`) is taken as exact
+    let posture_cov = opts
+        .posture_deg
+        .is_none()
+        .then(|| {
+            let std: Vec<f64> = id.modal.offsets.iter().map(|o| o.std).collect();
+            let points = posture::mean_positions_px(&m.tracks, m.lens.as_ref());
+            posture::posture_covariance(&std, &points, motion.camera, posture::CENTROID_BIAS_PX)
+        })
+        .flatten();
+    let updated_model = update::updated_model(
+        &arm,
+        &posture_rad,
+        posture_cov.as_ref(),
+        &id.modal,
+        &prediction,
+        &mut warnings,
+    );
     let fig = figures(
         &FigureInputs {
             arm: &arm,
@@ -406,6 +427,8 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
             .map(|m| m.thesis_damping_ratio.unwrap_or(f64::NAN))
             .collect(),
         method: id.modal.method.clone(),
+        estimator: id.modal.estimator.name().to_string(),
+        estimator_reason: id.modal.estimator_reason.clone(),
         segment_s: id.modal.segment_s,
     };
     let report_html = report_files::write_report(out, &report, &fig)?;

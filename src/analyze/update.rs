@@ -7,15 +7,19 @@ use super::predict::{predict_at_amplitude, Prediction};
 use crate::error::Result;
 use crate::modal::ModalResult;
 use crate::model::arm::Arm;
-use crate::model::update::{update_model, ModePrediction, ModeTarget, UpdatedModel};
+use crate::model::update::{update_model, ModePrediction, ModeTarget, Posture, UpdatedModel};
 use crate::warning::Warning;
+use nalgebra::DMatrix;
 
 /// The updated model for the measured modes paired in `prediction`, or
 /// None (with a warning) where no mode was paired or the fit failed; a
-/// warning names the parameters the modes do not determine.
+/// warning names the parameters the modes do not determine, another the
+/// damping ratios fitted only loosely. `posture_cov_rad2`: the covariance
+/// of `posture_rad`'s error ([`super::posture`]), carried into the stds.
 pub fn updated_model(
     arm: &Arm,
     posture_rad: &[f64],
+    posture_cov_rad2: Option<&DMatrix<f64>>,
     modal: &ModalResult,
     prediction: &Prediction,
     warnings: &mut Vec<Warning>,
@@ -38,8 +42,8 @@ pub fn updated_model(
         })
         .collect();
     let model_modes: Vec<usize> = prediction.pairs.iter().map(|&(_, j)| j).collect();
-    let predict = |a: &Arm| -> Result<Vec<ModePrediction>> {
-        let p = predict_at_amplitude(a, posture_rad, modal, rate_hz)?;
+    let predict = |a: &Arm, posture: &[f64]| -> Result<Vec<ModePrediction>> {
+        let p = predict_at_amplitude(a, posture, modal, rate_hz)?;
         Ok(model_modes
             .iter()
             .map(|&j| ModePrediction {
@@ -48,7 +52,11 @@ pub fn updated_model(
             })
             .collect())
     };
-    match update_model(arm, &targets, &predict) {
+    let posture = Posture {
+        rad: posture_rad,
+        covariance_rad2: posture_cov_rad2,
+    };
+    match update_model(arm, &targets, &predict, posture) {
         Ok(u) => {
             let joints = |d: &[bool]| -> Vec<usize> {
                 d.iter()
@@ -66,6 +74,13 @@ pub fn updated_model(
                     modes: targets.len(),
                     stiffness,
                     damping,
+                });
+            }
+            let (joints, relative_std) = u.poorly_determined_damping();
+            if !joints.is_empty() {
+                warnings.push(Warning::DampingPoorlyDetermined {
+                    joints,
+                    relative_std,
                 });
             }
             Some(u)

@@ -1,5 +1,6 @@
 //! `modecap analyze INPUT --rig FILE --out DIR`: a recording to a report.
 
+use super::modal::Method;
 use super::progress::TermProgress;
 use clap::Args;
 use modecap::analyze::{analyze, AnalyzeOptions};
@@ -25,6 +26,13 @@ pub struct AnalyzeArgs {
     /// to the measured modes to this TOML file.
     #[arg(long, value_name = "F.toml")]
     pub write_rig: Option<std::path::PathBuf>,
+    /// How the modes are estimated: `free-decay`, `output-only` (a motion
+    /// driven by hand or by motors, a random excitation) or `auto` (free
+    /// decay unless its fit says the record is not one), as `modal
+    /// --method`. The choice and its reason are printed and in
+    /// `report.json` (`estimator`, `estimator_reason`).
+    #[arg(long, value_enum, default_value_t = Method::Auto)]
+    pub method: Method,
 }
 
 impl AnalyzeArgs {
@@ -49,6 +57,7 @@ impl AnalyzeArgs {
             modes: self.modes,
             posture_deg: self.posture_deg.clone(),
             write_rig: self.write_rig.clone(),
+            estimator: self.method.into(),
         })
     }
 }
@@ -66,6 +75,7 @@ pub fn print_summary(r: &Report) {
         r.frames.skipped,
         r.frames.dropped
     );
+    println!("estimator: {} ({})", r.estimator, r.estimator_reason);
     println!("{}", modecap::report::table::modes(r).text());
     if let Some(t) = modecap::report::table::updated(r) {
         println!("model updated to the measured modes:\n{}", t.text());

@@ -13,6 +13,18 @@
 //! residual: with as many modes as unknowns the residual is zero), and
 //! std k = k std(ln k) (first order).
 //!
+//! **The posture's error is in the sigma.** The model is evaluated at a
+//! measured posture P whose error (covariance Σ_P, rad², given by the
+//! caller: in `analyze`, the modal fit's offset std and the detection's
+//! systematic centroid error, [`crate::analyze::posture`]) moves every
+//! prediction: with G = d(weighted residual)/dP at the solution, the
+//! residuals' covariance is I + G Σ_P G^T instead of I, and the covariance
+//! of x the sandwich A^-1 J^T (I + G Σ_P G^T) J A^-1, A = J^T J. At the
+//! coupled postures of the thesis arm f1 and f2 move by +-0.6 % per degree
+//! of Q2 in opposite directions: a posture error of 1e-3 deg moves k1 and
+//! k2 by about one sigma of a well-measured mode, so leaving it out makes
+//! the sigma too small (issue 13 point 6).
+//!
 //! **What the modes do not determine is not invented.** Before fitting, the
 //! weighted Jacobian at the rig's values is decomposed: a direction of x
 //! along which a change of the parameter by a factor e moves every
@@ -39,6 +51,12 @@ use serde::{Deserialize, Serialize};
 /// under the measurement's sigma of a well-measured mode.
 pub const UNDETERMINED_SHARE: f64 = 1e-6;
 
+/// A determined damping ratio whose std exceeds this share of its value is
+/// said to be poorly determined (`Warning::DampingPoorlyDetermined`): the
+/// 2-sigma interval then reaches past 10 % of the value, the accuracy a lab
+/// quotes a damping ratio to.
+pub const DAMPING_RELATIVE_STD_LIMIT: f64 = 0.05;
+
 /// Relative step of the central-difference Jacobian (in ln of a parameter).
 const STEP: f64 = 1e-6;
 
@@ -58,8 +76,20 @@ pub struct ModePrediction {
     pub damping_ratio: f64,
 }
 
-/// The model's modes for a candidate arm, one per target, in target order.
-pub type Predictor<'a> = &'a dyn Fn(&Arm) -> Result<Vec<ModePrediction>>;
+/// The model's modes for a candidate arm at a posture (rad), one per
+/// target, in target order.
+pub type Predictor<'a> = &'a dyn Fn(&Arm, &[f64]) -> Result<Vec<ModePrediction>>;
+
+/// The posture the model is evaluated at and the covariance of its error.
+#[derive(Debug, Clone, Copy)]
+pub struct Posture<'a> {
+    pub rad: &'a [f64],
+    /// rad², n x n; None: the posture is taken as exact.
+    pub covariance_rad2: Option<&'a DMatrix<f64>>,
+}
+
+/// Posture step of the central-difference posture Jacobian (rad).
+const POSTURE_STEP_RAD: f64 = 1e-5;
 
 /// The updated joint parameters (`report.json`'s `updated_model`).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -88,9 +118,30 @@ pub struct UpdatedModel {
     /// of freedom (residuals - determined parameters).
     pub chi_square: f64,
     pub degrees_of_freedom: i64,
+    /// The std of the posture the model was evaluated at, per joint (deg),
+    /// carried into the stds above (NaN (null) where none was given).
+    #[serde(deserialize_with = "crate::report::compare::nan_vec_if_null")]
+    pub posture_std_deg: Vec<f64>,
+    /// The stiffness std without the posture's error (the measured modes'
+    /// sigma alone), for comparison.
+    #[serde(deserialize_with = "crate::report::compare::nan_vec_if_null")]
+    pub joint_stiffness_std_modes_only_nm_per_rad: Vec<f64>,
 }
 
 impl UpdatedModel {
+    /// The one-based joints whose damping ratio is fitted but with a
+    /// relative std over [`DAMPING_RELATIVE_STD_LIMIT`], and those stds.
+    pub fn poorly_determined_damping(&self) -> (Vec<usize>, Vec<f64>) {
+        (0..self.joint_damping_ratio.len())
+            .filter(|&i| self.damping_determined.get(i).copied().unwrap_or(false))
+            .map(|i| {
+                let rel = self.joint_damping_ratio_std[i] / self.joint_damping_ratio[i].abs();
+                (i + 1, rel)
+            })
+            .filter(|(_, rel)| rel.is_nan() || *rel > DAMPING_RELATIVE_STD_LIMIT)
+            .unzip()
+    }
+
     /// The rig's arm with the updated joint parameters.
     pub fn apply(&self, arm: &Arm) -> Arm {
         let mut a = arm.clone();
@@ -112,6 +163,7 @@ struct Problem<'a> {
     arm: &'a Arm,
     targets: &'a [ModeTarget],
     predict: Predictor<'a>,
+    posture_rad: &'a [f64],
     x0: DVector<f64>,
     free: Vec<usize>,
 }
@@ -137,7 +189,12 @@ impl Problem<'_> {
 
     /// Weighted residuals (model - measured) / sigma.
     fn residuals(&self, x: &DVector<f64>) -> Result<DVector<f64>> {
-        let p = (self.predict)(&self.arm_at(x))?;
+        self.residuals_at(x, self.posture_rad)
+    }
+
+    /// Weighted residuals with the model evaluated at `posture_rad`.
+    fn residuals_at(&self, x: &DVector<f64>, posture_rad: &[f64]) -> Result<DVector<f64>> {
+        let p = (self.predict)(&self.arm_at(x), posture_rad)?;
         if p.len() != self.targets.len() {
             return Err(Error::Numerical(format!(
                 "model updating: {} predictions for {} measured modes",
@@ -168,6 +225,44 @@ impl Problem<'_> {
         }
         Ok(j)
     }
+
+    /// d(weighted residuals)/d(posture) at `x` (rows x n).
+    fn posture_jacobian(&self, x: &DVector<f64>, rows: usize) -> Result<DMatrix<f64>> {
+        let n = self.posture_rad.len();
+        let mut g = DMatrix::zeros(rows, n);
+        for c in 0..n {
+            let (mut pp, mut pm) = (self.posture_rad.to_vec(), self.posture_rad.to_vec());
+            pp[c] += POSTURE_STEP_RAD;
+            pm[c] -= POSTURE_STEP_RAD;
+            let d = (self.residuals_at(x, &pp)? - self.residuals_at(x, &pm)?)
+                / (2.0 * POSTURE_STEP_RAD);
+            g.set_column(c, &d);
+        }
+        Ok(g)
+    }
+}
+
+/// The covariance of the free parameters: (J^T J)^-1 from the modes'
+/// sigma alone, and the sandwich with the posture's covariance `sp`
+/// carried through `g` (module docs). NaN where J^T J is singular.
+fn covariances(
+    j: &DMatrix<f64>,
+    g: Option<&DMatrix<f64>>,
+    sp: Option<&DMatrix<f64>>,
+) -> (DMatrix<f64>, DMatrix<f64>) {
+    let k = j.ncols();
+    let Some(a_inv) = (j.transpose() * j).try_inverse() else {
+        let nan = DMatrix::from_element(k, k, f64::NAN);
+        return (nan.clone(), nan);
+    };
+    let with_posture = match (g, sp) {
+        (Some(g), Some(sp)) => {
+            let c = DMatrix::identity(j.nrows(), j.nrows()) + g * sp * g.transpose();
+            &a_inv * j.transpose() * c * j * &a_inv
+        }
+        _ => a_inv.clone(),
+    };
+    (a_inv, with_posture)
 }
 
 impl LeastSquares<Dyn> for Problem<'_> {
@@ -228,6 +323,7 @@ pub fn update_model(
     arm: &Arm,
     targets: &[ModeTarget],
     predict: Predictor<'_>,
+    posture: Posture<'_>,
 ) -> Result<UpdatedModel> {
     let n = arm.dof();
     let x0 = DVector::from_iterator(
@@ -241,6 +337,7 @@ pub fn update_model(
         arm,
         targets,
         predict,
+        posture_rad: posture.rad,
         x0: x0.clone(),
         free: (0..2 * n).collect(),
     };
@@ -249,8 +346,8 @@ pub fn update_model(
     let det = determined(&j0);
     problem.free = (0..2 * n).filter(|&i| det[i]).collect();
     let start = DVector::from_iterator(problem.free.len(), problem.free.iter().map(|&i| x0[i]));
-    let (x, cov) = if problem.free.is_empty() {
-        (start, DMatrix::zeros(0, 0))
+    let (x, cov_modes, cov) = if problem.free.is_empty() {
+        (start, DMatrix::zeros(0, 0), DMatrix::zeros(0, 0))
     } else {
         let schedule = Schedule {
             max_iterations: 40,
@@ -259,18 +356,22 @@ pub fn update_model(
         let out = solve(&problem, start, &schedule);
         let r = problem.residuals(&out.x)?;
         let j = problem.jacobian(&out.x, r.len())?;
-        let cov = (j.transpose() * &j)
-            .try_inverse()
-            .unwrap_or_else(|| DMatrix::from_element(out.x.len(), out.x.len(), f64::NAN));
-        (out.x, cov)
+        let g = match posture.covariance_rad2 {
+            Some(_) => Some(problem.posture_jacobian(&out.x, r.len())?),
+            None => None,
+        };
+        let (cm, c) = covariances(&j, g.as_ref(), posture.covariance_rad2);
+        (out.x, cm, c)
     };
     let mut sd = vec![f64::NAN; 2 * n];
+    let mut sd_modes = vec![f64::NAN; 2 * n];
     for (c, &i) in problem.free.iter().enumerate() {
         sd[i] = cov[(c, c)].max(0.0).sqrt();
+        sd_modes[i] = cov_modes[(c, c)].max(0.0).sqrt();
     }
     let updated = problem.arm_at(&x);
     let r = problem.residuals(&x)?;
-    let pred = predict(&updated)?;
+    let pred = predict(&updated, posture.rad)?;
     let k: Vec<f64> = updated
         .links
         .iter()
@@ -288,6 +389,7 @@ pub fn update_model(
         .collect();
     Ok(UpdatedModel {
         joint_stiffness_std_nm_per_rad: (0..n).map(|i| k[i] * sd[i]).collect(),
+        joint_stiffness_std_modes_only_nm_per_rad: (0..n).map(|i| k[i] * sd_modes[i]).collect(),
         joint_damping_ratio_std: (0..n).map(|i| z[i] * sd[n + i]).collect(),
         joint_stiffness_nm_per_rad: k,
         joint_damping_ratio: z,
@@ -300,6 +402,12 @@ pub fn update_model(
         damping_ratio: pred.iter().map(|p| p.damping_ratio).collect(),
         chi_square: r.norm_squared(),
         degrees_of_freedom: r.len() as i64 - problem.free.len() as i64,
+        posture_std_deg: (0..posture.rad.len())
+            .map(|i| match posture.covariance_rad2 {
+                Some(c) => c[(i, i)].max(0.0).sqrt().to_degrees(),
+                None => f64::NAN,
+            })
+            .collect(),
     })
 }
 
@@ -318,6 +426,13 @@ mod tests {
                 damping_ratio: m.modes[j].damping_ratio,
             })
             .collect())
+    }
+
+    fn exact(q: &[f64]) -> Posture<'_> {
+        Posture {
+            rad: q,
+            covariance_rad2: None,
+        }
     }
 
     fn targets(truth: &Arm, q: &[f64], modes: &[usize]) -> Vec<ModeTarget> {
@@ -349,7 +464,7 @@ mod tests {
         let (nominal, truth) = arms();
         let q = [0.0, 1.7];
         let t = targets(&truth, &q, &[0, 1]);
-        let u = update_model(&nominal, &t, &|a| linear(a, &q, &[0, 1])).unwrap();
+        let u = update_model(&nominal, &t, &|a, q| linear(a, q, &[0, 1]), exact(&q)).unwrap();
         assert!(u.stiffness_determined.iter().all(|d| *d), "{u:?}");
         assert!(u.damping_determined.iter().all(|d| *d), "{u:?}");
         for i in 0..2 {
@@ -372,10 +487,76 @@ mod tests {
         let (nominal, truth) = arms();
         let q = [0.0, 1.7];
         let t = targets(&truth, &q, &[0]);
-        let u = update_model(&nominal, &t, &|a| linear(a, &q, &[0])).unwrap();
+        let u = update_model(&nominal, &t, &|a, q| linear(a, q, &[0]), exact(&q)).unwrap();
         assert_eq!(u.stiffness_determined, vec![false, false], "{u:?}");
         assert_eq!(u.joint_stiffness_nm_per_rad, u.nominal_stiffness_nm_per_rad);
         assert!(u.joint_stiffness_std_nm_per_rad.iter().all(|v| v.is_nan()));
+    }
+
+    /// The posture's share of the stiffness std is the stiffness's
+    /// first-order response to a posture error: a fit at a posture off by
+    /// d from the one the modes were measured at moves ln k by as much as
+    /// the covariance built from Σ_P = d d^T says.
+    #[test]
+    fn a_posture_error_moves_the_stiffness_as_its_covariance_says() {
+        let (nominal, truth) = arms();
+        let q = [0.0, 1.7];
+        let d = [3e-5, -5e-5];
+        let measured_at = [q[0] + d[0], q[1] + d[1]];
+        let t = targets(&truth, &measured_at, &[0, 1]);
+        let predict = |a: &Arm, q: &[f64]| linear(a, q, &[0, 1]);
+        let off = update_model(&nominal, &t, &predict, exact(&q)).unwrap();
+        let cov = DMatrix::from_fn(2, 2, |i, j| d[i] * d[j]);
+        let with = Posture {
+            rad: &q,
+            covariance_rad2: Some(&cov),
+        };
+        let v = update_model(&nominal, &t, &predict, with).unwrap();
+        for i in 0..2 {
+            let moved =
+                (off.joint_stiffness_nm_per_rad[i] / truth.links[i].stiffness_nm_per_rad).ln();
+            let k = v.joint_stiffness_nm_per_rad[i];
+            let sd = v.joint_stiffness_std_nm_per_rad[i] / k;
+            let sd_modes = v.joint_stiffness_std_modes_only_nm_per_rad[i] / k;
+            let posture_part = (sd * sd - sd_modes * sd_modes).sqrt();
+            assert!(
+                moved.abs() > 1e-6,
+                "joint {i}: the posture error moved k by {moved}"
+            );
+            assert!(
+                (posture_part - moved.abs()).abs() < 0.02 * moved.abs(),
+                "joint {i}: moved {moved}, covariance says {posture_part}"
+            );
+        }
+        assert!((v.posture_std_deg[1] - 5e-5f64.to_degrees()).abs() < 1e-12);
+    }
+
+    /// A damping ratio the modes pin only loosely is fitted but named: with
+    /// mode 1's damping measured to 3 % both joints' are within the limit;
+    /// measured to 20 %, the joint it shows in is poorly determined.
+    #[test]
+    fn a_loosely_measured_damping_is_named() {
+        let (nominal, truth) = arms();
+        let q = [0.0, 1.7];
+        let predict = |a: &Arm, q: &[f64]| linear(a, q, &[0, 1]);
+        let mut t = targets(&truth, &q, &[0, 1]);
+        let u = update_model(&nominal, &t, &predict, exact(&q)).unwrap();
+        assert_eq!(
+            u.poorly_determined_damping().0,
+            Vec::<usize>::new(),
+            "{u:?}"
+        );
+        t[0].damping_ratio_std *= 20.0 / 3.0;
+        let u = update_model(&nominal, &t, &predict, exact(&q)).unwrap();
+        let (joints, rel) = u.poorly_determined_damping();
+        assert!(!joints.is_empty(), "{u:?}");
+        for (j, r) in joints.iter().zip(&rel) {
+            let i = j - 1;
+            assert!(*r > DAMPING_RELATIVE_STD_LIMIT);
+            let want = u.joint_damping_ratio_std[i] / u.joint_damping_ratio[i];
+            assert!((r - want).abs() < 1e-12);
+        }
+        assert!(u.damping_determined.iter().all(|d| *d), "{u:?}");
     }
 
     /// At the decoupling posture one mode is one joint: its stiffness is
@@ -386,7 +567,7 @@ mod tests {
         let q2 = crate::model::decouple::two_link_decoupling_q2(&nominal).unwrap();
         let q = [0.0, q2];
         let t = targets(&truth, &q, &[0]);
-        let u = update_model(&nominal, &t, &|a| linear(a, &q, &[0])).unwrap();
+        let u = update_model(&nominal, &t, &|a, q| linear(a, q, &[0]), exact(&q)).unwrap();
         assert_eq!(u.stiffness_determined, vec![true, false], "{u:?}");
         let k = u.joint_stiffness_nm_per_rad[0];
         let kt = truth.links[0].stiffness_nm_per_rad;

@@ -218,11 +218,13 @@ th{{background:#f0f0f0}}td:first-child,th:first-child{{text-align:left}}.warn{{c
     let _ = writeln!(s, "<h1>modecap report</h1>");
     let _ = writeln!(
         s,
-        "<p>input <code>{}</code><br>rig <code>{}</code><br>posture Q = ({}) deg, the rest posture the vibration decays to (the model is evaluated there)<br>the motion's centre: ({}) deg (shifted from Q by the amplitude-squared terms)<br>method: {}, segment {:.3} to {:.3} s</p>",
+        "<p>input <code>{}</code><br>rig <code>{}</code><br>posture Q = ({}) deg, the rest posture the vibration decays to (the model is evaluated there)<br>the motion's centre: ({}) deg (shifted from Q by the amplitude-squared terms)<br>estimator: {} ({})<br>method: {}, segment {:.3} to {:.3} s</p>",
         esc(&r.input),
         esc(&r.rig),
         r.posture_deg.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>().join(", "),
         r.motion_centre_deg.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>().join(", "),
+        esc(&r.estimator),
+        esc(&r.estimator_reason),
         esc(&r.method),
         r.segment_s[0],
         r.segment_s[1]

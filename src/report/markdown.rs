@@ -29,8 +29,8 @@ pub fn render(r: &Report) -> String {
     );
     let _ = writeln!(
         s,
-        "- method: {}, segment {:.3} to {:.3} s\n",
-        r.method, r.segment_s[0], r.segment_s[1]
+        "- estimator: {} ({})\n- method: {}, segment {:.3} to {:.3} s\n",
+        r.estimator, r.estimator_reason, r.method, r.segment_s[0], r.segment_s[1]
     );
     let _ = writeln!(s, "## Measured vs predicted modes\n");
     let _ = writeln!(s, "{}", table::modes(r).markdown());
