@@ -58,8 +58,6 @@ pub struct Measurement {
     pub stats: RunStats,
     /// `[camera] distortion_file`, loaded.
     pub lens: Option<LensModel>,
-    /// Every frame's targets in undistorted pixels, by identity.
-    pub chain_px: Vec<Vec<[f64; 2]>>,
     /// Whether the targets make the rig arm's chain (links + 1 targets).
     pub with_arm: bool,
     /// The mean position of the base pivot target (px), with an arm, when
@@ -176,6 +174,9 @@ fn detect_and_track(
         &opts.input,
         &SourceOptions::for_rig(rig, opts.fps_override, opts.timestamps.clone()),
     )?;
+    if let Some(n) = source.info().frames_hint {
+        tracker.reserve_frames(n);
+    }
     let mut feed = Feed {
         tracker: &mut tracker,
         margin_px: detector.config.filter.expected_diameter_px.unwrap_or(20.0),
@@ -200,6 +201,8 @@ fn detect_and_track(
         })?
     };
     progress.finish();
+    // the decoder's buffers go before the record is assembled
+    drop(source);
     if let Some(e) = feed.error {
         return Err(e);
     }
@@ -225,13 +228,17 @@ pub fn measure(rig: &Rig, opts: &MeasureOptions, progress: &dyn Progress) -> Res
             total: counts.total(),
         });
     }
-    let chain_px = chain_px_from_tracks(&tracks, lens.as_ref());
     let with_arm = rig
         .arm
         .as_ref()
         .is_some_and(|arm| arm.links.len() + 1 == tracks.target_count());
     let base_px = if with_arm {
-        mean_point(chain_px.iter().filter_map(|c| c.first().copied()))
+        // identity 0, undistorted (chain_px_from_tracks' first point)
+        let base = tracks.points.first().into_iter().flatten();
+        mean_point(base.map(|p| match lens.as_ref() {
+            Some(l) if p.x_px.is_finite() && p.y_px.is_finite() => l.undistort_px([p.x_px, p.y_px]),
+            _ => [p.x_px, p.y_px],
+        }))
     } else {
         None
     };
@@ -252,10 +259,10 @@ pub fn measure(rig: &Rig, opts: &MeasureOptions, progress: &dyn Progress) -> Res
             .as_ref()
             .map_or(0.0, |c| c.rotation_deg.to_radians());
         let cam = camera.unwrap_or_else(|| CameraModel::unscaled(rotation, origin_px).into());
-        let angles = angles_from_tracks(&tracks, &cam, lens.as_ref())?;
         // link lengths on the plane: with a plane calibration the image
         // lengths change with the links' direction, so they are measured in
         // plane metres and given in pixels at the calibration's nominal scale
+        let chain_px = chain_px_from_tracks(&tracks, lens.as_ref());
         let lengths = match (cam.plane_fit(), rig.camera.as_ref()) {
             (Some(_), Some(c)) => {
                 let s = c.nominal_scale_px_per_m().unwrap_or(1.0);
@@ -274,6 +281,8 @@ pub fn measure(rig: &Rig, opts: &MeasureOptions, progress: &dyn Progress) -> Res
             }
             _ => link_length_check(&tracks.frames, &chain_px, 1.0),
         };
+        drop(chain_px);
+        let angles = angles_from_tracks(&tracks, &cam, lens.as_ref())?;
         if let Some(&first_frame) = lengths.jump_frames.first() {
             warnings.push(Warning::LinkLengthJumps {
                 frames: lengths.jump_frames.len(),
@@ -300,7 +309,6 @@ pub fn measure(rig: &Rig, opts: &MeasureOptions, progress: &dyn Progress) -> Res
         tracks,
         stats,
         lens,
-        chain_px,
         with_arm,
         base_px,
         camera,

@@ -125,6 +125,9 @@ struct Collector<'a> {
 impl<'a> Collector<'a> {
     fn new(info: &SourceInfo, progress: &'a dyn Progress) -> Self {
         progress.start(info.frames_hint);
+        // the frame count, when the source knows it: no doubling (a hint,
+        // bounded like the tracker's)
+        let expected = info.frames_hint.map_or(0, |n| n.min(1 << 22) as usize);
         Collector {
             stats: RunStats {
                 source: info.clone(),
@@ -137,7 +140,7 @@ impl<'a> Collector<'a> {
                 notes: Vec::new(),
                 cancelled: false,
             },
-            times: Vec::new(),
+            times: Vec::with_capacity(expected),
             progress,
         }
     }

@@ -17,8 +17,6 @@ pub struct Lines {
     pub fundamentals: Vec<Peak>,
     /// Lines explained as harmonics or combinations of the fundamentals.
     pub harmonics: Vec<Harmonic>,
-    /// Per channel, in channel order.
-    pub spectra: Vec<Spectrum>,
 }
 
 /// The lines to fit: the fundamentals (modes).
@@ -210,10 +208,11 @@ pub fn pick(
             });
         }
     }
+    // the spectra (8x zero-padded: 8 MB for two channels of a 10-minute
+    // record) go here; nothing after the lines needs them
     Lines {
         fundamentals,
         harmonics,
-        spectra,
     }
 }
 

@@ -81,9 +81,11 @@ pub fn covariance(
         z.rows_mut(b.first, n)
             .gemm(1.0, b.jacobian, &g.transpose(), 0.0);
     });
-    let m = fit::model(obs, &params, l);
     let grid_k = grid_indices(seg, obs);
-    let spec = residual_spectrum(seg, obs, fit, &m, &grid_k, plans);
+    let spec = {
+        let m = fit::model(obs, &params, l);
+        residual_spectrum(seg, obs, fit, &m, &grid_k, plans)
+    };
     Some(meat(&spec, &z, obs, &grid_k, n, l.channels, plans))
 }
 
@@ -210,30 +212,32 @@ fn residual_spectrum(
             }
         })
     };
-    let raws: Vec<Option<DMatrix<Complex64>>> =
-        (0..=half).map(|j| keep[j].then(|| raw(j))).collect();
+    // each bin's raw matrix is made where a window needs it (not kept for
+    // every bin: 2 MB at 10 minutes)
+    let kept_raw = |j: usize| keep[j].then(|| raw(j));
     let s = (0..=half)
-        .map(|j| smoothed(&raws, j, HALF_WIDTH_BINS, nc))
+        .map(|j| smoothed(&kept_raw, half + 1, j, HALF_WIDTH_BINS, nc))
         .collect();
     ResidualSpectrum { n, s, cross, keep }
 }
 
-/// The mean of the kept raw matrices within +-`b` bins of `j` (the window
-/// shifted inside the band at its ends, widened until it holds 2 b + 1).
+/// The mean of the kept raw matrices (`raws(k)`, None where a bin is left
+/// out; bins 0 .. len) within +-`b` bins of `j` (the window shifted inside
+/// the band at its ends, widened until it holds 2 b + 1).
 fn smoothed(
-    raws: &[Option<DMatrix<Complex64>>],
+    raws: &dyn Fn(usize) -> Option<DMatrix<Complex64>>,
+    len: usize,
     j: usize,
     b: usize,
     nc: usize,
 ) -> DMatrix<Complex64> {
-    let len = raws.len();
     let want = (2 * b + 1).min(len);
     let mut acc = DMatrix::<Complex64>::zeros(nc, nc);
     let mut count = 0usize;
     let (mut lo, mut hi) = (j as isize, j as isize);
     let add = |k: isize, acc: &mut DMatrix<Complex64>, count: &mut usize| {
         if k >= 0 && (k as usize) < len {
-            if let Some(m) = &raws[k as usize] {
+            if let Some(m) = raws(k as usize) {
                 *acc += m;
                 *count += 1;
             }
@@ -255,14 +259,19 @@ fn smoothed(
     }
 }
 
+/// The Fourier transforms of the influence columns are held for at most
+/// this many bytes at a time: longer records take the bins in blocks
+/// (each block transforms every column again), so the meat's memory does
+/// not grow with the record.
+pub const MEAT_BLOCK_BYTES: usize = 2 << 20;
+
 /// sum over frequency of Z(f)^H S(f) Z(f): the sandwich covariance of the
 /// reported parameters, Z the influence of each observation (rows: the
 /// observations, columns: the reported parameters), zero-padded to 2 n.
 /// Z is real, so bin 2 n - j is the conjugate of bin j (and so is S
 /// there): only bins 0 ..= n are kept, the others counted by the real
-/// part's symmetry.
-// the frequency index runs over the innermost dimension of zhat
-#[allow(clippy::needless_range_loop)]
+/// part's symmetry. The bins come in blocks of [`MEAT_BLOCK_BYTES`], in
+/// order, so the sum is the same (bit for bit) for any block size.
 fn meat(
     spec: &ResidualSpectrum,
     z: &DMatrix<f64>,
@@ -272,47 +281,68 @@ fn meat(
     nc: usize,
     plans: &mut FftPlans,
 ) -> DMatrix<f64> {
+    let columns = (nc * z.ncols()).max(1);
+    let block = (MEAT_BLOCK_BYTES / (columns * std::mem::size_of::<Complex64>())).max(64);
+    meat_in_blocks(spec, z, obs, grid_k, n, nc, plans, block)
+}
+
+/// [`meat`] with the bins taken `block` at a time.
+// the frequency index runs over the innermost dimension of zhat
+#[allow(clippy::needless_range_loop, clippy::too_many_arguments)]
+fn meat_in_blocks(
+    spec: &ResidualSpectrum,
+    z: &DMatrix<f64>,
+    obs: &Obs,
+    grid_k: &[usize],
+    n: usize,
+    nc: usize,
+    plans: &mut FftPlans,
+    block: usize,
+) -> DMatrix<f64> {
     let nr = z.ncols();
     let np = 2 * n;
     let fft = plans.forward(np);
-    // zhat[c][r][j], j = 0 ..= n
     let mut buf = vec![Complex64::new(0.0, 0.0); np];
-    let zhat: Vec<Vec<Vec<Complex64>>> = (0..nc)
-        .map(|c| {
-            (0..nr)
-                .map(|r| {
-                    buf.fill(Complex64::new(0.0, 0.0));
-                    for i in (0..obs.len()).filter(|&i| obs.chan[i] == c) {
-                        buf[grid_k[i]] += z[(i, r)];
-                    }
-                    fft.process(&mut buf);
-                    buf[..=n].to_vec()
-                })
-                .collect()
-        })
-        .collect();
     let mut acc = DMatrix::<f64>::zeros(nr, nr);
-    for j in 0..=n {
-        // bin j of the padded grid is bin j / 2 of the spectrum's
-        let s = spectrum_at(spec, j as f64 / 2.0);
-        let fold = if j == 0 || j == n { 1.0 } else { 2.0 };
+    // zhat[c][r][j - j0], j = j0 .. j1
+    let mut zhat = vec![vec![Vec::new(); nr]; nc];
+    let mut j0 = 0;
+    while j0 <= n {
+        let j1 = (j0 + block.max(1)).min(n + 1);
         for c in 0..nc {
-            for d in 0..nc {
-                if c != d && !spec.cross {
-                    continue;
+            for r in 0..nr {
+                buf.fill(Complex64::new(0.0, 0.0));
+                for i in (0..obs.len()).filter(|&i| obs.chan[i] == c) {
+                    buf[grid_k[i]] += z[(i, r)];
                 }
-                let w = s[(c, d)];
-                if w == Complex64::new(0.0, 0.0) {
-                    continue;
-                }
-                for r in 0..nr {
-                    let a = zhat[c][r][j].conj() * w * fold;
-                    for q in 0..nr {
-                        acc[(r, q)] += (a * zhat[d][q][j]).re;
+                fft.process(&mut buf);
+                zhat[c][r].clear();
+                zhat[c][r].extend_from_slice(&buf[j0..j1]);
+            }
+        }
+        for j in j0..j1 {
+            // bin j of the padded grid is bin j / 2 of the spectrum's
+            let s = spectrum_at(spec, j as f64 / 2.0);
+            let fold = if j == 0 || j == n { 1.0 } else { 2.0 };
+            for c in 0..nc {
+                for d in 0..nc {
+                    if c != d && !spec.cross {
+                        continue;
+                    }
+                    let w = s[(c, d)];
+                    if w == Complex64::new(0.0, 0.0) {
+                        continue;
+                    }
+                    for r in 0..nr {
+                        let a = zhat[c][r][j - j0].conj() * w * fold;
+                        for q in 0..nr {
+                            acc[(r, q)] += (a * zhat[d][q][j - j0]).re;
+                        }
                     }
                 }
             }
         }
+        j0 = j1;
     }
     acc / np as f64
 }
@@ -432,5 +462,11 @@ mod tests {
             (&folded - &whole).amax() <= 1e-12 * scale,
             "{folded} vs {whole}"
         );
+        // the bins in blocks (the last one short, one of a single bin):
+        // the same sum, bit for bit
+        for block in [1, 7, 50, n + 1] {
+            let blocks = meat_in_blocks(&spec, &z, &obs, &grid_k, n, nc, &mut plans, block);
+            assert_eq!(blocks, folded, "block {block}");
+        }
     }
 }

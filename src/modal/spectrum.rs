@@ -83,8 +83,19 @@ pub struct Peak {
 
 /// A zero-padded FFT of a fixed length, planned once; reuse it for
 /// every channel.
+///
+/// The padded transform of length N is never formed: a signal of n
+/// samples padded to N = P M (M the power of two at or above n) has its
+/// bins P q + r equal to the length-M transform of the signal modulated by
+/// exp(-2 pi i r t / N), so P transforms of length M give all N bins while
+/// the memory stays at M points (a 10-minute record padded 8x: 2^16 points
+/// at a time instead of 2^19, 3 MB instead of 25 MB for the buffer, its
+/// scratch and its plan). The amplitudes are those of the whole padded
+/// transform to rounding (unit test `blocks_of_bins_are_the_padded_transform`).
 pub struct SpectrumAnalyzer {
     n_fft: usize,
+    /// M: the sub-transform length, a power of two dividing `n_fft`
+    m: usize,
     fft: Arc<dyn Fft<f64>>,
     buf: Vec<Complex64>,
     scratch: Vec<Complex64>,
@@ -99,12 +110,14 @@ impl SpectrumAnalyzer {
     /// As [`SpectrumAnalyzer::new`], planned by `plans`.
     pub fn with_plans(plans: &mut FftPlans, n_samples: usize, pad: usize) -> Self {
         let n_fft = (n_samples.max(2) * pad.max(1)).next_power_of_two();
-        let fft = plans.forward(n_fft);
+        let m = n_samples.max(2).next_power_of_two().min(n_fft);
+        let fft = plans.forward(m);
         let scratch = vec![Complex64::new(0.0, 0.0); fft.get_inplace_scratch_len()];
         SpectrumAnalyzer {
             n_fft,
+            m,
             fft,
-            buf: vec![Complex64::new(0.0, 0.0); n_fft],
+            buf: vec![Complex64::new(0.0, 0.0); m],
             scratch,
         }
     }
@@ -117,24 +130,48 @@ impl SpectrumAnalyzer {
     /// `rate_hz`, after removing a line, with a Hann window if `window`.
     pub fn amplitude(&mut self, y: &[f64], rate_hz: f64, window: bool) -> Spectrum {
         let n = y.len().min(self.n_fft);
+        if n > self.m {
+            // longer than planned for: a sub-transform that holds it
+            self.m = n.next_power_of_two().min(self.n_fft);
+            self.fft = FftPlanner::new().plan_fft_forward(self.m);
+            self.buf = vec![Complex64::new(0.0, 0.0); self.m];
+            self.scratch = vec![Complex64::new(0.0, 0.0); self.fft.get_inplace_scratch_len()];
+        }
         let t: Vec<f64> = (0..n).map(|i| i as f64).collect();
         let d = detrend(&t, &y[..n]);
         let w = if window { hann(n) } else { vec![1.0; n] };
         let gain: f64 = w.iter().sum::<f64>().max(1e-300);
-        for b in self.buf.iter_mut() {
-            *b = Complex64::new(0.0, 0.0);
+        let x: Vec<f64> = (0..n)
+            .map(|i| if d[i].is_finite() { d[i] * w[i] } else { 0.0 })
+            .collect();
+        let (big, m) = (self.n_fft, self.m);
+        let p = big / m;
+        let half = big / 2 + 1;
+        let mut amplitude = vec![0.0; half];
+        for r in 0..p {
+            for (i, b) in self.buf.iter_mut().enumerate() {
+                *b = match x.get(i) {
+                    // exp(-2 pi i r t / N), the phase reduced mod N exactly
+                    Some(&v) if r > 0 => {
+                        let turn = ((r * i) % big) as f64 / big as f64;
+                        Complex64::from_polar(v, -2.0 * PI * turn)
+                    }
+                    Some(&v) => Complex64::new(v, 0.0),
+                    None => Complex64::new(0.0, 0.0),
+                };
+            }
+            self.fft
+                .process_with_scratch(&mut self.buf, &mut self.scratch);
+            for (q, b) in self.buf.iter().enumerate() {
+                if let Some(a) = amplitude.get_mut(p * q + r) {
+                    *a = 2.0 * b.norm() / gain;
+                }
+            }
         }
-        for i in 0..n {
-            let v = if d[i].is_finite() { d[i] } else { 0.0 };
-            self.buf[i] = Complex64::new(v * w[i], 0.0);
-        }
-        self.fft
-            .process_with_scratch(&mut self.buf, &mut self.scratch);
-        let half = self.n_fft / 2 + 1;
-        let df = rate_hz / self.n_fft as f64;
+        let df = rate_hz / big as f64;
         Spectrum {
             freq_hz: (0..half).map(|k| k as f64 * df).collect(),
-            amplitude: (0..half).map(|k| 2.0 * self.buf[k].norm() / gain).collect(),
+            amplitude,
         }
     }
 }
@@ -491,6 +528,58 @@ mod tests {
             s.amplitude[3..].iter().cloned().fold(0.0, f64::max)
         );
         assert_eq!(s.largest_above(s.amplitude.len() + 1), 0.0);
+    }
+
+    /// The padded transform in one piece: the definition that
+    /// [`SpectrumAnalyzer::amplitude`] computes in blocks of bins.
+    fn padded_whole(y: &[f64], n_fft: usize) -> Vec<f64> {
+        let n = y.len();
+        let t: Vec<f64> = (0..n).map(|i| i as f64).collect();
+        let d = detrend(&t, y);
+        let w = hann(n);
+        let gain: f64 = w.iter().sum();
+        let mut buf = vec![Complex64::new(0.0, 0.0); n_fft];
+        for ((b, &v), &wi) in buf.iter_mut().zip(&d).zip(&w) {
+            *b = Complex64::new(if v.is_finite() { v * wi } else { 0.0 }, 0.0);
+        }
+        FftPlanner::new().plan_fft_forward(n_fft).process(&mut buf);
+        (0..=n_fft / 2)
+            .map(|k| 2.0 * buf[k].norm() / gain)
+            .collect()
+    }
+
+    #[test]
+    fn blocks_of_bins_are_the_padded_transform() {
+        let rate = 30.0;
+        // sub-transforms of 2048 (8 of them), 1024 (8), the whole (1), and
+        // a signal longer than planned for; a gap of NaNs
+        for (n, pad, planned) in [
+            (1200, 8, 1200),
+            (1024, 8, 1024),
+            (1200, 1, 1200),
+            (900, 8, 300),
+        ] {
+            let mut y = sine(n, rate, 1.3, 0.2);
+            for v in &mut y[100..110] {
+                *v = f64::NAN;
+            }
+            let mut an = SpectrumAnalyzer::new(planned, pad);
+            let s = an.amplitude(&y, rate, true);
+            let whole = padded_whole(&y, an.n_fft());
+            assert_eq!(s.amplitude.len(), whole.len());
+            let top = whole.iter().cloned().fold(0.0, f64::max);
+            let worst = s
+                .amplitude
+                .iter()
+                .zip(&whole)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            assert!(
+                worst <= 1e-12 * top,
+                "n {n} pad {pad}: {worst:e} of {top:e}"
+            );
+            assert_eq!(s.freq_hz[1], rate / an.n_fft() as f64);
+        }
     }
 
     #[test]

@@ -220,6 +220,70 @@ impl Tracks {
     }
 }
 
+/// The rows of the tracked targets, one per frame received, stored flat:
+/// the rows before the targets were found are empty, every later one has
+/// a point per slot (no allocation per frame: a `Vec` per row cost a
+/// third of the streaming tracker's memory).
+#[derive(Debug, Clone, Default)]
+struct History {
+    /// empty rows, before the first full one
+    empty: usize,
+    /// points per full row
+    width: usize,
+    /// full rows
+    full: usize,
+    points: Vec<TrackPoint>,
+    /// rows expected in all ([`Tracker::reserve_frames`])
+    expected: usize,
+}
+
+impl History {
+    /// Number of rows.
+    fn len(&self) -> usize {
+        self.empty + self.full
+    }
+
+    /// Append a row: an empty one before the first full one, then each
+    /// as wide as the first (the slots are made once).
+    fn push(&mut self, row: &[TrackPoint]) {
+        if self.full == 0 && row.is_empty() {
+            self.empty += 1;
+            return;
+        }
+        if self.full == 0 {
+            self.width = row.len();
+            let rows = self.expected.saturating_sub(self.empty).max(1);
+            self.points.reserve_exact(rows * self.width);
+        }
+        debug_assert_eq!(row.len(), self.width, "a row of another width");
+        let fill = std::iter::repeat(TrackPoint::missing());
+        self.points
+            .extend(row.iter().copied().chain(fill).take(self.width));
+        self.full += 1;
+    }
+
+    /// Row `k` (empty before the first full row or past the end).
+    fn row(&self, k: usize) -> &[TrackPoint] {
+        match k.checked_sub(self.empty) {
+            Some(i) if i < self.full => &self.points[i * self.width..(i + 1) * self.width],
+            _ => &[],
+        }
+    }
+
+    /// Row `k`, mutable.
+    fn row_mut(&mut self, k: usize) -> &mut [TrackPoint] {
+        match k.checked_sub(self.empty) {
+            Some(i) if i < self.full => &mut self.points[i * self.width..(i + 1) * self.width],
+            _ => &mut [],
+        }
+    }
+
+    /// Every row, in order.
+    fn rows(&self) -> impl Iterator<Item = &[TrackPoint]> + '_ {
+        (0..self.len()).map(|k| self.row(k))
+    }
+}
+
 /// One tracked target while tracking.
 #[derive(Debug, Clone)]
 struct Slot {
@@ -262,7 +326,7 @@ pub struct Tracker {
     frames: Vec<u64>,
     times_s: Vec<f64>,
     /// per frame, per slot (empty before initialisation)
-    history: Vec<Vec<TrackPoint>>,
+    history: History,
     last_frame: Option<u64>,
     /// frames held back while choosing among too many candidates
     pending: Vec<FrameDetections>,
@@ -281,11 +345,23 @@ impl Tracker {
             links: Vec::new(),
             frames: Vec::new(),
             times_s: Vec::new(),
-            history: Vec::new(),
+            history: History::default(),
             last_frame: None,
             pending: Vec::new(),
             chain: None,
         }
+    }
+
+    /// Make room for `frames` frames (a source's frame count), so the
+    /// record does not grow by doubling (up to twice its size). A hint:
+    /// more frames still fit, and room past 2^22 frames is not made.
+    pub fn reserve_frames(&mut self, frames: u64) {
+        let n = frames.min(1 << 22) as usize;
+        self.frames
+            .reserve_exact(n.saturating_sub(self.frames.len()));
+        self.times_s
+            .reserve_exact(n.saturating_sub(self.times_s.len()));
+        self.history.expected = n;
     }
 
     /// Whether the targets have been found (a first frame with enough
@@ -366,23 +442,23 @@ impl Tracker {
                 // the tracks start at the first frame that shows every colour
                 let first = identity::by_color(n, &det.targets, None);
                 if first.iter().any(Option::is_none) {
-                    self.history.push(Vec::new());
+                    self.history.push(&[]);
                     return Ok(Vec::new());
                 }
                 let chosen = first.iter().flatten().map(|&j| det.targets[j].clone());
                 let row = self.initialise(det, chosen.collect());
-                self.history.push(row);
+                self.history.push(&row);
                 return self.last_row();
             }
             let want = self.cfg.count.unwrap_or(det.targets.len());
             if self.pending.is_empty() {
                 if want == 0 || det.targets.len() < want {
-                    self.history.push(Vec::new());
+                    self.history.push(&[]);
                     return Ok(Vec::new());
                 }
                 if det.targets.len() == want && identity::fits_the_chain(&det.targets, &self.cfg) {
                     let row = self.initialise(det, det.targets.clone());
-                    self.history.push(row);
+                    self.history.push(&row);
                     return self.last_row();
                 }
             }
@@ -394,7 +470,7 @@ impl Tracker {
             return self.last_row();
         }
         let row = self.step(det)?;
-        self.history.push(row);
+        self.history.push(&row);
         self.last_row()
     }
 
@@ -403,7 +479,7 @@ impl Tracker {
             return Ok(Vec::new());
         }
         let ids = self.identities()?;
-        let row = &self.history[self.history.len() - 1];
+        let row = self.history.row(self.history.len() - 1);
         Ok(ids.iter().map(|&s| row[s]).collect())
     }
 
@@ -417,10 +493,10 @@ impl Tracker {
         let want = self.cfg.count.unwrap_or(first.targets.len());
         let chosen = warmup::choose_targets(&pending, want, &self.cfg);
         let row = self.initialise(first, chosen);
-        self.history.push(row);
+        self.history.push(&row);
         for f in &pending[1..] {
             let row = self.step(f)?;
-            self.history.push(row);
+            self.history.push(&row);
         }
         Ok(())
     }
@@ -610,7 +686,7 @@ impl Tracker {
             let mean: Vec<[f64; 2]> = self.slots.iter().map(|s| s.mean).collect();
             let positions: Vec<Vec<Option<[f64; 2]>>> = self
                 .history
-                .iter()
+                .rows()
                 .filter(|row| row.len() == n)
                 .map(|row| {
                     row.iter()
@@ -624,7 +700,7 @@ impl Tracker {
                 identity::Constancy::Undecided => {
                     let first = self
                         .history
-                        .iter()
+                        .rows()
                         .position(|row| row.len() == n)
                         .unwrap_or(0);
                     return Err(TrackError::IdentitiesUndetermined {
@@ -648,8 +724,8 @@ impl Tracker {
             ambiguous.extend(c.ambiguous.iter().map(|(k, _)| *k));
             if let Some((before, slots)) = c.unverified() {
                 for &s in slots {
-                    for (k, row) in self.history.iter_mut().enumerate().take(before) {
-                        if let Some(p) = row.get_mut(s) {
+                    for k in 0..before.min(self.history.len()) {
+                        if let Some(p) = self.history.row_mut(k).get_mut(s) {
                             if p.flag == PointFlag::Measured {
                                 *p = TrackPoint::missing();
                                 ambiguous.push(k);
@@ -664,7 +740,7 @@ impl Tracker {
         report.ambiguous_frames = ambiguous.iter().map(|&k| frames[k]).collect();
         let whole = self
             .history
-            .iter()
+            .rows()
             .filter(|row| row.len() == n && row.iter().all(|p| p.flag == PointFlag::Measured))
             .count();
         if n > 0 && whole == 0 && !ambiguous.is_empty() {
@@ -678,15 +754,20 @@ impl Tracker {
         for &s in &ids {
             let mut track: Vec<TrackPoint> = self
                 .history
-                .iter()
+                .rows()
                 .map(|row| row.get(s).copied().unwrap_or_else(TrackPoint::missing))
                 .collect();
             gaps::bridge_gaps_within(&mut track, &frames, self.cfg.memory_frames, &breaks);
             points.push(track);
         }
+        drop(self.history);
+        let (mut frames, mut times_s) = (frames, self.times_s);
+        // grown by doubling while streaming: kept exact
+        frames.shrink_to_fit();
+        times_s.shrink_to_fit();
         let tracks = Tracks {
             frames,
-            times_s: self.times_s,
+            times_s,
             points,
         };
         Ok((tracks, report))
@@ -760,6 +841,35 @@ mod tests {
         Detection::at(x, y)
     }
 
+    /// The flat rows hold what a row per frame held: empty rows first,
+    /// then full ones, each readable and writable in place.
+    #[test]
+    fn flat_history_keeps_the_rows() {
+        let pt = |x: f64| TrackPoint {
+            x_px: x,
+            y_px: -x,
+            flag: PointFlag::Measured,
+        };
+        let mut rows: Vec<Vec<TrackPoint>> = vec![Vec::new(), Vec::new()];
+        rows.extend((0..5).map(|k| (0..3).map(|i| pt((10 * k + i) as f64)).collect()));
+        for expected in [0, 4, 7, 100] {
+            let mut h = History {
+                expected,
+                ..History::default()
+            };
+            for r in &rows {
+                h.push(r);
+            }
+            assert_eq!(h.len(), rows.len());
+            assert!(h.rows().zip(&rows).all(|(a, b)| a == b.as_slice()));
+            assert!(h.row(rows.len()).is_empty());
+            h.row_mut(3)[1] = TrackPoint::missing();
+            assert_eq!(h.row(3)[1].flag, PointFlag::Missing);
+            assert!(h.row_mut(0).is_empty());
+            assert_eq!(h.row(4), rows[4].as_slice());
+        }
+    }
+
     fn frame(f: u64, targets: Vec<Detection>) -> FrameDetections {
         FrameDetections {
             frame: f,
@@ -805,6 +915,43 @@ mod tests {
         let tracks = t.finish().unwrap();
         assert_eq!(tracks.points[1][6].flag, PointFlag::Missing);
         assert_eq!(tracks.points[1][12].flag, PointFlag::Measured);
+    }
+
+    /// A frame-count hint only makes room: the tracks are the same with
+    /// no hint, a short one and a long one (frames before the targets are
+    /// found, a target lost and bridged).
+    #[test]
+    fn reserving_frames_leaves_the_tracks_as_they_are() {
+        let run = |hint: Option<u64>| {
+            let mut t = Tracker::new(TrackerConfig {
+                count: Some(2),
+                ..TrackerConfig::default()
+            });
+            if let Some(n) = hint {
+                t.reserve_frames(n);
+            }
+            for f in 0..12u64 {
+                let x = 100.0 + 3.0 * f as f64;
+                let targets = match f {
+                    0 => vec![det(x, 100.0)],
+                    5 => vec![det(x, 100.0)],
+                    _ => vec![det(x, 100.0), det(400.0, 100.0 + f as f64)],
+                };
+                t.push(&frame(f, targets)).unwrap();
+            }
+            t.finish().unwrap()
+        };
+        let plain = run(None);
+        assert_eq!(plain.points[1][5].flag, PointFlag::Interpolated);
+        assert_eq!(plain.points[0][0].flag, PointFlag::Missing);
+        // compared as printed: a missing point's NaN is never == itself
+        for hint in [1, 12, 1000] {
+            assert_eq!(
+                format!("{:?}", run(Some(hint))),
+                format!("{plain:?}"),
+                "hint {hint}"
+            );
+        }
     }
 
     #[test]
