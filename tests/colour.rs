@@ -157,17 +157,30 @@ fn check_tracks(tracks: &Tracks, summary: &SynthSummary, dir: &Path, posture: &[
         .collect()
 }
 
+/// The colour twin's recording at `posture` with joint motion `motion_rad`,
+/// `duration_s` at `rate_hz`: 480x360, noise 3, blur 1.
+fn colour_spec(
+    posture: &[f64],
+    motion_rad: [f64; 2],
+    duration_s: f64,
+    rate_hz: f64,
+    seed: u64,
+) -> SynthSpec {
+    let mut spec = SynthSpec::new(posture.to_vec(), motion_rad.to_vec(), duration_s, rate_hz);
+    spec.width_px = 480;
+    spec.height_px = 360;
+    spec.noise_grey = 3.0;
+    spec.blur_px = 1.0;
+    spec.seed = seed;
+    spec
+}
+
 #[test]
 fn colour_targets_found_by_colour_with_identities_and_angles_from_the_twin() {
     let r = rig("order = [\"blue\", \"red\", \"green\"]\n");
     let dir = tempfile::tempdir().unwrap();
     let posture = vec![20f64.to_radians(), 131.38f64.to_radians()];
-    let mut spec = SynthSpec::new(posture.clone(), vec![0.05, 0.03], 1.2, 29.0);
-    spec.width_px = 480;
-    spec.height_px = 360;
-    spec.noise_grey = 3.0;
-    spec.blur_px = 1.0;
-    spec.seed = 12;
+    let spec = colour_spec(&posture, [0.05, 0.03], 1.2, 29.0, 12);
     let summary = colour_twin(&r, &spec, dir.path());
     let (seen, tracks) = detect_and_track(dir.path(), &r);
     assert_eq!(seen.len(), summary.frames_written);
@@ -188,12 +201,7 @@ fn colours_keep_identities_at_two_frames_per_second() {
     let r = rig("order = [\"blue\", \"red\", \"green\"]\n");
     let dir = tempfile::tempdir().unwrap();
     let posture = vec![20f64.to_radians(), 131.38f64.to_radians()];
-    let mut spec = SynthSpec::new(posture.clone(), vec![0.2, -0.25], 8.0, 2.0);
-    spec.width_px = 480;
-    spec.height_px = 360;
-    spec.noise_grey = 3.0;
-    spec.blur_px = 1.0;
-    spec.seed = 13;
+    let spec = colour_spec(&posture, [0.2, -0.25], 8.0, 2.0, 13);
     let summary = colour_twin(&r, &spec, dir.path());
     let truth = truth_px(dir.path());
     let step: f64 = (1..summary.frame_count as u64)
@@ -222,12 +230,7 @@ fn one_colour_for_every_target_is_found_by_it() {
     let r = rig("color = \"red\"\n");
     let dir = tempfile::tempdir().unwrap();
     let posture = vec![20f64.to_radians(), 131.38f64.to_radians()];
-    let mut spec = SynthSpec::new(posture, vec![0.05, 0.03], 0.5, 29.0);
-    spec.width_px = 480;
-    spec.height_px = 360;
-    spec.noise_grey = 3.0;
-    spec.blur_px = 1.0;
-    spec.seed = 14;
+    let spec = colour_spec(&posture, [0.05, 0.03], 0.5, 29.0, 14);
     generate(&r, &spec, dir.path(), &|_, _| {}).unwrap();
     write_colour_frames(
         &r,
@@ -291,12 +294,7 @@ fn colour_video_h264_yuv420p() {
     let r = rig("order = [\"blue\", \"red\", \"green\"]\n");
     let dir = tempfile::tempdir().unwrap();
     let posture = vec![20f64.to_radians(), 131.38f64.to_radians()];
-    let mut spec = SynthSpec::new(posture.clone(), vec![0.05, 0.03], 0.6, 29.0);
-    spec.width_px = 480;
-    spec.height_px = 360;
-    spec.noise_grey = 3.0;
-    spec.blur_px = 1.0;
-    spec.seed = 15;
+    let spec = colour_spec(&posture, [0.05, 0.03], 0.6, 29.0, 15);
     let summary = colour_twin(&r, &spec, dir.path());
     let truth = truth_px(dir.path());
     // CRF, largest per-axis RMS (px), largest joint-angle RMS (rad)

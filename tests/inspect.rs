@@ -11,7 +11,7 @@ use modecap::rig::Rig;
 use modecap::synth::colour::{write_colour_frames, ColourScene};
 use modecap::synth::render::Palette;
 use modecap::synth::{generate, SynthSpec};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 const RIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/calibration/thesis-2link.toml");
 
@@ -188,19 +188,25 @@ fn grey_twin_light_targets_on_dark() {
     assert!(detect_finds_every_target(&twin, &rig, &dir.path().join("det")) > 5);
 }
 
+/// The twin of `spec()` without distractors or gradient, its frames
+/// rendered in colour (one RGB per target, base first) over light links on
+/// near-black, in `twin`.
+fn colour_twin(twin: &Path, colours: &[[u8; 3]]) -> PathBuf {
+    let r = Rig::load(RIG).unwrap();
+    let mut s = spec();
+    s.distractors = 0;
+    s.gradient = 0.0;
+    generate(&r, &s, twin, &|_, _| {}).unwrap();
+    write_colour_frames(&r, &s, colours, ColourScene::default(), twin).unwrap();
+    twin.to_path_buf()
+}
+
 #[test]
 fn colour_twin_red_disks_on_light_links_over_black() {
     // the lab: red disks, darker than their light link and lighter
     // than the near-black background, so no grey polarity isolates them
     let dir = tempfile::tempdir().unwrap();
-    let twin = dir.path().join("twin");
-    let r = Rig::load(RIG).unwrap();
-    let mut s = spec();
-    s.distractors = 0;
-    s.gradient = 0.0;
-    generate(&r, &s, &twin, &|_, _| {}).unwrap();
-    let red = [215, 40, 35];
-    write_colour_frames(&r, &s, &[red; 3], ColourScene::default(), &twin).unwrap();
+    let twin = colour_twin(&dir.path().join("twin"), &[[215, 40, 35]; 3]);
     let toml = inspect(&[
         twin.join("frames/frame_000002.png").to_str().unwrap(),
         "--rig",
@@ -222,14 +228,10 @@ fn colour_twin_red_disks_on_light_links_over_black() {
 #[test]
 fn colour_twin_distinct_colours_propose_the_order_base_first() {
     let dir = tempfile::tempdir().unwrap();
-    let twin = dir.path().join("twin");
-    let r = Rig::load(RIG).unwrap();
-    let mut s = spec();
-    s.distractors = 0;
-    s.gradient = 0.0;
-    generate(&r, &s, &twin, &|_, _| {}).unwrap();
-    let colours = [[40, 70, 220], [215, 40, 35], [40, 190, 60]];
-    write_colour_frames(&r, &s, &colours, ColourScene::default(), &twin).unwrap();
+    let twin = colour_twin(
+        &dir.path().join("twin"),
+        &[[40, 70, 220], [215, 40, 35], [40, 190, 60]],
+    );
     let frames = twin.join("frames");
     let toml = inspect(&[
         frames.to_str().unwrap(),
