@@ -205,11 +205,7 @@ pub fn noise_std(seg: &Segment, fit: &fit::Fit) -> Vec<f64> {
                 .unwrap_or(fit.residual_std[c])
         })
         .collect();
-    let top = noise.iter().cloned().fold(0.0, f64::max);
-    noise
-        .iter()
-        .map(|v| v.max(1e-6 * top).max(1e-300))
-        .collect()
+    uncertainty::floor_noise(noise)
 }
 
 /// The fit's residual per channel, interpolated onto the uniform grid (for

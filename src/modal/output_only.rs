@@ -147,11 +147,7 @@ fn noise_std(seg: &Segment) -> Vec<f64> {
                 .unwrap_or(0.0)
         })
         .collect();
-    let top = noise.iter().cloned().fold(0.0, f64::max);
-    noise
-        .iter()
-        .map(|v| v.max(1e-6 * top).max(1e-300))
-        .collect()
+    uncertainty::floor_noise(noise)
 }
 
 /// Each mode's share of each channel's variance on the segment's own

@@ -96,6 +96,16 @@ pub fn crlb_covariance(
     invert_spd(&information(obs, params, layout, &w))
 }
 
+/// Per-channel noise stds floored at 1e-6 of the largest (a noise-free
+/// channel, a constant, keeps the Fisher matrix finite).
+pub fn floor_noise(noise: Vec<f64>) -> Vec<f64> {
+    let top = noise.iter().cloned().fold(0.0, f64::max);
+    noise
+        .into_iter()
+        .map(|v| v.max(1e-6 * top).max(1e-300))
+        .collect()
+}
+
 #[cfg(test)]
 #[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
