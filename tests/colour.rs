@@ -56,21 +56,6 @@ fn truth_px(dir: &Path) -> HashMap<(u64, usize), [f64; 2]> {
         .collect()
 }
 
-fn truth_angles(dir: &Path) -> HashMap<u64, Vec<f64>> {
-    std::fs::read_to_string(dir.join("truth_angles.csv"))
-        .unwrap()
-        .lines()
-        .skip(1)
-        .map(|l| {
-            let v: Vec<&str> = l.split(',').collect();
-            (
-                v[0].parse().unwrap(),
-                v[2..].iter().map(|x| x.parse().unwrap()).collect(),
-            )
-        })
-        .collect()
-}
-
 /// Detect every frame (the rig's source options: its colours) and track.
 fn detect_and_track(dir: &Path, r: &Rig) -> (Vec<(u64, Vec<Detection>)>, Tracks) {
     detect_and_track_input(&dir.join("frames"), r)
@@ -142,7 +127,7 @@ fn check_tracks(tracks: &Tracks, summary: &SynthSummary, dir: &Path, posture: &[
         }
     }
     let ja = angles_from_tracks(tracks, &summary.camera, None).unwrap();
-    let q_true = truth_angles(dir);
+    let q_true = common::read_truth_angles(&dir.join("truth_angles.csv"));
     (0..2)
         .map(|j| {
             let q_m = ja.posture_deg[j].to_radians();

@@ -39,6 +39,17 @@ fn inspect(args: &[&str]) -> String {
     String::from_utf8(out.stdout).unwrap()
 }
 
+/// `modecap inspect FRAME --rig RIG --out OUT`: the proposed TOML.
+fn inspect_with_rig(frame: &Path, out: &Path) -> String {
+    inspect(&[
+        frame.to_str().unwrap(),
+        "--rig",
+        RIG,
+        "--out",
+        out.to_str().unwrap(),
+    ])
+}
+
 /// The thesis rig with its `[targets]` replaced by `targets`, in `dir`.
 fn rig_with(targets: &str, dir: &Path) -> std::path::PathBuf {
     let mut doc: toml_edit::DocumentMut = std::fs::read_to_string(RIG).unwrap().parse().unwrap();
@@ -175,13 +186,7 @@ fn grey_twin_light_targets_on_dark() {
         ..Palette::default()
     };
     generate(&Rig::load(RIG).unwrap(), &s, &twin, &|_, _| {}).unwrap();
-    let toml = inspect(&[
-        twin.join("frames/frame_000000.png").to_str().unwrap(),
-        "--rig",
-        RIG,
-        "--out",
-        dir.path().to_str().unwrap(),
-    ]);
+    let toml = inspect_with_rig(&twin.join("frames/frame_000000.png"), dir.path());
     assert!(toml.contains("count = 3\n"), "{toml}");
     assert!(toml.contains("polarity = \"light\""), "{toml}");
     let rig = rig_with(&toml, dir.path());
@@ -207,13 +212,7 @@ fn colour_twin_red_disks_on_light_links_over_black() {
     // than the near-black background, so no grey polarity isolates them
     let dir = tempfile::tempdir().unwrap();
     let twin = colour_twin(&dir.path().join("twin"), &[[215, 40, 35]; 3]);
-    let toml = inspect(&[
-        twin.join("frames/frame_000002.png").to_str().unwrap(),
-        "--rig",
-        RIG,
-        "--out",
-        dir.path().to_str().unwrap(),
-    ]);
+    let toml = inspect_with_rig(&twin.join("frames/frame_000002.png"), dir.path());
     assert!(toml.contains("count = 3\n"), "{toml}");
     assert!(toml.contains("color = \"red\""), "{toml}");
     let rig = rig_with(&toml, dir.path());
@@ -233,13 +232,7 @@ fn colour_twin_distinct_colours_propose_the_order_base_first() {
         &[[40, 70, 220], [215, 40, 35], [40, 190, 60]],
     );
     let frames = twin.join("frames");
-    let toml = inspect(&[
-        frames.to_str().unwrap(),
-        "--rig",
-        RIG,
-        "--out",
-        dir.path().to_str().unwrap(),
-    ]);
+    let toml = inspect_with_rig(&frames, dir.path());
     assert!(toml.contains("count = 3\n"), "{toml}");
     assert!(
         toml.contains("order = [\"blue\", \"red\", \"green\"]\n"),

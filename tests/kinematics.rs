@@ -7,6 +7,7 @@
 
 mod common;
 
+use common::read_truth_angles;
 use common::tracking::{assert_no_swap, det, detect_and_track, Scenario};
 use modecap::camera::CameraModel;
 use modecap::detect::FrameDetections;
@@ -177,21 +178,6 @@ fn angles_csv_and_posture_json_have_the_documented_columns() {
     assert_eq!(v["posture_deg"].as_array().unwrap().len(), 3);
     assert_eq!(v["link_length_spread_px"].as_array().unwrap().len(), 3);
     assert!((v["posture_deg"][1].as_f64().unwrap() - ja.posture_deg[1]).abs() < 1e-9);
-}
-
-/// Read `truth_angles.csv`: frame -> q (rad).
-fn read_truth_angles(path: &std::path::Path) -> std::collections::HashMap<u64, Vec<f64>> {
-    let text = std::fs::read_to_string(path).unwrap();
-    text.lines()
-        .skip(1)
-        .map(|l| {
-            let v: Vec<&str> = l.split(',').collect();
-            (
-                v[0].parse().unwrap(),
-                v[2..].iter().map(|x| x.parse().unwrap()).collect(),
-            )
-        })
-        .collect()
 }
 
 #[test]

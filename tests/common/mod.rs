@@ -61,3 +61,19 @@ pub fn skip(why: &str) {
     // a test must not fail because stderr is closed: ignore the write's result
     let _ = writeln!(std::io::stderr(), "SKIPPED {}: {why}", current_test());
 }
+
+/// A twin's `truth_angles.csv` (frame, time_s, q1_rad, ..): frame -> q (rad).
+pub fn read_truth_angles(path: &std::path::Path) -> std::collections::HashMap<u64, Vec<f64>> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let v: Vec<&str> = l.split(',').collect();
+            (
+                v[0].parse().unwrap(),
+                v[2..].iter().map(|x| x.parse().unwrap()).collect(),
+            )
+        })
+        .collect()
+}
