@@ -253,6 +253,35 @@ fn demo_records_a_twin_and_reports_on_it() {
     }
 }
 
+/// `modecap demo` as a new user first runs it (its default 20 s record):
+/// its own fit explains the record to the noise on both channels, and the
+/// one warning is the dropped frames the recording has. (It printed a
+/// residual 4.5 x the noise while nalgebra's SVD solved the fit's linear
+/// system wrongly: src/numeric/svd.rs.)
+#[test]
+fn the_default_demo_fits_its_record_to_the_noise_and_warns_of_nothing_else() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("demo");
+    let o = run_modecap(&["demo", "--out", out.to_str().unwrap(), "--quiet"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r = read_json(&out.join("analysis/report.json"));
+    let ratios: Vec<f64> = r["residual_to_noise"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    println!("demo residual_to_noise {ratios:?}");
+    assert_eq!(ratios.len(), 2);
+    assert!(ratios.iter().all(|&x| x <= 1.5), "{ratios:?}");
+    let warnings = r["warnings"].as_array().unwrap();
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(
+        warnings[0].as_str().unwrap().contains("dropped frame"),
+        "{warnings:?}"
+    );
+}
+
 /// The bundled fixture moves 0.05 rad: its motion is centred 0.025 deg off
 /// the rest posture in q2 (the centrifugal bend of joint 2). The report's
 /// posture must be the rest posture, within 0.006 deg of the truth, and the

@@ -36,6 +36,7 @@
 //! ```
 
 use super::CameraModel;
+use crate::numeric::svd;
 use nalgebra::{DMatrix, Matrix3, Vector3};
 use serde::Serialize;
 
@@ -288,7 +289,7 @@ impl Homography {
                 a[(r + 1, k)] = row2[k];
             }
         }
-        let svd = a.svd(false, true);
+        let svd = svd::svd(&a).map_err(|_| HomographyError::Degenerate)?;
         let v_t = svd.v_t.ok_or(HomographyError::Degenerate)?;
         let sv = &svd.singular_values;
         let mut idx: Vec<usize> = (0..sv.len()).collect();

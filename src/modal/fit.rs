@@ -32,6 +32,7 @@ use super::error::NumericalFailure;
 use super::pencil::Pole;
 use super::products::Combination;
 use crate::numeric::lm;
+use crate::numeric::svd::{self, SvdFailure};
 use nalgebra::{DMatrix, DVector, Dyn};
 use std::ops::Range;
 
@@ -656,8 +657,10 @@ impl RowsQr {
     }
 
     /// The solution, singular values of A below `eps` taken as zero.
-    fn solve(&self, eps: f64) -> Result<DVector<f64>, &'static str> {
-        self.r.clone().svd(true, true).solve(&self.qty, eps)
+    fn solve(&self, eps: f64) -> Result<DVector<f64>, SvdFailure> {
+        let q = DMatrix::from_column_slice(self.qty.len(), 1, self.qty.as_slice());
+        let x = svd::solve(&self.r, &q, eps)?;
+        Ok(x.column(0).into_owned())
     }
 }
 
@@ -870,8 +873,7 @@ pub fn invert_spd(a: &DMatrix<f64>) -> Result<DMatrix<f64>, NumericalFailure> {
     }
     let inv = match s.clone().cholesky() {
         Some(c) => c.inverse(),
-        None => s
-            .pseudo_inverse(1e-14)
+        None => svd::pseudo_inverse(&s, 1e-14)
             .map_err(|e| NumericalFailure(format!("covariance: {e}")))?,
     };
     let mut out = inv;
@@ -1060,7 +1062,7 @@ mod tests {
     #[test]
     fn least_squares_from_blocks_of_rows_is_the_whole_solution() {
         // a tall, badly scaled basis fed in uneven blocks (one shorter
-        // than the columns) against the SVD of the whole matrix
+        // than the columns) against the Householder QR of the whole matrix
         let (rows, cols) = (3000, 7);
         let a = DMatrix::from_fn(rows, cols, |i, j| {
             let t = i as f64 / 100.0;
@@ -1068,7 +1070,14 @@ mod tests {
                 * ((t * (j + 1) as f64).sin() + 0.1 * ((i * (j + 3)) % 7) as f64)
         });
         let y = DVector::from_fn(rows, |i, _| (i as f64 * 0.37).cos() + 0.01 * i as f64);
-        let whole = a.clone().svd(true, true).solve(&y, 1e-12).unwrap();
+        let whole = {
+            let qr = a.clone().qr();
+            let mut qty = y.clone();
+            qr.q_tr_mul(&mut qty);
+            qr.r()
+                .solve_upper_triangular(&qty.rows(0, cols).into_owned())
+                .unwrap()
+        };
         let mut ls = RowsQr::new(cols);
         let mut start = 0;
         for len in [3, 1000, 1, 1500, 496] {

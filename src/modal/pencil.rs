@@ -6,6 +6,7 @@
 //! plenty; the fit does the rest.
 
 use super::error::NumericalFailure;
+use crate::numeric::svd;
 use nalgebra::DMatrix;
 use std::f64::consts::PI;
 
@@ -113,8 +114,7 @@ impl PencilBasis {
         let v = self.vectors.columns(0, m);
         let v1 = v.rows(0, l).into_owned();
         let v2 = v.rows(1, l).into_owned();
-        let p = v1
-            .pseudo_inverse(1e-12)
+        let p = svd::pseudo_inverse(&v1, 1e-12)
             .map_err(|e| NumericalFailure(format!("matrix pencil: {e}")))?;
         let a = p * v2;
         if a.iter().any(|v| !v.is_finite()) {

@@ -40,6 +40,7 @@
 
 use super::pencil::Pole;
 use super::stabilization::{self, Stability, Stabilization, StabilizationPole};
+use crate::numeric::svd;
 use nalgebra::{Complex, DMatrix, DVector};
 
 /// Decimate to about this many samples per period of the highest line.
@@ -224,9 +225,9 @@ impl Subspace {
             let (a, b) = (r / l, c / l);
             lags[i + a - b][(r % l, c % l)]
         });
-        let svd = t.svd(true, true);
+        let svd = svd::svd(&t).ok()?;
         let (u, v_t) = (svd.u?, svd.v_t?);
-        // nalgebra sorts the singular values, largest first
+        // the singular values come sorted, largest first (numeric::svd)
         Some(Subspace {
             u,
             s: svd.singular_values,
@@ -253,7 +254,7 @@ impl Subspace {
         let g = DMatrix::from_fn(n, l, |r, c| sq[r] * self.v_t[(r, (i - 1) * l + c)]);
         let o_up = o.rows(0, (i - 1) * l).into_owned();
         let o_down = o.rows(l, (i - 1) * l).into_owned();
-        let Ok(a) = o_up.svd(true, true).solve(&o_down, 1e-12) else {
+        let Ok(a) = svd::solve(&o_up, &o_down, 1e-12) else {
             return Vec::new();
         };
         let cm = o.rows(0, l).into_owned();
@@ -292,7 +293,9 @@ impl Subspace {
 fn null_vector(m: &DMatrix<C64>, mu: C64) -> DVector<C64> {
     let n = m.nrows();
     let shifted = m - DMatrix::<C64>::identity(n, n) * mu;
-    let svd = shifted.svd(false, true);
+    let Ok(svd) = svd::svd(&shifted) else {
+        return DVector::from_element(n, C64::new(0.0, 0.0));
+    };
     let k = svd
         .singular_values
         .iter()

@@ -14,6 +14,7 @@
 
 use super::pencil::{PencilBasis, Pole};
 use super::shapes;
+use crate::numeric::svd;
 use nalgebra::{DMatrix, DVector};
 use rustfft::num_complex::Complex64;
 use serde::Serialize;
@@ -86,10 +87,14 @@ fn shapes_of(ch: &[Vec<f64>], dt_s: f64, poles: &[Pole]) -> Vec<Vec<Complex64>> 
             e * (p.omega_rad_s * t).sin()
         }
     });
-    let svd = basis.svd(true, true);
+    let svd = svd::svd(&basis).ok();
     let coeffs: Vec<Option<DVector<f64>>> = ch
         .iter()
-        .map(|c| svd.solve(&DVector::from_column_slice(c), 1e-10).ok())
+        .map(|c| {
+            svd.as_ref()?
+                .solve(&DVector::from_column_slice(c), 1e-10)
+                .ok()
+        })
         .collect();
     (0..k)
         .map(|q| {

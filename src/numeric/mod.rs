@@ -2,5 +2,8 @@
 //!
 //! - [`lm`]: the one Levenberg-Marquardt solver (the modal fit, the
 //!   decoupling postures and the sub-pixel disk fit use it).
+//! - [`svd`]: the one singular value decomposition, checked before use
+//!   (faer's; nalgebra's is sometimes silently wrong).
 
 pub mod lm;
+pub mod svd;
