@@ -146,6 +146,21 @@ fn mean_point(it: impl Iterator<Item = [f64; 2]>) -> Option<[f64; 2]> {
     (n > 0.0).then(|| [s[0] / n, s[1] / n])
 }
 
+/// Hand the heap's free pages back to the system once the decoder is gone.
+/// glibc keeps what the decoder's and the workers' threads freed in their
+/// own arenas, where the analysis on the calling thread cannot reuse it:
+/// measured on a 10-minute 1080p recording, the modal fit's 23 MB then
+/// came on top of 37 MB held free, and the analysis, not the streaming,
+/// set the peak (BENCHMARKS.md, issue 15). Elsewhere a no-op.
+fn return_freed_heap() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: malloc_trim takes no pointer; it only walks the allocator's
+    // own free lists (thread-safe)
+    unsafe {
+        libc::malloc_trim(0);
+    }
+}
+
 /// Decode, detect and track every frame of `opts.input`.
 fn detect_and_track(
     rig: &Rig,
@@ -203,6 +218,7 @@ fn detect_and_track(
     progress.finish();
     // the decoder's buffers go before the record is assembled
     drop(source);
+    return_freed_heap();
     if let Some(e) = feed.error {
         return Err(e);
     }

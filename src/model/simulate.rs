@@ -10,6 +10,7 @@ use super::inertia::{joint_positions, kinetic_energy, mass_matrix, mass_matrix_d
 use super::modes::{damping_matrix, stiffness_matrix};
 use crate::error::{Error, Result};
 use nalgebra::{DMatrix, DVector};
+use ode_solvers::dop_shared::SolverResult;
 use ode_solvers::{Dop853, OutputType, System};
 
 /// A sinusoidal joint torque tau_j = A sin(2 pi f t) for 0 <= t < duration,
@@ -124,6 +125,18 @@ impl Simulation {
             atol: 1e-13,
         }
     }
+
+    /// The number of output samples: k = 0 .. floor(duration * rate).
+    pub fn sample_count(&self) -> usize {
+        ((self.duration_s * self.rate_hz + 1e-9).floor() as usize).saturating_add(1)
+    }
+}
+
+/// The tip position (m) at angles `q` about `posture_rad`, in the world
+/// frame with the base pivot at the origin.
+pub fn tip_at(arm: &Arm, posture_rad: &[f64], q: &[f64]) -> [f64; 2] {
+    let p: Vec<f64> = posture_rad.iter().zip(q).map(|(a, b)| a + b).collect();
+    *joint_positions(arm, &p).last().unwrap_or(&[0.0, 0.0])
 }
 
 /// Sampled response.
@@ -141,10 +154,7 @@ impl Response {
     pub fn tip_m(&self, arm: &Arm, posture_rad: &[f64]) -> Vec<[f64; 2]> {
         self.q_rad
             .iter()
-            .map(|q| {
-                let p: Vec<f64> = posture_rad.iter().zip(q).map(|(a, b)| a + b).collect();
-                *joint_positions(arm, &p).last().unwrap_or(&[0.0, 0.0])
-            })
+            .map(|q| tip_at(arm, posture_rad, q))
             .collect()
     }
 }
@@ -223,9 +233,9 @@ fn integrate(
     dt: Option<f64>,
     rtol: f64,
     atol: f64,
-) -> Result<(Vec<f64>, Vec<DVector<f64>>)> {
+) -> Result<Run> {
     if t1 <= t0 {
-        return Ok((vec![t0], vec![y0]));
+        return Ok(Run::new(vec![t0], vec![y0]));
     }
     let out = if dt.is_some() {
         OutputType::Dense
@@ -262,13 +272,14 @@ fn integrate(
     stepper
         .integrate()
         .map_err(|e| Error::Numerical(format!("integrator: {e:?}")))?;
-    let (x, y) = stepper.results().get();
-    if y.iter().any(|v| v.iter().any(|x| !x.is_finite())) {
+    // the stepper's own result vectors, moved out (not copied)
+    let run = Run::from(stepper);
+    if run.get().1.iter().any(|v| v.iter().any(|x| !x.is_finite())) {
         return Err(Error::Numerical(
             "the response diverged (inertia matrix singular or motion unbounded)".into(),
         ));
     }
-    Ok((x.clone(), y.clone()))
+    Ok(run)
 }
 
 /// Refuse a simulation that cannot run: lengths, finiteness, rates, torque.
@@ -336,8 +347,12 @@ fn validate(arm: &Arm, sim: &Simulation) -> Result<()> {
     Ok(())
 }
 
-/// Integrate from `y0` and return the states at every sample time (and a
-/// few past the end) with their times. ode_solvers' dense output is
+/// One integrator run: its output times and states.
+type Run = SolverResult<f64, DVector<f64>>;
+
+/// Integrate from `y0` and hand the states at every sample time (and a few
+/// past the end) with their times to `emit`, in time order, one run at a
+/// time (a run's states are not copied). ode_solvers' dense output is
 /// accurate inside a step but not at the final point of a run (it
 /// re-interpolates x_end), so every dense run goes half a sample past its
 /// last sample, and states handed from one segment to the next come from
@@ -348,13 +363,20 @@ fn integrate_samples(
     y0: DVector<f64>,
     dt: f64,
     t_end: f64,
-) -> Result<(Vec<f64>, Vec<DVector<f64>>)> {
-    let mut times: Vec<f64> = Vec::new();
-    let mut states: Vec<DVector<f64>> = Vec::new();
-    let last_state = |r: (Vec<f64>, Vec<DVector<f64>>)| {
-        r.1.last()
+    emit: &mut dyn FnMut(f64, &DVector<f64>),
+) -> Result<()> {
+    let last_state = |r: Run| {
+        r.get()
+            .1
+            .last()
             .cloned()
             .ok_or_else(|| Error::Numerical("integrator gave no output".into()))
+    };
+    let mut emit_run = |r: &Run, before: f64| {
+        let (t, y) = r.get();
+        for (ti, yi) in t.iter().zip(y).filter(|(ti, _)| **ti < before) {
+            emit(*ti, yi);
+        }
     };
     // Split at the end of the excitation (a discontinuity in tau), so that no
     // step straddles it; dense output restarts on the sample grid.
@@ -365,7 +387,7 @@ fn integrate_samples(
     match switch {
         None => {
             let forced = sim.torque.is_some_and(|t| t.duration_s >= t_end);
-            let (t, y) = integrate(
+            let r = integrate(
                 dynamics,
                 forced,
                 0.0,
@@ -375,8 +397,7 @@ fn integrate_samples(
                 sim.rtol,
                 sim.atol,
             )?;
-            times = t;
-            states = y;
+            emit_run(&r, f64::INFINITY);
         }
         Some(ts) => {
             let k_last = (ts / dt).floor() as usize; // last sample at or before ts
@@ -384,7 +405,7 @@ fn integrate_samples(
             // samples before t_a from a dense run; the state at t_a itself, at
             // the switch and at the next sample from sparse runs that end
             // exactly there
-            let (t, y) = integrate(
+            let r = integrate(
                 dynamics,
                 true,
                 0.0,
@@ -394,17 +415,12 @@ fn integrate_samples(
                 sim.rtol,
                 sim.atol,
             )?;
-            for (ti, yi) in t.into_iter().zip(y) {
-                if ti < t_a - 0.25 * dt {
-                    times.push(ti);
-                    states.push(yi);
-                }
-            }
+            emit_run(&r, t_a - 0.25 * dt);
+            drop(r);
             let y_a = last_state(integrate(
                 dynamics, true, 0.0, t_a, y0, None, sim.rtol, sim.atol,
             )?)?;
-            times.push(t_a);
-            states.push(y_a.clone());
+            emit_run(&Run::new(vec![t_a], vec![y_a.clone()]), f64::INFINITY);
             let y_s = last_state(integrate(
                 dynamics, true, t_a, ts, y_a, None, sim.rtol, sim.atol,
             )?)?;
@@ -412,7 +428,7 @@ fn integrate_samples(
             let y_b = last_state(integrate(
                 dynamics, false, ts, t_b, y_s, None, sim.rtol, sim.atol,
             )?)?;
-            let (t, y) = integrate(
+            let r = integrate(
                 dynamics,
                 false,
                 t_b,
@@ -422,50 +438,53 @@ fn integrate_samples(
                 sim.rtol,
                 sim.atol,
             )?;
-            times.extend(t);
-            states.extend(y);
+            emit_run(&r, f64::INFINITY);
         }
     }
-    Ok((times, states))
+    Ok(())
 }
 
-/// Samples at exactly k / rate from the integrator's output (dense output
-/// times are accumulated sums of dt: they are snapped to k / rate).
-fn snap_to_grid(
-    times: &[f64],
-    states: &[DVector<f64>],
-    n: usize,
+/// Picks the samples at exactly k / rate, k = 0, 1, ..., out of the
+/// integrator's output (dense output times are accumulated sums of dt:
+/// they are snapped to k / rate).
+struct SampleGrid {
     rate_hz: f64,
     n_samples: usize,
-) -> Result<Response> {
-    let mut resp = Response {
-        time_s: Vec::with_capacity(n_samples),
-        q_rad: Vec::with_capacity(n_samples),
-        qd_rad_s: Vec::with_capacity(n_samples),
-    };
-    for (t, y) in times.iter().zip(states) {
-        let k = (t * rate_hz).round();
-        if (t * rate_hz - k).abs() > 1e-6 || k as usize >= n_samples {
-            continue;
-        }
-        if resp.time_s.len() != k as usize {
-            continue;
-        }
-        resp.time_s.push(k / rate_hz);
-        resp.q_rad.push(y.as_slice()[..n].to_vec());
-        resp.qd_rad_s.push(y.as_slice()[n..2 * n].to_vec());
-    }
-    if resp.time_s.len() != n_samples {
-        return Err(Error::Numerical(format!(
-            "integrator produced {} of {n_samples} samples",
-            resp.time_s.len()
-        )));
-    }
-    Ok(resp)
+    taken: usize,
 }
 
-/// Run a simulation.
-pub fn simulate(arm: &Arm, sim: &Simulation) -> Result<Response> {
+impl SampleGrid {
+    /// The sample time of output time `t`, if `t` is the next sample.
+    fn take(&mut self, t: f64) -> Option<f64> {
+        let k = (t * self.rate_hz).round();
+        if (t * self.rate_hz - k).abs() > 1e-6 || k as usize >= self.n_samples {
+            return None;
+        }
+        if self.taken != k as usize {
+            return None;
+        }
+        self.taken += 1;
+        Some(k / self.rate_hz)
+    }
+
+    fn finish(&self) -> Result<()> {
+        if self.taken != self.n_samples {
+            return Err(Error::Numerical(format!(
+                "integrator produced {} of {} samples",
+                self.taken, self.n_samples
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Where [`simulate_each`] hands its samples: time (s), q, q'.
+pub type SampleSink<'a> = dyn FnMut(f64, &[f64], &[f64]) + 'a;
+
+/// Run a simulation and hand each sample, in time order, to `sample`:
+/// its time (k / rate), q and q'. Nothing of the response is kept (a
+/// long response is not held twice); [`simulate`] collects it.
+pub fn simulate_each(arm: &Arm, sim: &Simulation, sample: &mut SampleSink) -> Result<()> {
     let n = arm.dof();
     validate(arm, sim)?;
     let m0 = mass_matrix(arm, &sim.posture_rad);
@@ -482,15 +501,42 @@ pub fn simulate(arm: &Arm, sim: &Simulation) -> Result<Response> {
         random: sim.random_torque.map(|r| (r, knots.as_slice())),
     };
     let dt = 1.0 / sim.rate_hz;
-    let n_samples = (sim.duration_s * sim.rate_hz + 1e-9).floor() as usize + 1;
+    let n_samples = sim.sample_count();
     let t_end = (n_samples - 1) as f64 * dt;
     let mut y0 = DVector::zeros(2 * n + 1);
     for i in 0..n {
         y0[i] = sim.initial_rad[i];
         y0[n + i] = sim.initial_rad_s[i];
     }
-    let (times, states) = integrate_samples(&dynamics, sim, y0, dt, t_end)?;
-    snap_to_grid(&times, &states, n, sim.rate_hz, n_samples)
+    let mut grid = SampleGrid {
+        rate_hz: sim.rate_hz,
+        n_samples,
+        taken: 0,
+    };
+    integrate_samples(&dynamics, sim, y0, dt, t_end, &mut |t, y| {
+        if let Some(time_s) = grid.take(t) {
+            let s = y.as_slice();
+            sample(time_s, &s[..n], &s[n..2 * n]);
+        }
+    })?;
+    grid.finish()
+}
+
+/// Run a simulation.
+pub fn simulate(arm: &Arm, sim: &Simulation) -> Result<Response> {
+    validate(arm, sim)?;
+    let n_samples = sim.sample_count();
+    let mut resp = Response {
+        time_s: Vec::with_capacity(n_samples),
+        q_rad: Vec::with_capacity(n_samples),
+        qd_rad_s: Vec::with_capacity(n_samples),
+    };
+    simulate_each(arm, sim, &mut |t, q, qd| {
+        resp.time_s.push(t);
+        resp.q_rad.push(q.to_vec());
+        resp.qd_rad_s.push(qd.to_vec());
+    })?;
+    Ok(resp)
 }
 
 /// Total mechanical energy T + U of a state (local coordinates about `posture`).

@@ -5,13 +5,17 @@
 //! measured posture, and a debug-frame thumbnail.
 
 use super::compare::PredictedMode;
-use super::{Channels, Figures, SweepFigure};
+use super::decimate::{
+    min_max_columns, thin, thin_step, ColumnDecimator, PATH_POINTS, PLOT_COLUMNS,
+};
+use super::plots::Series;
+use super::{Figures, SweepFigure};
 use crate::kinematics::angles::JointAngles;
 use crate::modal::spectrum::SpectrumAnalyzer;
 use crate::modal::{resample, ModalResult};
 use crate::model::arm::Arm;
 use crate::model::inertia::joint_positions;
-use crate::model::simulate::{simulate, Simulation};
+use crate::model::simulate::{simulate_each, tip_at, Simulation};
 use crate::model::sweep::sweep;
 use crate::warning::Warning;
 use std::path::{Path, PathBuf};
@@ -102,21 +106,36 @@ fn simulated(
     sim.initial_rad_s = init.iter().map(|s| s.1).collect();
     sim.rtol = 1e-9;
     sim.atol = 1e-12;
-    match simulate(inp.arm, &sim) {
-        Ok(r) => {
-            fig.tip_simulated_m = r.tip_m(inp.arm, inp.rest_rad).into_iter().collect();
-            fig.simulated = Some(Channels {
-                time_s: r.time_s.iter().map(|x| x + seg[0]).collect(),
-                names: joint_names(n),
-                values: (0..n)
-                    .map(|j| {
-                        r.q_rad
-                            .iter()
-                            .map(|q| q[j] - inp.centre_shift_rad[j])
-                            .collect()
-                    })
-                    .collect(),
-            });
+    // each sample goes straight into its plot's decimation: the response
+    // of a long record is never held whole
+    let count = sim.sample_count();
+    let (t0, t1) = (seg[0], (count - 1) as f64 / rate + seg[0]);
+    let mut channels: Vec<ColumnDecimator> = (0..n)
+        .map(|_| ColumnDecimator::new(count, t0, t1, PLOT_COLUMNS))
+        .collect();
+    let step = thin_step(count, PATH_POINTS);
+    let mut tips = Vec::with_capacity(count.min(PATH_POINTS));
+    let mut k = 0usize;
+    let run = simulate_each(inp.arm, &sim, &mut |t, q, _| {
+        for (j, c) in channels.iter_mut().enumerate() {
+            c.push(t + seg[0], q[j] - inp.centre_shift_rad[j]);
+        }
+        if k % step == 0 {
+            tips.push(tip_at(inp.arm, inp.rest_rad, q));
+        }
+        k += 1;
+    });
+    match run {
+        Ok(()) => {
+            fig.tip_simulated_m = tips;
+            fig.simulated = joint_names(n)
+                .into_iter()
+                .zip(channels)
+                .map(|(name, c)| Series {
+                    name,
+                    points: c.finish(),
+                })
+                .collect();
         }
         Err(e) => warnings.push(Warning::SimulationFailed {
             message: e.to_string(),
@@ -149,15 +168,13 @@ fn spectra(
         .map(|(j, q)| {
             let y = resample(t, q, &grid);
             let s = an.amplitude(&y, rate, true);
-            (
-                format!("q{}", j + 1),
-                s.freq_hz
-                    .iter()
-                    .zip(&s.amplitude)
-                    .filter(|(f, _)| **f <= fmax)
-                    .map(|(f, a)| (*f, *a))
-                    .collect(),
-            )
+            let shown = s
+                .freq_hz
+                .iter()
+                .zip(&s.amplitude)
+                .filter(|(f, _)| **f <= fmax)
+                .map(|(f, a)| (*f, *a));
+            (format!("q{}", j + 1), min_max_columns(shown, PLOT_COLUMNS))
         })
         .collect()
 }
@@ -220,25 +237,31 @@ pub fn figures(inp: &FigureInputs, warnings: &mut Vec<Warning>) -> Figures {
         .collect();
     let rate = rate_of(t).unwrap_or(30.0);
     let mut fig = Figures {
-        angles: Some(Channels {
-            time_s: t.clone(),
-            names: joint_names(n),
-            values: q_about_centre.clone(),
-        }),
+        angles: joint_names(n)
+            .into_iter()
+            .zip(&q_about_centre)
+            .map(|(name, q)| Series {
+                name,
+                points: min_max_columns(t.iter().copied().zip(q.iter().copied()), PLOT_COLUMNS),
+            })
+            .collect(),
         stabilization: Some(super::plots::stabilization_plot(inp.modal)),
         ..Figures::default()
     };
     simulated(inp, &q_about_centre, rate, &mut fig, warnings);
-    // measured tip trace: forward kinematics of the measured angles (world m)
-    fig.tip_measured_m = (0..t.len())
-        .filter(|&k| t[k] >= seg[0] && t[k] <= seg[1])
-        .filter_map(|k| {
-            let p: Vec<f64> = (0..n).map(|j| inp.angles.angle_rad[j][k]).collect();
-            p.iter()
-                .all(|v| v.is_finite())
-                .then(|| *joint_positions(inp.arm, &p).last().unwrap_or(&[0.0, 0.0]))
-        })
-        .collect();
+    // measured tip trace: forward kinematics of the measured angles (world
+    // m), walked twice (its length, then every k-th point)
+    let tip_measured = || {
+        (0..t.len())
+            .filter(|&k| t[k] >= seg[0] && t[k] <= seg[1])
+            .filter_map(|k| {
+                let p: Vec<f64> = (0..n).map(|j| inp.angles.angle_rad[j][k]).collect();
+                p.iter()
+                    .all(|v| v.is_finite())
+                    .then(|| *joint_positions(inp.arm, &p).last().unwrap_or(&[0.0, 0.0]))
+            })
+    };
+    fig.tip_measured_m = thin(tip_measured(), tip_measured().count(), PATH_POINTS);
     fig.spectra = spectra(inp, &q_about_centre, rate);
     fig.sweep = sweep_figure(inp);
     fig.thumbnail_png = inp.debug_frames.and_then(thumbnail);

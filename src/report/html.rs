@@ -7,15 +7,6 @@ use crate::error::Result;
 use base64::Engine;
 use std::fmt::Write;
 
-/// At most `max` points, evenly strided, so that pages stay light.
-fn thin<T: Copy>(v: &[T], max: usize) -> Vec<T> {
-    if v.len() <= max {
-        return v.to_vec();
-    }
-    let step = v.len().div_ceil(max);
-    v.iter().step_by(step).copied().collect()
-}
-
 fn section(out: &mut String, title: &str, svg: Result<String>) {
     let _ = writeln!(out, "<h2>{}</h2>", esc(title));
     match svg {
@@ -35,39 +26,20 @@ fn section(out: &mut String, title: &str, svg: Result<String>) {
 /// The joint angles, measured and (when simulated) the model's (thesis
 /// Figs. 4.4, 5.6-5.7).
 fn angles_section(s: &mut String, fig: &Figures) {
-    let Some(a) = &fig.angles else { return };
-    let mut series: Vec<Series> = a
-        .names
-        .iter()
-        .zip(&a.values)
-        .map(|(n, v)| Series {
-            name: format!("{n} measured"),
-            points: thin(
-                &a.time_s
-                    .iter()
-                    .copied()
-                    .zip(v.iter().copied())
-                    .collect::<Vec<_>>(),
-                4000,
-            ),
-        })
-        .collect();
-    if let Some(sim) = &fig.simulated {
-        for (n, v) in sim.names.iter().zip(&sim.values) {
-            series.push(Series {
-                name: format!("{n} model"),
-                points: thin(
-                    &sim.time_s
-                        .iter()
-                        .copied()
-                        .zip(v.iter().copied())
-                        .collect::<Vec<_>>(),
-                    4000,
-                ),
-            });
-        }
+    if fig.angles.is_empty() {
+        return;
     }
-    let title = if fig.simulated.is_some() {
+    let named = |v: &[Series], what: &'static str| {
+        v.iter()
+            .map(move |c| Series {
+                name: format!("{} {what}", c.name),
+                points: c.points.clone(),
+            })
+            .collect::<Vec<_>>()
+    };
+    let mut series = named(&fig.angles, "measured");
+    series.extend(named(&fig.simulated, "model"));
+    let title = if !fig.simulated.is_empty() {
         "Joint angles: measured and simulated from the measured initial conditions"
     } else {
         "Joint angles"
@@ -93,24 +65,12 @@ fn tip_section(s: &mut String, fig: &Figures) {
     }
     let mut series = vec![Series {
         name: "tip measured".into(),
-        points: thin(
-            &fig.tip_measured_m
-                .iter()
-                .map(|p| (p[0], p[1]))
-                .collect::<Vec<_>>(),
-            4000,
-        ),
+        points: fig.tip_measured_m.iter().map(|p| (p[0], p[1])).collect(),
     }];
     if !fig.tip_simulated_m.is_empty() {
         series.push(Series {
             name: "tip model".into(),
-            points: thin(
-                &fig.tip_simulated_m
-                    .iter()
-                    .map(|p| (p[0], p[1]))
-                    .collect::<Vec<_>>(),
-                4000,
-            ),
+            points: fig.tip_simulated_m.iter().map(|p| (p[0], p[1])).collect(),
         });
     }
     section(
@@ -153,7 +113,7 @@ fn spectra_section(s: &mut String, r: &Report, fig: &Figures) {
                 .iter()
                 .map(|(n, pts)| Series {
                     name: n.clone(),
-                    points: thin(pts, 4000),
+                    points: pts.clone(),
                 })
                 .collect(),
             markers,
@@ -291,7 +251,7 @@ th{{background:#f0f0f0}}td:first-child,th:first-child{{text-align:left}}.warn{{c
 mod tests {
     use super::*;
     use crate::report::compare::{match_modes, MeasuredMode, PredictedMode};
-    use crate::report::{Channels, FrameStats};
+    use crate::report::FrameStats;
 
     #[test]
     fn page_is_self_contained_and_has_the_table() {
@@ -323,11 +283,10 @@ mod tests {
             ..Default::default()
         };
         let fig = Figures {
-            angles: Some(Channels {
-                time_s: vec![0.0, 0.1, 0.2],
-                names: vec!["q1".into()],
-                values: vec![vec![0.0, 0.01, 0.0]],
-            }),
+            angles: vec![Series {
+                name: "q1".into(),
+                points: vec![(0.0, 0.0), (0.1, 0.01), (0.2, 0.0)],
+            }],
             ..Default::default()
         };
         let html = render(&r, &fig);

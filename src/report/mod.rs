@@ -2,6 +2,7 @@
 //! self-contained HTML page with inline SVG plots.
 
 pub mod compare;
+pub mod decimate;
 pub mod figures;
 pub mod html;
 pub mod markdown;
@@ -60,15 +61,6 @@ pub struct Report {
     pub segment_s: [f64; 2],
 }
 
-/// A time series with named channels.
-#[derive(Debug, Clone, Default)]
-pub struct Channels {
-    pub time_s: Vec<f64>,
-    pub names: Vec<String>,
-    /// `values[c][k]`: channel c at time k.
-    pub values: Vec<Vec<f64>>,
-}
-
 /// Natural frequencies against one joint angle, with the measured angle.
 #[derive(Debug, Clone, Default)]
 pub struct SweepFigure {
@@ -79,13 +71,17 @@ pub struct SweepFigure {
     pub measured_deg: f64,
 }
 
-/// Everything the HTML page draws besides the report itself.
+/// Everything the HTML page draws besides the report itself. The series
+/// are already made light for plotting ([`decimate`]): at most a few
+/// thousand points each, whatever the record's length.
 #[derive(Debug, Clone, Default)]
 pub struct Figures {
-    /// Measured joint angles q(t) (thesis Fig. 4.4).
-    pub angles: Option<Channels>,
-    /// The model's response from the measured initial conditions (Figs. 5.6-5.7).
-    pub simulated: Option<Channels>,
+    /// Measured joint angles q(t) about the motion's centre, one series a
+    /// joint named q1, q2, ... (thesis Fig. 4.4).
+    pub angles: Vec<plots::Series>,
+    /// The model's response from the measured initial conditions, named
+    /// like `angles` (Figs. 5.6-5.7); empty when not simulated.
+    pub simulated: Vec<plots::Series>,
     /// Tip traces, measured and simulated, metres (Fig. 4.6).
     pub tip_measured_m: Vec<[f64; 2]>,
     pub tip_simulated_m: Vec<[f64; 2]>,
