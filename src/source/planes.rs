@@ -189,43 +189,84 @@ fn from16(v: i16) -> u8 {
     ((v.saturating_add(1 << (FRAC - 1))) >> FRAC).clamp(0, 255) as u8
 }
 
-/// Studio-range luma 16-235 to 0-255.
+/// Studio-range luma 16-235 to 0-255, appended to `dst`.
 #[inline]
-fn expand_luma(src: &[u8], dst: &mut [u8]) {
-    for (d, &s) in dst.iter_mut().zip(src) {
-        *d = from16(luma16(s, true));
+fn expand_luma(src: &[u8], dst: &mut Vec<u8>) {
+    dst.extend(src.iter().map(|&s| from16(luma16(s, true))));
+}
+
+/// One row of a colour channel, appended to `out`: the luma row plus the
+/// chroma term of each pixel (in 1/16 levels, already spread over the
+/// pixels it covers). Written as one map over the zipped rows (no index,
+/// no bounds check) and split on the range outside it, so that the
+/// compiler makes it a vector loop (16 pixels a step with SSE2).
+#[inline]
+fn colour_row(y: &[u8], chroma16: &[i16], limited: bool, out: &mut Vec<u8>) {
+    let px = y.iter().zip(chroma16);
+    if limited {
+        out.extend(px.map(|(&y, &c)| from16(luma16(y, true).saturating_add(c))));
+    } else {
+        out.extend(px.map(|(&y, &c)| from16(luma16(y, false).saturating_add(c))));
     }
 }
 
-/// One row of a colour channel: the luma row plus the chroma term of each
-/// pixel (in 1/16 levels, already spread over the pixels it covers).
-#[inline]
-fn colour_row(y: &[u8], chroma16: &[i16], limited: bool, out: &mut [u8]) {
-    for ((o, &y), &c) in out.iter_mut().zip(y).zip(chroma16) {
-        *o = from16(luma16(y, limited).saturating_add(c));
+/// The chroma terms k (v - 128) of one colour channel, per chroma value,
+/// each as the pair of pixels one chroma sample covers in 4:2:x: one
+/// look-up and one 4-byte store per chroma sample. A term whose
+/// coefficient is 0 (red has no Cb term, blue no Cr term) is left out.
+struct ChromaTables {
+    cb: Option<[[i16; 2]; 256]>,
+    cr: Option<[[i16; 2]; 256]>,
+}
+
+impl ChromaTables {
+    fn new(k: Coefficients) -> Self {
+        let pairs = |k: f64| {
+            let t = chroma_table(k);
+            (k != 0.0).then(|| t.map(|v| [v, v]))
+        };
+        ChromaTables {
+            cb: pairs(k.kb),
+            cr: pairs(k.kr),
+        }
+    }
+
+    /// The term of chroma sample (cb, cr).
+    #[inline]
+    fn term(&self, cb: u8, cr: u8) -> i16 {
+        self.cb.map_or(0, |t| t[cb as usize][0]) + self.cr.map_or(0, |t| t[cr as usize][0])
     }
 }
 
 /// The chroma terms of one chroma row, spread over the `width` pixels they
-/// cover (`sx`: subsampling shift in x), from per-value tables.
-fn chroma_row(cb: &[u8], cr: &[u8], sx: u8, tb: &[i16; 256], tr: &[i16; 256], out: &mut [i16]) {
-    let term = |c: usize| tb[cb[c] as usize] + tr[cr[c] as usize];
-    if sx == 1 {
-        // one table look-up per chroma sample, written to its two pixels
-        let c = out.len() / 2;
-        let mut pairs = out.chunks_exact_mut(2);
-        for (c, pair) in (&mut pairs).enumerate() {
-            let v = term(c);
-            pair[0] = v;
-            pair[1] = v;
+/// cover (`sx`: subsampling shift in x), as pairs of pixels (the last
+/// pair's second pixel is past the row when `width` is odd).
+fn chroma_row(cb: &[u8], cr: &[u8], sx: u8, t: &ChromaTables, width: usize, out: &mut [[i16; 2]]) {
+    if sx != 1 {
+        for (x, o) in out.as_flattened_mut().iter_mut().enumerate().take(width) {
+            *o = t.term(cb[x >> sx], cr[x >> sx]);
         }
-        for o in pairs.into_remainder() {
-            *o = term(c);
+        return;
+    }
+    // 4:2:x: pair i is the two pixels of chroma sample i
+    match (&t.cb, &t.cr) {
+        (None, Some(tr)) => {
+            for (o, &v) in out.iter_mut().zip(cr) {
+                *o = tr[v as usize];
+            }
         }
-    } else {
-        for (x, o) in out.iter_mut().enumerate() {
-            *o = term(x >> sx);
+        (Some(tb), None) => {
+            for (o, &v) in out.iter_mut().zip(cb) {
+                *o = tb[v as usize];
+            }
         }
+        (Some(tb), Some(tr)) => {
+            for ((o, &b), &r) in out.iter_mut().zip(cb).zip(cr) {
+                let (b, r) = (tb[b as usize], tr[r as usize]);
+                *o = [b[0] + r[0], b[1] + r[1]];
+            }
+        }
+        (None, None) => out.fill([0, 0]),
     }
 }
 
@@ -256,22 +297,23 @@ pub fn rgb_channel(r: u8, g: u8, b: u8, ch: Channel) -> u8 {
 pub fn to_channel(planes: &Planes, channel: Channel) -> GrayImage {
     let (w, h) = planes.dimensions();
     let (wu, hu) = (w as usize, h as usize);
-    let mut out = vec![0u8; wu * hu];
+    // every row is appended to it (no zeroing first)
+    let mut out: Vec<u8> = Vec::with_capacity(wu * hu);
     if wu == 0 {
-        return GrayImage::from_raw(w, h, out).unwrap_or_else(|| GrayImage::new(w, h));
+        return GrayImage::new(w, h);
     }
     match *planes {
         Planes::Gray(p) => {
-            for (y, o) in out.chunks_exact_mut(wu).enumerate() {
-                o.copy_from_slice(p.row(y));
+            for y in 0..hu {
+                out.extend_from_slice(p.row(y));
             }
         }
         Planes::Yuv { y, limited, .. } if channel == Channel::Gray => {
-            for (row, o) in out.chunks_exact_mut(wu).enumerate() {
+            for row in 0..hu {
                 if limited {
-                    expand_luma(y.row(row), o);
+                    expand_luma(y.row(row), &mut out);
                 } else {
-                    o.copy_from_slice(y.row(row));
+                    out.extend_from_slice(y.row(row));
                 }
             }
         }
@@ -283,17 +325,16 @@ pub fn to_channel(planes: &Planes, channel: Channel) -> GrayImage {
             limited,
             matrix,
         } => {
-            let k = coefficients(channel, matrix, limited);
-            let (tb, tr) = (chroma_table(k.kb), chroma_table(k.kr));
-            let mut c16 = vec![0i16; wu];
+            let t = ChromaTables::new(coefficients(channel, matrix, limited));
+            let mut c16 = vec![[0i16; 2]; wu.div_ceil(2)];
             let mut c_row = usize::MAX;
-            for (row, o) in out.chunks_exact_mut(wu).enumerate() {
+            for row in 0..hu {
                 let c = row >> sy;
                 if c != c_row {
-                    chroma_row(cb.row(c), cr.row(c), sx, &tb, &tr, &mut c16);
+                    chroma_row(cb.row(c), cr.row(c), sx, &t, wu, &mut c16);
                     c_row = c;
                 }
-                colour_row(y.row(row), &c16, limited, o);
+                colour_row(y.row(row), &c16.as_flattened()[..wu], limited, &mut out);
             }
         }
         Planes::Packed {
@@ -301,14 +342,16 @@ pub fn to_channel(planes: &Planes, channel: Channel) -> GrayImage {
             bytes_per_pixel,
             rgb: [r, g, b],
         } => {
-            for (row, o) in out.chunks_exact_mut(wu).enumerate() {
+            for row in 0..hu {
                 let src = &plane.data[row * plane.stride..][..wu * bytes_per_pixel];
-                for (o, p) in o.iter_mut().zip(src.chunks_exact(bytes_per_pixel)) {
-                    *o = rgb_channel(p[r], p[g], p[b], channel);
-                }
+                out.extend(
+                    src.chunks_exact(bytes_per_pixel)
+                        .map(|p| rgb_channel(p[r], p[g], p[b], channel)),
+                );
             }
         }
     }
+    debug_assert_eq!(out.len(), wu * hu);
     GrayImage::from_raw(w, h, out).unwrap_or_else(|| GrayImage::new(w, h))
 }
 
@@ -462,6 +505,174 @@ mod tests {
         let bb = yy + 2.0 * (1.0 - kb) * b;
         let gg = (yy - kr * rr - kb * bb) / (1.0 - kr - kb);
         [rr, gg, bb].map(|v| (v * 255.0).clamp(0.0, 255.0))
+    }
+
+    /// The naive per-pixel reference of [`to_channel`]: each pixel on its
+    /// own, its chroma sample looked up in the 256-entry tables.
+    fn naive_channel(planes: &Planes, channel: Channel) -> Vec<u8> {
+        let (w, h) = planes.dimensions();
+        let mut out = Vec::new();
+        for row in 0..h as usize {
+            for x in 0..w as usize {
+                out.push(match *planes {
+                    Planes::Gray(p) => p.data[row * p.stride + x],
+                    Planes::Packed {
+                        plane,
+                        bytes_per_pixel,
+                        rgb,
+                    } => {
+                        let px = &plane.data[row * plane.stride + x * bytes_per_pixel..];
+                        rgb_channel(px[rgb[0]], px[rgb[1]], px[rgb[2]], channel)
+                    }
+                    Planes::Yuv {
+                        y,
+                        cb,
+                        cr,
+                        chroma_shift: (sx, sy),
+                        limited,
+                        matrix,
+                    } => {
+                        let yv = y.data[row * y.stride + x];
+                        if channel == Channel::Gray {
+                            if limited {
+                                from16(luma16(yv, true))
+                            } else {
+                                yv
+                            }
+                        } else {
+                            let k = coefficients(channel, matrix, limited);
+                            let (tb, tr) = (chroma_table(k.kb), chroma_table(k.kr));
+                            let at = |p: &Plane| p.data[(row >> sy) * p.stride + (x >> sx)];
+                            let c = tb[at(&cb) as usize] + tr[at(&cr) as usize];
+                            from16(luma16(yv, limited).saturating_add(c))
+                        }
+                    }
+                });
+            }
+        }
+        out
+    }
+
+    /// A frame's planes: sizes, strides (with padding), chroma
+    /// subsampling, range, matrix and samples all drawn at random.
+    #[derive(Debug, Clone)]
+    struct RandomFrame {
+        w: u32,
+        h: u32,
+        pad: usize,
+        shift: (u8, u8),
+        limited: bool,
+        matrix: Matrix,
+        y: Vec<u8>,
+        cb: Vec<u8>,
+        cr: Vec<u8>,
+    }
+
+    impl RandomFrame {
+        fn chroma_size(&self) -> (u32, u32) {
+            (
+                self.w.div_ceil(1 << self.shift.0),
+                self.h.div_ceil(1 << self.shift.1),
+            )
+        }
+
+        fn planes(&self) -> Planes<'_> {
+            let (cw, ch) = self.chroma_size();
+            Planes::Yuv {
+                y: Plane {
+                    data: &self.y,
+                    stride: self.w as usize + self.pad,
+                    width: self.w,
+                    height: self.h,
+                },
+                cb: Plane {
+                    data: &self.cb,
+                    stride: cw as usize + self.pad,
+                    width: cw,
+                    height: ch,
+                },
+                cr: Plane {
+                    data: &self.cr,
+                    stride: cw as usize + self.pad,
+                    width: cw,
+                    height: ch,
+                },
+                chroma_shift: self.shift,
+                limited: self.limited,
+                matrix: self.matrix,
+            }
+        }
+    }
+
+    fn random_frame() -> impl proptest::strategy::Strategy<Value = RandomFrame> {
+        use proptest::prelude::*;
+        (
+            1u32..80,
+            1u32..7,
+            0usize..5,
+            prop::sample::select(vec![(0u8, 0u8), (1, 0), (1, 1), (2, 0)]),
+            any::<bool>(),
+            prop::sample::select(vec![Matrix::Bt601, Matrix::Bt709, Matrix::Bt2020]),
+            any::<u64>(),
+        )
+            .prop_map(|(w, h, pad, shift, limited, matrix, seed)| {
+                let mut f = RandomFrame {
+                    w,
+                    h,
+                    pad,
+                    shift,
+                    limited,
+                    matrix,
+                    y: Vec::new(),
+                    cb: Vec::new(),
+                    cr: Vec::new(),
+                };
+                let (cw, ch) = f.chroma_size();
+                let mut state = seed | 1;
+                // samples over the whole range, the clamps included
+                let mut sample = || {
+                    state ^= state << 13;
+                    state ^= state >> 7;
+                    state ^= state << 17;
+                    (state >> 24) as u8
+                };
+                f.y = (0..(w as usize + pad) * h as usize)
+                    .map(|_| sample())
+                    .collect();
+                f.cb = (0..(cw as usize + pad) * ch as usize)
+                    .map(|_| sample())
+                    .collect();
+                f.cr = (0..(cw as usize + pad) * ch as usize)
+                    .map(|_| sample())
+                    .collect();
+                f
+            })
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn every_channel_is_the_naive_per_pixel_conversion_bit_for_bit(f in random_frame()) {
+            let planes = f.planes();
+            proptest::prop_assert!(planes.is_consistent());
+            for ch in [Channel::Gray, Channel::Red, Channel::Green, Channel::Blue] {
+                let got = to_channel(&planes, ch).into_raw();
+                proptest::prop_assert_eq!(got, naive_channel(&planes, ch), "{:?} {:?}", ch, f);
+            }
+            // the same samples as one grey plane and as packed RGB
+            let gray = Planes::Gray(Plane { data: &f.y, stride: f.w as usize + f.pad, width: f.w, height: f.h });
+            proptest::prop_assert_eq!(to_channel(&gray, Channel::Red).into_raw(), naive_channel(&gray, Channel::Red));
+            let w3 = f.w / 3;
+            if w3 > 0 {
+                let packed = Planes::Packed {
+                    plane: Plane { data: &f.y, stride: f.w as usize + f.pad, width: w3, height: f.h },
+                    bytes_per_pixel: 3,
+                    rgb: [2, 1, 0],
+                };
+                for ch in [Channel::Gray, Channel::Green] {
+                    proptest::prop_assert_eq!(to_channel(&packed, ch).into_raw(), naive_channel(&packed, ch));
+                }
+            }
+        }
     }
 
     #[test]
