@@ -15,7 +15,7 @@
 //!   -> output      every file's name and its one writer (atomic)
 //!      = analyze   measure -> identify -> rest posture -> predict -> figures -> write
 //! model    (M, C, K, modes, equilibrium, sweep, decouple, simulate): used by analyze, report, synth
-//! numeric  (the one Levenberg-Marquardt solver): used by detect, modal and model
+//! numeric  (the one Levenberg-Marquardt solver, the one checked SVD): used by detect, modal, model, camera
 //! synth    (simulate + render = the digital twin) -> frames + exact truth for tests
 //! warning, error: the typed warnings and errors every stage returns
 //! batch    many recordings (manifest, shards, skipping finished ones)
