@@ -188,14 +188,16 @@ fn print_misses(seed: u64, noisy: &ModalResult, clean: &ModalResult) {
         let z = (m.frequency_hz - c.frequency_hz) / m.frequency_std_hz;
         if z.abs() > 2.0 {
             println!(
-                "miss: seed {seed} mode {} z {z:+.2} ({:.6} vs {:.6} Hz, xi {:.5}) residual_to_noise {:?}\n      noisy products [{}]\n      clean products [{}]",
+                "miss: seed {seed} mode {} z {z:+.2} ({:.6} vs {:.6} Hz, xi {:.5}) residual_to_noise {:?}\n      noisy products [{}] drift {:?}\n      clean products [{}] drift {:?}",
                 k + 1,
                 m.frequency_hz,
                 c.frequency_hz,
                 c.damping_ratio,
                 noisy.residual_to_noise,
                 labels(noisy),
-                labels(clean)
+                m.drift.as_ref().map(|d| d.shift_hz),
+                labels(clean),
+                c.drift.as_ref().map(|d| d.shift_hz)
             );
         }
     }
