@@ -173,17 +173,30 @@ pub fn fit_disk(
     class: &dyn Fn(u32, u32) -> PixelClass,
 ) -> Result<DiskFit, FitFailure> {
     let r_init = req.radius_px.max(1.5);
+    fit_in_margins(
+        r_init,
+        |margin| fit_disk_window(img, req, class, margin),
+        |f| {
+            (f.radius_px - r_init).abs() <= 0.2 * r_init + 1.0
+                && within_extent([f.x_px, f.y_px], [f.radius_px; 2], f.edge_sigma_px, req)
+                && f.excluded_sectors <= MAX_EXCLUDED_SECTORS
+        },
+    )
+}
+
+/// The fit of a target in a window `5 px or 0.35 r` around its disk, then
+/// in a tighter one of 3 px (a neighbour or a link inside the first): the
+/// first result `accept` takes, else the last failure (an unaccepted fit
+/// is [`FitFailure::Inconsistent`]).
+fn fit_in_margins<F>(
+    r_init: f64,
+    fit: impl Fn(f64) -> Result<F, FitFailure>,
+    accept: impl Fn(&F) -> bool,
+) -> Result<F, FitFailure> {
     let mut last = Err(FitFailure::Inconsistent);
     for margin in [5.0_f64.max(0.35 * r_init), 3.0] {
-        let f = fit_disk_window(img, req, class, margin);
-        match f {
-            Ok(f)
-                if (f.radius_px - r_init).abs() <= 0.2 * r_init + 1.0
-                    && within_extent(&f, req)
-                    && f.excluded_sectors <= MAX_EXCLUDED_SECTORS =>
-            {
-                return Ok(f)
-            }
+        match fit(margin) {
+            Ok(f) if accept(&f) => return Ok(f),
             Ok(_) => last = Err(FitFailure::Inconsistent),
             Err(e) => last = Err(e),
         }
@@ -191,16 +204,21 @@ pub fn fit_disk(
     last
 }
 
-/// Whether the fitted disk lies within the blob's extent (see [`fit_disk`]).
-fn within_extent(f: &DiskFit, req: &FitRequest) -> bool {
+/// Whether a fitted shape centred at `centre_px` with half-extents
+/// `half_px` (x, y) lies within the blob's extent, to 1 px plus 1.5 edge
+/// widths (see [`fit_disk`]).
+fn within_extent(
+    centre_px: [f64; 2],
+    half_px: [f64; 2],
+    edge_sigma_px: f64,
+    req: &FitRequest,
+) -> bool {
     let Some([x0, y0, x1, y1]) = req.blob_extent_px else {
         return true;
     };
-    let tol = 1.0 + 1.5 * f.edge_sigma_px;
-    f.x_px - f.radius_px >= x0 - tol
-        && f.y_px - f.radius_px >= y0 - tol
-        && f.x_px + f.radius_px <= x1 + tol
-        && f.y_px + f.radius_px <= y1 + tol
+    let tol = 1.0 + 1.5 * edge_sigma_px;
+    let ([x, y], [hx, hy]) = (centre_px, half_px);
+    x - hx >= x0 - tol && y - hy >= y0 - tol && x + hx <= x1 + tol && y + hy <= y1 + tol
 }
 
 /// +1 for dark targets, -1 for light ones: the sign that makes "darker
@@ -875,39 +893,27 @@ pub fn fit_ellipse(
     let r_init = req.radius_px.max(1.5);
     let metric = Metric::new(shape, r_init).ok_or(FitFailure::Singular)?;
     let b0 = scale2(metric.m, 1.0 / r_init);
-    let mut last = Err(FitFailure::Inconsistent);
-    for margin in [5.0_f64.max(0.35 * r_init), 3.0] {
-        let f = fit_window(img, req, class, margin, Some(&metric), &|used| {
-            lm_fit_ellipse(used, req, r_init, b0)
-        });
-        match f {
-            Ok(f)
-                if (f.equivalent_radius_px() - r_init).abs() <= 0.2 * r_init + 1.0
-                    && ellipse_within_extent(&f, req)
-                    && f.semi_axes_px().1 >= 0.25 * f.semi_axes_px().0
-                    && f.excluded_sectors <= MAX_EXCLUDED_SECTORS =>
-            {
-                return Ok(f)
-            }
-            Ok(_) => last = Err(FitFailure::Inconsistent),
-            Err(e) => last = Err(e),
-        }
-    }
-    last
+    fit_in_margins(
+        r_init,
+        |margin| {
+            fit_window(img, req, class, margin, Some(&metric), &|used| {
+                lm_fit_ellipse(used, req, r_init, b0)
+            })
+        },
+        |f| {
+            (f.equivalent_radius_px() - r_init).abs() <= 0.2 * r_init + 1.0
+                && ellipse_within_extent(f, req)
+                && f.semi_axes_px().1 >= 0.25 * f.semi_axes_px().0
+                && f.excluded_sectors <= MAX_EXCLUDED_SECTORS
+        },
+    )
 }
 
 /// [`within_extent`] for an ellipse: its bounding box.
 fn ellipse_within_extent(f: &EllipseFit, req: &FitRequest) -> bool {
-    let Some([x0, y0, x1, y1]) = req.blob_extent_px else {
-        return true;
-    };
     let a = &f.shape_px;
-    let (hx, hy) = (a[0][0].hypot(a[0][1]), a[1][0].hypot(a[1][1]));
-    let tol = 1.0 + 1.5 * f.edge_sigma_px;
-    f.x_px - hx >= x0 - tol
-        && f.y_px - hy >= y0 - tol
-        && f.x_px + hx <= x1 + tol
-        && f.y_px + hy <= y1 + tol
+    let half = [a[0][0].hypot(a[0][1]), a[1][0].hypot(a[1][1])];
+    within_extent([f.x_px, f.y_px], half, f.edge_sigma_px, req)
 }
 
 /// Parameters of the ellipse fit: cx, cy, b11, b12, b22 (B = A^-1), s, a,
