@@ -42,18 +42,7 @@ fn colour_twin(r: &Rig, spec: &SynthSpec, dir: &Path) -> SynthSummary {
 }
 
 fn truth_px(dir: &Path) -> HashMap<(u64, usize), [f64; 2]> {
-    std::fs::read_to_string(dir.join("truth.csv"))
-        .unwrap()
-        .lines()
-        .skip(1)
-        .map(|l| {
-            let v: Vec<&str> = l.split(',').collect();
-            (
-                (v[0].parse().unwrap(), v[2].parse().unwrap()),
-                [v[3].parse().unwrap(), v[4].parse().unwrap()],
-            )
-        })
-        .collect()
+    common::read_truth_px(&dir.join("truth.csv"))
 }
 
 /// Detect every frame (the rig's source options: its colours) and track.

@@ -75,21 +75,8 @@ fn detect_finds_every_target(twin: &Path, rig: &Path, out: &Path) -> u64 {
         "--quiet",
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let rows = |f: &str| -> Vec<Vec<f64>> {
-        std::fs::read_to_string(f)
-            .unwrap()
-            .lines()
-            .skip(1)
-            .map(|l| {
-                l.split(',')
-                    .take(5)
-                    .map(|v| v.parse().unwrap_or(f64::NAN))
-                    .collect()
-            })
-            .collect()
-    };
-    let truth = rows(twin.join("truth.csv").to_str().unwrap());
-    let found = rows(out.join("detections.csv").to_str().unwrap());
+    let truth = common::csv_rows(&twin.join("truth.csv"));
+    let found = common::csv_rows(&out.join("detections.csv"));
     let n_frames = truth.iter().map(|r| r[0] as u64).max().unwrap() + 1;
     assert_eq!(found.len(), truth.len(), "detections vs true targets");
     let mut worst: f64 = 0.0;
@@ -253,20 +240,8 @@ fn colour_twin_distinct_colours_propose_the_order_base_first() {
         out.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let rows = |f: &Path| -> Vec<Vec<f64>> {
-        std::fs::read_to_string(f)
-            .unwrap()
-            .lines()
-            .skip(1)
-            .map(|l| {
-                l.split(',')
-                    .map(|v| v.parse().unwrap_or(f64::NAN))
-                    .collect()
-            })
-            .collect()
-    };
-    let truth = rows(&twin.join("truth.csv"));
-    let tracks = rows(&out.join("tracks.csv"));
+    let truth = common::csv_rows(&twin.join("truth.csv"));
+    let tracks = common::csv_rows(&out.join("tracks.csv"));
     assert_eq!(tracks.len(), truth.len());
     for t in &tracks {
         let p = truth.iter().find(|p| p[0] == t[0] && p[2] == t[2]).unwrap();

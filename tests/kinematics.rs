@@ -209,19 +209,7 @@ fn digital_twin_joint_angles_within_2e_4_rad_through_drops_distractors_and_a_han
     let ja = angles_from_tracks(&tracks, &summary.camera, None).unwrap();
     let truth = read_truth_angles(&dir.path().join("truth_angles.csv"));
     // no identity swap: every measured point sits on its own target's truth
-    let truth_px: std::collections::HashMap<(u64, usize), [f64; 2]> =
-        std::fs::read_to_string(dir.path().join("truth.csv"))
-            .unwrap()
-            .lines()
-            .skip(1)
-            .map(|l| {
-                let v: Vec<&str> = l.split(',').collect();
-                (
-                    (v[0].parse().unwrap(), v[2].parse().unwrap()),
-                    [v[3].parse().unwrap(), v[4].parse().unwrap()],
-                )
-            })
-            .collect();
+    let truth_px = common::read_truth_px(&dir.path().join("truth.csv"));
     assert_no_swap(
         &tracks,
         |f| (0..3).map(|t| truth_px[&(f, t)]).collect(),

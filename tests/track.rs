@@ -367,14 +367,7 @@ fn snapshots(posture_deg: [f64; 2], q0: [f64; 2], duration_s: f64, fps: f64) -> 
         },
     )
     .unwrap();
-    let rows = |name: &str| -> Vec<Vec<f64>> {
-        std::fs::read_to_string(dir.path().join(name))
-            .unwrap()
-            .lines()
-            .skip(1)
-            .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
-            .collect()
-    };
+    let rows = |name: &str| common::csv_rows(&dir.path().join(name));
     let mut truth: std::collections::HashMap<u64, Vec<[f64; 2]>> = Default::default();
     for v in rows("truth.csv") {
         let t = truth.entry(v[0] as u64).or_default();

@@ -62,6 +62,30 @@ pub fn skip(why: &str) {
     let _ = writeln!(std::io::stderr(), "SKIPPED {}: {why}", current_test());
 }
 
+/// The rows of a CSV file with a header, every field parsed as a number
+/// (a field that is not one, such as a flag, is NaN).
+pub fn csv_rows(path: &std::path::Path) -> Vec<Vec<f64>> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            l.split(',')
+                .map(|v| v.parse().unwrap_or(f64::NAN))
+                .collect()
+        })
+        .collect()
+}
+
+/// A twin's `truth.csv` (frame, time_s, target, x_px, y_px):
+/// (frame, target) -> the target's true centre (px).
+pub fn read_truth_px(path: &std::path::Path) -> std::collections::HashMap<(u64, usize), [f64; 2]> {
+    csv_rows(path)
+        .iter()
+        .map(|v| ((v[0] as u64, v[2] as usize), [v[3], v[4]]))
+        .collect()
+}
+
 /// A twin's `truth_angles.csv` (frame, time_s, q1_rad, ..): frame -> q (rad).
 pub fn read_truth_angles(path: &std::path::Path) -> std::collections::HashMap<u64, Vec<f64>> {
     std::fs::read_to_string(path)
