@@ -102,14 +102,30 @@ const FRAC_1_SQRT_PI: f64 = 0.5 * std::f64::consts::FRAC_2_SQRT_PI;
 #[inline]
 pub fn half_erfc_and_gauss(u: f64) -> (f64, f64) {
     let z = u.abs();
-    let t = 1.0 / (1.0 + 0.327_591_1 * z);
     let g = (-z * z).exp();
+    (half_erfc_from(u, erfc_t(z), g), g)
+}
+
+/// The rational variable of Abramowitz and Stegun 7.1.26, t = 1 / (1 +
+/// p |u|).
+#[inline]
+fn erfc_t(z: f64) -> f64 {
+    1.0 / (1.0 + 0.327_591_1 * z)
+}
+
+/// erfc(u) / 2 from t = [`erfc_t`] (|u|) and g = exp(-u^2).
+#[inline]
+fn half_erfc_from(u: f64, t: f64, g: f64) -> f64 {
     let poly = t
         * (0.254_829_592
             + t * (-0.284_496_736
                 + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
     let h = 0.5 * poly * g;
-    (if u >= 0.0 { h } else { 1.0 - h }, g)
+    if u >= 0.0 {
+        h
+    } else {
+        1.0 - h
+    }
 }
 
 /// Inputs of one fit.
@@ -230,8 +246,49 @@ fn polarity_sign(p: Polarity) -> f64 {
     }
 }
 
-/// The 10-degree sector of the direction (dx, dy).
+/// tan(10 j deg), j = 1..8: the sector boundaries inside a quadrant.
+const SECTOR_TANS: [f64; 8] = [
+    0.176_326_980_708_464_98,
+    0.363_970_234_266_202_34,
+    0.577_350_269_189_625_7,
+    0.839_099_631_177_279_9,
+    1.191_753_592_594_21,
+    1.732_050_807_568_876_7,
+    2.747_477_419_454_621_6,
+    5.671_281_819_617_707,
+];
+
+/// The 10-degree sector of the direction (dx, dy): sector k holds the
+/// angles of (-dx, -dy) from 10 k to 10 (k + 1) degrees, i.e. of
+/// atan2(dy, dx) + pi, as [`sector_of_reference`] computes it. Without the
+/// arctangent (the window's per-pixel cost): the quadrant from the signs
+/// (quadrants are 9 sectors), then the sector within it from the
+/// boundaries' tangents.
+#[inline]
 fn sector_of(dx: f64, dy: f64) -> usize {
+    const _: () = assert!(SECTORS == 36);
+    let (vx, vy) = (-dx, -dy);
+    if vx == 0.0 && vy == 0.0 {
+        return SECTORS / 2;
+    }
+    // rotate into the first quadrant: (a, b), a > 0, b >= 0 (or a = 0 on
+    // the quadrant's far edge, handled as its own boundary below)
+    let (base, a, b) = if vx > 0.0 && vy >= 0.0 {
+        (0, vx, vy)
+    } else if vx <= 0.0 && vy > 0.0 {
+        (9, vy, -vx)
+    } else if vx < 0.0 && vy <= 0.0 {
+        (18, -vx, -vy)
+    } else {
+        (27, -vy, vx)
+    };
+    let within: usize = SECTOR_TANS.iter().map(|&t| (b > a * t) as usize).sum();
+    base + within
+}
+
+/// The sector by the arctangent (the reference of [`sector_of`]'s test).
+#[cfg(test)]
+fn sector_of_reference(dx: f64, dy: f64) -> usize {
     let ang = dy.atan2(dx);
     (((ang + std::f64::consts::PI) / (2.0 * std::f64::consts::PI)) * SECTORS as f64).floor()
         as usize
@@ -493,7 +550,8 @@ trait EdgeFit: Copy {
 
 impl EdgeFit for DiskFit {
     fn edge_distance(&self, x: f64, y: f64) -> f64 {
-        (x - self.x_px).hypot(y - self.y_px) - self.radius_px
+        let (dx, dy) = (x - self.x_px, y - self.y_px);
+        (dx * dx + dy * dy).sqrt() - self.radius_px
     }
     fn value(&self, x: f64, y: f64) -> f64 {
         model_value(self, x, y)
@@ -597,19 +655,138 @@ type P = SVector<f64, 8>;
 fn model_value(f: &DiskFit, x: f64, y: f64) -> f64 {
     // the background plane is not kept in DiskFit; the residual check uses
     // the local level, which is what matters at the edge
-    let r = (x - f.x_px).hypot(y - f.y_px);
-    let e = 0.5 * erfc((r - f.radius_px) / (std::f64::consts::SQRT_2 * f.edge_sigma_px));
+    let e = 0.5 * erfc(f.edge_distance(x, y) / (std::f64::consts::SQRT_2 * f.edge_sigma_px));
     f.background * (1.0 - f.depth * e)
 }
 
-fn eval(p: &P, s: &Sample, ox: f64, oy: f64) -> (f64, [f64; 8]) {
+/// The disk model's constants for one parameter vector: what [`eval`]
+/// needs per sample, the divisions done once.
+#[derive(Clone, Copy)]
+struct DiskTrial {
+    cx: f64,
+    cy: f64,
+    radius: f64,
+    /// 1 / (sqrt(2) s).
+    inv_k: f64,
+    depth: f64,
+    b0: f64,
+    bx: f64,
+    by: f64,
+    ox: f64,
+    oy: f64,
+}
+
+impl DiskTrial {
+    fn new(p: &P, ox: f64, oy: f64) -> Self {
+        DiskTrial {
+            cx: p[0],
+            cy: p[1],
+            radius: p[2],
+            inv_k: 1.0 / (std::f64::consts::SQRT_2 * p[3]),
+            depth: p[4],
+            b0: p[5],
+            bx: p[6],
+            by: p[7],
+            ox,
+            oy,
+        }
+    }
+}
+
+/// The model's value and gradient at one sample (the fit's inner loop):
+/// one square root, one reciprocal and one exponential a sample. With
+/// c = bg a E'(u) / k, the gradient in (cx, cy, R, s) is c (dx / r,
+/// dy / r, 1, sqrt(2) u), since k / s = sqrt(2). [`eval_reference`] is the
+/// term-by-term form it is tested against; [`eval_batch`] computes the same
+/// numbers a batch at a time.
+#[cfg(test)]
+fn eval(t: &DiskTrial, s: &Sample) -> (f64, [f64; 8]) {
+    let r = t.radius_of(s);
+    let u = t.edge_u(r);
+    let (e, g) = half_erfc_and_gauss(u);
+    t.value_and_gradient(s, r, u, e, g)
+}
+
+/// Samples per batch of [`eval_batch`].
+const BATCH: usize = 32;
+
+/// [`eval`] on up to [`BATCH`] samples, in three passes: the radii and
+/// the erfc variable (square roots and divisions, which the compiler
+/// vectorises and the processor overlaps), the exponentials, then values
+/// and gradients. Each number is computed as [`eval`] computes it.
+#[inline]
+fn eval_batch(t: &DiskTrial, chunk: &[Sample], out: &mut [(f64, [f64; 8]); BATCH]) {
+    let n = chunk.len().min(BATCH);
+    let mut r = [0.0; BATCH];
+    let mut u = [0.0; BATCH];
+    let mut tt = [0.0; BATCH];
+    for (((r, u), tt), s) in r.iter_mut().zip(&mut u).zip(&mut tt).zip(&chunk[..n]) {
+        *r = t.radius_of(s);
+        *u = t.edge_u(*r);
+        *tt = erfc_t(u.abs());
+    }
+    let mut g = [0.0; BATCH];
+    for (g, &u) in g.iter_mut().zip(&u[..n]) {
+        let z = u.abs();
+        *g = (-z * z).exp();
+    }
+    for (i, (o, s)) in out.iter_mut().zip(&chunk[..n]).enumerate() {
+        let e = half_erfc_from(u[i], tt[i], g[i]);
+        *o = t.value_and_gradient(s, r[i], u[i], e, g[i]);
+    }
+}
+
+impl DiskTrial {
+    #[inline]
+    fn radius_of(&self, s: &Sample) -> f64 {
+        let dx = s.x - self.cx;
+        let dy = s.y - self.cy;
+        (dx * dx + dy * dy).sqrt()
+    }
+
+    /// (r - R) / (sqrt(2) s).
+    #[inline]
+    fn edge_u(&self, r: f64) -> f64 {
+        (r - self.radius) * self.inv_k
+    }
+
+    /// The value and gradient given the sample's radius r, u, e = E(u)
+    /// and g = exp(-u^2).
+    #[inline]
+    fn value_and_gradient(&self, s: &Sample, r: f64, u: f64, e: f64, g: f64) -> (f64, [f64; 8]) {
+        let (dx, dy) = (s.x - self.cx, s.y - self.cy);
+        let (px, py) = (s.x - self.ox, s.y - self.oy);
+        let bg = self.b0 + self.bx * px + self.by * py;
+        let one = 1.0 - self.depth * e;
+        // bg a dE/du / k, dE/du = -exp(-u^2) / sqrt(pi)
+        let c = -bg * self.depth * g * FRAC_1_SQRT_PI * self.inv_k;
+        let c_r = if r > 1e-9 { c / r } else { 0.0 };
+        (
+            bg * one,
+            [
+                c_r * dx,
+                c_r * dy,
+                c,
+                c * u * std::f64::consts::SQRT_2,
+                -bg * e,
+                one,
+                one * px,
+                one * py,
+            ],
+        )
+    }
+}
+
+/// [`eval`] term by term, as the model's derivatives read (the reference
+/// of its test).
+#[cfg(test)]
+fn eval_reference(p: &P, s: &Sample, ox: f64, oy: f64) -> (f64, [f64; 8]) {
     let (cx, cy, rr, sg, a, b0, bx, by) = (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7]);
     let dx = s.x - cx;
     let dy = s.y - cy;
     let r = (dx * dx + dy * dy).sqrt();
     let k = std::f64::consts::SQRT_2 * sg;
     let u = (r - rr) / k;
-    // one exp for the value and the slope (the fit's inner loop)
     let (e, g) = half_erfc_and_gauss(u);
     let de_du = -g * FRAC_1_SQRT_PI;
     let bg = b0 + bx * (s.x - ox) + by * (s.y - oy);
@@ -653,24 +830,28 @@ const DISK_SCHEDULE: lm::Schedule = lm::Schedule {
 };
 
 /// The cost and the normal equations (J^T J, J^T r) of a model over the
-/// window's samples, `model(s)` giving its value and gradient at one
-/// sample: the one pass the disk and the ellipse fits share.
+/// window's samples, `model(chunk, out)` giving its value and gradient at
+/// each sample of a chunk of up to [`BATCH`]: the one pass the disk and
+/// the ellipse fits share. The sums run over the samples in order.
 #[inline]
 fn normal_sums<const N: usize>(
     samples: &[Sample],
-    model: impl Fn(&Sample) -> (f64, [f64; N]),
+    model: impl Fn(&[Sample], &mut [(f64, [f64; N]); BATCH]),
 ) -> (f64, lm::NormalEquations<Const<N>>) {
     let mut jtj = SMatrix::<f64, N, N>::zeros();
     let mut jtr = SVector::<f64, N>::zeros();
     let mut c = 0.0;
-    for s in samples {
-        let (m, g) = model(s);
-        let r = s.v - m;
-        c += r * r;
-        for i in 0..N {
-            jtr[i] += g[i] * r;
-            for j in i..N {
-                jtj[(i, j)] += g[i] * g[j];
+    let mut out = [(0.0, [0.0; N]); BATCH];
+    for chunk in samples.chunks(BATCH) {
+        model(chunk, &mut out);
+        for (s, (m, g)) in chunk.iter().zip(&out) {
+            let r = s.v - m;
+            c += r * r;
+            for i in 0..N {
+                jtr[i] += g[i] * r;
+                for j in i..N {
+                    jtj[(i, j)] += g[i] * g[j];
+                }
             }
         }
     }
@@ -697,7 +878,8 @@ impl lm::LeastSquares<U8> for DiskProblem<'_> {
 
     fn evaluate(&self, p: &P) -> (f64, lm::NormalEquations<U8>) {
         let (ox, oy) = self.origin;
-        normal_sums(self.samples, |s| eval(p, s, ox, oy))
+        let t = DiskTrial::new(p, ox, oy);
+        normal_sums(self.samples, |chunk, out| eval_batch(&t, chunk, out))
     }
 
     fn normal_equations(&self, _: &P, eval: lm::NormalEquations<U8>) -> lm::NormalEquations<U8> {
@@ -711,8 +893,22 @@ impl lm::LeastSquares<U8> for DiskProblem<'_> {
 
     /// 1e-4 px: two orders below the accuracy sought (0.015 px).
     fn converged(&self, s: &lm::Step<'_, U8>) -> bool {
-        s.delta[0].hypot(s.delta[1]).max(s.delta[2].abs()) < 1e-4
+        disk_step_converged(s.delta)
     }
+
+    /// The same test before the step is tried: a step of the centre and
+    /// radius below 1e-4 px is taken untried, which saves the last of the
+    /// usual five evaluations (the fit ends at the same point; its rms
+    /// residual is that of the point before the step).
+    fn converged_untried(&self, _: &P, delta: &P) -> bool {
+        disk_step_converged(delta)
+    }
+}
+
+/// Whether a step of the disk fit moves the centre and the radius by less
+/// than 1e-4 px.
+fn disk_step_converged(delta: &P) -> bool {
+    delta[0].hypot(delta[1]).max(delta[2].abs()) < 1e-4
 }
 
 /// The fits' starting background and depth: the request's background, and
@@ -983,7 +1179,11 @@ impl lm::LeastSquares<U10> for EllipseProblem<'_> {
 
     fn evaluate(&self, p: &P10) -> (f64, lm::NormalEquations<U10>) {
         let (ox, oy) = self.origin;
-        normal_sums(self.samples, |s| eval_ellipse(p, s, ox, oy))
+        normal_sums(self.samples, |chunk, out| {
+            for (o, s) in out.iter_mut().zip(chunk) {
+                *o = eval_ellipse(p, s, ox, oy);
+            }
+        })
     }
 
     fn normal_equations(
@@ -1107,6 +1307,105 @@ pub fn weighted_centroid(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn sectors_without_the_arctangent_are_the_arctangent_s() {
+        // pixel offsets from fractional and whole centres, the axes and
+        // the origin included
+        let mut n = 0;
+        for (cx, cy) in [
+            (0.0, 0.0),
+            (0.25, 0.75),
+            (0.5, 0.0),
+            (0.0, 0.5),
+            (0.123, 0.877),
+        ] {
+            for y in -60..=60 {
+                for x in -60..=60 {
+                    let (dx, dy) = (x as f64 - cx, y as f64 - cy);
+                    assert_eq!(
+                        sector_of(dx, dy),
+                        sector_of_reference(dx, dy),
+                        "({dx}, {dy})"
+                    );
+                    n += 1;
+                }
+            }
+        }
+        assert_eq!(n, 5 * 121 * 121);
+        // just off every boundary, both sides
+        for k in 0..SECTORS {
+            let ang = (k as f64 * 10.0).to_radians() + std::f64::consts::PI;
+            for eps in [1e-9, -1e-9] {
+                let (dy, dx) = (ang + eps).sin_cos();
+                assert_eq!(
+                    sector_of(dx, dy),
+                    sector_of_reference(dx, dy),
+                    "k {k} eps {eps}"
+                );
+            }
+        }
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn the_fast_sector_is_the_arctangent_s(dx in -100.0..100.0f64, dy in -100.0..100.0f64) {
+            proptest::prop_assert_eq!(sector_of(dx, dy), sector_of_reference(dx, dy));
+        }
+    }
+
+    proptest::proptest! {
+        /// The inner loop's factored gradient is the model's derivative
+        /// term by term, at any centre, radius, edge width, depth and
+        /// background plane, on and off the edge.
+        #[test]
+        fn the_fast_disk_model_is_the_term_by_term_one(
+            cx in -3.0..3.0f64, cy in -3.0..3.0f64, radius in 1.0..40.0f64,
+            sigma in 0.2..5.0f64, depth in -1.0..1.0f64, b0 in 1.0..250.0f64,
+            bx in -2.0..2.0f64, by in -2.0..2.0f64,
+            sx in -50.0..50.0f64, sy in -50.0..50.0f64, v in 0.0..255.0f64,
+        ) {
+            let p = P::from_column_slice(&[cx, cy, radius, sigma, depth, b0, bx, by]);
+            let (ox, oy) = (0.4, -0.7);
+            let s = Sample { x: sx, y: sy, v, sector: 0, r0: 0.0 };
+            let (m, g) = eval(&DiskTrial::new(&p, ox, oy), &s);
+            let (m_ref, g_ref) = eval_reference(&p, &s, ox, oy);
+            proptest::prop_assert!((m - m_ref).abs() <= 1e-12 * m_ref.abs().max(1.0));
+            let scale = g_ref.iter().fold(1e-300f64, |a, b| a.max(b.abs()));
+            for (a, b) in g.iter().zip(&g_ref) {
+                proptest::prop_assert!((a - b).abs() <= 1e-12 * scale, "{:?} vs {:?}", g, g_ref);
+            }
+        }
+    }
+
+    #[test]
+    fn the_batched_disk_model_is_the_per_sample_one_bit_for_bit() {
+        // 75 samples on and off the edge: two whole batches and a partial one
+        let p = P::from_column_slice(&[0.3, -0.2, 12.0, 1.1, 0.8, 190.0, 0.1, -0.05]);
+        let t = DiskTrial::new(&p, 0.4, -0.7);
+        let samples: Vec<Sample> = (0..75)
+            .map(|i| {
+                let (a, rad) = (i as f64 * 0.37, 7.0 + 0.13 * i as f64);
+                Sample {
+                    x: rad * a.cos(),
+                    y: rad * a.sin(),
+                    v: 100.0 + i as f64,
+                    sector: 0,
+                    r0: 0.0,
+                }
+            })
+            .collect();
+        let mut out = [(0.0, [0.0; 8]); BATCH];
+        let mut n = 0;
+        for chunk in samples.chunks(BATCH) {
+            eval_batch(&t, chunk, &mut out);
+            for (o, s) in out.iter().zip(chunk) {
+                assert_eq!(*o, eval(&t, s));
+                n += 1;
+            }
+        }
+        assert_eq!(n, 75);
+    }
 
     #[test]
     fn erfc_matches_known_values() {

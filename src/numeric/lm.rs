@@ -177,6 +177,16 @@ where
     fn converged(&self, _step: &Step<'_, D>) -> bool {
         false
     }
+
+    /// Whether a step, solved but not yet tried, is so small that the
+    /// solve ends with it taken untried: the trial's evaluation (the
+    /// costliest part of an iteration) is saved, and the outcome's cost
+    /// is that of the point the step left. By default none is. A problem
+    /// says yes only for steps far below the accuracy it needs, for which
+    /// [`LeastSquares::converged`] would say yes once the step is accepted.
+    fn converged_untried(&self, _from: &OVector<f64, D>, _delta: &OVector<f64, D>) -> bool {
+        false
+    }
 }
 
 /// Where the solver stopped.
@@ -186,7 +196,8 @@ where
     DefaultAllocator: Allocator<D>,
 {
     pub x: OVector<f64, D>,
-    /// The cost at `x`.
+    /// The cost at `x`; after a last step taken untried
+    /// ([`LeastSquares::converged_untried`]), at the point before it.
     pub cost: f64,
     /// Iterations (linearisations) made.
     pub iterations: usize,
@@ -244,6 +255,13 @@ where
             if !problem.admissible(&trial) {
                 lambda *= schedule.raise;
                 continue;
+            }
+            if problem.converged_untried(&x, &delta) {
+                return Outcome {
+                    x: trial,
+                    cost,
+                    iterations,
+                };
             }
             let (ct, et) = problem.evaluate(&trial);
             let ok = match schedule.acceptance {
