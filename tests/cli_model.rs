@@ -220,3 +220,69 @@ fn bad_rig_values_exit_nonzero_naming_file_and_key() {
     ]);
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("nowhere.toml"));
 }
+
+/// `--random-torque` (simulate and synth share it): a random joint torque
+/// keeps the arm moving from rest for the whole record, the seed picks
+/// the torque, and bad values are refused with what is wrong.
+#[test]
+fn random_torque_drives_the_arm_from_rest_and_bad_values_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = |name: &str, torque: &str| {
+        let csv = dir.path().join(name);
+        let out = run_modecap(&[
+            "model",
+            "simulate",
+            "--rig",
+            "calibration/thesis-2link.toml",
+            "--posture-deg",
+            "0,131.38",
+            "--initial-rad",
+            "0,0",
+            "--random-torque",
+            torque,
+            "--duration-s",
+            "20",
+            "--rate-hz",
+            "30",
+            "--out",
+            csv.to_str().unwrap(),
+        ]);
+        (out, csv)
+    };
+    let (out, a) = sim("a.csv", "1,0.0005,20,3");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&a).unwrap();
+    let q1: Vec<f64> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(1).unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(q1.len(), 601);
+    assert_eq!(q1[0], 0.0);
+    // still moving in the last quarter: not a free decay
+    let last = &q1[450..];
+    let mean = last.iter().sum::<f64>() / last.len() as f64;
+    let rms = (last.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / last.len() as f64).sqrt();
+    assert!(rms > 1e-4, "q1 RMS over the last 5 s: {rms:e} rad");
+    let (_, b) = sim("b.csv", "1,0.0005,20,3");
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+    let (_, c) = sim("c.csv", "1,0.0005,20,4");
+    assert_ne!(std::fs::read(&a).unwrap(), std::fs::read(&c).unwrap());
+    for (bad, says) in [
+        ("3,0.0005,20", "joint 3"),
+        ("1,0.0005", "3 or 4 values"),
+        ("1,0.0005,0", "KNOT_RATE_HZ"),
+        ("1,-1,20", "RMS_NM"),
+        ("1,0.0005,20,1.5", "SEED"),
+    ] {
+        let (out, _) = sim("bad.csv", bad);
+        assert!(!out.status.success(), "{bad} accepted");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(says), "{bad}: {err}");
+    }
+    assert!(!dir.path().join("bad.csv").exists());
+}

@@ -90,6 +90,13 @@ pub struct MotionArgs {
     /// Joint torque J,AMP_NM,FREQ_HZ,DURATION_S (J counts from 1), then free decay.
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub torque: Option<Vec<f64>>,
+    /// Random joint torque J,RMS_NM,KNOT_RATE_HZ[,SEED] (J counts from 1)
+    /// for the whole record, as a hand or a motor shakes the arm: a smooth
+    /// random torque (cubic B-spline through Gaussian knots, flat to about
+    /// 0.2 KNOT_RATE_HZ), not a free decay (`modal` and `analyze` then pick
+    /// output-only). SEED (default 1) picks the torque.
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub random_torque: Option<Vec<f64>>,
     /// Length, seconds (samples or frames at k / rate for k / rate <= T).
     #[arg(long)]
     pub duration_s: f64,
@@ -102,6 +109,7 @@ pub struct Motion {
     pub initial_rad: Vec<f64>,
     pub initial_rad_s: Vec<f64>,
     pub torque: Option<modecap::model::simulate::Torque>,
+    pub random_torque: Option<modecap::model::simulate::RandomTorque>,
 }
 
 impl MotionArgs {
@@ -114,14 +122,60 @@ impl MotionArgs {
         let initial_rad_s = self.initial_rad_s.clone().unwrap_or_else(|| vec![0.0; n]);
         super::check_len("initial-rad-s", &initial_rad_s, n)?;
         let torque = self.torque.as_deref().map(parse_torque).transpose()?;
+        let random_torque = self
+            .random_torque
+            .as_deref()
+            .map(parse_random_torque)
+            .transpose()?;
+        for t in [torque.map(|t| t.joint), random_torque.map(|t| t.joint)]
+            .into_iter()
+            .flatten()
+        {
+            if t >= n {
+                anyhow::bail!("torque on joint {}: the arm has {n} joints", t + 1);
+            }
+        }
         Ok(Motion {
             rig,
             posture_rad: self.posture_deg.iter().map(|v| v.to_radians()).collect(),
             initial_rad: self.initial_rad.clone(),
             initial_rad_s,
             torque,
+            random_torque,
         })
     }
+}
+
+/// J,RMS_NM,KNOT_RATE_HZ[,SEED] with J counting from 1.
+pub fn parse_random_torque(v: &[f64]) -> anyhow::Result<modecap::model::simulate::RandomTorque> {
+    if !(3..=4).contains(&v.len()) {
+        anyhow::bail!(
+            "--random-torque needs J,RMS_NM,KNOT_RATE_HZ[,SEED] (3 or 4 values), got {}",
+            v.len()
+        );
+    }
+    if v[0] < 1.0 || v[0].fract() != 0.0 {
+        anyhow::bail!("--random-torque: the joint counts from 1, got {}", v[0]);
+    }
+    if !(v[1].is_finite() && v[1] >= 0.0) {
+        anyhow::bail!(
+            "--random-torque: RMS_NM must be finite and >= 0, got {}",
+            v[1]
+        );
+    }
+    if !(v[2].is_finite() && v[2] > 0.0) {
+        anyhow::bail!("--random-torque: KNOT_RATE_HZ must be > 0, got {}", v[2]);
+    }
+    let seed = v.get(3).copied().unwrap_or(1.0);
+    if !(seed >= 0.0 && seed.fract() == 0.0 && seed < 2f64.powi(53)) {
+        anyhow::bail!("--random-torque: SEED must be a whole number >= 0, got {seed}");
+    }
+    Ok(modecap::model::simulate::RandomTorque {
+        joint: v[0] as usize - 1,
+        rms_nm: v[1],
+        knot_rate_hz: v[2],
+        seed: seed as u64,
+    })
 }
 
 /// J,AMP_NM,FREQ_HZ,DURATION_S with J counting from 1.

@@ -252,6 +252,7 @@ fn simulate_cmd(a: SimulateArgs) -> anyhow::Result<i32> {
     let mut sim = Simulation::free(m.posture_rad, m.initial_rad, a.motion.duration_s, a.rate_hz);
     sim.initial_rad_s = m.initial_rad_s;
     sim.torque = m.torque;
+    sim.random_torque = m.random_torque;
     let resp = simulate(arm, &sim).context("simulation failed")?;
     let tips = resp.tip_m(arm, &posture);
     modecap::output::atomic::write_atomic_with(&a.out, |w| {

@@ -199,6 +199,7 @@ pub fn run(a: SynthArgs) -> anyhow::Result<i32> {
     let mut spec = SynthSpec::new(m.posture_rad, m.initial_rad, a.motion.duration_s, fps);
     spec.initial_rad_s = m.initial_rad_s;
     spec.torque = m.torque;
+    spec.random_torque = m.random_torque;
     spec.width_px = w;
     spec.height_px = h;
     spec.noise_grey = a.noise;

@@ -52,7 +52,7 @@ pub mod scenario;
 use crate::camera::CameraModel;
 use crate::error::{Error, Result};
 use crate::model::modes::{modal_model, ModalModel};
-use crate::model::simulate::Torque;
+use crate::model::simulate::{RandomTorque, Torque};
 use crate::output::atomic::write_atomic;
 use crate::output::json::write_json;
 use crate::output::{names, truth};
@@ -110,6 +110,11 @@ pub struct SynthSpec {
     pub initial_rad_s: Vec<f64>,
     /// Optional sinusoidal joint torque (then free decay).
     pub torque: Option<Torque>,
+    /// Optional random joint torque for the whole record (not a free
+    /// decay: an arm shaken by hand or driven by its motors). Left out of
+    /// the truth file when there is none.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub random_torque: Option<RandomTorque>,
     pub duration_s: f64,
     /// Frame k is exposed at t = k / fps.
     pub fps: f64,
@@ -193,6 +198,7 @@ impl SynthSpec {
             initial_rad,
             initial_rad_s: vec![0.0; n],
             torque: None,
+            random_torque: None,
             duration_s,
             fps,
             width_px: 640,

@@ -148,6 +148,7 @@ pub fn simulation_for(spec: &SynthSpec, rate_hz: f64) -> Simulation {
     );
     sim.initial_rad_s = spec.initial_rad_s.clone();
     sim.torque = spec.torque;
+    sim.random_torque = spec.random_torque;
     sim
 }
 
