@@ -5,6 +5,8 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
 use modecap::camera::{CameraModel, LensModel};
 
 #[test]
@@ -260,32 +262,6 @@ fn toml_points(p: &[[f64; 2]]) -> String {
     format!("[{}]", v.join(", "))
 }
 
-/// `truth.csv`: (frame, target) -> px; `truth_angles.csv`: frame -> q (rad).
-type Truth = (
-    std::collections::HashMap<(u64, usize), [f64; 2]>,
-    std::collections::HashMap<u64, Vec<f64>>,
-);
-
-fn read_truth(dir: &std::path::Path) -> Truth {
-    let rows = |name: &str| -> Vec<Vec<f64>> {
-        std::fs::read_to_string(dir.join(name))
-            .unwrap()
-            .lines()
-            .skip(1)
-            .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
-            .collect()
-    };
-    let px = rows("truth.csv")
-        .iter()
-        .map(|v| ((v[0] as u64, v[2] as usize), [v[3], v[4]]))
-        .collect();
-    let q = rows("truth_angles.csv")
-        .iter()
-        .map(|v| (v[0] as u64, v[2..].to_vec()))
-        .collect();
-    (px, q)
-}
-
 /// What a twin run measured against its truth.
 struct TwinFigures {
     /// Centroid RMS error (px, radial) over every target of every frame.
@@ -342,7 +318,8 @@ fn twin_through(tilt: Option<modecap::synth::Tilt>, seed: u64) -> TwinFigures {
     if let Some(f) = plane.plane_fit() {
         assert!(f.points == 8 && f.rms_px < 1e-6, "{f:?}");
     }
-    let (truth_px, truth_q) = read_truth(dir.path());
+    let truth_px = common::read_truth_px(&dir.path().join("truth.csv"));
+    let truth_q = common::read_truth_angles(&dir.path().join("truth_angles.csv"));
     let tracks = &m.tracks;
     assert_eq!(tracks.frame_count(), summary.frames_written);
     assert_eq!(tracks.points.len(), 3);
