@@ -8,13 +8,13 @@
 
 mod common;
 
-use modecap::detect::{Detection, Detector};
+use modecap::detect::Detection;
 use modecap::kinematics::angles::angles_from_tracks;
-use modecap::pipeline::{run_detection, FrameOutcome, PipelineOptions};
+use modecap::pipeline::FrameOutcome;
 use modecap::rig::Rig;
 use modecap::synth::colour::{write_colour_frames, ColourScene};
 use modecap::synth::{generate, SynthSpec, SynthSummary};
-use modecap::track::{PointFlag, Tracker, TrackerConfig, Tracks};
+use modecap::track::{PointFlag, Tracks};
 use std::collections::HashMap;
 use std::path::Path;
 
@@ -52,29 +52,14 @@ fn detect_and_track(dir: &Path, r: &Rig) -> (Vec<(u64, Vec<Detection>)>, Tracks)
 
 /// [`detect_and_track`] on any input (a sequence, a video).
 fn detect_and_track_input(input: &Path, r: &Rig) -> (Vec<(u64, Vec<Detection>)>, Tracks) {
-    let detector = Detector::from_rig(r).unwrap();
     let opts = modecap::source::SourceOptions::for_rig(r, None, None);
-    let mut src = modecap::source::open(input, &opts).unwrap();
-    let mut tracker = Tracker::new(TrackerConfig::from_rig(r));
     let mut seen = Vec::new();
-    run_detection(
-        src.as_mut(),
-        &detector,
-        &PipelineOptions {
-            threads: 2,
-            debug: None,
-        },
-        &modecap::progress::Silent,
-        &mut |o| match o {
-            FrameOutcome::Detected(d) => {
-                seen.push((d.frame, d.targets.clone()));
-                tracker.push(&d).map(|_| ())
-            }
-            FrameOutcome::Skipped(_) => Ok(()),
-        },
-    )
-    .unwrap();
-    (seen, tracker.finish().unwrap())
+    let tracks = common::tracking::detect_and_track_with(input, &opts, r, &mut |o| {
+        if let FrameOutcome::Detected(d) = o {
+            seen.push((d.frame, d.targets.clone()));
+        }
+    });
+    (seen, tracks)
 }
 
 /// Every target in every frame, each tagged with its own colour and on its

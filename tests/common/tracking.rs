@@ -18,16 +18,24 @@ pub fn detect_and_track(
     fps: f64,
     also: &mut dyn FnMut(&modecap::pipeline::FrameOutcome),
 ) -> Tracks {
+    let opts = modecap::source::SourceOptions {
+        fps_default: Some(fps),
+        ..Default::default()
+    };
+    detect_and_track_with(frames, &opts, rig, also)
+}
+
+/// [`detect_and_track`] on any input (a sequence, a video) opened with
+/// `opts`.
+pub fn detect_and_track_with(
+    input: &std::path::Path,
+    opts: &modecap::source::SourceOptions,
+    rig: &modecap::rig::Rig,
+    also: &mut dyn FnMut(&modecap::pipeline::FrameOutcome),
+) -> Tracks {
     use modecap::pipeline::{run_detection, FrameOutcome, PipelineOptions};
     let detector = modecap::detect::Detector::from_rig(rig).unwrap();
-    let mut src = modecap::source::open(
-        frames,
-        &modecap::source::SourceOptions {
-            fps_default: Some(fps),
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let mut src = modecap::source::open(input, opts).unwrap();
     let mut tracker = Tracker::new(TrackerConfig::from_rig(rig));
     run_detection(
         src.as_mut(),
