@@ -26,7 +26,10 @@
 //! The parameter layout ([`Layout`]): [a_1, w_1, .., a_m, w_m, then g_i of
 //! every drifting mode, then per channel c: o_c, A_c1, B_c1, .., A_cK,
 //! B_cK] over the K = m + products components. The solver is the crate's
-//! one Levenberg-Marquardt ([`crate::numeric::lm`]) on its default schedule.
+//! one Levenberg-Marquardt ([`crate::numeric::lm`]) on its default schedule;
+//! a trial step is admitted when every parameter is finite and every
+//! component's frequency is positive, the zero-frequency products
+//! (f_i - f_i, zero by construction) excepted.
 
 use super::error::NumericalFailure;
 use super::pencil::Pole;
@@ -695,7 +698,10 @@ impl lm::LeastSquares<Dyn> for WeightedFit<'_> {
     }
 
     /// Every parameter finite, and every component's frequency positive
-    /// (the decay may go slightly negative in noise).
+    /// (the decay may go slightly negative in noise) but the
+    /// zero-frequency products' (f1 - f1: zero by construction, at every
+    /// trial; were they held to it, no step of a model with one would ever
+    /// be admitted and its poles would stay at their start).
     fn admissible(&self, trial: &DVector<f64>) -> bool {
         if trial.iter().any(|v| !v.is_finite()) {
             return false;
@@ -706,6 +712,7 @@ impl lm::LeastSquares<Dyn> for WeightedFit<'_> {
                 .layout
                 .products
                 .iter()
+                .filter(|c| !c.is_dc())
                 .all(|c| c.omega_rad_s(&poles) > 0.0)
     }
 
@@ -921,6 +928,53 @@ mod tests {
         assert!((f.offsets[0] - 0.5).abs() < 1e-5 && (f.offsets[1] + 1.2).abs() < 1e-5);
         assert!((f.coeffs[1][1].0 - 0.03).abs() < 1e-4);
         assert!(f.residual_std[0] < 2e-5);
+    }
+
+    /// A model with a zero-frequency product (f1 - f1, with 2 f1 and
+    /// f1 + f2) fitted from start poles off the record's: the poles must
+    /// move to the record's (they stayed at the start while the admissible
+    /// test held the zero-frequency product's frequency to be positive).
+    #[test]
+    fn a_model_with_a_zero_frequency_product_moves_its_poles() {
+        let l = Layout::new(2, 2).with_products(vec![
+            Combination::new(vec![2, 0]),
+            Combination::new(vec![1, 1]),
+            Combination::dc(2, 0),
+        ]);
+        let t: Vec<f64> = (0..600).map(|i| i as f64 / 30.0).collect();
+        let zeros = vec![0.0; t.len()];
+        let grid = Obs::new(&t, &[&zeros, &zeros], 0.0);
+        let truth = [Pole::from_modal(0.9, 0.004), Pole::from_modal(1.6, 0.005)];
+        let coeffs: Vec<Vec<(f64, f64)>> = (0..2)
+            .map(|c| {
+                (0..5)
+                    .map(|k| (0.04 / (1 + k + c) as f64, 0.01 - 0.003 * k as f64))
+                    .collect()
+            })
+            .collect();
+        let m = model(&grid, &l.pack(&truth, &[], &[0.3, -0.7], &coeffs), &l);
+        // deterministic small "noise"
+        let y: Vec<f64> = m
+            .iter()
+            .enumerate()
+            .map(|(i, v)| v + 1e-5 * (i as f64 * 1.2345).sin())
+            .collect();
+        let (y1, y2) = y.split_at(t.len());
+        let obs = Obs::new(&t, &[y1, y2], 0.0);
+        let start = Start {
+            poles: vec![
+                Pole::from_modal(0.9005, 0.005),
+                Pole::from_modal(1.599, 0.004),
+            ],
+            drift_rad_s: Vec::new(),
+        };
+        let f = fit_model(&obs, &l, &start, 0.0).unwrap();
+        for (p, q) in f.poles.iter().zip(&truth) {
+            let df = p.natural_frequency_hz() - q.natural_frequency_hz();
+            assert!(df.abs() < 1e-6, "{p:?} vs {q:?}");
+            assert!((p.damping_ratio() - q.damping_ratio()).abs() < 5e-5);
+        }
+        assert!(f.residual_std.iter().all(|&s| s < 2e-5));
     }
 
     #[test]
