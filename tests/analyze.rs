@@ -654,3 +654,93 @@ fn the_method_flag_chooses_the_estimator_and_the_report_says_which() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("free-decay"));
 }
+
+/// Issue 13 point 5 end to end: a twin shaken by a random torque on its
+/// first joint (`synth --random-torque`, 120 s at 30 frames/s, 320x240,
+/// the thesis arm with 25x stiffer joints and damping 0.006, so both modes
+/// lie below the Nyquist frequency) through `analyze`. Its free-decay fit
+/// takes an envelope peak at 111 s for a release and leaves a residual
+/// above the noise, so `auto` sends the record to output-only, and says
+/// why. Both modes are measured and within 3 sigma of the model (120 s
+/// gives sigma ~2e-3 relative on mode 1; the 1e-3 target holds for 1800 s,
+/// tests/modal.rs).
+#[test]
+fn a_randomly_shaken_twin_goes_to_output_only_and_matches_the_model() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(RIG).unwrap();
+    let rig_text = text
+        .replace(
+            "joint_stiffness_nm_per_rad = 0.326",
+            "joint_stiffness_nm_per_rad = 8.15",
+        )
+        .replace(
+            "joint_damping_ratio = 0.00175",
+            "joint_damping_ratio = 0.006",
+        )
+        .replace("pixels_per_meter = 1000.0", "pixels_per_meter = 500.0")
+        .replace("fps = 29.0", "fps = 30.0");
+    assert_eq!(rig_text.matches("8.15").count(), 2);
+    assert!(rig_text.contains("pixels_per_meter = 500.0") && rig_text.contains("fps = 30.0"));
+    let rig = tmp.path().join("stiff.toml");
+    std::fs::write(&rig, rig_text).unwrap();
+    let twin = tmp.path().join("twin");
+    let o = run_modecap(&[
+        "synth",
+        "--rig",
+        rig.to_str().unwrap(),
+        "--posture-deg",
+        "0,68.75",
+        "--initial-rad",
+        "0,0",
+        "--random-torque",
+        "1,0.01,50,3",
+        "--duration-s",
+        "120",
+        "--fps",
+        "30",
+        "--size",
+        "320x240",
+        "--noise",
+        "2",
+        "--blur",
+        "0.8",
+        "--seed",
+        "3",
+        "--out",
+        twin.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = tmp.path().join("out");
+    let o = run_modecap(&[
+        "analyze",
+        twin.join("frames").to_str().unwrap(),
+        "--rig",
+        rig.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("estimator: output-only (auto: not a free decay"),
+        "{stdout}"
+    );
+    let r = read_json(&out.join("report.json"));
+    assert_eq!(r["estimator"], "output-only", "{r:#}");
+    let modes = r["modes"].as_array().unwrap();
+    assert_eq!(modes.len(), 2, "{r:#}");
+    for m in modes {
+        let (f, sd, p) = (
+            m["measured_hz"].as_f64().unwrap(),
+            m["measured_std_hz"].as_f64().unwrap(),
+            m["predicted_hz"].as_f64().unwrap(),
+        );
+        assert!(
+            (f - p).abs() <= 3.0 * sd,
+            "{f} +- {sd} Hz vs the model's {p}"
+        );
+        assert!((f / p - 1.0).abs() < 5e-3, "{f} vs {p}");
+        assert!(m["mac"].as_f64().unwrap() > 0.95, "{m:#}");
+    }
+}

@@ -397,7 +397,11 @@ fn median(mut v: Vec<f64>) -> f64 {
 /// estimator (if that fails too, the free-decay result stands, saying so);
 /// or when its residual stands above the noise on a channel (std > 2 x the
 /// noise's, the `ResidualAboveNoise` criterion) while the motion does not
-/// die out (RMS of the segment's last quarter >= 0.8 x its first's). A
+/// die out (RMS of the segment's last quarter >= 0.8 x its first's), or
+/// while the detected free-decay start leaves out more than three quarters
+/// of a record that moved before it (RMS before the start >= 0.2 x the
+/// segment's first quarter's): a random response has envelope peaks
+/// anywhere, and the start detection takes a late one for a release. A
 /// residual above the noise alone is no such sign: free decays with
 /// amplitude-dependent damping (the pendulum exports) show it too.
 /// `estimator` and `estimator_reason` say which was used and why.
@@ -469,13 +473,49 @@ fn not_a_free_decay(record: &Record, r: &ModalResult) -> Option<String> {
         .iter()
         .enumerate()
         .max_by(|a, b| a.1.total_cmp(b.1))?;
+    if *worst <= 2.0 {
+        return None;
+    }
     let held = envelope_held(record, r.segment_s);
-    (*worst > 2.0 && held >= 0.8).then(|| {
-        format!(
+    if held >= 0.8 {
+        return Some(format!(
             "the free-decay fit's residual is {worst:.1} x the noise on {} and the motion does not die out (RMS of the last quarter {held:.2} x the first's)",
             r.channels[c]
+        ));
+    }
+    let (t0, t1) = match (record.time_s.first(), record.time_s.last()) {
+        (Some(&a), Some(&b)) => (a, b),
+        _ => return None,
+    };
+    let seg = r.segment_s;
+    let q = 0.25 * (seg[1] - seg[0]);
+    let late = seg[1] - seg[0] < 0.25 * (t1 - t0);
+    let first = pooled_variance(record, seg[0], seg[0] + q);
+    let before = if first > 0.0 {
+        (pooled_variance(record, t0, seg[0]) / first).sqrt()
+    } else {
+        0.0
+    };
+    (late && before >= 0.2).then(|| {
+        format!(
+            "the free-decay fit's residual is {worst:.1} x the noise on {} and its segment ({:.1}-{:.1} s) is a short, late part of a record that moves before it (RMS before {before:.2} x the segment's first quarter's)",
+            r.channels[c], seg[0], seg[1]
         )
     })
+}
+
+/// The variance about the mean of each channel over `a..b`, summed.
+fn pooled_variance(record: &Record, a: f64, b: f64) -> f64 {
+    let part = record.slice(a, b);
+    part.channels
+        .iter()
+        .map(|c| {
+            let v: Vec<f64> = c.values.iter().copied().filter(|x| x.is_finite()).collect();
+            let n = v.len().max(1) as f64;
+            let m = v.iter().sum::<f64>() / n;
+            v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n
+        })
+        .sum()
 }
 
 /// RMS about the mean of the last quarter of `seg_s` over the first's
@@ -483,21 +523,9 @@ fn not_a_free_decay(record: &Record, r: &ModalResult) -> Option<String> {
 /// stationary (forced or random) response.
 fn envelope_held(record: &Record, seg_s: [f64; 2]) -> f64 {
     let q = 0.25 * (seg_s[1] - seg_s[0]);
-    let energy = |a: f64, b: f64| -> f64 {
-        let part = record.slice(a, b);
-        part.channels
-            .iter()
-            .map(|c| {
-                let v: Vec<f64> = c.values.iter().copied().filter(|x| x.is_finite()).collect();
-                let n = v.len().max(1) as f64;
-                let m = v.iter().sum::<f64>() / n;
-                v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n
-            })
-            .sum()
-    };
     let (first, last) = (
-        energy(seg_s[0], seg_s[0] + q),
-        energy(seg_s[1] - q, seg_s[1]),
+        pooled_variance(record, seg_s[0], seg_s[0] + q),
+        pooled_variance(record, seg_s[1] - q, seg_s[1]),
     );
     if first > 0.0 {
         (last / first).sqrt()
