@@ -353,16 +353,18 @@ fn scale2(a: [[f64; 2]; 2], k: f64) -> [[f64; 2]; 2] {
     [[k * a[0][0], k * a[0][1]], [k * a[1][0], k * a[1][1]]]
 }
 
-/// The radius of an offset (dx, dy) and the direction its sector is taken
-/// along: Euclidean for a disk, elliptical with a [`Metric`].
+/// The squared radius of an offset (dx, dy) and the direction its sector
+/// is taken along: Euclidean for a disk, elliptical with a [`Metric`]. The
+/// window's ring tests compare squares, so only the pixels kept pay for a
+/// square root.
 #[inline]
-fn radial(dx: f64, dy: f64, metric: Option<&Metric>) -> (f64, f64, f64) {
+fn radial_squared(dx: f64, dy: f64, metric: Option<&Metric>) -> (f64, f64, f64) {
     match metric {
-        None => ((dx * dx + dy * dy).sqrt(), dx, dy),
+        None => (dx * dx + dy * dy, dx, dy),
         Some(m) => {
             let u = m.m[0][0] * dx + m.m[0][1] * dy;
             let v = m.m[1][0] * dx + m.m[1][1] * dy;
-            ((u * u + v * v).sqrt(), u, v)
+            (u * u + v * v, u, v)
         }
     }
 }
@@ -385,6 +387,9 @@ fn window_samples(
     let x1 = ((req.x_px + ex).ceil() as i64 + 1).clamp(0, w as i64) as u32;
     let y1 = ((req.y_px + ey).ceil() as i64 + 1).clamp(0, h as i64) as u32;
     let (ww, wh) = ((x1 - x0) as usize, (y1 - y0) as usize);
+    // the ring tests on squared radii (r < a for a <= 0 never holds)
+    let inner_square = |a: f64| if a > 0.0 { a * a } else { f64::NEG_INFINITY };
+    let (outer2, inner2) = ((reach + 3.0) * (reach + 3.0), inner_square(r_init - 7.5));
     // foreign pixels, dilated by 2 (their blurred edges are not background)
     let mut foreign = vec![false; ww * wh];
     let mut own_far = [false; SECTORS];
@@ -392,11 +397,12 @@ fn window_samples(
     let mut foreign_touch = [false; SECTORS];
     for y in y0..y1 {
         for x in x0..x1 {
-            let (r0, dx, dy) = radial(x as f64 - req.x_px, y as f64 - req.y_px, metric);
+            let (r2, dx, dy) = radial_squared(x as f64 - req.x_px, y as f64 - req.y_px, metric);
             // only pixels that can matter: within 3 px of the samples
-            if r0 > reach + 3.0 || r0 < r_init - 7.5 {
+            if r2 > outer2 || r2 < inner2 {
                 continue;
             }
+            let r0 = r2.sqrt();
             match class(x, y) {
                 PixelClass::Foreign => {
                     let (lx, ly) = ((x - x0) as usize, (y - y0) as usize);
@@ -418,17 +424,16 @@ fn window_samples(
         }
     }
     let mut all = Vec::with_capacity(ww * wh);
+    let (reach2, ring2) = (reach * reach, inner_square(r_init - 4.5));
     for y in y0..y1 {
         for x in x0..x1 {
-            let (r0, dx, dy) = radial(x as f64 - req.x_px, y as f64 - req.y_px, metric);
+            let (r2, dx, dy) = radial_squared(x as f64 - req.x_px, y as f64 - req.y_px, metric);
             // the deep interior says little about the centre: keep a ring of
             // 4.5 px inside the edge (enough for the depth)
-            if r0 > reach
-                || r0 < r_init - 4.5
-                || foreign[(y - y0) as usize * ww + (x - x0) as usize]
-            {
+            if r2 > reach2 || r2 < ring2 || foreign[(y - y0) as usize * ww + (x - x0) as usize] {
                 continue;
             }
+            let r0 = r2.sqrt();
             all.push(Sample {
                 x: x as f64,
                 y: y as f64,
