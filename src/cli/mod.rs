@@ -25,6 +25,9 @@ pub struct Cli {
     pub command: Command,
 }
 
+// the parsed command line is made once per run and moved, never stored in
+// bulk: the size of its largest variant (synth's options) costs nothing
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// The arm's dynamic model: modes, posture sweeps, decoupling, simulation.
