@@ -129,28 +129,41 @@ fn decouple_json_settles_appendix_v() {
         .any(|q| (q[1].as_f64().unwrap() - 131.384).abs() < 1e-3));
 }
 
-#[test]
-fn simulate_writes_the_documented_columns() {
-    let dir = tempfile::tempdir().unwrap();
-    let csv = dir.path().join("sim.csv");
-    let out = run_modecap(&[
+/// `modecap model simulate` of the thesis 2-link arm at Q = (0, 131.38)
+/// deg, 30 samples/s, written to `csv`; `motion` gives the initial angles,
+/// the excitation and the duration.
+fn simulate_thesis_arm(csv: &std::path::Path, motion: &[&str]) -> std::process::Output {
+    let mut args = vec![
         "model",
         "simulate",
         "--rig",
         "calibration/thesis-2link.toml",
         "--posture-deg",
         "0,131.38",
-        "--initial-rad",
-        "0.05,-0.02",
-        "--torque",
-        "1,0.001,0.9,1.5",
-        "--duration-s",
-        "3",
         "--rate-hz",
         "30",
         "--out",
         csv.to_str().unwrap(),
-    ]);
+    ];
+    args.extend_from_slice(motion);
+    run_modecap(&args)
+}
+
+#[test]
+fn simulate_writes_the_documented_columns() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("sim.csv");
+    let out = simulate_thesis_arm(
+        &csv,
+        &[
+            "--initial-rad",
+            "0.05,-0.02",
+            "--torque",
+            "1,0.001,0.9,1.5",
+            "--duration-s",
+            "3",
+        ],
+    );
     assert!(
         out.status.success(),
         "{}",
@@ -229,24 +242,17 @@ fn random_torque_drives_the_arm_from_rest_and_bad_values_are_refused() {
     let dir = tempfile::tempdir().unwrap();
     let sim = |name: &str, torque: &str| {
         let csv = dir.path().join(name);
-        let out = run_modecap(&[
-            "model",
-            "simulate",
-            "--rig",
-            "calibration/thesis-2link.toml",
-            "--posture-deg",
-            "0,131.38",
-            "--initial-rad",
-            "0,0",
-            "--random-torque",
-            torque,
-            "--duration-s",
-            "20",
-            "--rate-hz",
-            "30",
-            "--out",
-            csv.to_str().unwrap(),
-        ]);
+        let out = simulate_thesis_arm(
+            &csv,
+            &[
+                "--initial-rad",
+                "0,0",
+                "--random-torque",
+                torque,
+                "--duration-s",
+                "20",
+            ],
+        );
         (out, csv)
     };
     let (out, a) = sim("a.csv", "1,0.0005,20,3");
@@ -255,12 +261,7 @@ fn random_torque_drives_the_arm_from_rest_and_bad_values_are_refused() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let text = std::fs::read_to_string(&a).unwrap();
-    let q1: Vec<f64> = text
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').nth(1).unwrap().parse().unwrap())
-        .collect();
+    let q1: Vec<f64> = common::csv_rows(&a).iter().map(|r| r[1]).collect();
     assert_eq!(q1.len(), 601);
     assert_eq!(q1[0], 0.0);
     // still moving in the last quarter: not a free decay

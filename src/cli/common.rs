@@ -146,6 +146,14 @@ impl MotionArgs {
     }
 }
 
+/// A torque option's joint J (counting from 1) as a zero-based index.
+fn joint_from_one(flag: &str, j: f64) -> anyhow::Result<usize> {
+    if j < 1.0 || j.fract() != 0.0 {
+        anyhow::bail!("{flag}: the joint counts from 1, got {j}");
+    }
+    Ok(j as usize - 1)
+}
+
 /// J,RMS_NM,KNOT_RATE_HZ[,SEED] with J counting from 1.
 pub fn parse_random_torque(v: &[f64]) -> anyhow::Result<modecap::model::simulate::RandomTorque> {
     if !(3..=4).contains(&v.len()) {
@@ -154,9 +162,7 @@ pub fn parse_random_torque(v: &[f64]) -> anyhow::Result<modecap::model::simulate
             v.len()
         );
     }
-    if v[0] < 1.0 || v[0].fract() != 0.0 {
-        anyhow::bail!("--random-torque: the joint counts from 1, got {}", v[0]);
-    }
+    let joint = joint_from_one("--random-torque", v[0])?;
     if !(v[1].is_finite() && v[1] >= 0.0) {
         anyhow::bail!(
             "--random-torque: RMS_NM must be finite and >= 0, got {}",
@@ -171,7 +177,7 @@ pub fn parse_random_torque(v: &[f64]) -> anyhow::Result<modecap::model::simulate
         anyhow::bail!("--random-torque: SEED must be a whole number >= 0, got {seed}");
     }
     Ok(modecap::model::simulate::RandomTorque {
-        joint: v[0] as usize - 1,
+        joint,
         rms_nm: v[1],
         knot_rate_hz: v[2],
         seed: seed as u64,
@@ -186,11 +192,9 @@ pub fn parse_torque(v: &[f64]) -> anyhow::Result<modecap::model::simulate::Torqu
             v.len()
         );
     }
-    if v[0] < 1.0 || v[0].fract() != 0.0 {
-        anyhow::bail!("--torque: the joint counts from 1, got {}", v[0]);
-    }
+    let joint = joint_from_one("--torque", v[0])?;
     Ok(modecap::model::simulate::Torque {
-        joint: v[0] as usize - 1,
+        joint,
         amplitude_nm: v[1],
         frequency_hz: v[2],
         duration_s: v[3],
