@@ -63,6 +63,46 @@ pub const AUTO_NOISE_SIGMAS: f32 = 6.0;
 /// Quantile of the background: the surface the targets sit on.
 pub const BACKGROUND_QUANTILE: f64 = 0.9;
 
+/// The histogram of the samples of `raw` (rows of `width`) in columns
+/// `xs` and rows `ys`, every `step`-th row and column from the first, and
+/// their number. Counted into four histograms in turn and summed: a
+/// background tile puts most samples in one bin, and one histogram would
+/// make each increment wait for the store of the one before it.
+fn tile_histogram(
+    raw: &[u8],
+    width: usize,
+    xs: std::ops::Range<usize>,
+    ys: std::ops::Range<usize>,
+    step: usize,
+) -> ([u32; 256], u32) {
+    let mut parts = [[0u32; 256]; 4];
+    let mut n = 0usize;
+    let [p0, p1, p2, p3] = &mut parts;
+    for y in ys.step_by(step) {
+        let row = &raw[y * width..][xs.clone()];
+        // four samples a step, one into each histogram
+        let mut quads = row.chunks_exact(4 * step);
+        for q in quads.by_ref() {
+            p0[q[0] as usize] += 1;
+            p1[q[step] as usize] += 1;
+            p2[q[2 * step] as usize] += 1;
+            p3[q[3 * step] as usize] += 1;
+        }
+        n += 4 * (row.len() / (4 * step));
+        for &v in quads.remainder().iter().step_by(step) {
+            p0[v as usize] += 1;
+            n += 1;
+        }
+    }
+    let mut hist = parts[0];
+    for part in &parts[1..] {
+        for (h, &c) in hist.iter_mut().zip(part) {
+            *h += c;
+        }
+    }
+    (hist, n as u32)
+}
+
 fn quantile_of_hist(hist: &[u32; 256], n: u32, q: f64) -> u8 {
     let want = ((n as f64 * q).ceil() as u32).clamp(1, n.max(1));
     let mut acc = 0;
@@ -204,21 +244,19 @@ impl Levels {
         };
         for ty in 0..tiles_y {
             for tx in 0..tiles_x {
-                let mut hist = [0u32; 256];
                 let x0 = tx * tile_px;
                 let x1 = (x0 + tile_px).min(w);
                 let y0 = ty * tile_px;
                 let y1 = (y0 + tile_px).min(h);
                 // every 2nd to 4th row and column (by tile size): still
                 // hundreds of samples per tile at a fraction of the cost
-                let mut n = 0;
-                for y in (y0..y1).step_by(step) {
-                    let row = &raw[(y * w) as usize..(y * w + w) as usize];
-                    for &v in row[x0 as usize..x1 as usize].iter().step_by(step) {
-                        hist[v as usize] += 1;
-                        n += 1;
-                    }
-                }
+                let (hist, n) = tile_histogram(
+                    raw,
+                    w as usize,
+                    x0 as usize..x1 as usize,
+                    y0 as usize..y1 as usize,
+                    step,
+                );
                 let (_, mad) = median_of_hist(&hist, n);
                 let q = match polarity {
                     Polarity::Dark => BACKGROUND_QUANTILE,
@@ -377,6 +415,56 @@ impl Levels {
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    /// The tile histogram, pixel by pixel.
+    fn tile_histogram_naive(
+        raw: &[u8],
+        width: usize,
+        xs: std::ops::Range<usize>,
+        ys: std::ops::Range<usize>,
+        step: usize,
+    ) -> ([u32; 256], u32) {
+        let mut hist = [0u32; 256];
+        let mut n = 0;
+        for y in ys.step_by(step) {
+            for x in xs.clone().step_by(step) {
+                hist[raw[y * width + x] as usize] += 1;
+                n += 1;
+            }
+        }
+        (hist, n)
+    }
+
+    proptest! {
+        #[test]
+        fn the_tile_histogram_counts_every_sample_it_takes(
+            w in 1usize..40,
+            h in 1usize..30,
+            seed in any::<u64>(),
+            levels in 1u32..256,
+            corner in (0usize..40, 0usize..30),
+            size in (0usize..40, 0usize..30),
+            step in 1usize..5,
+        ) {
+            let mut state = seed | 1;
+            let raw: Vec<u8> = (0..w * h)
+                .map(|_| {
+                    state ^= state << 13;
+                    state ^= state >> 7;
+                    state ^= state << 17;
+                    (state % levels as u64) as u8
+                })
+                .collect();
+            let x0 = corner.0.min(w);
+            let y0 = corner.1.min(h);
+            let xs = x0..(x0 + size.0).min(w);
+            let ys = y0..(y0 + size.1).min(h);
+            let fast = tile_histogram(&raw, w, xs.clone(), ys.clone(), step);
+            let naive = tile_histogram_naive(&raw, w, xs, ys, step);
+            prop_assert_eq!(fast.1, naive.1);
+            prop_assert_eq!(fast.0.to_vec(), naive.0.to_vec());
+        }
+    }
 
     /// Otsu's level, as the reference the issue measured against.
     fn otsu(img: &GrayImage) -> u8 {
