@@ -358,15 +358,75 @@ fn mode_phases(params: &[f64], layout: &Layout, tau: f64, out: &mut [(f64, f64, 
     }
 }
 
-/// One component at one tau: its term and, with `jac`, its derivatives.
-/// An oscillating component is e^{-d tau} (A cos phi + B sin phi); a
-/// zero-frequency one A (e^{-d (tau - tau_m)} - 1), zero at the reference
-/// so that the offsets stay the motion's centre there.
-struct Component<'a> {
-    comb: &'a Combination,
-    /// Indices of A and B (B: None at DC) in the parameter vector.
-    ia: usize,
-    ib: Option<usize>,
+/// One component as the model evaluates it: the modes it is made of and
+/// where its coefficients sit in a channel's block. An oscillating
+/// component is e^{-d tau} (A cos phi + B sin phi); a zero-frequency one
+/// A (e^{-d (tau - tau_m)} - 1), zero at the reference so that the offsets
+/// stay the motion's centre there.
+struct Component {
+    /// (mode q, its decay weight w_q, its frequency multiple n_q) for every
+    /// mode the component involves: d = sum w_q a_q, phi = sum n_q phi_q.
+    modes: Vec<(usize, u32, i32)>,
+    /// Index of A from the channel's offset (B follows it, but at DC).
+    a_from_offset: usize,
+    dc: bool,
+    /// At DC, e^{d tau_m}: e^{-d (tau - tau_m)} = e^{d tau_m} prod_q
+    /// (e^{-a_q tau})^{w_q}.
+    dc_scale: f64,
+}
+
+impl Component {
+    /// Every component of `layout` at `params`.
+    fn all(layout: &Layout, params: &[f64]) -> Vec<Component> {
+        let mut a_from_offset = 1;
+        layout
+            .components()
+            .iter()
+            .enumerate()
+            .map(|(k, comb)| {
+                let modes: Vec<(usize, u32, i32)> = (0..layout.modes)
+                    .filter(|&q| comb.decay_weight(q) != 0.0)
+                    .map(|q| (q, comb.n[q].unsigned_abs() + 2 * comb.pairs[q], comb.n[q]))
+                    .collect();
+                let dc = layout.is_dc(k);
+                let d: f64 = modes
+                    .iter()
+                    .map(|&(q, w, _)| w as f64 * params[layout.decay(q)])
+                    .sum();
+                let c = Component {
+                    modes,
+                    a_from_offset,
+                    dc,
+                    dc_scale: if dc {
+                        (d * layout.drift_ref_s).exp()
+                    } else {
+                        1.0
+                    },
+                };
+                a_from_offset += layout.width(k);
+                c
+            })
+            .collect()
+    }
+
+    /// e^{-d tau}, cos phi and sin phi from each mode's e^{-a_q tau},
+    /// cos phi_q and sin phi_q (`rot`): products of the modes' own, so a
+    /// product line costs no exponential or sine of its own.
+    #[inline]
+    fn rotation(&self, rot: &[(f64, f64, f64)]) -> (f64, f64, f64) {
+        let (mut e, mut co, mut s) = (1.0, 1.0, 0.0);
+        for &(q, w, n) in &self.modes {
+            let (eq, cq, sq) = rot[q];
+            for _ in 0..w {
+                e *= eq;
+            }
+            let sq = if n < 0 { -sq } else { sq };
+            for _ in 0..n.unsigned_abs() {
+                (co, s) = (co * cq - s * sq, co * sq + s * cq);
+            }
+        }
+        (e, co, s)
+    }
 }
 
 /// Model values of the observations `rows` and, if `jac` is given (as
@@ -379,8 +439,10 @@ fn model_into(
     rows: Range<usize>,
     mut jac: Option<&mut DMatrix<f64>>,
 ) -> Vec<f64> {
-    let comps = layout.components();
+    let comps = Component::all(layout, params);
+    let drift: Vec<Option<usize>> = (0..layout.modes).map(|q| layout.drift_index(q)).collect();
     let mut ph = vec![(0.0, 0.0, 0.0); layout.modes];
+    let mut rot = vec![(0.0, 0.0, 0.0); layout.modes];
     let mut m = vec![0.0; rows.len()];
     let tau_m = layout.drift_ref_s;
     for (r, i) in rows.enumerate() {
@@ -389,83 +451,49 @@ fn model_into(
         let base = layout.offset(c);
         let mut v = params[base];
         mode_phases(params, layout, tau, &mut ph);
+        for (q, o) in rot.iter_mut().enumerate() {
+            let (s, co) = ph[q].0.sin_cos();
+            *o = ((-params[layout.decay(q)] * tau).exp(), co, s);
+        }
         if let Some(j) = jac.as_mut() {
             j[(r, base)] = 1.0;
         }
-        for (k, comb) in comps.iter().enumerate() {
-            let cp = Component {
-                comb,
-                ia: layout.cos_coeff(c, k),
-                ib: layout.sin_coeff(c, k),
-            };
-            v += component_term(&cp, params, layout, tau, tau_m, &ph, r, jac.as_deref_mut());
+        for cp in &comps {
+            let ia = base + cp.a_from_offset;
+            let ca = params[ia];
+            let (e, co, s) = cp.rotation(&rot);
+            if cp.dc {
+                // zero frequency: A (e^{-d (tau - tau_m)} - 1)
+                let e = e * cp.dc_scale;
+                if let Some(j) = jac.as_mut() {
+                    for &(q, w, _) in &cp.modes {
+                        j[(r, layout.decay(q))] += -(w as f64) * (tau - tau_m) * ca * e;
+                    }
+                    j[(r, ia)] = e - 1.0;
+                }
+                v += ca * (e - 1.0);
+                continue;
+            }
+            let cb = params[ia + 1];
+            let term = e * (ca * co + cb * s);
+            if let Some(j) = jac.as_mut() {
+                let dphase = e * (-ca * s + cb * co);
+                for &(q, w, n) in &cp.modes {
+                    let nq = n as f64;
+                    j[(r, layout.decay(q))] += -(w as f64) * tau * term + nq * ph[q].1 * dphase;
+                    j[(r, layout.omega(q))] += nq * tau * dphase;
+                    if let Some(g) = drift[q] {
+                        j[(r, g)] += nq * ph[q].2 * dphase;
+                    }
+                }
+                j[(r, ia)] = e * co;
+                j[(r, ia + 1)] = e * s;
+            }
+            v += term;
         }
         m[r] = v;
     }
     m
-}
-
-/// The term of component `cp` at time `tau`, its derivatives written into
-/// row i of `jac`.
-#[allow(clippy::too_many_arguments)]
-fn component_term(
-    cp: &Component,
-    params: &[f64],
-    layout: &Layout,
-    tau: f64,
-    tau_m: f64,
-    ph: &[(f64, f64, f64)],
-    i: usize,
-    jac: Option<&mut DMatrix<f64>>,
-) -> f64 {
-    let mut d = 0.0;
-    let mut phase = 0.0;
-    for q in 0..layout.modes {
-        let wq = cp.comb.decay_weight(q);
-        if wq != 0.0 {
-            d += wq * params[layout.decay(q)];
-        }
-        if cp.comb.n[q] != 0 {
-            phase += cp.comb.n[q] as f64 * ph[q].0;
-        }
-    }
-    let ca = params[cp.ia];
-    let Some(ib) = cp.ib else {
-        // zero frequency: A (e^{-d (tau - tau_m)} - 1)
-        let e = (-d * (tau - tau_m)).exp();
-        if let Some(j) = jac {
-            for q in 0..layout.modes {
-                let wq = cp.comb.decay_weight(q);
-                if wq != 0.0 {
-                    j[(i, layout.decay(q))] += -wq * (tau - tau_m) * ca * e;
-                }
-            }
-            j[(i, cp.ia)] = e - 1.0;
-        }
-        return ca * (e - 1.0);
-    };
-    let cb = params[ib];
-    let e = (-d * tau).exp();
-    let (s, co) = phase.sin_cos();
-    let term = e * (ca * co + cb * s);
-    if let Some(j) = jac {
-        let dphase = e * (-ca * s + cb * co);
-        for q in 0..layout.modes {
-            let wq = cp.comb.decay_weight(q);
-            let nq = cp.comb.n[q] as f64;
-            if wq == 0.0 {
-                continue;
-            }
-            j[(i, layout.decay(q))] += -wq * tau * term + nq * ph[q].1 * dphase;
-            j[(i, layout.omega(q))] += nq * tau * dphase;
-            if let Some(g) = layout.drift_index(q) {
-                j[(i, g)] += nq * ph[q].2 * dphase;
-            }
-        }
-        j[(i, cp.ia)] = e * co;
-        j[(i, ib)] = e * s;
-    }
-    term
 }
 
 /// Model values at every observation.
@@ -1061,6 +1089,67 @@ mod tests {
         let (g1, _) = drift_phase(0.05, 4.0 - 1e-4, 4.0);
         assert!(((g0 - g1) / 2e-4).abs() < 1e-6);
         assert!(drift_phase(0.0, 3.0, 4.0).0.abs() < 1e-12);
+    }
+
+    /// The model term by term as its documentation writes it: each
+    /// component's own e^{-d tau} and sin/cos of its own phase sum_q n_q phi_q.
+    fn model_reference(obs: &Obs, p: &[f64], l: &Layout) -> Vec<f64> {
+        let comps = l.components();
+        let mut ph = vec![(0.0, 0.0, 0.0); l.modes];
+        (0..obs.len())
+            .map(|i| {
+                let (c, tau) = (obs.chan[i], obs.tau[i]);
+                mode_phases(p, l, tau, &mut ph);
+                let mut v = p[l.offset(c)];
+                for (k, comb) in comps.iter().enumerate() {
+                    let d: f64 = (0..l.modes)
+                        .map(|q| comb.decay_weight(q) * p[l.decay(q)])
+                        .sum();
+                    let phase: f64 = (0..l.modes).map(|q| comb.n[q] as f64 * ph[q].0).sum();
+                    let a = p[l.cos_coeff(c, k)];
+                    v += match l.sin_coeff(c, k) {
+                        None => a * ((-d * (tau - l.drift_ref_s)).exp() - 1.0),
+                        Some(ib) => (-d * tau).exp() * (a * phase.cos() + p[ib] * phase.sin()),
+                    };
+                }
+                v
+            })
+            .collect()
+    }
+
+    #[test]
+    fn products_built_from_the_modes_rotations_equal_their_own_exponentials() {
+        let mut with_pair = Combination::new(vec![1, -1]);
+        with_pair.pairs = vec![0, 1];
+        let l = Layout::new(2, 3)
+            .with_products(vec![
+                Combination::new(vec![2, 0]),
+                Combination::new(vec![-1, 1]),
+                Combination::new(vec![3, -2]),
+                with_pair,
+                Combination::dc(2, 1),
+                Combination::new(vec![0, 4]),
+            ])
+            .with_drift(vec![false, true], 7.0);
+        // 30 s at 60 samples/s: phases up to 4 x 2 pi x 1.6 x 30 rad
+        let t: Vec<f64> = (0..1800).map(|i| i as f64 / 60.0 - 2.0).collect();
+        let zeros = vec![0.0; t.len()];
+        let obs = Obs::new(&t, &[&zeros, &zeros, &zeros], 0.0);
+        let poles = [Pole::from_modal(0.9, 0.01), Pole::from_modal(1.6, 0.03)];
+        let coeffs: Vec<Vec<(f64, f64)>> = (0..3)
+            .map(|c| {
+                (0..8)
+                    .map(|k| (0.03 - 0.01 * (c + k) as f64, 0.02 - 0.007 * k as f64))
+                    .collect()
+            })
+            .collect();
+        let p = l.pack(&poles, &[0.0, -0.003], &[0.1, -0.2, 0.05], &coeffs);
+        let fast = model(&obs, &p, &l);
+        let reference = model_reference(&obs, &p, &l);
+        let scale = reference.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for (i, (f, r)) in fast.iter().zip(&reference).enumerate() {
+            assert!((f - r).abs() < 1e-12 * scale, "obs {i}: {f} vs {r}");
+        }
     }
 
     /// A layout with products and a drift, and a record of two channels
