@@ -2,7 +2,9 @@
 //! disks of radius 12 px joined by grey links, 20 % illumination gradient,
 //! blur ~1 px, noise 3 grey levels): PNG decoding (the yardstick: detection
 //! should cost at most 25 % of it), the full detector, thresholding +
-//! labelling (fast path and naive reference), and one sub-pixel fit.
+//! labelling (fast path and naive reference), one sub-pixel fit, and the
+//! red channel of a 4:2:0 video frame (as H.264 decodes it) made from its
+//! planes (the build `to_channel` chooses at run time, and the baseline).
 //!
 //!     cargo bench --bench detect
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -13,7 +15,8 @@ use modecap::detect::centroid::{fit_disk, FitRequest, PixelClass};
 use modecap::detect::label::{blob_stats, extract_runs, extract_runs_naive, label_runs, Rect};
 use modecap::detect::threshold::Levels;
 use modecap::detect::Detector;
-use modecap::rig::{Polarity, Rig, Threshold};
+use modecap::rig::{Channel, Polarity, Rig, Threshold};
+use modecap::source::planes::{to_channel, to_channel_portable, Matrix, Plane, Planes};
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 
@@ -84,12 +87,52 @@ fn benches(c: &mut Criterion) {
             blob_stats(&img, &runs, &l, n).len()
         })
     });
+    g.bench_function("extract_runs", |b| {
+        b.iter(|| extract_runs(black_box(&img), &lv, rect, &mut runs))
+    });
     g.bench_function("label_runs_naive", |b| {
         b.iter(|| {
             extract_runs_naive(black_box(&img), &lv, rect, &mut runs);
             let (l, n) = label_runs(&runs);
             blob_stats(&img, &runs, &l, n).len()
         })
+    });
+    // the frame as a limited-range BT.709 4:2:0 picture: its luma, and
+    // chroma planes with a red disk's worth of Cr in one corner
+    let cb: Vec<u8> = vec![128; 960 * 540];
+    let cr: Vec<u8> = (0..960 * 540)
+        .map(|i| {
+            if (i % 960) < 100 && i / 960 < 100 {
+                200
+            } else {
+                128
+            }
+        })
+        .collect();
+    fn plane(data: &[u8], w: u32, h: u32) -> Plane<'_> {
+        Plane {
+            data,
+            stride: w as usize,
+            width: w,
+            height: h,
+        }
+    }
+    let yuv = Planes::Yuv {
+        y: plane(img.as_raw(), 1920, 1080),
+        cb: plane(&cb, 960, 540),
+        cr: plane(&cr, 960, 540),
+        chroma_shift: (1, 1),
+        limited: true,
+        matrix: Matrix::Bt709,
+    };
+    g.bench_function("to_channel_red_420", |b| {
+        b.iter(|| to_channel(black_box(&yuv), Channel::Red))
+    });
+    g.bench_function("to_channel_red_420_portable", |b| {
+        b.iter(|| to_channel_portable(black_box(&yuv), Channel::Red))
+    });
+    g.bench_function("to_channel_grey_420", |b| {
+        b.iter(|| to_channel(black_box(&yuv), Channel::Gray))
     });
     g.finish();
 

@@ -190,7 +190,7 @@ fn from16(v: i16) -> u8 {
 }
 
 /// Studio-range luma 16-235 to 0-255, appended to `dst`.
-#[inline]
+#[inline(always)]
 fn expand_luma(src: &[u8], dst: &mut Vec<u8>) {
     dst.extend(src.iter().map(|&s| from16(luma16(s, true))));
 }
@@ -200,7 +200,7 @@ fn expand_luma(src: &[u8], dst: &mut Vec<u8>) {
 /// pixels it covers). Written as one map over the zipped rows (no index,
 /// no bounds check) and split on the range outside it, so that the
 /// compiler makes it a vector loop (16 pixels a step with SSE2).
-#[inline]
+#[inline(always)]
 fn colour_row(y: &[u8], chroma16: &[i16], limited: bool, out: &mut Vec<u8>) {
     let px = y.iter().zip(chroma16);
     if limited {
@@ -241,6 +241,7 @@ impl ChromaTables {
 /// The chroma terms of one chroma row, spread over the `width` pixels they
 /// cover (`sx`: subsampling shift in x), as pairs of pixels (the last
 /// pair's second pixel is past the row when `width` is odd).
+#[inline(always)]
 fn chroma_row(cb: &[u8], cr: &[u8], sx: u8, t: &ChromaTables, width: usize, out: &mut [[i16; 2]]) {
     if sx != 1 {
         for (x, o) in out.as_flattened_mut().iter_mut().enumerate().take(width) {
@@ -294,7 +295,37 @@ pub fn rgb_channel(r: u8, g: u8, b: u8, ch: Channel) -> u8 {
 /// The requested channel of a decoded frame, as one 8-bit image the size
 /// of the picture. The planes must be consistent ([`Planes::is_consistent`]);
 /// the decoders check that before calling.
+///
+/// On an x86-64 processor with AVX2 the same code is compiled for it and
+/// chosen at run time (32 pixels a vector step instead of 16); the result
+/// is the same to the bit ([`to_channel_portable`] is the baseline build).
 pub fn to_channel(planes: &Planes, channel: Channel) -> GrayImage {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the processor has AVX2, checked on the line above.
+        return unsafe { to_channel_avx2(planes, channel) };
+    }
+    to_channel_portable(planes, channel)
+}
+
+/// [`to_channel`] compiled for AVX2.
+///
+/// # Safety
+/// The processor must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn to_channel_avx2(planes: &Planes, channel: Channel) -> GrayImage {
+    channel_image(planes, channel)
+}
+
+/// [`to_channel`] for the baseline instruction set (SSE2 on x86-64).
+pub fn to_channel_portable(planes: &Planes, channel: Channel) -> GrayImage {
+    channel_image(planes, channel)
+}
+
+/// The body of [`to_channel`], inlined into each instruction set's build.
+#[inline(always)]
+fn channel_image(planes: &Planes, channel: Channel) -> GrayImage {
     let (w, h) = planes.dimensions();
     let (wu, hu) = (w as usize, h as usize);
     // every row is appended to it (no zeroing first)
@@ -655,8 +686,12 @@ mod tests {
             let planes = f.planes();
             proptest::prop_assert!(planes.is_consistent());
             for ch in [Channel::Gray, Channel::Red, Channel::Green, Channel::Blue] {
+                let naive = naive_channel(&planes, ch);
                 let got = to_channel(&planes, ch).into_raw();
-                proptest::prop_assert_eq!(got, naive_channel(&planes, ch), "{:?} {:?}", ch, f);
+                proptest::prop_assert_eq!(&got, &naive, "{:?} {:?}", ch, f);
+                // the baseline build, whichever build to_channel chose
+                let portable = to_channel_portable(&planes, ch).into_raw();
+                proptest::prop_assert_eq!(&portable, &naive, "{:?} {:?}", ch, f);
             }
             // the same samples as one grey plane and as packed RGB
             let gray = Planes::Gray(Plane { data: &f.y, stride: f.w as usize + f.pad, width: f.w, height: f.h });
