@@ -59,9 +59,9 @@ impl Rect {
 /// Extract the foreground runs of `img` inside `rect`, in row-major order.
 ///
 /// Fast path: each row is scanned in chunks of 64 pixels against a bound on
-/// the row's levels (a branch-free fold the compiler vectorises); only
-/// chunks holding a candidate pixel are tested pixel by pixel against the
-/// exact level. [`extract_runs_naive`] is the reference.
+/// the row's levels (the chunk's minimum or maximum, a branch-free fold the
+/// compiler vectorises); only chunks holding a candidate pixel are tested
+/// pixel by pixel against the exact level. [`extract_runs_naive`] is the reference.
 pub fn extract_runs(img: &GrayImage, levels: &Levels, rect: Rect, runs: &mut Vec<Run>) {
     runs.clear();
     if rect.is_empty() {
@@ -93,11 +93,12 @@ pub fn extract_runs(img: &GrayImage, levels: &Levels, rect: Rect, runs: &mut Vec
         while x < row.len() {
             let end = (x + CHUNK).min(row.len());
             let chunk = &row[x..end];
-            // branch-free folds the compiler vectorises (one per polarity)
+            // the chunk's extreme: a branch-free fold the compiler makes a
+            // vector min or max (one per polarity)
             let any = if dark {
-                chunk.iter().fold(false, |a, &v| a | (v <= hi))
+                chunk.iter().fold(u8::MAX, |m, &v| m.min(v)) <= hi
             } else {
-                chunk.iter().fold(false, |a, &v| a | (v >= lo))
+                chunk.iter().fold(u8::MIN, |m, &v| m.max(v)) >= lo
             };
             if !any {
                 if let Some(s) = start.take() {
