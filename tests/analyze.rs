@@ -509,6 +509,7 @@ fn a_3_link_twin_shows_its_observable_modes_and_names_the_rest() {
     // mode 3 not observable, with the rate it needs
     assert_eq!(r.unobservable_modes.len(), 1, "{:?}", r.unobservable_modes);
     let u = &r.unobservable_modes[0];
+    println!("mode 3: {u:?}; residual_to_noise {:?}", r.residual_to_noise);
     assert_eq!(u.mode, 3);
     assert!((u.rate_hz - 29.0).abs() < 1e-6, "{u:?}");
     assert!(
@@ -592,6 +593,174 @@ fn a_3_link_twin_shows_its_observable_modes_and_names_the_rest() {
     }
     // three stiffnesses, two frequencies: at least one held
     assert!(!w.1.is_empty());
+}
+
+/// Issue 13 point 7, the aliased mode: the 3-link twin released from
+/// q = (0, 0.03, -0.03) rad (no static bend) rings its ~23 Hz base mode at
+/// a few 1e-5 rad; at 29 frames/s that aliases to 29 - 22.97 = 6.03 Hz,
+/// 5-7 x the spectrum's floor but ~1e-3 of its strongest line: below a
+/// blind line's bar. `analyze` hands the model's alias to the modal stage
+/// as an expected line; the line found there is fitted as one more damped
+/// sinusoid, reported on `unobservable_modes[]` (not among the measured
+/// modes) with the frequency it maps back to, and the residual falls to
+/// the noise.
+#[test]
+fn a_3_link_twin_sees_its_aliased_mode_and_explains_the_record() {
+    use modecap::warning::Warning;
+    let tmp = tempfile::tempdir().unwrap();
+    let rig = Rig::load(RIG_3LINK).unwrap();
+    let arm = rig.arm().unwrap().clone();
+    let q = vec![0.0, 60f64.to_radians(), 60f64.to_radians()];
+    let mut spec = SynthSpec::new(q.clone(), vec![0.0, 0.03, -0.03], 8.0, 29.0);
+    spec.noise_grey = 2.0;
+    spec.blur_px = 0.8;
+    spec.seed = 13;
+    let rec = tmp.path().join("rec");
+    generate(&rig, &spec, &rec, &|_, _| {}).unwrap();
+    let out = modecap::analyze::analyze(
+        &modecap::analyze::AnalyzeOptions {
+            input: rec.join("frames"),
+            rig: RIG_3LINK.into(),
+            out_dir: tmp.path().join("out"),
+            ..Default::default()
+        },
+        &modecap::progress::Silent,
+    )
+    .unwrap();
+    let r = &out.report;
+    let f_true = modecap::model::modes::natural_frequencies_hz(&arm, &q).unwrap();
+    println!(
+        "model {f_true:?} Hz; residual_to_noise {:?}",
+        r.residual_to_noise
+    );
+    println!("method: {}", r.method);
+    // mode 3: above the Nyquist frequency, seen through its alias
+    assert_eq!(r.unobservable_modes.len(), 1, "{:?}", r.unobservable_modes);
+    let u = &r.unobservable_modes[0];
+    assert_eq!(u.mode, 3);
+    assert!(
+        (u.predicted_alias_hz - (29.0 - f_true[2])).abs() < 1e-2,
+        "{u:?}"
+    );
+    let a = u
+        .alias
+        .as_ref()
+        .unwrap_or_else(|| panic!("no alias measured: {u:?}"));
+    println!(
+        "mode 3: alias {:.5} +- {:.1e} Hz (model alias {:.5}), implied {:.5} +- {:.1e} Hz vs model {:.5} ({:+.2} sigma, {:+.2e} relative), branch {} x fs {:+} f_a; damping {:.5} +- {:.1e} (model {:.5}); amplitude {:.2e} rad on {}; peak {:.1} x floor",
+        a.alias_hz,
+        a.alias_std_hz,
+        u.predicted_alias_hz,
+        a.implied_hz,
+        a.implied_std_hz,
+        f_true[2],
+        (a.implied_hz - f_true[2]) / a.implied_std_hz,
+        (a.implied_hz - f_true[2]) / f_true[2],
+        a.alias_order,
+        a.alias_sign,
+        a.damping_ratio,
+        a.damping_ratio_std,
+        u.predicted_damping_ratio,
+        a.amplitude,
+        a.reference_channel,
+        a.peak_to_floor
+    );
+    assert_eq!((a.alias_order, a.alias_sign), (1, -1), "{a:?}");
+    assert!(
+        (a.implied_hz - f_true[2]).abs() < 3.0 * a.implied_std_hz,
+        "{a:?} vs {}",
+        f_true[2]
+    );
+    assert!(
+        ((a.implied_hz - f_true[2]) / f_true[2]).abs() < 1e-3,
+        "{a:?}"
+    );
+    assert!(a.damping_ratio > 0.0, "{a:?}");
+    // the record explained down to its noise
+    assert_eq!(r.residual_to_noise.len(), 3);
+    for (c, v) in r.residual_to_noise.iter().enumerate() {
+        assert!(*v <= 1.5, "q{}: residual / noise {v}", c + 1);
+    }
+    // the same angles through the modal stage blind (as `analyze` fitted
+    // them before it looked for the alias) and with the alias expected
+    let angles = modecap::modal::records::read_record(
+        &tmp.path().join("out").join("angles.csv"),
+        &Default::default(),
+    )
+    .unwrap();
+    let fit = |expected_hz: Vec<f64>| {
+        modecap::modal::identify(
+            &angles,
+            &modecap::modal::ModalOptions {
+                modes: Some(2),
+                expected_hz,
+                ..Default::default()
+            },
+        )
+        .unwrap()
+    };
+    let (blind, seen) = (fit(Vec::new()), fit(vec![u.predicted_alias_hz]));
+    println!(
+        "modal stage on angles.csv: residual_to_noise blind {:?}, alias expected {:?}",
+        blind.residual_to_noise, seen.residual_to_noise
+    );
+    for (name, f) in [("blind", &blind), ("alias expected", &seen)] {
+        for (j, m) in f.modes.iter().enumerate() {
+            println!(
+                "  {name}: mode {} {} +- {} Hz",
+                j + 1,
+                m.frequency_hz,
+                m.frequency_std_hz
+            );
+        }
+    }
+    let worst = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
+    assert!(blind.expected_lines.is_empty());
+    assert_eq!(seen.expected_lines.len(), 1);
+    assert!(
+        worst(&seen.residual_to_noise) < worst(&blind.residual_to_noise),
+        "{:?} vs {:?}",
+        seen.residual_to_noise,
+        blind.residual_to_noise
+    );
+    // modes 1 and 2 measured and matched to the model as without the alias
+    assert!(
+        !r.warnings
+            .iter()
+            .any(|w| matches!(w, Warning::FewerModes { .. })),
+        "{:?}",
+        r.warnings
+    );
+    assert_eq!(r.modes.len(), 2, "{:?}", r.modes);
+    for (j, m) in r.modes.iter().enumerate() {
+        println!(
+            "mode {}: measured {} +- {} Hz, predicted {} ({:.2} sigma), MAC {:.4}",
+            j + 1,
+            m.measured_hz,
+            m.measured_std_hz,
+            m.predicted_hz,
+            (m.measured_hz - m.predicted_hz) / m.measured_std_hz,
+            m.mac
+        );
+        assert!(
+            ((m.measured_hz - f_true[j]) / f_true[j]).abs() < 1e-3,
+            "{m:?}"
+        );
+        assert!(
+            (m.measured_hz - m.predicted_hz).abs() < 4.0 * m.measured_std_hz,
+            "{m:?}"
+        );
+        assert!(m.mac > 0.99, "{m:?}");
+    }
+    // the report says so
+    let md = std::fs::read_to_string(tmp.path().join("out").join("report.md")).unwrap();
+    assert!(md.contains("implied (Hz)"), "{md}");
+    let json = read_json(&tmp.path().join("out").join("report.json"));
+    let ja = &json["unobservable_modes"][0]["alias"];
+    assert!(
+        (ja["implied_hz"].as_f64().unwrap() - a.implied_hz).abs() < 1e-9,
+        "{ja}"
+    );
 }
 
 /// `analyze --method` picks the modal estimator as `modal --method` does,

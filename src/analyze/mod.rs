@@ -34,7 +34,7 @@ use crate::rig::Rig;
 use crate::warning::Warning;
 use predict::{
     measured_modes, observable_count, predict_at_amplitude, prediction_warnings, sample_rate_hz,
-    unobservable,
+    unobservable, unobservable_aliases,
 };
 use std::path::{Path, PathBuf};
 
@@ -120,19 +120,26 @@ fn arm_motion<'a>(m: &'a Measurement, rig: &Rig, input: &Path, n: usize) -> Resu
 /// The modal identification of the measured joint angles.
 pub struct Identified {
     pub modal: ModalResult,
+    /// The aliases handed to the modal stage as expected lines: (zero-based
+    /// model mode above the Nyquist frequency, its alias in Hz).
+    pub aliases: Vec<(usize, f64)>,
     /// The motion's centre (rad): the measured posture plus the fit's
     /// constant term per joint.
     pub centre_rad: Vec<f64>,
 }
 
-/// Identify the modes of the joint angles (all joints jointly). Samples
-/// whose time does not move forward cannot be placed in time and are left
-/// out (with a warning); bridged (interpolated) points are a guess, not a
-/// measurement, and are left out of the fit.
+/// Identify the modes of the joint angles (all joints jointly), with the
+/// aliases of the model's modes above the Nyquist frequency (`aliases`:
+/// (zero-based model mode, alias in Hz)) as expected lines
+/// ([`ModalOptions::expected_hz`]). Samples whose time does not move
+/// forward cannot be placed in time and are left out (with a warning);
+/// bridged (interpolated) points are a guess, not a measurement, and are
+/// left out of the fit.
 pub fn identify(
     angles: &JointAngles,
     opts: &AnalyzeOptions,
     n_modes: usize,
+    aliases: &[(usize, f64)],
     warnings: &mut Vec<Warning>,
 ) -> Result<Identified> {
     let mut keep = vec![true; angles.times_s.len()];
@@ -183,6 +190,7 @@ pub fn identify(
             from_s: opts.from_s,
             to_s: opts.to_s,
             estimator: opts.estimator,
+            expected_hz: aliases.iter().map(|a| a.1).collect(),
             ..ModalOptions::default()
         },
     )?;
@@ -192,7 +200,11 @@ pub fn identify(
         .zip(&modal.offsets)
         .map(|(q, o)| q.to_radians() + if o.value.is_finite() { o.value } else { 0.0 })
         .collect();
-    Ok(Identified { modal, centre_rad })
+    Ok(Identified {
+        modal,
+        aliases: aliases.to_vec(),
+        centre_rad,
+    })
 }
 
 /// The rest posture and the centre's shift from it.
@@ -347,10 +359,16 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
         .iter()
         .map(|v| v.to_radians())
         .collect();
-    let n_modes = sample_rate_hz(&motion.angles.times_s)
+    let rate_hz = sample_rate_hz(&motion.angles.times_s);
+    let n_modes = rate_hz
         .and_then(|rate_hz| observable_count(&arm, &measured_rad, rate_hz).ok())
         .map_or(n, |k| k.max(1));
-    let id = identify(motion.angles, opts, n_modes, &mut warnings)?;
+    // the model's modes above the Nyquist frequency, looked for at their
+    // aliases
+    let aliases = rate_hz
+        .and_then(|rate_hz| unobservable_aliases(&arm, &measured_rad, rate_hz).ok())
+        .unwrap_or_default();
+    let id = identify(motion.angles, opts, n_modes, &aliases, &mut warnings)?;
     report_files::write_modes(out, &id.modal)?;
     warnings.extend(id.modal.warnings.iter().cloned());
     let mut posture = angles::PostureReport::new(motion.angles, motion.lengths);
@@ -409,7 +427,7 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
         posture_deg: rest.rest_rad.iter().map(|v| v.to_degrees()).collect(),
         motion_centre_deg: id.centre_rad.iter().map(|v| v.to_degrees()).collect(),
         modes: rows,
-        unobservable_modes: unobservable(&prediction, rate_hz),
+        unobservable_modes: unobservable(&prediction, rate_hz, Some((&id.aliases, &id.modal))),
         residual_to_noise: id.modal.residual_to_noise.clone(),
         updated_model,
         warnings,

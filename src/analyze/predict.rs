@@ -208,6 +208,32 @@ pub fn predict_at_amplitude(
     })
 }
 
+/// Where a frequency `freq_hz` lands when sampled at `rate_hz`: |f - k fs|
+/// folded into [0, fs / 2].
+pub fn alias_hz(freq_hz: f64, rate_hz: f64) -> f64 {
+    let r = freq_hz.rem_euclid(rate_hz);
+    r.min(rate_hz - r)
+}
+
+/// The model's modes at `posture_rad` above the Nyquist frequency of
+/// `rate_hz`: (zero-based mode, its alias in Hz), in frequency order.
+/// `analyze` hands the aliases to the modal stage as expected lines.
+pub fn unobservable_aliases(
+    arm: &Arm,
+    posture_rad: &[f64],
+    rate_hz: f64,
+) -> Result<Vec<(usize, f64)>> {
+    let modes = predict(arm, posture_rad)?;
+    let obs = observable(&modes, rate_hz);
+    Ok(modes
+        .iter()
+        .zip(obs)
+        .enumerate()
+        .filter(|(_, (_, o))| !o)
+        .map(|(j, (m, _))| (j, alias_hz(m.linear_frequency_hz, rate_hz)))
+        .collect())
+}
+
 /// A model mode the recording cannot show.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct UnobservableMode {
@@ -215,24 +241,146 @@ pub struct UnobservableMode {
     pub mode: usize,
     /// Its small-amplitude natural frequency.
     pub predicted_hz: f64,
+    /// The model's damping ratio of the mode.
+    #[serde(default)]
+    pub predicted_damping_ratio: f64,
     /// The recording's sample rate.
     pub rate_hz: f64,
     /// The sample rate it needs (twice its frequency; more in practice).
     pub rate_needed_hz: f64,
+    /// Where the model's mode lands in the record's spectrum: |f - k fs|
+    /// folded into [0, fs / 2] (`predicted_hz` at `rate_hz`).
+    #[serde(default)]
+    pub predicted_alias_hz: f64,
+    /// The line measured at the alias, when one stands there (None: no
+    /// line at the alias, the mode is not seen at all).
+    #[serde(default)]
+    pub alias: Option<MeasuredAlias>,
 }
 
-/// The model modes above the Nyquist frequency.
-pub fn unobservable(p: &Prediction, rate_hz: f64) -> Vec<UnobservableMode> {
+/// A mode above the Nyquist frequency seen through its alias: the line
+/// measured at the alias and the mode it maps back to.
+///
+/// The alias line's fitted pole is lambda_a = -sigma + i omega_a (omega_a
+/// its damped frequency); sampled at fs, the mode's true pole has the same
+/// decay rate sigma and damped frequency k fs + s f_a (s = +-1, f_a =
+/// omega_a / 2 pi), the branch (k, s) nearest the model's damped frequency.
+/// So the implied natural frequency is |lambda| / 2 pi = sqrt(f_d^2 +
+/// (sigma / 2 pi)^2) and the damping ratio sigma / |lambda|. Their std: the
+/// alias's frequency std (f_d moves one for one with f_a) and sigma's std
+/// (from the alias's damping-ratio std, 2 pi f_a x std(xi_a)) over |lambda|.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MeasuredAlias {
+    /// The alias line's natural frequency as fitted and its std (Hz).
+    pub alias_hz: f64,
+    pub alias_std_hz: f64,
+    /// Its damped frequency (Hz).
+    pub alias_damped_hz: f64,
+    /// Its decay rate sigma (1/s), the mode's own.
+    pub decay_per_s: f64,
+    /// The natural frequency the alias maps back to and its std (Hz).
+    pub implied_hz: f64,
+    pub implied_std_hz: f64,
+    /// k and s of the branch k fs + s f_a taken.
+    pub alias_order: i64,
+    pub alias_sign: i32,
+    /// The damping ratio at the implied frequency and its std.
+    pub damping_ratio: f64,
+    pub damping_ratio_std: f64,
+    /// (implied - model) / implied std.
+    pub error_sigma: f64,
+    /// The line's largest channel amplitude at the segment start, on
+    /// `reference_channel` (rad for joint angles).
+    pub amplitude: f64,
+    pub reference_channel: String,
+    /// The spectral peak over the local floor where it was found.
+    pub peak_to_floor: f64,
+}
+
+/// The mode (model natural frequency `model_hz`, damping ratio
+/// `model_damping`) that the fitted alias line `line` implies at `rate_hz`
+/// (see [`MeasuredAlias`]).
+pub fn implied_by_alias(
+    line: &crate::modal::ExpectedLine,
+    model_hz: f64,
+    model_damping: f64,
+    rate_hz: f64,
+) -> MeasuredAlias {
+    let m = &line.line;
+    let fa = m.damped_frequency_hz;
+    let sigma = m.decay_per_s;
+    let model_damped_hz = model_hz * (1.0 - model_damping.clamp(0.0, 1.0).powi(2)).sqrt();
+    let k0 = (model_damped_hz / rate_hz).round() as i64;
+    let (k, sign, fd) = (k0 - 1..=k0 + 1)
+        .flat_map(|k| {
+            [
+                (k, 1, k as f64 * rate_hz + fa),
+                (k, -1, k as f64 * rate_hz - fa),
+            ]
+        })
+        .filter(|b| b.2 > 0.0)
+        .min_by(|a, b| {
+            (a.2 - model_damped_hz)
+                .abs()
+                .total_cmp(&(b.2 - model_damped_hz).abs())
+        })
+        .unwrap_or((0, 1, fa));
+    let sigma_hz = sigma / TAU;
+    let implied_hz = fd.hypot(sigma_hz);
+    let sigma_std = TAU * m.frequency_hz * m.damping_ratio_std;
+    let implied_std_hz = m.frequency_std_hz;
+    MeasuredAlias {
+        alias_hz: m.frequency_hz,
+        alias_std_hz: m.frequency_std_hz,
+        alias_damped_hz: fa,
+        decay_per_s: sigma,
+        implied_hz,
+        implied_std_hz,
+        alias_order: k,
+        alias_sign: sign,
+        damping_ratio: sigma_hz / implied_hz,
+        damping_ratio_std: sigma_std / (TAU * implied_hz),
+        error_sigma: (implied_hz - model_hz) / implied_std_hz,
+        amplitude: m.amplitude,
+        reference_channel: m.reference_channel.clone(),
+        peak_to_floor: line.peak_to_floor,
+    }
+}
+
+/// The model modes above the Nyquist frequency; with `seen`, the lines the
+/// modal stage found at their aliases ((zero-based model mode, the expected
+/// frequency handed to it) and the modal result), each mode's alias
+/// measured where one was found.
+pub fn unobservable(
+    p: &Prediction,
+    rate_hz: f64,
+    seen: Option<(&[(usize, f64)], &ModalResult)>,
+) -> Vec<UnobservableMode> {
     p.modes
         .iter()
         .zip(&p.observable)
         .enumerate()
         .filter(|(_, (_, &o))| !o)
-        .map(|(j, (m, _))| UnobservableMode {
-            mode: j + 1,
-            predicted_hz: m.linear_frequency_hz,
-            rate_hz,
-            rate_needed_hz: 2.0 * m.linear_frequency_hz,
+        .map(|(j, (m, _))| {
+            let alias = seen.and_then(|(asked, modal)| {
+                let hz = asked.iter().find(|a| a.0 == j)?.1;
+                let line = modal.expected_lines.iter().find(|e| e.expected_hz == hz)?;
+                Some(implied_by_alias(
+                    line,
+                    m.linear_frequency_hz,
+                    m.damping_ratio,
+                    rate_hz,
+                ))
+            });
+            UnobservableMode {
+                mode: j + 1,
+                predicted_hz: m.linear_frequency_hz,
+                predicted_damping_ratio: m.damping_ratio,
+                rate_hz,
+                rate_needed_hz: 2.0 * m.linear_frequency_hz,
+                predicted_alias_hz: alias_hz(m.linear_frequency_hz, rate_hz),
+                alias,
+            }
         })
         .collect()
 }
@@ -241,7 +389,7 @@ pub fn unobservable(p: &Prediction, rate_hz: f64) -> Vec<UnobservableMode> {
 /// and internal resonances on a measured mode (where the backbone is not
 /// to be trusted).
 pub fn prediction_warnings(p: &Prediction, rate_hz: f64) -> Vec<Warning> {
-    let mut out: Vec<Warning> = unobservable(p, rate_hz)
+    let mut out: Vec<Warning> = unobservable(p, rate_hz, None)
         .into_iter()
         .map(|u| Warning::ModeNotObservable {
             mode: u.mode,

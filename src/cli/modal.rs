@@ -48,6 +48,14 @@ pub struct ModalArgs {
     /// model orders, marked stable by frequency, damping and shape) as SVG.
     #[arg(long)]
     pub stabilization: Option<PathBuf>,
+    /// Lines expected from prior knowledge, Hz, comma-separated (e.g. a
+    /// model's alias of a mode above the Nyquist frequency, which `analyze`
+    /// passes itself): each is looked for within two lobes of its frequency
+    /// with a lower bar than a blind line (4 x the local spectral floor)
+    /// and, where a peak stands, fitted as one more damped sinusoid,
+    /// reported apart from the modes. Free-decay only.
+    #[arg(long, value_delimiter = ',')]
+    pub expected_hz: Option<Vec<f64>>,
 }
 
 /// `--method`.
@@ -152,6 +160,7 @@ pub fn run(a: ModalArgs) -> anyhow::Result<i32> {
         from_s: a.from_s,
         to_s: a.to_s,
         estimator: a.method.into(),
+        expected_hz: a.expected_hz.clone().unwrap_or_default(),
         ..ModalOptions::default()
     };
     let r = identify(&rec, &opts)?;
@@ -259,6 +268,25 @@ pub fn run(a: ModalArgs) -> anyhow::Result<i32> {
                 h.label,
                 cells.join(", ")
             );
+        }
+    }
+    if let Some(asked) = &a.expected_hz {
+        println!();
+        println!("expected lines (fitted with free poles, not modes):");
+        for &f in asked {
+            match r.expected_lines.iter().find(|e| e.expected_hz == f) {
+                Some(e) => println!(
+                    "  {f} Hz: found at {:.6} +- {:.2e} Hz, damping {:.6} +- {:.2e}, amplitude {:.3e} ({}), peak {:.1} x the local floor",
+                    e.line.frequency_hz,
+                    e.line.frequency_std_hz,
+                    e.line.damping_ratio,
+                    e.line.damping_ratio_std,
+                    e.line.amplitude,
+                    e.line.reference_channel,
+                    e.peak_to_floor
+                ),
+                None => println!("  {f} Hz: no line stands there"),
+            }
         }
     }
     for w in &r.warnings {

@@ -22,7 +22,7 @@ use super::segment::Segment;
 use super::shapes;
 use super::spectrum::{FftPlans, Peak};
 use super::uncertainty;
-use super::{resample, FrequencyDrift, ModeEstimate, Offset, ProductLine};
+use super::{resample, ExpectedLine, FrequencyDrift, ModeEstimate, Offset, ProductLine};
 use crate::warning::Warning;
 use nalgebra::DMatrix;
 use rustfft::num_complex::Complex64;
@@ -34,6 +34,8 @@ pub struct Diagnostics {
     pub modes: Vec<ModeEstimate>,
     /// The fitted products, their combinations in the order of `modes`.
     pub products: Vec<ProductLine>,
+    /// The expected lines fitted, in the order asked for.
+    pub expected_lines: Vec<ExpectedLine>,
     /// Per channel.
     pub offsets: Vec<Offset>,
     /// Per channel, floored (see [`noise_std`]).
@@ -100,8 +102,10 @@ pub fn diagnose(
             .collect(),
     };
     let mut modes: Vec<(usize, ModeEstimate)> = (0..est.modes())
+        .filter(|&k| !est.is_expected(k))
         .map(|k| (k, mode_estimate(&cx, k, plans)))
         .collect();
+    let expected_lines = expected_lines(&cx, lines, plans);
     modes.sort_by(|x, y| x.1.frequency_hz.total_cmp(&y.1.frequency_hz));
     let mut warnings = Vec::new();
     if asked.is_none() {
@@ -122,11 +126,46 @@ pub fn diagnose(
     warnings.extend(mode_warnings(&modes));
     Ok(Diagnostics {
         products: product_lines(&cx, &order),
+        expected_lines,
         offsets: offsets(&names, &cx),
         noise_std: cx.noise,
         modes,
         warnings,
     })
+}
+
+/// The fitted expected lines, diagnosed like modes, each with the spectral
+/// peak it was found at (the one nearest its fitted frequency), in the
+/// order asked for.
+fn expected_lines(cx: &Context, lines: &Lines, plans: &mut FftPlans) -> Vec<ExpectedLine> {
+    let mut out: Vec<ExpectedLine> = (0..cx.est.modes())
+        .filter(|&k| cx.est.is_expected(k))
+        .filter_map(|k| {
+            let mut line = mode_estimate(cx, k, plans);
+            let f = line.damped_frequency_hz;
+            let e = lines.expected.iter().min_by(|a, b| {
+                (a.peak.freq_hz - f)
+                    .abs()
+                    .total_cmp(&(b.peak.freq_hz - f).abs())
+            })?;
+            line.spectrum_peak_hz = e.peak.freq_hz;
+            Some(ExpectedLine {
+                expected_hz: e.expected_hz,
+                spectrum_peak_hz: e.peak.freq_hz,
+                peak_to_floor: e.peak_to_floor,
+                line,
+            })
+        })
+        .collect();
+    let rank = |hz: f64| {
+        lines
+            .expected
+            .iter()
+            .position(|e| e.expected_hz == hz)
+            .unwrap_or(usize::MAX)
+    };
+    out.sort_by_key(|e| rank(e.expected_hz));
+    out
 }
 
 /// The covariance of parameters `i`, `j`: the sandwich where both are
@@ -371,7 +410,7 @@ fn thesis_estimates(cx: &Context, k: usize, rc: usize, f: f64, plans: &mut FftPl
         .max(lobe_hz);
     // one line: the raw signal, as the thesis did; several: isolate this
     // one by a band-pass and drop the filter's edge transients
-    let (sig, edge_s) = if cx.est.modes() == 1 {
+    let (sig, edge_s) = if cx.est.modes() - cx.est.expected_count() == 1 {
         (y.clone(), 0.0)
     } else {
         (

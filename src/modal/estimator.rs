@@ -43,12 +43,26 @@ pub struct Estimate {
     /// The model: the modes' poles (and drifts), the products, offsets,
     /// amplitudes, covariance, residual std per channel.
     pub fit: Fit,
+    /// Per fitted mode (the fit's own poles, `fit.layout.modes` of them):
+    /// whether it is an expected line ([`Targets::expected_hz`]) rather
+    /// than a mode. Expected lines have free poles like modes, but form no
+    /// products and no drift.
+    pub expected: Vec<bool>,
 }
 
 impl Estimate {
-    /// Modes in the model (the leading components).
+    /// Damped sinusoids with free poles in the model (the leading
+    /// components): the modes and the expected lines.
     pub fn modes(&self) -> usize {
         self.fit.layout.modes
+    }
+    /// Whether fitted mode `k` is an expected line.
+    pub fn is_expected(&self, k: usize) -> bool {
+        self.expected.get(k).copied().unwrap_or(false)
+    }
+    /// Expected lines in the model.
+    pub fn expected_count(&self) -> usize {
+        self.expected.iter().filter(|e| **e).count()
     }
     /// Products in the model (the trailing components).
     pub fn products(&self) -> &[Combination] {
@@ -78,9 +92,15 @@ impl Estimator {
     /// One line for the free-decay result's `method`.
     pub fn describe(&self, est: &Estimate, channels: usize) -> String {
         let drifting = est.fit.layout.drift_count();
+        let expected = est.expected_count();
         format!(
-            "free decay: matrix pencil start + joint nonlinear least squares ({} damped sinusoids{}{}, shared poles, per-channel amplitude/phase/offset, {} channels)",
-            est.modes(),
+            "free decay: matrix pencil start + joint nonlinear least squares ({} damped sinusoids{}{}{}, shared poles, per-channel amplitude/phase/offset, {} channels)",
+            est.modes() - expected,
+            if expected == 0 {
+                String::new()
+            } else {
+                format!(" + {expected} expected line(s) with free poles")
+            },
             if est.products().is_empty() {
                 String::new()
             } else {
@@ -102,13 +122,19 @@ impl Estimator {
 /// The free-decay estimator: start poles, the modes' joint fit (and a refit
 /// when two components landed on one line: a drifting frequency, the
 /// stronger is kept), then the products and the drifts the record demands.
+/// The expected lines are fitted after the modes, each with a free pole,
+/// and take part in neither products nor drifts.
 fn free_decay(seg: &Segment, targets: &Targets) -> Result<Estimate, ModalError> {
-    let start = poles::start_poles(
-        &seg.grid_channels,
-        seg.dt_s,
-        &targets.freq_hz,
-        seg.lobe_hz(),
-    );
+    let all_hz: Vec<f64> = targets
+        .freq_hz
+        .iter()
+        .chain(&targets.expected_hz)
+        .copied()
+        .collect();
+    let mut expected: Vec<bool> = (0..all_hz.len())
+        .map(|k| k >= targets.freq_hz.len())
+        .collect();
+    let start = poles::start_poles(&seg.grid_channels, seg.dt_s, &all_hz, seg.lobe_hz());
     let chans = seg.channels();
     let np = Layout::new(start.len(), chans.len()).len();
     let finite = seg.finite_samples();
@@ -139,13 +165,18 @@ fn free_decay(seg: &Segment, targets: &Targets) -> Result<Estimate, ModalError> 
     let modes_fit = match merged(&fitted, 1.0 / seg.duration_s) {
         Some(keep) => {
             let st: Vec<Pole> = keep.iter().map(|&k| fitted.poles[k]).collect();
+            expected = keep.iter().map(|&k| expected[k]).collect();
             fit_poles(&st).map_err(in_segment)?
         }
         None => fitted,
     };
-    let with_products = select::add_products(&obs, modes_fit, seg);
-    let with_drift = select::add_drift(&obs, with_products, seg);
-    Ok(Estimate { fit: with_drift })
+    let tied: Vec<bool> = expected.iter().map(|e| !e).collect();
+    let with_products = select::add_products(&obs, modes_fit, seg, &tied);
+    let with_drift = select::add_drift(&obs, with_products, seg, &tied);
+    Ok(Estimate {
+        fit: with_drift,
+        expected,
+    })
 }
 
 /// If two fitted modes sit within `min_sep_hz` of each other, the indices

@@ -10,6 +10,25 @@ use super::spectrum::{self, FftPlans, Harmonic, Peak, Spectrum, SpectrumAnalyzer
 /// offset and slope): never a line.
 pub const DC_BINS: usize = 3;
 
+/// An expected line ([`super::ModalOptions::expected_hz`]) is searched for
+/// within this many main lobes (2 / T each, T the segment's length) of the
+/// frequency given: a model's alias is good to its frequency's error, about
+/// a lobe in the records `analyze` sees.
+pub const EXPECTED_WINDOW_LOBES: f64 = 2.0;
+
+/// An expected line is accepted when its peak stands this many times above
+/// the local floor of its channel ([`EXPECTED_FLOOR_LOBES`]): the Hann
+/// amplitude of noise alone is Rayleigh distributed, its median 1.18 sigma,
+/// so a noise bin passes 4 x the median with probability
+/// exp(-(4 x 1.18)^2 / 2) = 1.5e-5, about 4e-4 over the ~8 independent bins
+/// of the window and three channels. (A blind line needs 20 x the median
+/// and 1 % of the strongest line, [`candidates`].)
+pub const EXPECTED_FLOOR_FACTOR: f64 = 4.0;
+
+/// The local floor of an expected line: the median of its channel's
+/// spectrum within this many main lobes of the frequency given.
+pub const EXPECTED_FLOOR_LOBES: f64 = 25.0;
+
 /// The spectral lines of a segment.
 #[derive(Debug, Clone)]
 pub struct Lines {
@@ -17,15 +36,35 @@ pub struct Lines {
     pub fundamentals: Vec<Peak>,
     /// Lines explained as harmonics or combinations of the fundamentals.
     pub harmonics: Vec<Harmonic>,
+    /// Expected lines found ([`find_expected`]), in the order asked for.
+    pub expected: Vec<ExpectedPeak>,
 }
 
-/// The lines to fit: the fundamentals (modes).
+/// A line found where the caller expected one.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExpectedPeak {
+    /// The frequency the caller expected (Hz).
+    pub expected_hz: f64,
+    /// The interpolated peak found near it (amplitude normalised to its
+    /// channel's largest line).
+    pub peak: Peak,
+    /// Its amplitude over its channel's local floor.
+    pub peak_to_floor: f64,
+    /// The channel it stands highest in (index).
+    pub channel: usize,
+}
+
+/// The lines to fit: the fundamentals (modes), then the expected lines.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Targets {
     /// Interpolated spectral frequencies of the modes.
     pub freq_hz: Vec<f64>,
     /// How many modes (`freq_hz.len()`).
     pub modes: usize,
+    /// Interpolated spectral frequencies of the expected lines found
+    /// (fitted as further damped sinusoids after the modes, each with its
+    /// own free pole).
+    pub expected_hz: Vec<f64>,
 }
 
 /// Amplitude spectra of the channels: Hann-windowed, zero-padded (8x)
@@ -176,19 +215,22 @@ fn classify(peaks: Vec<Peak>, lobe_hz: f64, tol_hz: f64, limit: usize) -> (Vec<P
 }
 
 /// Spectral lines: per-channel spectra normalised to their largest line
-/// and combined by maximum; `want` modes (default: up to `max_modes`).
+/// and combined by maximum; `want` modes (default: up to `max_modes`); and
+/// the lines found near the frequencies `expected_hz` ([`find_expected`]).
 pub fn pick(
     spectra: Vec<Spectrum>,
     names: &[String],
     duration_s: f64,
     want: Option<usize>,
     max_modes: usize,
+    expected_hz: &[f64],
 ) -> Lines {
     let len = spectra.first().map(|s| s.amplitude.len()).unwrap_or(0);
     let lo_bin = DC_BINS.min(len);
     let (comb, owner) = combine(&spectra, lo_bin);
     let lobe_hz = 2.0 / duration_s.max(1e-9);
     let peaks = candidates(&spectra, &comb, &owner, lo_bin, lobe_hz);
+    let blind = peaks.clone();
     let tol = 0.2 * lobe_hz;
     let (fundamentals, accepted) = classify(peaks, lobe_hz, tol, want.unwrap_or(max_modes));
     let f: Vec<f64> = fundamentals.iter().map(|q| q.freq_hz).collect();
@@ -208,21 +250,215 @@ pub fn pick(
             });
         }
     }
+    let expected = find_expected(
+        &spectra,
+        lo_bin,
+        lobe_hz,
+        expected_hz,
+        &blind,
+        &fundamentals,
+        &harmonics,
+    );
     // the spectra (8x zero-padded: 8 MB for two channels of a 10-minute
     // record) go here; nothing after the lines needs them
     Lines {
         fundamentals,
         harmonics,
+        expected,
     }
 }
 
-/// The lines to fit: every fundamental (the modes). Harmonic and
-/// combination lines are not targets: the estimator ties them to the
-/// modes ([`super::products`]).
+/// The expected lines that stand in the spectra: for each frequency of
+/// `expected_hz`, the strongest local maximum of each channel's normalised
+/// spectrum within [`EXPECTED_WINDOW_LOBES`] main lobes of it, taken from
+/// the channel where it stands highest over that channel's local floor
+/// (the median within [`EXPECTED_FLOOR_LOBES`] lobes), and accepted when it
+/// stands more than [`EXPECTED_FLOOR_FACTOR`] x that floor. Nothing is
+/// invented: where no peak stands there, nothing is returned. Not taken
+/// either: a peak within a lobe of a fundamental or a harmonic line (that
+/// line is already explained), one within 5 lobes of a blind candidate
+/// 10 x stronger (its sidelobe, as [`classify`] judges), one below 1.5 lobes
+/// (DC leakage), and a second expected frequency landing on a peak already
+/// taken.
+fn find_expected(
+    spectra: &[Spectrum],
+    lo_bin: usize,
+    lobe_hz: f64,
+    expected_hz: &[f64],
+    blind: &[Peak],
+    fundamentals: &[Peak],
+    harmonics: &[Harmonic],
+) -> Vec<ExpectedPeak> {
+    let mut out: Vec<ExpectedPeak> = Vec::new();
+    for &f in expected_hz.iter().filter(|f| f.is_finite()) {
+        let best = spectra
+            .iter()
+            .enumerate()
+            .filter_map(|(c, s)| expected_in(s, lo_bin, lobe_hz, f).map(|(p, r)| (c, p, r)))
+            .max_by(|a, b| a.2.total_cmp(&b.2));
+        let Some((channel, peak, peak_to_floor)) = best else {
+            continue;
+        };
+        let near = |g: f64, lobes: f64| (g - peak.freq_hz).abs() < lobes * lobe_hz;
+        let explained = fundamentals.iter().any(|q| near(q.freq_hz, 1.0))
+            || harmonics.iter().any(|h| near(h.freq_hz, 1.0))
+            || out.iter().any(|e| near(e.peak.freq_hz, 1.0));
+        let sidelobe = blind
+            .iter()
+            .any(|q| near(q.freq_hz, 5.0) && peak.amplitude < 0.1 * q.amplitude);
+        if peak_to_floor > EXPECTED_FLOOR_FACTOR
+            && peak.freq_hz > 1.5 * lobe_hz
+            && !explained
+            && !sidelobe
+        {
+            out.push(ExpectedPeak {
+                expected_hz: f,
+                peak,
+                peak_to_floor,
+                channel,
+            });
+        }
+    }
+    out
+}
+
+/// Channel spectrum `s`'s strongest local maximum within
+/// [`EXPECTED_WINDOW_LOBES`] of `f_hz` (normalised to its largest line),
+/// and its ratio to the local floor.
+fn expected_in(s: &Spectrum, lo_bin: usize, lobe_hz: f64, f_hz: f64) -> Option<(Peak, f64)> {
+    let a = &s.amplitude;
+    let bin_hz = s.freq_hz.get(1).copied().filter(|b| *b > 0.0)?;
+    if a.len() < 3 {
+        return None;
+    }
+    let bin = |g: f64| ((g / bin_hz).round().max(0.0) as usize).min(a.len() - 1);
+    let lo = bin(f_hz - EXPECTED_WINDOW_LOBES * lobe_hz)
+        .max(lo_bin)
+        .max(1);
+    let hi = bin(f_hz + EXPECTED_WINDOW_LOBES * lobe_hz).min(a.len() - 2);
+    let k = (lo..=hi)
+        .filter(|&k| a[k] > a[k - 1] && a[k] >= a[k + 1] && a[k] > 0.0)
+        .max_by(|&i, &j| a[i].total_cmp(&a[j]))?;
+    let (flo, fhi) = (
+        bin(f_hz - EXPECTED_FLOOR_LOBES * lobe_hz).max(lo_bin),
+        bin(f_hz + EXPECTED_FLOOR_LOBES * lobe_hz),
+    );
+    let floor = median(a.get(flo..=fhi)?.to_vec());
+    let top = top(s, lo_bin);
+    let mut p = spectrum::interpolate(s, k);
+    let ratio = p.amplitude / floor.max(1e-300);
+    p.amplitude /= top;
+    Some((p, ratio))
+}
+
+/// The lines to fit: every fundamental (the modes), and the expected lines
+/// found. Harmonic and combination lines are not targets: the estimator
+/// ties them to the modes ([`super::products`]).
 pub fn targets(lines: &Lines) -> Targets {
     let freq_hz: Vec<f64> = lines.fundamentals.iter().map(|p| p.freq_hz).collect();
     Targets {
         modes: freq_hz.len(),
         freq_hz,
+        expected_hz: lines.expected.iter().map(|e| e.peak.freq_hz).collect(),
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::super::{identify_channels, ModalOptions};
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+
+    /// Two channels, 20 s at 30 samples/s: a mode at 1.1 Hz and a weak
+    /// line at 6.3 Hz whose spectral peak is ~0.5 % of the mode's (below a
+    /// blind line's 1 % bar) but ~20 x the noise floor.
+    fn record() -> (Vec<f64>, Vec<Vec<f64>>) {
+        let (rate, n) = (30.0, 600);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let noise = Normal::new(0.0, 5e-5).unwrap();
+        let t: Vec<f64> = (0..n).map(|k| k as f64 / rate).collect();
+        let line = |t: f64, f: f64, xi: f64, a: f64, ph: f64| {
+            let w = std::f64::consts::TAU * f;
+            a * (-xi * w * t).exp() * (w * (1.0 - xi * xi).sqrt() * t + ph).cos()
+        };
+        let ch: Vec<Vec<f64>> = [(0.05, 2e-4, 0.3), (0.03, -1.5e-4, 1.1)]
+            .iter()
+            .map(|&(a1, a2, ph)| {
+                t.iter()
+                    .map(|&t| {
+                        line(t, 1.1, 0.01, a1, ph)
+                            + line(t, 6.3, 0.001, a2, 0.7)
+                            + noise.sample(&mut rng)
+                    })
+                    .collect()
+            })
+            .collect();
+        (t, ch)
+    }
+
+    #[test]
+    fn an_expected_weak_line_is_fitted_when_expected_and_not_otherwise() {
+        let (t, ch) = record();
+        let chans = [("a", ch[0].as_slice()), ("b", ch[1].as_slice())];
+        let run = |expected_hz: Vec<f64>| {
+            identify_channels(
+                "weak-line",
+                &t,
+                &chans,
+                &ModalOptions {
+                    expected_hz,
+                    ..ModalOptions::default()
+                },
+            )
+            .unwrap()
+        };
+        // blind: one mode, the weak line left in the residual
+        let blind = run(Vec::new());
+        assert_eq!(blind.modes.len(), 1, "{:?}", blind.frequencies_hz());
+        assert!((blind.modes[0].frequency_hz - 1.1).abs() < 1e-3);
+        assert!(blind.expected_lines.is_empty());
+        assert!(
+            blind
+                .products
+                .iter()
+                .all(|p| (p.frequency_hz - 6.3).abs() > 0.1),
+            "{:?}",
+            blind.products
+        );
+        assert!(
+            blind.residual_to_noise.iter().any(|&r| r > 1.5),
+            "{:?}",
+            blind.residual_to_noise
+        );
+        // expected 0.05 Hz off (under a lobe of the 20 s record): found and
+        // fitted with its own pole, not as a mode
+        let seen = run(vec![6.25]);
+        assert_eq!(seen.modes.len(), 1, "{:?}", seen.frequencies_hz());
+        assert_eq!(seen.expected_lines.len(), 1, "{:?}", seen.expected_lines);
+        let e = &seen.expected_lines[0];
+        assert_eq!(e.expected_hz, 6.25);
+        assert!(e.peak_to_floor > super::EXPECTED_FLOOR_FACTOR, "{e:?}");
+        let l = &e.line;
+        assert!(
+            (l.frequency_hz - 6.3).abs() < 4.0 * l.frequency_std_hz && l.frequency_std_hz < 1e-3,
+            "{l:?}"
+        );
+        assert!(
+            (l.damping_ratio - 0.001).abs() < 4.0 * l.damping_ratio_std,
+            "{l:?}"
+        );
+        assert!(seen.method.contains("1 expected line"), "{}", seen.method);
+        assert!(
+            seen.residual_to_noise.iter().all(|&r| r < 1.2),
+            "{:?}",
+            seen.residual_to_noise
+        );
+        assert!((seen.modes[0].frequency_hz - 1.1).abs() < 4.0 * seen.modes[0].frequency_std_hz);
+        // where no line stands, nothing is invented
+        let none = run(vec![4.7]);
+        assert!(none.expected_lines.is_empty(), "{:?}", none.expected_lines);
+        assert_eq!(none.modes.len(), 1);
+        assert_eq!(none.frequencies_hz(), blind.frequencies_hz());
     }
 }

@@ -120,6 +120,17 @@ pub struct ModalOptions {
     /// How the modes are estimated: free decay (stages 3 and 4), output-only
     /// ([`output_only`]), or chosen from the record ([`Estimator::Auto`]).
     pub estimator: Estimator,
+    /// Lines the caller expects from prior knowledge (Hz), e.g. a model's
+    /// alias of a mode above the Nyquist frequency. Each is looked for near
+    /// its frequency with a lower bar than a blind line
+    /// ([`lines::EXPECTED_FLOOR_FACTOR`] x the local floor, within
+    /// [`lines::EXPECTED_WINDOW_LOBES`] lobes) and, where a peak stands,
+    /// fitted as one more damped sinusoid with its own free pole, jointly
+    /// with the modes; it is reported in [`ModalResult::expected_lines`],
+    /// not among `modes`, and forms no products. Where no peak stands,
+    /// nothing is added. Free-decay estimator only (the output-only one
+    /// ignores it). Default: none.
+    pub expected_hz: Vec<f64>,
 }
 
 impl Default for ModalOptions {
@@ -130,6 +141,7 @@ impl Default for ModalOptions {
             to_s: None,
             max_modes: 4,
             estimator: Estimator::default(),
+            expected_hz: Vec::new(),
         }
     }
 }
@@ -239,6 +251,22 @@ pub struct ProductLine {
     pub chi2: f64,
 }
 
+/// A line found where the caller expected one
+/// ([`ModalOptions::expected_hz`]), fitted as a damped sinusoid of its own.
+#[derive(Debug, Clone, Serialize)]
+pub struct ExpectedLine {
+    /// The frequency the caller expected (Hz), as given.
+    pub expected_hz: f64,
+    /// The interpolated spectral peak found near it (Hz).
+    pub spectrum_peak_hz: f64,
+    /// The peak's amplitude over its channel's local spectral floor
+    /// ([`lines::EXPECTED_FLOOR_FACTOR`] is the bar).
+    pub peak_to_floor: f64,
+    /// The fitted line, diagnosed like a mode (frequency, damping, their
+    /// std, shape, amplitude).
+    pub line: ModeEstimate,
+}
+
 /// A channel's equilibrium (the constant the decay settles to).
 #[derive(Debug, Clone, Serialize)]
 pub struct Offset {
@@ -261,6 +289,9 @@ pub struct ModalResult {
     pub segment_s: [f64; 2],
     /// Lines at combinations of the modes, fitted with poles tied to theirs.
     pub products: Vec<ProductLine>,
+    /// The expected lines found ([`ModalOptions::expected_hz`]), in the
+    /// order asked for; those not seen are absent.
+    pub expected_lines: Vec<ExpectedLine>,
     pub channels: Vec<String>,
     /// Per channel, in channel order.
     pub offsets: Vec<Offset>,
@@ -540,7 +571,14 @@ fn identify_stages(record: &Record, opts: &ModalOptions) -> Result<ModalResult, 
     let seg = segment::choose(record, opts.from_s, opts.to_s, &mut plans)?;
     let names = seg.names();
     let sp = lines::spectra(&seg.grid_channels, seg.rate_hz(), &mut plans);
-    let l = lines::pick(sp, &names, seg.duration_s, opts.modes, opts.max_modes);
+    let l = lines::pick(
+        sp,
+        &names,
+        seg.duration_s,
+        opts.modes,
+        opts.max_modes,
+        &opts.expected_hz,
+    );
     if l.fundamentals.is_empty() {
         return Err(ModalError::NoLine {
             from_s: seg.from_s,
@@ -557,6 +595,7 @@ fn identify_stages(record: &Record, opts: &ModalOptions) -> Result<ModalResult, 
         estimator_reason: String::new(),
         segment_s: [seg.from_s, seg.to_s],
         products: d.products,
+        expected_lines: d.expected_lines,
         channels: names,
         offsets: d.offsets,
         residual_to_noise: est

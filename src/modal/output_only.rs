@@ -40,7 +40,7 @@ pub fn identify(
     let seg = segment::choose(record, from, opts.to_s, plans)?;
     let names = seg.names();
     let sp = lines::spectra(&seg.grid_channels, seg.rate_hz(), plans);
-    let l = lines::pick(sp, &names, seg.duration_s, None, opts.max_modes.max(4));
+    let l = lines::pick(sp, &names, seg.duration_s, None, opts.max_modes.max(4), &[]);
     let no_line = ModalError::NoLine {
         from_s: seg.from_s,
         to_s: seg.to_s,
@@ -100,6 +100,7 @@ pub fn identify(
         modes,
         segment_s: [seg.from_s, seg.to_s],
         products: Vec::new(),
+        expected_lines: Vec::new(),
         offsets: offsets(&seg, &names),
         residual_to_noise: residual_std
             .iter()

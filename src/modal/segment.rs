@@ -129,7 +129,7 @@ fn analysis_start(
     let g = sampling.uniform(w0, *whole.time_s.last().unwrap_or(&t_end))?;
     let gc = to_grid(&whole, &g);
     let sp = lines::spectra(&gc, 1.0 / sampling.dt_s, plans);
-    let l = lines::pick(sp, &names, g.len() as f64 * sampling.dt_s, Some(1), 1);
+    let l = lines::pick(sp, &names, g.len() as f64 * sampling.dt_s, Some(1), 1, &[]);
     Ok(match l.fundamentals.first() {
         Some(p) => {
             let chans: Vec<&[f64]> = gc.iter().map(|c| c.as_slice()).collect();

@@ -95,16 +95,24 @@ fn present_hz(f: &Fit) -> Vec<f64> {
         .collect()
 }
 
-/// The candidates that may enter `cur`: not in it yet, zero-frequency
+/// The candidates that may enter `cur`: not in it yet, of the modes
+/// `tied` marks only (an expected line forms no products), zero-frequency
 /// products, or lines below 0.45 of the rate and at least
 /// [`MIN_SEPARATION_LOBES`] / T from DC and from every line of `cur`.
-fn candidates(cur: &Fit, seg: &Segment) -> Vec<Combination> {
+fn candidates(cur: &Fit, seg: &Segment, tied: &[bool]) -> Vec<Combination> {
     let sep = MIN_SEPARATION_LOBES / seg.duration_s;
     let nyq = 0.45 * seg.rate_hz();
     let present = present_hz(cur);
-    (2..=max_order(cur.modes()))
+    let tied_modes = (0..cur.modes())
+        .filter(|&i| tied.get(i).copied().unwrap_or(true))
+        .count();
+    (2..=max_order(tied_modes))
         .flat_map(|o| products::of_order(o, &cur.poles))
         .filter(|c| !cur.layout.products.contains(c))
+        .filter(|c| {
+            (0..c.n.len())
+                .all(|i| tied.get(i).copied().unwrap_or(true) || (c.n[i] == 0 && c.pairs[i] == 0))
+        })
         .filter(|c| {
             let f = c.omega_rad_s(&cur.poles) / std::f64::consts::TAU;
             c.is_dc() || (f > sep && f < nyq && present.iter().all(|g| (g - f).abs() >= sep))
@@ -216,8 +224,9 @@ impl CandidateSums {
 }
 
 /// Step 2 of the free-decay model: the products the record demands (see
-/// the module documentation).
-pub fn add_products(obs: &Obs, fit: Fit, seg: &Segment) -> Fit {
+/// the module documentation), of the modes `tied` marks (all when it is
+/// shorter than the modes).
+pub fn add_products(obs: &Obs, fit: Fit, seg: &Segment, tied: &[bool]) -> Fit {
     if fit.modes() == 0 {
         return fit;
     }
@@ -228,7 +237,7 @@ pub fn add_products(obs: &Obs, fit: Fit, seg: &Segment) -> Fit {
         if room == 0 {
             break;
         }
-        let cands = candidates(&cur, seg);
+        let cands = candidates(&cur, seg, tied);
         let stats = score_tests(obs, &cur, &cands, seg, &mut plans);
         let mut order: Vec<usize> = (0..cands.len())
             .filter(|&i| stats[i].0 > chi2_quantile(stats[i].1, PRODUCT_FALSE_ALARM))
@@ -285,24 +294,34 @@ fn refit(
     )
 }
 
-/// Step 3 of the free-decay model: the drifts the record demands.
-pub fn add_drift(obs: &Obs, fit: Fit, seg: &Segment) -> Fit {
+/// Step 3 of the free-decay model: the drifts the record demands, tried
+/// for the modes `tied` marks (all when it is shorter than the modes).
+pub fn add_drift(obs: &Obs, fit: Fit, seg: &Segment, tied: &[bool]) -> Fit {
     let m = fit.modes();
     if m == 0 {
         return fit;
     }
+    let tried: Vec<bool> = (0..m)
+        .map(|k| tied.get(k).copied().unwrap_or(true))
+        .collect();
+    if !tried.iter().any(|&t| t) {
+        return fit;
+    }
     let products = fit.layout.products.clone();
-    let Ok(trial) = refit(obs, &fit, products.clone(), &vec![true; m], seg) else {
+    let Ok(trial) = refit(obs, &fit, products.clone(), &tried, seg) else {
         return fit;
     };
     let keep: Vec<bool> = (0..m)
         .map(|k| {
+            if !tried[k] {
+                return false;
+            }
             let i = trial.layout.drift_index(k).unwrap_or(0);
             let sd = trial.covariance[(i, i)].max(0.0).sqrt();
             sd > 0.0 && (trial.drift_rad_s[k] / sd).abs() > DRIFT_Z
         })
         .collect();
-    if keep.iter().all(|&k| k) {
+    if keep == tried {
         return trial;
     }
     if !keep.iter().any(|&k| k) {

@@ -206,7 +206,11 @@ th{{background:#f0f0f0}}td:first-child,th:first-child{{text-align:left}}.warn{{c
         );
     }
     if let Some(t) = table::unobservable(r) {
-        let _ = writeln!(s, "<h3>Modes the recording cannot show</h3>{}", t.html());
+        let _ = writeln!(
+            s,
+            "<h3>Modes above the Nyquist frequency (seen through their aliases, if at all)</h3>{}",
+            t.html()
+        );
     }
     if let Some(t) = table::thesis(r) {
         let _ = writeln!(s, "<h3>Thesis-style estimates</h3>{}", t.html());

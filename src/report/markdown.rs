@@ -47,7 +47,10 @@ pub fn render(r: &Report) -> String {
         let _ = writeln!(s, "{}", m.markdown());
     }
     if let Some(t) = table::unobservable(r) {
-        let _ = writeln!(s, "## Modes the recording cannot show\n");
+        let _ = writeln!(
+            s,
+            "## Modes above the Nyquist frequency (seen through their aliases, if at all)\n"
+        );
         let _ = writeln!(s, "{}", t.markdown());
     }
     if let Some(t) = table::thesis(r) {

@@ -140,7 +140,9 @@ pub fn updated_modes(r: &Report) -> Option<Table> {
     })
 }
 
-/// Model modes the recording cannot show (above its Nyquist frequency).
+/// Model modes the recording cannot show directly (above its Nyquist
+/// frequency): the rate they need, where they alias to, and, where a line
+/// stands at the alias, the mode it maps back to.
 pub fn unobservable(r: &Report) -> Option<Table> {
     (!r.unobservable_modes.is_empty()).then(|| Table {
         header: vec![
@@ -148,17 +150,43 @@ pub fn unobservable(r: &Report) -> Option<Table> {
             "predicted (Hz)",
             "recorded at (frames/s)",
             "needs more than (frames/s)",
+            "alias (Hz)",
+            "measured at alias (Hz)",
+            "implied (Hz)",
+            "σ (Hz)",
+            "error (σ)",
+            "damping ratio",
+            "σ",
+            "predicted damping",
         ],
         rows: r
             .unobservable_modes
             .iter()
             .map(|u| {
-                vec![
+                let mut row = vec![
                     u.mode.to_string(),
                     format!("{:.3}", u.predicted_hz),
                     format!("{:.3}", u.rate_hz),
                     format!("{:.1}", u.rate_needed_hz),
-                ]
+                    format!("{:.3}", u.predicted_alias_hz),
+                ];
+                match &u.alias {
+                    Some(a) => row.extend([
+                        format!("{:.5}", a.alias_hz),
+                        format!("{:.5}", a.implied_hz),
+                        format!("{:.1e}", a.implied_std_hz),
+                        format!("{:+.2}", a.error_sigma),
+                        format!("{:.5}", a.damping_ratio),
+                        format!("{:.1e}", a.damping_ratio_std),
+                        format!("{:.5}", u.predicted_damping_ratio),
+                    ]),
+                    None => {
+                        row.push("no line at the alias: not observable".into());
+                        row.extend((0..5).map(|_| "-".to_string()));
+                        row.push(format!("{:.5}", u.predicted_damping_ratio));
+                    }
+                }
+                row
             })
             .collect(),
     })
