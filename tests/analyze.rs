@@ -647,7 +647,7 @@ fn a_3_link_twin_sees_its_aliased_mode_and_explains_the_record() {
         .as_ref()
         .unwrap_or_else(|| panic!("no alias measured: {u:?}"));
     println!(
-        "mode 3: alias {:.5} +- {:.1e} Hz (model alias {:.5}), implied {:.5} +- {:.1e} Hz vs model {:.5} ({:+.2} sigma, {:+.2e} relative), branch {} x fs {:+} f_a; damping {:.5} +- {:.1e} (model {:.5}); amplitude {:.2e} rad on {}; peak {:.1} x floor",
+        "mode 3: alias {:.5} +- {:.1e} Hz (model alias {:.5}), implied {:.5} +- {:.1e} Hz vs model {:.5} ({:+.2} sigma, {:+.2e} relative), branch {} x fs {:+} f_a; damping {:.5} +- {:.1e} (model {:.5}); amplitude {:.2e} rad on {}; peak {:.1} x floor; chi-square {:.0} (bar {:.1})",
         a.alias_hz,
         a.alias_std_hz,
         u.predicted_alias_hz,
@@ -663,7 +663,9 @@ fn a_3_link_twin_sees_its_aliased_mode_and_explains_the_record() {
         u.predicted_damping_ratio,
         a.amplitude,
         a.reference_channel,
-        a.peak_to_floor
+        a.peak_to_floor,
+        a.chi2,
+        a.chi2_bar
     );
     assert_eq!((a.alias_order, a.alias_sign), (1, -1), "{a:?}");
     assert!(
@@ -676,6 +678,7 @@ fn a_3_link_twin_sees_its_aliased_mode_and_explains_the_record() {
         "{a:?}"
     );
     assert!(a.damping_ratio > 0.0, "{a:?}");
+    assert!(a.chi2 > a.chi2_bar, "{a:?}");
     // the record explained down to its noise
     assert_eq!(r.residual_to_noise.len(), 3);
     for (c, v) in r.residual_to_noise.iter().enumerate() {

@@ -295,6 +295,10 @@ pub struct MeasuredAlias {
     pub reference_channel: String,
     /// The spectral peak over the local floor where it was found.
     pub peak_to_floor: f64,
+    /// The chi-square of the line's amplitudes over all channels and the
+    /// bar it passed ([`crate::modal::ExpectedLine`]).
+    pub chi2: f64,
+    pub chi2_bar: f64,
 }
 
 /// The mode (model natural frequency `model_hz`, damping ratio
@@ -344,6 +348,8 @@ pub fn implied_by_alias(
         amplitude: m.amplitude,
         reference_channel: m.reference_channel.clone(),
         peak_to_floor: line.peak_to_floor,
+        chi2: line.chi2,
+        chi2_bar: line.chi2_bar,
     }
 }
 

@@ -51,8 +51,9 @@ pub struct ModalArgs {
     /// Lines expected from prior knowledge, Hz, comma-separated (e.g. a
     /// model's alias of a mode above the Nyquist frequency, which `analyze`
     /// passes itself): each is looked for within two lobes of its frequency
-    /// with a lower bar than a blind line (4 x the local spectral floor)
-    /// and, where a peak stands, fitted as one more damped sinusoid,
+    /// with a far lower bar than a blind line (a peak above 2 x the local
+    /// spectral floor), fitted as one more damped sinusoid and kept where
+    /// the fit demands it (chi-square of its amplitudes, false alarm 1e-4),
     /// reported apart from the modes. Free-decay only.
     #[arg(long, value_delimiter = ',')]
     pub expected_hz: Option<Vec<f64>>,

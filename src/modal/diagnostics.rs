@@ -153,6 +153,11 @@ fn expected_lines(cx: &Context, lines: &Lines, plans: &mut FftPlans) -> Vec<Expe
                 expected_hz: e.expected_hz,
                 spectrum_peak_hz: e.peak.freq_hz,
                 peak_to_floor: e.peak_to_floor,
+                chi2: super::select::component_chi2(&cx.est.fit, k),
+                chi2_bar: super::select::chi2_quantile(
+                    cx.est.fit.layout.coeff_indices(k).len(),
+                    super::estimator::EXPECTED_FALSE_ALARM,
+                ),
                 line,
             })
         })

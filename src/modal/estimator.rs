@@ -14,6 +14,7 @@ use super::lines::Targets;
 use super::pencil::Pole;
 use super::poles;
 use super::products::Combination;
+use super::sandwich;
 use super::segment::Segment;
 use super::select;
 
@@ -170,6 +171,14 @@ fn free_decay(seg: &Segment, targets: &Targets) -> Result<Estimate, ModalError> 
         }
         None => fitted,
     };
+    let (modes_fit, expected) = significant_expected(
+        &obs,
+        modes_fit,
+        expected,
+        &targets.expected_hz,
+        seg,
+        &fit_poles,
+    );
     let tied: Vec<bool> = expected.iter().map(|e| !e).collect();
     let with_products = select::add_products(&obs, modes_fit, seg, &tied);
     let with_drift = select::add_drift(&obs, with_products, seg, &tied);
@@ -177,6 +186,73 @@ fn free_decay(seg: &Segment, targets: &Targets) -> Result<Estimate, ModalError> 
         fit: with_drift,
         expected,
     })
+}
+
+/// An expected line is kept in the model when the chi-square of its
+/// coefficients over all channels (white residuals,
+/// [`select::component_chi2`]), divided by the residual's power near it
+/// over its mean ([`sandwich::power_ratio`], floored at
+/// [`select::MIN_COLOUR`], as a product's score is), exceeds the
+/// 1 - `EXPECTED_FALSE_ALARM` quantile of its degrees of freedom: the
+/// spectrum only located it ([`super::lines::pick`]), the fit
+/// decides. Smaller than [`select::PRODUCT_FALSE_ALARM`] because the line's
+/// pole is free over its search window (some 8 independent bins).
+pub const EXPECTED_FALSE_ALARM: f64 = 1e-4;
+
+/// The fit `f` with its expected lines (`expected[k]`) that the record
+/// does not demand ([`EXPECTED_FALSE_ALARM`]), or whose pole left the
+/// search window of the peaks they started from (`peaks_hz`) or does not
+/// decay, taken out and the rest refitted by `fit_poles`; and the flags of
+/// the modes kept.
+fn significant_expected(
+    obs: &Obs,
+    f: Fit,
+    expected: Vec<bool>,
+    peaks_hz: &[f64],
+    seg: &Segment,
+    fit_poles: &dyn Fn(&[Pole]) -> Result<Fit, super::NumericalFailure>,
+) -> (Fit, Vec<bool>) {
+    if !expected.iter().any(|&e| e) {
+        return (f, expected);
+    }
+    let mut plans = super::spectrum::FftPlans::new();
+    let window_hz = super::lines::EXPECTED_WINDOW_LOBES * seg.lobe_hz();
+    let keep: Vec<bool> = (0..f.modes())
+        .map(|k| {
+            if !expected.get(k).copied().unwrap_or(false) {
+                return true;
+            }
+            let pole = f.poles[k];
+            let hz = pole.omega_rad_s / std::f64::consts::TAU;
+            let colour = sandwich::power_ratio(seg, obs, &f, &[hz], &mut plans)
+                .first()
+                .copied()
+                .unwrap_or(1.0)
+                .max(select::MIN_COLOUR);
+            let stat = select::component_chi2(&f, k) / colour;
+            let dof = f.layout.coeff_indices(k).len();
+            stat > select::chi2_quantile(dof, EXPECTED_FALSE_ALARM)
+                && pole.decay_per_s > 0.0
+                && peaks_hz.iter().any(|p| (p - hz).abs() <= window_hz)
+        })
+        .collect();
+    if keep.iter().all(|&k| k) {
+        return (f, expected);
+    }
+    let poles: Vec<Pole> = (0..f.modes())
+        .filter(|&k| keep[k])
+        .map(|k| f.poles[k])
+        .collect();
+    let flags: Vec<bool> = (0..f.modes())
+        .filter(|&k| keep[k])
+        .map(|k| expected[k])
+        .collect();
+    match fit_poles(&poles) {
+        Ok(refit) => (refit, flags),
+        // the modes alone failed where they had been fitted with the line:
+        // keep the line rather than nothing
+        Err(_) => (f, expected),
+    }
 }
 
 /// If two fitted modes sit within `min_sep_hz` of each other, the indices

@@ -16,14 +16,22 @@ pub const DC_BINS: usize = 3;
 /// a lobe in the records `analyze` sees.
 pub const EXPECTED_WINDOW_LOBES: f64 = 2.0;
 
-/// An expected line is accepted when its peak stands this many times above
-/// the local floor of its channel ([`EXPECTED_FLOOR_LOBES`]): the Hann
-/// amplitude of noise alone is Rayleigh distributed, its median 1.18 sigma,
-/// so a noise bin passes 4 x the median with probability
-/// exp(-(4 x 1.18)^2 / 2) = 1.5e-5, about 4e-4 over the ~8 independent bins
-/// of the window and three channels. (A blind line needs 20 x the median
-/// and 1 % of the strongest line, [`candidates`].)
-pub const EXPECTED_FLOOR_FACTOR: f64 = 4.0;
+/// An expected line is located in the spectrum where its peak stands this
+/// many times above the local floor of its channel
+/// ([`EXPECTED_FLOOR_LOBES`]); the fit then decides whether the record
+/// demands it (a chi-square test of its coefficients,
+/// [`super::estimator::EXPECTED_FALSE_ALARM`]). The Hann-windowed spectrum
+/// alone is a poor judge of a fast-decaying line (the window weights the
+/// middle of the record, where such a line has mostly died out): the
+/// 3-link twin's aliased base mode stands only 3.6-5 x its local floor
+/// while the damped sinusoid fitted to it takes the residual from 1.4-1.6
+/// to 0.93 x the noise. Noise alone passes 2 x the median (the Hann
+/// amplitude of noise is Rayleigh distributed, its median 1.18 sigma) with
+/// probability exp(-(2 x 1.18)^2 / 2) = 0.06 per bin, so most windows of
+/// noise hold such a peak: the bar only keeps the fit from chasing lines
+/// below the floor. (A blind line needs 20 x the median and 1 % of the
+/// strongest line, [`candidates`].)
+pub const EXPECTED_FLOOR_FACTOR: f64 = 2.0;
 
 /// The local floor of an expected line: the median of its channel's
 /// spectrum within this many main lobes of the frequency given.
@@ -272,9 +280,10 @@ pub fn pick(
 /// `expected_hz`, the strongest local maximum of each channel's normalised
 /// spectrum within [`EXPECTED_WINDOW_LOBES`] main lobes of it, taken from
 /// the channel where it stands highest over that channel's local floor
-/// (the median within [`EXPECTED_FLOOR_LOBES`] lobes), and accepted when it
-/// stands more than [`EXPECTED_FLOOR_FACTOR`] x that floor. Nothing is
-/// invented: where no peak stands there, nothing is returned. Not taken
+/// (the median within [`EXPECTED_FLOOR_LOBES`] lobes), and taken when it
+/// stands more than [`EXPECTED_FLOOR_FACTOR`] x that floor (the estimator
+/// then keeps it only where the fit demands it). Where no peak stands
+/// there, nothing is returned. Not taken
 /// either: a peak within a lobe of a fundamental or a harmonic line (that
 /// line is already explained), one within 5 lobes of a blind candidate
 /// 10 x stronger (its sidelobe, as [`classify`] judges), one below 1.5 lobes
@@ -459,6 +468,15 @@ mod tests {
         let none = run(vec![4.7]);
         assert!(none.expected_lines.is_empty(), "{:?}", none.expected_lines);
         assert_eq!(none.modes.len(), 1);
-        assert_eq!(none.frequencies_hz(), blind.frequencies_hz());
+        assert!(!none.method.contains("expected"), "{}", none.method);
+        // (a noise peak there was located, fitted and dropped: the modes
+        // refitted without it, from the poles the joint fit left)
+        assert!(
+            (none.modes[0].frequency_hz - blind.modes[0].frequency_hz).abs() < 1e-9,
+            "{:?} vs {:?}",
+            none.frequencies_hz(),
+            blind.frequencies_hz()
+        );
+        assert_eq!(none.residual_to_noise.len(), 2);
     }
 }

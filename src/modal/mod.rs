@@ -121,15 +121,16 @@ pub struct ModalOptions {
     /// ([`output_only`]), or chosen from the record ([`Estimator::Auto`]).
     pub estimator: Estimator,
     /// Lines the caller expects from prior knowledge (Hz), e.g. a model's
-    /// alias of a mode above the Nyquist frequency. Each is looked for near
-    /// its frequency with a lower bar than a blind line
-    /// ([`lines::EXPECTED_FLOOR_FACTOR`] x the local floor, within
-    /// [`lines::EXPECTED_WINDOW_LOBES`] lobes) and, where a peak stands,
+    /// alias of a mode above the Nyquist frequency. Each is located in the
+    /// spectrum with a far lower bar than a blind line (a local maximum
+    /// within [`lines::EXPECTED_WINDOW_LOBES`] lobes, above
+    /// [`lines::EXPECTED_FLOOR_FACTOR`] x the local floor, no 1 % floor),
     /// fitted as one more damped sinusoid with its own free pole, jointly
-    /// with the modes; it is reported in [`ModalResult::expected_lines`],
-    /// not among `modes`, and forms no products. Where no peak stands,
-    /// nothing is added. Free-decay estimator only (the output-only one
-    /// ignores it). Default: none.
+    /// with the modes, and kept where the fit demands it (the chi-square
+    /// test of [`estimator::EXPECTED_FALSE_ALARM`]); it is reported in
+    /// [`ModalResult::expected_lines`], not among `modes`, and forms no
+    /// products. Where no line stands, nothing is added. Free-decay
+    /// estimator only (the output-only one ignores it). Default: none.
     pub expected_hz: Vec<f64>,
 }
 
@@ -260,8 +261,14 @@ pub struct ExpectedLine {
     /// The interpolated spectral peak found near it (Hz).
     pub spectrum_peak_hz: f64,
     /// The peak's amplitude over its channel's local spectral floor
-    /// ([`lines::EXPECTED_FLOOR_FACTOR`] is the bar).
+    /// ([`lines::EXPECTED_FLOOR_FACTOR`] is the bar to locate it).
     pub peak_to_floor: f64,
+    /// Chi-square of its coefficients over all channels (white residuals)
+    /// and the bar it had to pass (the 1 - [`estimator::EXPECTED_FALSE_ALARM`]
+    /// quantile of its degrees of freedom; the statistic tested is first
+    /// divided by the residual's colour near the line, floored at 0.25).
+    pub chi2: f64,
+    pub chi2_bar: f64,
     /// The fitted line, diagnosed like a mode (frequency, damping, their
     /// std, shape, amplitude).
     pub line: ModeEstimate,
