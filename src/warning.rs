@@ -137,6 +137,18 @@ pub enum Warning {
         freq_hz: f64,
         rate_hz: f64,
     },
+    /// A model mode above the Nyquist frequency of the recording, seen only
+    /// through its alias: the line at the alias and the frequency it maps
+    /// back to (`analyze`'s `unobservable_modes[].alias`).
+    ModeSeenThroughAlias {
+        /// One-based model mode.
+        mode: usize,
+        freq_hz: f64,
+        rate_hz: f64,
+        alias_hz: f64,
+        implied_hz: f64,
+        implied_std_hz: f64,
+    },
 
     /// A warning read back from a written report (its text only).
     Recorded(String),
@@ -178,7 +190,8 @@ impl fmt::Display for Warning {
             | ParametersNotDetermined { .. }
             | DampingPoorlyDetermined { .. }
             | UpdateFailed { .. }
-            | ModeNotObservable { .. } => self.fmt_analysis(f),
+            | ModeNotObservable { .. }
+            | ModeSeenThroughAlias { .. } => self.fmt_analysis(f),
             Recorded(text) => f.write_str(text),
         }
     }
@@ -369,6 +382,19 @@ impl Warning {
                 0.5 * rate_hz,
                 2.0 * freq_hz
             ),
+            ModeSeenThroughAlias {
+                mode,
+                freq_hz,
+                rate_hz,
+                alias_hz,
+                implied_hz,
+                implied_std_hz,
+            } => write!(
+                f,
+                "model mode {mode} ({freq_hz:.3} Hz) lies above the Nyquist frequency of the recording ({:.3} Hz at {rate_hz:.3} frames/s): seen only through its alias at {alias_hz:.4} Hz, which implies {implied_hz:.4} +- {implied_std_hz:.4} Hz; measuring it directly needs more than {:.1} frames/s",
+                0.5 * rate_hz,
+                2.0 * freq_hz
+            ),
             _ => unreachable_text(self, f),
         }
     }
@@ -533,6 +559,14 @@ mod tests {
                 mode: 3,
                 freq_hz: 40.0,
                 rate_hz: 30.0,
+            },
+            Warning::ModeSeenThroughAlias {
+                mode: 3,
+                freq_hz: 23.0,
+                rate_hz: 29.0,
+                alias_hz: 6.0,
+                implied_hz: 23.0,
+                implied_std_hz: 0.01,
             },
             Warning::Recorded("x".into()),
         ];

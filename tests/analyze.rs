@@ -679,6 +679,17 @@ fn a_3_link_twin_sees_its_aliased_mode_and_explains_the_record() {
     );
     assert!(a.damping_ratio > 0.0, "{a:?}");
     assert!(a.chi2 > a.chi2_bar, "{a:?}");
+    assert!(
+        r.warnings.iter().any(|w| matches!(
+            w,
+            Warning::ModeSeenThroughAlias { mode: 3, implied_hz, .. } if *implied_hz == a.implied_hz
+        )) && !r
+            .warnings
+            .iter()
+            .any(|w| matches!(w, Warning::ModeNotObservable { .. })),
+        "{:?}",
+        r.warnings
+    );
     // the record explained down to its noise
     assert_eq!(r.residual_to_noise.len(), 3);
     for (c, v) in r.residual_to_noise.iter().enumerate() {

@@ -379,7 +379,8 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
     let posture_rad = prediction_posture(opts, &rest, n, &mut warnings)?;
     let rate_hz = id.modal.rate_hz;
     let prediction = predict_at_amplitude(&arm, &posture_rad, &id.modal, rate_hz)?;
-    warnings.extend(prediction_warnings(&prediction, rate_hz));
+    let unobservable_modes = unobservable(&prediction, rate_hz, Some((&id.aliases, &id.modal)));
+    warnings.extend(prediction_warnings(&prediction, &unobservable_modes));
     let predicted = &prediction.modes;
     let rows = rows(&measured_modes(&id.modal), predicted, &prediction.pairs);
     // a posture given (`--posture-deg`) is taken as exact
@@ -427,7 +428,7 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
         posture_deg: rest.rest_rad.iter().map(|v| v.to_degrees()).collect(),
         motion_centre_deg: id.centre_rad.iter().map(|v| v.to_degrees()).collect(),
         modes: rows,
-        unobservable_modes: unobservable(&prediction, rate_hz, Some((&id.aliases, &id.modal))),
+        unobservable_modes,
         residual_to_noise: id.modal.residual_to_noise.clone(),
         updated_model,
         warnings,

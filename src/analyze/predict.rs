@@ -391,16 +391,27 @@ pub fn unobservable(
         .collect()
 }
 
-/// The warnings of a prediction: model modes the frame rate cannot show,
-/// and internal resonances on a measured mode (where the backbone is not
-/// to be trusted).
-pub fn prediction_warnings(p: &Prediction, rate_hz: f64) -> Vec<Warning> {
-    let mut out: Vec<Warning> = unobservable(p, rate_hz, None)
-        .into_iter()
-        .map(|u| Warning::ModeNotObservable {
-            mode: u.mode,
-            freq_hz: u.predicted_hz,
-            rate_hz,
+/// The warnings of a prediction: model modes the frame rate cannot show
+/// (`unobservable`, from [`unobservable`]: those seen through their alias
+/// say so), and internal resonances on a measured mode (where the
+/// backbone is not to be trusted).
+pub fn prediction_warnings(p: &Prediction, unobservable: &[UnobservableMode]) -> Vec<Warning> {
+    let mut out: Vec<Warning> = unobservable
+        .iter()
+        .map(|u| match &u.alias {
+            Some(a) => Warning::ModeSeenThroughAlias {
+                mode: u.mode,
+                freq_hz: u.predicted_hz,
+                rate_hz: u.rate_hz,
+                alias_hz: a.alias_hz,
+                implied_hz: a.implied_hz,
+                implied_std_hz: a.implied_std_hz,
+            },
+            None => Warning::ModeNotObservable {
+                mode: u.mode,
+                freq_hz: u.predicted_hz,
+                rate_hz: u.rate_hz,
+            },
         })
         .collect();
     let measured: Vec<usize> = p.pairs.iter().map(|&(_, j)| j).collect();
