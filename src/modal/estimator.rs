@@ -123,19 +123,15 @@ impl Estimator {
 /// The free-decay estimator: start poles, the modes' joint fit (and a refit
 /// when two components landed on one line: a drifting frequency, the
 /// stronger is kept), then the products and the drifts the record demands.
-/// The expected lines are fitted after the modes, each with a free pole,
-/// and take part in neither products nor drifts.
+/// The expected lines are fitted after the modes ([`with_expected`]),
+/// each with a free pole, and take part in neither products nor drifts.
 fn free_decay(seg: &Segment, targets: &Targets) -> Result<Estimate, ModalError> {
-    let all_hz: Vec<f64> = targets
-        .freq_hz
-        .iter()
-        .chain(&targets.expected_hz)
-        .copied()
-        .collect();
-    let mut expected: Vec<bool> = (0..all_hz.len())
-        .map(|k| k >= targets.freq_hz.len())
-        .collect();
-    let start = poles::start_poles(&seg.grid_channels, seg.dt_s, &all_hz, seg.lobe_hz());
+    let start = poles::start_poles(
+        &seg.grid_channels,
+        seg.dt_s,
+        &targets.freq_hz,
+        seg.lobe_hz(),
+    );
     let chans = seg.channels();
     let np = Layout::new(start.len(), chans.len()).len();
     let finite = seg.finite_samples();
@@ -166,19 +162,12 @@ fn free_decay(seg: &Segment, targets: &Targets) -> Result<Estimate, ModalError> 
     let modes_fit = match merged(&fitted, 1.0 / seg.duration_s) {
         Some(keep) => {
             let st: Vec<Pole> = keep.iter().map(|&k| fitted.poles[k]).collect();
-            expected = keep.iter().map(|&k| expected[k]).collect();
             fit_poles(&st).map_err(in_segment)?
         }
         None => fitted,
     };
-    let (modes_fit, expected) = significant_expected(
-        &obs,
-        modes_fit,
-        expected,
-        &targets.expected_hz,
-        seg,
-        &fit_poles,
-    );
+    let (modes_fit, expected) =
+        with_expected(&obs, modes_fit, &targets.expected_hz, seg, &fit_poles);
     let tied: Vec<bool> = expected.iter().map(|e| !e).collect();
     let with_products = select::add_products(&obs, modes_fit, seg, &tied);
     let with_drift = select::add_drift(&obs, with_products, seg, &tied);
@@ -199,59 +188,71 @@ fn free_decay(seg: &Segment, targets: &Targets) -> Result<Estimate, ModalError> 
 /// pole is free over its search window (some 8 independent bins).
 pub const EXPECTED_FALSE_ALARM: f64 = 1e-4;
 
-/// The fit `f` with its expected lines (`expected[k]`) that the record
-/// does not demand ([`EXPECTED_FALSE_ALARM`]), or whose pole left the
-/// search window of the peaks they started from (`peaks_hz`) or does not
-/// decay, taken out and the rest refitted by `fit_poles`; and the flags of
-/// the modes kept.
-fn significant_expected(
+/// The modes' fit `modes` with the expected lines (started at the spectral
+/// peaks `peaks_hz`, [`poles::start_poles`]) fitted jointly with them,
+/// those the record does not demand ([`EXPECTED_FALSE_ALARM`]), whose pole
+/// left its search window, sits within 1 / T of a mode, or does not decay
+/// taken out and the rest refitted by `fit_poles`; and per fitted mode
+/// whether it is an expected line. Where none is kept (or a fit fails),
+/// `modes` itself is returned: the result is then the blind one.
+fn with_expected(
     obs: &Obs,
-    f: Fit,
-    expected: Vec<bool>,
+    modes: Fit,
     peaks_hz: &[f64],
     seg: &Segment,
     fit_poles: &dyn Fn(&[Pole]) -> Result<Fit, super::NumericalFailure>,
 ) -> (Fit, Vec<bool>) {
-    if !expected.iter().any(|&e| e) {
-        return (f, expected);
+    let n = modes.modes();
+    if peaks_hz.is_empty() {
+        return (modes, vec![false; n]);
     }
+    let extra = poles::start_poles(&seg.grid_channels, seg.dt_s, peaks_hz, seg.lobe_hz());
+    let all: Vec<Pole> = modes.poles.iter().copied().chain(extra).collect();
+    let Ok(joint) = fit_poles(&all) else {
+        return (modes, vec![false; n]);
+    };
     let mut plans = super::spectrum::FftPlans::new();
     let window_hz = super::lines::EXPECTED_WINDOW_LOBES * seg.lobe_hz();
-    let keep: Vec<bool> = (0..f.modes())
+    let hz: Vec<f64> = joint
+        .poles
+        .iter()
+        .map(|p| p.omega_rad_s / std::f64::consts::TAU)
+        .collect();
+    let keep: Vec<bool> = (0..joint.modes())
         .map(|k| {
-            if !expected.get(k).copied().unwrap_or(false) {
+            if k < n {
                 return true;
             }
-            let pole = f.poles[k];
-            let hz = pole.omega_rad_s / std::f64::consts::TAU;
-            let colour = sandwich::power_ratio(seg, obs, &f, &[hz], &mut plans)
+            let colour = sandwich::power_ratio(seg, obs, &joint, &[hz[k]], &mut plans)
                 .first()
                 .copied()
                 .unwrap_or(1.0)
                 .max(select::MIN_COLOUR);
-            let stat = select::component_chi2(&f, k) / colour;
-            let dof = f.layout.coeff_indices(k).len();
+            let stat = select::component_chi2(&joint, k) / colour;
+            let dof = joint.layout.coeff_indices(k).len();
             stat > select::chi2_quantile(dof, EXPECTED_FALSE_ALARM)
-                && pole.decay_per_s > 0.0
-                && peaks_hz.iter().any(|p| (p - hz).abs() <= window_hz)
+                && joint.poles[k].decay_per_s > 0.0
+                && peaks_hz.iter().any(|p| (p - hz[k]).abs() <= window_hz)
+                && hz[..n]
+                    .iter()
+                    .all(|g| (g - hz[k]).abs() >= 1.0 / seg.duration_s)
         })
         .collect();
-    if keep.iter().all(|&k| k) {
-        return (f, expected);
+    let kept = keep[n..].iter().filter(|&&k| k).count();
+    let flags = |count: usize| -> Vec<bool> { (0..n + count).map(|k| k >= n).collect() };
+    if kept == 0 {
+        return (modes, vec![false; n]);
     }
-    let poles: Vec<Pole> = (0..f.modes())
+    if keep.iter().all(|&k| k) {
+        return (joint, flags(kept));
+    }
+    let poles: Vec<Pole> = (0..joint.modes())
         .filter(|&k| keep[k])
-        .map(|k| f.poles[k])
-        .collect();
-    let flags: Vec<bool> = (0..f.modes())
-        .filter(|&k| keep[k])
-        .map(|k| expected[k])
+        .map(|k| joint.poles[k])
         .collect();
     match fit_poles(&poles) {
-        Ok(refit) => (refit, flags),
-        // the modes alone failed where they had been fitted with the line:
-        // keep the line rather than nothing
-        Err(_) => (f, expected),
+        Ok(refit) => (refit, flags(kept)),
+        Err(_) => (modes, vec![false; n]),
     }
 }
 

@@ -469,14 +469,10 @@ mod tests {
         assert!(none.expected_lines.is_empty(), "{:?}", none.expected_lines);
         assert_eq!(none.modes.len(), 1);
         assert!(!none.method.contains("expected"), "{}", none.method);
-        // (a noise peak there was located, fitted and dropped: the modes
-        // refitted without it, from the poles the joint fit left)
-        assert!(
-            (none.modes[0].frequency_hz - blind.modes[0].frequency_hz).abs() < 1e-9,
-            "{:?} vs {:?}",
-            none.frequencies_hz(),
-            blind.frequencies_hz()
-        );
+        // (a noise peak there may be located and fitted, but it is dropped
+        // and the modes' own fit kept: the blind result to the bit)
+        assert_eq!(none.frequencies_hz(), blind.frequencies_hz());
+        assert_eq!(none.residual_to_noise, blind.residual_to_noise);
         assert_eq!(none.residual_to_noise.len(), 2);
     }
 }
