@@ -728,6 +728,14 @@ fn a_3_link_twin_sees_its_aliased_mode_and_explains_the_record() {
             );
         }
     }
+    // an expected frequency whose window holds the product 2 f2 (4.51 Hz)
+    // does not take it for an alias
+    let decoy = fit(vec![4.1]);
+    assert!(
+        decoy.expected_lines.is_empty(),
+        "{:?}",
+        decoy.expected_lines
+    );
     let worst = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
     assert!(blind.expected_lines.is_empty());
     assert_eq!(seen.expected_lines.len(), 1);

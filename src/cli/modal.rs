@@ -286,7 +286,9 @@ pub fn run(a: ModalArgs) -> anyhow::Result<i32> {
                     e.line.reference_channel,
                     e.peak_to_floor
                 ),
-                None => println!("  {f} Hz: no line stands there"),
+                None => println!(
+                    "  {f} Hz: no line kept (none stands there, the fit does not demand it, or it is a mode's or a product's)"
+                ),
             }
         }
     }

@@ -188,11 +188,18 @@ fn free_decay(seg: &Segment, targets: &Targets) -> Result<Estimate, ModalError> 
 /// pole is free over its search window (some 8 independent bins).
 pub const EXPECTED_FALSE_ALARM: f64 = 1e-4;
 
+/// An expected line within [`select::MIN_SEPARATION_LOBES`] / T of a
+/// combination of the modes up to this order (2 f1, f1 + f2, 3 f1, 2 f2 -
+/// f1, ..) is not kept: the line is taken for that product (the products
+/// step fits it, its pole tied to the modes'). Higher orders are left out:
+/// they are weak, and their many lines would bar a good part of the band.
+pub const EXPECTED_PRODUCT_ORDER: u32 = 3;
+
 /// The modes' fit `modes` with the expected lines (started at the spectral
 /// peaks `peaks_hz`, [`poles::start_poles`]) fitted jointly with them,
 /// those the record does not demand ([`EXPECTED_FALSE_ALARM`]), whose pole
-/// left its search window, sits within 1 / T of a mode, or does not decay
-/// taken out and the rest refitted by `fit_poles`; and per fitted mode
+/// left its search window, sits within 1 / T of a mode or near a product
+/// of them ([`EXPECTED_PRODUCT_ORDER`]), or does not decay taken out and the rest refitted by `fit_poles`; and per fitted mode
 /// whether it is an expected line. Where none is kept (or a fit fails),
 /// `modes` itself is returned: the result is then the blind one.
 fn with_expected(
@@ -237,6 +244,19 @@ fn with_expected(
                     .iter()
                     .all(|g| (g - hz[k]).abs() >= 1.0 / seg.duration_s)
         })
+        .collect();
+    // a line at a low-order combination of the modes is theirs: the
+    // products step fits it with its pole tied to theirs
+    let product_hz: Vec<f64> = (2..=EXPECTED_PRODUCT_ORDER)
+        .flat_map(|o| super::products::of_order(o, &modes.poles))
+        .filter(|c| !c.is_dc())
+        .map(|c| c.omega_rad_s(&modes.poles).abs() / std::f64::consts::TAU)
+        .collect();
+    let sep_hz = select::MIN_SEPARATION_LOBES / seg.duration_s;
+    let keep: Vec<bool> = keep
+        .iter()
+        .enumerate()
+        .map(|(k, &kp)| kp && (k < n || product_hz.iter().all(|g| (g - hz[k]).abs() >= sep_hz)))
         .collect();
     let kept = keep[n..].iter().filter(|&&k| k).count();
     let flags = |count: usize| -> Vec<bool> { (0..n + count).map(|k| k >= n).collect() };
