@@ -14,6 +14,7 @@ use super::lines::Targets;
 use super::pencil::Pole;
 use super::poles;
 use super::products::Combination;
+use super::sandwich;
 use super::segment::Segment;
 use super::select;
 
@@ -43,12 +44,26 @@ pub struct Estimate {
     /// The model: the modes' poles (and drifts), the products, offsets,
     /// amplitudes, covariance, residual std per channel.
     pub fit: Fit,
+    /// Per fitted mode (the fit's own poles, `fit.layout.modes` of them):
+    /// whether it is an expected line ([`Targets::expected_hz`]) rather
+    /// than a mode. Expected lines have free poles like modes, but form no
+    /// products and no drift.
+    pub expected: Vec<bool>,
 }
 
 impl Estimate {
-    /// Modes in the model (the leading components).
+    /// Damped sinusoids with free poles in the model (the leading
+    /// components): the modes and the expected lines.
     pub fn modes(&self) -> usize {
         self.fit.layout.modes
+    }
+    /// Whether fitted mode `k` is an expected line.
+    pub fn is_expected(&self, k: usize) -> bool {
+        self.expected.get(k).copied().unwrap_or(false)
+    }
+    /// Expected lines in the model.
+    pub fn expected_count(&self) -> usize {
+        self.expected.iter().filter(|e| **e).count()
     }
     /// Products in the model (the trailing components).
     pub fn products(&self) -> &[Combination] {
@@ -78,9 +93,15 @@ impl Estimator {
     /// One line for the free-decay result's `method`.
     pub fn describe(&self, est: &Estimate, channels: usize) -> String {
         let drifting = est.fit.layout.drift_count();
+        let expected = est.expected_count();
         format!(
-            "free decay: matrix pencil start + joint nonlinear least squares ({} damped sinusoids{}{}, shared poles, per-channel amplitude/phase/offset, {} channels)",
-            est.modes(),
+            "free decay: matrix pencil start + joint nonlinear least squares ({} damped sinusoids{}{}{}, shared poles, per-channel amplitude/phase/offset, {} channels)",
+            est.modes() - expected,
+            if expected == 0 {
+                String::new()
+            } else {
+                format!(" + {expected} expected line(s) with free poles")
+            },
             if est.products().is_empty() {
                 String::new()
             } else {
@@ -102,6 +123,8 @@ impl Estimator {
 /// The free-decay estimator: start poles, the modes' joint fit (and a refit
 /// when two components landed on one line: a drifting frequency, the
 /// stronger is kept), then the products and the drifts the record demands.
+/// The expected lines are fitted after the modes ([`with_expected`]),
+/// each with a free pole, and take part in neither products nor drifts.
 fn free_decay(seg: &Segment, targets: &Targets) -> Result<Estimate, ModalError> {
     let start = poles::start_poles(
         &seg.grid_channels,
@@ -143,9 +166,114 @@ fn free_decay(seg: &Segment, targets: &Targets) -> Result<Estimate, ModalError> 
         }
         None => fitted,
     };
-    let with_products = select::add_products(&obs, modes_fit, seg);
-    let with_drift = select::add_drift(&obs, with_products, seg);
-    Ok(Estimate { fit: with_drift })
+    let (modes_fit, expected) =
+        with_expected(&obs, modes_fit, &targets.expected_hz, seg, &fit_poles);
+    let tied: Vec<bool> = expected.iter().map(|e| !e).collect();
+    let with_products = select::add_products(&obs, modes_fit, seg, &tied);
+    let with_drift = select::add_drift(&obs, with_products, seg, &tied);
+    Ok(Estimate {
+        fit: with_drift,
+        expected,
+    })
+}
+
+/// An expected line is kept in the model when the chi-square of its
+/// coefficients over all channels (white residuals,
+/// [`select::component_chi2`]), divided by the residual's power near it
+/// over its mean ([`sandwich::power_ratio`], floored at
+/// [`select::MIN_COLOUR`], as a product's score is), exceeds the
+/// 1 - `EXPECTED_FALSE_ALARM` quantile of its degrees of freedom: the
+/// spectrum only located it ([`super::lines::pick`]), the fit
+/// decides. Smaller than [`select::PRODUCT_FALSE_ALARM`] because the line's
+/// pole is free over its search window (some 8 independent bins).
+pub const EXPECTED_FALSE_ALARM: f64 = 1e-4;
+
+/// An expected line within [`select::MIN_SEPARATION_LOBES`] / T of a
+/// combination of the modes up to this order (2 f1, f1 + f2, 3 f1, 2 f2 -
+/// f1, ..) is not kept: the line is taken for that product (the products
+/// step fits it, its pole tied to the modes'). Higher orders are left out:
+/// they are weak, and their many lines would bar a good part of the band.
+pub const EXPECTED_PRODUCT_ORDER: u32 = 3;
+
+/// The modes' fit `modes` with the expected lines (started at the spectral
+/// peaks `peaks_hz`, [`poles::start_poles`]) fitted jointly with them,
+/// those the record does not demand ([`EXPECTED_FALSE_ALARM`]), whose pole
+/// left its search window, sits within 1 / T of a mode or near a product
+/// of them ([`EXPECTED_PRODUCT_ORDER`]), or does not decay taken out and the rest refitted by `fit_poles`; and per fitted mode
+/// whether it is an expected line. Where none is kept (or a fit fails),
+/// `modes` itself is returned: the result is then the blind one.
+fn with_expected(
+    obs: &Obs,
+    modes: Fit,
+    peaks_hz: &[f64],
+    seg: &Segment,
+    fit_poles: &dyn Fn(&[Pole]) -> Result<Fit, super::NumericalFailure>,
+) -> (Fit, Vec<bool>) {
+    let n = modes.modes();
+    if peaks_hz.is_empty() {
+        return (modes, vec![false; n]);
+    }
+    let extra = poles::start_poles(&seg.grid_channels, seg.dt_s, peaks_hz, seg.lobe_hz());
+    let all: Vec<Pole> = modes.poles.iter().copied().chain(extra).collect();
+    let Ok(joint) = fit_poles(&all) else {
+        return (modes, vec![false; n]);
+    };
+    let mut plans = super::spectrum::FftPlans::new();
+    let window_hz = super::lines::EXPECTED_WINDOW_LOBES * seg.lobe_hz();
+    let hz: Vec<f64> = joint
+        .poles
+        .iter()
+        .map(|p| p.omega_rad_s / std::f64::consts::TAU)
+        .collect();
+    let keep: Vec<bool> = (0..joint.modes())
+        .map(|k| {
+            if k < n {
+                return true;
+            }
+            let colour = sandwich::power_ratio(seg, obs, &joint, &[hz[k]], &mut plans)
+                .first()
+                .copied()
+                .unwrap_or(1.0)
+                .max(select::MIN_COLOUR);
+            let stat = select::component_chi2(&joint, k) / colour;
+            let dof = joint.layout.coeff_indices(k).len();
+            stat > select::chi2_quantile(dof, EXPECTED_FALSE_ALARM)
+                && joint.poles[k].decay_per_s > 0.0
+                && peaks_hz.iter().any(|p| (p - hz[k]).abs() <= window_hz)
+                && hz[..n]
+                    .iter()
+                    .all(|g| (g - hz[k]).abs() >= 1.0 / seg.duration_s)
+        })
+        .collect();
+    // a line at a low-order combination of the modes is theirs: the
+    // products step fits it with its pole tied to theirs
+    let product_hz: Vec<f64> = (2..=EXPECTED_PRODUCT_ORDER)
+        .flat_map(|o| super::products::of_order(o, &modes.poles))
+        .filter(|c| !c.is_dc())
+        .map(|c| c.omega_rad_s(&modes.poles).abs() / std::f64::consts::TAU)
+        .collect();
+    let sep_hz = select::MIN_SEPARATION_LOBES / seg.duration_s;
+    let keep: Vec<bool> = keep
+        .iter()
+        .enumerate()
+        .map(|(k, &kp)| kp && (k < n || product_hz.iter().all(|g| (g - hz[k]).abs() >= sep_hz)))
+        .collect();
+    let kept = keep[n..].iter().filter(|&&k| k).count();
+    let flags = |count: usize| -> Vec<bool> { (0..n + count).map(|k| k >= n).collect() };
+    if kept == 0 {
+        return (modes, vec![false; n]);
+    }
+    if keep.iter().all(|&k| k) {
+        return (joint, flags(kept));
+    }
+    let poles: Vec<Pole> = (0..joint.modes())
+        .filter(|&k| keep[k])
+        .map(|k| joint.poles[k])
+        .collect();
+    match fit_poles(&poles) {
+        Ok(refit) => (refit, flags(kept)),
+        Err(_) => (modes, vec![false; n]),
+    }
 }
 
 /// If two fitted modes sit within `min_sep_hz` of each other, the indices
