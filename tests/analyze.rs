@@ -442,6 +442,33 @@ fn the_model_is_updated_to_a_twin_whose_joints_are_off() {
 
 const RIG_3LINK: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/calibration/thesis-3link.toml");
 
+/// The 3-link twin at posture `q` released from `q0` (8 s at the thesis's
+/// 29 frames/s, noise 2, blur 0.8, seed 13), rendered into `dir` and
+/// analysed with the rig.
+fn analyze_3link_twin(
+    dir: &Path,
+    rig: &Rig,
+    q: &[f64],
+    q0: Vec<f64>,
+) -> modecap::analyze::AnalyzeOutcome {
+    let mut spec = SynthSpec::new(q.to_vec(), q0, 8.0, 29.0);
+    spec.noise_grey = 2.0;
+    spec.blur_px = 0.8;
+    spec.seed = 13;
+    let rec = dir.join("rec");
+    generate(rig, &spec, &rec, &|_, _| {}).unwrap();
+    modecap::analyze::analyze(
+        &modecap::analyze::AnalyzeOptions {
+            input: rec.join("frames"),
+            rig: RIG_3LINK.into(),
+            out_dir: dir.join("out"),
+            ..Default::default()
+        },
+        &modecap::progress::Silent,
+    )
+    .unwrap()
+}
+
 /// The joint angles (rad) a static tip force `force_n` (world x, y) bends
 /// the arm to at `posture_rad`: q = K^-1 J_tip^T F. Released from there,
 /// the arm rings as a lab's arm does when let go.
@@ -486,22 +513,7 @@ fn a_3_link_twin_shows_its_observable_modes_and_names_the_rest() {
     let mut q0 = static_release(&arm, &q, [0.0, -1.0]);
     let big = q0.iter().fold(0.0f64, |a, v| a.max(v.abs()));
     q0.iter_mut().for_each(|v| *v *= 0.03 / big);
-    let mut spec = SynthSpec::new(q.clone(), q0, 8.0, 29.0);
-    spec.noise_grey = 2.0;
-    spec.blur_px = 0.8;
-    spec.seed = 13;
-    let rec = tmp.path().join("rec");
-    generate(&rig, &spec, &rec, &|_, _| {}).unwrap();
-    let out = modecap::analyze::analyze(
-        &modecap::analyze::AnalyzeOptions {
-            input: rec.join("frames"),
-            rig: RIG_3LINK.into(),
-            out_dir: tmp.path().join("out"),
-            ..Default::default()
-        },
-        &modecap::progress::Silent,
-    )
-    .unwrap();
+    let out = analyze_3link_twin(tmp.path(), &rig, &q, q0);
     let r = &out.report;
     println!("posture {:?} deg", r.posture_deg);
     let f_true = modecap::model::modes::natural_frequencies_hz(&arm, &q).unwrap();
@@ -611,22 +623,7 @@ fn a_3_link_twin_sees_its_aliased_mode_and_explains_the_record() {
     let rig = Rig::load(RIG_3LINK).unwrap();
     let arm = rig.arm().unwrap().clone();
     let q = vec![0.0, 60f64.to_radians(), 60f64.to_radians()];
-    let mut spec = SynthSpec::new(q.clone(), vec![0.0, 0.03, -0.03], 8.0, 29.0);
-    spec.noise_grey = 2.0;
-    spec.blur_px = 0.8;
-    spec.seed = 13;
-    let rec = tmp.path().join("rec");
-    generate(&rig, &spec, &rec, &|_, _| {}).unwrap();
-    let out = modecap::analyze::analyze(
-        &modecap::analyze::AnalyzeOptions {
-            input: rec.join("frames"),
-            rig: RIG_3LINK.into(),
-            out_dir: tmp.path().join("out"),
-            ..Default::default()
-        },
-        &modecap::progress::Silent,
-    )
-    .unwrap();
+    let out = analyze_3link_twin(tmp.path(), &rig, &q, vec![0.0, 0.03, -0.03]);
     let r = &out.report;
     let f_true = modecap::model::modes::natural_frequencies_hz(&arm, &q).unwrap();
     println!(

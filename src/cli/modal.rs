@@ -252,6 +252,17 @@ pub fn run(a: ModalArgs) -> anyhow::Result<i32> {
             o.channel, o.value, o.std, rs, ns
         );
     }
+    print_lines(&r, a.expected_hz.as_deref());
+    for w in &r.warnings {
+        println!();
+        println!("warning: {w}");
+    }
+    Ok(0)
+}
+
+/// The product lines and, when lines were expected (`--expected-hz`), what
+/// became of each.
+fn print_lines(r: &modecap::modal::ModalResult, expected_hz: Option<&[f64]>) {
     if !r.products.is_empty() {
         println!();
         println!("products (lines at combinations of the modes, poles tied to theirs): amplitude per channel");
@@ -271,7 +282,7 @@ pub fn run(a: ModalArgs) -> anyhow::Result<i32> {
             );
         }
     }
-    if let Some(asked) = &a.expected_hz {
+    if let Some(asked) = expected_hz {
         println!();
         println!("expected lines (fitted with free poles, not modes):");
         for &f in asked {
@@ -292,9 +303,4 @@ pub fn run(a: ModalArgs) -> anyhow::Result<i32> {
             }
         }
     }
-    for w in &r.warnings {
-        println!();
-        println!("warning: {w}");
-    }
-    Ok(0)
 }
