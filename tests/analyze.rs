@@ -442,6 +442,51 @@ fn the_model_is_updated_to_a_twin_whose_joints_are_off() {
 
 const RIG_3LINK: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/calibration/thesis-3link.toml");
 
+/// The 3-link twin's two observable modes, both measured (no "fewer
+/// modes" warning), each within 1e-3 of the model's `f_true`, within 4 of
+/// the estimator's sigma of the prediction at amplitude (the prediction's
+/// own spread, from the measured posture's ~0.002 deg error, is a fraction
+/// of it; 4 sigma fails a correct fit with odds ~1e-4), MAC > 0.99.
+fn assert_two_observable_modes_match(r: &modecap::report::Report, f_true: &[f64]) {
+    use modecap::warning::Warning;
+    assert!(
+        !r.warnings
+            .iter()
+            .any(|w| matches!(w, Warning::FewerModes { .. })),
+        "{:?}",
+        r.warnings
+    );
+    assert_eq!(r.modes.len(), 2, "{:?}", r.modes);
+    for (j, m) in r.modes.iter().enumerate() {
+        let tol = 4.0 * m.measured_std_hz;
+        println!(
+            "mode {}: measured {} +- {} Hz, predicted {} (linear {}), {:.2} sigma, MAC {:.4}",
+            j + 1,
+            m.measured_hz,
+            m.measured_std_hz,
+            m.predicted_hz,
+            m.predicted_linear_hz,
+            (m.measured_hz - m.predicted_hz) / m.measured_std_hz,
+            m.mac
+        );
+        assert!(
+            ((m.measured_hz - f_true[j]) / f_true[j]).abs() < 1e-3,
+            "mode {}: {} vs {}",
+            j + 1,
+            m.measured_hz,
+            f_true[j]
+        );
+        assert!(
+            (m.measured_hz - m.predicted_hz).abs() < tol,
+            "mode {}: measured {} vs predicted {} (tolerance {tol})",
+            j + 1,
+            m.measured_hz,
+            m.predicted_hz
+        );
+        assert!(m.mac > 0.99, "{m:?}");
+    }
+}
+
 /// The 3-link twin at posture `q` released from `q0` (8 s at the thesis's
 /// 29 frames/s, noise 2, blur 0.8, seed 13), rendered into `dir` and
 /// analysed with the rig.
@@ -538,42 +583,8 @@ fn a_3_link_twin_shows_its_observable_modes_and_names_the_rest() {
         "{:?}",
         r.warnings
     );
-    assert!(
-        !r.warnings
-            .iter()
-            .any(|w| matches!(w, Warning::FewerModes { .. })),
-        "{:?}",
-        r.warnings
-    );
     // the two observable modes measured and compared at amplitude
-    assert_eq!(r.modes.len(), 2, "{:?}", r.modes);
-    for (j, m) in r.modes.iter().enumerate() {
-        let tol = 4.0 * m.measured_std_hz;
-        println!(
-            "mode {}: measured {} +- {} Hz, predicted {} (linear {}), {:.2} sigma",
-            j + 1,
-            m.measured_hz,
-            m.measured_std_hz,
-            m.predicted_hz,
-            m.predicted_linear_hz,
-            (m.measured_hz - m.predicted_hz) / m.measured_std_hz
-        );
-        assert!(
-            ((m.measured_hz - f_true[j]) / f_true[j]).abs() < 1e-3,
-            "mode {}: {} vs {}",
-            j + 1,
-            m.measured_hz,
-            f_true[j]
-        );
-        assert!(
-            (m.measured_hz - m.predicted_hz).abs() < tol,
-            "mode {}: measured {} vs predicted {} (tolerance {tol})",
-            j + 1,
-            m.measured_hz,
-            m.predicted_hz
-        );
-        assert!(m.mac > 0.99, "{m:?}");
-    }
+    assert_two_observable_modes_match(r, &f_true);
     // the update names what two modes do not determine
     let w = r
         .warnings
@@ -743,34 +754,7 @@ fn a_3_link_twin_sees_its_aliased_mode_and_explains_the_record() {
         blind.residual_to_noise
     );
     // modes 1 and 2 measured and matched to the model as without the alias
-    assert!(
-        !r.warnings
-            .iter()
-            .any(|w| matches!(w, Warning::FewerModes { .. })),
-        "{:?}",
-        r.warnings
-    );
-    assert_eq!(r.modes.len(), 2, "{:?}", r.modes);
-    for (j, m) in r.modes.iter().enumerate() {
-        println!(
-            "mode {}: measured {} +- {} Hz, predicted {} ({:.2} sigma), MAC {:.4}",
-            j + 1,
-            m.measured_hz,
-            m.measured_std_hz,
-            m.predicted_hz,
-            (m.measured_hz - m.predicted_hz) / m.measured_std_hz,
-            m.mac
-        );
-        assert!(
-            ((m.measured_hz - f_true[j]) / f_true[j]).abs() < 1e-3,
-            "{m:?}"
-        );
-        assert!(
-            (m.measured_hz - m.predicted_hz).abs() < 4.0 * m.measured_std_hz,
-            "{m:?}"
-        );
-        assert!(m.mac > 0.99, "{m:?}");
-    }
+    assert_two_observable_modes_match(r, &f_true);
     // the report says so
     let md = std::fs::read_to_string(tmp.path().join("out").join("report.md")).unwrap();
     assert!(md.contains("implied (Hz)"), "{md}");
