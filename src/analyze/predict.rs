@@ -152,7 +152,8 @@ pub fn joint_amplitude(modal: &ModalResult, m: usize) -> Vec<Complex64> {
 /// pair the measured modes with the observable model modes (below the
 /// Nyquist frequency of `rate_hz`), take each measured mode's modal
 /// amplitude and decay, and predict every frequency at those amplitudes as
-/// a damped-sinusoid fit over the segment sees it.
+/// a damped-sinusoid fit over the segment sees it (a mode fitted with a
+/// frequency drift: at its reference time).
 pub fn predict_at_amplitude(
     arm: &Arm,
     posture_rad: &[f64],
@@ -192,9 +193,21 @@ pub fn predict_at_amplitude(
         }
     }
     let duration_s = modal.segment_s[1] - modal.segment_s[0];
+    // a mode whose drift was fitted reports its frequency at its reference
+    // time (the segment's middle): the backbone there, not the share of
+    // the shift a constant-frequency fit sees
+    let mut drift_at_s: Vec<Option<f64>> = vec![None; n];
+    for &(m, j) in &pairs {
+        let me = &modal.modes[m];
+        if me.drift.is_some() {
+            drift_at_s[j] = Some(me.reference_time_s - modal.segment_s[0]);
+        }
+    }
     for (j, m) in modes.iter_mut().enumerate() {
-        let shift =
-            bb.fitted_omega_rad_s(j, &amplitudes, fit_decay[j], duration_s) - bb.omega_rad_s[j];
+        let shift = match drift_at_s[j] {
+            Some(at_s) => bb.omega_at_rad_s(j, &amplitudes, at_s),
+            None => bb.fitted_omega_rad_s(j, &amplitudes, fit_decay[j], duration_s),
+        } - bb.omega_rad_s[j];
         if shift.is_finite() {
             m.frequency_hz = m.linear_frequency_hz + shift / TAU;
         }

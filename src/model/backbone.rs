@@ -219,6 +219,24 @@ impl Backbone {
     }
 }
 
+impl Backbone {
+    /// The instantaneous natural frequency (rad/s) of mode `i` at `at_s`
+    /// after the record's start, every mode's amplitude decayed to then:
+    /// what a fit with a frequency drift reports at its reference time.
+    pub fn omega_at_rad_s(&self, i: usize, amps: &[DecayingAmplitude], at_s: f64) -> f64 {
+        let shift: f64 = amps
+            .iter()
+            .enumerate()
+            .take(self.len())
+            .map(|(j, a)| {
+                let at = a.modal_amplitude * (-a.decay_per_s.max(0.0) * at_s).exp();
+                self.shift_coefficient[(i, j)] * at * at
+            })
+            .sum();
+        self.omega_rad_s[i] + shift
+    }
+}
+
 /// G: the share of an instantaneous frequency shift δω(t) = δω(0)
 /// e^{-2 β t} that a damped-sinusoid fit over [0, T] of a mode decaying as
 /// e^{-α t} reports. The fit regresses the phase ∫δω on (1, t) with the
@@ -700,6 +718,75 @@ mod tests {
         assert!(g < 1.0 && g > 0.6, "{g}");
         // heavier decay of the shifting mode: less of its shift is seen
         assert!(chirp_fit_factor(0.01, 0.05, 20.0) < g);
+    }
+
+    /// A known chirp through the modal stage: a free decay at 2.818 Hz
+    /// decaying at 0.0349 1/s over 81.7 s (alpha T = 2.85, the strongly
+    /// damped mode of 3-link arm 149) whose frequency rises by 3.8e-5
+    /// relative at the start, falling as the squared amplitude
+    /// (e^{-2 alpha t}). The stage fits the drift (the record demands it)
+    /// and reports the instantaneous frequency at its reference time, the
+    /// segment's middle: e^{-2 alpha T / 2} = 5.8 % of the shift, which is
+    /// what `omega_at_rad_s` predicts; a constant-frequency fit would see
+    /// the chirp factor's 27 %.
+    #[test]
+    fn the_modal_stage_reports_a_decaying_chirp_at_its_reference_time() {
+        use crate::modal::records::{Channel, Record};
+        use crate::modal::{identify, ModalOptions};
+        let (alpha, t_end, f0, rel) = (0.0349, 81.7, 2.818, 3.8e-5);
+        let w0 = std::f64::consts::TAU * f0;
+        let kappa = rel * w0;
+        let time_s: Vec<f64> = (0..(t_end * 60.0) as usize)
+            .map(|k| k as f64 / 60.0)
+            .collect();
+        let values = time_s
+            .iter()
+            .map(|&t| {
+                let phase = w0 * t + kappa * (-(-2.0 * alpha * t).exp_m1()) / (2.0 * alpha);
+                0.03 * (-alpha * t).exp() * (phase + 0.3).cos()
+            })
+            .collect();
+        let rec = Record {
+            source: "chirp".into(),
+            time_s,
+            channels: vec![Channel {
+                name: "q".into(),
+                values,
+            }],
+        };
+        let opts = ModalOptions {
+            modes: Some(1),
+            from_s: Some(0.0),
+            ..ModalOptions::default()
+        };
+        let r = identify(&rec, &opts).unwrap();
+        let m = &r.modes[0];
+        assert!(m.drift.is_some(), "{m:?}");
+        // the backbone of this one-mode "arm": omega_0 and the shift
+        // coefficient that makes kappa of the start amplitude 1
+        let bb = Backbone {
+            omega_rad_s: vec![w0.hypot(alpha)],
+            shapes: DMatrix::identity(1, 1),
+            mass_matrix: DMatrix::identity(1, 1),
+            shift_coefficient: DMatrix::from_element(1, 1, kappa),
+            nearest_resonance: None,
+            near_resonances: Vec::new(),
+            imaginary_ratio: 0.0,
+        };
+        let amps = [DecayingAmplitude {
+            modal_amplitude: 1.0,
+            decay_per_s: alpha,
+        }];
+        let at_s = m.reference_time_s - r.segment_s[0];
+        let want_hz = bb.omega_at_rad_s(0, &amps, at_s) / std::f64::consts::TAU;
+        let nat0_hz = bb.omega_rad_s[0] / std::f64::consts::TAU;
+        let seen = (m.frequency_hz - nat0_hz) / (want_hz - nat0_hz);
+        assert!(
+            (seen - 1.0).abs() < 0.05,
+            "seen {seen} of the predicted shift at {at_s} s"
+        );
+        let constant = chirp_fit_factor(alpha, alpha, t_end);
+        assert!(((want_hz - nat0_hz) / (rel * f0) - constant).abs() > 0.15);
     }
 
     #[test]
