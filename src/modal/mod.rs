@@ -175,7 +175,9 @@ pub struct ModeEstimate {
     pub quality_factor: f64,
     /// Where `frequency_hz` holds: the segment's middle (s). A drifting
     /// mode's frequency is its value there; a constant-frequency fit's is
-    /// about the same (the fit weights the whole segment).
+    /// a mean over the segment weighted by the mode's energy (for a mode
+    /// that decays much over the segment, not its value at the middle:
+    /// `model::backbone::chirp_fit_factor`).
     pub reference_time_s: f64,
     /// The mode's amplitude on the reference channel at `reference_time_s`
     /// (the amplitude at which `frequency_hz` holds).
