@@ -63,26 +63,45 @@ impl Scene {
     }
 }
 
+/// c[0] + t (c[1] + t (c[2] + ...)), innermost first: the operations of
+/// the nested form in its order (rustfmt takes seconds on the nested form).
+fn horner(t: f64, c: &[f64]) -> f64 {
+    let (last, rest) = c.split_last().expect("coefficients");
+    rest.iter().rev().fold(*last, |p, &ci| ci + t * p)
+}
+
 /// exp(-x) I0(x), Abramowitz & Stegun 9.8.1 / 9.8.2.
 fn i0e(x: f64) -> f64 {
     let ax = x.abs();
     if ax < 3.75 {
         let t = (x / 3.75).powi(2);
         let i0 = 1.0
-            + t * (3.515_622_9
-                + t * (3.089_942_4
-                    + t * (1.206_749_2 + t * (0.265_973_2 + t * (0.036_076_8 + t * 0.004_581_3)))));
+            + t * horner(
+                t,
+                &[
+                    3.515_622_9,
+                    3.089_942_4,
+                    1.206_749_2,
+                    0.265_973_2,
+                    0.036_076_8,
+                    0.004_581_3,
+                ],
+            );
         i0 * (-ax).exp()
     } else {
         let t = 3.75 / ax;
-        (0.398_942_28
-            + t * (0.013_285_92
-                + t * (0.002_253_19
-                    + t * (-0.001_575_65
-                        + t * (0.009_162_81
-                            + t * (-0.020_577_06
-                                + t * (0.026_355_37 + t * (-0.016_476_33 + t * 0.003_923_77))))))))
-            / ax.sqrt()
+        let c = [
+            0.398_942_28,
+            0.013_285_92,
+            0.002_253_19,
+            -0.001_575_65,
+            0.009_162_81,
+            -0.020_577_06,
+            0.026_355_37,
+            -0.016_476_33,
+            0.003_923_77,
+        ];
+        horner(t, &c) / ax.sqrt()
     }
 }
 
