@@ -82,9 +82,12 @@ fn random_case(rng: &mut impl Rng, n: usize) -> Case {
 struct Outcome {
     /// per measured mode: (relative error vs backbone, vs linear, relative shift)
     rows: Vec<(f64, f64, f64)>,
-    /// per model mode: the ideal fit (every mode and every second-order
-    /// combination line as a free damped sinusoid) against the backbone
+    /// per model mode: the ideal fit (every mode, and every second-order
+    /// line tied to its parents) against the backbone
     ideal: Vec<f64>,
+    /// the same with every second-order line a free damped sinusoid, and
+    /// the largest relative move of a free line from its combination
+    free: (Vec<f64>, f64),
     margin: f64,
     resonance: String,
     /// an internal resonance close enough to invalidate the expansion
@@ -145,61 +148,87 @@ fn run(c: &Case) -> Option<Outcome> {
         .nearest_resonance
         .as_ref()
         .map_or((f64::INFINITY, String::new()), |r| (r.margin, r.describe()));
-    let ideal = ideal_fit(c, &r.time_s, &chans, &p.backbone, duration_s);
+    let (ideal, _) = ideal_fit(c, &r.time_s, &chans, &p.backbone, duration_s, Lines::Tied);
+    let free = ideal_fit(c, &r.time_s, &chans, &p.backbone, duration_s, Lines::Free);
     Some(Outcome {
         rows,
         ideal,
+        free,
         margin,
         resonance,
         flagged: !p.backbone.near_resonances.is_empty(),
     })
 }
 
-/// Fit every mode and every line at 0 < |k·f| with |k| = 2 (2 f_i,
-/// f_i + f_j, |f_i - f_j|) from the model's own start values; predict each
-/// mode's fitted frequency from the fitted amplitudes and decays.
+/// How the second-order lines are fitted beside the modes.
+#[derive(Clone, Copy)]
+enum Lines {
+    /// Tied to their parents (frequency sum n_i w_i, decay sum |n_i| a_i),
+    /// as issue 13 point 1 fits them; the centre's decaying shift (f_i -
+    /// f_i) included.
+    Tied,
+    /// Each with a free pole of its own, started at its combination.
+    Free,
+}
+
+/// Fit every mode and every second-order line (2 f_i, f_i + f_j,
+/// |f_i - f_j|) from the model's own start values; predict each mode's
+/// fitted frequency from the fitted amplitudes and decays. Returns per mode
+/// the relative error against the backbone, and for [`Lines::Free`] the
+/// largest relative move of a line's frequency from its combination.
 fn ideal_fit(
     c: &Case,
     time_s: &[f64],
     chans: &[Vec<f64>],
     bb: &modecap::model::backbone::Backbone,
     duration_s: f64,
-) -> Vec<f64> {
-    use modecap::modal::fit::fit_damped_sinusoids;
+    lines: Lines,
+) -> (Vec<f64>, f64) {
+    use modecap::modal::fit::{fit_model, Layout, Obs, Start};
     use modecap::modal::pencil::Pole;
+    use modecap::modal::products::of_order;
     use modecap::model::backbone::DecayingAmplitude;
     let n = c.arm.dof();
     let mm = modal_model(&c.arm, &c.posture_rad).unwrap();
-    let dec: Vec<f64> = mm
+    let modes: Vec<Pole> = mm
         .modes
         .iter()
-        .map(|m| m.damping_ratio * m.natural_frequency_rad_s)
-        .collect();
-    let w = &bb.omega_rad_s;
-    let mut start: Vec<Pole> = (0..n)
-        .map(|i| Pole {
-            decay_per_s: dec[i],
-            omega_rad_s: w[i],
+        .zip(&bb.omega_rad_s)
+        .map(|(m, &w)| Pole {
+            decay_per_s: m.damping_ratio * m.natural_frequency_rad_s,
+            omega_rad_s: w,
         })
         .collect();
-    for i in 0..n {
-        for j in i..n {
-            start.push(Pole {
-                decay_per_s: dec[i] + dec[j],
-                omega_rad_s: w[i] + w[j],
-            });
-            if j > i {
-                start.push(Pole {
-                    decay_per_s: dec[i] + dec[j],
-                    omega_rad_s: (w[j] - w[i]).abs(),
-                });
-            }
-        }
-    }
+    let products: Vec<_> = of_order(2, &modes);
     let refs: Vec<&[f64]> = chans.iter().map(|c| c.as_slice()).collect();
-    let Ok(fit) = fit_damped_sinusoids(time_s, &refs, &start, 0.0) else {
-        return vec![f64::NAN; n];
+    let (layout, start) = match lines {
+        Lines::Tied => (
+            Layout::new(n, n).with_products(products.clone()),
+            modes.clone(),
+        ),
+        Lines::Free => {
+            let free: Vec<Pole> = products
+                .iter()
+                .filter(|p| !p.is_dc())
+                .map(|p| p.pole(&modes))
+                .collect();
+            let start: Vec<Pole> = modes.iter().copied().chain(free).collect();
+            (Layout::new(start.len(), n), start)
+        }
     };
+    let obs = Obs::new(time_s, &refs, 0.0);
+    let st = Start {
+        poles: start.clone(),
+        drift_rad_s: Vec::new(),
+    };
+    let Ok(fit) = fit_model(&obs, &layout, &st, 0.0) else {
+        return (vec![f64::NAN; n], f64::NAN);
+    };
+    let moved = fit.poles[n..]
+        .iter()
+        .zip(&start[n..])
+        .map(|(p, s)| ((p.omega_rad_s - s.omega_rad_s) / s.omega_rad_s).abs())
+        .fold(0.0f64, f64::max);
     let amps: Vec<DecayingAmplitude> = (0..n)
         .map(|i| {
             let z: Vec<rustfft::num_complex::Complex64> = (0..n)
@@ -213,13 +242,14 @@ fn ideal_fit(
             }
         })
         .collect();
-    (0..n)
+    let errs = (0..n)
         .map(|i| {
             let pred = bb.fitted_omega_rad_s(i, &amps, fit.poles[i].decay_per_s, duration_s);
             let got = fit.poles[i].decay_per_s.hypot(fit.poles[i].omega_rad_s);
             (got - pred) / pred
         })
-        .collect()
+        .collect();
+    (errs, moved)
 }
 
 fn main() {
@@ -227,9 +257,10 @@ fn main() {
     let arms: usize = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(40);
     let seed: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1);
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
-    println!("arm | links | amp rad | resonance margin (nearest)      | modal stage, per mode: err vs backbone, err vs linear, backbone shift | ideal fit: err vs backbone per mode");
-    // [links - 2][flagged]: worst (modal stage vs backbone, vs linear, ideal vs backbone), count
-    let mut worst = [[[0.0f64; 3]; 2]; 2];
+    println!("arm | links | amp rad | resonance margin (nearest)      | modal stage, per mode: err vs backbone, err vs linear, backbone shift | ideal fit (lines tied): err vs backbone per mode | lines free: err per mode, largest line move");
+    // [links - 2][flagged]: worst (modal stage vs backbone, vs linear, ideal
+    // vs backbone, free lines vs backbone), count
+    let mut worst = [[[0.0f64; 4]; 2]; 2];
     let mut counted = [[0usize; 2]; 2];
     let mut failed = 0;
     for k in 0..arms {
@@ -247,17 +278,15 @@ fn main() {
             .map(|(i, r)| format!("f{}: {:+.2e} {:+.2e} {:+.2e}", i + 1, r.0, r.1, r.2))
             .collect();
         println!(
-            "{k:3} | {n} | {:.3} | {:8.3} {:22}{} | {} | {}",
+            "{k:3} | {n} | {:.3} | {:8.3} {:22}{} | {} | {} | {} {:.1e}",
             c.amplitude_rad,
             o.margin,
             o.resonance,
             if o.flagged { " *" } else { "  " },
             cells.join("  "),
-            o.ideal
-                .iter()
-                .map(|v| format!("{v:+.2e}"))
-                .collect::<Vec<_>>()
-                .join(" ")
+            cells_of(&o.ideal),
+            cells_of(&o.free.0),
+            o.free.1
         );
         let (g, fl) = (n - 2, usize::from(o.flagged));
         counted[g][fl] += 1;
@@ -266,12 +295,14 @@ fn main() {
             w[0] = w[0].max(r.0.abs());
             w[1] = w[1].max(r.1.abs());
         }
-        for v in &o.ideal {
-            w[2] = w[2].max(if v.is_finite() {
-                v.abs()
-            } else {
-                f64::INFINITY
-            });
+        for (slot, errs) in [(2, &o.ideal), (3, &o.free.0)] {
+            for v in errs {
+                w[slot] = w[slot].max(if v.is_finite() {
+                    v.abs()
+                } else {
+                    f64::INFINITY
+                });
+            }
         }
     }
     println!("(* = an internal resonance within the backbone's margins: the expansion is not valid there, and analyze warns)");
@@ -282,10 +313,17 @@ fn main() {
         {
             let w = worst[g][fl];
             println!(
-                "{name}, {what}: {} arms; worst |f - backbone| / backbone: ideal fit {:.2e} (target 2e-5), modal stage {:.2e}; worst |f - linear| / linear (modal stage) {:.2e}",
-                counted[g][fl], w[2], w[0], w[1]
+                "{name}, {what}: {} arms; worst |f - backbone| / backbone: ideal fit {:.2e} (target 2e-5), lines free {:.2e}, modal stage {:.2e}; worst |f - linear| / linear (modal stage) {:.2e}",
+                counted[g][fl], w[2], w[3], w[0], w[1]
             );
         }
     }
     println!("failed: {failed}");
+}
+
+fn cells_of(errs: &[f64]) -> String {
+    errs.iter()
+        .map(|v| format!("{v:+.2e}"))
+        .collect::<Vec<_>>()
+        .join(" ")
 }

@@ -466,6 +466,42 @@ proptest! {
         }
     }
 
+    /// The natural frequency a fit of a free decay measures, |lambda| of
+    /// the damped pole, against second-order perturbation theory of the
+    /// damped eigenproblem in mass-normalised modal coordinates
+    /// (lambda^2 + lambda C' + W^2 = 0, C' = Phi^T C Phi):
+    /// |lambda_i| / w_i - 1 = 1/2 sum_{j != i} C'_ij^2 / (w_j^2 - w_i^2) + O(C'^3).
+    /// Joint damping is not proportional, so the off-diagonal C'_ij move it.
+    #[test]
+    fn pole_natural_frequency_is_the_damped_poles_modulus(arm in arb_arm(), zeta in prop::collection::vec(0.001f64..0.02, 4), seed in prop::collection::vec(-3.0f64..3.0, 4)) {
+        let mut arm = arm;
+        for (l, z) in arm.links.iter_mut().zip(&zeta) {
+            l.damping_ratio = *z;
+        }
+        let n = arm.dof();
+        let mm = modal_model(&arm, &seed[..n]).unwrap();
+        let phi = DMatrix::from_fn(n, n, |r, c| mm.modes[c].shape[r]);
+        let c = DMatrix::from_fn(n, n, |r, k| mm.damping_matrix[r][k]);
+        let cm = phi.transpose() * c * &phi;
+        let w: Vec<f64> = mm.modes.iter().map(|m| m.natural_frequency_rad_s).collect();
+        // the expansion needs the modes apart compared with their coupling
+        for i in 0..n {
+            for j in 0..n {
+                if i != j {
+                    prop_assume!((w[j] * w[j] - w[i] * w[i]).abs() > 20.0 * cm[(i, j)].abs() * w[i].max(w[j]));
+                }
+            }
+        }
+        for i in 0..n {
+            let want = 0.5 * (0..n)
+                .filter(|&j| j != i)
+                .map(|j| cm[(i, j)].powi(2) / (w[j] * w[j] - w[i] * w[i]))
+                .sum::<f64>();
+            let got = mm.modes[i].pole_natural_frequency_hz / mm.modes[i].natural_frequency_hz - 1.0;
+            prop_assert!((got - want).abs() <= 0.1 * want.abs() + 1e-11, "mode {}: {got:e} vs {want:e}", i + 1);
+        }
+    }
+
     #[test]
     fn two_link_second_frequency_minimum_is_the_decoupling_posture(l1 in arb_link(), l2 in arb_link()) {
         let arm = Arm { links: vec![l1, l2], payload_mass_kg: 0.0, payload_inertia_kg_m2: 0.0 };
@@ -492,18 +528,19 @@ proptest! {
 // ---- the backbone: frequencies at finite amplitude ----------------------------
 
 /// Simulate a free decay from every mode at once (largest joint amplitude
-/// `amp_rad`), fit every mode and every second-order combination line as a
-/// free damped sinusoid, and return per mode: (fitted natural frequency,
-/// backbone prediction from the fitted amplitudes and decays, linear
-/// frequency), rad/s.
+/// `amp_rad`), fit every mode with every second-order combination line tied
+/// to its parents, and return per mode: (fitted natural frequency, backbone
+/// prediction from the fitted amplitudes and decays, the linear model's
+/// (damped) natural frequency), rad/s.
 fn backbone_against_simulation(
     arm: &Arm,
     q0: &[f64],
     weights: &[f64],
     amp_rad: f64,
 ) -> Vec<(f64, f64, f64)> {
-    use modecap::modal::fit::fit_damped_sinusoids;
+    use modecap::modal::fit::{fit_model, Layout, Obs, Start};
     use modecap::modal::pencil::Pole;
+    use modecap::modal::products::of_order;
     use modecap::model::backbone::{backbone, DecayingAmplitude};
     use rustfft::num_complex::Complex64;
     let n = arm.dof();
@@ -534,28 +571,23 @@ fn backbone_against_simulation(
         .iter()
         .map(|m| m.damping_ratio * m.natural_frequency_rad_s)
         .collect();
-    let mut start: Vec<Pole> = (0..n)
+    let start: Vec<Pole> = (0..n)
         .map(|i| Pole {
             decay_per_s: dec[i],
             omega_rad_s: w[i],
         })
         .collect();
-    for i in 0..n {
-        for j in i..n {
-            start.push(Pole {
-                decay_per_s: dec[i] + dec[j],
-                omega_rad_s: w[i] + w[j],
-            });
-            if j > i {
-                start.push(Pole {
-                    decay_per_s: dec[i] + dec[j],
-                    omega_rad_s: w[j] - w[i],
-                });
-            }
-        }
-    }
+    // every second-order line tied to its parents, as the modal stage fits
+    // its products (a free pole of its own can wander onto a mode and take
+    // part of its chirp)
+    let layout = Layout::new(n, n).with_products(of_order(2, &start));
     let refs: Vec<&[f64]> = chans.iter().map(|c| c.as_slice()).collect();
-    let fit = fit_damped_sinusoids(&r.time_s, &refs, &start, 0.0).unwrap();
+    let obs = Obs::new(&r.time_s, &refs, 0.0);
+    let st = Start {
+        poles: start,
+        drift_rad_s: Vec::new(),
+    };
+    let fit = fit_model(&obs, &layout, &st, 0.0).unwrap();
     let amps: Vec<DecayingAmplitude> = (0..n)
         .map(|i| {
             let z: Vec<Complex64> = (0..n)
@@ -573,7 +605,7 @@ fn backbone_against_simulation(
             (
                 p.decay_per_s.hypot(p.omega_rad_s),
                 bb.fitted_omega_rad_s(i, &amps, p.decay_per_s, duration_s),
-                w[i],
+                bb.pole_omega_rad_s[i],
             )
         })
         .collect()

@@ -52,15 +52,18 @@ pub fn measured_modes(modal: &ModalResult) -> Vec<MeasuredMode> {
 }
 
 /// The model's small-amplitude modes at `posture_rad`, shapes scaled like
-/// the measured ones.
+/// the measured ones. The frequency is the damped arm's natural frequency
+/// |lambda| / 2 pi ([`crate::model::modes::Mode::pole_natural_frequency_hz`]),
+/// which a fit of the free decay measures; the undamped one differs from it
+/// at second order in the (non-proportional) joint damping.
 pub fn predict(arm: &Arm, posture_rad: &[f64]) -> Result<Vec<PredictedMode>> {
     let model = modal_model(arm, posture_rad)?;
     Ok(model
         .modes
         .iter()
         .map(|m| PredictedMode {
-            frequency_hz: m.natural_frequency_hz,
-            linear_frequency_hz: m.natural_frequency_hz,
+            frequency_hz: m.pole_natural_frequency_hz,
+            linear_frequency_hz: m.pole_natural_frequency_hz,
             damping_ratio: m.damping_ratio,
             shape: normalise(m.shape.clone()),
         })
@@ -207,7 +210,7 @@ pub fn predict_at_amplitude(
         let shift = match drift_at_s[j] {
             Some(at_s) => bb.omega_at_rad_s(j, &amplitudes, at_s),
             None => bb.fitted_omega_rad_s(j, &amplitudes, fit_decay[j], duration_s),
-        } - bb.omega_rad_s[j];
+        } - bb.pole_omega_rad_s[j];
         if shift.is_finite() {
             m.frequency_hz = m.linear_frequency_hz + shift / TAU;
         }

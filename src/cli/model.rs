@@ -133,16 +133,17 @@ fn modes(a: ModesArgs) -> anyhow::Result<i32> {
     print!("{}", fmt_matrix("C (N m s/rad)", &mm.damping_matrix));
     println!();
     println!(
-        "{:>4} {:>12} {:>12} {:>12} {:>10}  shape (mass-normalised)",
-        "mode", "f_n (Hz)", "w_n (rad/s)", "f_d (Hz)", "zeta"
+        "{:>4} {:>12} {:>12} {:>12} {:>13} {:>10}  shape (mass-normalised)",
+        "mode", "f_n (Hz)", "w_n (rad/s)", "f_d (Hz)", "|s|/2pi (Hz)", "zeta"
     );
     for (i, m) in mm.modes.iter().enumerate() {
         println!(
-            "{:>4} {:>12.6} {:>12.5} {:>12.6} {:>10.6}  [{}]",
+            "{:>4} {:>12.6} {:>12.5} {:>12.6} {:>13.7} {:>10.6}  [{}]",
             i + 1,
             m.natural_frequency_hz,
             m.natural_frequency_rad_s,
             m.damped_frequency_hz,
+            m.pole_natural_frequency_hz,
             m.damping_ratio,
             m.shape
                 .iter()

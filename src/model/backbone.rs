@@ -39,13 +39,15 @@
 //!
 //! A decaying record: its damped-sinusoid fit over [0, T] returns the phase
 //! slope of a weighted regression (weights e^{-2 α_i t}, the mode's own
-//! energy), so the fitted frequency is ω_i + Σ_j κ_ij a_j(0)² G(α_i, α_j, T)
-//! with [`chirp_fit_factor`] G (1 without decay).
+//! energy), so the fitted frequency is |λ_i| + Σ_j κ_ij a_j(0)² G(α_i, α_j, T)
+//! with [`chirp_fit_factor`] G (1 without decay), |λ_i| the damped arm's
+//! small-amplitude natural frequency ([`Backbone::pole_omega_rad_s`]; the
+//! joint damping is not proportional, so it is not ω_i).
 
 use super::arm::Arm;
 use super::coriolis::christoffel_from_derivatives;
 use super::inertia::{mass_matrix, mass_matrix_derivatives, mass_matrix_second_derivatives};
-use super::modes::{stiffness_matrix, undamped_modes};
+use super::modes::{modal_model, stiffness_matrix, undamped_modes};
 use crate::error::{Error, Result};
 use nalgebra::{DMatrix, DVector};
 use rustfft::num_complex::Complex64;
@@ -71,10 +73,10 @@ pub struct Resonance {
 /// invalidates the expansion. From the random-arm check
 /// (`cargo run --release --example backbone_accuracy -- 200 1`, figures in
 /// BENCHMARKS.md): beyond it the backbone meets a fit of the noise-free
-/// simulated record within 3.1e-6 on 88 2-link arms and 2.3e-5 on 43
-/// 3-link arms (one arm over 2e-5); inside it the error reaches 1e-3 to
-/// 6e-3 on some arms (most flagged arms are still within 2e-5: the margin
-/// is conservative).
+/// simulated record (modes and their second-order lines) within 2.3e-6 on
+/// 88 2-link arms and 9.3e-6 on 43 3-link arms; inside it the error
+/// reaches 1e-3 to 5e-3 on some arms (most flagged arms are still within
+/// 2e-5: the margin is conservative).
 pub const RESONANCE_MARGIN: f64 = 0.1;
 
 /// The largest joint amplitude (rad) the backbone is checked at against the
@@ -125,8 +127,17 @@ impl Resonance {
 /// The amplitude dependence of every mode about one posture.
 #[derive(Debug, Clone)]
 pub struct Backbone {
-    /// Small-amplitude natural frequencies (rad/s), ascending.
+    /// Small-amplitude natural frequencies (rad/s) of the undamped arm,
+    /// ascending: the expansion's base.
     pub omega_rad_s: Vec<f64>,
+    /// Small-amplitude natural frequencies (rad/s) of the damped arm,
+    /// |lambda_i| of its poles ([`super::modes::Mode::pole_natural_frequency_hz`]):
+    /// what a fit of a vanishing free decay measures, and the base to
+    /// which [`Backbone::fitted_omega_rad_s`] and
+    /// [`Backbone::omega_at_rad_s`] add the shifts. The joint damping is
+    /// not proportional, so these differ from `omega_rad_s` at second
+    /// order in the damping (up to ~2e-5).
+    pub pole_omega_rad_s: Vec<f64>,
     /// Mass-normalised shapes, one column per mode.
     pub shapes: DMatrix<f64>,
     /// M0 at the posture.
@@ -215,7 +226,7 @@ impl Backbone {
                     * chirp_fit_factor(fit_decay_per_s, a.decay_per_s, duration_s)
             })
             .sum();
-        self.omega_rad_s[i] + shift
+        self.pole_omega_rad_s[i] + shift
     }
 }
 
@@ -233,7 +244,7 @@ impl Backbone {
                 self.shift_coefficient[(i, j)] * at * at
             })
             .sum();
-        self.omega_rad_s[i] + shift
+        self.pole_omega_rad_s[i] + shift
     }
 }
 
@@ -625,8 +636,14 @@ pub fn backbone(arm: &Arm, posture_rad: &[f64]) -> Result<Backbone> {
             near_resonances.push(r);
         }
     }
+    let pole_omega_rad_s = modal_model(arm, posture_rad)?
+        .modes
+        .iter()
+        .map(|m| m.pole_natural_frequency_hz * std::f64::consts::TAU)
+        .collect();
     Ok(Backbone {
         omega_rad_s: e.omega.clone(),
+        pole_omega_rad_s,
         shapes: e.shapes.clone(),
         mass_matrix: e.m0.map(|v| v.re),
         shift_coefficient: kappa,
@@ -766,6 +783,7 @@ mod tests {
         // coefficient that makes kappa of the start amplitude 1
         let bb = Backbone {
             omega_rad_s: vec![w0.hypot(alpha)],
+            pole_omega_rad_s: vec![w0.hypot(alpha)],
             shapes: DMatrix::identity(1, 1),
             mass_matrix: DMatrix::identity(1, 1),
             shift_coefficient: DMatrix::from_element(1, 1, kappa),
@@ -779,7 +797,7 @@ mod tests {
         }];
         let at_s = m.reference_time_s - r.segment_s[0];
         let want_hz = bb.omega_at_rad_s(0, &amps, at_s) / std::f64::consts::TAU;
-        let nat0_hz = bb.omega_rad_s[0] / std::f64::consts::TAU;
+        let nat0_hz = bb.pole_omega_rad_s[0] / std::f64::consts::TAU;
         let seen = (m.frequency_hz - nat0_hz) / (want_hz - nat0_hz);
         assert!(
             (seen - 1.0).abs() < 0.05,

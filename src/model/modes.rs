@@ -15,6 +15,15 @@ pub struct Mode {
     pub natural_frequency_rad_s: f64,
     /// Imaginary part of the state-matrix eigenvalue / 2 pi.
     pub damped_frequency_hz: f64,
+    /// |lambda| / 2 pi of the state-matrix eigenvalue: the natural
+    /// frequency a damped-sinusoid fit of a free decay measures
+    /// (hypot(decay, damped angular frequency)). It equals
+    /// `natural_frequency_hz` when the damping is proportional; the arm's
+    /// joint damping is not, and the two differ at second order in the
+    /// damping, |lambda_i| / w_i - 1 ~ 1/2 sum_j c_ij^2 / (w_j^2 - w_i^2)
+    /// (c: the damping matrix in mass-normalised modal coordinates), up to
+    /// ~2e-5 on lab-like arms.
+    pub pole_natural_frequency_hz: f64,
     /// -Re(lambda) / |lambda| of the state-matrix eigenvalue.
     pub damping_ratio: f64,
     /// Undamped shape, mass-normalised (v^T M v = 1), largest entry positive.
@@ -154,14 +163,19 @@ pub fn modal_model(arm: &Arm, posture_rad: &[f64]) -> Result<ModalModel> {
         let pole = poles
             .iter()
             .min_by(|a, b| (a.norm() - w).abs().total_cmp(&(b.norm() - w).abs()));
-        let (damped_hz, zeta) = match pole {
-            Some(p) => (p.im / std::f64::consts::TAU, -p.re / p.norm()),
-            None => (f64::NAN, f64::NAN),
+        let (damped_hz, pole_hz, zeta) = match pole {
+            Some(p) => (
+                p.im / std::f64::consts::TAU,
+                p.norm() / std::f64::consts::TAU,
+                -p.re / p.norm(),
+            ),
+            None => (f64::NAN, f64::NAN, f64::NAN),
         };
         modes.push(Mode {
             natural_frequency_hz: w / std::f64::consts::TAU,
             natural_frequency_rad_s: *w,
             damped_frequency_hz: damped_hz,
+            pole_natural_frequency_hz: pole_hz,
             damping_ratio: zeta,
             shape: shapes.column(i).iter().copied().collect(),
         });
