@@ -197,8 +197,9 @@ pub fn predict_at_amplitude(
     }
     let duration_s = modal.segment_s[1] - modal.segment_s[0];
     // a mode whose drift was fitted reports its frequency at its reference
-    // time (the segment's middle): the backbone there, not the share of
-    // the shift a constant-frequency fit sees
+    // time (the segment's middle): its own shift there, the other modes'
+    // as the drift model's regression sees them (not the share of the
+    // shift a constant-frequency fit sees)
     let mut drift_at_s: Vec<Option<f64>> = vec![None; n];
     for &(m, j) in &pairs {
         let me = &modal.modes[m];
@@ -208,7 +209,9 @@ pub fn predict_at_amplitude(
     }
     for (j, m) in modes.iter_mut().enumerate() {
         let shift = match drift_at_s[j] {
-            Some(at_s) => bb.omega_at_rad_s(j, &amplitudes, at_s),
+            Some(at_s) => {
+                bb.drift_fitted_omega_rad_s(j, &amplitudes, fit_decay[j], duration_s, at_s)
+            }
             None => bb.fitted_omega_rad_s(j, &amplitudes, fit_decay[j], duration_s),
         } - bb.pole_omega_rad_s[j];
         if shift.is_finite() {

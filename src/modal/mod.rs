@@ -174,10 +174,13 @@ pub struct ModeEstimate {
     /// Q = 1 / (2 xi).
     pub quality_factor: f64,
     /// Where `frequency_hz` holds: the segment's middle (s). A drifting
-    /// mode's frequency is its value there; a constant-frequency fit's is
-    /// a mean over the segment weighted by the mode's energy (for a mode
-    /// that decays much over the segment, not its value at the middle:
-    /// `model::backbone::chirp_fit_factor`).
+    /// mode's frequency is its value there, as far as the drift model
+    /// (a shift proportional to the mode's own squared envelope) explains
+    /// the record: a shift from another, slower mode is seen where the
+    /// mode is seen (`model::backbone::drift_fit_share`). A
+    /// constant-frequency fit's is a mean over the segment weighted by the
+    /// mode's energy (for a mode that decays much over the segment, not its
+    /// value at the middle: `model::backbone::chirp_fit_factor`).
     pub reference_time_s: f64,
     /// The mode's amplitude on the reference channel at `reference_time_s`
     /// (the amplitude at which `frequency_hz` holds).

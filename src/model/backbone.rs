@@ -231,6 +231,34 @@ impl Backbone {
 }
 
 impl Backbone {
+    /// The natural frequency (rad/s) a fit that also fits mode `i`'s
+    /// frequency drift reports at its reference time `drift_ref_s` (after
+    /// the record's start): every mode's shift through
+    /// [`drift_fit_share`]. The mode's own shift is taken at the reference
+    /// time ([`Backbone::omega_at_rad_s`] for it alone); the others' as the
+    /// record weighted by the mode's energy sees them.
+    pub fn drift_fitted_omega_rad_s(
+        &self,
+        i: usize,
+        amps: &[DecayingAmplitude],
+        fit_decay_per_s: f64,
+        duration_s: f64,
+        drift_ref_s: f64,
+    ) -> f64 {
+        let shift: f64 = amps
+            .iter()
+            .enumerate()
+            .take(self.len())
+            .map(|(j, a)| {
+                self.shift_coefficient[(i, j)]
+                    * a.modal_amplitude
+                    * a.modal_amplitude
+                    * drift_fit_share(fit_decay_per_s, a.decay_per_s, duration_s, drift_ref_s)
+            })
+            .sum();
+        self.pole_omega_rad_s[i] + shift
+    }
+
     /// The instantaneous natural frequency (rad/s) of mode `i` at `at_s`
     /// after the record's start, every mode's amplitude decayed to then:
     /// what a fit with a frequency drift reports at its reference time.
@@ -254,6 +282,42 @@ impl Backbone {
 /// mode's energy e^{-2 α t} as weights: G = Σ w (t - t̄) Ψ / Σ w (t - t̄)²,
 /// Ψ(t) = (1 - e^{-2 β t}) / (2 β). 1 for β = 0 or T = 0.
 pub fn chirp_fit_factor(fit_decay_per_s: f64, amp_decay_per_s: f64, duration_s: f64) -> f64 {
+    phase_slope_share(fit_decay_per_s, amp_decay_per_s, duration_s, None)
+}
+
+/// The same share for a fit that also fits the mode's frequency drift
+/// (`modal::fit`'s drift model: instantaneous frequency w + g (e^{-2 α (t -
+/// t_m)} - 1), w reported, the frequency at t_m = `drift_ref_s`): the phase
+/// regressed on (1, t, Ψ_α(t)), and the share is the instantaneous
+/// frequency that regression puts at t_m. For the mode's own shift (β = α)
+/// it is e^{-2 α t_m}, the shift at t_m; another mode's (β ≠ α) is not in
+/// the drift model's span, and the regression returns what the record
+/// weighted by the mode's energy says of it: for a strongly decaying mode,
+/// the shift where the mode is seen, not at t_m.
+pub fn drift_fit_share(
+    fit_decay_per_s: f64,
+    amp_decay_per_s: f64,
+    duration_s: f64,
+    drift_ref_s: f64,
+) -> f64 {
+    phase_slope_share(
+        fit_decay_per_s,
+        amp_decay_per_s,
+        duration_s,
+        Some(drift_ref_s),
+    )
+}
+
+/// Weighted least squares of Ψ_β(t) on (1, t) or (1, t, Ψ_α(t)) over
+/// [0, T] with weights e^{-2 α t} (Simpson's rule on 2000 intervals: the
+/// integrands are smooth exponentials); returns the fitted instantaneous
+/// frequency's share at the drift reference (or the slope without drift).
+fn phase_slope_share(
+    fit_decay_per_s: f64,
+    amp_decay_per_s: f64,
+    duration_s: f64,
+    drift_ref_s: Option<f64>,
+) -> f64 {
     let (a, b, t_end) = (
         fit_decay_per_s.max(0.0),
         amp_decay_per_s.max(0.0),
@@ -262,7 +326,6 @@ pub fn chirp_fit_factor(fit_decay_per_s: f64, amp_decay_per_s: f64, duration_s: 
     if t_end <= 0.0 || !(a.is_finite() && b.is_finite() && t_end.is_finite()) {
         return 1.0;
     }
-    // Simpson's rule on 2000 intervals: the integrands are smooth exponentials
     let n = 2000;
     let h = t_end / n as f64;
     let simpson = |f: &dyn Fn(f64) -> f64| -> f64 {
@@ -273,22 +336,55 @@ pub fn chirp_fit_factor(fit_decay_per_s: f64, amp_decay_per_s: f64, duration_s: 
         s * h / 3.0
     };
     let w = |t: f64| (-2.0 * a * t).exp();
-    let psi = |t: f64| {
-        let x = 2.0 * b * t;
+    // ∫_0^t e^{-2 c s} ds
+    let psi = |c: f64, t: f64| {
+        let x = 2.0 * c * t;
         if x < 1e-8 {
             t * (1.0 - 0.5 * x)
         } else {
-            -(-x).exp_m1() / (2.0 * b)
+            -(-x).exp_m1() / (2.0 * c)
         }
     };
-    let sw = simpson(&w);
-    let tbar = simpson(&|t| w(t) * t) / sw;
-    let den = simpson(&|t| w(t) * (t - tbar) * (t - tbar));
-    let num = simpson(&|t| w(t) * (t - tbar) * psi(t));
-    if den > 0.0 {
-        num / den
-    } else {
-        1.0
+    let drift = match drift_ref_s {
+        // the drift's basis function Ψ_α adds nothing to (1, t) when α = 0
+        Some(t_m) if a * t_end > 1e-6 && t_m.is_finite() => Some(t_m),
+        _ => None,
+    };
+    let basis: Vec<Box<dyn Fn(f64) -> f64>> = match drift {
+        Some(_) => vec![
+            Box::new(|_| 1.0),
+            Box::new(|t| t),
+            Box::new(move |t| psi(a, t)),
+        ],
+        None => vec![Box::new(|_| 1.0), Box::new(|t| t)],
+    };
+    let k = basis.len();
+    let mut normal = DMatrix::<f64>::zeros(k, k);
+    let mut rhs = DVector::<f64>::zeros(k);
+    for r in 0..k {
+        for c in r..k {
+            let v = simpson(&|t| w(t) * basis[r](t) * basis[c](t));
+            normal[(r, c)] = v;
+            normal[(c, r)] = v;
+        }
+        rhs[r] = simpson(&|t| w(t) * basis[r](t) * psi(b, t));
+    }
+    // scale to unit diagonal: the basis functions differ by orders of magnitude
+    let d: Vec<f64> = (0..k).map(|r| normal[(r, r)].sqrt()).collect();
+    if d.iter().any(|v| v.is_nan() || *v <= 0.0) {
+        return 1.0;
+    }
+    let scaled = DMatrix::from_fn(k, k, |r, c| normal[(r, c)] / (d[r] * d[c]));
+    let srhs = DVector::from_fn(k, |r, _| rhs[r] / d[r]);
+    let Some(x) = scaled.lu().solve(&srhs) else {
+        return 1.0;
+    };
+    let coef: Vec<f64> = (0..k).map(|r| x[r] / d[r]).collect();
+    match drift {
+        // phase c0 + c1 t + c2 Ψ_α(t): instantaneous frequency c1 + c2
+        // e^{-2 α t}, at t_m
+        Some(t_m) => coef[1] + coef[2] * (-2.0 * a * t_m).exp(),
+        None => coef[1],
     }
 }
 
@@ -748,20 +844,116 @@ mod tests {
     /// the chirp factor's 27 %.
     #[test]
     fn the_modal_stage_reports_a_decaying_chirp_at_its_reference_time() {
-        use crate::modal::records::{Channel, Record};
-        use crate::modal::{identify, ModalOptions};
         let (alpha, t_end, f0, rel) = (0.0349, 81.7, 2.818, 3.8e-5);
         let w0 = std::f64::consts::TAU * f0;
         let kappa = rel * w0;
+        let r = chirp_through_the_modal_stage(alpha, t_end, |t| {
+            w0 * t + kappa * (-(-2.0 * alpha * t).exp_m1()) / (2.0 * alpha)
+        });
+        let m = &r.modes[0];
+        // the backbone of this one-mode "arm": omega_0 and the shift
+        // coefficient that makes kappa of the start amplitude 1
+        let bb = test_backbone(w0.hypot(alpha), DMatrix::from_element(1, 1, kappa));
+        let amps = [DecayingAmplitude {
+            modal_amplitude: 1.0,
+            decay_per_s: alpha,
+        }];
+        let at_s = m.reference_time_s - r.segment_s[0];
+        let want_hz = bb.omega_at_rad_s(0, &amps, at_s) / std::f64::consts::TAU;
+        let nat0_hz = bb.pole_omega_rad_s[0] / std::f64::consts::TAU;
+        let seen = (m.frequency_hz - nat0_hz) / (want_hz - nat0_hz);
+        assert!(
+            (seen - 1.0).abs() < 0.05,
+            "seen {seen} of the predicted shift at {at_s} s"
+        );
+        let constant = chirp_fit_factor(alpha, alpha, t_end);
+        assert!(((want_hz - nat0_hz) / (rel * f0) - constant).abs() > 0.15);
+    }
+
+    #[test]
+    fn the_drift_fit_share_of_the_modes_own_shift_is_its_value_at_the_reference_time() {
+        for (alpha, t_end, t_m) in [(0.0349, 81.7, 40.85), (0.36, 49.0, 24.5), (0.05, 20.0, 7.0)] {
+            let share = drift_fit_share(alpha, alpha, t_end, t_m);
+            let want = (-2.0f64 * alpha * t_m).exp();
+            assert!(
+                (share - want).abs() < 1e-9 * want.max(1e-3),
+                "{share} vs {want}"
+            );
+        }
+        // a constant shift (the other mode does not decay) is seen whole
+        assert!((drift_fit_share(0.2, 0.0, 30.0, 15.0) - 1.0).abs() < 1e-9);
+        // a slowly decaying mode's shift, seen by a fast one: below its
+        // start value, far above its value at the reference time (0.086)
+        let s = drift_fit_share(0.36, 0.05, 49.0, 24.5);
+        assert!(s < 1.0 && s > 3.0 * (-2.0f64 * 0.05 * 24.5).exp(), "{s}");
+    }
+
+    /// The drift model's map for another mode's shift, through the modal
+    /// stage: a mode at 7.01 Hz decaying at 0.2 1/s over 40 s (arm 45's
+    /// strongly damped mode 3, milder) whose frequency is shifted by its
+    /// own squared amplitude (+4e-5 at the start, e^{-2 alpha t}) and by a
+    /// slowly decaying mode's (-6e-5, e^{-2 beta t}, beta = 0.02). The stage
+    /// fits the drift; what it reports is what `drift_fitted_omega_rad_s`
+    /// predicts, not both shifts at the reference time.
+    #[test]
+    fn the_modal_stage_reports_another_modes_shift_as_the_drift_model_sees_it() {
+        let (alpha, beta, t_end, f0) = (0.2, 0.02, 40.0, 7.01);
+        let (own, other) = (4e-5, -6e-5);
+        let w0 = std::f64::consts::TAU * f0;
+        let psi = |c: f64, t: f64| -(-2.0 * c * t).exp_m1() / (2.0 * c);
+        let r = chirp_through_the_modal_stage(alpha, t_end, |t| {
+            w0 * t + own * w0 * psi(alpha, t) + other * w0 * psi(beta, t)
+        });
+        let m = &r.modes[0];
+        let bb = test_backbone(
+            w0.hypot(alpha),
+            DMatrix::from_row_slice(2, 2, &[own * w0, other * w0, 0.0, 0.0]),
+        );
+        let amps = [
+            DecayingAmplitude {
+                modal_amplitude: 1.0,
+                decay_per_s: m.decay_per_s,
+            },
+            DecayingAmplitude {
+                modal_amplitude: 1.0,
+                decay_per_s: beta,
+            },
+        ];
+        let at_s = m.reference_time_s - r.segment_s[0];
+        let nat0_hz = bb.pole_omega_rad_s[0] / std::f64::consts::TAU;
+        let want_hz = bb.drift_fitted_omega_rad_s(0, &amps, m.decay_per_s, t_end, at_s)
+            / std::f64::consts::TAU;
+        let at_ref_hz = bb.omega_at_rad_s(0, &amps, at_s) / std::f64::consts::TAU;
+        let seen = (m.frequency_hz - nat0_hz) / (want_hz - nat0_hz);
+        println!(
+            "reported shift {:+.3e}, drift-model prediction {:+.3e}, both shifts at the reference time {:+.3e}",
+            (m.frequency_hz - nat0_hz) / nat0_hz,
+            (want_hz - nat0_hz) / nat0_hz,
+            (at_ref_hz - nat0_hz) / nat0_hz
+        );
+        assert!(
+            (seen - 1.0).abs() < 0.05,
+            "seen {seen} of the predicted shift"
+        );
+        assert!(((at_ref_hz - nat0_hz) / (want_hz - nat0_hz) - 1.0).abs() > 0.15);
+    }
+
+    /// A one-channel free decay 0.03 e^{-alpha t} cos(phase(t) + 0.3) at 60
+    /// samples/s over `t_end` through `modal::identify` (one mode, from 0),
+    /// which must fit the mode's frequency drift.
+    fn chirp_through_the_modal_stage(
+        alpha: f64,
+        t_end: f64,
+        phase: impl Fn(f64) -> f64,
+    ) -> crate::modal::ModalResult {
+        use crate::modal::records::{Channel, Record};
+        use crate::modal::{identify, ModalOptions};
         let time_s: Vec<f64> = (0..(t_end * 60.0) as usize)
             .map(|k| k as f64 / 60.0)
             .collect();
         let values = time_s
             .iter()
-            .map(|&t| {
-                let phase = w0 * t + kappa * (-(-2.0 * alpha * t).exp_m1()) / (2.0 * alpha);
-                0.03 * (-alpha * t).exp() * (phase + 0.3).cos()
-            })
+            .map(|&t| 0.03 * (-alpha * t).exp() * (phase(t) + 0.3).cos())
             .collect();
         let rec = Record {
             source: "chirp".into(),
@@ -777,34 +969,26 @@ mod tests {
             ..ModalOptions::default()
         };
         let r = identify(&rec, &opts).unwrap();
-        let m = &r.modes[0];
-        assert!(m.drift.is_some(), "{m:?}");
-        // the backbone of this one-mode "arm": omega_0 and the shift
-        // coefficient that makes kappa of the start amplitude 1
-        let bb = Backbone {
-            omega_rad_s: vec![w0.hypot(alpha)],
-            pole_omega_rad_s: vec![w0.hypot(alpha)],
-            shapes: DMatrix::identity(1, 1),
-            mass_matrix: DMatrix::identity(1, 1),
-            shift_coefficient: DMatrix::from_element(1, 1, kappa),
+        assert!(r.modes[0].drift.is_some(), "{:?}", r.modes[0]);
+        r
+    }
+
+    /// A backbone whose first mode's zero-amplitude frequency is `omega0`
+    /// (the others' 1 rad/s), with the shift coefficients `kappa`.
+    fn test_backbone(omega0: f64, kappa: DMatrix<f64>) -> Backbone {
+        let n = kappa.nrows();
+        let mut omega = vec![1.0; n];
+        omega[0] = omega0;
+        Backbone {
+            omega_rad_s: omega.clone(),
+            pole_omega_rad_s: omega,
+            shapes: DMatrix::identity(n, n),
+            mass_matrix: DMatrix::identity(n, n),
+            shift_coefficient: kappa,
             nearest_resonance: None,
             near_resonances: Vec::new(),
             imaginary_ratio: 0.0,
-        };
-        let amps = [DecayingAmplitude {
-            modal_amplitude: 1.0,
-            decay_per_s: alpha,
-        }];
-        let at_s = m.reference_time_s - r.segment_s[0];
-        let want_hz = bb.omega_at_rad_s(0, &amps, at_s) / std::f64::consts::TAU;
-        let nat0_hz = bb.pole_omega_rad_s[0] / std::f64::consts::TAU;
-        let seen = (m.frequency_hz - nat0_hz) / (want_hz - nat0_hz);
-        assert!(
-            (seen - 1.0).abs() < 0.05,
-            "seen {seen} of the predicted shift at {at_s} s"
-        );
-        let constant = chirp_fit_factor(alpha, alpha, t_end);
-        assert!(((want_hz - nat0_hz) / (rel * f0) - constant).abs() > 0.15);
+        }
     }
 
     #[test]
