@@ -34,7 +34,9 @@ pub struct PredictedMode {
     /// analysed segment sees it); the linear frequency where no amplitude
     /// is known.
     pub frequency_hz: f64,
-    /// The small-amplitude (linear) natural frequency.
+    /// The small-amplitude (linear) natural frequency of the damped arm,
+    /// |lambda| / 2 pi of its pole (what a fit of a vanishing free decay
+    /// measures).
     pub linear_frequency_hz: f64,
     pub damping_ratio: f64,
     pub shape: Vec<f64>,
@@ -50,7 +52,8 @@ pub struct ModeComparison {
     /// The model at the measured amplitude (what the error compares with).
     #[serde(deserialize_with = "nan_if_null")]
     pub predicted_hz: f64,
-    /// The model at vanishing amplitude (the linear model).
+    /// The model at vanishing amplitude (the linear model's damped pole,
+    /// |lambda| / 2 pi).
     #[serde(default = "nan", deserialize_with = "nan_if_null")]
     pub predicted_linear_hz: f64,
     /// (predicted_hz - measured) / predicted_hz x 100 %.
