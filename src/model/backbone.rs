@@ -215,6 +215,19 @@ impl Backbone {
         fit_decay_per_s: f64,
         duration_s: f64,
     ) -> f64 {
+        self.omega_seen_rad_s(i, amps, |amp_decay| {
+            chirp_fit_factor(fit_decay_per_s, amp_decay, duration_s)
+        })
+    }
+
+    /// |lambda_i| plus every mode's start shift of mode `i` times the share
+    /// `share(decay of that mode's amplitude)` a fit sees of it.
+    fn omega_seen_rad_s(
+        &self,
+        i: usize,
+        amps: &[DecayingAmplitude],
+        share: impl Fn(f64) -> f64,
+    ) -> f64 {
         let shift: f64 = amps
             .iter()
             .enumerate()
@@ -223,7 +236,7 @@ impl Backbone {
                 self.shift_coefficient[(i, j)]
                     * a.modal_amplitude
                     * a.modal_amplitude
-                    * chirp_fit_factor(fit_decay_per_s, a.decay_per_s, duration_s)
+                    * share(a.decay_per_s)
             })
             .sum();
         self.pole_omega_rad_s[i] + shift
@@ -245,18 +258,9 @@ impl Backbone {
         duration_s: f64,
         drift_ref_s: f64,
     ) -> f64 {
-        let shift: f64 = amps
-            .iter()
-            .enumerate()
-            .take(self.len())
-            .map(|(j, a)| {
-                self.shift_coefficient[(i, j)]
-                    * a.modal_amplitude
-                    * a.modal_amplitude
-                    * drift_fit_share(fit_decay_per_s, a.decay_per_s, duration_s, drift_ref_s)
-            })
-            .sum();
-        self.pole_omega_rad_s[i] + shift
+        self.omega_seen_rad_s(i, amps, |amp_decay| {
+            drift_fit_share(fit_decay_per_s, amp_decay, duration_s, drift_ref_s)
+        })
     }
 
     /// The instantaneous natural frequency (rad/s) of mode `i` at `at_s`
