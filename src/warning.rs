@@ -136,6 +136,9 @@ pub enum Warning {
         mode: usize,
         freq_hz: f64,
         rate_hz: f64,
+        /// Its alias (Hz) and what it falls on ("mode 2", "the product
+        /// f1 + f2"), where that keeps it from being seen.
+        alias_masked: Option<(f64, String)>,
     },
     /// A model mode above the Nyquist frequency of the recording, seen only
     /// through its alias: the line at the alias and the frequency it maps
@@ -376,12 +379,22 @@ impl Warning {
                 mode,
                 freq_hz,
                 rate_hz,
-            } => write!(
-                f,
-                "model mode {mode} ({freq_hz:.3} Hz) lies above the Nyquist frequency of the recording ({:.3} Hz at {rate_hz:.3} frames/s): not observable; it needs more than {:.1} frames/s",
-                0.5 * rate_hz,
-                2.0 * freq_hz
-            ),
+                alias_masked,
+            } => {
+                write!(
+                    f,
+                    "model mode {mode} ({freq_hz:.3} Hz) lies above the Nyquist frequency of the recording ({:.3} Hz at {rate_hz:.3} frames/s): not observable; it needs more than {:.1} frames/s",
+                    0.5 * rate_hz,
+                    2.0 * freq_hz
+                )?;
+                match alias_masked {
+                    Some((alias_hz, by)) => write!(
+                        f,
+                        "; its alias at {alias_hz:.3} Hz falls on {by}, which the record cannot tell apart from it (that measurement may hold part of the alias)"
+                    ),
+                    None => Ok(()),
+                }
+            }
             ModeSeenThroughAlias {
                 mode,
                 freq_hz,
@@ -559,6 +572,13 @@ mod tests {
                 mode: 3,
                 freq_hz: 40.0,
                 rate_hz: 30.0,
+                alias_masked: None,
+            },
+            Warning::ModeNotObservable {
+                mode: 3,
+                freq_hz: 40.0,
+                rate_hz: 30.0,
+                alias_masked: Some((10.0, "mode 2".into())),
             },
             Warning::ModeSeenThroughAlias {
                 mode: 3,

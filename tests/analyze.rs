@@ -495,8 +495,9 @@ fn analyze_3link_twin(
     rig: &Rig,
     q: &[f64],
     q0: Vec<f64>,
+    rate_hz: f64,
 ) -> modecap::analyze::AnalyzeOutcome {
-    let mut spec = SynthSpec::new(q.to_vec(), q0, 8.0, 29.0);
+    let mut spec = SynthSpec::new(q.to_vec(), q0, 8.0, rate_hz);
     spec.noise_grey = 2.0;
     spec.blur_px = 0.8;
     spec.seed = 13;
@@ -507,6 +508,8 @@ fn analyze_3link_twin(
             input: rec.join("frames"),
             rig: RIG_3LINK.into(),
             out_dir: dir.join("out"),
+            // the twin's own frame times (the rig says 29 frames/s)
+            timestamps: Some(rec.join("timestamps.csv")),
             ..Default::default()
         },
         &modecap::progress::Silent,
@@ -558,7 +561,7 @@ fn a_3_link_twin_shows_its_observable_modes_and_names_the_rest() {
     let mut q0 = static_release(&arm, &q, [0.0, -1.0]);
     let big = q0.iter().fold(0.0f64, |a, v| a.max(v.abs()));
     q0.iter_mut().for_each(|v| *v *= 0.03 / big);
-    let out = analyze_3link_twin(tmp.path(), &rig, &q, q0);
+    let out = analyze_3link_twin(tmp.path(), &rig, &q, q0, 29.0);
     let r = &out.report;
     println!("posture {:?} deg", r.posture_deg);
     let f_true = modecap::model::modes::natural_frequencies_hz(&arm, &q).unwrap();
@@ -577,7 +580,7 @@ fn a_3_link_twin_shows_its_observable_modes_and_names_the_rest() {
     assert!(
         r.warnings.iter().any(|w| matches!(
             w,
-            Warning::ModeNotObservable { mode: 3, freq_hz, rate_hz }
+            Warning::ModeNotObservable { mode: 3, freq_hz, rate_hz, alias_masked: None }
                 if (freq_hz - f_true[2]).abs() < 1e-3 * f_true[2] && (rate_hz - 29.0).abs() < 1e-6
         )),
         "{:?}",
@@ -618,6 +621,48 @@ fn a_3_link_twin_shows_its_observable_modes_and_names_the_rest() {
     assert!(!w.1.is_empty());
 }
 
+/// The aliased mode where it cannot be seen: the same 3-link twin recorded
+/// at 25.2 frames/s, where the base mode's alias (25.2 - 22.97 = 2.23 Hz)
+/// falls within 1 / T of mode 2 (2.26 Hz, T = 8 s). No expected line can
+/// be told apart there: the mode is reported as not observable, and the
+/// report says that its alias falls on mode 2 (whose measurement may hold
+/// part of it) instead of saying nothing.
+#[test]
+fn a_3_link_twin_whose_alias_falls_on_a_mode_says_so() {
+    use modecap::warning::Warning;
+    let tmp = tempfile::tempdir().unwrap();
+    let rig = Rig::load(RIG_3LINK).unwrap();
+    let arm = rig.arm().unwrap().clone();
+    let q = vec![0.0, 60f64.to_radians(), 60f64.to_radians()];
+    let out = analyze_3link_twin(tmp.path(), &rig, &q, vec![0.0, 0.03, -0.03], 25.2);
+    let r = &out.report;
+    let f_true = modecap::model::modes::natural_frequencies_hz(&arm, &q).unwrap();
+    assert_eq!(r.unobservable_modes.len(), 1, "{:?}", r.unobservable_modes);
+    let u = &r.unobservable_modes[0];
+    println!("{u:?}");
+    assert_eq!(u.mode, 3);
+    assert!(
+        (u.predicted_alias_hz - (25.2 - f_true[2])).abs() < 1e-2,
+        "{u:?}"
+    );
+    assert!(
+        (u.predicted_alias_hz - f_true[1]).abs() < 1.0 / 8.0,
+        "{u:?}"
+    );
+    assert!(u.alias.is_none(), "{u:?}");
+    assert_eq!(u.alias_masked_by.as_deref(), Some("mode 2"), "{u:?}");
+    let w = r
+        .warnings
+        .iter()
+        .find(|w| matches!(w, Warning::ModeNotObservable { mode: 3, .. }))
+        .unwrap_or_else(|| panic!("{:?}", r.warnings));
+    let text = w.to_string();
+    println!("{text}");
+    assert!(text.contains("falls on mode 2"), "{text}");
+    // the two observable modes are still measured and compared
+    assert_eq!(r.modes.len(), 2, "{:?}", r.modes);
+}
+
 /// Issue 13 point 7, the aliased mode: the 3-link twin released from
 /// q = (0, 0.03, -0.03) rad (no static bend) rings its ~23 Hz base mode at
 /// a few 1e-5 rad; at 29 frames/s that aliases to 29 - 22.97 = 6.03 Hz,
@@ -634,7 +679,7 @@ fn a_3_link_twin_sees_its_aliased_mode_and_explains_the_record() {
     let rig = Rig::load(RIG_3LINK).unwrap();
     let arm = rig.arm().unwrap().clone();
     let q = vec![0.0, 60f64.to_radians(), 60f64.to_radians()];
-    let out = analyze_3link_twin(tmp.path(), &rig, &q, vec![0.0, 0.03, -0.03]);
+    let out = analyze_3link_twin(tmp.path(), &rig, &q, vec![0.0, 0.03, -0.03], 29.0);
     let r = &out.report;
     let f_true = modecap::model::modes::natural_frequencies_hz(&arm, &q).unwrap();
     println!(
@@ -763,6 +808,43 @@ fn a_3_link_twin_sees_its_aliased_mode_and_explains_the_record() {
     assert!(
         (ja["implied_hz"].as_f64().unwrap() - a.implied_hz).abs() < 1e-9,
         "{ja}"
+    );
+    // the implied mode 3 is one more target of the model update: with three
+    // frequencies the three stiffnesses are determined (the static-release
+    // test's two modes leave some held), the stiff base's among them,
+    // within 3 sigma of the twin's (the rig's own)
+    let um = r.updated_model.as_ref().unwrap();
+    println!(
+        "updated: k {:?} +- {:?} (rig {:?}), targets {:?} Hz",
+        um.joint_stiffness_nm_per_rad,
+        um.joint_stiffness_std_nm_per_rad,
+        arm.links
+            .iter()
+            .map(|l| l.stiffness_nm_per_rad)
+            .collect::<Vec<_>>(),
+        um.measured_frequency_hz
+    );
+    assert_eq!(um.measured_frequency_hz.len(), 3, "{um:?}");
+    assert_eq!(um.measured_frequency_hz[2], a.implied_hz);
+    assert!(um.stiffness_determined.iter().all(|&d| d), "{um:?}");
+    for (i, l) in arm.links.iter().enumerate() {
+        let (k, sd) = (
+            um.joint_stiffness_nm_per_rad[i],
+            um.joint_stiffness_std_nm_per_rad[i],
+        );
+        assert!(
+            (k - l.stiffness_nm_per_rad).abs() < 3.0 * sd && sd < 1e-2 * k,
+            "joint {}: {k} +- {sd} vs {}",
+            i + 1,
+            l.stiffness_nm_per_rad
+        );
+    }
+    assert!(
+        !r.warnings
+            .iter()
+            .any(|w| matches!(w, Warning::ParametersNotDetermined { stiffness, .. } if !stiffness.is_empty())),
+        "{:?}",
+        r.warnings
     );
 }
 

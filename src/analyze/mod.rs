@@ -399,6 +399,7 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
         posture_cov.as_ref(),
         &id.modal,
         &prediction,
+        &unobservable_modes,
         &mut warnings,
     );
     let fig = figures(

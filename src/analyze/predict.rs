@@ -5,6 +5,8 @@
 //! segment sees them.
 
 use crate::error::Result;
+use crate::modal::estimator::expected_line_masker;
+use crate::modal::pencil::Pole;
 use crate::modal::ModalResult;
 use crate::model::arm::Arm;
 use crate::model::backbone::{backbone, Backbone, DecayingAmplitude};
@@ -275,6 +277,13 @@ pub struct UnobservableMode {
     /// line at the alias, the mode is not seen at all).
     #[serde(default)]
     pub alias: Option<MeasuredAlias>,
+    /// Where no alias line was kept because the alias falls on a measured
+    /// mode or a low-order product of the modes, what it falls on ("mode
+    /// 2", "the product f1 + f2"): the record cannot tell the two apart,
+    /// and that mode's or product's measurement may hold part of the
+    /// alias.
+    #[serde(default)]
+    pub alias_masked_by: Option<String>,
 }
 
 /// A mode above the Nyquist frequency seen through its alias: the line
@@ -397,17 +406,42 @@ pub fn unobservable(
                     rate_hz,
                 ))
             });
+            let predicted_alias_hz = alias_hz(m.linear_frequency_hz, rate_hz);
+            let alias_masked_by = match (&alias, seen) {
+                (None, Some((_, modal))) => alias_masker(modal, predicted_alias_hz),
+                _ => None,
+            };
             UnobservableMode {
                 mode: j + 1,
                 predicted_hz: m.linear_frequency_hz,
                 predicted_damping_ratio: m.damping_ratio,
                 rate_hz,
                 rate_needed_hz: 2.0 * m.linear_frequency_hz,
-                predicted_alias_hz: alias_hz(m.linear_frequency_hz, rate_hz),
+                predicted_alias_hz,
                 alias,
+                alias_masked_by,
             }
         })
         .collect()
+}
+
+/// What the modal stage's modes put at `hz` that a line there cannot be
+/// told apart from ([`crate::modal::estimator::expected_line_masker`], the
+/// rule that keeps an expected line out of the fit).
+fn alias_masker(modal: &ModalResult, hz: f64) -> Option<String> {
+    let poles: Vec<Pole> = modal
+        .modes
+        .iter()
+        .map(|m| Pole {
+            decay_per_s: m.decay_per_s,
+            omega_rad_s: TAU * m.damped_frequency_hz,
+        })
+        .collect();
+    let duration_s = modal.segment_s[1] - modal.segment_s[0];
+    if poles.is_empty() || duration_s.is_nan() || duration_s <= 0.0 {
+        return None;
+    }
+    expected_line_masker(hz, &poles, &poles, duration_s).map(|m| m.describe())
 }
 
 /// The warnings of a prediction: model modes the frame rate cannot show
@@ -430,6 +464,10 @@ pub fn prediction_warnings(p: &Prediction, unobservable: &[UnobservableMode]) ->
                 mode: u.mode,
                 freq_hz: u.predicted_hz,
                 rate_hz: u.rate_hz,
+                alias_masked: u
+                    .alias_masked_by
+                    .as_ref()
+                    .map(|by| (u.predicted_alias_hz, by.clone())),
             },
         })
         .collect();

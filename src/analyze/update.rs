@@ -3,7 +3,7 @@
 //! modes at the measured posture and amplitude
 //! ([`super::predict::predict_at_amplitude`]) match the measured ones.
 
-use super::predict::{predict_at_amplitude, Prediction};
+use super::predict::{predict_at_amplitude, Prediction, UnobservableMode};
 use crate::error::Result;
 use crate::modal::ModalResult;
 use crate::model::arm::Arm;
@@ -11,37 +11,51 @@ use crate::model::update::{update_model, ModePrediction, ModeTarget, Posture, Up
 use crate::warning::Warning;
 use nalgebra::DMatrix;
 
-/// The updated model for the measured modes paired in `prediction`, or
-/// None (with a warning) where no mode was paired or the fit failed; a
-/// warning names the parameters the modes do not determine, another the
-/// damping ratios fitted only loosely. `posture_cov_rad2`: the covariance
-/// of `posture_rad`'s error ([`super::posture`]), carried into the stds.
+/// The updated model for the measured modes paired in `prediction`, and
+/// for the modes above the Nyquist frequency seen through their aliases
+/// (`unobservable`: each alias's implied frequency and damping ratio, with
+/// their stds, is one more target), or None (with a warning) where no mode
+/// was paired or the fit failed; a warning names the parameters the modes
+/// do not determine, another the damping ratios fitted only loosely.
+/// `posture_cov_rad2`: the covariance of `posture_rad`'s error
+/// ([`super::posture`]), carried into the stds.
 pub fn updated_model(
     arm: &Arm,
     posture_rad: &[f64],
     posture_cov_rad2: Option<&DMatrix<f64>>,
     modal: &ModalResult,
     prediction: &Prediction,
+    unobservable: &[UnobservableMode],
     warnings: &mut Vec<Warning>,
 ) -> Option<UpdatedModel> {
     if prediction.pairs.is_empty() {
         return None;
     }
     let rate_hz = modal.rate_hz;
-    let targets: Vec<ModeTarget> = prediction
-        .pairs
-        .iter()
-        .map(|&(m, _)| {
-            let e = &modal.modes[m];
-            ModeTarget {
-                frequency_hz: e.frequency_hz,
-                frequency_std_hz: e.frequency_std_hz,
-                damping_ratio: e.damping_ratio,
-                damping_ratio_std: e.damping_ratio_std,
-            }
-        })
-        .collect();
-    let model_modes: Vec<usize> = prediction.pairs.iter().map(|&(_, j)| j).collect();
+    let measured = prediction.pairs.iter().map(|&(m, j)| {
+        let e = &modal.modes[m];
+        let target = ModeTarget {
+            frequency_hz: e.frequency_hz,
+            frequency_std_hz: e.frequency_std_hz,
+            damping_ratio: e.damping_ratio,
+            damping_ratio_std: e.damping_ratio_std,
+        };
+        (target, j)
+    });
+    let aliased = unobservable.iter().filter_map(|u| {
+        let a = u.alias.as_ref()?;
+        let target = ModeTarget {
+            frequency_hz: a.implied_hz,
+            frequency_std_hz: a.implied_std_hz,
+            damping_ratio: a.damping_ratio,
+            damping_ratio_std: a.damping_ratio_std,
+        };
+        Some((target, u.mode.checked_sub(1)?))
+    });
+    let (targets, model_modes): (Vec<ModeTarget>, Vec<usize>) = measured
+        .chain(aliased)
+        .filter(|(_, j)| *j < prediction.modes.len())
+        .unzip();
     let predict = |a: &Arm, posture: &[f64]| -> Result<Vec<ModePrediction>> {
         let p = predict_at_amplitude(a, posture, modal, rate_hz)?;
         Ok(model_modes

@@ -195,6 +195,52 @@ pub const EXPECTED_FALSE_ALARM: f64 = 1e-4;
 /// they are weak, and their many lines would bar a good part of the band.
 pub const EXPECTED_PRODUCT_ORDER: u32 = 3;
 
+/// What an expected line at `hz` cannot be told apart from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Masker {
+    /// The zero-based mode within 1 / T of it.
+    Mode(usize),
+    /// The combination of the modes (order 2 to [`EXPECTED_PRODUCT_ORDER`])
+    /// within [`select::MIN_SEPARATION_LOBES`] / T of it.
+    Product(super::products::Combination),
+}
+
+impl Masker {
+    /// "mode 2" or "the product f1 + f2" (one-based).
+    pub fn describe(&self) -> String {
+        match self {
+            Masker::Mode(i) => format!("mode {}", i + 1),
+            Masker::Product(c) => format!("the product {}", c.label()),
+        }
+    }
+}
+
+/// Whether a line at `hz` (Hz) would sit on a mode (within 1 / T of one
+/// of `mode_poles`' damped frequencies) or on a low-order product of
+/// `product_poles` (within [`select::MIN_SEPARATION_LOBES`] / T), over a
+/// segment of `duration_s`: there the fit cannot tell it apart, and an
+/// expected line is not kept ([`EXPECTED_PRODUCT_ORDER`]). The first found,
+/// modes before products.
+pub fn expected_line_masker(
+    hz: f64,
+    mode_poles: &[Pole],
+    product_poles: &[Pole],
+    duration_s: f64,
+) -> Option<Masker> {
+    if let Some(i) = mode_poles
+        .iter()
+        .position(|p| (p.omega_rad_s / std::f64::consts::TAU - hz).abs() < 1.0 / duration_s)
+    {
+        return Some(Masker::Mode(i));
+    }
+    let sep_hz = select::MIN_SEPARATION_LOBES / duration_s;
+    (2..=EXPECTED_PRODUCT_ORDER)
+        .flat_map(|o| super::products::of_order(o, product_poles))
+        .filter(|c| !c.is_dc())
+        .find(|c| (c.omega_rad_s(product_poles).abs() / std::f64::consts::TAU - hz).abs() < sep_hz)
+        .map(Masker::Product)
+}
+
 /// The modes' fit `modes` with the expected lines (started at the spectral
 /// peaks `peaks_hz`, [`poles::start_poles`]) fitted jointly with them,
 /// those the record does not demand ([`EXPECTED_FALSE_ALARM`]), whose pole
@@ -237,26 +283,15 @@ fn with_expected(
                 .max(select::MIN_COLOUR);
             let stat = select::component_chi2(&joint, k) / colour;
             let dof = joint.layout.coeff_indices(k).len();
+            // a line on a mode, or at a low-order combination of the modes
+            // (theirs: the products step fits it with its pole tied to
+            // theirs), is not an expected line
             stat > select::chi2_quantile(dof, EXPECTED_FALSE_ALARM)
                 && joint.poles[k].decay_per_s > 0.0
                 && peaks_hz.iter().any(|p| (p - hz[k]).abs() <= window_hz)
-                && hz[..n]
-                    .iter()
-                    .all(|g| (g - hz[k]).abs() >= 1.0 / seg.duration_s)
+                && expected_line_masker(hz[k], &joint.poles[..n], &modes.poles, seg.duration_s)
+                    .is_none()
         })
-        .collect();
-    // a line at a low-order combination of the modes is theirs: the
-    // products step fits it with its pole tied to theirs
-    let product_hz: Vec<f64> = (2..=EXPECTED_PRODUCT_ORDER)
-        .flat_map(|o| super::products::of_order(o, &modes.poles))
-        .filter(|c| !c.is_dc())
-        .map(|c| c.omega_rad_s(&modes.poles).abs() / std::f64::consts::TAU)
-        .collect();
-    let sep_hz = select::MIN_SEPARATION_LOBES / seg.duration_s;
-    let keep: Vec<bool> = keep
-        .iter()
-        .enumerate()
-        .map(|(k, &kp)| kp && (k < n || product_hz.iter().all(|g| (g - hz[k]).abs() >= sep_hz)))
         .collect();
     let kept = keep[n..].iter().filter(|&&k| k).count();
     let flags = |count: usize| -> Vec<bool> { (0..n + count).map(|k| k >= n).collect() };
@@ -304,5 +339,34 @@ fn merged(f: &Fit, min_sep_hz: f64) -> Option<Vec<usize>> {
         Some((0..n).filter(|&k| !drop[k]).collect())
     } else {
         None
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_expected_line_on_a_mode_or_a_low_order_product_is_masked() {
+        let p = [Pole::from_modal(0.6, 0.004), Pole::from_modal(2.26, 0.003)];
+        let t = 8.0;
+        // within 1 / T of mode 2's damped frequency
+        let f2 = p[1].omega_rad_s / std::f64::consts::TAU;
+        assert_eq!(
+            expected_line_masker(f2 - 0.1, &p, &p, t),
+            Some(Masker::Mode(1))
+        );
+        assert_eq!(expected_line_masker(f2 - 0.13, &p, &p, t), None);
+        // f1 + f2 (order 2) and 2 f2 - f1 (order 3), within 0.7 / T
+        let f1 = p[0].omega_rad_s / std::f64::consts::TAU;
+        let m = expected_line_masker(f1 + f2 + 0.08, &p, &p, t).unwrap();
+        assert_eq!(m, Masker::Product(Combination::new(vec![1, 1])));
+        assert_eq!(m.describe(), "the product f1 + f2");
+        let m = expected_line_masker(2.0 * f2 - f1 - 0.05, &p, &p, t).unwrap();
+        assert_eq!(m, Masker::Product(Combination::new(vec![-1, 2])));
+        // order 4 (4 f1 = 2.4 Hz, clear of mode 2 by more than 1 / T) is not a masker
+        assert_eq!(expected_line_masker(4.0 * f1, &p, &p, t), None);
+        assert_eq!(Masker::Mode(1).describe(), "mode 2");
     }
 }

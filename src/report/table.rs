@@ -181,7 +181,10 @@ pub fn unobservable(r: &Report) -> Option<Table> {
                         format!("{:.5}", u.predicted_damping_ratio),
                     ]),
                     None => {
-                        row.push("no line at the alias: not observable".into());
+                        row.push(match &u.alias_masked_by {
+                            Some(by) => format!("on {by}: cannot be told apart"),
+                            None => "no line at the alias: not observable".into(),
+                        });
                         row.extend((0..5).map(|_| "-".to_string()));
                         row.push(format!("{:.5}", u.predicted_damping_ratio));
                     }
