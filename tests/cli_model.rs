@@ -38,10 +38,22 @@ fn modes_json_has_the_documented_shape() {
     for key in [
         "natural_frequency_rad_s",
         "damped_frequency_hz",
+        "pole_natural_frequency_hz",
         "damping_ratio",
         "shape",
     ] {
         assert!(!modes[0][key].is_null(), "{key}");
+    }
+    // the pole's |s| / 2 pi, its damped frequency and damping ratio belong
+    // to one eigenvalue: f_d = |s| / 2 pi sqrt(1 - zeta^2)
+    for m in modes {
+        let pole = m["pole_natural_frequency_hz"].as_f64().unwrap();
+        let zeta = m["damping_ratio"].as_f64().unwrap();
+        let fd = m["damped_frequency_hz"].as_f64().unwrap();
+        assert!(
+            ((pole * (1.0 - zeta * zeta).sqrt() - fd) / fd).abs() < 1e-12,
+            "{m}"
+        );
     }
 }
 
