@@ -433,6 +433,46 @@ fn the_model_is_updated_to_a_twin_whose_joints_are_off() {
         assert!((l.stiffness_nm_per_rad - k).abs() < 1e-12 * k);
         assert!((l.damping_ratio - z).abs() < 1e-12 * z);
     }
+    // the prediction's std from the measured posture's error: a 2-link
+    // arm's frequencies depend on Q2 alone (the base angle turns the whole
+    // arm), so it is |df/dQ2| x std(Q2), df/dQ2 here from the linear
+    // model's frequencies on either side of the posture
+    let q_deg: Vec<f64> = r["posture_deg"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    let nominal_arm = nominal.arm().unwrap();
+    let at = |dq2: f64| {
+        modecap::model::modes::natural_frequencies_hz(
+            nominal_arm,
+            &[q_deg[0].to_radians(), q_deg[1].to_radians() + dq2],
+        )
+        .unwrap()
+    };
+    let (up, down) = (at(1e-5), at(-1e-5));
+    let sd_q2_rad = u["posture_std_deg"][1].as_f64().unwrap().to_radians();
+    for (i, m) in r["modes"].as_array().unwrap().iter().enumerate() {
+        let sp = m["predicted_std_hz"].as_f64().unwrap();
+        let want = ((up[i] - down[i]) / 2e-5).abs() * sd_q2_rad;
+        println!(
+            "mode {}: predicted std {sp:e} Hz, |df/dQ2| std(Q2) {want:e} Hz",
+            i + 1
+        );
+        assert!(
+            ((sp - want) / want).abs() < 0.05,
+            "mode {}: {sp} vs {want}",
+            i + 1
+        );
+        let (f, sf, pf) = (
+            m["measured_hz"].as_f64().unwrap(),
+            m["measured_std_hz"].as_f64().unwrap(),
+            m["predicted_hz"].as_f64().unwrap(),
+        );
+        let z = m["error_sigma"].as_f64().unwrap();
+        assert!((z - (f - pf) / sf.hypot(sp)).abs() < 1e-9, "{m}");
+    }
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(
         md.contains("## The model updated to the measured modes"),

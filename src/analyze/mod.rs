@@ -27,14 +27,14 @@ use crate::output::names::{ANGLES_CSV, POSTURE_JSON, TRACKS_CSV};
 use crate::output::{angles, report as report_files, tracks};
 use crate::pipeline::DebugFrames;
 use crate::progress::Progress;
-use crate::report::compare::rows;
+use crate::report::compare::rows_with_predicted_std;
 use crate::report::figures::{figures, FigureInputs};
 use crate::report::{FrameStats, Report};
 use crate::rig::Rig;
 use crate::warning::Warning;
 use predict::{
-    measured_modes, observable_count, predict_at_amplitude, prediction_warnings, sample_rate_hz,
-    unobservable, unobservable_aliases,
+    measured_modes, observable_count, predict_at_amplitude, predicted_std_hz, prediction_warnings,
+    sample_rate_hz, unobservable, unobservable_aliases,
 };
 use std::path::{Path, PathBuf};
 
@@ -382,7 +382,6 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
     let unobservable_modes = unobservable(&prediction, rate_hz, Some((&id.aliases, &id.modal)));
     warnings.extend(prediction_warnings(&prediction, &unobservable_modes));
     let predicted = &prediction.modes;
-    let rows = rows(&measured_modes(&id.modal), predicted, &prediction.pairs);
     // a posture given (`--posture-deg`) is taken as exact
     let posture_cov = opts
         .posture_deg
@@ -393,6 +392,16 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
             posture::posture_covariance(&std, &points, motion.camera, posture::CENTROID_BIAS_PX)
         })
         .flatten();
+    // the prediction's spread from the measured posture's error
+    let predicted_std = posture_cov
+        .as_ref()
+        .and_then(|c| predicted_std_hz(&arm, &posture_rad, &id.modal, rate_hz, c).ok());
+    let rows = rows_with_predicted_std(
+        &measured_modes(&id.modal),
+        predicted,
+        &prediction.pairs,
+        predicted_std.as_deref(),
+    );
     let updated_model = update::updated_model(
         &arm,
         &posture_rad,

@@ -229,6 +229,52 @@ pub fn predict_at_amplitude(
     })
 }
 
+/// The std (Hz) of every model mode's predicted frequency
+/// ([`predict_at_amplitude`]) from the error of the posture it is made at,
+/// covariance `posture_cov_rad2` (rad², [`super::posture`]): J Σ Jᵀ, J the
+/// central-difference derivative over the posture.
+pub fn predicted_std_hz(
+    arm: &Arm,
+    posture_rad: &[f64],
+    modal: &ModalResult,
+    rate_hz: f64,
+    posture_cov_rad2: &nalgebra::DMatrix<f64>,
+) -> Result<Vec<f64>> {
+    let n = posture_rad.len();
+    let h = crate::model::update::POSTURE_STEP_RAD;
+    let mut jac: Vec<Vec<f64>> = Vec::with_capacity(n);
+    for i in 0..n {
+        let at = |s: f64| -> Result<Vec<f64>> {
+            let mut q = posture_rad.to_vec();
+            q[i] += s;
+            Ok(predict_at_amplitude(arm, &q, modal, rate_hz)?
+                .modes
+                .iter()
+                .map(|m| m.frequency_hz)
+                .collect())
+        };
+        let (up, down) = (at(h)?, at(-h)?);
+        jac.push(
+            up.iter()
+                .zip(&down)
+                .map(|(a, b)| (a - b) / (2.0 * h))
+                .collect(),
+        );
+    }
+    let modes = jac.first().map_or(0, |c| c.len());
+    Ok((0..modes)
+        .map(|j| {
+            let mut v = 0.0;
+            for a in 0..n {
+                for b in 0..n {
+                    v += jac[a][j] * posture_cov_rad2[(a, b)] * jac[b][j];
+                }
+            }
+            v.max(0.0).sqrt()
+        })
+        .collect())
+}
+
 /// Where a frequency `freq_hz` lands when sampled at `rate_hz`: |f - k fs|
 /// folded into [0, fs / 2].
 pub fn alias_hz(freq_hz: f64, rate_hz: f64) -> f64 {

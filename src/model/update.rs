@@ -89,7 +89,7 @@ pub struct Posture<'a> {
 }
 
 /// Posture step of the central-difference posture Jacobian (rad).
-const POSTURE_STEP_RAD: f64 = 1e-5;
+pub const POSTURE_STEP_RAD: f64 = 1e-5;
 
 /// The updated joint parameters (`report.json`'s `updated_model`).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]

@@ -56,9 +56,18 @@ pub struct ModeComparison {
     /// |lambda| / 2 pi).
     #[serde(default = "nan", deserialize_with = "nan_if_null")]
     pub predicted_linear_hz: f64,
+    /// The prediction's std (Hz) from the error of the measured posture it
+    /// is made at (NaN, null in JSON: a posture given as exact, or none
+    /// known).
+    #[serde(default = "nan", deserialize_with = "nan_if_null")]
+    pub predicted_std_hz: f64,
     /// (predicted_hz - measured) / predicted_hz x 100 %.
     #[serde(deserialize_with = "nan_if_null")]
     pub error_percent: f64,
+    /// (measured - predicted_hz) over the combined std of the measurement
+    /// and (where known) the prediction.
+    #[serde(default = "nan", deserialize_with = "nan_if_null")]
+    pub error_sigma: f64,
     #[serde(deserialize_with = "nan_if_null")]
     pub damping_ratio: f64,
     #[serde(deserialize_with = "nan_if_null")]
@@ -70,6 +79,17 @@ pub struct ModeComparison {
     pub mac: f64,
     pub shape_measured: Vec<f64>,
     pub shape_predicted: Vec<f64>,
+}
+
+impl ModeComparison {
+    /// The same row with the prediction's std `sd_hz`, and the error in
+    /// sigma over both stds.
+    pub fn with_predicted_std(mut self, sd_hz: f64) -> Self {
+        self.predicted_std_hz = sd_hz;
+        let sp = if sd_hz.is_finite() { sd_hz } else { 0.0 };
+        self.error_sigma = (self.measured_hz - self.predicted_hz) / self.measured_std_hz.hypot(sp);
+        self
+    }
 }
 
 fn nan() -> f64 {
@@ -169,7 +189,9 @@ pub fn compare(m: &MeasuredMode, p: &PredictedMode) -> ModeComparison {
         measured_std_hz: m.frequency_std_hz,
         predicted_hz: p.frequency_hz,
         predicted_linear_hz: p.linear_frequency_hz,
+        predicted_std_hz: f64::NAN,
         error_percent: (p.frequency_hz - m.frequency_hz) / p.frequency_hz * 100.0,
+        error_sigma: (m.frequency_hz - p.frequency_hz) / m.frequency_std_hz,
         damping_ratio: m.damping_ratio,
         damping_ratio_std: m.damping_ratio_std,
         predicted_damping_ratio: p.damping_ratio,
@@ -185,10 +207,26 @@ pub fn rows(
     predicted: &[PredictedMode],
     pairs: &[(usize, usize)],
 ) -> Vec<ModeComparison> {
+    rows_with_predicted_std(measured, predicted, pairs, None)
+}
+
+/// The same with each prediction's std (`predicted_std_hz`, per predicted
+/// mode; None: unknown) in the rows and their error in sigma.
+pub fn rows_with_predicted_std(
+    measured: &[MeasuredMode],
+    predicted: &[PredictedMode],
+    pairs: &[(usize, usize)],
+    predicted_std_hz: Option<&[f64]>,
+) -> Vec<ModeComparison> {
     let mut rows: Vec<ModeComparison> = pairs
         .iter()
         .filter(|(i, j)| *i < measured.len() && *j < predicted.len())
-        .map(|&(i, j)| compare(&measured[i], &predicted[j]))
+        .map(|&(i, j)| {
+            let sd = predicted_std_hz
+                .and_then(|s| s.get(j).copied())
+                .unwrap_or(f64::NAN);
+            compare(&measured[i], &predicted[j]).with_predicted_std(sd)
+        })
         .collect();
     rows.sort_by(|a, b| a.predicted_hz.total_cmp(&b.predicted_hz));
     rows

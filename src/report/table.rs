@@ -27,8 +27,10 @@ pub fn modes(r: &Report) -> Table {
             "measured (Hz)",
             "σ (Hz)",
             "predicted at amplitude (Hz)",
+            "σ (Hz)",
             "predicted linear (Hz)",
             "error (%)",
+            "error (σ)",
             "damping ratio",
             "σ",
             "predicted damping",
@@ -44,8 +46,14 @@ pub fn modes(r: &Report) -> Table {
                     format!("{:.5}", m.measured_hz),
                     format!("{:.2e}", m.measured_std_hz),
                     format!("{:.5}", m.predicted_hz),
+                    if m.predicted_std_hz.is_finite() {
+                        format!("{:.1e}", m.predicted_std_hz)
+                    } else {
+                        "-".into()
+                    },
                     opt(Some(m.predicted_linear_hz), 5),
                     format!("{:+.3}", m.error_percent),
+                    format!("{:+.2}", m.error_sigma),
                     format!("{:.5}", m.damping_ratio),
                     format!("{:.1e}", m.damping_ratio_std),
                     format!("{:.5}", m.predicted_damping_ratio),
