@@ -557,6 +557,26 @@ fn analyze_3link_twin(
     .unwrap()
 }
 
+/// The 3-link rig's twin at Q = (0, 60, 60) deg released from q = (0,
+/// 0.03, -0.03) rad (no static bend: the base mode rings at a few 1e-5
+/// rad), recorded at `rate_hz` and analysed: the rig's arm, its model
+/// frequencies at Q (Hz) and the outcome.
+fn released_3link_twin(
+    dir: &Path,
+    rate_hz: f64,
+) -> (
+    modecap::model::arm::Arm,
+    Vec<f64>,
+    modecap::analyze::AnalyzeOutcome,
+) {
+    let rig = Rig::load(RIG_3LINK).unwrap();
+    let arm = rig.arm().unwrap().clone();
+    let q = vec![0.0, 60f64.to_radians(), 60f64.to_radians()];
+    let out = analyze_3link_twin(dir, &rig, &q, vec![0.0, 0.03, -0.03], rate_hz);
+    let f_true = modecap::model::modes::natural_frequencies_hz(&arm, &q).unwrap();
+    (arm, f_true, out)
+}
+
 /// The joint angles (rad) a static tip force `force_n` (world x, y) bends
 /// the arm to at `posture_rad`: q = K^-1 J_tip^T F. Released from there,
 /// the arm rings as a lab's arm does when let go.
@@ -671,12 +691,8 @@ fn a_3_link_twin_shows_its_observable_modes_and_names_the_rest() {
 fn a_3_link_twin_whose_alias_falls_on_a_mode_says_so() {
     use modecap::warning::Warning;
     let tmp = tempfile::tempdir().unwrap();
-    let rig = Rig::load(RIG_3LINK).unwrap();
-    let arm = rig.arm().unwrap().clone();
-    let q = vec![0.0, 60f64.to_radians(), 60f64.to_radians()];
-    let out = analyze_3link_twin(tmp.path(), &rig, &q, vec![0.0, 0.03, -0.03], 25.2);
+    let (_, f_true, out) = released_3link_twin(tmp.path(), 25.2);
     let r = &out.report;
-    let f_true = modecap::model::modes::natural_frequencies_hz(&arm, &q).unwrap();
     assert_eq!(r.unobservable_modes.len(), 1, "{:?}", r.unobservable_modes);
     let u = &r.unobservable_modes[0];
     println!("{u:?}");
@@ -716,12 +732,8 @@ fn a_3_link_twin_whose_alias_falls_on_a_mode_says_so() {
 fn a_3_link_twin_sees_its_aliased_mode_and_explains_the_record() {
     use modecap::warning::Warning;
     let tmp = tempfile::tempdir().unwrap();
-    let rig = Rig::load(RIG_3LINK).unwrap();
-    let arm = rig.arm().unwrap().clone();
-    let q = vec![0.0, 60f64.to_radians(), 60f64.to_radians()];
-    let out = analyze_3link_twin(tmp.path(), &rig, &q, vec![0.0, 0.03, -0.03], 29.0);
+    let (arm, f_true, out) = released_3link_twin(tmp.path(), 29.0);
     let r = &out.report;
-    let f_true = modecap::model::modes::natural_frequencies_hz(&arm, &q).unwrap();
     println!(
         "model {f_true:?} Hz; residual_to_noise {:?}",
         r.residual_to_noise

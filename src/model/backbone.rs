@@ -354,24 +354,22 @@ fn phase_slope_share(
         Some(t_m) if a * t_end > 1e-6 && t_m.is_finite() => Some(t_m),
         _ => None,
     };
-    let basis: Vec<Box<dyn Fn(f64) -> f64>> = match drift {
-        Some(_) => vec![
-            Box::new(|_| 1.0),
-            Box::new(|t| t),
-            Box::new(move |t| psi(a, t)),
-        ],
-        None => vec![Box::new(|_| 1.0), Box::new(|t| t)],
+    // the phase's basis: 1, t, and with the drift Ψ_α(t)
+    let basis = |r: usize, t: f64| match r {
+        0 => 1.0,
+        1 => t,
+        _ => psi(a, t),
     };
-    let k = basis.len();
+    let k = if drift.is_some() { 3 } else { 2 };
     let mut normal = DMatrix::<f64>::zeros(k, k);
     let mut rhs = DVector::<f64>::zeros(k);
     for r in 0..k {
         for c in r..k {
-            let v = simpson(&|t| w(t) * basis[r](t) * basis[c](t));
+            let v = simpson(&|t| w(t) * basis(r, t) * basis(c, t));
             normal[(r, c)] = v;
             normal[(c, r)] = v;
         }
-        rhs[r] = simpson(&|t| w(t) * basis[r](t) * psi(b, t));
+        rhs[r] = simpson(&|t| w(t) * basis(r, t) * psi(b, t));
     }
     // scale to unit diagonal: the basis functions differ by orders of magnitude
     let d: Vec<f64> = (0..k).map(|r| normal[(r, r)].sqrt()).collect();
