@@ -32,6 +32,15 @@ fn read_json(p: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
 }
 
+/// A JSON array of numbers.
+fn f64s(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
 #[test]
 fn analyze_a_twin_recording_end_to_end() {
     let tmp = tempfile::tempdir().unwrap();
@@ -265,12 +274,7 @@ fn the_default_demo_fits_its_record_to_the_noise_and_warns_of_nothing_else() {
     let o = run_modecap(&["demo", "--out", out.to_str().unwrap(), "--quiet"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let r = read_json(&out.join("analysis/report.json"));
-    let ratios: Vec<f64> = r["residual_to_noise"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_f64().unwrap())
-        .collect();
+    let ratios = f64s(&r["residual_to_noise"]);
     println!("demo residual_to_noise {ratios:?}");
     assert_eq!(ratios.len(), 2);
     assert!(ratios.iter().all(|&x| x <= 1.5), "{ratios:?}");
@@ -437,12 +441,7 @@ fn the_model_is_updated_to_a_twin_whose_joints_are_off() {
     // arm's frequencies depend on Q2 alone (the base angle turns the whole
     // arm), so it is |df/dQ2| x std(Q2), df/dQ2 here from the linear
     // model's frequencies on either side of the posture
-    let q_deg: Vec<f64> = r["posture_deg"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_f64().unwrap())
-        .collect();
+    let q_deg = f64s(&r["posture_deg"]);
     let nominal_arm = nominal.arm().unwrap();
     let at = |dq2: f64| {
         modecap::model::modes::natural_frequencies_hz(
