@@ -49,6 +49,10 @@ pub enum Error {
     /// A numerical method failed (integrator, eigen-solver, fit).
     #[error("numerical failure: {0}")]
     Numerical(String),
+    /// The call was stopped on request ([`crate::progress::Cancel`]) before
+    /// it finished; it has no result.
+    #[error("stopped on request before the end")]
+    Cancelled,
     /// A stage's own error (the modal layer's `ModalError` with the
     /// record's path, tracking's `TrackError`): rendered as `"{path}: {error}"`,
     /// or the error alone where there is no path; [`Error::stage_error`]
@@ -106,7 +110,7 @@ impl Error {
             | Error::Input { path, .. }
             | Error::Frame { path, .. } => Some(path),
             Error::Stage { path, .. } => path.as_deref(),
-            Error::Invalid(_) | Error::Numerical(_) => None,
+            Error::Invalid(_) | Error::Numerical(_) | Error::Cancelled => None,
         }
     }
 

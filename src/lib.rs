@@ -25,7 +25,7 @@
 //!
 //! The modules are layered, lowest first, and each imports only lower
 //! layers (`tests/layout.rs` checks every `crate::` path):
-//! numeric, progress, error < warning, files < modal < model < rig <
+//! progress < numeric, error < warning, files < modal < model < rig <
 //! source, rig_write < camera < detect < track, pipeline < kinematics,
 //! inspect < measure < report < output < synth < analyze < batch. The
 //! binary (`src/main.rs`, `src/cli/`) is a thin layer over these modules.

@@ -303,7 +303,8 @@ fn no_test_branches_on_the_build_profile() {
 /// `#[cfg(test)]` modules) may name, through a `crate::` path, only the
 /// modules of a lower layer: data flows one way, and no two modules of one
 /// layer know each other. Why this order:
-/// - leaves: the numerical building blocks, the progress trait, and the
+/// - leaves: progress (the progress trait and the cancel token, which the
+///   numerical loops read), then the numerical building blocks and the
 ///   error vocabulary (no stage: a stage's own error is wrapped, not named);
 ///   then the warnings (which name a frame's problem) and the files leaf
 ///   (every file name, the atomic write) that any stage may write through;
@@ -320,7 +321,8 @@ fn no_test_branches_on_the_build_profile() {
 ///   batch runs analyze over manifests. The binary (`src/main.rs`,
 ///   `src/cli/`) sits on top and is not part of the library.
 const LAYERS: &[&[&str]] = &[
-    &["numeric", "progress", "error"],
+    &["progress"],
+    &["numeric", "error"],
     &["warning", "files"],
     &["modal"],
     &["model"],
@@ -474,7 +476,11 @@ fn library_imports_follow_the_layers() {
         "imports against the layer order (a module may import only lower layers):\n{}",
         against.join("\n")
     );
+    // the vocabulary of errors and warnings sits under every stage
     for leaf in ["error", "warning"] {
-        assert!(layer_of(leaf) <= Some(1), "{leaf} must stay a leaf");
+        assert!(
+            layer_of(leaf).is_some() && layer_of(leaf) < layer_of("modal"),
+            "{leaf} must stay under the stages"
+        );
     }
 }

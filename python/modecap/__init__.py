@@ -8,7 +8,9 @@ pandas DataFrames in and out, the same numbers as the command line.
 
 Every function calls the Rust library's own entry point for its stage
 (``modecap detect|track|modal|analyze|synth|model`` call the same ones)
-without holding the GIL; Ctrl-C stops a run over frames at the next frame.
+without holding the GIL; Ctrl-C stops a run over frames at the next frame,
+and ``modal``, ``Model.simulate`` and ``synth`` within one fit iteration,
+integrator step or chunk of frames (KeyboardInterrupt; no partial result).
 Errors are :class:`ModecapError` (one subclass per layer) with the CLI's
 message; the library's warnings are issued through :mod:`warnings`
 (category :class:`ModecapWarning`) and kept in ``.warnings``.

@@ -97,6 +97,10 @@ pub fn message(e: &(dyn std::error::Error + 'static)) -> String {
 
 /// A library error as the exception of its layer.
 pub fn to_py(layer: Layer, e: Error) -> PyErr {
+    if matches!(e, Error::Cancelled) {
+        // the library stops on request only when Ctrl-C asked it to
+        return pyo3::exceptions::PyKeyboardInterrupt::new_err(e.to_string());
+    }
     let text = message(&e);
     let layer = match &e {
         // reading a rig: a missing file too is the rig's error
@@ -110,7 +114,7 @@ pub fn to_py(layer: Layer, e: Error) -> PyErr {
             Layer::Track
         }
         Error::Stage { .. } => layer,
-        Error::Invalid(_) | Error::Numerical(_) => layer,
+        Error::Invalid(_) | Error::Numerical(_) | Error::Cancelled => layer,
     };
     raise(layer, text)
 }

@@ -3,6 +3,7 @@
 //! Returns the result as the JSON `modecap modal --json` prints.
 
 use crate::errors::{guard, invalid, Layer};
+use crate::progress::interruptible;
 use modecap::modal::records::{load_record, Channel, ModalJson, ReadOptions, Record};
 use modecap::modal::{identify, Estimator, ModalOptions};
 use numpy::{PyReadonlyArray1, PyReadonlyArray2};
@@ -53,12 +54,10 @@ fn options(
 
 /// Identify `record` without the GIL; the result as pretty JSON.
 fn run(py: Python<'_>, record: Record, opts: ModalOptions) -> PyResult<String> {
-    py.detach(move || {
-        guard(Layer::Modal, || {
-            let r = identify(&record, &opts)?;
-            serde_json::to_string_pretty(&r)
-                .map_err(|e| modecap::Error::invalid(format!("modal result: {e}")))
-        })
+    interruptible(py, Layer::Modal, move || {
+        let r = identify(&record, &opts)?;
+        serde_json::to_string_pretty(&r)
+            .map_err(|e| modecap::Error::invalid(format!("modal result: {e}")))
     })
 }
 
@@ -148,11 +147,9 @@ pub fn modal_file(
             )
         })
     })?;
-    py.detach(move || {
-        guard(Layer::Modal, || {
-            let r = identify(&loaded.record, &opts)?;
-            serde_json::to_string_pretty(&ModalJson::new(&r, &loaded))
-                .map_err(|e| modecap::Error::invalid(format!("modal result: {e}")))
-        })
+    interruptible(py, Layer::Modal, move || {
+        let r = identify(&loaded.record, &opts)?;
+        serde_json::to_string_pretty(&ModalJson::new(&r, &loaded))
+            .map_err(|e| modecap::Error::invalid(format!("modal result: {e}")))
     })
 }

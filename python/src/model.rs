@@ -4,6 +4,7 @@
 //! `modecap synth`.
 
 use crate::errors::{guard, invalid, Layer};
+use crate::progress::interruptible;
 use crate::recording::Columns;
 use crate::rig::PyRig;
 use modecap::model::simulate::{simulate, RandomTorque, Simulation, Torque};
@@ -199,12 +200,10 @@ impl PyModel {
         sim.initial_rad_s = m.initial_rad_s;
         sim.torque = m.torque;
         sim.random_torque = m.random_torque;
-        let (resp, tips) = py.detach(|| {
-            guard(Layer::Model, || {
-                let resp = simulate(arm, &sim)?;
-                let tips = resp.tip_m(arm, &posture);
-                Ok((resp, tips))
-            })
+        let (resp, tips) = interruptible(py, Layer::Model, || {
+            let resp = simulate(arm, &sim)?;
+            let tips = resp.tip_m(arm, &posture);
+            Ok((resp, tips))
         })?;
         let c = Columns::new(py);
         c.f64("time_s", resp.time_s.clone())?;
@@ -323,10 +322,8 @@ pub fn synth(
     spec.occlusions = occlusions;
     spec.seed = seed;
     let rig = &rig.rig;
-    py.detach(|| {
-        guard(Layer::Synth, || {
-            let s = generate(rig, &spec, &out, &|_, _| {})?;
-            serde_json::to_string(&s).map_err(|e| modecap::Error::invalid(e.to_string()))
-        })
+    interruptible(py, Layer::Synth, || {
+        let s = generate(rig, &spec, &out, &|_, _| {})?;
+        serde_json::to_string(&s).map_err(|e| modecap::Error::invalid(e.to_string()))
     })
 }

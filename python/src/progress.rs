@@ -3,10 +3,13 @@
 //! takes the GIL back for a moment to run Python's signal handlers
 //! (`PyErr_CheckSignals`, so Ctrl-C stops the run at the next frame) and to
 //! advance a progress bar (a `tqdm` object, or anything with `update(n)`).
+//! The calls without a progress hook run through [`interruptible`].
 
-use modecap::progress::Progress;
+use crate::errors::{guard, Layer, ModecapError};
+use modecap::progress::{Cancel, Progress};
 use pyo3::exceptions::PyKeyboardInterrupt;
 use pyo3::prelude::*;
+use std::sync::mpsc::{self, RecvTimeoutError};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
@@ -100,4 +103,61 @@ impl Progress for PyProgress {
             Err(_) => false,
         }
     }
+}
+
+/// Run the library call `f` without the GIL on a worker thread, while this
+/// (the calling) thread watches for Ctrl-C: every `CHECK_EVERY` it takes
+/// the GIL back and runs Python's signal handlers. A `KeyboardInterrupt`
+/// cancels the call (the library's [`modecap::progress::Cancel`] token,
+/// read by modal identification, the simulator and the twin) and is raised
+/// once the worker has stopped, which is within one iteration, step or
+/// chunk of frames. For the calls that take a [`Progress`] (detect, track,
+/// analyze), [`PyProgress`] does the same from the run's own thread.
+pub fn interruptible<T: Send>(
+    py: Python<'_>,
+    layer: Layer,
+    f: impl FnOnce() -> modecap::Result<T> + Send,
+) -> PyResult<T> {
+    let token = Cancel::new();
+    std::thread::scope(|s| {
+        let (tx, rx) = mpsc::channel();
+        let worker_token = token.clone();
+        let spawned = std::thread::Builder::new()
+            .name("modecap".into())
+            // the stack of a main thread, not a spawned thread's 2 MB
+            .stack_size(8 << 20)
+            .spawn_scoped(s, move || {
+                let _ = tx.send(worker_token.scope(|| guard(layer, f)));
+            });
+        if let Err(e) = spawned {
+            return Err(ModecapError::new_err(format!(
+                "could not start the worker thread: {e}"
+            )));
+        }
+        let mut rx = rx;
+        let mut interrupt: Option<PyErr> = None;
+        loop {
+            let (back, got) = py.detach(move || {
+                let got = rx.recv_timeout(CHECK_EVERY);
+                (rx, got)
+            });
+            rx = back;
+            match got {
+                Ok(result) => return interrupt.map_or(result, Err),
+                Err(RecvTimeoutError::Timeout) => {
+                    if interrupt.is_none() {
+                        if let Err(e) = py.check_signals() {
+                            token.cancel();
+                            interrupt = Some(e);
+                        }
+                    }
+                }
+                Err(RecvTimeoutError::Disconnected) => {
+                    return Err(interrupt.unwrap_or_else(|| {
+                        ModecapError::new_err("internal error in modecap: the worker thread ended without a result (please report it)")
+                    }))
+                }
+            }
+        }
+    })
 }

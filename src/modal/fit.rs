@@ -564,6 +564,10 @@ pub fn for_each_block(
     mut visit: impl FnMut(Block<'_>),
 ) {
     for rows in blocks(obs.len()) {
+        // a cancelled call stops here; identify() returns Error::Cancelled
+        if crate::progress::cancel_requested() {
+            return;
+        }
         let first = rows.start;
         let (residual, jacobian) = weighted_block(obs, params, layout, w, rows);
         visit(Block {
@@ -849,6 +853,9 @@ pub fn fit_model(
     t_ref_s: f64,
 ) -> Result<Fit, NumericalFailure> {
     let np = layout.len();
+    if crate::progress::cancel_requested() {
+        return Err(NumericalFailure("stopped on request".into()));
+    }
     if obs.len() < np + 2 {
         return Err(NumericalFailure(format!(
             "{} samples for {np} parameters",
@@ -864,6 +871,10 @@ pub fn fit_model(
     let (sd0, _) = residual_std(obs, &p0, layout);
     let w0 = weights(&sd0);
     let (p1, _, it1) = levenberg_marquardt(obs, p0, layout, &w0);
+    if crate::progress::cancel_requested() {
+        // identify() returns Error::Cancelled; skip the covariance's work
+        return Err(NumericalFailure("stopped on request".into()));
+    }
     // pass 2: weights from the converged residuals
     let (sd1, _) = residual_std(obs, &p1, layout);
     let w1 = weights(&sd1);

@@ -448,8 +448,21 @@ fn median(mut v: Vec<f64>) -> f64 {
 /// residual above the noise alone is no such sign: free decays with
 /// amplitude-dependent damping (the pendulum exports) show it too.
 /// `estimator` and `estimator_reason` say which was used and why.
+///
+/// Cancellable: under a cancelled [`crate::progress::Cancel`] token
+/// (current on the calling thread) the fits stop at their next iteration
+/// or model order and this returns [`crate::Error::Cancelled`].
 pub fn identify(record: &Record, opts: &ModalOptions) -> Result<ModalResult> {
-    choose_estimator(record, opts).map_err(|e| e.at(&record.source))
+    let cancelled = crate::progress::cancel_requested;
+    if cancelled() {
+        return Err(crate::Error::Cancelled);
+    }
+    let r = choose_estimator(record, opts).map_err(|e| e.at(&record.source));
+    // an inner loop that stopped early left a number that is not a result
+    if cancelled() {
+        return Err(crate::Error::Cancelled);
+    }
+    r
 }
 
 /// [`identify`]'s choice of estimator.

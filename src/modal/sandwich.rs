@@ -81,11 +81,17 @@ pub fn covariance(
         z.rows_mut(b.first, n)
             .gemm(1.0, b.jacobian, &g.transpose(), 0.0);
     });
+    if crate::progress::cancel_requested() {
+        return None; // identify() returns Error::Cancelled
+    }
     let grid_k = grid_indices(seg, obs);
     let spec = {
         let m = fit::model(obs, &params, l);
         residual_spectrum(seg, obs, fit, &m, &grid_k, plans)
     };
+    if crate::progress::cancel_requested() {
+        return None;
+    }
     Some(meat(&spec, &z, obs, &grid_k, n, l.channels, plans))
 }
 
@@ -308,6 +314,9 @@ fn meat_in_blocks(
     let mut zhat = vec![vec![Vec::new(); nr]; nc];
     let mut j0 = 0;
     while j0 <= n {
+        if crate::progress::cancel_requested() {
+            break; // identify() returns Error::Cancelled
+        }
         let j1 = (j0 + block.max(1)).min(n + 1);
         for c in 0..nc {
             for r in 0..nr {

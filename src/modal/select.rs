@@ -234,7 +234,7 @@ pub fn add_products(obs: &Obs, fit: Fit, seg: &Segment, tied: &[bool]) -> Fit {
     let mut plans = FftPlans::new();
     for _ in 0..MAX_ROUNDS {
         let room = MAX_PRODUCTS.saturating_sub(cur.layout.products.len());
-        if room == 0 {
+        if room == 0 || crate::progress::cancel_requested() {
             break;
         }
         let cands = candidates(&cur, seg, tied);

@@ -321,6 +321,9 @@ pub fn diagram(sub: &Subspace) -> (Stabilization, Vec<(usize, Vec<SsiPole>)>) {
     let mut all = Vec::new();
     let mut prev: Vec<(Pole, Vec<C64>)> = Vec::new();
     for order in (2..=sub.max_order()).step_by(2) {
+        if crate::progress::cancel_requested() {
+            break; // identify() returns Error::Cancelled
+        }
         let poles = sub.poles(order);
         out.orders.push(order);
         for p in &poles {

@@ -134,6 +134,9 @@ pub fn diagram(grid_channels: &[Vec<f64>], dt_s: f64, f_top_hz: f64) -> Stabiliz
     };
     let mut prev: Vec<(Pole, Vec<Complex64>)> = Vec::new();
     for pairs in 1..=MAX_PAIRS {
+        if crate::progress::cancel_requested() {
+            break; // identify() returns Error::Cancelled
+        }
         let order = 2 * pairs + 1;
         let Ok(poles) = basis.poles(order) else {
             continue;

@@ -219,6 +219,11 @@ impl System<f64, DVector<f64>> for Dynamics<'_> {
             None => dy.fill(f64::NAN),
         }
     }
+
+    /// Stop the integration (after this step) once the call is cancelled.
+    fn solout(&mut self, _t: f64, _y: &DVector<f64>, _dy: &DVector<f64>) -> bool {
+        crate::progress::cancel_requested()
+    }
 }
 
 /// Integrate from `t0` to `t1`; with `dense`, return the samples at
@@ -272,6 +277,9 @@ fn integrate(
     stepper
         .integrate()
         .map_err(|e| Error::Numerical(format!("integrator: {e:?}")))?;
+    if crate::progress::cancel_requested() {
+        return Err(Error::Cancelled);
+    }
     // the stepper's own result vectors, moved out (not copied)
     let run = Run::from(stepper);
     if run.get().1.iter().any(|v| v.iter().any(|x| !x.is_finite())) {
@@ -484,6 +492,10 @@ pub type SampleSink<'a> = dyn FnMut(f64, &[f64], &[f64]) + 'a;
 /// Run a simulation and hand each sample, in time order, to `sample`:
 /// its time (k / rate), q and q'. Nothing of the response is kept (a
 /// long response is not held twice); [`simulate`] collects it.
+///
+/// Cancellable: under a cancelled [`crate::progress::Cancel`] token
+/// (current on the calling thread) the integrator stops after its step and
+/// this returns [`Error::Cancelled`].
 pub fn simulate_each(arm: &Arm, sim: &Simulation, sample: &mut SampleSink) -> Result<()> {
     let n = arm.dof();
     validate(arm, sim)?;

@@ -242,6 +242,10 @@ where
         if schedule.cost_target.is_some_and(|t| cost < t) {
             break;
         }
+        // a cancelled call stops here; its entry point returns no number
+        if crate::progress::cancel_requested() {
+            break;
+        }
         iterations += 1;
         let normal = problem.normal_equations(&x, eval);
         let mut accepted = None;

@@ -462,7 +462,10 @@ target 0 = base pivot, then each joint, the tip last; q = local relative joint a
 const CHUNK_FRAMES: usize = 64;
 
 /// Generate a recording into `out_dir`. `progress(done, total)` is called
-/// after every rendered frame, from any thread.
+/// after every rendered frame, from any thread. Cancellable (a
+/// [`crate::progress::Cancel`] current on the calling thread): the run
+/// stops within a chunk of frames and returns [`Error::Cancelled`], having
+/// written no `truth.json` and no video.
 pub fn generate(
     rig: &Rig,
     spec: &SynthSpec,
@@ -501,13 +504,22 @@ pub fn generate(
     #[cfg(feature = "opencv")]
     let mut last_video_frame: Option<GrayImage> = None;
 
+    // the caller's cancel token, read by the rendering threads too
+    let cancel = crate::progress::Cancel::current().unwrap_or_default();
     for start in (0..total).step_by(CHUNK_FRAMES) {
+        if cancel.is_cancelled() {
+            // frames so far are on disk, but no truth.json: not a twin
+            return Err(Error::Cancelled);
+        }
         let end = (start + CHUNK_FRAMES).min(total);
         let keep_images = spec.video.is_some();
         let rendered: Vec<Result<Option<GrayImage>>> = (start..end)
             .into_par_iter()
             .map(|k| {
                 let frame = k as u64;
+                if cancel.is_cancelled() {
+                    return Ok(None);
+                }
                 if dropped.contains(&frame) {
                     progress(done.fetch_add(1, Ordering::Relaxed) + 1, total as u64);
                     return Ok(None);
@@ -537,6 +549,9 @@ pub fn generate(
         for r in rendered {
             r?;
         }
+    }
+    if cancel.is_cancelled() {
+        return Err(Error::Cancelled);
     }
     #[allow(unused_mut)]
     let mut video_codec: Option<String> = None;
