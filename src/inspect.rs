@@ -13,11 +13,11 @@
 //! in this order: of the expected count when the rig's `[arm]` gives one
 //! (links + 1); large enough to carry a sub-pixel fit
 //! ([`MIN_FIT_DIAMETER_PX`]); consistent over the frames after the
-//! inspected one (the best [`CONFIRMED_GROUPS`] are looked for again in
+//! inspected one (the best `CONFIRMED_GROUPS` are looked for again in
 //! up to [`DEFAULT_FRAMES`] frames: the same count and size in at least
 //! half of them); the largest; the most contrasted. The grey image's group
 //! is kept unless another reading's ranks better before the size, or is
-//! half as large again ([`OTHER_READING_FACTOR`]). Its size is `count`,
+//! half as large again (`OTHER_READING_FACTOR`). Its size is `count`,
 //! its median diameter `diameter_px`. The proposal is then run as a rig
 //! would run it (count and diameter set), and the result (targets,
 //! rejected blobs and why) is returned for the debug image.
@@ -90,7 +90,7 @@ pub struct Proposal {
     /// Kept from the rig (`[targets] roi_px`).
     pub roi_px: Option<[u32; 4]>,
     /// When each target is a distinct colour: `[targets] order`, the
-    /// colours' names base pivot first ([`colour_order`]); it replaces
+    /// colours' names base pivot first (`colour_order`); it replaces
     /// `color`, `channel` and `polarity`.
     pub order: Option<ColourOrder>,
 }
@@ -161,7 +161,7 @@ pub struct CandidateSummary {
     /// Blobs that passed the hard tests (round, contrasted, inside).
     pub round_blobs: usize,
     /// Of those, the ones set aside as text or a pattern: runs of
-    /// [`CROWD_RUN`] or more blobs side by side ([`uncrowded`]).
+    /// [`CROWD_RUN`] or more blobs side by side (`uncrowded`).
     pub crowded: usize,
     /// The best size group's size and median diameter.
     pub group: usize,
@@ -715,7 +715,7 @@ pub const MIN_FIT_DIAMETER_PX: f64 = 8.0;
 /// Targets on a structure lie apart (a link, a beam between them); the
 /// strokes of text, a timestamp or a logo lie side by side. Two round
 /// blobs are neighbours when their sizes are within a factor
-/// [`CROWD_SIZE_RATIO`] and their centres closer than this many mean
+/// `CROWD_SIZE_RATIO` and their centres closer than this many mean
 /// diameters; a run of [`CROWD_RUN`] or more blobs linked by neighbours is
 /// set aside. (The blobs that are not round are left out: counted as
 /// neighbours, the ends of the links beside a disk set it aside.)

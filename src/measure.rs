@@ -29,7 +29,7 @@ use std::path::PathBuf;
 /// A plane calibration whose points are off its homography by more than
 /// this (px) is reported ([`Warning::PlaneCalibrationResidual`]): a point
 /// mistyped, or not on the plane.
-pub const PLANE_RESIDUAL_WARNING_PX: f64 = 2.0;
+pub(crate) const PLANE_RESIDUAL_WARNING_PX: f64 = 2.0;
 
 /// What to measure and how.
 #[derive(Debug, Clone, Default)]

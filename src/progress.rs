@@ -70,7 +70,7 @@ impl Cancel {
     }
 
     /// Has [`Cancel::cancel`] been called?
-    pub fn is_cancelled(&self) -> bool {
+    pub(crate) fn is_cancelled(&self) -> bool {
         self.0.load(std::sync::atomic::Ordering::Relaxed)
     }
 

@@ -80,7 +80,7 @@ pub const DEFAULT_COLOR_TOLERANCE_DEG: f64 = 30.0;
 
 /// Below this chroma (grey levels in the opponent plane) a colour given as
 /// RGB has no hue to select by.
-pub const MIN_COLOR_CHROMA: f64 = 24.0;
+pub(crate) const MIN_COLOR_CHROMA: f64 = 24.0;
 
 /// Named colours of `[targets] color` and `order` and their hues (deg).
 pub const NAMED_COLORS: [(&str, f64); 8] = [
@@ -96,7 +96,7 @@ pub const NAMED_COLORS: [(&str, f64); 8] = [
 
 impl Hue {
     /// The hue (deg, 0-360) and chroma (grey levels) of an RGB colour.
-    pub fn of_rgb(rgb: [u8; 3]) -> (f64, f64) {
+    pub(crate) fn of_rgb(rgb: [u8; 3]) -> (f64, f64) {
         let [r, g, b] = rgb.map(f64::from);
         let a = r - 0.5 * (g + b);
         let bb = 0.75f64.sqrt() * (g - b);
@@ -104,7 +104,7 @@ impl Hue {
     }
 
     /// Smallest angle between two hues, degrees (0-180).
-    pub fn distance_deg(&self, other: &Hue) -> f64 {
+    pub(crate) fn distance_deg(&self, other: &Hue) -> f64 {
         let d = (self.hue_deg - other.hue_deg).rem_euclid(360.0);
         d.min(360.0 - d)
     }
@@ -223,7 +223,7 @@ pub struct Targets {
 }
 
 /// The default target diameter: the thesis's 1-inch disks.
-pub const DEFAULT_TARGET_DIAMETER_M: f64 = 0.0254;
+pub(crate) const DEFAULT_TARGET_DIAMETER_M: f64 = 0.0254;
 
 /// One experiment setup.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -369,7 +369,7 @@ impl Rig {
     /// The image scale to size targets and links with:
     /// [`Camera::scale_px_per_m`], else the plane calibration's local scale
     /// (square root of the area ratio) at the centre of its plane points.
-    pub fn nominal_scale_px_per_m(&self) -> Option<f64> {
+    pub(crate) fn nominal_scale_px_per_m(&self) -> Option<f64> {
         let camera = self.camera.as_ref()?;
         if let Some(s) = camera.scale_px_per_m() {
             return Some(s);
@@ -476,7 +476,7 @@ impl Rig {
     }
 
     /// The `[targets]` section, or the defaults.
-    pub fn targets_or_default(&self) -> Targets {
+    pub(crate) fn targets_or_default(&self) -> Targets {
         self.targets.clone().unwrap_or(Targets {
             diameter_m: DEFAULT_TARGET_DIAMETER_M,
             ..Targets::default()

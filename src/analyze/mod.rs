@@ -13,7 +13,7 @@
 
 pub mod posture;
 pub mod predict;
-pub mod update;
+pub(crate) mod update;
 
 use crate::camera::PlaneMap;
 use crate::error::{Error, Result};

@@ -41,7 +41,7 @@ pub const CENTROID_BIAS_PX: f64 = 0.003;
 
 /// Each target's mean image position over the tracked frames
 /// (undistorted), NaN where a target was never found.
-pub fn mean_positions_px(tracks: &Tracks, lens: Option<&LensModel>) -> Vec<[f64; 2]> {
+pub(crate) fn mean_positions_px(tracks: &Tracks, lens: Option<&LensModel>) -> Vec<[f64; 2]> {
     let n = tracks.target_count();
     let mut sum = vec![[0.0f64; 2]; n];
     let mut count = vec![0usize; n];
@@ -69,7 +69,7 @@ pub fn mean_positions_px(tracks: &Tracks, lens: Option<&LensModel>) -> Vec<[f64;
 
 /// d(joint angles)/d(image coordinates) at the points `points_px` (base
 /// first): joints x 2 (targets), column 2 t + a for target t's axis a.
-pub fn angle_jacobian(points_px: &[[f64; 2]], camera: &dyn ImageToWorld) -> DMatrix<f64> {
+pub(crate) fn angle_jacobian(points_px: &[[f64; 2]], camera: &dyn ImageToWorld) -> DMatrix<f64> {
     let angles = |p: &[[f64; 2]]| {
         let w: Vec<[f64; 2]> = p.iter().map(|q| camera.image_to_world(*q)).collect();
         chain_angles_rad(&w)
@@ -101,7 +101,7 @@ pub fn angle_jacobian(points_px: &[[f64; 2]], camera: &dyn ImageToWorld) -> DMat
 /// The posture's covariance (rad², joints x joints): the offsets' std on
 /// the diagonal plus the centroid bias `bias_px` carried through the
 /// angles at `points_px`. None where a std or a point is not finite.
-pub fn posture_covariance(
+pub(crate) fn posture_covariance(
     offset_std_rad: &[f64],
     points_px: &[[f64; 2]],
     camera: &dyn ImageToWorld,

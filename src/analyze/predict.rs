@@ -18,7 +18,7 @@ use rustfft::num_complex::Complex64;
 use std::f64::consts::TAU;
 
 /// Scale `v` to a largest magnitude of 1 (the sign of the largest kept).
-pub fn normalise(v: Vec<f64>) -> Vec<f64> {
+pub(crate) fn normalise(v: Vec<f64>) -> Vec<f64> {
     let big = v
         .iter()
         .copied()
@@ -40,7 +40,7 @@ fn real_shape(shape: &[[f64; 2]]) -> Vec<f64> {
 }
 
 /// The measured modes as the comparison takes them.
-pub fn measured_modes(modal: &ModalResult) -> Vec<MeasuredMode> {
+pub(crate) fn measured_modes(modal: &ModalResult) -> Vec<MeasuredMode> {
     modal
         .modes
         .iter()
@@ -74,7 +74,7 @@ pub fn predict(arm: &Arm, posture_rad: &[f64]) -> Result<Vec<PredictedMode>> {
 }
 
 /// 1 / the median positive sample interval.
-pub fn sample_rate_hz(times_s: &[f64]) -> Option<f64> {
+pub(crate) fn sample_rate_hz(times_s: &[f64]) -> Option<f64> {
     let mut d: Vec<f64> = times_s
         .windows(2)
         .map(|w| w[1] - w[0])
@@ -99,7 +99,7 @@ pub fn observable(modes: &[PredictedMode], rate_hz: f64) -> Vec<bool> {
 /// How many of the model's modes at `posture_rad` lie below the Nyquist
 /// frequency of `rate_hz`: the modes a record at that rate can show, and so
 /// the number `analyze` identifies.
-pub fn observable_count(arm: &Arm, posture_rad: &[f64], rate_hz: f64) -> Result<usize> {
+pub(crate) fn observable_count(arm: &Arm, posture_rad: &[f64], rate_hz: f64) -> Result<usize> {
     let modes = predict(arm, posture_rad)?;
     Ok(observable(&modes, rate_hz).iter().filter(|o| **o).count())
 }
@@ -146,7 +146,7 @@ impl Prediction {
 
 /// The joint-space complex amplitude (rad) of measured mode `m` at the
 /// segment start.
-pub fn joint_amplitude(modal: &ModalResult, m: usize) -> Vec<Complex64> {
+pub(crate) fn joint_amplitude(modal: &ModalResult, m: usize) -> Vec<Complex64> {
     let me = &modal.modes[m];
     me.shape_complex()
         .into_iter()
@@ -286,7 +286,7 @@ pub fn alias_hz(freq_hz: f64, rate_hz: f64) -> f64 {
 /// The model's modes at `posture_rad` above the Nyquist frequency of
 /// `rate_hz`: (zero-based mode, its alias in Hz), in frequency order.
 /// `analyze` hands the aliases to the modal stage as expected lines.
-pub fn unobservable_aliases(
+pub(crate) fn unobservable_aliases(
     arm: &Arm,
     posture_rad: &[f64],
     rate_hz: f64,
@@ -305,7 +305,7 @@ pub fn unobservable_aliases(
 /// The mode (model natural frequency `model_hz`, damping ratio
 /// `model_damping`) that the fitted alias line `line` implies at `rate_hz`
 /// (see [`MeasuredAlias`]).
-pub fn implied_by_alias(
+pub(crate) fn implied_by_alias(
     line: &crate::modal::ExpectedLine,
     model_hz: f64,
     model_damping: f64,
@@ -421,7 +421,10 @@ fn alias_masker(modal: &ModalResult, hz: f64) -> Option<String> {
 /// (`unobservable`, from [`unobservable`]: those seen through their alias
 /// say so), and internal resonances on a measured mode (where the
 /// backbone is not to be trusted).
-pub fn prediction_warnings(p: &Prediction, unobservable: &[UnobservableMode]) -> Vec<Warning> {
+pub(crate) fn prediction_warnings(
+    p: &Prediction,
+    unobservable: &[UnobservableMode],
+) -> Vec<Warning> {
     let mut out: Vec<Warning> = unobservable
         .iter()
         .map(|u| match &u.alias {

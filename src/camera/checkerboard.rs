@@ -26,7 +26,11 @@ fn cv(e: opencv::Error) -> Error {
 
 /// Find the inner corners of a `cols x rows` board (sub-pixel, pixel centres
 /// at integers), in OpenCV's row-major order; None if the board is not seen.
-pub fn find_corners(image: &GrayImage, cols: u32, rows: u32) -> Result<Option<Vec<[f64; 2]>>> {
+pub(crate) fn find_corners(
+    image: &GrayImage,
+    cols: u32,
+    rows: u32,
+) -> Result<Option<Vec<[f64; 2]>>> {
     let mat =
         Mat::new_rows_cols_with_data(image.height() as i32, image.width() as i32, image.as_raw())
             .map_err(cv)?;

@@ -31,7 +31,7 @@
 #[cfg(feature = "opencv")]
 pub mod checkerboard;
 pub mod homography;
-pub mod lens;
+pub(crate) mod lens;
 
 pub use homography::{Homography, HomographyError, HomographyFit};
 pub use lens::LensModel;

@@ -12,21 +12,21 @@ pub const ANGLES_CSV: &str = "angles.csv";
 /// The posture and the link-length check.
 pub const POSTURE_JSON: &str = "posture.json";
 /// The modal identification (`analyze`).
-pub const MODES_JSON: &str = "modes.json";
+pub(crate) const MODES_JSON: &str = "modes.json";
 /// The report: Markdown, one self-contained HTML page, and JSON.
-pub const REPORT_MD: &str = "report.md";
-pub const REPORT_HTML: &str = "report.html";
-pub const REPORT_JSON: &str = "report.json";
+pub(crate) const REPORT_MD: &str = "report.md";
+pub(crate) const REPORT_HTML: &str = "report.html";
+pub(crate) const REPORT_JSON: &str = "report.json";
 /// The file whose presence marks a finished analysis: written last.
 pub const COMPLETE_MARKER: &str = REPORT_JSON;
 
 // ---- detect -------------------------------------------------------------------
 /// One row per accepted target per frame.
-pub const DETECTIONS_CSV: &str = "detections.csv";
+pub(crate) const DETECTIONS_CSV: &str = "detections.csv";
 /// One row per frame read (detected or skipped).
-pub const FRAMES_CSV: &str = "frames.csv";
+pub(crate) const FRAMES_CSV: &str = "frames.csv";
 /// Source, timing, skipped frames, target statistics.
-pub const DETECT_JSON: &str = "detect.json";
+pub(crate) const DETECT_JSON: &str = "detect.json";
 
 // ---- inspect ------------------------------------------------------------------
 /// `inspect`'s annotated frame: what it found and why other blobs were rejected.
@@ -38,25 +38,25 @@ pub const SUMMARY_HTML: &str = "summary.html";
 
 // ---- synth (the digital twin) -------------------------------------------------
 /// The directory of the twin's frames.
-pub const FRAMES_DIR: &str = "frames";
+pub(crate) const FRAMES_DIR: &str = "frames";
 /// True target positions of every recorded frame.
-pub const TRUTH_CSV: &str = "truth.csv";
+pub(crate) const TRUTH_CSV: &str = "truth.csv";
 /// True joint angles of every simulated frame.
-pub const TRUTH_ANGLES_CSV: &str = "truth_angles.csv";
+pub(crate) const TRUTH_ANGLES_CSV: &str = "truth_angles.csv";
 /// Posture, model, camera and the spec of the twin.
 pub const TRUTH_JSON: &str = "truth.json";
 /// `frame,time_s` of every recorded frame (a timing sidecar).
-pub const TIMESTAMPS_CSV: &str = "timestamps.csv";
+pub(crate) const TIMESTAMPS_CSV: &str = "timestamps.csv";
 
 /// Frame `frame` of a twin under `out_dir`: `frames/frame_000042.png`.
-pub fn twin_frame_path(out_dir: &Path, frame: u64, extension: &str) -> PathBuf {
+pub(crate) fn twin_frame_path(out_dir: &Path, frame: u64, extension: &str) -> PathBuf {
     out_dir
         .join(FRAMES_DIR)
         .join(format!("frame_{frame:06}.{extension}"))
 }
 
 /// The twin's frame-file pattern as `truth.json` records it.
-pub fn twin_frames_pattern(extension: &str) -> String {
+pub(crate) fn twin_frames_pattern(extension: &str) -> String {
     format!("{FRAMES_DIR}/frame_{{frame:06}}.{extension}")
 }
 

@@ -77,7 +77,7 @@ pub struct Resonance {
 /// 88 2-link arms and 9.3e-6 on 43 3-link arms; inside it the error
 /// reaches 1e-3 to 5e-3 on some arms (most flagged arms are still within
 /// 2e-5: the margin is conservative).
-pub const RESONANCE_MARGIN: f64 = 0.1;
+pub(crate) const RESONANCE_MARGIN: f64 = 0.1;
 
 /// The largest joint amplitude (rad) the backbone is checked at against the
 /// nonlinear simulation.

@@ -9,12 +9,12 @@ use super::inertia::mass_matrix_derivatives;
 use nalgebra::{DMatrix, DVector};
 
 /// Christoffel symbols of the first kind, `gamma[k][(i, j)]`, symmetric in i, j.
-pub fn christoffel(arm: &Arm, p: &[f64]) -> Vec<DMatrix<f64>> {
+pub(crate) fn christoffel(arm: &Arm, p: &[f64]) -> Vec<DMatrix<f64>> {
     christoffel_from_derivatives(&mass_matrix_derivatives(arm, p))
 }
 
 /// Christoffel symbols from precomputed dM/dp_q.
-pub fn christoffel_from_derivatives(dm: &[DMatrix<f64>]) -> Vec<DMatrix<f64>> {
+pub(crate) fn christoffel_from_derivatives(dm: &[DMatrix<f64>]) -> Vec<DMatrix<f64>> {
     let n = dm.len();
     (0..n)
         .map(|k| {

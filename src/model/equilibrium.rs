@@ -36,7 +36,7 @@ pub struct Oscillation {
 }
 
 /// Mean of e^{-2 a t} over [0, T] (1 for no decay).
-pub fn decay_mean_square_factor(decay_per_s: f64, duration_s: f64) -> f64 {
+pub(crate) fn decay_mean_square_factor(decay_per_s: f64, duration_s: f64) -> f64 {
     let x = 2.0 * decay_per_s.max(0.0) * duration_s.max(0.0);
     if x < 1e-9 {
         1.0

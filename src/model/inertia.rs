@@ -12,7 +12,7 @@ use super::arm::Arm;
 use nalgebra::{DMatrix, Matrix2xX};
 
 /// Absolute link angles phi_i = p_1 + ... + p_i.
-pub fn absolute_angles(p: &[f64]) -> Vec<f64> {
+pub(crate) fn absolute_angles(p: &[f64]) -> Vec<f64> {
     let mut acc = 0.0;
     p.iter()
         .map(|v| {
@@ -171,7 +171,7 @@ pub fn mass_matrix_derivatives(arm: &Arm, p: &[f64]) -> Vec<DMatrix<f64>> {
 /// -(column max(k, q, s) of the Jacobian itself): differentiating
 /// L_r e(phi_r) twice turns it into -L_r e_perp(phi_r), for every r at or
 /// beyond both joints.
-pub fn mass_matrix_second_derivatives(arm: &Arm, p: &[f64]) -> Vec<Vec<DMatrix<f64>>> {
+pub(crate) fn mass_matrix_second_derivatives(arm: &Arm, p: &[f64]) -> Vec<Vec<DMatrix<f64>>> {
     let n = arm.dof();
     let phi = absolute_angles(p);
     let pts = mass_points(arm);
@@ -212,7 +212,7 @@ pub fn mass_matrix_second_derivatives(arm: &Arm, p: &[f64]) -> Vec<Vec<DMatrix<f
 }
 
 /// Kinetic energy T = 1/2 pd^T M(p) pd.
-pub fn kinetic_energy(arm: &Arm, p: &[f64], pd: &[f64]) -> f64 {
+pub(crate) fn kinetic_energy(arm: &Arm, p: &[f64], pd: &[f64]) -> f64 {
     let m = mass_matrix(arm, p);
     let v = nalgebra::DVector::from_column_slice(pd);
     0.5 * (v.transpose() * m * &v)[(0, 0)]

@@ -68,7 +68,10 @@ fn to_rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
 
 /// Undamped natural frequencies (rad/s, ascending) and mass-normalised shapes
 /// (columns) of K v = w^2 M v.
-pub fn undamped_modes(m: &DMatrix<f64>, k: &DMatrix<f64>) -> Result<(Vec<f64>, DMatrix<f64>)> {
+pub(crate) fn undamped_modes(
+    m: &DMatrix<f64>,
+    k: &DMatrix<f64>,
+) -> Result<(Vec<f64>, DMatrix<f64>)> {
     let n = m.nrows();
     let chol = m
         .clone()
@@ -113,7 +116,7 @@ pub fn undamped_modes(m: &DMatrix<f64>, k: &DMatrix<f64>) -> Result<(Vec<f64>, D
 
 /// Eigenvalues of the state matrix [[0, I], [-M^-1 K, -M^-1 C]] with positive
 /// imaginary part, ascending in |lambda|.
-pub fn damped_poles(
+pub(crate) fn damped_poles(
     m: &DMatrix<f64>,
     k: &DMatrix<f64>,
     c: &DMatrix<f64>,

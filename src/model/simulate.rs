@@ -127,14 +127,14 @@ impl Simulation {
     }
 
     /// The number of output samples: k = 0 .. floor(duration * rate).
-    pub fn sample_count(&self) -> usize {
+    pub(crate) fn sample_count(&self) -> usize {
         ((self.duration_s * self.rate_hz + 1e-9).floor() as usize).saturating_add(1)
     }
 }
 
 /// The tip position (m) at angles `q` about `posture_rad`, in the world
 /// frame with the base pivot at the origin.
-pub fn tip_at(arm: &Arm, posture_rad: &[f64], q: &[f64]) -> [f64; 2] {
+pub(crate) fn tip_at(arm: &Arm, posture_rad: &[f64], q: &[f64]) -> [f64; 2] {
     let p: Vec<f64> = posture_rad.iter().zip(q).map(|(a, b)| a + b).collect();
     *joint_positions(arm, &p).last().unwrap_or(&[0.0, 0.0])
 }
@@ -487,7 +487,7 @@ impl SampleGrid {
 }
 
 /// Where [`simulate_each`] hands its samples: time (s), q, q'.
-pub type SampleSink<'a> = dyn FnMut(f64, &[f64], &[f64]) + 'a;
+pub(crate) type SampleSink<'a> = dyn FnMut(f64, &[f64], &[f64]) + 'a;
 
 /// Run a simulation and hand each sample, in time order, to `sample`:
 /// its time (k / rate), q and q'. Nothing of the response is kept (a

@@ -71,14 +71,14 @@ pub struct ModeTarget {
 
 /// The model's value for one [`ModeTarget`].
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ModePrediction {
+pub(crate) struct ModePrediction {
     pub frequency_hz: f64,
     pub damping_ratio: f64,
 }
 
 /// The model's modes for a candidate arm at a posture (rad), one per
 /// target, in target order.
-pub type Predictor<'a> = &'a dyn Fn(&Arm, &[f64]) -> Result<Vec<ModePrediction>>;
+pub(crate) type Predictor<'a> = &'a dyn Fn(&Arm, &[f64]) -> Result<Vec<ModePrediction>>;
 
 /// The posture the model is evaluated at and the covariance of its error.
 #[derive(Debug, Clone, Copy)]
@@ -89,7 +89,7 @@ pub struct Posture<'a> {
 }
 
 /// Posture step of the central-difference posture Jacobian (rad).
-pub const POSTURE_STEP_RAD: f64 = 1e-5;
+pub(crate) const POSTURE_STEP_RAD: f64 = 1e-5;
 
 /// The updated joint parameters (`report.json`'s `updated_model`).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -131,7 +131,7 @@ pub struct UpdatedModel {
 impl UpdatedModel {
     /// The one-based joints whose damping ratio is fitted but with a
     /// relative std over [`DAMPING_RELATIVE_STD_LIMIT`], and those stds.
-    pub fn poorly_determined_damping(&self) -> (Vec<usize>, Vec<f64>) {
+    pub(crate) fn poorly_determined_damping(&self) -> (Vec<usize>, Vec<f64>) {
         (0..self.joint_damping_ratio.len())
             .filter(|&i| self.damping_determined.get(i).copied().unwrap_or(false))
             .map(|i| {
@@ -143,7 +143,7 @@ impl UpdatedModel {
     }
 
     /// The rig's arm with the updated joint parameters.
-    pub fn apply(&self, arm: &Arm) -> Arm {
+    pub(crate) fn apply(&self, arm: &Arm) -> Arm {
         let mut a = arm.clone();
         for (i, l) in a.links.iter_mut().enumerate() {
             if let Some(k) = self.joint_stiffness_nm_per_rad.get(i) {
@@ -319,7 +319,7 @@ pub fn determined(j: &DMatrix<f64>) -> Vec<bool> {
 
 /// Update the joint stiffnesses and damping ratios of `arm` to the measured
 /// modes `targets`, the model's modes given by `predict`.
-pub fn update_model(
+pub(crate) fn update_model(
     arm: &Arm,
     targets: &[ModeTarget],
     predict: Predictor<'_>,

@@ -166,7 +166,7 @@ impl Homography {
 
     /// The derivative of the image point with respect to the world point at
     /// `w`: `j[i][k] = d image_i / d world_k`, px per m.
-    pub fn jacobian(&self, w: [f64; 2]) -> [[f64; 2]; 2] {
+    pub(crate) fn jacobian(&self, w: [f64; 2]) -> [[f64; 2]; 2] {
         let h = &self.world_to_image;
         let d = self.depth(w);
         let p = self.world_to_image(w);

@@ -10,4 +10,4 @@
 pub mod homography;
 pub(crate) mod json_nan;
 pub mod lm;
-pub mod svd;
+pub(crate) mod svd;

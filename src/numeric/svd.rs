@@ -68,7 +68,7 @@ impl SvdScalar for Complex<f64> {
 }
 
 /// |U S V^H - A|_F / |A|_F of `svd` (infinite without U or V).
-pub fn recompose_error<T: SvdScalar>(svd: &SVD<T, Dyn, Dyn>, a: &DMatrix<T>) -> f64 {
+pub(crate) fn recompose_error<T: SvdScalar>(svd: &SVD<T, Dyn, Dyn>, a: &DMatrix<T>) -> f64 {
     let norm = a.norm();
     match svd.clone().recompose() {
         Ok(r) if norm > 0.0 => (r - a).norm() / norm,

@@ -7,7 +7,11 @@ use std::path::Path;
 
 /// Write `value` as pretty JSON to `path`, atomically, with a final newline
 /// when `newline` (NaN and infinities become null).
-pub fn write_json<T: Serialize + ?Sized>(path: &Path, value: &T, newline: bool) -> Result<()> {
+pub(crate) fn write_json<T: Serialize + ?Sized>(
+    path: &Path,
+    value: &T,
+    newline: bool,
+) -> Result<()> {
     let name = path.file_name().map_or_else(
         || path.display().to_string(),
         |f| f.to_string_lossy().into(),

@@ -24,9 +24,9 @@
 pub mod angles;
 pub mod debug;
 pub mod detections;
-pub mod json;
+pub(crate) mod json;
 pub mod report;
 pub mod rig;
 pub mod summary;
 pub mod tracks;
-pub mod truth;
+pub(crate) mod truth;

@@ -35,7 +35,7 @@ pub fn read_report(out_dir: &Path) -> Result<Report> {
 }
 
 /// Whether `out_dir` holds a finished analysis, and when it finished.
-pub fn completed_at(out_dir: &Path) -> Option<std::time::SystemTime> {
+pub(crate) fn completed_at(out_dir: &Path) -> Option<std::time::SystemTime> {
     std::fs::metadata(out_dir.join(COMPLETE_MARKER))
         .and_then(|m| m.modified())
         .ok()

@@ -66,7 +66,7 @@ fn opt(v: Option<f64>, digits: usize) -> String {
 }
 
 /// One self-contained HTML table of every recording and mode.
-pub fn summary_html(rows: &[SummaryRow]) -> String {
+pub(crate) fn summary_html(rows: &[SummaryRow]) -> String {
     let failed = rows.iter().filter(|r| r.status == Status::Failed).count();
     let mut s = String::from(
         "<!doctype html><html><head><meta charset=\"utf-8\"><title>modecap batch summary</title><style>\

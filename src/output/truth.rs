@@ -12,14 +12,14 @@ use std::path::Path;
 
 /// One recorded frame of the twin: its number, time and true target
 /// positions (px, base first).
-pub struct TruthFrame<'a> {
+pub(crate) struct TruthFrame<'a> {
     pub frame: u64,
     pub time_s: f64,
     pub targets_px: &'a [[f64; 2]],
 }
 
 /// Write `truth.csv`: `frame,time_s,target,x_px,y_px`.
-pub fn write_truth_csv<'a>(
+pub(crate) fn write_truth_csv<'a>(
     path: &Path,
     frames: impl IntoIterator<Item = TruthFrame<'a>>,
 ) -> Result<()> {
@@ -35,7 +35,10 @@ pub fn write_truth_csv<'a>(
 }
 
 /// Write `timestamps.csv`: `frame,time_s`.
-pub fn write_timestamps_csv(path: &Path, rows: impl IntoIterator<Item = (u64, f64)>) -> Result<()> {
+pub(crate) fn write_timestamps_csv(
+    path: &Path,
+    rows: impl IntoIterator<Item = (u64, f64)>,
+) -> Result<()> {
     write_atomic_with(path, |w| {
         writeln!(w, "frame,time_s")?;
         for (k, t) in rows {
@@ -46,7 +49,7 @@ pub fn write_timestamps_csv(path: &Path, rows: impl IntoIterator<Item = (u64, f6
 }
 
 /// Write `truth_angles.csv`: `frame,time_s,q1_rad,...` for frames 0, 1, ...
-pub fn write_truth_angles_csv(
+pub(crate) fn write_truth_angles_csv(
     path: &Path,
     time_s: &[f64],
     q_rad: &[Vec<f64>],

@@ -73,7 +73,7 @@ pub struct ModeComparison {
 impl ModeComparison {
     /// The same row with the prediction's std `sd_hz`, and the error in
     /// sigma over both stds.
-    pub fn with_predicted_std(mut self, sd_hz: f64) -> Self {
+    pub(crate) fn with_predicted_std(mut self, sd_hz: f64) -> Self {
         self.predicted_std_hz = sd_hz;
         let sp = if sd_hz.is_finite() { sd_hz } else { 0.0 };
         self.error_sigma = (self.measured_hz - self.predicted_hz) / self.measured_std_hz.hypot(sp);
@@ -176,8 +176,10 @@ pub fn compare(m: &MeasuredMode, p: &PredictedMode) -> ModeComparison {
     }
 }
 
-/// The rows of the given pairs, in predicted-frequency order.
-pub fn rows(
+/// The rows of the given pairs, in predicted-frequency order (the tests'
+/// shorthand; the report passes the predictions' std).
+#[cfg(test)]
+fn rows(
     measured: &[MeasuredMode],
     predicted: &[PredictedMode],
     pairs: &[(usize, usize)],
@@ -187,7 +189,7 @@ pub fn rows(
 
 /// The same with each prediction's std (`predicted_std_hz`, per predicted
 /// mode; None: unknown) in the rows and their error in sigma.
-pub fn rows_with_predicted_std(
+pub(crate) fn rows_with_predicted_std(
     measured: &[MeasuredMode],
     predicted: &[PredictedMode],
     pairs: &[(usize, usize)],
@@ -208,8 +210,12 @@ pub fn rows_with_predicted_std(
 }
 
 /// Pair the modes ([`pair_modes`]) and compare each pair: the table's rows,
-/// in predicted-frequency order.
-pub fn match_modes(measured: &[MeasuredMode], predicted: &[PredictedMode]) -> Vec<ModeComparison> {
+/// in predicted-frequency order (the tests' shorthand).
+#[cfg(test)]
+pub(crate) fn match_modes(
+    measured: &[MeasuredMode],
+    predicted: &[PredictedMode],
+) -> Vec<ModeComparison> {
     rows(measured, predicted, &pair_modes(measured, predicted))
 }
 

@@ -16,10 +16,10 @@
 /// The columns a time series or a spectrum is decimated to: more than
 /// the pixel columns of the report's plots (720 px wide, about 640 px of
 /// plotting area), so that every pixel column holds its own extremes.
-pub const PLOT_COLUMNS: usize = 1000;
+pub(crate) const PLOT_COLUMNS: usize = 1000;
 
 /// The points of a path plot (the tip traces), evenly strided.
-pub const PATH_POINTS: usize = 4000;
+pub(crate) const PATH_POINTS: usize = 4000;
 
 /// The column of `x` among `columns` equal columns of [x0, x1] (the last
 /// column closed), clamped to the range.
@@ -142,7 +142,7 @@ impl ColumnDecimator {
 
 /// [`ColumnDecimator`] over a series that can be walked twice (once for
 /// its length and x range, once for its points).
-pub fn min_max_columns<I>(points: I, columns: usize) -> Vec<(f64, f64)>
+pub(crate) fn min_max_columns<I>(points: I, columns: usize) -> Vec<(f64, f64)>
 where
     I: Iterator<Item = (f64, f64)> + Clone,
 {
@@ -168,7 +168,7 @@ pub fn thin<T>(points: impl Iterator<Item = T>, len: usize, max: usize) -> Vec<T
 }
 
 /// [`thin`]'s stride: 1 up to `max` points, else ceil(len / max).
-pub fn thin_step(len: usize, max: usize) -> usize {
+pub(crate) fn thin_step(len: usize, max: usize) -> usize {
     if len <= max {
         1
     } else {

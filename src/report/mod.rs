@@ -1,14 +1,14 @@
 //! Reports: measured vs predicted modes as JSON, Markdown and one
 //! self-contained HTML page with inline SVG plots.
 
-pub mod compare;
-pub mod decimate;
+pub(crate) mod compare;
+pub(crate) mod decimate;
 pub mod figures;
-pub mod html;
-pub mod markdown;
+pub(crate) mod html;
+pub(crate) mod markdown;
 pub mod plots;
 pub mod table;
-pub mod unobservable;
+pub(crate) mod unobservable;
 
 use compare::ModeComparison;
 use serde::{Deserialize, Serialize};

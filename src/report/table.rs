@@ -118,7 +118,7 @@ pub fn updated(r: &Report) -> Option<Table> {
 
 /// The measured modes against the rig's model and the updated one (both at
 /// the measured amplitude).
-pub fn updated_modes(r: &Report) -> Option<Table> {
+pub(crate) fn updated_modes(r: &Report) -> Option<Table> {
     let u = r.updated_model.as_ref()?;
     Some(Table {
         header: vec![
@@ -204,7 +204,7 @@ pub fn unobservable(r: &Report) -> Option<Table> {
 }
 
 /// The fit's residual over the noise, per angle channel.
-pub fn residual_line(r: &Report) -> Option<String> {
+pub(crate) fn residual_line(r: &Report) -> Option<String> {
     (!r.residual_to_noise.is_empty()).then(|| {
         format!(
             "residual std / noise std per channel: {}",
@@ -261,7 +261,7 @@ pub fn recording(r: &Report) -> Table {
 }
 
 /// Escape text for HTML.
-pub fn esc(s: &str) -> String {
+pub(crate) fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")
@@ -270,7 +270,7 @@ pub fn esc(s: &str) -> String {
 
 impl Table {
     /// A Markdown table (`|` in cells escaped).
-    pub fn markdown(&self) -> String {
+    pub(crate) fn markdown(&self) -> String {
         let cell = |c: &str| c.replace('|', "\\|");
         let mut s = format!(
             "| {} |\n|{}|\n",

@@ -26,7 +26,7 @@ pub fn is_image_file(p: &Path) -> bool {
 }
 
 /// The last run of ASCII digits in a file name's stem.
-pub fn frame_number(p: &Path) -> Option<u64> {
+pub(crate) fn frame_number(p: &Path) -> Option<u64> {
     let stem = p.file_stem()?.to_str()?;
     let b = stem.as_bytes();
     let end = b.iter().rposition(|c| c.is_ascii_digit())? + 1;
@@ -75,7 +75,7 @@ pub fn natural_sort(paths: &mut [PathBuf]) {
 }
 
 /// An image sequence on disk.
-pub struct ImageSequence {
+pub(crate) struct ImageSequence {
     info: SourceInfo,
     files: Vec<(u64, PathBuf)>,
     next: usize,
@@ -221,7 +221,7 @@ fn jpeg_is_truncated(bytes: &[u8]) -> bool {
 }
 
 /// Decode one file into the chosen channel, checking its size first.
-pub fn decode_file(
+pub(crate) fn decode_file(
     p: &Path,
     frame: u64,
     expect: Option<(u32, u32)>,
@@ -240,7 +240,7 @@ pub fn decode_file(
 /// the chosen channel: its header is read first, and a frame of the wrong
 /// size (`expect`: the size and whose it is, for the message), of absurd
 /// dimensions or cut off is refused before anything is decoded.
-pub fn decode_bytes(
+pub(crate) fn decode_bytes(
     bytes: &[u8],
     p: &Path,
     frame: u64,

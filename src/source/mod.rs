@@ -26,7 +26,7 @@ pub mod images;
 pub mod planes;
 pub mod timing;
 #[cfg(feature = "ffmpeg")]
-pub mod video;
+pub(crate) mod video;
 
 pub use crate::error::FrameProblem;
 
@@ -53,7 +53,7 @@ pub struct Frame {
 
 /// A frame's images: what the detector reads and, with per-target colours,
 /// each colour's image ([`Frame::colors`]).
-pub type FrameImages = (image::GrayImage, Vec<image::GrayImage>);
+pub(crate) type FrameImages = (image::GrayImage, Vec<image::GrayImage>);
 
 /// How to read a source.
 #[derive(Debug, Clone)]
@@ -262,7 +262,7 @@ fn open_video(path: &Path, _opts: &SourceOptions) -> Result<Box<dyn FrameSource>
 }
 
 /// Check a frame's dimensions before allocating for it.
-pub fn check_dimensions(
+pub(crate) fn check_dimensions(
     path: &Path,
     frame: u64,
     w: u32,
@@ -294,7 +294,7 @@ pub use planes::rgb_channel as channel_value;
 
 /// A decoded image's frame images: the chosen channel, or with colour
 /// targets their colour images ([`planes::frame_images`]).
-pub fn to_frame_images(img: image::DynamicImage, opts: &SourceOptions) -> FrameImages {
+pub(crate) fn to_frame_images(img: image::DynamicImage, opts: &SourceOptions) -> FrameImages {
     match &opts.colors {
         None => (to_channel(img, opts.channel), Vec::new()),
         Some(colors) => {

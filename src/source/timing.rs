@@ -110,7 +110,7 @@ impl TimingReport {
 }
 
 /// Read a `frame,time_s` sidecar CSV (header optional, `#` comments).
-pub fn read_sidecar(path: &Path) -> Result<BTreeMap<u64, f64>> {
+pub(crate) fn read_sidecar(path: &Path) -> Result<BTreeMap<u64, f64>> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     let mut out = BTreeMap::new();
     for (i, line) in text.lines().enumerate() {

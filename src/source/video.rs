@@ -82,7 +82,7 @@ enum Decoding {
 }
 
 /// A video file being decoded in order.
-pub struct VideoSource {
+pub(crate) struct VideoSource {
     info: SourceInfo,
     path: PathBuf,
     input: ff::format::context::Input,

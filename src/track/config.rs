@@ -205,7 +205,7 @@ impl TrackerConfig {
     }
 
     /// Pixels per chain unit (for tolerances given in pixels).
-    pub fn px_per_chain_unit(&self) -> f64 {
+    pub(crate) fn px_per_chain_unit(&self) -> f64 {
         match &self.plane {
             Some(_) => self.scale_px_per_m.unwrap_or(1.0),
             None => 1.0,

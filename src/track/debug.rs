@@ -26,7 +26,14 @@ const DIGITS: [[u8; 5]; 10] = [
 ];
 
 /// Draw a number with its top-left corner at (x, y), `scale` px per dot.
-pub fn draw_number(img: &mut RgbImage, n: usize, x: i64, y: i64, scale: i64, colour: Rgb<u8>) {
+pub(crate) fn draw_number(
+    img: &mut RgbImage,
+    n: usize,
+    x: i64,
+    y: i64,
+    scale: i64,
+    colour: Rgb<u8>,
+) {
     let text = n.to_string();
     for (c, ch) in text.bytes().enumerate() {
         let d = (ch - b'0') as usize;

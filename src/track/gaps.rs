@@ -30,7 +30,7 @@ pub fn bridge_gaps(track: &mut [TrackPoint], frames: &[u64], memory_frames: u64)
 /// prediction did not hold into it: an interpolation there would be a
 /// guess); a gap holding one stays missing. `breaks` may be shorter than
 /// the track (no breaks beyond it).
-pub fn bridge_gaps_within(
+pub(crate) fn bridge_gaps_within(
     track: &mut [TrackPoint],
     frames: &[u64],
     memory_frames: u64,

@@ -53,7 +53,7 @@ type Result<T> = std::result::Result<T, TrackError>;
 
 /// Chain orders of up to this many links are found by trying every order
 /// that starts at the base; longer chains greedily, link by link.
-pub const EXHAUSTIVE_CHAIN_MAX_LINKS: usize = 7;
+pub(crate) const EXHAUSTIVE_CHAIN_MAX_LINKS: usize = 7;
 
 /// The subset search ([`best_chain_subset`], [`chain_fit_error`]) gives up
 /// beyond this many orderings.
@@ -116,7 +116,7 @@ pub fn by_color(
 
 /// Apply a `[targets] order` to points numbered in reading order: returns the
 /// slot of each identity.
-pub fn apply_order(reading: &[usize], order: &[usize]) -> Result<Vec<usize>> {
+pub(crate) fn apply_order(reading: &[usize], order: &[usize]) -> Result<Vec<usize>> {
     if order.len() != reading.len() {
         return Err(TrackError::OrderLength {
             listed: order.len(),
@@ -248,7 +248,7 @@ pub fn chain_fit_error(
 }
 
 /// The best ordering (a chain) of exactly n + 1 points for these links.
-pub fn best_chain_order(
+pub(crate) fn best_chain_order(
     points_px: &[[f64; 2]],
     link_lengths_m: &[f64],
     scale_px_per_m: Option<f64>,
@@ -447,7 +447,7 @@ pub struct ChainIdentity {
 /// point when None) and fits `links_m` at `scale` within `accept` (largest
 /// relative link-length error), with its error; None when the search is
 /// too large (more than [`MAX_CHAIN_ORDERINGS`]).
-pub fn fitting_chains(
+pub(crate) fn fitting_chains(
     points: &[[f64; 2]],
     links_m: &[f64],
     scale: f64,
@@ -601,7 +601,7 @@ impl ChainIdentity {
 
     /// Whether motion prediction failed within the last
     /// `unpredictable_memory_frames` frames before `index`.
-    pub fn recently_unpredictable(&self, index: usize, cfg: &TrackerConfig) -> bool {
+    pub(crate) fn recently_unpredictable(&self, index: usize, cfg: &TrackerConfig) -> bool {
         self.last_unpredictable
             .is_some_and(|u| index <= u + cfg.unpredictable_memory_frames)
     }

@@ -45,12 +45,12 @@
 //! ```
 
 pub mod assign;
-pub mod config;
+pub(crate) mod config;
 pub mod debug;
 pub mod gaps;
 pub mod identity;
 pub mod predict;
-pub mod warmup;
+pub(crate) mod warmup;
 
 pub use config::TrackerConfig;
 
@@ -113,7 +113,7 @@ impl TrackPoint {
 
 /// A window where a detector may look for a target in the next frame.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct SearchWindow {
+pub(crate) struct SearchWindow {
     pub x_px: f64,
     pub y_px: f64,
     pub radius_px: f64,
@@ -392,7 +392,7 @@ impl Tracker {
     /// not initialised or when some target was missed in the last frame
     /// (search the full frame then). For smooth motion (an arm vibrating);
     /// a structure shaken by more than the gate per frame needs full frames.
-    pub fn search_windows(&self, frame: u64) -> Option<Vec<SearchWindow>> {
+    pub(crate) fn search_windows(&self, frame: u64) -> Option<Vec<SearchWindow>> {
         if self.slots.is_empty()
             || self
                 .chain

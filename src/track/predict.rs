@@ -61,13 +61,13 @@ impl ConstantVelocity {
 
     /// Extrapolate a missing target's velocity for at most `frames` frames
     /// (default [`MAX_EXTRAPOLATED_FRAMES`]).
-    pub fn with_max_extrapolated_frames(mut self, frames: u64) -> Self {
+    pub(crate) fn with_max_extrapolated_frames(mut self, frames: u64) -> Self {
         self.max_extrapolated_frames = frames;
         self
     }
 
     /// Frames since the last measurement, as seen from `frame`.
-    pub fn frames_since(&self, frame: u64) -> u64 {
+    pub(crate) fn frames_since(&self, frame: u64) -> u64 {
         frame.saturating_sub(self.last_frame)
     }
 

@@ -18,7 +18,7 @@ use crate::detect::{Detection, FrameDetections};
 
 /// The `want` targets among the detections of `pending[0]`, followed through
 /// the other held-back frames. Empty for no frames.
-pub fn choose_targets(
+pub(crate) fn choose_targets(
     pending: &[FrameDetections],
     want: usize,
     cfg: &TrackerConfig,
