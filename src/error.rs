@@ -22,25 +22,38 @@ pub enum Error {
     /// A file could not be read or written.
     #[error("{}: {source}", path.display())]
     Io {
+        /// The file (or directory) concerned.
         path: PathBuf,
+        /// What the operating system said.
         #[source]
         source: std::io::Error,
     },
     /// A rig file is malformed or holds an impossible value.
     #[error("{}: `{key}`: {message}", path.display())]
     Rig {
+        /// The rig file.
         path: PathBuf,
+        /// The offending key, dotted with its table (`camera.fps`).
         key: String,
+        /// What is wrong with it.
         message: String,
     },
     /// An input (video, image sequence, CSV record) is unusable as a whole.
     #[error("{}: {message}", path.display())]
-    Input { path: PathBuf, message: String },
+    Input {
+        /// The input's path.
+        path: PathBuf,
+        /// What is wrong with it.
+        message: String,
+    },
     /// One frame of an input is unusable (the run may go on without it).
     #[error("{}: frame {frame}: {problem}", path.display())]
     Frame {
+        /// The frame's file (image sequences) or the video.
         path: PathBuf,
+        /// The frame's number.
         frame: u64,
+        /// What is wrong with it.
         problem: FrameProblem,
     },
     /// A request that does not make sense (bad argument, wrong dimensions).
@@ -59,7 +72,9 @@ pub enum Error {
     /// gives it back typed.
     #[error("{}", stage_message(path.as_deref(), source.as_ref()))]
     Stage {
+        /// The file the error concerns, where there is one.
         path: Option<PathBuf>,
+        /// The stage's error (get it back typed with [`Error::stage_error`]).
         #[source]
         source: Box<dyn std::error::Error + Send + Sync + 'static>,
     },
@@ -152,23 +167,34 @@ pub enum FrameProblem {
     /// "sequence's", "source's").
     #[error("size {}x{} differs from the {whose} {}x{}", got.0, got.1, expected.0, expected.1)]
     WrongSize {
+        /// The frame's width and height (px).
         got: (u32, u32),
+        /// The recording's width and height (px).
         expected: (u32, u32),
+        /// Whose size `expected` is, as the message names it.
         whose: &'static str,
     },
     /// The stream's frames come out of the decoder at another picture size
     /// from `from_frame` on (a stream joined from others).
     #[error("size {}x{} (the stream's frames from frame {from_frame} on) differs from the video's {}x{}", got.0, got.1, expected.0, expected.1)]
     StreamSizeChange {
+        /// The decoded frames' width and height (px).
         got: (u32, u32),
+        /// The first frame at that size.
         from_frame: u64,
+        /// The video's width and height (px), from its header.
         expected: (u32, u32),
     },
     /// Absurd dimensions, refused before anything is allocated.
     #[error("refusing a {}x{} image (limits: {max_side_px} px a side, {max_pixels} px in all)", size.0, size.1)]
     TooLarge {
+        /// The image's width and height (px), from its header.
         size: (u32, u32),
+        /// The largest width or height accepted
+        /// ([`crate::source::SourceOptions::max_side_px`]).
         max_side_px: u32,
+        /// The largest pixel count accepted
+        /// ([`crate::source::SourceOptions::max_pixels`]).
         max_pixels: u64,
     },
     /// The timestamps sidecar has no row for this frame.

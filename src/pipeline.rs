@@ -49,6 +49,7 @@ use std::path::PathBuf;
 /// Where and how often to write debug frames.
 #[derive(Debug, Clone)]
 pub struct DebugFrames {
+    /// The directory the PNG frames are written into (created if needed).
     pub dir: PathBuf,
     /// Every N-th frame read (1 = all).
     pub every: u64,
@@ -59,6 +60,7 @@ pub struct DebugFrames {
 pub struct PipelineOptions {
     /// Worker threads (1 = everything on the calling thread).
     pub threads: usize,
+    /// Write debug frames (the detections drawn on the frame); `None`: none.
     pub debug: Option<DebugFrames>,
 }
 
@@ -74,30 +76,45 @@ impl Default for PipelineOptions {
 /// A frame that was not used, and why.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SkippedFrame {
+    /// The frame's number, when known.
     pub frame: Option<u64>,
+    /// The file it came from (the image, or the video), when known.
     pub file: Option<PathBuf>,
+    /// Why it was not used.
     pub reason: FrameProblem,
 }
 
 /// What happened to one frame, delivered in reading order.
 #[derive(Debug, Clone)]
 pub enum FrameOutcome {
+    /// The frame was decoded and searched: its detections.
     Detected(FrameDetections),
+    /// The frame could not be used.
     Skipped(SkippedFrame),
 }
 
 /// Totals of a run.
 #[derive(Debug, Clone, Serialize)]
 pub struct RunStats {
+    /// The source's facts, as it announced them when opened.
     pub source: SourceInfo,
     /// Frames handed out by the source (decoded or not).
     pub frames_read: u64,
+    /// Frames decoded and searched.
     pub frames_detected: u64,
+    /// Frames not used (`skipped.len()`).
     pub frames_skipped: u64,
+    /// Each frame not used, in reading order.
     pub skipped: Vec<SkippedFrame>,
+    /// The timing of the frames detected.
     pub timing: TimingReport,
+    /// Debug frames written into [`DebugFrames::dir`].
     pub debug_frames_written: u64,
+    /// The source's notes (e.g. timestamps repaired, duplicate frame
+    /// numbers).
     pub notes: Vec<Warning>,
+    /// The run was stopped on request ([`Progress::cancelled`]) before the
+    /// source's end: the totals cover the frames read until then.
     pub cancelled: bool,
 }
 

@@ -20,41 +20,77 @@ use std::path::PathBuf;
 pub enum Warning {
     // ---- source -------------------------------------------------------------
     /// Two files of an image sequence carry the same frame number.
-    DuplicateFrameNumber { file: PathBuf, frame: u64 },
+    DuplicateFrameNumber {
+        /// The file left out (the one before it in natural sort order,
+        /// which carries the same number, is kept).
+        file: PathBuf,
+        /// The frame number both file names carry.
+        frame: u64,
+    },
     /// Some file names carry no number: frames numbered in sorted order.
     UnnumberedFiles,
     /// No frame rate known: time is the frame number.
     NoFrameRate,
     /// Container timestamps read as 0 at the end of an H.264 stream were
     /// replaced by the previous time + 1/fps.
-    TimestampsRepaired { count: u64 },
+    TimestampsRepaired {
+        /// How many timestamps were replaced.
+        count: u64,
+    },
     /// A frame was not used (decode error, wrong size, cut off).
     FrameSkipped {
+        /// The frame's number, when known.
         frame: Option<u64>,
+        /// The file it came from (the image, or the video), when known.
         file: Option<PathBuf>,
+        /// Why it was not used.
         reason: crate::error::FrameProblem,
     },
     /// Gaps in the frame numbers.
-    DroppedFrames { count: u64 },
+    DroppedFrames {
+        /// Frames missing: from gaps in the frame numbers, or in the time
+        /// step.
+        count: u64,
+    },
     /// Timestamps that repeat or go backwards.
-    IrregularTimestamps { repeated: u64, backwards: u64 },
+    IrregularTimestamps {
+        /// Frames whose time equals the previous frame's.
+        repeated: u64,
+        /// Frames whose time is before the previous frame's.
+        backwards: u64,
+    },
     /// Samples whose time does not move forward, left out of the modal fit.
-    SamplesLeftOut { count: usize, frames: Vec<u64> },
+    SamplesLeftOut {
+        /// How many samples were left out.
+        count: usize,
+        /// Their frame numbers, all of them (the text lists the first 20).
+        frames: Vec<u64>,
+    },
 
     // ---- track / kinematics ------------------------------------------------
     /// Target positions bridged (interpolated or predicted) or missing.
     PointsBridged {
+        /// Positions filled in by interpolation or prediction.
         bridged: usize,
+        /// Positions left missing (NaN).
         missing: usize,
+        /// All positions: frames x targets.
         total: usize,
     },
     /// A link length jumps between frames (a bad centroid or a swap).
-    LinkLengthJumps { frames: usize, first_frame: u64 },
+    LinkLengthJumps {
+        /// How many frames show a jump.
+        frames: usize,
+        /// The frame number of the first of them.
+        first_frame: u64,
+    },
     /// Frames too far apart (or an arm too fast) for motion prediction:
     /// their identities came from the chain (the fixed base pivot, the
     /// link lengths, the chain order).
     UnpredictableMotion {
+        /// How many frames.
         frames: usize,
+        /// The frame number of the first of them.
         first_frame: u64,
         /// The largest prediction miss, in first-frame target spacings.
         max_miss_spacings: f64,
@@ -70,33 +106,65 @@ pub enum Warning {
     },
     /// The plane calibration's points lie off its homography.
     PlaneCalibrationResidual {
+        /// The calibration's point pairs.
         points: usize,
+        /// RMS distance (px) of the points from the homography's images.
         rms_px: f64,
+        /// The largest of those distances (px).
         max_px: f64,
     },
 
     // ---- modal identification ----------------------------------------------
     /// A line picked on the resampled grid that the real samples do not
     /// carry (a gap filled across): not a mode.
-    GapArtifact { freq_hz: f64, amplitude: f64 },
+    GapArtifact {
+        /// The line's frequency (Hz).
+        freq_hz: f64,
+        /// Its fitted amplitude, in the channels' unit (under 1 % of the
+        /// strongest mode's): the line was dropped.
+        amplitude: f64,
+    },
     /// The fit's residual is well above the noise on a channel.
     ResidualAboveNoise {
+        /// The channel's name (e.g. `q1_rad`).
         channel: String,
+        /// Std of the fit's residual, in the channel's unit.
         residual_std: f64,
+        /// The channel's noise std, in the same unit (the warning is raised
+        /// above twice it).
         noise_std: f64,
     },
     /// Fewer modes found than asked for.
-    FewerModes { asked: usize, found: usize },
+    FewerModes {
+        /// Modes asked for.
+        asked: usize,
+        /// Spectral lines found above the noise that are not harmonics.
+        found: usize,
+    },
     /// A mode that grows or does not decay over the segment.
-    NonPositiveDamping { mode: usize, damping_ratio: f64 },
+    NonPositiveDamping {
+        /// One-based mode, in frequency order.
+        mode: usize,
+        /// Its fitted damping ratio (<= 0).
+        damping_ratio: f64,
+    },
 
     // ---- model comparison --------------------------------------------------
     /// The motion's centre lies far from the rest posture (corrected).
-    LargeMotion { centre_shift_deg: f64 },
+    LargeMotion {
+        /// Distance (deg) of the motion's centre from the rest posture.
+        centre_shift_deg: f64,
+    },
     /// The model was evaluated at a posture given by the user.
-    PostureGiven { posture_deg: Vec<f64> },
+    PostureGiven {
+        /// The posture used, one joint angle per joint (deg).
+        posture_deg: Vec<f64>,
+    },
     /// The model's response could not be simulated.
-    SimulationFailed { message: String },
+    SimulationFailed {
+        /// The simulation's error, as text.
+        message: String,
+    },
     /// Too few samples at the segment start to simulate the model.
     TooFewSamplesToSimulate,
     /// A combination of the modes' frequencies falls near a measured
@@ -111,9 +179,11 @@ pub enum Warning {
     /// The measured modes do not determine some joint parameters: they were
     /// kept at the rig's values in the updated model.
     ParametersNotDetermined {
+        /// How many measured modes the update used.
         modes: usize,
-        /// One-based joints.
+        /// One-based joints whose stiffness was kept.
         stiffness: Vec<usize>,
+        /// One-based joints whose damping ratio was kept.
         damping: Vec<usize>,
     },
     /// The measured modes determine some joints' damping ratios only
@@ -128,13 +198,18 @@ pub enum Warning {
         relative_std: Vec<f64>,
     },
     /// The model could not be updated to the measured modes.
-    UpdateFailed { message: String },
+    UpdateFailed {
+        /// The update's error, as text.
+        message: String,
+    },
     /// A model mode above the Nyquist frequency of the recording: it cannot
     /// be measured from it.
     ModeNotObservable {
         /// One-based model mode.
         mode: usize,
+        /// The model mode's predicted frequency (Hz).
         freq_hz: f64,
+        /// The recording's frame rate (frames/s).
         rate_hz: f64,
         /// Its alias (Hz) and what it falls on ("mode 2", "the product
         /// f1 + f2"), where that keeps it from being seen.
@@ -146,10 +221,15 @@ pub enum Warning {
     ModeSeenThroughAlias {
         /// One-based model mode.
         mode: usize,
+        /// The model mode's predicted frequency (Hz).
         freq_hz: f64,
+        /// The recording's frame rate (frames/s).
         rate_hz: f64,
+        /// The measured line at the alias (Hz).
         alias_hz: f64,
+        /// The frequency above Nyquist that line maps back to (Hz).
         implied_hz: f64,
+        /// Std of `implied_hz` (Hz).
         implied_std_hz: f64,
     },
 

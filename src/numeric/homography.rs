@@ -31,18 +31,42 @@ pub fn fits_on_this_thread() -> usize {
 /// Why a point set does not give a homography.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum HomographyError {
+    /// Fewer than four point pairs.
     #[error("{got} points: at least 4 are needed")]
-    TooFewPoints { got: usize },
+    TooFewPoints {
+        /// Pairs given.
+        got: usize,
+    },
+    /// Not as many plane points as image points.
     #[error("{px} image points but {m} plane points: give one plane point per image point")]
-    CountMismatch { px: usize, m: usize },
+    CountMismatch {
+        /// Image points given.
+        px: usize,
+        /// Plane points given.
+        m: usize,
+    },
+    /// A coordinate is NaN or infinite.
     #[error("point {index} is not finite")]
-    NonFinite { index: usize },
+    NonFinite {
+        /// The pair, one-based.
+        index: usize,
+    },
+    /// Two image points, or two plane points, are the same.
     #[error("points {a} and {b} coincide")]
-    Repeated { a: usize, b: usize },
+    Repeated {
+        /// The first of the two, one-based.
+        a: usize,
+        /// The second, one-based.
+        b: usize,
+    },
+    /// The points do not fix a homography (collinear, or too nearly so:
+    /// [`MIN_CONDITION`]).
     #[error("the points are degenerate (three of four, or all, on one line): they do not fix a homography")]
     Degenerate,
+    /// The fit puts some plane points behind the camera and some in front.
     #[error("the points lie on both sides of the camera's horizon: they cannot be one plane seen by one camera")]
     BehindCamera,
+    /// The plane's axes map to the image with a reflection (a y-down grid).
     #[error("the plane coordinates are mirrored: give them with x right and y up as seen from the camera (a y-down grid would turn every angle the wrong way)")]
     Mirrored,
 }
@@ -61,12 +85,14 @@ pub struct Homography {
 /// A fitted homography and how well it fits its points.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct HomographyFit {
+    /// The fitted plane (m) -> image (px) map.
     pub homography: Homography,
     /// Number of point pairs.
     pub points: usize,
     /// RMS and largest distance between the given image points and the
     /// plane points mapped through the fit, px (0 for exactly four points).
     pub rms_px: f64,
+    /// The largest of those distances, px.
     pub max_px: f64,
 }
 

@@ -62,7 +62,11 @@ where
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Damping {
     /// Marquardt's scaling: `lambda * max(jtj_dd, floor)`.
-    Scaled { floor: f64 },
+    Scaled {
+        /// The least diagonal entry used (keeps an unknown the cost does
+        /// not depend on damped).
+        floor: f64,
+    },
     /// Levenberg's and Marquardt's together: `lambda * (1 + jtj_dd)`.
     OnePlusDiagonal,
 }
@@ -111,8 +115,11 @@ pub struct Schedule {
     pub max_iterations: usize,
     /// Most trials (lambda values) per iteration; when all fail, the solver stops.
     pub max_trials: usize,
+    /// What lambda is scaled by on the diagonal.
     pub damping: Damping,
+    /// How the damped normal equations are solved.
     pub factorization: Factorization,
+    /// When a trial point is accepted.
     pub acceptance: Acceptance,
     /// Stop before an iteration when the cost is below this.
     pub cost_target: Option<f64>,
@@ -148,7 +155,9 @@ where
     pub from: &'a OVector<f64, D>,
     /// The step as solved (before [`LeastSquares::project`]).
     pub delta: &'a OVector<f64, D>,
+    /// The cost at `from`.
     pub cost_before: f64,
+    /// The cost at the accepted point.
     pub cost_after: f64,
 }
 
@@ -195,6 +204,8 @@ pub struct Outcome<D: Dim>
 where
     DefaultAllocator: Allocator<D>,
 {
+    /// Where the solver stopped: the last accepted point, or a last step
+    /// taken untried from it.
     pub x: OVector<f64, D>,
     /// The cost at `x`; after a last step taken untried
     /// ([`LeastSquares::converged_untried`]), at the point before it.

@@ -44,6 +44,8 @@ pub struct Frame {
     pub frame: u64,
     /// Presentation time in seconds.
     pub time_s: f64,
+    /// The frame as one 8-bit channel: grey or the chosen colour channel
+    /// ([`SourceOptions::channel`]), or the colour images' brightest.
     pub image: image::GrayImage,
     /// With per-target colours (`[targets] order` of colours): each
     /// colour's image, in the order given (`image` is then their brightest);
@@ -113,7 +115,9 @@ impl SourceOptions {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SourceKind {
+    /// A directory, a glob pattern or a single image file.
     ImageSequence,
+    /// A video file, decoded with FFmpeg.
     Video,
 }
 
@@ -134,14 +138,19 @@ pub enum TimeSource {
 /// Facts about a source, known once it is open.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SourceInfo {
+    /// The path the source was opened from.
     pub path: PathBuf,
+    /// Image sequence or video.
     pub kind: SourceKind,
+    /// Frame width (px); every frame must have it.
     pub width: u32,
+    /// Frame height (px); every frame must have it.
     pub height: u32,
     /// Frames announced (files found, or the container's count, which can be wrong).
     pub frames_hint: Option<u64>,
     /// The rate used or announced, frames/s.
     pub nominal_fps: Option<f64>,
+    /// Where the frames' `time_s` come from.
     pub time_source: TimeSource,
     /// Decoder used (e.g. "image-rs", "ffmpeg/h264").
     pub decoder: String,
@@ -149,7 +158,9 @@ pub struct SourceInfo {
 
 /// Work for one frame: either done, or a decode that may run on any thread.
 pub enum Pending {
+    /// Already decoded (a video), or already refused.
     Ready(Result<Frame>),
+    /// A decode still to run, on any thread (an image file).
     Decode(Box<dyn FnOnce() -> Result<Frame> + Send>),
 }
 
@@ -165,6 +176,7 @@ impl Pending {
 
 /// A stream of frames. `next_pending` is called from one thread, in order.
 pub trait FrameSource: Send {
+    /// Facts about the source, known once it is open.
     fn info(&self) -> &SourceInfo;
     /// The next frame's work, or `None` at the end.
     fn next_pending(&mut self) -> Option<Pending>;
@@ -189,6 +201,9 @@ pub struct IterSource<I> {
 }
 
 impl<I: Iterator<Item = Frame> + Send> IterSource<I> {
+    /// A source of `iter`'s frames, each `width` x `height` px (a frame of
+    /// another size comes back as [`crate::Error::Frame`]), declaring
+    /// `nominal_fps` as its rate; the frames keep their own times.
     pub fn new(iter: I, width: u32, height: u32, nominal_fps: Option<f64>) -> Self {
         IterSource {
             info: SourceInfo {

@@ -31,9 +31,14 @@ use image::GrayImage;
 /// One 8-bit plane: `height` rows of `width` samples, `stride` bytes apart.
 #[derive(Debug, Clone, Copy)]
 pub struct Plane<'a> {
+    /// The samples, row after row: at least `(height - 1) * stride` bytes
+    /// plus one row's.
     pub data: &'a [u8],
+    /// Bytes from the start of one row to the next.
     pub stride: usize,
+    /// Samples (pixels) per row.
     pub width: u32,
+    /// Rows.
     pub height: u32,
 }
 
@@ -57,8 +62,11 @@ impl<'a> Plane<'a> {
 /// Y'CbCr matrix coefficients (the luma weights of red and blue).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Matrix {
+    /// ITU-R BT.601 (SD video): Kr 0.299, Kb 0.114.
     Bt601,
+    /// ITU-R BT.709 (HD video): Kr 0.2126, Kb 0.0722.
     Bt709,
+    /// ITU-R BT.2020 (UHD video): Kr 0.2627, Kb 0.0593.
     Bt2020,
 }
 
@@ -78,12 +86,17 @@ impl Matrix {
 pub enum Planes<'a> {
     /// Planar 8-bit Y'CbCr; chroma planes subsampled by 2^shift in x and y.
     Yuv {
+        /// Luma, full size.
         y: Plane<'a>,
+        /// Blue-difference chroma (U).
         cb: Plane<'a>,
+        /// Red-difference chroma (V).
         cr: Plane<'a>,
+        /// log2 of the chroma subsampling in x and y ((1, 1) for 4:2:0).
         chroma_shift: (u8, u8),
         /// Studio range (Y' 16-235, C 16-240) rather than full range.
         limited: bool,
+        /// The stream's colour matrix.
         matrix: Matrix,
     },
     /// One grey plane.
@@ -91,8 +104,11 @@ pub enum Planes<'a> {
     /// Packed 8-bit pixels of `bytes_per_pixel` bytes, red, green and blue
     /// at the offsets `rgb` (RGB: [0, 1, 2], BGR: [2, 1, 0]).
     Packed {
+        /// The pixels; its `width` counts pixels, not bytes.
         plane: Plane<'a>,
+        /// Bytes per pixel (3 for RGB, 4 for RGBA).
         bytes_per_pixel: usize,
+        /// Byte offsets of red, green and blue within a pixel.
         rgb: [usize; 3],
     },
 }

@@ -18,8 +18,9 @@ use std::path::Path;
 /// A gap in the frame times (dropped frames).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Gap {
-    /// Last frame before the gap and first frame after it.
+    /// Last frame before the gap.
     pub after_frame: u64,
+    /// First frame after the gap.
     pub before_frame: u64,
     /// Missing frames (from the frame numbers, or from the time step).
     pub missing: u64,
@@ -28,20 +29,27 @@ pub struct Gap {
 /// The timing of a run of frames.
 #[derive(Debug, Clone, PartialEq, Serialize, Default)]
 pub struct TimingReport {
+    /// Frames timed.
     pub frames: u64,
+    /// The source's nominal rate (frames/s), when known
+    /// ([`crate::source::SourceInfo::nominal_fps`]).
     pub nominal_fps: Option<f64>,
     /// (frames - 1) / (last time - first time), from the frames' own times
     /// and numbers: (last frame - first frame) / duration.
     pub measured_fps: Option<f64>,
     /// Median time step, seconds.
     pub median_step_s: Option<f64>,
+    /// Time of the first frame (s); `None` without frames.
     pub first_time_s: Option<f64>,
+    /// Time of the last frame (s); `None` without frames.
     pub last_time_s: Option<f64>,
     /// Frames with the same time as the previous one.
     pub duplicates: u64,
     /// Frames whose time is before the previous one's.
     pub non_monotonic: u64,
+    /// Missing frames, summed over `gaps`.
     pub dropped_frames: u64,
+    /// Every gap, in reading order.
     pub gaps: Vec<Gap>,
 }
 

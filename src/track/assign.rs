@@ -29,7 +29,9 @@ type Result<T> = std::result::Result<T, TrackError>;
 /// candidate detections (columns).
 #[derive(Debug, Clone, PartialEq)]
 pub struct CostMatrix {
+    /// Targets (predictions), one row each.
     pub rows: usize,
+    /// Candidate detections, one column each.
     pub cols: usize,
     /// `cost[i * cols + j]`: target i with column j.
     pub cost: Vec<f64>,

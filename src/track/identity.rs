@@ -64,8 +64,11 @@ pub const MAX_CHAIN_ORDERINGS: f64 = 200_000.0;
 /// with a plane calibration).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Link {
+    /// The slot at its end nearer the base.
     pub a: usize,
+    /// The slot at its end nearer the tip.
     pub b: usize,
+    /// The distance between them in the first frame, in chain units.
     pub length: f64,
 }
 
@@ -536,6 +539,7 @@ fn best_within(mut fits: Vec<(f64, Vec<usize>)>, margin: f64) -> Vec<Vec<usize>>
 pub struct FrameView<'a> {
     /// Index of the frame among those received.
     pub index: usize,
+    /// The frame's detections.
     pub detections: &'a [Detection],
     /// The detections in chain units ([`TrackerConfig::chain_points`]).
     pub chain_pts: &'a [[f64; 2]],

@@ -91,8 +91,12 @@ impl PointFlag {
 /// One target in one frame, image pixels.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct TrackPoint {
+    /// Column (px) in the image as recorded (lens distortion not removed);
+    /// NaN when missing.
     pub x_px: f64,
+    /// Row (px), likewise; NaN when missing.
     pub y_px: f64,
+    /// Whether the position was measured, bridged or is missing.
     pub flag: PointFlag,
 }
 
@@ -125,24 +129,48 @@ pub(crate) struct SearchWindow {
 pub enum TrackError {
     /// Frames must come in increasing frame-number order.
     #[error("tracker: frame {frame} after frame {last}: frames must come in increasing order")]
-    FrameOrder { frame: u64, last: u64 },
+    FrameOrder {
+        /// The frame received.
+        frame: u64,
+        /// The frame received before it.
+        last: u64,
+    },
     /// A detection with a NaN or infinite coordinate.
     #[error("tracker: frame {frame}: a detection has a non-finite position")]
-    NonFinitePosition { frame: u64 },
+    NonFinitePosition {
+        /// The frame of the detection.
+        frame: u64,
+    },
     /// `[targets] order` does not list every tracked target once.
     #[error("[targets] order lists {listed} targets, {tracked} are tracked")]
-    OrderLength { listed: usize, tracked: usize },
+    OrderLength {
+        /// Targets `order` lists.
+        listed: usize,
+        /// Targets tracked.
+        tracked: usize,
+    },
     /// `[targets] order` names a target that does not exist.
     #[error("[targets] order: {index} is not a target number")]
-    OrderIndex { index: usize },
+    OrderIndex {
+        /// The number given.
+        index: usize,
+    },
     /// A chain of `links` links needs `links + 1` targets.
     #[error("chain order: {links} links need {} targets, {tracked} are tracked", links + 1)]
-    ChainCount { links: usize, tracked: usize },
+    ChainCount {
+        /// The arm's links.
+        links: usize,
+        /// Targets tracked.
+        tracked: usize,
+    },
     /// An assignment's cost matrix has the wrong size.
     #[error("assignment: {costs} costs for a {rows} x {cols} matrix")]
     CostShape {
+        /// Costs given.
         costs: usize,
+        /// Rows of the matrix.
         rows: usize,
+        /// Columns of the matrix.
         cols: usize,
     },
     /// An assignment cost is NaN or infinite.
@@ -150,14 +178,24 @@ pub enum TrackError {
     NonFiniteCost,
     /// A gated assignment needs one gate per row.
     #[error("gated assignment: {gates} gates for {rows} rows")]
-    GateCount { gates: usize, rows: usize },
+    GateCount {
+        /// Gates given.
+        gates: usize,
+        /// Rows of the cost matrix.
+        rows: usize,
+    },
     /// A gate is negative, NaN or infinite.
     #[error("gated assignment: gates must be finite and non-negative")]
     BadGate,
     /// With an arm: no frame could be named whole, every one fitting more
     /// than one chain order with motion too large to follow.
     #[error("the arm's targets cannot be told apart in any of the {frames} frames (first: frame {first_frame}): each pose fits more than one chain order (equal links at a joint angle near +-120 deg), and neither the motion (frames too far apart to follow it) nor the link lengths (a joint too still to show which pair of targets is rigidly linked) tells them apart; give [targets] order, film at a higher frame rate, or at a posture where the links are not interchangeable")]
-    IdentitiesUndetermined { frames: usize, first_frame: u64 },
+    IdentitiesUndetermined {
+        /// How many frames could not be named.
+        frames: usize,
+        /// The first of them (frame number).
+        first_frame: u64,
+    },
 }
 
 impl From<TrackError> for crate::Error {
@@ -170,8 +208,12 @@ impl From<TrackError> for crate::Error {
 /// frame received (`frames[k]`, `times_s[k]`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Tracks {
+    /// Frame number of each frame received, in order.
     pub frames: Vec<u64>,
+    /// Its time (s).
     pub times_s: Vec<f64>,
+    /// One trajectory per target (in identity order; with an arm, base
+    /// first along the chain), each one point per frame.
     pub points: Vec<Vec<TrackPoint>>,
 }
 
