@@ -34,10 +34,13 @@ pub(crate) const PLANE_RESIDUAL_WARNING_PX: f64 = 2.0;
 /// What to measure and how.
 #[derive(Debug, Clone, Default)]
 pub struct MeasureOptions {
+    /// The recording: a video file, an image directory or a glob.
     pub input: PathBuf,
     /// Worker threads for decoding and detection (0: all cores).
     pub threads: usize,
+    /// Frame rate override (`--fps`): time = frame / fps.
     pub fps_override: Option<f64>,
+    /// A `frame,time_s` CSV sidecar whose times win over the source's.
     pub timestamps: Option<PathBuf>,
     /// Detector debug frames (every N-th frame read) into a directory.
     pub debug_frames: Option<DebugFrames>,
@@ -47,12 +50,15 @@ pub struct MeasureOptions {
     pub windows: bool,
     /// Tracker overrides (None: [`TrackerConfig::from_rig`]'s).
     pub gate_px: Option<f64>,
+    /// Gaps of up to this many frames between two measurements are
+    /// interpolated (None: the tracker's default, 60).
     pub memory_frames: Option<u64>,
 }
 
 /// The measured motion of one recording.
 #[derive(Debug, Clone)]
 pub struct Measurement {
+    /// The targets' trajectories (image pixels, as recorded).
     pub tracks: Tracks,
     /// Frames read, detected and skipped; timing; the source's notes.
     pub stats: RunStats,
@@ -71,6 +77,7 @@ pub struct Measurement {
     /// Joint angles and the link-length check, with an arm (without a
     /// scale, pixels serve as world units: angles need none).
     pub angles: Option<JointAngles>,
+    /// Each link's length over the frames, with an arm.
     pub lengths: Option<LinkLengthCheck>,
     /// In the order found: skipped frames, the source's notes, bridged
     /// points, link-length jumps, dropped frames, irregular timestamps.

@@ -45,8 +45,11 @@ pub enum Channel {
     /// Luma (ITU-R BT.601 weights) of a colour image, or the grey image itself.
     #[default]
     Gray,
+    /// The red channel (from Y'CbCr by the stream's matrix).
     Red,
+    /// The green channel.
     Green,
+    /// The blue channel.
     Blue,
 }
 
@@ -68,6 +71,7 @@ pub enum TargetShape {
 /// green, 180 cyan, 240 blue, 300 magenta.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Hue {
+    /// The colour's hue (deg, 0-360: 0 red, 120 green, 240 blue).
     pub hue_deg: f64,
     /// Largest hue difference still counted as this colour (degrees,
     /// `[targets] color_tolerance_deg`, default
@@ -200,12 +204,15 @@ impl Camera {
 pub struct Targets {
     /// How many targets to keep (default with an `[arm]`: links + 1).
     pub count: Option<usize>,
+    /// Dark or light targets (`polarity`, default dark).
     pub polarity: Polarity,
+    /// The channel the detector reads (`channel`, default gray).
     pub channel: Channel,
     /// Physical diameter of a target disk (default 25.4 mm, the thesis's).
     pub diameter_m: f64,
     /// Optional expected diameter in pixels (overrides diameter_m x scale).
     pub diameter_px: Option<f64>,
+    /// `threshold`: `"auto"` (default) or a grey level 0-255.
     pub threshold: Threshold,
     /// Region of interest `[x, y, width, height]` in pixels.
     pub roi_px: Option<[u32; 4]>,
@@ -230,9 +237,13 @@ pub(crate) const DEFAULT_TARGET_DIAMETER_M: f64 = 0.0254;
 pub struct Rig {
     /// Where the rig came from (for error messages and relative paths).
     pub path: PathBuf,
+    /// `name`, or else the file's stem.
     pub name: String,
+    /// `[arm]`: the model's links, if given.
     pub arm: Option<Arm>,
+    /// `[camera]`: scale, plane calibration, lens, frame rate, if given.
     pub camera: Option<Camera>,
+    /// `[targets]`, if given (the stages use the defaults otherwise).
     pub targets: Option<Targets>,
     /// `[camera]`'s plane calibration, fitted once when the rig is read
     /// (on the image points as given; [`Rig::plane_fit`]).

@@ -15,6 +15,7 @@ use opencv::prelude::*;
 /// The result of a calibration.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Calibration {
+    /// The fitted lens model (what `modecap calibrate` writes).
     pub lens: LensModel,
     /// For each input image: whether the board was found in it.
     pub board_found: Vec<bool>,

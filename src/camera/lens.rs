@@ -17,16 +17,23 @@ use std::path::Path;
 pub struct LensModel {
     /// Size of the calibration images, pixels.
     pub image_size_px: [u32; 2],
-    /// Focal lengths, pixels.
+    /// Focal length in x, pixels.
     pub fx_px: f64,
+    /// Focal length in y, pixels.
     pub fy_px: f64,
-    /// Principal point, pixels (pixel centres at integers).
+    /// Principal point's column, pixels (pixel centres at integers).
     pub cx_px: f64,
+    /// Principal point's row, pixels.
     pub cy_px: f64,
+    /// First radial distortion coefficient (r² term).
     pub k1: f64,
+    /// Second radial coefficient (r⁴ term).
     pub k2: f64,
+    /// First tangential coefficient.
     pub p1: f64,
+    /// Second tangential coefficient.
     pub p2: f64,
+    /// Third radial coefficient (r⁶ term).
     pub k3: f64,
     /// RMS reprojection error of the calibration, pixels.
     #[serde(default)]

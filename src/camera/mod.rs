@@ -48,12 +48,15 @@ use serde::Serialize;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum PlaneMap {
+    /// A camera square to the plane: scale, rotation and origin.
     Similarity(CameraModel),
+    /// A plane calibration's homography, with its fit to the points.
     Homography(HomographyFit),
 }
 
 /// Anything that maps undistorted image pixels to the world (metres).
 pub trait ImageToWorld {
+    /// The world point (m, x right, y up) seen at undistorted pixel `p`.
     fn image_to_world(&self, p: [f64; 2]) -> [f64; 2];
 }
 
@@ -167,8 +170,12 @@ pub fn plane_calibration(rig: &Rig, lens: Option<&LensModel>) -> Result<Option<H
 /// A similarity transform between world metres and image pixels.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct CameraModel {
+    /// Image pixels per world metre.
     pub scale_px_per_m: f64,
+    /// Angle of the world's x axis from the image's, counter-clockwise as
+    /// seen on screen (rad).
     pub rotation_rad: f64,
+    /// The image point (px) of the world's origin.
     pub origin_px: [f64; 2],
 }
 

@@ -108,7 +108,9 @@ pub fn unwrap_rad(v: &mut [f64]) {
 /// Joint angles of a recording.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct JointAngles {
+    /// Frame number of each sample.
     pub frames: Vec<u64>,
+    /// Its time (s).
     pub times_s: Vec<f64>,
     /// `angle_rad[joint][k]`: the unwrapped angle (NaN where unknown).
     pub angle_rad: Vec<Vec<f64>>,

@@ -161,6 +161,7 @@ pub struct Backbone {
 pub struct DecayingAmplitude {
     /// Modal amplitude at the record's start (kg^½ m).
     pub modal_amplitude: f64,
+    /// The amplitude's decay rate (1/s; 0: steady).
     pub decay_per_s: f64,
 }
 

@@ -30,8 +30,12 @@ use rustfft::num_complex::Complex64;
 /// into the mean over the record.
 #[derive(Debug, Clone)]
 pub struct Oscillation {
+    /// The mode's angular frequency w (rad/s).
     pub omega_rad_s: f64,
+    /// Z: each joint's complex amplitude (rad), q = Q̄ + Re(Z e^{i w t}).
     pub amplitude_rad: Vec<Complex64>,
+    /// The mean of |Z(t)|² over the record divided by |Z|² here (1 for a
+    /// steady oscillation; see `decay_mean_square_factor`).
     pub mean_square_factor: f64,
 }
 

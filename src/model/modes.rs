@@ -11,7 +11,10 @@ use serde::Serialize;
 /// One mode of the linearised arm.
 #[derive(Debug, Clone, Serialize)]
 pub struct Mode {
+    /// Undamped natural frequency (Hz): sqrt of the eigenvalue of
+    /// K v = w^2 M v over 2 pi.
     pub natural_frequency_hz: f64,
+    /// The same, rad/s.
     pub natural_frequency_rad_s: f64,
     /// Imaginary part of the state-matrix eigenvalue / 2 pi.
     pub damped_frequency_hz: f64,
@@ -33,10 +36,15 @@ pub struct Mode {
 /// M, K, C at a posture and the modes sorted by frequency.
 #[derive(Debug, Clone, Serialize)]
 pub struct ModalModel {
+    /// The posture (deg), base joint first.
     pub posture_deg: Vec<f64>,
+    /// M (kg m²), row by row.
     pub mass_matrix: Vec<Vec<f64>>,
+    /// K (N m/rad), row by row: diag(k_i).
     pub stiffness_matrix: Vec<Vec<f64>>,
+    /// C (N m s/rad), row by row: diag(2 xi_i sqrt(M_ii k_i)).
     pub damping_matrix: Vec<Vec<f64>>,
+    /// The modes, lowest natural frequency first.
     pub modes: Vec<Mode>,
 }
 

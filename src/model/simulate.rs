@@ -19,8 +19,11 @@ use ode_solvers::{Dop853, OutputType, System};
 pub struct Torque {
     /// Zero-based joint index.
     pub joint: usize,
+    /// A, N m.
     pub amplitude_nm: f64,
+    /// f, Hz.
     pub frequency_hz: f64,
+    /// How long the torque acts (s) from t = 0.
     pub duration_s: f64,
 }
 
@@ -35,8 +38,11 @@ pub struct Torque {
 pub struct RandomTorque {
     /// Zero-based joint index.
     pub joint: usize,
+    /// RMS over time, N m.
     pub rms_nm: f64,
+    /// Control points per second; the spectrum is flat to about 0.2 of it.
     pub knot_rate_hz: f64,
+    /// Seed of the control points' generator.
     pub seed: u64,
 }
 
@@ -93,14 +99,17 @@ pub struct Simulation {
     pub initial_rad: Vec<f64>,
     /// q'(0) (rad/s).
     pub initial_rad_s: Vec<f64>,
+    /// A sinusoidal torque at the start; `None`: none.
     pub torque: Option<Torque>,
     /// A random torque over the whole simulation (added to `torque`).
     pub random_torque: Option<RandomTorque>,
+    /// Simulated time (s) from t = 0.
     pub duration_s: f64,
     /// Output samples at t = k / rate_hz, k = 0 .. floor(duration * rate).
     pub rate_hz: f64,
     /// Integrator tolerances (relative, absolute).
     pub rtol: f64,
+    /// Absolute tolerance (rad, rad/s).
     pub atol: f64,
 }
 
@@ -142,6 +151,7 @@ pub(crate) fn tip_at(arm: &Arm, posture_rad: &[f64], q: &[f64]) -> [f64; 2] {
 /// Sampled response.
 #[derive(Debug, Clone)]
 pub struct Response {
+    /// Sample times (s): k / rate_hz.
     pub time_s: Vec<f64>,
     /// q(t), one row per sample.
     pub q_rad: Vec<Vec<f64>>,

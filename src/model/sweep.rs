@@ -9,8 +9,12 @@ use serde::Serialize;
 /// One posture of a sweep.
 #[derive(Debug, Clone, Serialize)]
 pub struct SweepRow {
+    /// The swept joint's angle (deg).
     pub angle_deg: f64,
+    /// The undamped natural frequencies (Hz) there, lowest first.
     pub frequencies_hz: Vec<f64>,
+    /// The mass matrix's coupling: the largest |M_ij| / sqrt(M_ii M_jj),
+    /// i != j (0: decoupled).
     pub coupling: f64,
 }
 

@@ -62,7 +62,7 @@ const STEP: f64 = 1e-6;
 
 /// A measured mode the model is updated to.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ModeTarget {
+pub(crate) struct ModeTarget {
     pub frequency_hz: f64,
     pub frequency_std_hz: f64,
     pub damping_ratio: f64,
@@ -82,7 +82,8 @@ pub(crate) type Predictor<'a> = &'a dyn Fn(&Arm, &[f64]) -> Result<Vec<ModePredi
 
 /// The posture the model is evaluated at and the covariance of its error.
 #[derive(Debug, Clone, Copy)]
-pub struct Posture<'a> {
+pub(crate) struct Posture<'a> {
+    /// Joint angles (rad), base first.
     pub rad: &'a [f64],
     /// rad², n x n; None: the posture is taken as exact.
     pub covariance_rad2: Option<&'a DMatrix<f64>>,
@@ -100,23 +101,30 @@ pub struct UpdatedModel {
     /// NaN (null) where not determined.
     #[serde(deserialize_with = "crate::numeric::json_nan::nan_vec_if_null")]
     pub joint_stiffness_std_nm_per_rad: Vec<f64>,
+    /// Per joint, base first: updated where determined, else the rig's.
     pub joint_damping_ratio: Vec<f64>,
+    /// NaN (null) where not determined.
     #[serde(deserialize_with = "crate::numeric::json_nan::nan_vec_if_null")]
     pub joint_damping_ratio_std: Vec<f64>,
     /// Whether the measured modes determine each joint's stiffness.
     pub stiffness_determined: Vec<bool>,
+    /// Whether the measured modes determine each joint's damping ratio.
     pub damping_determined: Vec<bool>,
     /// The rig's values, for the side-by-side table.
     pub nominal_stiffness_nm_per_rad: Vec<f64>,
+    /// The rig's joint damping ratios.
     pub nominal_damping_ratio: Vec<f64>,
     /// The measured modes used, and the updated model's (at the measured
     /// amplitude), one per measured mode.
     pub measured_frequency_hz: Vec<f64>,
+    /// The updated model's frequency (Hz) for each measured mode.
     pub frequency_hz: Vec<f64>,
+    /// The updated model's damping ratio for each measured mode.
     pub damping_ratio: Vec<f64>,
     /// Sum of squared weighted residuals at the solution, and its degrees
     /// of freedom (residuals - determined parameters).
     pub chi_square: f64,
+    /// Residuals less the parameters fitted (the determined ones).
     pub degrees_of_freedom: i64,
     /// The std of the posture the model was evaluated at, per joint (deg),
     /// carried into the stds above (NaN (null) where none was given).
