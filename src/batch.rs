@@ -16,13 +16,17 @@ use std::path::{Path, PathBuf};
 pub struct ManifestEntry {
     /// 1-based line in the manifest (the header is line 1).
     pub line: usize,
+    /// The recording (`input` column; relative to the manifest's directory).
     pub input: PathBuf,
+    /// The rig file (`rig` column; relative to the manifest's directory).
     pub rig: PathBuf,
     /// Output sub-directory name: the label, or the input's file stem.
     pub label: String,
     /// Predict at this posture instead of the measured one.
     pub posture_deg: Option<Vec<f64>>,
+    /// Start of the analysis window (s), `from_s` column.
     pub from_s: Option<f64>,
+    /// End of the analysis window (s), `to_s` column.
     pub to_s: Option<f64>,
 }
 

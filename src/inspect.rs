@@ -37,10 +37,20 @@ pub enum InspectError {
     Source(#[from] crate::Error),
     /// The input has no frame of that number.
     #[error("{}: no frame {frame} (the input ends before it)", path.display())]
-    NoSuchFrame { path: PathBuf, frame: u64 },
+    NoSuchFrame {
+        /// The input.
+        path: PathBuf,
+        /// The frame number asked for.
+        frame: u64,
+    },
     /// No reading of the frame holds a round, contrasted blob.
     #[error("{}: frame {frame}: no round blob found in any channel or colour, dark or light: nothing to propose (is the frame in focus, are the targets in view?)", path.display())]
-    NoTargets { path: PathBuf, frame: u64 },
+    NoTargets {
+        /// The input.
+        path: PathBuf,
+        /// The frame inspected.
+        frame: u64,
+    },
 }
 
 /// How the detector reads the frame.
@@ -81,9 +91,11 @@ impl Reading {
 /// The proposed `[targets]` keys.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Proposal {
+    /// `count`: how many targets (the chosen group's size).
     pub count: usize,
     /// Light for colour readings (a colour's image is light where it is).
     pub polarity: Polarity,
+    /// What the targets are read from: `channel` or `color`.
     pub reading: Reading,
     /// Median fitted diameter of the group.
     pub diameter_px: f64,
@@ -109,7 +121,10 @@ pub struct ColourOrder {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum BaseBy {
     /// The target that moves least over the following frames (chain order).
-    Motion { frames: usize },
+    Motion {
+        /// The frames the motion was measured over.
+        frames: usize,
+    },
     /// One frame only: the chain's order from its link lengths, its base
     /// a guess (check it).
     OneFrame,
@@ -156,7 +171,9 @@ fn polarity_name(p: Polarity) -> &'static str {
 /// One reading and polarity searched: what it held.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CandidateSummary {
+    /// The channel or colour searched.
     pub reading: Reading,
+    /// Dark or light blobs.
     pub polarity: Polarity,
     /// Blobs that passed the hard tests (round, contrasted, inside).
     pub round_blobs: usize,
@@ -165,6 +182,7 @@ pub struct CandidateSummary {
     pub crowded: usize,
     /// The best size group's size and median diameter.
     pub group: usize,
+    /// Its median fitted diameter (px).
     pub diameter_px: f64,
     /// The group's mean contrast (grey levels) times circularity.
     pub quality: f64,
@@ -178,20 +196,25 @@ pub struct CandidateSummary {
 /// A `[targets]` key the proposal changes in the given rig.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Change {
+    /// The key's name within `[targets]` (`count`, `diameter_px`).
     pub key: &'static str,
     /// The rig's value (or what it leaves to the default), as TOML text.
     pub from: String,
+    /// The proposed value, as TOML text.
     pub to: String,
 }
 
 /// What `inspect` found in one frame.
 #[derive(Debug, Clone)]
 pub struct Inspection {
+    /// The input.
     pub path: PathBuf,
+    /// The frame inspected (its number).
     pub frame: u64,
     /// How many frames the best groups were looked for in (the inspected
     /// one and those after it).
     pub frames_seen: usize,
+    /// The proposed `[targets]` section.
     pub proposal: Proposal,
     /// Every reading and polarity searched, in the order tried.
     pub candidates: Vec<CandidateSummary>,

@@ -2,8 +2,8 @@
 //!
 //! [`measure`] (decode -> detect -> track -> camera -> joint angles) ->
 //! [`identify`] (the modal fit of the angles) -> [`rest_posture`] ->
-//! [`predict`] (the model at that posture) -> figures
-//! ([`crate::report::figures`]) -> write ([`crate::output`]).
+//! [`predict`] (the model at that posture) -> figures (`report::figures`)
+//! -> write ([`crate::output`]).
 //!
 //! The motion's centre is the constant term of the modal fit per joint (not
 //! the plain mean of the record); the rest posture the vibration decays to,
@@ -41,18 +41,25 @@ use std::path::{Path, PathBuf};
 /// What to analyse and how.
 #[derive(Debug, Clone, Default)]
 pub struct AnalyzeOptions {
+    /// The recording: a video file, an image directory or a glob.
     pub input: PathBuf,
+    /// The rig file (TOML).
     pub rig: PathBuf,
+    /// Where every output file is written (created if needed).
     pub out_dir: PathBuf,
     /// Debug frames (every N-th) into this directory.
     pub debug_frames: Option<PathBuf>,
+    /// Write every N-th frame read as a debug frame (0 or 1: all).
     pub debug_every: u64,
     /// Worker threads for decoding and detection (0: all cores).
     pub threads: usize,
+    /// Frame rate override (`--fps`): time = frame / fps.
     pub fps_override: Option<f64>,
+    /// A `frame,time_s` CSV sidecar whose times win over the source's.
     pub timestamps: Option<PathBuf>,
     /// Analysis window (default: the detected free decay to the end).
     pub from_s: Option<f64>,
+    /// End of the analysis window (s); default: the record's end.
     pub to_s: Option<f64>,
     /// Number of modes to identify (default: the model's modes below the
     /// Nyquist frequency at the measured posture; a mode above it cannot
@@ -70,7 +77,9 @@ pub struct AnalyzeOptions {
 /// The outcome of one analysis: everything is already written to `out_dir`.
 #[derive(Debug, Clone)]
 pub struct AnalyzeOutcome {
+    /// The report, as written to `report.json`.
     pub report: Report,
+    /// The path of the HTML report written.
     pub report_html: PathBuf,
 }
 
@@ -119,6 +128,7 @@ fn arm_motion<'a>(m: &'a Measurement, rig: &Rig, input: &Path, n: usize) -> Resu
 
 /// The modal identification of the measured joint angles.
 pub struct Identified {
+    /// The modal fit of the angles.
     pub modal: ModalResult,
     /// The aliases handed to the modal stage as expected lines: (zero-based
     /// model mode above the Nyquist frequency, its alias in Hz).

@@ -118,6 +118,8 @@ pub struct Prediction {
     /// Every model mode's amplitude history over the segment (zero for
     /// modes not measured).
     pub amplitudes: Vec<DecayingAmplitude>,
+    /// The model's amplitude dependence at the posture (each mode's
+    /// frequency shift, the internal resonances near it).
     pub backbone: Backbone,
 }
 

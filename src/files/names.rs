@@ -33,7 +33,9 @@ pub(crate) const DETECT_JSON: &str = "detect.json";
 pub const INSPECT_PNG: &str = "inspect.png";
 
 // ---- batch ------------------------------------------------------------------------
+/// `batch`'s summary: one row per recording and mode (read back by `--merge`).
 pub const SUMMARY_CSV: &str = "summary.csv";
+/// The same summary as one self-contained HTML table.
 pub const SUMMARY_HTML: &str = "summary.html";
 
 // ---- synth (the digital twin) -------------------------------------------------

@@ -3,7 +3,7 @@
 
 pub(crate) mod compare;
 pub(crate) mod decimate;
-pub mod figures;
+pub(crate) mod figures;
 pub(crate) mod html;
 pub(crate) mod markdown;
 pub mod plots;
@@ -17,10 +17,16 @@ pub use unobservable::{MeasuredAlias, UnobservableMode};
 /// Frame accounting and timing of the recording.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct FrameStats {
+    /// Frames the source handed out (decoded or not).
     pub read: u64,
+    /// Frames not used (unreadable, wrong size, cut off).
     pub skipped: u64,
+    /// Frames missing from the recording (gaps in the frame numbers or
+    /// times).
     pub dropped: u64,
+    /// The source's nominal rate (frames/s), when known.
     pub fps_nominal: Option<f64>,
+    /// The rate the frames' own times give (frames/s).
     pub fps_measured: Option<f64>,
 }
 
@@ -28,14 +34,18 @@ pub struct FrameStats {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct Report {
+    /// The recording's path, as given.
     pub input: String,
+    /// The rig file's path, as given.
     pub rig: String,
+    /// Frame accounting and timing of the recording.
     pub frames: FrameStats,
     /// The rest posture Q0 (deg) the vibration decays to, where the model is
     /// evaluated: the motion's centre less its amplitude-squared shift.
     pub posture_deg: Vec<f64>,
     /// The centre the recorded motion oscillates about (deg).
     pub motion_centre_deg: Vec<f64>,
+    /// Each measured mode beside the model mode it is matched to.
     pub modes: Vec<ModeComparison>,
     /// Model modes above the recording's Nyquist frequency.
     pub unobservable_modes: Vec<UnobservableMode>,
@@ -46,6 +56,8 @@ pub struct Report {
     /// The rig's joint stiffnesses and damping ratios fitted to the
     /// measured modes (None where no mode was compared).
     pub updated_model: Option<crate::model::update::UpdatedModel>,
+    /// What the run found that the user should know (each serialises as
+    /// its text).
     pub warnings: Vec<crate::warning::Warning>,
     /// Spread (standard deviation) of each link's measured length, pixels.
     pub link_length_spread_px: Vec<f64>,
@@ -60,6 +72,7 @@ pub struct Report {
     /// Why: "asked for" (`analyze --method`), or what the automatic choice
     /// saw in the record.
     pub estimator_reason: String,
+    /// The analysed segment: its first and last time (s).
     pub segment_s: [f64; 2],
 }
 
@@ -70,6 +83,7 @@ pub struct SweepFigure {
     pub joint: usize,
     /// (angle_deg, frequencies_hz)
     pub rows: Vec<(f64, Vec<f64>)>,
+    /// The joint's measured angle (deg), marked on the sweep.
     pub measured_deg: f64,
 }
 
@@ -86,6 +100,8 @@ pub struct Figures {
     pub simulated: Vec<plots::Series>,
     /// Tip traces, measured and simulated, metres (Fig. 4.6).
     pub tip_measured_m: Vec<[f64; 2]>,
+    /// The simulated tip trace (m, plane coordinates); empty when not
+    /// simulated.
     pub tip_simulated_m: Vec<[f64; 2]>,
     /// Amplitude spectra per channel: (name, [(freq_hz, amplitude)]) (Figs. 5.8-5.11).
     pub spectra: Vec<(String, Vec<(f64, f64)>)>,

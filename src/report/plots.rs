@@ -6,27 +6,40 @@ use plotters::prelude::*;
 /// One named series of (x, y) points.
 #[derive(Debug, Clone)]
 pub struct Series {
+    /// The legend's entry (a line plot draws a legend from two series on).
     pub name: String,
+    /// (x, y) in the axes' units, drawn in order; non-finite values are
+    /// left out of the axis ranges.
     pub points: Vec<(f64, f64)>,
 }
 
 /// A vertical marker line with a label (a predicted frequency, a posture).
 #[derive(Debug, Clone)]
 pub struct Marker {
+    /// Where the line stands, in x units.
     pub x: f64,
+    /// Text drawn at its top.
     pub label: String,
 }
 
 /// What to draw.
 #[derive(Debug, Clone, Default)]
 pub struct LinePlot {
+    /// Caption above the plot.
     pub title: String,
+    /// The x axis' description (with its unit).
     pub x_label: String,
+    /// The y axis' description (with its unit).
     pub y_label: String,
+    /// The lines, one colour each (the palette repeats after six).
     pub series: Vec<Series>,
+    /// Vertical marker lines.
     pub markers: Vec<Marker>,
+    /// A logarithmic y axis (points with y <= 0 are not drawn).
     pub log_y: bool,
+    /// SVG width; 0: 720 px.
     pub width_px: u32,
+    /// SVG height; 0: 360 px.
     pub height_px: u32,
 }
 
@@ -200,17 +213,24 @@ impl LinePlot {
 /// Points in groups, one colour and mark each (the stabilization diagram).
 #[derive(Debug, Clone, Default)]
 pub struct ScatterPlot {
+    /// Caption above the plot.
     pub title: String,
+    /// The x axis' description (with its unit).
     pub x_label: String,
+    /// The y axis' description (with its unit).
     pub y_label: String,
     /// Each group's points; the first groups are drawn small and hollow,
     /// the last (`filled` of them) filled.
     pub groups: Vec<Series>,
+    /// How many of the last groups are drawn filled.
     pub filled: usize,
+    /// Vertical marker lines.
     pub markers: Vec<Marker>,
     /// The x range; None: from the points.
     pub x_range: Option<(f64, f64)>,
+    /// SVG width; 0: 720 px.
     pub width_px: u32,
+    /// SVG height; 0: 400 px.
     pub height_px: u32,
 }
 

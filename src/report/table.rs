@@ -8,7 +8,9 @@ use super::Report;
 /// A table of plain-text cells (not escaped; each renderer escapes).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Table {
+    /// The column titles.
     pub header: Vec<&'static str>,
+    /// The rows, one cell per column (`-` for a value not known).
     pub rows: Vec<Vec<String>>,
 }
 

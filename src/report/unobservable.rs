@@ -48,6 +48,7 @@ pub struct UnobservableMode {
 pub struct MeasuredAlias {
     /// The alias line's natural frequency as fitted and its std (Hz).
     pub alias_hz: f64,
+    /// Std of `alias_hz` (Hz).
     pub alias_std_hz: f64,
     /// Its damped frequency (Hz).
     pub alias_damped_hz: f64,
@@ -55,23 +56,28 @@ pub struct MeasuredAlias {
     pub decay_per_s: f64,
     /// The natural frequency the alias maps back to and its std (Hz).
     pub implied_hz: f64,
+    /// Std of `implied_hz` (Hz).
     pub implied_std_hz: f64,
     /// k and s of the branch k fs + s f_a taken.
     pub alias_order: i64,
+    /// s: +1 or -1.
     pub alias_sign: i32,
     /// The damping ratio at the implied frequency and its std.
     pub damping_ratio: f64,
+    /// Std of `damping_ratio`.
     pub damping_ratio_std: f64,
     /// (implied - model) / implied std.
     pub error_sigma: f64,
     /// The line's largest channel amplitude at the segment start, on
     /// `reference_channel` (rad for joint angles).
     pub amplitude: f64,
+    /// The channel `amplitude` is measured on (its name, e.g. `q2_rad`).
     pub reference_channel: String,
     /// The spectral peak over the local floor where it was found.
     pub peak_to_floor: f64,
     /// The chi-square of the line's amplitudes over all channels and the
     /// bar it passed ([`crate::modal::ExpectedLine`]).
     pub chi2: f64,
+    /// The bar `chi2` had to pass.
     pub chi2_bar: f64,
 }
