@@ -49,7 +49,7 @@ pub struct AnalyzeOptions {
     pub out_dir: PathBuf,
     /// Debug frames (every N-th) into this directory.
     pub debug_frames: Option<PathBuf>,
-    /// Write every N-th frame read as a debug frame (0 or 1: all).
+    /// With `debug_frames`: write every N-th frame read (0 or 1: all).
     pub debug_every: u64,
     /// Worker threads for decoding and detection (0: all cores).
     pub threads: usize,

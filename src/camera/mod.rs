@@ -8,7 +8,7 @@
 //!   image of a disk's centre from the ellipse it is seen as.
 //! - [`PlaneMap`] (here): either of the two, what the stages after
 //!   tracking map undistorted pixels to the world with.
-//! - [`lens`]: the [`LensModel`] (pinhole + Brown-Conrady distortion) that
+//! - `lens`: the [`LensModel`] (pinhole + Brown-Conrady distortion) that
 //!   undistorts centroids, read through `[camera] distortion_file`.
 //! - [`checkerboard`] (`opencv` feature): lens calibration from checkerboard
 //!   views, what `modecap calibrate` runs.

@@ -2,7 +2,7 @@
 //!
 //! - [`lm`]: the one Levenberg-Marquardt solver (the modal fit, the
 //!   decoupling postures and the sub-pixel disk fit use it).
-//! - [`svd`]: the one singular value decomposition, checked before use
+//! - `svd`: the one singular value decomposition, checked before use
 //!   (faer's; nalgebra's is sometimes silently wrong).
 //! - [`homography`]: the plane homography and its fit (normalised DLT).
 //! - `json_nan`: NaN read back from JSON's null.

@@ -10,7 +10,7 @@
 //! | `summary.csv`, `summary.html` | `batch` | [`summary::write_summary`] |
 //! | the updated rig (`analyze --write-rig F.toml`, the user's name) | `analyze` | [`rig::write_rig`] |
 //! | `frame_NNNNNN.png`, `track_NNNNNN.png` (debug frames) | the pipeline, `track` | [`crate::files::png::write_png`] |
-//! | `frames/`, `truth.csv`, `truth_angles.csv`, `timestamps.csv`, `truth.json` | `synth` | [`truth`] |
+//! | `frames/`, `truth.csv`, `truth_angles.csv`, `timestamps.csv`, `truth.json` | `synth` | `truth` |
 //!
 //! Every name is spelled once, in [`crate::files::names`]. Every write is atomic
 //! ([`crate::files::atomic`]: a temporary name, fsync, rename), so a crash never leaves a

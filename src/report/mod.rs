@@ -88,7 +88,7 @@ pub struct SweepFigure {
 }
 
 /// Everything the HTML page draws besides the report itself. The series
-/// are already made light for plotting ([`decimate`]): at most a few
+/// are already made light for plotting (`decimate`): at most a few
 /// thousand points each, whatever the record's length.
 #[derive(Debug, Clone, Default)]
 pub struct Figures {

@@ -2,7 +2,7 @@
 //! frame timing.
 //!
 //! [`open`] picks the source from the path: a directory or a glob pattern
-//! is an image sequence ([`images`]), any other file a video ([`video`],
+//! is an image sequence ([`images`]), any other file a video (`video`,
 //! FFmpeg's libraries, with the `ffmpeg` feature). Whatever decoded a
 //! frame, its planes become the detector's channel in one place:
 //! [`planes::to_channel`]. A source hands out frames one at a time as

@@ -2,7 +2,7 @@
 //!
 //! One file per job, the [`Tracker`] here orchestrating them frame by frame:
 //!
-//! - [`warmup`]: with clutter in the first frames, choose the targets among
+//! - `warmup`: with clutter in the first frames, choose the targets among
 //!   the candidates after `warmup_frames` frames;
 //! - [`predict`]: constant-velocity filters and the neighbourhood-consensus
 //!   prediction of each target;
@@ -13,7 +13,7 @@
 //!   warm-up choice by the chain, rigid links);
 //! - [`gaps`]: at the end, gaps bridged by interpolation over a memory of
 //!   several frames;
-//! - [`config`]: [`TrackerConfig`], every tuning number named.
+//! - `config`: [`TrackerConfig`], every tuning number named.
 //!
 //! Feed a [`Tracker`] the frames in order; each [`Tracker::push`] returns that
 //! frame's points by identity (flag [`PointFlag::Predicted`] for a target not
