@@ -200,7 +200,7 @@ pub struct Change {
     pub key: &'static str,
     /// The rig's value (or what it leaves to the default), as TOML text.
     pub from: String,
-    /// The proposed value, as TOML text.
+    /// The proposed value, as text.
     pub to: String,
 }
 
