@@ -33,8 +33,12 @@ fn cancelled_after<T: Send + 'static>(
     });
     std::thread::sleep(after);
     remote.cancel();
-    rx.recv_timeout(limit)
-        .expect("the call did not stop within the limit after it was cancelled")
+    let (r, took) = rx
+        .recv_timeout(limit)
+        .expect("the call did not stop within the limit after it was cancelled");
+    // the figure BENCHMARKS.md quotes (`cargo test --test cancel -- --nocapture`)
+    eprintln!("stopped {took:?} after the cancel");
+    (r, took)
 }
 
 /// Three decaying modes on three channels, `n` samples at 1 kHz.
