@@ -328,17 +328,14 @@ fn write_updated_rig(
     crate::output::rig::write_rig(path, &opts.rig, &u.apply(arm), &note)
 }
 
-/// Run the whole chain on one recording and write every output into
-/// `opts.out_dir` (atomically; `report.json` last, so its presence means the
-/// analysis is complete).
-pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<AnalyzeOutcome> {
-    let rig = Rig::load(&opts.rig)?;
-    let arm = rig.arm()?.clone();
-    let n = arm.dof();
-    rig.camera()?;
-    std::fs::create_dir_all(&opts.out_dir).map_err(|e| Error::io(&opts.out_dir, e))?;
-    let m = measure(
-        &rig,
+/// Measure the recording (`opts`' input, threads, timing and debug frames).
+fn measure_recording(
+    opts: &AnalyzeOptions,
+    rig: &Rig,
+    progress: &dyn Progress,
+) -> Result<Measurement> {
+    measure(
+        rig,
         &MeasureOptions {
             input: opts.input.clone(),
             threads: opts.threads,
@@ -351,7 +348,102 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
             ..MeasureOptions::default()
         },
         progress,
-    )?;
+    )
+}
+
+/// How many modes to identify in the angles (those the model says the
+/// frame rate can see, at least one) and the model's modes above the
+/// Nyquist frequency, to be looked for at their aliases.
+fn modes_to_look_for(arm: &Arm, angles: &JointAngles) -> (usize, Vec<(usize, f64)>) {
+    let measured_rad: Vec<f64> = angles.posture_deg.iter().map(|v| v.to_radians()).collect();
+    let rate_hz = sample_rate_hz(&angles.times_s);
+    let n_modes = rate_hz
+        .and_then(|rate_hz| observable_count(arm, &measured_rad, rate_hz).ok())
+        .map_or(arm.dof(), |k| k.max(1));
+    let aliases = rate_hz
+        .and_then(|rate_hz| unobservable_aliases(arm, &measured_rad, rate_hz).ok())
+        .unwrap_or_default();
+    (n_modes, aliases)
+}
+
+/// The measured posture's covariance (rad^2) from the modal offsets' std
+/// and the targets' mean positions; none where `--posture-deg` gave the
+/// posture (taken as exact).
+fn posture_uncertainty(
+    opts: &AnalyzeOptions,
+    id: &Identified,
+    m: &Measurement,
+    camera: &PlaneMap,
+) -> Option<nalgebra::DMatrix<f64>> {
+    if opts.posture_deg.is_some() {
+        return None;
+    }
+    let std: Vec<f64> = id.modal.offsets.iter().map(|o| o.std).collect();
+    let points = posture::mean_positions_px(&m.tracks, m.lens.as_ref());
+    posture::posture_covariance(&std, &points, camera, posture::CENTROID_BIAS_PX)
+}
+
+/// What the report is assembled from, besides the options.
+struct ReportParts<'a> {
+    stats: &'a crate::pipeline::RunStats,
+    lengths: &'a LinkLengthCheck,
+    rest: &'a RestPosture,
+    id: &'a Identified,
+    rows: Vec<crate::report::compare::ModeComparison>,
+    unobservable_modes: Vec<crate::report::UnobservableMode>,
+    updated_model: Option<crate::model::update::UpdatedModel>,
+    warnings: Vec<Warning>,
+}
+
+/// The report, assembled in one place from its parts.
+fn assemble_report(opts: &AnalyzeOptions, p: ReportParts<'_>) -> Report {
+    let modal = &p.id.modal;
+    let deg = |v: &[f64]| v.iter().map(|v| v.to_degrees()).collect();
+    Report {
+        input: opts.input.display().to_string(),
+        rig: opts.rig.display().to_string(),
+        frames: FrameStats {
+            read: p.stats.frames_read,
+            skipped: p.stats.frames_skipped,
+            dropped: p.stats.timing.dropped_frames,
+            fps_nominal: p.stats.timing.nominal_fps,
+            fps_measured: p.stats.timing.measured_fps,
+        },
+        posture_deg: deg(&p.rest.rest_rad),
+        motion_centre_deg: deg(&p.id.centre_rad),
+        modes: p.rows,
+        unobservable_modes: p.unobservable_modes,
+        residual_to_noise: modal.residual_to_noise.clone(),
+        updated_model: p.updated_model,
+        warnings: p.warnings,
+        link_length_spread_px: p.lengths.spread_px.clone(),
+        thesis_fft_peak_hz: modal
+            .modes
+            .iter()
+            .map(|m| m.thesis_fft_peak_hz.unwrap_or(f64::NAN))
+            .collect(),
+        thesis_log_decrement_damping: modal
+            .modes
+            .iter()
+            .map(|m| m.thesis_damping_ratio.unwrap_or(f64::NAN))
+            .collect(),
+        method: modal.method.clone(),
+        estimator: modal.estimator.name().to_string(),
+        estimator_reason: modal.estimator_reason.clone(),
+        segment_s: modal.segment_s,
+    }
+}
+
+/// Run the whole chain on one recording and write every output into
+/// `opts.out_dir` (atomically; `report.json` last, so its presence means the
+/// analysis is complete).
+pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<AnalyzeOutcome> {
+    let rig = Rig::load(&opts.rig)?;
+    let arm = rig.arm()?.clone();
+    let n = arm.dof();
+    rig.camera()?;
+    std::fs::create_dir_all(&opts.out_dir).map_err(|e| Error::io(&opts.out_dir, e))?;
+    let m = measure_recording(opts, &rig, progress)?;
     let motion = arm_motion(&m, &rig, &opts.input, n)?;
     let out = &opts.out_dir;
     tracks::write_tracks(
@@ -363,21 +455,7 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
     angles::write_angles(&out.join(ANGLES_CSV), motion.angles)?;
 
     let mut warnings = m.warnings.clone();
-    let measured_rad: Vec<f64> = motion
-        .angles
-        .posture_deg
-        .iter()
-        .map(|v| v.to_radians())
-        .collect();
-    let rate_hz = sample_rate_hz(&motion.angles.times_s);
-    let n_modes = rate_hz
-        .and_then(|rate_hz| observable_count(&arm, &measured_rad, rate_hz).ok())
-        .map_or(n, |k| k.max(1));
-    // the model's modes above the Nyquist frequency, looked for at their
-    // aliases
-    let aliases = rate_hz
-        .and_then(|rate_hz| unobservable_aliases(&arm, &measured_rad, rate_hz).ok())
-        .unwrap_or_default();
+    let (n_modes, aliases) = modes_to_look_for(&arm, motion.angles);
     let id = identify(motion.angles, opts, n_modes, &aliases, &mut warnings)?;
     report_files::write_modes(out, &id.modal)?;
     warnings.extend(id.modal.warnings.iter().cloned());
@@ -392,16 +470,7 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
     let unobservable_modes = unobservable(&prediction, rate_hz, Some((&id.aliases, &id.modal)));
     warnings.extend(prediction_warnings(&prediction, &unobservable_modes));
     let predicted = &prediction.modes;
-    // a posture given (`--posture-deg`) is taken as exact
-    let posture_cov = opts
-        .posture_deg
-        .is_none()
-        .then(|| {
-            let std: Vec<f64> = id.modal.offsets.iter().map(|o| o.std).collect();
-            let points = posture::mean_positions_px(&m.tracks, m.lens.as_ref());
-            posture::posture_covariance(&std, &points, motion.camera, posture::CENTROID_BIAS_PX)
-        })
-        .flatten();
+    let posture_cov = posture_uncertainty(opts, &id, &m, motion.camera);
     // the prediction's spread from the measured posture's error
     let predicted_std = posture_cov
         .as_ref()
@@ -434,42 +503,19 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
         },
         &mut warnings,
     );
-    let stats = &m.stats;
-    let report = Report {
-        input: opts.input.display().to_string(),
-        rig: opts.rig.display().to_string(),
-        frames: FrameStats {
-            read: stats.frames_read,
-            skipped: stats.frames_skipped,
-            dropped: stats.timing.dropped_frames,
-            fps_nominal: stats.timing.nominal_fps,
-            fps_measured: stats.timing.measured_fps,
+    let report = assemble_report(
+        opts,
+        ReportParts {
+            stats: &m.stats,
+            lengths: motion.lengths,
+            rest: &rest,
+            id: &id,
+            rows,
+            unobservable_modes,
+            updated_model,
+            warnings,
         },
-        posture_deg: rest.rest_rad.iter().map(|v| v.to_degrees()).collect(),
-        motion_centre_deg: id.centre_rad.iter().map(|v| v.to_degrees()).collect(),
-        modes: rows,
-        unobservable_modes,
-        residual_to_noise: id.modal.residual_to_noise.clone(),
-        updated_model,
-        warnings,
-        link_length_spread_px: motion.lengths.spread_px.clone(),
-        thesis_fft_peak_hz: id
-            .modal
-            .modes
-            .iter()
-            .map(|m| m.thesis_fft_peak_hz.unwrap_or(f64::NAN))
-            .collect(),
-        thesis_log_decrement_damping: id
-            .modal
-            .modes
-            .iter()
-            .map(|m| m.thesis_damping_ratio.unwrap_or(f64::NAN))
-            .collect(),
-        method: id.modal.method.clone(),
-        estimator: id.modal.estimator.name().to_string(),
-        estimator_reason: id.modal.estimator_reason.clone(),
-        segment_s: id.modal.segment_s,
-    };
+    );
     let report_html = report_files::write_report(out, &report, &fig)?;
     if let Some(path) = &opts.write_rig {
         write_updated_rig(path, opts, &arm, report.updated_model.as_ref())?;
