@@ -18,11 +18,8 @@ const RIG_2LINK: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/calibration/thesis
 /// Run `f` under a token that another thread cancels after `after`; the
 /// result and how long the call went on after the token was cancelled. A call that ignores the token would
 /// run for minutes: it fails here after `limit` instead.
-fn cancelled_after<T: Send + 'static>(
-    after: Duration,
-    limit: Duration,
-    f: impl FnOnce() -> T + Send + 'static,
-) -> (T, Duration) {
+fn cancelled_after<T: Send + 'static>(f: impl FnOnce() -> T + Send + 'static) -> (T, Duration) {
+    let (after, limit) = (CANCEL_AFTER, LIMIT);
     let token = Cancel::new();
     let remote = token.clone();
     let (tx, rx) = mpsc::channel();
@@ -39,6 +36,27 @@ fn cancelled_after<T: Send + 'static>(
     // the figure BENCHMARKS.md quotes (`cargo test --test cancel -- --nocapture`)
     eprintln!("stopped {took:?} after the cancel");
     (r, took)
+}
+
+/// When the token is cancelled, and how long a call may go on before the
+/// test gives up on it.
+const CANCEL_AFTER: Duration = Duration::from_millis(500);
+const LIMIT: Duration = Duration::from_secs(60);
+
+/// The call returned `Error::Cancelled`, within 10 s of the cancel.
+fn assert_stopped_soon<T>(r: &Result<T, Error>, took: Duration) {
+    assert!(
+        matches!(r, Err(Error::Cancelled)),
+        "{} after {took:?}",
+        match r {
+            Ok(_) => "a result".to_string(),
+            Err(e) => e.to_string(),
+        }
+    );
+    assert!(
+        took < Duration::from_secs(10),
+        "stopped only after {took:?}"
+    );
 }
 
 /// Three decaying modes on three channels, `n` samples at 1 kHz.
@@ -89,25 +107,13 @@ fn a_cancelled_token_stops_modal_before_it_starts() {
 fn modal_stops_mid_fit_when_cancelled() {
     // the record is made before the call, so the token is cancelled inside it
     let (t, ch) = record(200_000);
-    let (r, took) = cancelled_after(
-        Duration::from_millis(500),
-        Duration::from_secs(60),
-        move || {
-            let named: Vec<(&str, &[f64])> = ch.iter().map(|c| ("q", c.as_slice())).collect();
-            identify_channels("long", &t, &named, &ModalOptions::default())
-        },
-    );
-    assert!(
-        matches!(r, Err(Error::Cancelled)),
-        "{:?} after {took:?}",
-        r.map(|m| m.modes.len())
-    );
+    let (r, took) = cancelled_after(move || {
+        let named: Vec<(&str, &[f64])> = ch.iter().map(|c| ("q", c.as_slice())).collect();
+        identify_channels("long", &t, &named, &ModalOptions::default())
+    });
     // uncancelled, this call takes about 170 s (optimised test build,
     // 2026-12-22): it stopped inside the fits, not after them
-    assert!(
-        took < Duration::from_secs(10),
-        "stopped only after {took:?}"
-    );
+    assert_stopped_soon(&r, took);
 }
 
 #[test]
@@ -115,20 +121,8 @@ fn the_simulator_stops_at_its_next_step_when_cancelled() {
     let arm = Rig::load(RIG_2LINK).unwrap().arm().unwrap().clone();
     // a day of simulated motion: hours of integration if not cancelled
     let sim = Simulation::free(vec![0.0, 1.0], vec![0.05, 0.03], 86_400.0, 50.0);
-    let (r, took) = cancelled_after(
-        Duration::from_millis(500),
-        Duration::from_secs(60),
-        move || simulate(&arm, &sim),
-    );
-    assert!(
-        matches!(r, Err(Error::Cancelled)),
-        "{:?} after {took:?}",
-        r.map(|s| s.time_s.len())
-    );
-    assert!(
-        took < Duration::from_secs(10),
-        "stopped only after {took:?}"
-    );
+    let (r, took) = cancelled_after(move || simulate(&arm, &sim));
+    assert_stopped_soon(&r, took);
 }
 
 #[test]
@@ -136,29 +130,34 @@ fn the_twin_stops_without_a_truth_file_when_cancelled() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().to_path_buf();
     let out_in = out.clone();
-    let (r, took) = cancelled_after(
-        Duration::from_millis(500),
-        Duration::from_secs(60),
-        move || {
-            let rig = Rig::load(RIG_2LINK).unwrap();
-            let mut spec = SynthSpec::new(vec![0.0, 1.0], vec![0.05, 0.03], 600.0, 29.0);
-            spec.width_px = 400;
-            spec.height_px = 320;
-            generate(&rig, &spec, &out_in, &|_, _| {})
-        },
-    );
-    assert!(
-        matches!(r, Err(Error::Cancelled)),
-        "{:?} after {took:?}",
-        r.map(|s| s.frame_count)
-    );
+    let (r, took) = cancelled_after(move || {
+        let rig = Rig::load(RIG_2LINK).unwrap();
+        let mut spec = SynthSpec::new(vec![0.0, 1.0], vec![0.05, 0.03], 600.0, 29.0);
+        spec.width_px = 400;
+        spec.height_px = 320;
+        generate(&rig, &spec, &out_in, &|_, _| {})
+    });
     // 17 400 frames uncancelled; it stops within a chunk of 64
-    assert!(
-        took < Duration::from_secs(10),
-        "stopped only after {took:?}"
-    );
+    assert_stopped_soon(&r, took);
     assert!(
         !out.join(modecap::files::names::TRUTH_JSON).exists(),
         "a cancelled twin has no truth.json"
+    );
+}
+
+/// The scale of the modal call above, uncancelled (BENCHMARKS.md quotes it):
+/// `cargo test --test cancel -- --ignored --nocapture` (about 3 minutes).
+#[test]
+#[ignore = "a timing probe of several minutes"]
+fn uncancelled_modal_call_for_scale() {
+    let (t, ch) = record(200_000);
+    let named: Vec<(&str, &[f64])> = ch.iter().map(|c| ("q", c.as_slice())).collect();
+    let t0 = Instant::now();
+    let r = identify_channels("long", &t, &named, &ModalOptions::default()).unwrap();
+    eprintln!(
+        "uncancelled: {:?}, {} modes: {:?} Hz",
+        t0.elapsed(),
+        r.modes.len(),
+        r.modes.iter().map(|m| m.frequency_hz).collect::<Vec<_>>()
     );
 }

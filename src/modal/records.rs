@@ -330,25 +330,9 @@ fn plain_columns(text: &str, opts: &ReadOptions, rate_hz: f64) -> Result<Record,
     } else {
         (1..=head.len()).map(|k| k.to_string()).collect()
     };
-    let available = header.join(", ");
     let time_names = ["time_s", "t", "X_Value"];
     let cols: Vec<usize> = match &opts.columns {
-        Some(want) => {
-            let mut v = Vec::new();
-            for w in want {
-                let m: Vec<usize> = (0..header.len())
-                    .filter(|&j| name_matches(&header[j], w))
-                    .collect();
-                if m.is_empty() {
-                    return Err(ModalError::NoColumn {
-                        name: w.clone(),
-                        available,
-                    });
-                }
-                v.extend(m);
-            }
-            v
-        }
+        Some(want) => asked_columns(&header, want)?,
         None => (0..header.len())
             .filter(|&j| !time_names.contains(&header[j].as_str()))
             .collect(),
@@ -374,6 +358,26 @@ fn plain_columns(text: &str, opts: &ReadOptions, rate_hz: f64) -> Result<Record,
     Ok(Record::new("", time_s, channels))
 }
 
+/// The indices of the columns `want` names, in the order asked (a name may
+/// match several columns); an error names the first that matches none and
+/// lists the available names.
+fn asked_columns(names: &[String], want: &[String]) -> Result<Vec<usize>, ModalError> {
+    let mut v = Vec::new();
+    for w in want {
+        let m: Vec<usize> = (0..names.len())
+            .filter(|&j| name_matches(&names[j], w))
+            .collect();
+        if m.is_empty() {
+            return Err(ModalError::NoColumn {
+                name: w.clone(),
+                available: names.join(", "),
+            });
+        }
+        v.extend(m);
+    }
+    Ok(v)
+}
+
 /// The channels of `names` (one `values` column each) that `opts.columns`
 /// asks for (every one when None), in the order asked; errors list the
 /// available names.
@@ -384,22 +388,7 @@ pub(crate) fn select_columns(
 ) -> Result<Vec<Channel>, ModalError> {
     let picked: Vec<usize> = match &opts.columns {
         None => (0..names.len()).collect(),
-        Some(want) => {
-            let mut v = Vec::new();
-            for w in want {
-                let m: Vec<usize> = (0..names.len())
-                    .filter(|&j| name_matches(&names[j], w))
-                    .collect();
-                if m.is_empty() {
-                    return Err(ModalError::NoColumn {
-                        name: w.clone(),
-                        available: names.join(", "),
-                    });
-                }
-                v.extend(m);
-            }
-            v
-        }
+        Some(want) => asked_columns(names, want)?,
     };
     if picked.is_empty() {
         return Err(ModalError::NoSignalColumns {
@@ -509,20 +498,10 @@ fn parse(text: &str, path: &Path, opts: &ReadOptions) -> Result<Record, ModalErr
             })?,
     };
     let value_cols: Vec<usize> = match &opts.columns {
-        Some(cols) => {
-            let mut v = Vec::new();
-            for c in cols {
-                let m = find(c);
-                if m.is_empty() {
-                    return Err(ModalError::NoColumn {
-                        name: c.clone(),
-                        available,
-                    });
-                }
-                v.extend(m.into_iter().filter(|j| *j != time_col));
-            }
-            v
-        }
+        Some(cols) => asked_columns(&header, cols)?
+            .into_iter()
+            .filter(|j| *j != time_col)
+            .collect(),
         None => (0..header.len())
             .filter(|&j| {
                 let h = &header[j];
