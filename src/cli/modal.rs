@@ -1,12 +1,9 @@
 //! `modecap modal FILE.csv ...`: frequencies, damping ratios, shapes.
 
 use clap::{Args, ValueEnum};
-use modecap::files::atomic::write_atomic;
-use modecap::modal::records::Record;
-use modecap::modal::records::{load_record, ModalJson, ReadOptions};
-use modecap::modal::spectrum::SpectrumAnalyzer;
-use modecap::modal::{identify, resample, Estimator, ModalOptions, ModalResult};
-use modecap::report::plots::{LinePlot, Marker, Series};
+use modecap::modal::records::{load_record, Loaded, ReadOptions};
+use modecap::modal::{identify, Estimator, ModalOptions};
+use modecap::output::modal;
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
@@ -93,70 +90,30 @@ impl From<Method> for Estimator {
     }
 }
 
-/// The SVG spectrum of the analysed segment, modes and their products marked.
-fn plot_spectrum(rec: &Record, r: &ModalResult, path: &std::path::Path) -> anyhow::Result<()> {
-    let seg = rec.slice(r.segment_s[0], r.segment_s[1]);
-    let dt = 1.0 / r.rate_hz;
-    let n = ((r.segment_s[1] - r.segment_s[0]) / dt).floor() as usize + 1;
-    let grid: Vec<f64> = (0..n).map(|i| r.segment_s[0] + i as f64 * dt).collect();
-    let mut an = SpectrumAnalyzer::new(n, 8);
-    let f_top = r
-        .modes
-        .iter()
-        .map(|m| m.frequency_hz)
-        .chain(r.products.iter().map(|h| h.frequency_hz))
-        .fold(0.0f64, f64::max);
-    let f_max = (1.5 * f_top).clamp(0.0, 0.5 * r.rate_hz).max(1e-3);
-    let series = seg
-        .channels
-        .iter()
-        .map(|c| {
-            let y = resample(&seg.time_s, &c.values, &grid);
-            let s = an.amplitude(&y, r.rate_hz, true);
-            Series {
-                name: c.name.clone(),
-                points: s
-                    .freq_hz
-                    .iter()
-                    .zip(&s.amplitude)
-                    .filter(|(f, _)| **f > 0.0 && **f <= f_max)
-                    .map(|(f, a)| (*f, *a))
-                    .collect(),
-            }
-        })
-        .collect();
-    let mut markers: Vec<Marker> = r
-        .modes
-        .iter()
-        .enumerate()
-        .map(|(i, m)| Marker {
-            x: m.frequency_hz,
-            label: format!("f{} {:.4} Hz", i + 1, m.frequency_hz),
-        })
-        .collect();
-    markers.extend(r.products.iter().map(|h| Marker {
-        x: h.frequency_hz,
-        label: h.label.clone(),
-    }));
-    let plot = LinePlot {
-        title: format!(
-            "{}: spectrum {:.2} .. {:.2} s",
-            rec.source.display(),
-            r.segment_s[0],
-            r.segment_s[1]
-        ),
-        x_label: "frequency (Hz)".into(),
-        y_label: "amplitude".into(),
-        series,
-        markers,
-        log_y: true,
-        ..LinePlot::default()
-    };
-    write_atomic(path, plot.to_svg()?.as_bytes())?;
-    Ok(())
+pub fn run(a: ModalArgs) -> anyhow::Result<i32> {
+    validate(&a)?;
+    let (loaded, input_channel) = load(&a)?;
+    let r = identify(&loaded.record, &options(&a, input_channel))?;
+    if let Some(p) = &a.plot {
+        modal::write_spectrum(&loaded.record, &r, p)?;
+    }
+    if let Some(p) = &a.stabilization {
+        modal::write_stabilization(&r, p)?;
+    }
+    if a.json {
+        print!("{}", modal::modal_json_text(&r, &loaded)?);
+    } else {
+        print!(
+            "{}",
+            modal::modal_text(&r, &loaded, &a.file, a.expected_hz.as_deref())
+        );
+    }
+    Ok(0)
 }
 
-pub fn run(a: ModalArgs) -> anyhow::Result<i32> {
+/// The arguments that clap cannot check alone: the window's order, the
+/// number of modes.
+fn validate(a: &ModalArgs) -> anyhow::Result<()> {
     if let (Some(f), Some(t)) = (a.from_s, a.to_s) {
         if t <= f {
             anyhow::bail!("--to-s {t} must be after --from-s {f}");
@@ -165,10 +122,17 @@ pub fn run(a: ModalArgs) -> anyhow::Result<i32> {
     if a.modes == Some(0) {
         anyhow::bail!("--modes must be at least 1");
     }
+    Ok(())
+}
+
+/// The record with its signal columns and, with `--input-column`, the
+/// excitation's column appended (read apart when `--columns` left it out);
+/// the excitation channel's name as loaded.
+fn load(a: &ModalArgs) -> anyhow::Result<(Loaded, Option<String>)> {
     let mut loaded = load_record(
         &a.file,
         &ReadOptions {
-            columns: a.columns,
+            columns: a.columns.clone(),
             time_column: a.time_column.clone(),
         },
         a.rate_hz,
@@ -180,7 +144,7 @@ pub fn run(a: ModalArgs) -> anyhow::Result<i32> {
                 &a.file,
                 &ReadOptions {
                     columns: Some(vec![name.clone()]),
-                    time_column: a.time_column,
+                    time_column: a.time_column.clone(),
                 },
                 a.rate_hz,
             )?;
@@ -188,8 +152,12 @@ pub fn run(a: ModalArgs) -> anyhow::Result<i32> {
             loaded.record.channels.extend(input.record.channels);
         }
     }
-    let rec = &loaded.record;
-    let opts = ModalOptions {
+    Ok((loaded, input_channel))
+}
+
+/// The identification's options from the arguments.
+fn options(a: &ModalArgs, input_channel: Option<String>) -> ModalOptions {
+    ModalOptions {
         modes: a.modes,
         from_s: a.from_s,
         to_s: a.to_s,
@@ -197,166 +165,5 @@ pub fn run(a: ModalArgs) -> anyhow::Result<i32> {
         expected_hz: a.expected_hz.clone().unwrap_or_default(),
         input_channel,
         ..ModalOptions::default()
-    };
-    let r = identify(rec, &opts)?;
-    if let Some(p) = &a.plot {
-        plot_spectrum(rec, &r, p)?;
-    }
-    if let Some(p) = &a.stabilization {
-        let svg = modecap::report::plots::stabilization_plot(&r).to_svg()?;
-        write_atomic(p, svg.as_bytes())?;
-    }
-    if a.json {
-        let out = ModalJson::new(&r, &loaded);
-        println!("{}", serde_json::to_string_pretty(&out)?);
-        return Ok(0);
-    }
-    println!("{}", a.file.display());
-    println!(
-        "read as {}: times from {}",
-        loaded.format.name(),
-        loaded.timing
-    );
-    println!(
-        "segment {:.3} .. {:.3} s, {:.2} samples/s, {} samples ({} missing), {} channel(s)",
-        r.segment_s[0],
-        r.segment_s[1],
-        r.rate_hz,
-        r.samples,
-        r.missing_samples,
-        r.channels.len()
-    );
-    println!("segment start: {}", r.segment_reason);
-    println!("estimator: {} ({})", r.estimator.name(), r.estimator_reason);
-    println!("method: {}", r.method);
-    println!();
-    println!(
-        "{:>4} {:>12} {:>10} {:>10} {:>11} {:>10} {:>10} {:>8} {:>10} {:>10} {:>10}",
-        "mode",
-        "freq_hz",
-        "std_hz",
-        "crlb_hz",
-        "damping",
-        "std",
-        "crlb",
-        "Q",
-        "fft_hz",
-        "logdec",
-        "period_s"
-    );
-    for (i, m) in r.modes.iter().enumerate() {
-        let opt = |v: Option<f64>, p: usize| v.map_or("-".to_string(), |x| format!("{x:.p$}"));
-        println!(
-            "{:>4} {:>12.6} {:>10.2e} {:>10.2e} {:>11.6} {:>10.2e} {:>10.2e} {:>8.1} {:>10} {:>10} {:>10.5}",
-            i + 1,
-            m.frequency_hz,
-            m.frequency_std_hz,
-            m.crlb_frequency_hz,
-            m.damping_ratio,
-            m.damping_ratio_std,
-            m.crlb_damping_ratio,
-            m.quality_factor,
-            opt(m.thesis_fft_peak_hz, 4),
-            opt(m.thesis_damping_ratio, 6),
-            m.period_s
-        );
-    }
-    println!("(fft_hz, logdec: the thesis' plain FFT peak and log decrement of sampled peaks)");
-    println!();
-    println!("shapes (complex amplitude / reference channel: magnitude, phase deg)");
-    for (i, m) in r.modes.iter().enumerate() {
-        let cells: Vec<String> = m
-            .shape
-            .iter()
-            .zip(&r.channels)
-            .map(|(z, c)| {
-                format!(
-                    "{c} {:.3} {:+.1}",
-                    z[0].hypot(z[1]),
-                    z[1].atan2(z[0]).to_degrees()
-                )
-            })
-            .collect();
-        println!(
-            "  mode {}: amplitude {:.4e} ({}): {}",
-            i + 1,
-            m.amplitude,
-            m.reference_channel,
-            cells.join(", ")
-        );
-    }
-    println!();
-    println!("channel offsets (equilibrium), residual std, noise std:");
-    for ((o, rs), ns) in r.offsets.iter().zip(&r.residual_std).zip(&r.noise_std) {
-        println!(
-            "  {:<16} {:>14.6e} +- {:.1e}   residual {:.2e}   noise {:.2e}",
-            o.channel, o.value, o.std, rs, ns
-        );
-    }
-    print_lines(&r, a.expected_hz.as_deref());
-    for w in &r.warnings {
-        println!();
-        println!("warning: {w}");
-    }
-    Ok(0)
-}
-
-/// The product lines and, when lines were expected (`--expected-hz`), what
-/// became of each.
-fn print_lines(r: &modecap::modal::ModalResult, expected_hz: Option<&[f64]>) {
-    if !r.steady_lines.is_empty() {
-        println!();
-        println!("steady lines (no decay in a record that decays: driven, e.g. mains hum; fitted, not modes):");
-        for m in &r.steady_lines {
-            println!(
-                "  {:>12.6} Hz +- {:.2e}  damping {:.2e} +- {:.1e}  amplitude {:.3e} ({})",
-                m.frequency_hz,
-                m.frequency_std_hz,
-                m.damping_ratio,
-                m.damping_ratio_std,
-                m.amplitude,
-                m.reference_channel
-            );
-        }
-    }
-    if !r.products.is_empty() {
-        println!();
-        println!("products (lines at combinations of the modes, poles tied to theirs): amplitude per channel");
-        for h in &r.products {
-            let cells: Vec<String> = h
-                .amplitude
-                .iter()
-                .zip(&h.amplitude_std)
-                .zip(&r.channels)
-                .map(|((a, s), c)| format!("{c} {a:.2e} +- {s:.1e}"))
-                .collect();
-            println!(
-                "  {:>10.5} Hz  {:<12} {}",
-                h.frequency_hz,
-                h.label,
-                cells.join(", ")
-            );
-        }
-    }
-    if let Some(asked) = expected_hz {
-        println!();
-        println!("expected lines (fitted with free poles, not modes):");
-        for &f in asked {
-            match r.expected_lines.iter().find(|e| e.expected_hz == f) {
-                Some(e) => println!(
-                    "  {f} Hz: found at {:.6} +- {:.2e} Hz, damping {:.6} +- {:.2e}, amplitude {:.3e} ({}), peak {:.1} x the local floor",
-                    e.line.frequency_hz,
-                    e.line.frequency_std_hz,
-                    e.line.damping_ratio,
-                    e.line.damping_ratio_std,
-                    e.line.amplitude,
-                    e.line.reference_channel,
-                    e.peak_to_floor
-                ),
-                None => println!(
-                    "  {f} Hz: no line kept (none stands there, the fit does not demand it, or it is a mode's or a product's)"
-                ),
-            }
-        }
     }
 }

@@ -16,10 +16,15 @@ pub(crate) fn write_json<T: Serialize + ?Sized>(
         || path.display().to_string(),
         |f| f.to_string_lossy().into(),
     );
-    let mut text =
-        serde_json::to_string_pretty(value).map_err(|e| Error::invalid(format!("{name}: {e}")))?;
+    let mut text = json_text(value, &name)?;
     if newline {
         text.push('\n');
     }
     write_atomic(path, text.as_bytes())
+}
+
+/// `value` as pretty JSON (NaN and infinities become null); an error names
+/// `what` (the file or the command).
+pub(crate) fn json_text<T: Serialize + ?Sized>(value: &T, what: &str) -> Result<String> {
+    serde_json::to_string_pretty(value).map_err(|e| Error::invalid(format!("{what}: {e}")))
 }

@@ -11,6 +11,7 @@
 //! | the updated rig (`analyze --write-rig F.toml`, the user's name) | `analyze` | [`rig::write_rig`] |
 //! | `frame_NNNNNN.png`, `track_NNNNNN.png` (debug frames) | the pipeline, `track` | [`crate::files::png::write_png`] |
 //! | the sweep's CSV and its `.svg`, the simulated response's CSV (`model sweep --out F`, `model simulate --out F`: the user's names) | `model` (the CLI) | [`model::write_sweep`], [`model::write_response`] |
+//! | the spectrum's and the stabilization diagram's `.svg` (`modal --plot F`, `modal --stabilization F`: the user's names) | `modal` (the CLI) | [`modal::write_spectrum`], [`modal::write_stabilization`] |
 //! | `frames/`, `truth.csv`, `truth_angles.csv`, `timestamps.csv`, `truth.json` | `synth` | `truth` |
 //!
 //! Every name is spelled once, in [`crate::files::names`]. Every write is atomic
@@ -27,6 +28,7 @@ pub mod debug;
 pub mod detections;
 pub mod inspect;
 pub(crate) mod json;
+pub mod modal;
 pub mod model;
 pub mod report;
 pub mod rig;
