@@ -67,9 +67,7 @@ impl AnalyzeArgs {
 /// error.
 pub fn print_summary(r: &Report) {
     print!("{}", modecap::report::table::summary_text(r));
-    for w in &r.warnings {
-        eprintln!("warning: {w}");
-    }
+    eprint!("{}", modecap::output::warnings_text(&r.warnings));
 }
 
 pub fn run(a: AnalyzeArgs) -> anyhow::Result<i32> {
@@ -77,9 +75,9 @@ pub fn run(a: AnalyzeArgs) -> anyhow::Result<i32> {
     let progress = TermProgress::new("analyze", a.rec.quiet);
     let out = analyze(&opts, &progress)?;
     print_summary(&out.report);
-    println!("report: {}", out.report_html.display());
-    if let Some(p) = &opts.write_rig {
-        println!("updated rig: {}", p.display());
-    }
+    print!(
+        "{}",
+        modecap::output::report::written_text(&out.report_html, opts.write_rig.as_deref())
+    );
     Ok(0)
 }

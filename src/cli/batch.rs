@@ -4,12 +4,15 @@
 use super::progress::TermProgress;
 use clap::Args;
 use modecap::analyze::{analyze, AnalyzeOptions};
-use modecap::batch::{is_complete, parse_shard, read_manifest, rows_for, shard};
+use modecap::batch::{is_complete, parse_shard, read_manifest, rows_for, shard, ManifestEntry};
 use modecap::files::names::{SUMMARY_CSV, SUMMARY_HTML};
 use modecap::output::report::{clear_completion, read_report};
-use modecap::output::summary::{read_summary, write_summary, Status, SummaryRow};
+use modecap::output::summary::{
+    batch_text, failed_rows, failed_text, merged_text, read_summary, recordings_with,
+    write_summary, Status, SummaryRow,
+};
 use rayon::prelude::*;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 #[derive(Debug, Args)]
 pub struct BatchArgs {
@@ -38,19 +41,7 @@ pub struct BatchArgs {
 
 pub fn run(a: BatchArgs) -> anyhow::Result<i32> {
     if let Some(dirs) = &a.merge {
-        let mut rows: Vec<SummaryRow> = Vec::new();
-        for d in dirs {
-            rows.extend(read_summary(&d.join(SUMMARY_CSV))?);
-        }
-        write_summary(&a.out, &rows)?;
-        let failed = rows.iter().filter(|r| r.status == Status::Failed).count();
-        println!(
-            "merged {} summaries ({} rows, {failed} failed) into {}",
-            dirs.len(),
-            rows.len(),
-            a.out.join(SUMMARY_CSV).display()
-        );
-        return Ok(if failed > 0 { 1 } else { 0 });
+        return merge(dirs, &a.out);
     }
     let manifest = a
         .manifest
@@ -73,58 +64,62 @@ pub fn run(a: BatchArgs) -> anyhow::Result<i32> {
     let results: Vec<Vec<SummaryRow>> = pool.install(|| {
         entries
             .par_iter()
-            .map(|e| {
-                let dir = a.out.join(&e.label);
-                if !a.force && is_complete(&dir, e) {
-                    return match read_report(&dir) {
-                        Ok(r) => rows_for(e, Status::Skipped, "up to date", Some(&r)),
-                        Err(err) => rows_for(e, Status::Failed, &err.to_string(), None),
-                    };
-                }
-                // a stale marker must not survive a failed re-run
-                clear_completion(&dir);
-                let opts = AnalyzeOptions {
-                    input: e.input.clone(),
-                    rig: e.rig.clone(),
-                    out_dir: dir.clone(),
-                    threads: frame_threads,
-                    from_s: e.from_s,
-                    to_s: e.to_s,
-                    posture_deg: e.posture_deg.clone(),
-                    ..AnalyzeOptions::default()
-                };
-                let progress = TermProgress::new(&e.label, a.quiet || jobs > 1);
-                match analyze(&opts, &progress) {
-                    Ok(out) => rows_for(e, Status::Ok, "", Some(&out.report)),
-                    Err(err) => {
-                        let reason = err.to_string();
-                        eprintln!("{}: failed: {reason}", e.label);
-                        rows_for(e, Status::Failed, &reason, None)
-                    }
-                }
-            })
+            .map(|e| run_one(&a, e, frame_threads, jobs))
             .collect()
     });
     let rows: Vec<SummaryRow> = results.into_iter().flatten().collect();
     write_summary(&a.out, &rows)?;
-    let count = |s: Status| {
-        let mut labels: Vec<&str> = rows
-            .iter()
-            .filter(|r| r.status == s)
-            .map(|r| r.label.as_str())
-            .collect();
-        labels.dedup();
-        labels.len()
+    print!(
+        "{}",
+        batch_text(entries.len(), &rows, &a.out.join(SUMMARY_HTML))
+    );
+    Ok(if recordings_with(&rows, Status::Failed) > 0 {
+        1
+    } else {
+        0
+    })
+}
+
+/// `--merge`: the summaries of `dirs` as one in `out`; 1 when a row failed.
+fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<i32> {
+    let mut rows: Vec<SummaryRow> = Vec::new();
+    for d in dirs {
+        rows.extend(read_summary(&d.join(SUMMARY_CSV))?);
+    }
+    write_summary(out, &rows)?;
+    print!("{}", merged_text(dirs.len(), &rows, &out.join(SUMMARY_CSV)));
+    Ok(if failed_rows(&rows) > 0 { 1 } else { 0 })
+}
+
+/// One recording of the manifest: skipped when complete and up to date
+/// (unless `--force`), else analysed with `frame_threads`; its summary rows.
+fn run_one(a: &BatchArgs, e: &ManifestEntry, frame_threads: usize, jobs: usize) -> Vec<SummaryRow> {
+    let dir = a.out.join(&e.label);
+    if !a.force && is_complete(&dir, e) {
+        return match read_report(&dir) {
+            Ok(r) => rows_for(e, Status::Skipped, "up to date", Some(&r)),
+            Err(err) => rows_for(e, Status::Failed, &err.to_string(), None),
+        };
+    }
+    // a stale marker must not survive a failed re-run
+    clear_completion(&dir);
+    let opts = AnalyzeOptions {
+        input: e.input.clone(),
+        rig: e.rig.clone(),
+        out_dir: dir.clone(),
+        threads: frame_threads,
+        from_s: e.from_s,
+        to_s: e.to_s,
+        posture_deg: e.posture_deg.clone(),
+        ..AnalyzeOptions::default()
     };
-    let (ok, skipped, failed) = (
-        count(Status::Ok),
-        count(Status::Skipped),
-        count(Status::Failed),
-    );
-    println!(
-        "{} recordings: {ok} analysed, {skipped} up to date, {failed} failed; summary: {}",
-        entries.len(),
-        a.out.join(SUMMARY_HTML).display()
-    );
-    Ok(if failed > 0 { 1 } else { 0 })
+    let progress = TermProgress::new(&e.label, a.quiet || jobs > 1);
+    match analyze(&opts, &progress) {
+        Ok(out) => rows_for(e, Status::Ok, "", Some(&out.report)),
+        Err(err) => {
+            let reason = err.to_string();
+            eprint!("{}", failed_text(&e.label, &reason));
+            rows_for(e, Status::Failed, &reason, None)
+        }
+    }
 }

@@ -10,7 +10,9 @@
 use anyhow::Context;
 use clap::Args;
 use modecap::detect::Detector;
-use modecap::output::detections::{write_detect_json, write_detections, TargetSummary};
+use modecap::output::detections::{
+    detect_text, write_detect_json, write_detections, TargetSummary,
+};
 use modecap::pipeline::{run_detection, DebugFrames, PipelineOptions};
 use modecap::rig::Rig;
 use modecap::source;
@@ -56,30 +58,17 @@ pub fn run(a: DetectArgs) -> anyhow::Result<i32> {
         &stats,
         &summary,
     )?;
-    let el = started.elapsed().as_secs_f64();
     if !a.rec.quiet {
-        eprintln!(
-            "detect: {} frames read, {} detected, {} skipped, {} targets in {:.1} s ({:.1} frames/s, {threads} threads) -> {}",
-            stats.frames_read,
-            stats.frames_detected,
-            stats.frames_skipped,
-            summary.detections,
-            el,
-            stats.frames_read as f64 / el.max(1e-9),
-            a.rec.out.display()
+        eprint!(
+            "{}",
+            detect_text(
+                &stats,
+                &summary,
+                started.elapsed().as_secs_f64(),
+                threads,
+                &a.rec.out
+            )
         );
-        if let Some(m) = stats.timing.measured_fps {
-            eprintln!(
-                "detect: timing: nominal {} frames/s, measured {m:.3} frames/s, {} dropped, {} duplicated, {} non-monotonic",
-                stats.timing.nominal_fps.map(|f| format!("{f:.3}")).unwrap_or("?".into()),
-                stats.timing.dropped_frames,
-                stats.timing.duplicates,
-                stats.timing.non_monotonic
-            );
-        }
-        for n in &stats.notes {
-            eprintln!("detect: note: {n}");
-        }
     }
     Ok(if stats.frames_detected == 0 { 1 } else { 0 })
 }

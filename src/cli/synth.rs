@@ -228,7 +228,7 @@ pub fn run(a: SynthArgs) -> anyhow::Result<i32> {
             .context("synth failed: the colour frames")?;
     }
     bar.finish_and_clear();
-    print_summary(&s, w, h);
+    eprint!("{}", s.text(w, h));
     Ok(0)
 }
 
@@ -291,49 +291,5 @@ fn rendering_bar() -> indicatif::ProgressBar {
         b
     } else {
         indicatif::ProgressBar::hidden()
-    }
-}
-
-/// What was written, on stderr.
-fn print_summary(s: &modecap::synth::SynthSummary, w: u32, h: u32) {
-    eprintln!(
-        "wrote {} frames ({} dropped) of {}x{} to {}; camera {:.3} px/m, origin ({:.2}, {:.2}) px, rotation {:.3} deg; target diameter {:.2} px",
-        s.frames_written,
-        s.dropped_frames.len(),
-        w,
-        h,
-        s.out_dir.join("frames").display(),
-        s.camera.scale_px_per_m,
-        s.camera.origin_px[0],
-        s.camera.origin_px[1],
-        s.camera.rotation_rad.to_degrees(),
-        2.0 * s.disk_radius_px,
-    );
-    if let Some(v) = &s.video {
-        eprintln!(
-            "wrote the video {} ({})",
-            v.display(),
-            s.video_codec.as_deref().unwrap_or("?")
-        );
-    }
-    if let Some(marks) = &s.plane_marks {
-        let (m, px) = (&marks.points_m, &marks.points_px);
-        let list = |v: &[[f64; 2]], digits: usize| {
-            v.iter()
-                .map(|p| format!("[{:.digits$}, {:.digits$}]", p[0], p[1]))
-                .collect::<Vec<_>>()
-                .join(", ")
-        };
-        eprintln!(
-            "tilted camera: plane calibration marks for the rig's [camera] section:\n  plane_points_px = [{}]\n  plane_points_m = [{}]",
-            list(px, 3),
-            list(m, 6)
-        );
-    }
-    if s.targets_outside_frame > 0 {
-        eprintln!(
-            "warning: {} target disks (frame x target) are not wholly inside the image",
-            s.targets_outside_frame
-        );
     }
 }

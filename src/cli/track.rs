@@ -21,7 +21,8 @@ use modecap::files::names::{track_debug_frame, ANGLES_CSV, POSTURE_JSON, TRACKS_
 use modecap::files::png::write_png;
 use modecap::measure::{measure, MeasureOptions};
 use modecap::output::angles::{write_angles, write_posture, PostureReport};
-use modecap::output::tracks::write_tracks;
+use modecap::output::tracks::{track_text, write_tracks};
+use modecap::output::warnings_text;
 use modecap::progress::Silent;
 use modecap::rig::Rig;
 use modecap::source::{self, SourceOptions};
@@ -46,26 +47,9 @@ pub struct TrackArgs {
 pub fn run(a: TrackArgs) -> anyhow::Result<i32> {
     let rig = Rig::load(&a.rec.rig)?;
     a.rec.validate()?;
-    if let Some(s) = a.max_step_px {
-        if !(s.is_finite() && s > 0.0) {
-            anyhow::bail!("--max-step-px: must be a positive number, got {s}");
-        }
-    }
+    let opts = measure_options(&a)?;
     let started = std::time::Instant::now();
-    let m = measure(
-        &rig,
-        &MeasureOptions {
-            input: a.rec.input.clone(),
-            threads: a.rec.threads(),
-            fps_override: a.rec.fps,
-            timestamps: a.rec.timestamps.clone(),
-            debug_frames: None,
-            windows: a.windows,
-            gate_px: a.max_step_px,
-            memory_frames: Some(a.memory_frames),
-        },
-        &Silent,
-    )?;
+    let m = measure(&rig, &opts, &Silent)?;
     let tracks = &m.tracks;
     if tracks.target_count() == 0 {
         anyhow::bail!(
@@ -83,58 +67,65 @@ pub fn run(a: TrackArgs) -> anyhow::Result<i32> {
         m.camera.as_ref(),
         m.lens.as_ref(),
     )?;
-    let counts = tracks.flag_counts();
-    let mut summary = format!(
-        "track: {} frames ({} skipped), {} targets; points measured {}, interpolated {}, missing {}",
-        tracks.frame_count(),
-        m.stats.frames_skipped,
-        tracks.target_count(),
-        counts.measured,
-        counts.bridged,
-        counts.missing
-    );
-    if let Some(arm) = &m.arm {
-        write_angles(&a.rec.out.join(ANGLES_CSV), &arm.angles)?;
-        let report = PostureReport::new(&arm.angles, &arm.lengths);
-        write_posture(&a.rec.out.join(POSTURE_JSON), &report)?;
-        summary.push_str(&format!(
-            "; posture {:?} deg; link length spread {:?} px; {} frames with a link-length jump",
-            report
-                .posture_deg
-                .iter()
-                .map(|q| (q * 1000.0).round() / 1000.0)
-                .collect::<Vec<_>>(),
-            report
-                .link_length_spread_px
-                .iter()
-                .map(|s| (s * 10000.0).round() / 10000.0)
-                .collect::<Vec<_>>(),
-            report.link_length_jump_frames.len()
-        ));
-    }
-    if let Some(dir) = &a.rec.debug_frames {
-        let detector = Detector::from_rig(&rig)?;
-        let opts = a.rec.source_options(&rig);
-        let n = write_debug_frames(&a, &opts, tracks, dir, m.arm.is_some(), &detector)?;
-        summary.push_str(&format!("; {n} debug frames"));
-    }
-    if let Some(f) = m.camera.as_ref().and_then(|c| c.plane_fit()) {
-        summary.push_str(&format!(
-            "; plane calibration: {} points, residual {:.3} px RMS ({:.3} max)",
-            f.points, f.rms_px, f.max_px
-        ));
-    }
+    let posture = match &m.arm {
+        Some(arm) => {
+            write_angles(&a.rec.out.join(ANGLES_CSV), &arm.angles)?;
+            let report = PostureReport::new(&arm.angles, &arm.lengths);
+            write_posture(&a.rec.out.join(POSTURE_JSON), &report)?;
+            Some(report)
+        }
+        None => None,
+    };
+    let debug_frames = match &a.rec.debug_frames {
+        Some(dir) => {
+            let detector = Detector::from_rig(&rig)?;
+            let opts = a.rec.source_options(&rig);
+            Some(write_debug_frames(
+                &a,
+                &opts,
+                tracks,
+                dir,
+                m.arm.is_some(),
+                &detector,
+            )?)
+        }
+        None => None,
+    };
     if !a.rec.quiet {
-        eprintln!(
-            "{summary} ({:.1} s) -> {}",
-            started.elapsed().as_secs_f64(),
-            a.rec.out.display()
+        eprint!(
+            "{}",
+            track_text(
+                tracks,
+                m.stats.frames_skipped,
+                posture.as_ref(),
+                debug_frames,
+                m.camera.as_ref().and_then(|c| c.plane_fit()),
+                started.elapsed().as_secs_f64(),
+                &a.rec.out
+            )
         );
     }
-    for w in &m.warnings {
-        eprintln!("warning: {w}");
-    }
+    eprint!("{}", warnings_text(&m.warnings));
     Ok(0)
+}
+
+/// The measurement's options from the arguments (`--max-step-px` checked).
+fn measure_options(a: &TrackArgs) -> anyhow::Result<MeasureOptions> {
+    if let Some(s) = a.max_step_px {
+        if !(s.is_finite() && s > 0.0) {
+            anyhow::bail!("--max-step-px: must be a positive number, got {s}");
+        }
+    }
+    Ok(MeasureOptions {
+        input: a.rec.input.clone(),
+        threads: a.rec.threads(),
+        fps_override: a.rec.fps,
+        timestamps: a.rec.timestamps.clone(),
+        debug_frames: None,
+        windows: a.windows,
+        gate_px: a.max_step_px,
+        memory_frames: Some(a.memory_frames),
+    })
 }
 
 /// Read the input again and draw the final identities on every N-th frame.

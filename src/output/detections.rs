@@ -12,6 +12,7 @@ use crate::files::names::{DETECTIONS_CSV, DETECT_JSON, FRAMES_CSV};
 use crate::pipeline::{FrameOutcome, RunStats, SkippedFrame};
 use serde::Serialize;
 use std::collections::BTreeMap;
+use std::fmt::Write as _;
 use std::io::Write;
 use std::path::Path;
 
@@ -190,4 +191,43 @@ pub fn write_detect_json(
         targets,
     };
     write_json(&out_dir.join(DETECT_JSON), &doc, false)
+}
+
+/// What `modecap detect` says on standard error when done: the frames read,
+/// detected and skipped, the targets, the rate over `elapsed_s` with
+/// `threads`, the output directory `out`; the timing when it was measured;
+/// the source's notes. One line each.
+pub fn detect_text(
+    stats: &RunStats,
+    summary: &TargetSummary,
+    elapsed_s: f64,
+    threads: usize,
+    out: &Path,
+) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "detect: {} frames read, {} detected, {} skipped, {} targets in {:.1} s ({:.1} frames/s, {threads} threads) -> {}",
+        stats.frames_read,
+        stats.frames_detected,
+        stats.frames_skipped,
+        summary.detections,
+        elapsed_s,
+        stats.frames_read as f64 / elapsed_s.max(1e-9),
+        out.display()
+    );
+    if let Some(m) = stats.timing.measured_fps {
+        let _ = writeln!(
+            s,
+            "detect: timing: nominal {} frames/s, measured {m:.3} frames/s, {} dropped, {} duplicated, {} non-monotonic",
+            stats.timing.nominal_fps.map(|f| format!("{f:.3}")).unwrap_or("?".into()),
+            stats.timing.dropped_frames,
+            stats.timing.duplicates,
+            stats.timing.non_monotonic
+        );
+    }
+    for n in &stats.notes {
+        let _ = writeln!(s, "detect: note: {n}");
+    }
+    s
 }

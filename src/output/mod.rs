@@ -35,3 +35,8 @@ pub mod rig;
 pub mod summary;
 pub mod tracks;
 pub(crate) mod truth;
+
+/// Warnings as the terminal shows them, one `warning: ...` line each.
+pub fn warnings_text(warnings: &[crate::warning::Warning]) -> String {
+    warnings.iter().map(|w| format!("warning: {w}\n")).collect()
+}

@@ -46,3 +46,14 @@ pub(crate) fn completed_at(out_dir: &Path) -> Option<std::time::SystemTime> {
 pub fn clear_completion(out_dir: &Path) {
     let _ = std::fs::remove_file(out_dir.join(COMPLETE_MARKER));
 }
+
+/// What `modecap analyze` prints after the report's summary: where the
+/// HTML report is and, with `--write-rig`, where the updated rig is
+/// (`updated_rig`). One line each.
+pub fn written_text(report_html: &Path, updated_rig: Option<&Path>) -> String {
+    let mut s = format!("report: {}\n", report_html.display());
+    if let Some(p) = updated_rig {
+        s.push_str(&format!("updated rig: {}\n", p.display()));
+    }
+    s
+}

@@ -118,3 +118,52 @@ th{background:#eee}.failed{background:#fdd}.skipped{color:#666}</style></head><b
     s.push_str("</table></body></html>\n");
     s
 }
+
+/// What `modecap batch --merge` prints: how many summaries (`summaries`)
+/// went into `rows`, how many of them failed, and where the merged
+/// `summary.csv` is (`summary_csv`). One line.
+pub fn merged_text(summaries: usize, rows: &[SummaryRow], summary_csv: &Path) -> String {
+    format!(
+        "merged {summaries} summaries ({} rows, {} failed) into {}\n",
+        rows.len(),
+        failed_rows(rows),
+        summary_csv.display()
+    )
+}
+
+/// Rows of `rows` whose recording failed (one a recording: a failure has
+/// no modes).
+pub fn failed_rows(rows: &[SummaryRow]) -> usize {
+    rows.iter().filter(|r| r.status == Status::Failed).count()
+}
+
+/// Recordings of `rows` that ended as `status` (a recording's rows, one a
+/// mode, are adjacent and counted once).
+pub fn recordings_with(rows: &[SummaryRow], status: Status) -> usize {
+    let mut labels: Vec<&str> = rows
+        .iter()
+        .filter(|r| r.status == status)
+        .map(|r| r.label.as_str())
+        .collect();
+    labels.dedup();
+    labels.len()
+}
+
+/// What `modecap batch` prints when done: the manifest's `recordings`, how
+/// many were analysed, up to date and failed (from `rows`), and where
+/// `summary.html` is (`summary_html`). One line.
+pub fn batch_text(recordings: usize, rows: &[SummaryRow], summary_html: &Path) -> String {
+    format!(
+        "{recordings} recordings: {} analysed, {} up to date, {} failed; summary: {}\n",
+        recordings_with(rows, Status::Ok),
+        recordings_with(rows, Status::Skipped),
+        recordings_with(rows, Status::Failed),
+        summary_html.display()
+    )
+}
+
+/// What `modecap batch` says on standard error when the recording `label`
+/// failed, and why (`reason`). One line.
+pub fn failed_text(label: &str, reason: &str) -> String {
+    format!("{label}: failed: {reason}\n")
+}

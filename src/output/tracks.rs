@@ -3,7 +3,8 @@
 //! the world coordinates are added, after undistorting through the lens
 //! when given.
 
-use crate::camera::{LensModel, PlaneMap};
+use super::angles::PostureReport;
+use crate::camera::{HomographyFit, LensModel, PlaneMap};
 use crate::error::Result;
 use crate::files::atomic::write_atomic_with;
 use crate::track::Tracks;
@@ -46,4 +47,58 @@ pub fn write_tracks(
         }
         Ok(())
     })
+}
+
+/// What `modecap track` says on standard error when done, one line: the
+/// frames (`frames_skipped` of them skipped), the targets and how their
+/// points were found; with an arm its `posture` (deg, to 0.001), the link
+/// length spread (px, to 0.0001) and the frames with a link-length jump;
+/// the `debug_frames` written; the plane calibration's fit; the wall time
+/// `elapsed_s` and the output directory `out`.
+pub fn track_text(
+    tracks: &Tracks,
+    frames_skipped: u64,
+    posture: Option<&PostureReport>,
+    debug_frames: Option<u64>,
+    plane_fit: Option<&HomographyFit>,
+    elapsed_s: f64,
+    out: &Path,
+) -> String {
+    let counts = tracks.flag_counts();
+    let mut s = format!(
+        "track: {} frames ({} skipped), {} targets; points measured {}, interpolated {}, missing {}",
+        tracks.frame_count(),
+        frames_skipped,
+        tracks.target_count(),
+        counts.measured,
+        counts.bridged,
+        counts.missing
+    );
+    if let Some(report) = posture {
+        s.push_str(&format!(
+            "; posture {:?} deg; link length spread {:?} px; {} frames with a link-length jump",
+            report
+                .posture_deg
+                .iter()
+                .map(|q| (q * 1000.0).round() / 1000.0)
+                .collect::<Vec<_>>(),
+            report
+                .link_length_spread_px
+                .iter()
+                .map(|s| (s * 10000.0).round() / 10000.0)
+                .collect::<Vec<_>>(),
+            report.link_length_jump_frames.len()
+        ));
+    }
+    if let Some(n) = debug_frames {
+        s.push_str(&format!("; {n} debug frames"));
+    }
+    if let Some(f) = plane_fit {
+        s.push_str(&format!(
+            "; plane calibration: {} points, residual {:.3} px RMS ({:.3} max)",
+            f.points, f.rms_px, f.max_px
+        ));
+    }
+    s.push_str(&format!(" ({elapsed_s:.1} s) -> {}\n", out.display()));
+    s
 }

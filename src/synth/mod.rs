@@ -430,6 +430,63 @@ pub struct SynthSummary {
     pub plane_marks: Option<scenario::PlaneMarks>,
 }
 
+impl SynthSummary {
+    /// What `modecap synth` says on standard error when done: the frames
+    /// written (of `width_px` x `height_px`) and the camera, the video, a
+    /// tilted camera's plane calibration marks for the rig, and a warning
+    /// when target disks fall outside the image. The twin sits above the
+    /// output layer, so its summary renders itself here.
+    pub fn text(&self, width_px: u32, height_px: u32) -> String {
+        use std::fmt::Write as _;
+        let mut t = String::new();
+        let _ = writeln!(
+            t,
+            "wrote {} frames ({} dropped) of {}x{} to {}; camera {:.3} px/m, origin ({:.2}, {:.2}) px, rotation {:.3} deg; target diameter {:.2} px",
+            self.frames_written,
+            self.dropped_frames.len(),
+            width_px,
+            height_px,
+            self.out_dir.join("frames").display(),
+            self.camera.scale_px_per_m,
+            self.camera.origin_px[0],
+            self.camera.origin_px[1],
+            self.camera.rotation_rad.to_degrees(),
+            2.0 * self.disk_radius_px,
+        );
+        if let Some(v) = &self.video {
+            let _ = writeln!(
+                t,
+                "wrote the video {} ({})",
+                v.display(),
+                self.video_codec.as_deref().unwrap_or("?")
+            );
+        }
+        if let Some(marks) = &self.plane_marks {
+            let (m, px) = (&marks.points_m, &marks.points_px);
+            let list = |v: &[[f64; 2]], digits: usize| {
+                v.iter()
+                    .map(|p| format!("[{:.digits$}, {:.digits$}]", p[0], p[1]))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            };
+            let _ = writeln!(
+                t,
+                "tilted camera: plane calibration marks for the rig's [camera] section:\n  plane_points_px = [{}]\n  plane_points_m = [{}]",
+                list(px, 3),
+                list(m, 6)
+            );
+        }
+        if self.targets_outside_frame > 0 {
+            let _ = writeln!(
+                t,
+                "warning: {} target disks (frame x target) are not wholly inside the image",
+                self.targets_outside_frame
+            );
+        }
+        t
+    }
+}
+
 #[derive(Serialize)]
 struct TruthJson<'a> {
     generator: String,
