@@ -13,7 +13,7 @@
 
 use super::render::disk_coverage;
 use super::scenario;
-use super::SynthSpec;
+use super::{SynthError, SynthSpec};
 use crate::error::{Error, Result};
 use crate::files::atomic::write_atomic;
 use crate::rig::Rig;
@@ -54,6 +54,11 @@ pub const NAMED_RGB: [(&str, [u8; 3]); 8] = [
     ("magenta", [210, 50, 200]),
 ];
 
+/// The colour names [`parse_colour`] knows, comma-separated.
+pub(crate) fn colour_names() -> String {
+    NAMED_RGB.map(|(n, _)| n).join(", ")
+}
+
 /// A colour to render: a name of [`NAMED_RGB`] or `#rrggbb`.
 pub fn parse_colour(text: &str) -> Result<[u8; 3]> {
     let t = text.trim().to_ascii_lowercase();
@@ -64,10 +69,10 @@ pub fn parse_colour(text: &str) -> Result<[u8; 3]> {
     let byte = |h: &str, i: usize| u8::from_str_radix(&h[2 * i..2 * i + 2], 16).ok();
     match hex.and_then(|h| Some([byte(h, 0)?, byte(h, 1)?, byte(h, 2)?])) {
         Some(rgb) => Ok(rgb),
-        None => Err(Error::invalid(format!(
-            "colour {text:?}: use a name ({}) or #rrggbb",
-            NAMED_RGB.map(|(n, _)| n).join(", ")
-        ))),
+        None => Err(SynthError::UnknownColour {
+            text: text.to_string(),
+        }
+        .into()),
     }
 }
 
@@ -82,9 +87,7 @@ pub fn write_colour_frames(
 ) -> Result<usize> {
     let sc = scenario::build(rig, spec)?;
     if sc.projection.is_some() {
-        return Err(Error::invalid(
-            "colour frames are rendered for a square camera only",
-        ));
+        return Err(SynthError::ColourNeedsSquareCamera.into());
     }
     let dir = out_dir.join(crate::files::names::FRAMES_DIR);
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
@@ -95,17 +98,17 @@ pub fn write_colour_frames(
             continue;
         }
         if pose.len() != colours.len() {
-            return Err(Error::invalid(format!(
-                "{} colours for {} targets",
-                colours.len(),
-                pose.len()
-            )));
+            return Err(SynthError::ColourCount {
+                colours: colours.len(),
+                targets: pose.len(),
+            }
+            .into());
         }
         let seed = spec.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ frame;
         let img = render_rgb(spec, sc.disk_radius_px, pose, colours, scene, seed);
         let mut bytes = Vec::new();
         img.write_with_encoder(image::codecs::png::PngEncoder::new(&mut bytes))
-            .map_err(|e| Error::invalid(format!("PNG encoding: {e}")))?;
+            .map_err(|e| SynthError::PngEncoding(e.to_string()))?;
         write_atomic(&super::frame_path(out_dir, frame, "png"), &bytes)?;
         written += 1;
     }

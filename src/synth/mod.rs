@@ -44,11 +44,14 @@
 //! ```
 
 pub mod colour;
+pub mod error;
 pub mod lab;
 pub mod noise;
 pub mod overlay;
 pub mod render;
 pub mod scenario;
+
+pub use error::SynthError;
 
 use crate::camera::CameraModel;
 use crate::error::{Error, Result};
@@ -538,7 +541,11 @@ const CHUNK_FRAMES: usize = 64;
 
 /// A [`SynthSpec`] value out of range, naming the option.
 fn bad(name: &str, msg: String) -> Result<()> {
-    Err(Error::invalid(format!("{name}: {msg}")))
+    Err(SynthError::Spec {
+        option: name.to_string(),
+        message: msg,
+    }
+    .into())
 }
 
 /// Generate a recording into `out_dir`. `progress(done, total)` is called

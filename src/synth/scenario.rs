@@ -7,9 +7,9 @@
 
 use super::overlay::Overlay;
 use super::render::{segment_distance, Clutter, Distractor, DistractorKind, Occluder, Projection};
-use super::{SynthSpec, Tilt};
+use super::{SynthError, SynthSpec, Tilt};
 use crate::camera::{CameraModel, Homography};
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::model::inertia::joint_positions;
 use crate::model::simulate::{simulate, Response, Simulation};
 use crate::model::Arm;
@@ -197,9 +197,7 @@ fn camera_for(
         }
     };
     if !(scale_px_per_m.is_finite() && scale_px_per_m > 0.0) {
-        return Err(Error::invalid(format!(
-            "cannot choose an image scale (got {scale_px_per_m} px/m)"
-        )));
+        return Err(SynthError::ImageScale { scale_px_per_m }.into());
     }
     let origin_px = match cam.origin_px {
         Some(o) => o,
@@ -290,7 +288,7 @@ pub fn tilted_homography(
     h[0][2] = f * tr[0] + c[0] * tr[2];
     h[1][2] = f * tr[1] + c[1] * tr[2];
     h[2][2] = tr[2];
-    Homography::new(h).ok_or_else(|| Error::invalid("tilt: the camera does not see the plane"))
+    Homography::new(h).ok_or_else(|| SynthError::TiltUnseen.into())
 }
 
 /// Calibration marks for a tilted twin: the corners and edge midpoints of
@@ -405,13 +403,13 @@ fn place_distractors(
         match placed {
             Some(d) => out.push(d),
             None => {
-                return Err(Error::invalid(format!(
-                    "no room for distractor {} ({kind:?}) away from the arm in a {}x{} frame; \
-                     ask for fewer distractors or a larger frame",
-                    i + 1,
-                    spec.width_px,
-                    spec.height_px
-                )))
+                return Err(SynthError::NoRoomForDistractor {
+                    index: i + 1,
+                    kind,
+                    width_px: spec.width_px,
+                    height_px: spec.height_px,
+                }
+                .into())
             }
         }
     }
@@ -516,13 +514,12 @@ fn place_clutter(
         match placed {
             Some(c) => out.push(c),
             None => {
-                return Err(Error::invalid(format!(
-                    "no room for clutter object {} away from the arm in a {}x{} frame; \
-                     ask for less clutter or a larger frame",
-                    i + 1,
-                    spec.width_px,
-                    spec.height_px
-                )))
+                return Err(SynthError::NoRoomForClutter {
+                    index: i + 1,
+                    width_px: spec.width_px,
+                    height_px: spec.height_px,
+                }
+                .into())
             }
         }
     }
@@ -545,9 +542,7 @@ fn place_occluders(
         return Ok(out);
     }
     if count == 0 || frames < 8 {
-        return Err(Error::invalid(format!(
-            "occlusions: the recording is too short ({frames} frames) to hide a target"
-        )));
+        return Err(SynthError::OcclusionsTooShort { frames }.into());
     }
     for i in 0..n {
         let mut placed = None;
@@ -600,10 +595,11 @@ fn place_occluders(
         match placed {
             Some(o) => out.push(o),
             None => {
-                return Err(Error::invalid(format!(
-                    "occlusions: no room in time for event {} in {frames} frames; ask for fewer",
-                    i + 1
-                )))
+                return Err(SynthError::NoRoomForOcclusion {
+                    index: i + 1,
+                    frames,
+                }
+                .into())
             }
         }
     }
@@ -626,10 +622,13 @@ fn projection_for(
         if crate::camera::homography::circle_image(&homography, *w, disk_radius_m).is_none()
             || homography.depth(*w) <= 0.0
         {
-            return Err(Error::invalid(format!(
-                "tilt: at {} deg from {} m the camera sees a target at ({:.3}, {:.3}) m on or beyond its horizon; use a smaller tilt or a larger distance",
-                tilt.tilt_deg, tilt.distance_m, w[0], w[1]
-            )));
+            return Err(SynthError::TiltHorizon {
+                tilt_deg: tilt.tilt_deg,
+                distance_m: tilt.distance_m,
+                x_m: w[0],
+                y_m: w[1],
+            }
+            .into());
         }
     }
     Ok(Projection {
@@ -650,10 +649,12 @@ pub fn build(rig: &Rig, spec: &SynthSpec) -> Result<Scenario> {
         ("initial velocities", &spec.motion.initial_rad_s),
     ] {
         if v.len() != n {
-            return Err(Error::invalid(format!(
-                "{name}: {} values given, the arm has {n} joints",
-                v.len()
-            )));
+            return Err(SynthError::JointValues {
+                what: name,
+                given: v.len(),
+                joints: n,
+            }
+            .into());
         }
     }
     let response = simulate(arm, &simulation_for(spec, spec.fps))?;
