@@ -6,7 +6,7 @@
 //! convention: a board of 10 x 7 squares has 9 x 6 inner corners), and the
 //! side of a square.
 
-use super::LensModel;
+use super::{CameraError, LensModel};
 use crate::error::{Error, Result};
 use image::GrayImage;
 use opencv::core::{Mat, Point2f, Point3f, Size, TermCriteria, Vector};
@@ -75,18 +75,12 @@ pub fn calibrate(
     fit_k3: bool,
 ) -> Result<Calibration> {
     if cols < 2 || rows < 2 {
-        return Err(Error::invalid(
-            "calibrate: the board needs at least 2 x 2 inner corners",
-        ));
+        return Err(CameraError::BoardTooSmall.into());
     }
     if !(square_m.is_finite() && square_m > 0.0) {
-        return Err(Error::invalid(
-            "calibrate: the square size must be positive",
-        ));
+        return Err(CameraError::SquareSize.into());
     }
-    let first = images
-        .first()
-        .ok_or_else(|| Error::invalid("calibrate: no images"))?;
+    let first = images.first().ok_or(CameraError::NoImages)?;
     let (w, h) = first.dimensions();
     let board: Vector<Point3f> = (0..rows)
         .flat_map(|r| (0..cols).map(move |c| (c, r)))
@@ -97,11 +91,13 @@ pub fn calibrate(
     let mut board_found = Vec::with_capacity(images.len());
     for img in images {
         if img.dimensions() != (w, h) {
-            return Err(Error::invalid(format!(
-                "calibrate: images differ in size ({w}x{h} and {}x{})",
-                img.width(),
-                img.height()
-            )));
+            return Err(CameraError::ImageSizes {
+                width_px: w,
+                height_px: h,
+                other_width_px: img.width(),
+                other_height_px: img.height(),
+            }
+            .into());
         }
         match find_corners(img, cols, rows)? {
             Some(c) => {
@@ -118,10 +114,13 @@ pub fn calibrate(
     }
     let used = board_found.iter().filter(|b| **b).count();
     if used < 3 {
-        return Err(Error::invalid(format!(
-            "calibrate: the {cols}x{rows} board was found in {used} of {} images; at least 3 are needed",
-            images.len()
-        )));
+        return Err(CameraError::TooFewBoards {
+            cols,
+            rows,
+            used,
+            images: images.len(),
+        }
+        .into());
     }
     let mut k = Mat::default();
     let mut dist = Mat::default();

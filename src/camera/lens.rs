@@ -3,6 +3,7 @@
 //! `[camera] distortion_file`. Centroids are undistorted point by point;
 //! images never are.
 
+use super::CameraError;
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -90,7 +91,7 @@ impl LensModel {
     /// The lens file's text.
     pub fn to_toml_string(&self) -> Result<String> {
         let body = toml::to_string(&LensFile { lens: self.clone() })
-            .map_err(|e| Error::invalid(format!("lens: {e}")))?;
+            .map_err(|e| CameraError::LensToml(e.to_string()))?;
         Ok(format!(
             "# Lens model written by `modecap calibrate` (OpenCV pinhole + k1 k2 p1 p2 k3).\n\
              # Use it with `[camera] distortion_file`.\n{body}"

@@ -30,9 +30,11 @@
 
 #[cfg(feature = "opencv")]
 pub mod checkerboard;
+pub mod error;
 pub mod homography;
 pub(crate) mod lens;
 
+pub use error::CameraError;
 pub use homography::{Homography, HomographyError, HomographyFit};
 pub use lens::LensModel;
 
@@ -231,12 +233,10 @@ impl CameraModel {
 pub fn scale_from_points_px_per_m(a_px: [f64; 2], b_px: [f64; 2], distance_m: f64) -> Result<f64> {
     let d = (a_px[0] - b_px[0]).hypot(a_px[1] - b_px[1]);
     if !(distance_m.is_finite() && distance_m > 0.0) {
-        return Err(Error::invalid(format!(
-            "scale: the distance must be positive, got {distance_m} m"
-        )));
+        return Err(CameraError::ScaleDistance { distance_m }.into());
     }
     if !(d.is_finite() && d > 0.0) {
-        return Err(Error::invalid("scale: the two points coincide"));
+        return Err(CameraError::ScalePointsCoincide.into());
     }
     Ok(d / distance_m)
 }
