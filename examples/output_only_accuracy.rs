@@ -51,6 +51,9 @@ fn main() {
             },
         )
         .unwrap();
+        if std::env::var_os("MODECAP_SHOW_METHOD").is_some() {
+            println!("# seed {seed}: {}", r.method);
+        }
         for (k, (f, xi)) in truth.iter().enumerate() {
             let Some(m) = r
                 .modes

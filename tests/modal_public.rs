@@ -4,10 +4,8 @@
 //! (`fixtures/public/README.md` says what each record is). Each test skips
 //! with a message when its record is absent.
 //!
-//! The published modes with the defaults take minutes: those tests are
-//! ignored in the default run (`cargo test --release --test modal_public --
-//! --ignored`); the one that `modecap` main does not meet yet says so with
-//! its measured figure.
+//! The published modes with the defaults: 540000 x 6 samples, 15 s in
+//! release and about a minute in the test profile, in the default run.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
@@ -85,7 +83,7 @@ fn public_palisaden_npy_reads_as_6_channels_of_5400_s_at_100_hz() {
 /// `modecap modal Palisaden_dataset.npy --rate-hz 100 --json`, the
 /// defaults otherwise, as (frequency Hz, damping ratio) of every mode and
 /// the estimator it chose.
-fn palisaden_defaults(path: &std::path::Path) -> (Vec<(f64, f64)>, String) {
+fn palisaden_defaults(path: &std::path::Path) -> (Vec<(f64, f64)>, Vec<f64>, String) {
     let o = common::modecap()
         .arg("modal")
         .arg(path)
@@ -105,7 +103,13 @@ fn palisaden_defaults(path: &std::path::Path) -> (Vec<(f64, f64)>, String) {
             )
         })
         .collect();
-    (modes, v["estimator"].to_string())
+    let steady = v["steady_lines"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["frequency_hz"].as_f64().unwrap())
+        .collect();
+    (modes, steady, v["estimator"].to_string())
 }
 
 /// Issue 25's acceptance on the ambient record: with the defaults (only
@@ -113,16 +117,21 @@ fn palisaden_defaults(path: &std::path::Path) -> (Vec<(f64, f64)>, String) {
 /// mode with a damping ratio a building's mode cannot have. (No damping is
 /// published, so the factor-2 damping bound has nothing to hold to.)
 ///
-/// Not met by main at 28da928: measured in scripts/peer-modal (BENCHMARKS.md,
-/// session 12), see the figure there. Ignored also for its length
-/// (540000 x 6 samples).
+/// What it takes: the record's drift below 1 Hz (14 x the power above it,
+/// 2e5 x the density) high-passed off before the band is chosen
+/// (`modal::drift`), so auto sees a record that does not decay and the
+/// output-only estimator's channels are scaled by their vibration, not
+/// their drift; and block rows covering two periods of the lowest line.
+/// The line at 19.54 Hz, whose band-passed kurtosis is 2.1-2.3 on every
+/// channel (a sinusoid's is 1.5, a randomly excited mode's 3; measured
+/// with scipy beside this test), is a steady tone (`modal::tones`), not a
+/// mode. 15 s in release, about a minute in the test profile.
 #[test]
-#[ignore = "not met by main yet (BENCHMARKS.md session 12); minutes: cargo test --release --test modal_public -- --ignored"]
 fn public_palisaden_defaults_find_the_three_published_modes() {
     let Some(path) = public_record(PALISADEN) else {
         return;
     };
-    let (modes, estimator) = palisaden_defaults(&path);
+    let (modes, steady, estimator) = palisaden_defaults(&path);
     assert!(estimator.contains("output"), "{estimator}");
     for published in PALISADEN_PUBLISHED_HZ {
         assert!(
@@ -134,6 +143,14 @@ fn public_palisaden_defaults_find_the_three_published_modes() {
     }
     assert!(
         modes.iter().all(|&(_, xi)| xi > 0.0 && xi < 0.2),
+        "{modes:?}"
+    );
+    assert!(
+        steady.iter().any(|f| (f - 19.545).abs() < 0.01),
+        "the 19.54 Hz tone: {steady:?}"
+    );
+    assert!(
+        modes.iter().all(|(f, _)| (f - 19.545).abs() > 0.01),
         "{modes:?}"
     );
 }

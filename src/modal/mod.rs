@@ -77,6 +77,7 @@
 
 pub mod decimate;
 pub mod diagnostics;
+pub mod drift;
 pub mod error;
 pub mod estimator;
 pub mod fit;
@@ -95,6 +96,7 @@ pub mod shapes;
 pub mod spectrum;
 pub mod ssi;
 pub mod stabilization;
+pub mod tones;
 pub mod uncertainty;
 
 pub use error::{ModalError, NumericalFailure};
@@ -580,7 +582,15 @@ fn choose_estimator(record: &Record, opts: &ModalOptions) -> Result<ModalResult,
         Estimator::OutputOnly => output_only().map(asked),
         Estimator::Auto => {
             let seg = free_segment(&mut plans)?;
-            let drop = decay_nepers(&seg.grid_channels);
+            // a drift (a trend slower than the modes) is no envelope
+            let drop = match drift::find(&seg.grid_channels, seg.rate_hz(), &mut plans) {
+                Some(d) => decay_nepers(&drift::remove(
+                    &seg.grid_channels,
+                    seg.rate_hz(),
+                    d.corner_hz,
+                )),
+                None => decay_nepers(&seg.grid_channels),
+            };
             let steady = drop < NO_DECAY_NEPERS;
             let mut oo_failed = None;
             if steady {

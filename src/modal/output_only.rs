@@ -18,6 +18,7 @@
 //! - `offsets`: the channels' means, std by the jackknife of block means;
 //! - `products`: none; `iterations`: 0.
 
+use super::drift::{self, Drift};
 use super::error::ModalError;
 use super::lines;
 use super::pencil::Pole;
@@ -25,6 +26,7 @@ use super::records::Record;
 use super::segment::{self, Segment};
 use super::spectrum::FftPlans;
 use super::ssi::{self, Column, Covariances, Prepared, Subspace};
+use super::tones;
 use super::uncertainty;
 use super::{ModalOptions, ModalResult, ModeEstimate, Offset};
 use crate::warning::Warning;
@@ -37,7 +39,16 @@ pub fn identify(
     plans: &mut FftPlans,
 ) -> Result<ModalResult, ModalError> {
     let from = opts.from_s.or(record.time_s.first().copied());
-    let seg = segment::choose(record, from, opts.to_s, None, plans)?;
+    let raw = segment::choose(record, from, opts.to_s, None, plans)?;
+    let offsets = offsets(&raw, &raw.names());
+    let drift = drift::find(&raw.grid_channels, raw.rate_hz(), plans);
+    let seg = match drift {
+        Some(d) => Segment {
+            grid_channels: drift::remove(&raw.grid_channels, raw.rate_hz(), d.corner_hz),
+            ..raw
+        },
+        None => raw,
+    };
     let names = seg.names();
     let sp = lines::spectra(&seg.grid_channels, seg.rate_hz(), plans);
     let l = lines::pick(sp, &names, seg.duration_s, None, opts.max_modes.max(4), &[]);
@@ -71,23 +82,31 @@ pub fn identify(
     };
     let sub = Subspace::new(&cov.lags(None), prep.block_rows, prep.dt_s).ok_or(no_mode.clone())?;
     let (diagram, all) = ssi::diagram(&sub);
-    let cols: Vec<Column> = ssi::columns(&diagram, &all, opts.modes.unwrap_or(opts.max_modes))
+    let found: Vec<Column> = ssi::columns(&diagram, &all, usize::MAX)
         .into_iter()
         .map(|c| unscaled(c, &scale))
         .collect();
+    let noise = noise_std(&seg);
+    let cap = opts.modes.unwrap_or(opts.max_modes);
+    let (cols, tone_cols) = split_tones(found, &prep, &seg, &noise, cap, plans);
     if cols.is_empty() {
         return Err(no_mode);
     }
-    let sig = ssi::jackknife(&cov, &prep, &cols);
-    let noise = noise_std(&seg);
-    let shares = variance_shares(&cols, &prep, seg.dt_s);
+    let estimates = |cols: &[Column]| -> (Vec<ModeEstimate>, Vec<Vec<f64>>) {
+        let sig = ssi::jackknife(&cov, &prep, cols);
+        let shares = variance_shares(cols, &prep, seg.dt_s);
+        let est = cols
+            .iter()
+            .zip(&sig)
+            .zip(&shares)
+            .map(|((c, s), v)| mode_estimate(c, (s.0, s.1), v, &noise, &seg))
+            .collect();
+        (est, shares)
+    };
+    let (modes, mut shares) = estimates(&cols);
+    let (steady_lines, tone_shares) = estimates(&tone_cols);
+    shares.extend(tone_shares);
     let residual_std = residual_std(&seg, &shares);
-    let modes: Vec<ModeEstimate> = cols
-        .iter()
-        .zip(&sig)
-        .zip(&shares)
-        .map(|((c, s), v)| mode_estimate(c, (s.0, s.1), v, &noise, &seg))
-        .collect();
     let mut warnings = super::diagnostics::residual_warnings(&names, &residual_std, &noise);
     if let Some(want) = opts.modes {
         if modes.len() < want {
@@ -98,7 +117,7 @@ pub fn identify(
         }
     }
     Ok(ModalResult {
-        method: describe(&prep, names.len(), &cols),
+        method: describe(&prep, names.len(), &cols) + &drift_note(drift),
         estimator: super::Estimator::OutputOnly,
         estimator_reason: String::new(),
         modes,
@@ -109,8 +128,8 @@ pub fn identify(
         },
         products: Vec::new(),
         expected_lines: Vec::new(),
-        steady_lines: Vec::new(),
-        offsets: offsets(&seg, &names),
+        steady_lines,
+        offsets,
         residual_to_noise: residual_std
             .iter()
             .zip(&noise)
@@ -169,6 +188,57 @@ fn describe(prep: &Prepared, channels: usize, cols: &[Column]) -> String {
         2 * ssi::MAX_PAIRS,
         orders.join(", "),
         ssi::BLOCKS
+    )
+}
+
+/// `found` split into modes (the `cap` with the most stable orders, by
+/// frequency) and steady tones ([`tones::test`] on the channel where the
+/// column stands highest over the noise, the drift-free grid).
+fn split_tones(
+    found: Vec<Column>,
+    prep: &Prepared,
+    seg: &Segment,
+    noise: &[f64],
+    cap: usize,
+    plans: &mut FftPlans,
+) -> (Vec<Column>, Vec<Column>) {
+    let (mut modes, mut steady): (Vec<Column>, Vec<Column>) = found.into_iter().partition(|c| {
+        let share = &variance_shares(std::slice::from_ref(c), prep, seg.dt_s)[0];
+        let r = (0..share.len())
+            .max_by(|&a, &b| {
+                (share[a] / noise[a].powi(2)).total_cmp(&(share[b] / noise[b].powi(2)))
+            })
+            .unwrap_or(0);
+        let p = c.pole.pole;
+        !tones::test(
+            &seg.grid_channels[r],
+            seg.rate_hz(),
+            p.natural_frequency_hz(),
+            p.damping_ratio(),
+            plans,
+        )
+        .is_some_and(|t| t.tone)
+    });
+    for v in [&mut modes, &mut steady] {
+        v.sort_by_key(|c| std::cmp::Reverse(c.stable_orders));
+        v.truncate(cap);
+        v.sort_by(|a, b| a.pole.pole.omega_rad_s.total_cmp(&b.pole.pole.omega_rad_s));
+    }
+    (modes, steady)
+}
+
+/// The method's words for the drift removed before the fit, if any.
+fn drift_note(drift: Option<Drift>) -> String {
+    let Some(d) = drift else {
+        return String::new();
+    };
+    format!(
+        "; first the record's drift removed (its third-octave power density at the lowest frequencies {:.3e} x the floor it falls to at {:.4} Hz, its power below that {:.3e} x the power above): each channel less its line, then a Butterworth high-pass of order {} at {:.4} Hz",
+        d.wall_ratio,
+        d.corner_hz,
+        d.power_ratio,
+        drift::ORDER,
+        d.corner_hz
     )
 }
 

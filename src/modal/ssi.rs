@@ -52,7 +52,7 @@ pub const MAX_PAIRS: usize = stabilization::MAX_PAIRS;
 /// A mode is a column with stable poles at no fewer than this many orders.
 pub const MIN_STABLE: usize = 5;
 /// At most this many rows of the block Toeplitz matrix.
-pub const MAX_ROWS: usize = 320;
+pub const MAX_ROWS: usize = 640;
 
 type C64 = Complex<f64>;
 
@@ -356,12 +356,19 @@ pub struct Column {
 
 /// Step 4: columns of stable poles (consecutive in frequency within
 /// [`stabilization::FREQ_TOL`]), with at least [`MIN_STABLE`] of them and
-/// a positive damping ratio; the `max_modes` longest, by frequency.
+/// a damping ratio above 0 and no more than [`super::estimator::MAX_DAMPING`]
+/// (a wider pole is noise or a filter's, never a mode), whose share of the
+/// (scaled) channels' variance, summed, is positive; the `max_modes`
+/// longest, by frequency.
 pub fn columns(d: &Stabilization, all: &[(usize, Vec<SsiPole>)], max_modes: usize) -> Vec<Column> {
     let mut stable: Vec<&StabilizationPole> = d
         .poles
         .iter()
-        .filter(|p| p.stability == Stability::Stable && p.damping_ratio > 0.0)
+        .filter(|p| {
+            p.stability == Stability::Stable
+                && p.damping_ratio > 0.0
+                && p.damping_ratio <= super::estimator::MAX_DAMPING
+        })
         .collect();
     stable.sort_by(|a, b| a.frequency_hz.total_cmp(&b.frequency_hz));
     let mut groups: Vec<Vec<&StabilizationPole>> = Vec::new();
@@ -388,6 +395,12 @@ pub fn columns(d: &Stabilization, all: &[(usize, Vec<SsiPole>)], max_modes: usiz
             let mid = g[g.len() / 2];
             let (_, poles) = all.iter().find(|(o, _)| *o == mid.order)?;
             let pole = nearest(poles, mid.frequency_hz, stabilization::FREQ_TOL)?;
+            // a mode of a stationary response adds to the variance; a
+            // column whose share of it is negative is a model-order
+            // artefact (noise fitted at high orders), not a mode
+            if pole.variance.iter().sum::<f64>() <= 0.0 {
+                return None;
+            }
             Some(Column {
                 order: mid.order,
                 pole: pole.clone(),
