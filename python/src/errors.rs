@@ -116,6 +116,13 @@ pub fn to_py(layer: Layer, e: Error) -> PyErr {
         Error::Stage { .. } if e.stage_error::<modecap::model::ModelError>().is_some() => {
             Layer::Model
         }
+        Error::Stage { .. } if e.stage_error::<modecap::synth::SynthError>().is_some() => {
+            Layer::Synth
+        }
+        // the camera's scale and lens are the rig's
+        Error::Stage { .. } if e.stage_error::<modecap::camera::CameraError>().is_some() => {
+            Layer::Rig
+        }
         Error::Stage { .. } => layer,
         Error::Invalid(_) | Error::Numerical(_) | Error::Cancelled => layer,
     };

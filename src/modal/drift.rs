@@ -310,7 +310,10 @@ mod tests {
     fn a_record_without_drift_has_none() {
         let (n, rate) = (200_000, 100.0);
         let mode = ambient_mode(n, rate, 2.0, 3);
-        assert_eq!(find(std::slice::from_ref(&mode), rate, &mut FftPlans::new()), None);
+        assert_eq!(
+            find(std::slice::from_ref(&mode), rate, &mut FftPlans::new()),
+            None
+        );
         // its acceleration (rising towards the mode) neither
         let acc: Vec<f64> = mode.windows(3).map(|w| w[0] - 2.0 * w[1] + w[2]).collect();
         assert_eq!(find(&[acc], rate, &mut FftPlans::new()), None);

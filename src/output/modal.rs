@@ -8,7 +8,7 @@ use crate::error::Result;
 use crate::files::atomic::write_atomic;
 use crate::modal::records::{Loaded, ModalJson, Record};
 use crate::modal::spectrum::SpectrumAnalyzer;
-use crate::modal::{resample, ModalResult, ModeEstimate};
+use crate::modal::{resample, Estimator, ModalResult, ModeEstimate};
 use crate::report::plots::{stabilization_plot, LinePlot, Marker, Series};
 use std::fmt::Write as _;
 use std::path::Path;
@@ -165,13 +165,18 @@ fn offsets_text(r: &ModalResult) -> String {
     s
 }
 
-/// The steady lines (no decay: driven), when there are any.
+/// The steady lines (driven, not modes: a line that does not decay in a
+/// record that decays, or a steady tone in an ambient record), when there
+/// are any.
 fn steady_lines_text(r: &ModalResult) -> String {
     let mut s = String::new();
     if r.steady_lines.is_empty() {
         return s;
     }
-    s.push_str("\nsteady lines (no decay in a record that decays: driven, e.g. mains hum; fitted, not modes):\n");
+    s.push_str(match r.estimator {
+        Estimator::OutputOnly => "\nsteady lines (tones: the record band-passed around each is a sinusoid, not a randomly excited mode; driven, e.g. a machine; fitted, not modes):\n",
+        _ => "\nsteady lines (no decay in a record that decays: driven, e.g. mains hum; fitted, not modes):\n",
+    });
     for m in &r.steady_lines {
         let _ = writeln!(
             s,
