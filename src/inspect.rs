@@ -722,6 +722,7 @@ fn search_config(
         ellipse: false,
         vanishing_line_px: None,
         per_target_colors: 0,
+        hue_image: false,
     }
 }
 

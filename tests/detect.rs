@@ -632,6 +632,8 @@ struct TwinScore {
     rms_px: f64,
     /// Largest joint-angle error (relative angles from the centres), rad.
     max_angle_err_rad: f64,
+    /// Largest distance of a matched centre from its truth, px.
+    max_centre_err_px: f64,
 }
 
 /// Relative joint angles of a chain of image points (base first).
@@ -915,8 +917,7 @@ fn lab_score(scene: &modecap::synth::lab::LabScene, frames: usize) -> TwinScore 
 /// Issue 24 point 4: grey disks inside light capsule links (1.6
 /// diameters wide) over a near-black table, vignetting, a glyph block,
 /// links of 250 px (the thesis arm's scale: disks 26 px); disks of 80 in
-/// the darkest and the lightest links of the issue's ranges. (Disks of
-/// 120 in links of 190 are not found: BENCHMARKS.md.)
+/// the darkest and the lightest links of the issue's ranges.
 #[test]
 fn lab_grey_disks_in_light_links_are_exact() {
     use modecap::synth::lab::LabScene;
@@ -927,6 +928,39 @@ fn lab_grey_disks_in_light_links_are_exact() {
         scene.link_grey = link;
         assert_twin_exact(
             &format!("lab disks {disk} in links {link}"),
+            &lab_score(&scene, 6),
+        );
+    }
+}
+
+/// Issue 24 point 4: disks of 100 and 120, the light end of the issue's
+/// range, in links of 190 and 225, at the issue's own scale (1280 x 720,
+/// `diameter_px = 46`, links of 259 px), plain and with the elbow's seam.
+/// Lighter than half their link's grey in some or all of these (120 in
+/// 190: 0.37 of the span), they are found at the faint level by their
+/// shape (src/detect/faint.rs). At the thesis scale above (disks 26 px,
+/// links 250) their centres are noise-limited near the angle bar (the
+/// disk fit's Cramer-Rao bound for a contrast of 70-90 at noise 2.5 is
+/// 0.008-0.011 px per axis, 0.8-1.1e-4 rad per angle, so the largest of
+/// twelve angles is about 2e-4): disks of 100 in 190 measured there
+/// 0.0128 px RMS and 2.02e-4 rad.
+#[test]
+fn lab_faint_grey_disks_in_light_links_are_exact() {
+    use modecap::synth::lab::LabScene;
+    for (disk, link, seam, seed) in [
+        (100.0, 190.0, 0.0, 5),
+        (100.0, 225.0, 0.0, 6),
+        (120.0, 190.0, 0.0, 7),
+        (120.0, 225.0, 0.0, 8),
+        (120.0, 190.0, 1.5, 9),
+        (120.0, 225.0, 1.5, 10),
+    ] {
+        let mut scene = LabScene::new(1280, 720, 46.0, seed);
+        scene.disk_grey = disk;
+        scene.link_grey = link;
+        scene.seam_px = seam;
+        assert_twin_exact(
+            &format!("lab disks {disk} in links {link}, seam {seam} px"),
             &lab_score(&scene, 6),
         );
     }
@@ -948,5 +982,150 @@ fn lab_seam_at_the_elbow_does_not_pull_the_centre() {
             &format!("lab seam, disks {disk} in links {link}"),
             &lab_score(&scene, 6),
         );
+    }
+}
+
+/// Issue 24 point 4, the colour variant: the lab scene as RGB frames, the
+/// base's disk neutral grey (no target: `order` names two colours), the
+/// elbow's red-orange and the tip's a dark, half-saturated green, the rig
+/// saying only `order = ["red", "green"]` and the diameter. Each frame's
+/// detections must be the elbow tagged 0 and the tip tagged 1 (a
+/// detection of a colour away from its own disk is a false target, and
+/// its disk missed); the angles are the chain's from the known base.
+fn lab_colour_score(scene: &modecap::synth::lab::LabScene, frames: usize) -> TwinScore {
+    use modecap::source::planes::{frame_images, Plane, Planes};
+    let rig = Rig::from_toml_str(
+        &format!(
+            "[targets]\norder = [\"red\", \"green\"]\ndiameter_px = {:.0}\n",
+            scene.diameter_px
+        ),
+        "lab-colour.toml",
+    )
+    .unwrap();
+    let det = Detector::from_rig(&rig).unwrap();
+    let colors = rig.targets.as_ref().and_then(|t| t.colors.clone());
+    let renderers = scene.rgb_renderers();
+    let mut s = TwinScore::default();
+    let (mut ss, mut n) = (0.0, 0usize);
+    for k in 0..frames {
+        let (rgb, truth) = scene.rgb_frame(&renderers, k);
+        let (w, h) = rgb.dimensions();
+        let planes = Planes::Packed {
+            plane: Plane {
+                data: rgb.as_raw(),
+                stride: 3 * w as usize,
+                width: w,
+                height: h,
+            },
+            bytes_per_pixel: 3,
+            rgb: [0, 1, 2],
+        };
+        let (image, colour_images) =
+            frame_images(&planes, modecap::rig::ImageChannel::Gray, colors.as_ref());
+        let frame = modecap::source::Frame {
+            frame: k as u64,
+            time_s: 0.0,
+            image,
+            colors: colour_images,
+        };
+        let found = det.analyse_frame(&frame).targets;
+        s.frames += 1;
+        let mut matched = vec![truth[0]];
+        for (id, t) in truth[1..].iter().enumerate() {
+            match found
+                .iter()
+                .find(|d| d.color == Some(id) && (d.x_px - t[0]).hypot(d.y_px - t[1]) < 2.0)
+            {
+                Some(d) => {
+                    s.max_centre_err_px = s
+                        .max_centre_err_px
+                        .max((d.x_px - t[0]).hypot(d.y_px - t[1]));
+                    ss += (d.x_px - t[0]).powi(2) + (d.y_px - t[1]).powi(2);
+                    n += 2;
+                    matched.push([d.x_px, d.y_px]);
+                }
+                None => s.missed += 1,
+            }
+        }
+        s.false_targets += found
+            .iter()
+            .filter(|d| match d.color {
+                Some(id) if id < 2 => {
+                    let t = truth[id + 1];
+                    (d.x_px - t[0]).hypot(d.y_px - t[1]) >= 2.0
+                }
+                _ => true,
+            })
+            .count();
+        if matched.len() == truth.len() {
+            for (a, b) in chain_angles(&matched).iter().zip(chain_angles(&truth)) {
+                s.max_angle_err_rad = s.max_angle_err_rad.max((a - b).abs());
+            }
+        }
+    }
+    s.rms_px = (ss / n.max(1) as f64).sqrt();
+    s
+}
+
+/// The colour variant's scenes: the corners of the issue's ranges
+/// (red-orange: hue 15-19 deg, saturation 0.6-0.8, value 0.5; green: hue
+/// 120 deg, saturation 0.4-0.5, value 0.25-0.3) in links of 190 and 225,
+/// at the issue's scale (1280 x 720, disks 46 px).
+fn lab_colour_scenes() -> Vec<(String, modecap::synth::lab::LabScene)> {
+    use modecap::synth::lab::{hsv_rgb, LabScene};
+    [
+        ((15.0, 0.6), (0.4, 0.25), 190.0, 11),
+        ((19.0, 0.8), (0.5, 0.3), 225.0, 12),
+        ((19.0, 0.6), (0.4, 0.25), 225.0, 13),
+        ((15.0, 0.8), (0.5, 0.3), 190.0, 14),
+    ]
+    .into_iter()
+    .map(|(red, green, link, seed)| {
+        let mut scene = LabScene::new(1280, 720, 46.0, seed);
+        scene.link_grey = link;
+        scene.disk_rgb = Some([
+            [scene.disk_grey; 3],
+            hsv_rgb(red.0, red.1, 0.5),
+            hsv_rgb(120.0, green.0, green.1),
+        ]);
+        (
+            format!("lab colour disks {red:?} and {green:?} in links {link}"),
+            scene,
+        )
+    })
+    .collect()
+}
+
+/// Issue 24 point 4, third bullet: both colour disks found in every
+/// frame, each with its identity, no false target, every centre within
+/// 0.1 px of its truth. (The dark green disk's chroma, 25-38 grey levels
+/// in its colour image at a noise of 3.1 there, is below the fixed level
+/// the colour images had, chroma 40: `modecap::detect::hue_level`.)
+#[test]
+fn lab_colour_disks_are_found_with_their_identities() {
+    for (name, scene) in lab_colour_scenes() {
+        let s = lab_colour_score(&scene, 6);
+        eprintln!("{name}: {s:?}");
+        assert_eq!(s.missed, 0, "{name}: {s:?}");
+        assert_eq!(s.false_targets, 0, "{name}: {s:?}");
+        assert!(s.max_centre_err_px < 0.1, "{name}: {s:?}");
+    }
+}
+
+/// The same scenes against the grey disks' bar (<= 0.03 px RMS, angles
+/// within 2e-4 rad): not met. Measured: 0.024-0.028 px RMS (within the
+/// bar), largest angle error 1.9e-4 to 4.6e-4 rad (two of the four scenes
+/// over), largest centre error 0.065-0.095 px. The centres are measured
+/// in the colour images, where the green disk's contrast is its chroma
+/// (25-38 grey levels) against a noise of about 3 there: its centre's
+/// Cramer-Rao bound is about 0.02-0.03 px per axis, against 0.005 px in
+/// the grey image (the disk is 130-170 grey levels below its link).
+/// Measuring the centres in the grey image, the colours naming them, is
+/// the step this needs.
+#[test]
+#[ignore = "not met: colour disks' centres are measured in their colour images (BENCHMARKS.md)"]
+fn lab_colour_disks_are_exact() {
+    for (name, scene) in lab_colour_scenes() {
+        assert_twin_exact(&name, &lab_colour_score(&scene, 6));
     }
 }

@@ -49,9 +49,18 @@ use image::GrayImage;
 /// ([`super::threshold::AUTO_SPAN_FRACTION`]), so that a link or bar
 /// narrower than the element and darker than its table by less than half
 /// (a bar of 0.6 of the table's grey, a link of 150 over 200) is never a
-/// candidate. A disk must so be darker than half its ring: 80-95 in a
-/// link of 190, not 120 (0.37 of the span; see BENCHMARKS.md).
+/// candidate at this level. A disk lighter than half its ring (120 in a
+/// link of 190, 0.37 of the span) is a candidate at
+/// [`FAINT_CONTRAST_FRACTION`], where its shape decides ([`super::faint`]).
 pub const CONTRAST_FRACTION: f32 = 0.5;
+
+/// The fainter candidate level's fraction of the span ([`faint_levels`]):
+/// a quarter, so that the lightest disk (120 in a link of 190,
+/// 0.37 of the span) is a candidate with 23 grey levels to spare (9 noise
+/// sigmas at 2.5), 15 where vignetting leaves 0.65 of the light, and the
+/// region is still inside the disk's half-depth contour (0.18 of the
+/// span), as the sub-pixel fit's extent test expects.
+pub const FAINT_CONTRAST_FRACTION: f32 = 0.25;
 
 /// The expected diameter when the rig gives none, px (the element is then
 /// [`element_px`] of it).
@@ -328,11 +337,41 @@ pub fn close_grid(g: &Grid, half: usize, polarity: Polarity) -> Grid {
 
 /// The candidate level of a surround `s` (see [`CONTRAST_FRACTION`]).
 pub fn candidate_level(polarity: Polarity, s: f32, noise_sigma: f32) -> f32 {
+    level_at_fraction(polarity, s, noise_sigma, CONTRAST_FRACTION)
+}
+
+/// The level `fraction` of the span from a surround `s` to black (dark
+/// targets) or white, and at least six noise sigmas from it.
+fn level_at_fraction(polarity: Polarity, s: f32, noise_sigma: f32, fraction: f32) -> f32 {
     let floor = AUTO_NOISE_SIGMAS * noise_sigma;
     match polarity {
-        Polarity::Dark => s - (CONTRAST_FRACTION * s).max(floor),
-        Polarity::Light => s + (CONTRAST_FRACTION * (255.0 - s)).max(floor),
+        Polarity::Dark => s - (fraction * s).max(floor),
+        Polarity::Light => s + (fraction * (255.0 - s)).max(floor),
     }
+}
+
+/// The same surround's levels at [`FAINT_CONTRAST_FRACTION`] (see
+/// [`super::faint`]); `None` for a fixed threshold.
+pub fn faint_levels(levels: &Levels) -> Option<Levels> {
+    if levels.fixed.is_some() {
+        return None;
+    }
+    let level = levels
+        .background
+        .iter()
+        .map(|&s| {
+            level_at_fraction(
+                levels.polarity,
+                s,
+                levels.noise_sigma,
+                FAINT_CONTRAST_FRACTION,
+            )
+        })
+        .collect();
+    Some(Levels {
+        level,
+        ..levels.clone()
+    })
 }
 
 /// The levels of `img` for targets of `diameter_px` (the rig's, else

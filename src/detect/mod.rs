@@ -6,9 +6,12 @@
 //! it fills, the noise, or a fixed level), [`label`] (8-connected
 //! run-length components with stats), [`split`] (a component larger than
 //! a target opened at the disk's scale, so that a disk joined to a seam or
-//! a dark region is measured alone), [`filter`]
-//! (size, shape, contrast, ROI, count), [`centroid`] (blurred-disk least
-//! squares on the grey levels), [`debug_frame`] (annotated PNG frames).
+//! a dark region is measured alone), [`faint`] (the same at a fainter
+//! level, a region taken from there where its shape is a target's and the
+//! strict level has none there), [`hue_level`] (the level of a colour
+//! image: half its brightest region's chroma), [`filter`] (size, shape,
+//! contrast, ROI, count), [`centroid`] (blurred-disk least squares on the
+//! grey levels), [`debug_frame`] (annotated PNG frames).
 //!
 //! ```
 //! use modecap::detect::Detector;
@@ -27,7 +30,9 @@
 pub mod centroid;
 pub mod contrast;
 pub mod debug_frame;
+pub mod faint;
 pub mod filter;
+pub mod hue_level;
 pub mod label;
 pub mod ring;
 pub mod split;
@@ -181,6 +186,11 @@ pub struct DetectorConfig {
     /// each colour's image ([`Frame::colors`]) then holds its one target.
     #[serde(skip_serializing_if = "is_zero")]
     pub per_target_colors: usize,
+    /// The images are colour images (`[targets] color` or an `order` of
+    /// colours, automatic threshold): each one's level is
+    /// [`hue_level::hue_level`]'s, at most `threshold`'s fixed level.
+    #[serde(skip_serializing_if = "is_false")]
+    pub hue_image: bool,
 }
 
 fn is_zero(n: &usize) -> bool {
@@ -245,6 +255,7 @@ impl DetectorConfig {
                 Some(crate::rig::TargetColors::PerTarget(h)) => h.len(),
                 _ => 0,
             },
+            hue_image: t.colors.is_some() && t.threshold == Threshold::Auto,
         })
     }
 }
@@ -346,13 +357,22 @@ impl Detector {
     /// targets' scale ([`contrast::local_levels`]), the noise from tiles of
     /// `tile_px`.
     fn levels(&self, img: &GrayImage, tile_px: u32) -> threshold::Levels {
-        contrast::local_levels(
-            img,
-            self.config.polarity,
-            self.config.threshold,
-            self.config.filter.expected_diameter_px,
-            tile_px,
-        )
+        let d = self.config.filter.expected_diameter_px;
+        if self.config.hue_image {
+            let auto =
+                threshold::Levels::estimate(img, self.config.polarity, Threshold::Auto, tile_px);
+            let l = hue_level::hue_level(img, d, auto.noise_sigma as f64);
+            let l = match self.config.threshold {
+                Threshold::Level(fixed) => l.min(fixed),
+                Threshold::Auto => l,
+            };
+            return threshold::Levels {
+                level: vec![l as f32; auto.level.len()],
+                fixed: Some(l),
+                ..auto
+            };
+        }
+        contrast::local_levels(img, self.config.polarity, self.config.threshold, d, tile_px)
     }
 
     /// Tracker fast path: detect only inside the given windows (each of a
@@ -453,7 +473,18 @@ impl Detector {
         label::extract_runs(img, &levels, rect, &mut runs);
         let (labels, n) = label::label_runs(&runs);
         let (runs, labels, n) = match self.config.filter.expected_diameter_px {
-            Some(d) => split::separate(runs, labels, n, d),
+            Some(d) => {
+                let strict = split::separate(runs, labels, n, d);
+                match contrast::faint_levels(&levels) {
+                    Some(faint_levels) => {
+                        let mut faint = Vec::new();
+                        label::extract_runs(img, &faint_levels, rect, &mut faint);
+                        let (fl, fnum) = label::label_runs(&faint);
+                        faint::choose(strict, split::separate(faint, fl, fnum, d), d)
+                    }
+                    None => strict,
+                }
+            }
             None => (runs, labels, n),
         };
         let blobs = label::blob_stats(img, &runs, &labels, n);

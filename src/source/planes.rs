@@ -407,7 +407,7 @@ pub const HUE_IMAGE_OFFSET: f64 = 32.0;
 
 /// The detector's automatic threshold on a colour image: this chroma
 /// (grey levels towards the hue) above [`HUE_IMAGE_OFFSET`].
-pub(crate) const HUE_THRESHOLD_CHROMA: f64 = 40.0;
+pub const HUE_THRESHOLD_CHROMA: f64 = 40.0;
 
 /// Weights of R', G', B' in the hue image's two parts: `along` (the chroma
 /// towards the hue) and `across` (the chroma perpendicular to it); each

@@ -11,6 +11,12 @@
 //! seam (the table's grey) where the links overlap at the elbow, from the
 //! elbow's disk across its rim to the table.
 //!
+//! The colour variant ([`LabScene::rgb_frame`]): the same scene as an RGB
+//! frame, the links, the table and the glyphs neutral, each disk in its
+//! own colour ([`LabScene::disk_rgb`]; the issue's lab: a red-orange elbow,
+//! a dark half-saturated green tip, [`hsv_rgb`]), noise independent per
+//! channel.
+//!
 //! ```
 //! use modecap::synth::lab::LabScene;
 //! let scene = LabScene::new(320, 240, 20.0, 1);
@@ -20,8 +26,8 @@
 //! assert_eq!(truth.len(), 3);
 //! ```
 
-use super::render::{Palette, RenderParams, Renderer};
-use image::GrayImage;
+use super::render::{quantise, Palette, RenderParams, Renderer};
+use image::{GrayImage, RgbImage};
 use rand::{Rng, SeedableRng};
 
 /// The glyphs' grey.
@@ -47,6 +53,27 @@ pub struct LabScene {
     /// Burn the glyph block into the top-left corner.
     pub glyphs: bool,
     pub seed: u64,
+    /// The colour variant's disks (R, G, B, 0-255; base, elbow, tip) for
+    /// [`LabScene::rgb_frame`]; `None`: each `disk_grey` in every channel.
+    pub disk_rgb: Option<[[f32; 3]; 3]>,
+}
+
+/// The RGB (0-255) of a colour given as hue (deg), saturation and value
+/// (0-1), the HSV of a colour picker.
+pub fn hsv_rgb(hue_deg: f64, saturation: f64, value: f64) -> [f32; 3] {
+    let h = hue_deg.rem_euclid(360.0) / 60.0;
+    let c = value * saturation;
+    let x = c * (1.0 - (h % 2.0 - 1.0).abs());
+    let m = value - c;
+    let (r, g, b) = match h as u32 {
+        0 => (c, x, 0.0),
+        1 => (x, c, 0.0),
+        2 => (0.0, c, x),
+        3 => (0.0, x, c),
+        4 => (x, 0.0, c),
+        _ => (c, 0.0, x),
+    };
+    [r, g, b].map(|v| (255.0 * (v + m)) as f32)
 }
 
 impl LabScene {
@@ -67,11 +94,25 @@ impl LabScene {
             seam_px: 0.0,
             glyphs: true,
             seed,
+            disk_rgb: None,
         }
     }
 
     /// The renderer of the scene's static part.
     pub fn renderer(&self) -> Renderer {
+        self.renderer_with_disks(self.disk_grey)
+    }
+
+    /// The two renderers of [`LabScene::rgb_frame`]: the scene with its
+    /// disks at grey 0 and at grey 100.
+    pub fn rgb_renderers(&self) -> [Renderer; 2] {
+        [
+            self.renderer_with_disks(0.0),
+            self.renderer_with_disks(100.0),
+        ]
+    }
+
+    fn renderer_with_disks(&self, disk_grey: f32) -> Renderer {
         Renderer::new(RenderParams {
             width_px: self.width_px,
             height_px: self.height_px,
@@ -79,7 +120,7 @@ impl LabScene {
             palette: Palette {
                 background_grey: self.background_grey,
                 link_grey: self.link_grey,
-                disk_grey: self.disk_grey,
+                disk_grey,
                 link_width_frac: 1.6,
                 seam_px: self.seam_px,
             },
@@ -150,14 +191,74 @@ impl LabScene {
     pub fn frame(&self, renderer: &Renderer, k: usize) -> (GrayImage, Vec<[f64; 2]>) {
         let pose = self.pose(k);
         let mut img = renderer.render(&[&pose[..]], self.seed.wrapping_add(1000 + k as u64));
-        if self.glyphs {
-            for [x, y, gw, gh] in self.glyph_rects() {
-                for yy in y..(y + gh).min(self.height_px) {
-                    for xx in x..(x + gw).min(self.width_px) {
-                        img.put_pixel(xx, yy, image::Luma([GLYPH_GREY]));
-                    }
+        for (x, y) in self.glyph_pixels() {
+            img.put_pixel(x, y, image::Luma([GLYPH_GREY]));
+        }
+        (img, pose)
+    }
+
+    /// The pixels of the glyph block (none without glyphs).
+    fn glyph_pixels(&self) -> Vec<(u32, u32)> {
+        if !self.glyphs {
+            return Vec::new();
+        }
+        let mut out = Vec::new();
+        for [x, y, gw, gh] in self.glyph_rects() {
+            for yy in y..(y + gh).min(self.height_px) {
+                for xx in x..(x + gw).min(self.width_px) {
+                    out.push((xx, yy));
                 }
             }
+        }
+        out
+    }
+
+    /// Frame `k` of the colour variant and its truth (base, elbow, tip),
+    /// from [`LabScene::rgb_renderers`]. The radiance is affine in the
+    /// disks' grey (exact coverage, then illumination and blur, all
+    /// linear), so the disks' own share of a pixel is the difference of
+    /// the two renderers' radiances over 100; each channel is the radiance
+    /// with disks at 0 plus that share times the channel's level of the
+    /// disk the pixel is nearest to (the disks are far apart next to the
+    /// blur), then its own noise (seeds apart per channel) and
+    /// quantisation.
+    pub fn rgb_frame(&self, renderers: &[Renderer; 2], k: usize) -> (RgbImage, Vec<[f64; 2]>) {
+        let pose = self.pose(k);
+        let a = renderers[0].radiance(&[&pose[..]]);
+        let b = renderers[1].radiance(&[&pose[..]]);
+        let grey = [self.disk_grey; 3];
+        let rgb = self.disk_rgb.unwrap_or([grey; 3]);
+        let (w, h) = (self.width_px, self.height_px);
+        let nearest = |i: usize| {
+            let (x, y) = ((i % w as usize) as f64, (i / w as usize) as f64);
+            (0..pose.len())
+                .min_by(|&p, &q| {
+                    let d = |j: usize| (pose[j][0] - x).hypot(pose[j][1] - y);
+                    d(p).total_cmp(&d(q))
+                })
+                .unwrap_or(0)
+        };
+        let owner: Vec<usize> = (0..a.len()).map(nearest).collect();
+        let channels: Vec<GrayImage> = (0..3)
+            .map(|c| {
+                let rad: Vec<f32> = a
+                    .iter()
+                    .zip(&b)
+                    .zip(&owner)
+                    .map(|((&a, &b), &o)| a + (b - a) / 100.0 * rgb[o.min(2)][c])
+                    .collect();
+                let seed = self
+                    .seed
+                    .wrapping_add(1000 + k as u64)
+                    .wrapping_add(0x51_7cc1 * (c as u64 + 1));
+                quantise(&rad, w, h, self.noise_grey, seed)
+            })
+            .collect();
+        let mut img = RgbImage::from_fn(w, h, |x, y| {
+            image::Rgb([0, 1, 2].map(|c| channels[c].get_pixel(x, y)[0]))
+        });
+        for (x, y) in self.glyph_pixels() {
+            img.put_pixel(x, y, image::Rgb([GLYPH_GREY; 3]));
         }
         (img, pose)
     }

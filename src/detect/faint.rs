@@ -1,0 +1,433 @@
+//! Faint disks (issue 24 point 4: disks of 80-120 inside links of
+//! 190-225): which level a candidate region is taken at, by its shape.
+//!
+//! The candidate level of [`super::contrast`] asks a pixel to be darker
+//! (lighter) than its surround by half the span to black (white): a bar or
+//! a link of 0.6 of its table's grey is then never a candidate, nor is a
+//! disk of 120 in a link of 190 (0.37 of the span). Contrast alone cannot
+//! tell the two apart; shape can. So the candidates are also taken at a
+//! fainter level ([`super::contrast::FAINT_CONTRAST_FRACTION`]), where both
+//! are, and labelled and split the same way. A region of the faint level
+//! replaces what the strict level found inside it when it is
+//! *target-shaped* ([`is_target_shaped`]: the area of 0.4-1.6 expected
+//! disks, the circularity of a disk) and the strict level holds no
+//! target-shaped region overlapping it. A bar, a link, a disk with a bar
+//! attached, or a table region is not target-shaped at the faint level and
+//! stays as the strict level has it; a disk the strict level found (a
+//! target-shaped region inside the faint one) stays as it is today. Only a
+//! disk the strict level misses or leaves in specks becomes its faint
+//! region. One pass, both levels, for every scene; [`choose_naive`] (by
+//! pixels) is the reference of [`choose`] (by runs), held equal by a
+//! proptest.
+
+use super::label::Run;
+use std::f64::consts::PI;
+
+/// The smallest area of a target-shaped region, in expected disks.
+pub const MIN_AREA_DISKS: f64 = 0.4;
+/// The largest area of a target-shaped region, in expected disks.
+pub const MAX_AREA_DISKS: f64 = 1.6;
+/// The smallest moment circularity of a target-shaped region (that of
+/// [`super::filter::FilterConfig`]'s test without a count).
+pub const MIN_CIRCULARITY: f64 = 0.75;
+
+/// Area and second-moment sums of one region (pixel centres).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Moments {
+    pub area_px: f64,
+    sx: f64,
+    sy: f64,
+    sxx: f64,
+    syy: f64,
+}
+
+impl Moments {
+    /// Add the pixels `x0..x1` of row `y`.
+    fn add_run(&mut self, r: &Run) {
+        let n = (r.x1 - r.x0) as f64;
+        let (a, b) = (r.x0 as f64, r.x1 as f64 - 1.0);
+        // sum of x and of x^2 over a..=b
+        let s2 = |k: f64| k * (k + 1.0) * (2.0 * k + 1.0) / 6.0;
+        let y = r.y as f64;
+        self.area_px += n;
+        self.sx += 0.5 * n * (a + b);
+        self.sxx += s2(b) - s2(a - 1.0);
+        self.sy += n * y;
+        self.syy += n * y * y;
+    }
+
+    /// Add one pixel.
+    fn add_pixel(&mut self, x: u32, y: u32) {
+        self.add_run(&Run {
+            y,
+            x0: x,
+            x1: x + 1,
+        })
+    }
+
+    /// Moment circularity, A^2 / (2 pi J) (J the polar moment about the
+    /// centroid, each pixel's own 1/6 included), as
+    /// [`super::label::Blob::circularity`]: 1 for a disk.
+    pub fn circularity(&self) -> f64 {
+        let a = self.area_px;
+        if a <= 0.0 {
+            return 0.0;
+        }
+        let (cx, cy) = (self.sx / a, self.sy / a);
+        let j = a * (self.sxx / a - cx * cx + self.syy / a - cy * cy + 1.0 / 6.0);
+        if j <= 0.0 {
+            return 0.0;
+        }
+        (a * a / (2.0 * PI * j)).min(1.0)
+    }
+}
+
+/// Whether a region could be one target of `diameter_px`: its area
+/// [`MIN_AREA_DISKS`]-[`MAX_AREA_DISKS`] disks, its circularity at least
+/// [`MIN_CIRCULARITY`].
+pub fn is_target_shaped(m: &Moments, diameter_px: f64) -> bool {
+    let disk = PI * diameter_px * diameter_px / 4.0;
+    m.area_px >= MIN_AREA_DISKS * disk
+        && m.area_px <= MAX_AREA_DISKS * disk
+        && m.circularity() >= MIN_CIRCULARITY
+}
+
+fn moments(runs: &[Run], labels: &[u32], n: usize) -> Vec<Moments> {
+    let mut m = vec![Moments::default(); n];
+    for (r, &l) in runs.iter().zip(labels) {
+        if let Some(x) = m.get_mut(l as usize) {
+            x.add_run(r);
+        }
+    }
+    m
+}
+
+/// `(y, x0)` order of runs.
+fn before(a: &Run, b: &Run) -> bool {
+    (a.y, a.x1) <= (b.y, b.x0)
+}
+
+/// Each pair of overlapping runs of `a` and `b` (both row-major, each
+/// without overlaps of its own), by their indices.
+fn overlaps(a: &[Run], b: &[Run], mut f: impl FnMut(usize, usize)) {
+    let (mut i, mut j) = (0, 0);
+    while i < a.len() && j < b.len() {
+        if before(&a[i], &b[j]) {
+            i += 1;
+        } else if before(&b[j], &a[i]) {
+            j += 1;
+        } else {
+            f(i, j);
+            if a[i].x1 <= b[j].x1 {
+                i += 1;
+            } else {
+                j += 1;
+            }
+        }
+    }
+}
+
+/// The runs of `runs` (row-major, labelled) minus the pixels of `cut`
+/// (row-major, without overlaps), each remnant with its run's label.
+fn subtract(runs: &[Run], labels: &[u32], cut: &[Run], out: &mut Vec<(Run, u32)>) {
+    let mut j = 0;
+    for (r, &l) in runs.iter().zip(labels) {
+        while j < cut.len() && (cut[j].y < r.y || (cut[j].y == r.y && cut[j].x1 <= r.x0)) {
+            j += 1;
+        }
+        let mut x = r.x0;
+        let mut k = j;
+        while k < cut.len() && cut[k].y == r.y && cut[k].x0 < r.x1 {
+            if cut[k].x0 > x {
+                out.push((
+                    Run {
+                        y: r.y,
+                        x0: x,
+                        x1: cut[k].x0,
+                    },
+                    l,
+                ));
+            }
+            x = x.max(cut[k].x1);
+            k += 1;
+        }
+        if x < r.x1 {
+            out.push((
+                Run {
+                    y: r.y,
+                    x0: x,
+                    x1: r.x1,
+                },
+                l,
+            ));
+        }
+    }
+}
+
+/// Labelled runs: the runs (row-major), their labels, the number of labels.
+pub type Labelled = (Vec<Run>, Vec<u32>, usize);
+
+/// Which of the faint level's regions replace the strict level's (see the
+/// module's text), for targets of `diameter_px`. Returns the strict
+/// regions unchanged when no faint region is chosen; else the strict
+/// regions less the chosen faint ones' pixels (a region left empty
+/// dropped), then the chosen faint regions, labelled 0.. in that order,
+/// runs row-major.
+pub fn choose(strict: Labelled, faint: Labelled, diameter_px: f64) -> Labelled {
+    let (s_runs, s_labels, s_n) = strict;
+    let (f_runs, f_labels, f_n) = faint;
+    let s_ok: Vec<bool> = moments(&s_runs, &s_labels, s_n)
+        .iter()
+        .map(|m| is_target_shaped(m, diameter_px))
+        .collect();
+    let mut chosen: Vec<bool> = moments(&f_runs, &f_labels, f_n)
+        .iter()
+        .map(|m| is_target_shaped(m, diameter_px))
+        .collect();
+    if !chosen.iter().any(|&c| c) {
+        return (s_runs, s_labels, s_n);
+    }
+    overlaps(&f_runs, &s_runs, |i, j| {
+        if s_ok[s_labels[j] as usize] {
+            chosen[f_labels[i] as usize] = false;
+        }
+    });
+    if !chosen.iter().any(|&c| c) {
+        return (s_runs, s_labels, s_n);
+    }
+    let cut: Vec<Run> = f_runs
+        .iter()
+        .zip(&f_labels)
+        .filter(|(_, &l)| chosen[l as usize])
+        .map(|(r, _)| *r)
+        .collect();
+    let mut tagged = Vec::with_capacity(s_runs.len() + cut.len());
+    subtract(&s_runs, &s_labels, &cut, &mut tagged);
+    let s_total = s_n as u32;
+    tagged.extend(
+        f_runs
+            .iter()
+            .zip(&f_labels)
+            .filter(|(_, &l)| chosen[l as usize])
+            .map(|(r, &l)| (*r, s_total + l)),
+    );
+    tagged.sort_by_key(|(r, _)| (r.y, r.x0));
+    let mut ids = vec![u32::MAX; s_n + f_n];
+    for (_, l) in &tagged {
+        ids[*l as usize] = 0;
+    }
+    let mut next = 0u32;
+    for id in ids.iter_mut().filter(|id| **id == 0) {
+        *id = next;
+        next += 1;
+    }
+    let labels = tagged.iter().map(|(_, l)| ids[*l as usize]).collect();
+    let runs = tagged.into_iter().map(|(r, _)| r).collect();
+    (runs, labels, next as usize)
+}
+
+/// The reference of [`choose`], by pixels of a `w` x `h` box: each pixel's
+/// region in the result as `(false, strict label)` or `(true, faint
+/// label)`, `None` outside every region.
+pub fn choose_naive(
+    strict: &[Option<u32>],
+    faint: &[Option<u32>],
+    w: usize,
+    diameter_px: f64,
+) -> Vec<Option<(bool, u32)>> {
+    let shaped = |map: &[Option<u32>]| {
+        let n = map
+            .iter()
+            .flatten()
+            .map(|&l| l as usize + 1)
+            .max()
+            .unwrap_or(0);
+        let mut m = vec![Moments::default(); n];
+        for (i, l) in map.iter().enumerate() {
+            if let Some(l) = l {
+                m[*l as usize].add_pixel((i % w) as u32, (i / w) as u32);
+            }
+        }
+        m.iter()
+            .map(|m| is_target_shaped(m, diameter_px))
+            .collect::<Vec<bool>>()
+    };
+    let (s_ok, mut chosen) = (shaped(strict), shaped(faint));
+    for (s, f) in strict.iter().zip(faint) {
+        if let (Some(s), Some(f)) = (s, f) {
+            if s_ok[*s as usize] {
+                chosen[*f as usize] = false;
+            }
+        }
+    }
+    strict
+        .iter()
+        .zip(faint)
+        .map(|(s, f)| match (s, f) {
+            (_, Some(f)) if chosen[*f as usize] => Some((true, *f)),
+            (Some(s), _) => Some((false, *s)),
+            _ => None,
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// The runs and labels of a label map (row-major, one run per
+    /// maximal stretch of one label).
+    fn runs_of(map: &[Option<u32>], w: usize) -> Labelled {
+        let (mut runs, mut labels) = (Vec::new(), Vec::new());
+        for (y, row) in map.chunks(w).enumerate() {
+            let mut x = 0;
+            while x < w {
+                let v = row[x];
+                let s = x;
+                while x < w && row[x] == v {
+                    x += 1;
+                }
+                if let Some(l) = v {
+                    runs.push(Run {
+                        y: y as u32,
+                        x0: s as u32,
+                        x1: x as u32,
+                    });
+                    labels.push(l);
+                }
+            }
+        }
+        let n = labels.iter().map(|&l| l as usize + 1).max().unwrap_or(0);
+        (runs, labels, n)
+    }
+
+    /// A label map of rectangles and disks (later ones over earlier ones).
+    fn paint(shapes: &[(u32, u32, u32, u32, bool)], w: usize, h: usize) -> Vec<Option<u32>> {
+        let mut map = vec![None; w * h];
+        for (k, &(x, y, a, b, round)) in shapes.iter().enumerate() {
+            for yy in 0..h {
+                for xx in 0..w {
+                    let inside = if round {
+                        (xx as f64 - x as f64).hypot(yy as f64 - y as f64) < a as f64
+                    } else {
+                        (x as usize..(x + a) as usize).contains(&xx)
+                            && (y as usize..(y + b) as usize).contains(&yy)
+                    };
+                    if inside {
+                        map[yy * w + xx] = Some(k as u32);
+                    }
+                }
+            }
+        }
+        // labels 0.. for the shapes that are left
+        let mut seen: Vec<u32> = map.iter().flatten().copied().collect();
+        seen.sort_unstable();
+        seen.dedup();
+        map.iter()
+            .map(|l| l.map(|l| seen.binary_search(&l).unwrap_or(0) as u32))
+            .collect()
+    }
+
+    fn shape() -> impl Strategy<Value = (u32, u32, u32, u32, bool)> {
+        (0u32..24, 0u32..16, 1u32..9, 1u32..9, any::<bool>())
+    }
+
+    proptest! {
+        /// The choice by runs puts every pixel in the region the choice by
+        /// pixels does (the same partition, the same pixels).
+        #[test]
+        fn choose_matches_the_choice_by_pixels(
+            strict in proptest::collection::vec(shape(), 0..5),
+            faint in proptest::collection::vec(shape(), 0..5),
+            d in 3.0f64..9.0,
+        ) {
+            let (w, h) = (28usize, 20usize);
+            let s = paint(&strict, w, h);
+            let f = paint(&faint, w, h);
+            let want = choose_naive(&s, &f, w, d);
+            let (runs, labels, n) = choose(runs_of(&s, w), runs_of(&f, w), d);
+            let mut got = vec![None; w * h];
+            for (r, &l) in runs.iter().zip(&labels) {
+                prop_assert!(l < n as u32);
+                for x in r.x0..r.x1 {
+                    prop_assert!(got[r.y as usize * w + x as usize].is_none());
+                    got[r.y as usize * w + x as usize] = Some(l);
+                }
+            }
+            for win in runs.windows(2) {
+                prop_assert!((win[0].y, win[0].x1) <= (win[1].y, win[1].x0));
+            }
+            // a bijection between the result's labels and the reference's
+            let mut pairs: Vec<(u32, (bool, u32))> = Vec::new();
+            for (g, w) in got.iter().zip(&want) {
+                prop_assert_eq!(g.is_some(), w.is_some());
+                if let (Some(g), Some(w)) = (g, w) {
+                    pairs.push((*g, *w));
+                }
+            }
+            pairs.sort_unstable();
+            pairs.dedup();
+            let mut a: Vec<u32> = pairs.iter().map(|p| p.0).collect();
+            let mut b: Vec<(bool, u32)> = pairs.iter().map(|p| p.1).collect();
+            a.dedup();
+            b.sort_unstable();
+            b.dedup();
+            prop_assert_eq!(a.len(), pairs.len());
+            prop_assert_eq!(b.len(), pairs.len());
+            prop_assert_eq!(a.len(), n);
+        }
+    }
+
+    #[test]
+    fn a_faint_disk_replaces_the_specks_inside_it() {
+        // a faint disk (r 6) with two strict specks in it, and a strict
+        // bar beside it
+        let (w, h) = (40usize, 20usize);
+        let faint = paint(&[(10, 10, 6, 0, true), (22, 4, 14, 3, false)], w, h);
+        let strict = paint(
+            &[
+                (9, 9, 1, 1, false),
+                (12, 11, 1, 1, false),
+                (22, 4, 14, 3, false),
+            ],
+            w,
+            h,
+        );
+        let (runs, labels, n) = choose(runs_of(&strict, w), runs_of(&faint, w), 12.0);
+        assert_eq!(n, 2, "the bar and the disk");
+        let area = |k: u32| -> u32 {
+            runs.iter()
+                .zip(&labels)
+                .filter(|(_, &l)| l == k)
+                .map(|(r, _)| r.x1 - r.x0)
+                .sum()
+        };
+        let disk = faint.iter().filter(|l| **l == Some(0)).count() as u32;
+        assert_eq!(area(0) + area(1), disk + 42);
+        assert!(area(0) == disk || area(1) == disk);
+    }
+
+    #[test]
+    fn a_strict_disk_is_kept_and_a_faint_bar_is_not_taken() {
+        // a strict disk (r 5) inside its faint halo (r 6) with a faint bar
+        // attached, and a lone faint bar: the strict level as it is
+        let (w, h) = (48usize, 24usize);
+        let faint = paint(
+            &[
+                (10, 10, 6, 0, true),
+                (10, 9, 14, 3, false),
+                (30, 3, 16, 4, false),
+            ],
+            w,
+            h,
+        );
+        let strict = paint(&[(10, 10, 5, 0, true)], w, h);
+        let s = runs_of(&strict, w);
+        assert_eq!(choose(s.clone(), runs_of(&faint, w), 11.0), s);
+        // and a lone faint disk is taken
+        let faint = paint(&[(10, 10, 6, 0, true), (30, 10, 6, 0, true)], w, h);
+        let (_, _, n) = choose(s, runs_of(&faint, w), 11.0);
+        assert_eq!(n, 2);
+    }
+}
