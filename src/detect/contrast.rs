@@ -178,34 +178,86 @@ fn extremum_with<const MAX: bool>(
 /// compiler vectorises; no column is gathered). [`square_extremum_naive`]
 /// is its reference.
 pub fn square_extremum_2d(src: &[u8], w: usize, h: usize, half: usize, max: bool) -> Vec<u8> {
+    let mut out = Vec::new();
+    square_extremum_2d_into(
+        src,
+        w,
+        h,
+        half,
+        max,
+        &mut SquareScratch::default(),
+        &mut out,
+    );
+    out
+}
+
+/// The buffers of [`square_extremum_2d_into`], kept from call to call.
+#[derive(Debug, Default)]
+pub struct SquareScratch {
+    rows: Vec<u8>,
+    line: Vec<u8>,
+    g: Vec<u8>,
+    h: Vec<u8>,
+    vg: Vec<u8>,
+    vs: Vec<u8>,
+}
+
+/// [`square_extremum_2d`] into `out`, with its buffers in `scratch`.
+pub fn square_extremum_2d_into(
+    src: &[u8],
+    w: usize,
+    h: usize,
+    half: usize,
+    max: bool,
+    scratch: &mut SquareScratch,
+    out: &mut Vec<u8>,
+) {
     if max {
-        square_2d::<true>(src, w, h, half)
+        square_2d::<true>(src, w, h, half, scratch, out)
     } else {
-        square_2d::<false>(src, w, h, half)
+        square_2d::<false>(src, w, h, half, scratch, out)
     }
 }
 
-fn square_2d<const MAX: bool>(src: &[u8], w: usize, h: usize, half: usize) -> Vec<u8> {
+fn square_2d<const MAX: bool>(
+    src: &[u8],
+    w: usize,
+    h: usize,
+    half: usize,
+    sc: &mut SquareScratch,
+    out: &mut Vec<u8>,
+) {
+    out.clear();
     let n = w * h;
     if n == 0 {
-        return Vec::new();
+        return;
     }
-    let mut rows = Vec::with_capacity(n);
-    let (mut line, mut g, mut hh) = (Vec::new(), Vec::new(), Vec::new());
+    sc.rows.clear();
+    sc.rows.reserve(n);
     for r in src[..n].chunks(w) {
-        extremum_with::<MAX>(r, half, &mut line, &mut g, &mut hh);
-        rows.extend_from_slice(&line);
+        extremum_with::<MAX>(r, half, &mut sc.line, &mut sc.g, &mut sc.h);
+        sc.rows.extend_from_slice(&sc.line);
     }
-    vertical::<MAX>(&rows, w, h, half)
+    vertical::<MAX>(&sc.rows, w, h, half, &mut sc.vg, &mut sc.vs, out)
 }
 
 /// Each column's running extremum over 2 half + 1 rows, by whole rows:
 /// `g` the extremum from a block of rows' start, `s` to its end.
-fn vertical<const MAX: bool>(src: &[u8], w: usize, h: usize, half: usize) -> Vec<u8> {
+fn vertical<const MAX: bool>(
+    src: &[u8],
+    w: usize,
+    h: usize,
+    half: usize,
+    g: &mut Vec<u8>,
+    s: &mut Vec<u8>,
+    out: &mut Vec<u8>,
+) {
     let op = |a: &mut u8, b: u8| *a = if MAX { (*a).max(b) } else { (*a).min(b) };
     let bw = 2 * half + 1;
-    let mut g = src.to_vec();
-    let mut s = src.to_vec();
+    g.clear();
+    g.extend_from_slice(src);
+    s.clear();
+    s.extend_from_slice(src);
     for y in 0..h {
         if y % bw != 0 {
             let (done, rest) = g.split_at_mut(y * w);
@@ -223,7 +275,8 @@ fn vertical<const MAX: bool>(src: &[u8], w: usize, h: usize, half: usize) -> Vec
                 .for_each(|(a, &b)| op(a, b));
         }
     }
-    let mut out = vec![0u8; w * h];
+    out.clear();
+    out.resize(w * h, 0);
     for y in 0..h {
         let (lo, hi) = (y.saturating_sub(half), (y + half).min(h - 1));
         let o = &mut out[y * w..(y + 1) * w];
@@ -238,7 +291,6 @@ fn vertical<const MAX: bool>(src: &[u8], w: usize, h: usize, half: usize) -> Vec
             o.copy_from_slice(&s[lo * w..(lo + 1) * w]);
         }
     }
-    out
 }
 
 /// The reference of [`square_extremum_2d`]: rows, then each column

@@ -16,8 +16,9 @@
 //! their labels to the run), and so are larger ones whose opening leaves
 //! no piece of a target's area (a large dark blob stays too large).
 
-use super::contrast::square_extremum_2d;
+use super::contrast::{square_extremum_2d_into, SquareScratch};
 use super::label::{label_runs, Run};
+use std::cell::RefCell;
 
 /// The largest share of a piece's edge that may meet the rest of its
 /// component (the seam or the region it was cut from): more, and the piece
@@ -65,10 +66,24 @@ fn extents(runs: &[Run], labels: &[u32], n: usize) -> Vec<Extent> {
     e
 }
 
-/// The 0/1 mask's square erosion (`max` false) or dilation by `half`
-/// (rows then columns, windows clamped to the box), `w` x `h` row-major.
-fn square(mask: &[u8], w: usize, h: usize, half: usize, max: bool) -> Vec<u8> {
-    square_extremum_2d(mask, w, h, half, max)
+/// The buffers of [`pieces`], kept from component to component and from
+/// frame to frame (one set per thread): a component's box can be a large
+/// part of the frame (a dark table, a screen), and each buffer is as large.
+#[derive(Debug, Default)]
+struct Scratch {
+    mask: Vec<u8>,
+    core: Vec<u8>,
+    map: Vec<u32>,
+    grow_in: Vec<u8>,
+    grown: Vec<u8>,
+    core_runs: Vec<Run>,
+    tagged: Vec<(u32, Run)>,
+    mine: Vec<Run>,
+    square: SquareScratch,
+}
+
+thread_local! {
+    static SCRATCH: RefCell<Scratch> = RefCell::new(Scratch::default());
 }
 
 /// The indices of the items of each label `0..n` (in their order).
@@ -84,7 +99,13 @@ fn by_label(labels: &[u32], n: usize) -> Vec<Vec<usize>> {
 
 /// The runs of each nonzero value of a label map over a box at (x0, y0):
 /// (value, run).
-fn runs_of(map: &[u32], w: usize, x0: u32, y0: u32, out: &mut Vec<(u32, Run)>) {
+fn runs_of<T: Copy + PartialEq + Into<u32>>(
+    map: &[T],
+    w: usize,
+    x0: u32,
+    y0: u32,
+    out: &mut Vec<(u32, Run)>,
+) {
     for (y, row) in map.chunks(w).enumerate() {
         let mut x = 0;
         while x < w {
@@ -93,6 +114,7 @@ fn runs_of(map: &[u32], w: usize, x0: u32, y0: u32, out: &mut Vec<(u32, Run)>) {
             while x < w && row[x] == v {
                 x += 1;
             }
+            let v: u32 = v.into();
             if v != 0 {
                 out.push((
                     v,
@@ -108,33 +130,39 @@ fn runs_of(map: &[u32], w: usize, x0: u32, y0: u32, out: &mut Vec<(u32, Run)>) {
 }
 
 /// The pieces of one component (its runs `own`, box `e`): a label map of
-/// the box (0 outside the component, 1 the rest, 2.. each grown core),
-/// or `None` when the opening leaves it whole (one core that grows back
-/// over all of it), leaves no core, or leaves no piece whose area lies in
-/// `target_px` (a target's, px).
-fn pieces(own: &[Run], e: &Extent, radius: usize, target_px: [f64; 2]) -> Option<Vec<u32>> {
+/// the box (0 outside the component, 1 the rest, 2.. each grown core)
+/// left in `sc.map`, and whether it splits the component: not when the
+/// opening leaves it whole (one core that grows back over all of it),
+/// leaves no core, or leaves no piece whose area lies in `target_px` (a
+/// target's, px).
+fn pieces(own: &[Run], e: &Extent, radius: usize, target_px: [f64; 2], sc: &mut Scratch) -> bool {
     let (w, h) = ((e.x1 - e.x0) as usize, (e.y1 - e.y0) as usize);
-    let mut mask = vec![0u8; w * h];
+    sc.mask.clear();
+    sc.mask.resize(w * h, 0);
     for r in own {
         let row = (r.y - e.y0) as usize * w;
-        mask[row + (r.x0 - e.x0) as usize..row + (r.x1 - e.x0) as usize].fill(1);
+        sc.mask[row + (r.x0 - e.x0) as usize..row + (r.x1 - e.x0) as usize].fill(1);
     }
-    let core = square(&mask, w, h, radius, false);
-    let mut core_runs = Vec::new();
-    let mut tagged = Vec::new();
-    let ones: Vec<u32> = core.iter().map(|&v| v as u32).collect();
-    runs_of(&ones, w, 0, 0, &mut tagged);
-    core_runs.extend(tagged.iter().map(|(_, r)| *r));
-    let (labels, n) = label_runs(&core_runs);
+    square_extremum_2d_into(&sc.mask, w, h, radius, false, &mut sc.square, &mut sc.core);
+    sc.tagged.clear();
+    runs_of(&sc.core, w, 0, 0, &mut sc.tagged);
+    sc.core_runs.clear();
+    sc.core_runs.extend(sc.tagged.iter().map(|(_, r)| *r));
+    let (labels, n) = label_runs(&sc.core_runs);
     if n == 0 {
-        return None;
+        return false;
     }
-    let mut map: Vec<u32> = mask.iter().map(|&v| v as u32).collect();
+    // 0 outside the component, 1 inside (the rest, until a core claims it)
+    sc.map.clear();
+    sc.map.extend(sc.mask.iter().map(|&v| v as u32));
+    let map = &mut sc.map;
     let g = radius + 1;
     for (k, idx) in by_label(&labels, n).iter().enumerate() {
         // the core's box grown by the growth radius: each core is grown
         // in its own box (a component can leave many cores)
-        let mine: Vec<Run> = idx.iter().map(|&i| core_runs[i]).collect();
+        sc.mine.clear();
+        sc.mine.extend(idx.iter().map(|&i| sc.core_runs[i]));
+        let mine = &sc.mine;
         let bx0 = mine
             .iter()
             .map(|r| r.x0 as usize)
@@ -150,17 +178,20 @@ fn pieces(own: &[Run], e: &Extent, radius: usize, target_px: [f64; 2]) -> Option
         let bx1 = (mine.iter().map(|r| r.x1 as usize).max().unwrap_or(0) + g).min(w);
         let by1 = (mine.iter().map(|r| r.y as usize + 1).max().unwrap_or(0) + g).min(h);
         let (bw, bh) = (bx1 - bx0, by1 - by0);
-        let mut m = vec![0u8; bw * bh];
-        for r in &mine {
+        sc.grow_in.clear();
+        sc.grow_in.resize(bw * bh, 0);
+        for r in mine {
             let row = (r.y as usize - by0) * bw;
-            m[row + r.x0 as usize - bx0..row + r.x1 as usize - bx0].fill(1);
+            sc.grow_in[row + r.x0 as usize - bx0..row + r.x1 as usize - bx0].fill(1);
         }
-        let grown = square(&m, bw, bh, g, true);
+        square_extremum_2d_into(&sc.grow_in, bw, bh, g, true, &mut sc.square, &mut sc.grown);
         for y in 0..bh {
-            for x in 0..bw {
-                let i = (by0 + y) * w + bx0 + x;
-                if grown[y * bw + x] == 1 && mask[i] == 1 && map[i] == 1 {
-                    map[i] = 2 + k as u32;
+            let grown = &sc.grown[y * bw..(y + 1) * bw];
+            let row = &mut map[(by0 + y) * w + bx0..(by0 + y) * w + bx1];
+            // inside the component (map not 0) and not yet claimed
+            for (m, &gv) in row.iter_mut().zip(grown) {
+                if gv == 1 && *m == 1 {
+                    *m = 2 + k as u32;
                 }
             }
         }
@@ -197,6 +228,109 @@ fn pieces(own: &[Run], e: &Extent, radius: usize, target_px: [f64; 2]) -> Option
             }
         }
     }
+    // the pieces given back, the rest and each piece's area in one pass
+    let mut sizes = vec![0usize; n];
+    let mut rest = 0usize;
+    for v in map.iter_mut() {
+        if *v >= 2 {
+            let k = (*v - 2) as usize;
+            if contact[k] as f64 > MAX_CONTACT_FRACTION * edge[k] as f64 {
+                *v = 1;
+            } else {
+                sizes[k] += 1;
+            }
+        }
+        rest += (*v == 1) as usize;
+    }
+    if n == 1 && rest == 0 {
+        return false;
+    }
+    // kept only where a piece could be a target: a larger blob opened
+    // (a dark region, a distractor) stays one, too large
+    sizes
+        .iter()
+        .any(|&a| (a as f64) >= target_px[0] && (a as f64) <= target_px[1])
+}
+
+/// The reference of [`pieces`]: the same steps with fresh buffers, each
+/// pass on its own (the map, or `None` where it does not split).
+#[cfg(test)]
+fn pieces_naive(own: &[Run], e: &Extent, radius: usize, target_px: [f64; 2]) -> Option<Vec<u32>> {
+    let (w, h) = ((e.x1 - e.x0) as usize, (e.y1 - e.y0) as usize);
+    let mut mask = vec![0u8; w * h];
+    for r in own {
+        let row = (r.y - e.y0) as usize * w;
+        mask[row + (r.x0 - e.x0) as usize..row + (r.x1 - e.x0) as usize].fill(1);
+    }
+    let core = super::contrast::square_extremum_naive(&mask, w, h, radius, false);
+    let mut tagged = Vec::new();
+    runs_of(&core, w, 0, 0, &mut tagged);
+    let core_runs: Vec<Run> = tagged.iter().map(|(_, r)| *r).collect();
+    let (labels, n) = label_runs(&core_runs);
+    if n == 0 {
+        return None;
+    }
+    let mut map: Vec<u32> = mask.iter().map(|&v| v as u32).collect();
+    let g = radius + 1;
+    for (k, idx) in by_label(&labels, n).iter().enumerate() {
+        let mine: Vec<Run> = idx.iter().map(|&i| core_runs[i]).collect();
+        let bx0 = mine
+            .iter()
+            .map(|r| r.x0 as usize)
+            .min()
+            .unwrap_or(0)
+            .saturating_sub(g);
+        let by0 = mine
+            .iter()
+            .map(|r| r.y as usize)
+            .min()
+            .unwrap_or(0)
+            .saturating_sub(g);
+        let bx1 = (mine.iter().map(|r| r.x1 as usize).max().unwrap_or(0) + g).min(w);
+        let by1 = (mine.iter().map(|r| r.y as usize + 1).max().unwrap_or(0) + g).min(h);
+        let (bw, bh) = (bx1 - bx0, by1 - by0);
+        let mut m = vec![0u8; bw * bh];
+        for r in &mine {
+            let row = (r.y as usize - by0) * bw;
+            m[row + r.x0 as usize - bx0..row + r.x1 as usize - bx0].fill(1);
+        }
+        let grown = super::contrast::square_extremum_naive(&m, bw, bh, g, true);
+        for y in 0..bh {
+            for x in 0..bw {
+                let i = (by0 + y) * w + bx0 + x;
+                if grown[y * bw + x] == 1 && mask[i] == 1 && map[i] == 1 {
+                    map[i] = 2 + k as u32;
+                }
+            }
+        }
+    }
+    let (mut edge, mut contact) = (vec![0usize; n], vec![0usize; n]);
+    for y in 0..h {
+        for x in 0..w {
+            let v = map[y * w + x];
+            if v < 2 {
+                continue;
+            }
+            let nb = [
+                (x > 0).then(|| map[y * w + x - 1]),
+                (x + 1 < w).then(|| map[y * w + x + 1]),
+                (y > 0).then(|| map[(y - 1) * w + x]),
+                (y + 1 < h).then(|| map[(y + 1) * w + x]),
+            ];
+            let (mut on_edge, mut touching) = (false, false);
+            for u in nb {
+                match u {
+                    Some(u) if u == v => {}
+                    Some(0) | None => on_edge = true,
+                    Some(_) => touching = true,
+                }
+            }
+            if on_edge || touching {
+                edge[(v - 2) as usize] += 1;
+                contact[(v - 2) as usize] += touching as usize;
+            }
+        }
+    }
     for v in map.iter_mut().filter(|v| **v >= 2) {
         let k = (*v - 2) as usize;
         if contact[k] as f64 > MAX_CONTACT_FRACTION * edge[k] as f64 {
@@ -207,8 +341,6 @@ fn pieces(own: &[Run], e: &Extent, radius: usize, target_px: [f64; 2]) -> Option
     if n == 1 && rest == 0 {
         return None;
     }
-    // kept only where a piece could be a target: a larger blob opened
-    // (a dark region, a distractor) stays one, too large
     let mut sizes = vec![0usize; n];
     for &v in &map {
         if v >= 2 {
@@ -248,12 +380,23 @@ pub fn separate(
     if !big.iter().any(|&b| b) {
         return (runs, labels, n);
     }
-    let mut split: Vec<Option<Vec<u32>>> = vec![None; n];
+    // each split component's pieces as runs: (piece tag, run)
+    let mut split: Vec<Option<Vec<(u32, Run)>>> = vec![None; n];
     let members = by_label(&labels, n);
-    for (k, e) in ext.iter().enumerate().filter(|(k, _)| big[*k]) {
-        let own: Vec<Run> = members[k].iter().map(|&i| runs[i]).collect();
-        split[k] = pieces(&own, e, radius, [0.4 * disk_area, 1.6 * disk_area]);
-    }
+    SCRATCH.with(|sc| {
+        let mut sc = sc.borrow_mut();
+        let mut own = Vec::new();
+        for (k, e) in ext.iter().enumerate().filter(|(k, _)| big[*k]) {
+            own.clear();
+            own.extend(members[k].iter().map(|&i| runs[i]));
+            let target = [0.4 * disk_area, 1.6 * disk_area];
+            if pieces(&own, e, radius, target, &mut sc) {
+                let mut piece_runs = Vec::new();
+                runs_of(&sc.map, (e.x1 - e.x0) as usize, e.x0, e.y0, &mut piece_runs);
+                split[k] = Some(piece_runs);
+            }
+        }
+    });
     if split.iter().all(|s| s.is_none()) {
         return (runs, labels, n);
     }
@@ -264,12 +407,8 @@ pub fn separate(
         .filter(|(_, &l)| split[l as usize].is_none())
         .map(|(r, &l)| ((l, 0), *r))
         .collect();
-    let mut piece_runs = Vec::new();
-    for (k, map) in split.iter().enumerate() {
-        if let Some(map) = map {
-            let e = &ext[k];
-            piece_runs.clear();
-            runs_of(map, (e.x1 - e.x0) as usize, e.x0, e.y0, &mut piece_runs);
+    for (k, piece_runs) in split.iter().enumerate() {
+        if let Some(piece_runs) = piece_runs {
             tagged.extend(piece_runs.iter().map(|(v, r)| ((k as u32, *v), *r)));
         }
     }
@@ -288,6 +427,44 @@ pub fn separate(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The pieces with reused buffers (twice in a row, so that the
+        /// second call sees the first's leftovers) agree with the
+        /// reference's fresh buffers and separate passes.
+        #[test]
+        fn pieces_match_the_reference(
+            blobs in proptest::collection::vec((0u32..40, 0u32..30, 2u32..9), 1..5),
+            seam_y in 0u32..30,
+            radius in 1usize..4,
+        ) {
+            let mut px = Vec::new();
+            for &(cx, cy, r) in &blobs {
+                disk_runs(cx as f64, cy as f64, r as f64, &mut px);
+            }
+            for x in 0..40 {
+                px.push((x, seam_y));
+            }
+            let runs = to_runs(px);
+            let (labels, n) = label_runs(&runs);
+            let ext = extents(&runs, &labels, n);
+            let members = by_label(&labels, n);
+            let mut sc = Scratch::default();
+            for _ in 0..2 {
+                for (k, e) in ext.iter().enumerate() {
+                    let own: Vec<Run> = members[k].iter().map(|&i| runs[i]).collect();
+                    let target = [20.0, 120.0];
+                    let want = pieces_naive(&own, e, radius, target);
+                    let got = pieces(&own, e, radius, target, &mut sc);
+                    prop_assert_eq!(got, want.is_some());
+                    if let Some(map) = want {
+                        prop_assert_eq!(&sc.map, &map);
+                    }
+                }
+            }
+        }
+    }
 
     fn disk_runs(cx: f64, cy: f64, r: f64, out: &mut Vec<(u32, u32)>) {
         for y in 0..80u32 {
