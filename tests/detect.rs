@@ -933,8 +933,9 @@ fn lab_grey_disks_in_light_links_are_exact() {
     }
 }
 
-/// Issue 24 point 4: disks of 100 and 120, the light end of the issue's
-/// range, in links of 190 and 225, at the issue's own scale (1280 x 720,
+/// Issue 24 point 4: disks of 95 (half the span of a link of 190: the
+/// strict level cuts it at the noise), 100 and 120, the light end of the
+/// issue's range, in links of 190 and 225, at the issue's own scale (1280 x 720,
 /// `diameter_px = 46`, links of 259 px), plain and with the elbow's seam.
 /// Lighter than half their link's grey in some or all of these (120 in
 /// 190: 0.37 of the span), they are found at the faint level by their
@@ -948,6 +949,7 @@ fn lab_grey_disks_in_light_links_are_exact() {
 fn lab_faint_grey_disks_in_light_links_are_exact() {
     use modecap::synth::lab::LabScene;
     for (disk, link, seam, seed) in [
+        (95.0, 190.0, 0.0, 15),
         (100.0, 190.0, 0.0, 5),
         (100.0, 225.0, 0.0, 6),
         (120.0, 190.0, 0.0, 7),

@@ -11,7 +11,8 @@
 //! replaces what the strict level found inside it when it is
 //! *target-shaped* ([`is_target_shaped`]: the area of 0.4-1.6 expected
 //! disks, the circularity of a disk) and the strict level holds no
-//! target-shaped region overlapping it. A bar, a link, a disk with a bar
+//! target-shaped region overlapping it, or the strict level's cut of it is
+//! noise ([`MAX_HOLE_FRACTION`]: holes deep inside it). A bar, a link, a disk with a bar
 //! attached, or a table region is not target-shaped at the faint level and
 //! stays as the strict level has it; a disk the strict level found (a
 //! target-shaped region inside the faint one) stays as it is today. Only a
@@ -164,6 +165,50 @@ fn subtract(runs: &[Run], labels: &[u32], cut: &[Run], out: &mut Vec<(Run, u32)>
     }
 }
 
+/// The largest share of a faint region's pixels that may lie deep inside
+/// it ([`HOLE_DEPTH_PX`] or more from its edge) and outside the strict
+/// level's regions: more, and the strict level's cut of it is noise (a
+/// disk at half the span: 95 in a link of 190), not a disk's solid core,
+/// and the faint region is taken even where a strict region in it is
+/// target-shaped. A disk the strict level finds has no such pixels (its
+/// strict region ends within 1-2 px of the faint one's edge, and its
+/// interior is several noise sigmas below the level).
+pub const MAX_HOLE_FRACTION: f64 = 0.05;
+
+/// How deep inside a faint region a pixel must be to count as a hole, px.
+pub const HOLE_DEPTH_PX: usize = 2;
+
+/// Whether the faint region `own` (its runs) is holed by its strict
+/// pixels `strict` (runs inside it): more than [`MAX_HOLE_FRACTION`] of
+/// its pixels at least [`HOLE_DEPTH_PX`] inside its edge (their square of
+/// 2 [`HOLE_DEPTH_PX`] + 1 wholly in the region) are not strict.
+fn is_holed(own: &[Run], strict: &[Run]) -> bool {
+    let Some(y0) = own.iter().map(|r| r.y).min() else {
+        return false;
+    };
+    let d = HOLE_DEPTH_PX;
+    let x0 = own.iter().map(|r| r.x0).min().unwrap_or(0) as usize;
+    let x1 = own.iter().map(|r| r.x1).max().unwrap_or(0) as usize;
+    let y1 = own.iter().map(|r| r.y).max().unwrap_or(0) as usize + 1;
+    // the box padded by the depth, so that the erosion sees its outside
+    let (w, h) = (x1 - x0 + 2 * d, y1 - y0 as usize + 2 * d);
+    let at = |x: u32, y: u32| (y as usize - y0 as usize + d) * w + x as usize - x0 + d;
+    let mut mask = vec![0u8; w * h];
+    for r in own {
+        mask[at(r.x0, r.y)..at(r.x1, r.y)].fill(1);
+    }
+    let core = super::contrast::square_extremum_2d(&mask, w, h, d, false);
+    let mut deep = core;
+    for r in strict {
+        if r.x0 < r.x1 {
+            deep[at(r.x0, r.y)..at(r.x1, r.y)].fill(0);
+        }
+    }
+    let holes = deep.iter().filter(|&&v| v == 1).count();
+    let area: usize = own.iter().map(|r| (r.x1 - r.x0) as usize).sum();
+    holes as f64 > MAX_HOLE_FRACTION * area as f64
+}
+
 /// Labelled runs: the runs (row-major), their labels, the number of labels.
 pub type Labelled = (Vec<Run>, Vec<u32>, usize);
 
@@ -187,11 +232,35 @@ pub fn choose(strict: Labelled, faint: Labelled, diameter_px: f64) -> Labelled {
     if !chosen.iter().any(|&c| c) {
         return (s_runs, s_labels, s_n);
     }
+    let shaped = chosen.clone();
+    let mut blocked = vec![false; f_n];
+    // each faint region's strict pixels (the overlaps), for its holes
+    let mut strict_in: Vec<Vec<Run>> = vec![Vec::new(); f_n];
     overlaps(&f_runs, &s_runs, |i, j| {
+        let l = f_labels[i] as usize;
         if s_ok[s_labels[j] as usize] {
-            chosen[f_labels[i] as usize] = false;
+            blocked[l] = true;
+        }
+        if shaped[l] {
+            let (a, b) = (f_runs[i], s_runs[j]);
+            strict_in[l].push(Run {
+                y: a.y,
+                x0: a.x0.max(b.x0),
+                x1: a.x1.min(b.x1),
+            });
         }
     });
+    let mut own: Vec<Vec<Run>> = vec![Vec::new(); f_n];
+    for (r, &l) in f_runs.iter().zip(&f_labels) {
+        if blocked[l as usize] && shaped[l as usize] {
+            own[l as usize].push(*r);
+        }
+    }
+    for l in 0..f_n {
+        if blocked[l] && shaped[l] {
+            chosen[l] = is_holed(&own[l], &strict_in[l]);
+        }
+    }
     if !chosen.iter().any(|&c| c) {
         return (s_runs, s_labels, s_n);
     }
@@ -253,11 +322,41 @@ pub fn choose_naive(
             .collect::<Vec<bool>>()
     };
     let (s_ok, mut chosen) = (shaped(strict), shaped(faint));
+    let mut blocked = vec![false; chosen.len()];
     for (s, f) in strict.iter().zip(faint) {
         if let (Some(s), Some(f)) = (s, f) {
             if s_ok[*s as usize] {
-                chosen[*f as usize] = false;
+                blocked[*f as usize] = true;
             }
+        }
+    }
+    // each faint region's area and its holes: pixels not strict whose
+    // square of 2 HOLE_DEPTH_PX + 1 lies wholly in the region
+    let h = faint.len() / w.max(1);
+    let d = HOLE_DEPTH_PX as i64;
+    let mut area = vec![0usize; chosen.len()];
+    let mut holes = vec![0usize; chosen.len()];
+    for (i, f) in faint.iter().enumerate() {
+        let Some(f) = f else { continue };
+        area[*f as usize] += 1;
+        let (x, y) = ((i % w) as i64, (i / w) as i64);
+        let deep = (-d..=d).all(|dy| {
+            (-d..=d).all(|dx| {
+                let (xx, yy) = (x + dx, y + dy);
+                xx >= 0
+                    && yy >= 0
+                    && (xx as usize) < w
+                    && (yy as usize) < h
+                    && faint[yy as usize * w + xx as usize] == Some(*f)
+            })
+        });
+        if deep && strict[i].is_none() {
+            holes[*f as usize] += 1;
+        }
+    }
+    for (k, c) in chosen.iter_mut().enumerate() {
+        if blocked[k] && holes[k] as f64 <= MAX_HOLE_FRACTION * area[k] as f64 {
+            *c = false;
         }
     }
     strict
@@ -406,6 +505,30 @@ mod tests {
         let disk = faint.iter().filter(|l| **l == Some(0)).count() as u32;
         assert_eq!(area(0) + area(1), disk + 42);
         assert!(area(0) == disk || area(1) == disk);
+    }
+
+    #[test]
+    fn a_disk_the_strict_level_cuts_at_the_noise_is_taken_whole() {
+        // a faint disk (r 8) whose strict region (r 7.5) is target-shaped
+        // but holed inside (a disk at half the span)
+        let (w, h) = (24usize, 24usize);
+        let faint = paint(&[(12, 12, 8, 0, true)], w, h);
+        let mut strict = paint(&[(12, 12, 7, 0, true)], w, h);
+        for (i, v) in strict.iter_mut().enumerate() {
+            let (x, y) = (i % w, i / w);
+            let r = (x as f64 - 12.0).hypot(y as f64 - 12.0);
+            if r < 5.0 && (x + 2 * y) % 6 == 0 {
+                *v = None;
+            }
+        }
+        let (runs, labels, n) = choose(runs_of(&strict, w), runs_of(&faint, w), 16.0);
+        assert_eq!(n, 1);
+        assert!(labels.iter().all(|&l| l == 0));
+        assert_eq!((runs, labels, n), runs_of(&faint, w));
+        // solid, the strict region stands
+        let strict = paint(&[(12, 12, 7, 0, true)], w, h);
+        let s = runs_of(&strict, w);
+        assert_eq!(choose(s.clone(), runs_of(&faint, w), 16.0), s);
     }
 
     #[test]
