@@ -178,10 +178,52 @@ pub const MAX_HOLE_FRACTION: f64 = 0.05;
 /// How deep inside a faint region a pixel must be to count as a hole, px.
 pub const HOLE_DEPTH_PX: usize = 2;
 
+/// The pixels of a `w` x `h` box that a 4-connected path of pixels not in
+/// `barrier` joins to the box's edge: the outside of the strict pixels. A
+/// non-strict pixel it does not reach is enclosed by them: a hole in the
+/// strict cut, not the rim between a solid strict disk and its wider
+/// faint region (a blurred edge puts the faint level 2 px and more
+/// outside the strict one).
+fn open_to_outside(barrier: &[bool], w: usize, h: usize) -> Vec<bool> {
+    let mut open = vec![false; w * h];
+    let mut stack: Vec<usize> = Vec::new();
+    for i in 0..w * h {
+        let (x, y) = (i % w, i / w);
+        if (x == 0 || y == 0 || x + 1 == w || y + 1 == h) && !barrier[i] {
+            open[i] = true;
+            stack.push(i);
+        }
+    }
+    while let Some(i) = stack.pop() {
+        let (x, y) = (i % w, i / w);
+        let mut visit = |j: usize| {
+            if !barrier[j] && !open[j] {
+                open[j] = true;
+                stack.push(j);
+            }
+        };
+        if x > 0 {
+            visit(i - 1);
+        }
+        if x + 1 < w {
+            visit(i + 1);
+        }
+        if y > 0 {
+            visit(i - w);
+        }
+        if y + 1 < h {
+            visit(i + w);
+        }
+    }
+    open
+}
+
 /// Whether the faint region `own` (its runs) is holed by its strict
 /// pixels `strict` (runs inside it): more than [`MAX_HOLE_FRACTION`] of
 /// its pixels at least [`HOLE_DEPTH_PX`] inside its edge (their square of
-/// 2 [`HOLE_DEPTH_PX`] + 1 wholly in the region) are not strict.
+/// 2 [`HOLE_DEPTH_PX`] + 1 wholly in the region) are not strict and are
+/// enclosed by strict pixels ([`open_to_outside`], in its box padded by
+/// the depth).
 fn is_holed(own: &[Run], strict: &[Run]) -> bool {
     let Some(y0) = own.iter().map(|r| r.y).min() else {
         return false;
@@ -198,13 +240,16 @@ fn is_holed(own: &[Run], strict: &[Run]) -> bool {
         mask[at(r.x0, r.y)..at(r.x1, r.y)].fill(1);
     }
     let core = super::contrast::square_extremum_2d(&mask, w, h, d, false);
-    let mut deep = core;
+    let mut barrier = vec![false; w * h];
     for r in strict {
         if r.x0 < r.x1 {
-            deep[at(r.x0, r.y)..at(r.x1, r.y)].fill(0);
+            barrier[at(r.x0, r.y)..at(r.x1, r.y)].fill(true);
         }
     }
-    let holes = deep.iter().filter(|&&v| v == 1).count();
+    let open = open_to_outside(&barrier, w, h);
+    let holes = (0..w * h)
+        .filter(|&i| core[i] == 1 && !barrier[i] && !open[i])
+        .count();
     let area: usize = own.iter().map(|r| (r.x1 - r.x0) as usize).sum();
     holes as f64 > MAX_HOLE_FRACTION * area as f64
 }
@@ -331,11 +376,47 @@ pub fn choose_naive(
         }
     }
     // each faint region's area and its holes: pixels not strict whose
-    // square of 2 HOLE_DEPTH_PX + 1 lies wholly in the region
+    // square of 2 HOLE_DEPTH_PX + 1 lies wholly in the region and that no
+    // 4-connected path of pixels outside the region's strict pixels joins
+    // to the edge of the region's box padded by HOLE_DEPTH_PX
     let h = faint.len() / w.max(1);
     let d = HOLE_DEPTH_PX as i64;
     let mut area = vec![0usize; chosen.len()];
     let mut holes = vec![0usize; chosen.len()];
+    let mut bbox = vec![(i64::MAX, i64::MAX, i64::MIN, i64::MIN); chosen.len()];
+    for (i, f) in faint.iter().enumerate() {
+        if let Some(f) = f {
+            let (x, y) = ((i % w) as i64, (i / w) as i64);
+            let b = &mut bbox[*f as usize];
+            *b = (b.0.min(x), b.1.min(y), b.2.max(x), b.3.max(y));
+        }
+    }
+    let enclosed = |f: u32, x: i64, y: i64| {
+        let (bx0, by0, bx1, by1) = bbox[f as usize];
+        let (x0, y0, x1, y1) = (bx0 - d, by0 - d, bx1 + d, by1 + d);
+        let barrier = |xx: i64, yy: i64| {
+            xx >= 0
+                && yy >= 0
+                && (xx as usize) < w
+                && (yy as usize) < h
+                && faint[yy as usize * w + xx as usize] == Some(f)
+                && strict[yy as usize * w + xx as usize].is_some()
+        };
+        let mut seen = std::collections::HashSet::new();
+        let mut stack = vec![(x, y)];
+        seen.insert((x, y));
+        while let Some((px, py)) = stack.pop() {
+            if px == x0 || py == y0 || px == x1 || py == y1 {
+                return false;
+            }
+            for (qx, qy) in [(px - 1, py), (px + 1, py), (px, py - 1), (px, py + 1)] {
+                if !barrier(qx, qy) && seen.insert((qx, qy)) {
+                    stack.push((qx, qy));
+                }
+            }
+        }
+        true
+    };
     for (i, f) in faint.iter().enumerate() {
         let Some(f) = f else { continue };
         area[*f as usize] += 1;
@@ -350,7 +431,7 @@ pub fn choose_naive(
                     && faint[yy as usize * w + xx as usize] == Some(*f)
             })
         });
-        if deep && strict[i].is_none() {
+        if deep && strict[i].is_none() && enclosed(*f, x, y) {
             holes[*f as usize] += 1;
         }
     }
@@ -529,6 +610,20 @@ mod tests {
         let strict = paint(&[(12, 12, 7, 0, true)], w, h);
         let s = runs_of(&strict, w);
         assert_eq!(choose(s.clone(), runs_of(&faint, w), 16.0), s);
+    }
+
+    #[test]
+    fn a_solid_strict_disk_in_a_faint_region_3_px_wider_stands() {
+        // a blurred black disk: the faint level (a quarter of the span)
+        // sits 3 px outside the strict one (half of it), so a rim of
+        // non-strict pixels lies deeper than HOLE_DEPTH_PX inside the
+        // faint region; it is open to the outside, no hole (the thesis
+        // twin's tip disk, 501 px strict, 674 px faint)
+        let (w, h) = (40usize, 40usize);
+        let faint = paint(&[(20, 20, 15, 0, true)], w, h);
+        let strict = paint(&[(20, 20, 12, 0, true)], w, h);
+        let s = runs_of(&strict, w);
+        assert_eq!(choose(s.clone(), runs_of(&faint, w), 26.0), s);
     }
 
     #[test]
