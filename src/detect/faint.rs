@@ -383,40 +383,9 @@ pub fn choose_naive(
     let d = HOLE_DEPTH_PX as i64;
     let mut area = vec![0usize; chosen.len()];
     let mut holes = vec![0usize; chosen.len()];
-    let mut bbox = vec![(i64::MAX, i64::MAX, i64::MIN, i64::MIN); chosen.len()];
-    for (i, f) in faint.iter().enumerate() {
-        if let Some(f) = f {
-            let (x, y) = ((i % w) as i64, (i / w) as i64);
-            let b = &mut bbox[*f as usize];
-            *b = (b.0.min(x), b.1.min(y), b.2.max(x), b.3.max(y));
-        }
-    }
-    let enclosed = |f: u32, x: i64, y: i64| {
-        let (bx0, by0, bx1, by1) = bbox[f as usize];
-        let (x0, y0, x1, y1) = (bx0 - d, by0 - d, bx1 + d, by1 + d);
-        let barrier = |xx: i64, yy: i64| {
-            xx >= 0
-                && yy >= 0
-                && (xx as usize) < w
-                && (yy as usize) < h
-                && faint[yy as usize * w + xx as usize] == Some(f)
-                && strict[yy as usize * w + xx as usize].is_some()
-        };
-        let mut seen = std::collections::HashSet::new();
-        let mut stack = vec![(x, y)];
-        seen.insert((x, y));
-        while let Some((px, py)) = stack.pop() {
-            if px == x0 || py == y0 || px == x1 || py == y1 {
-                return false;
-            }
-            for (qx, qy) in [(px - 1, py), (px + 1, py), (px, py - 1), (px, py + 1)] {
-                if !barrier(qx, qy) && seen.insert((qx, qy)) {
-                    stack.push((qx, qy));
-                }
-            }
-        }
-        true
-    };
+    let bbox = boxes_naive(faint, w, chosen.len());
+    let enclosed =
+        |f: u32, x: i64, y: i64| enclosed_naive(strict, faint, w, bbox[f as usize], f, (x, y));
     for (i, f) in faint.iter().enumerate() {
         let Some(f) = f else { continue };
         area[*f as usize] += 1;
@@ -449,6 +418,58 @@ pub fn choose_naive(
             _ => None,
         })
         .collect()
+}
+
+/// Each of the `n` regions' box (x0, y0, x1, y1, inclusive) in the label
+/// map `map` of width `w`.
+fn boxes_naive(map: &[Option<u32>], w: usize, n: usize) -> Vec<(i64, i64, i64, i64)> {
+    let mut bbox = vec![(i64::MAX, i64::MAX, i64::MIN, i64::MIN); n];
+    for (i, f) in map.iter().enumerate() {
+        if let Some(f) = f {
+            let (x, y) = ((i % w) as i64, (i / w) as i64);
+            let b = &mut bbox[*f as usize];
+            *b = (b.0.min(x), b.1.min(y), b.2.max(x), b.3.max(y));
+        }
+    }
+    bbox
+}
+
+/// [`choose_naive`]'s hole test: whether the pixel `at` of faint region
+/// `f` (box `bbox`, x0 y0 x1 y1) is cut off from the edge of its box padded
+/// by [`HOLE_DEPTH_PX`] by the region's strict pixels (4-connected flood).
+fn enclosed_naive(
+    strict: &[Option<u32>],
+    faint: &[Option<u32>],
+    w: usize,
+    bbox: (i64, i64, i64, i64),
+    f: u32,
+    at: (i64, i64),
+) -> bool {
+    let h = faint.len() / w.max(1);
+    let d = HOLE_DEPTH_PX as i64;
+    let (x0, y0, x1, y1) = (bbox.0 - d, bbox.1 - d, bbox.2 + d, bbox.3 + d);
+    let barrier = |xx: i64, yy: i64| {
+        xx >= 0
+            && yy >= 0
+            && (xx as usize) < w
+            && (yy as usize) < h
+            && faint[yy as usize * w + xx as usize] == Some(f)
+            && strict[yy as usize * w + xx as usize].is_some()
+    };
+    let mut seen = std::collections::HashSet::new();
+    let mut stack = vec![at];
+    seen.insert(at);
+    while let Some((px, py)) = stack.pop() {
+        if px == x0 || py == y0 || px == x1 || py == y1 {
+            return false;
+        }
+        for q in [(px - 1, py), (px + 1, py), (px, py - 1), (px, py + 1)] {
+            if !barrier(q.0, q.1) && seen.insert(q) {
+                stack.push(q);
+            }
+        }
+    }
+    true
 }
 
 #[cfg(test)]
