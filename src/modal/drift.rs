@@ -190,7 +190,7 @@ pub fn remove(grid_channels: &[Vec<f64>], rate_hz: f64, corner_hz: f64) -> Vec<V
     grid_channels
         .iter()
         .map(|c| {
-            let mut y = detrended(c);
+            let mut y = super::ssi::detrended(c);
             let mut first = y.first().copied().unwrap_or(0.0);
             for s in &secs {
                 // transposed direct form II, in the steady state of a
@@ -206,24 +206,6 @@ pub fn remove(grid_channels: &[Vec<f64>], rate_hz: f64, corner_hz: f64) -> Vec<V
             }
             y
         })
-        .collect()
-}
-
-/// `y` less its least-squares line.
-fn detrended(y: &[f64]) -> Vec<f64> {
-    let n = y.len() as f64;
-    let tm = (n - 1.0) / 2.0;
-    let ym = y.iter().sum::<f64>() / n.max(1.0);
-    let (mut sxy, mut sxx) = (0.0, 0.0);
-    for (k, v) in y.iter().enumerate() {
-        let t = k as f64 - tm;
-        sxy += t * (v - ym);
-        sxx += t * t;
-    }
-    let b = if sxx > 0.0 { sxy / sxx } else { 0.0 };
-    y.iter()
-        .enumerate()
-        .map(|(k, v)| v - ym - b * (k as f64 - tm))
         .collect()
 }
 

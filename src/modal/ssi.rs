@@ -110,8 +110,9 @@ pub fn prepare(
     })
 }
 
-/// `y` minus its least-squares line.
-fn detrended(y: &[f64]) -> Vec<f64> {
+/// `y` minus its least-squares line (also the drift's first step,
+/// [`super::drift::remove`]).
+pub(crate) fn detrended(y: &[f64]) -> Vec<f64> {
     let n = y.len() as f64;
     let tm = (n - 1.0) / 2.0;
     let ym = y.iter().sum::<f64>() / n;
