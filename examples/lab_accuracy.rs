@@ -12,23 +12,9 @@
 
 use image::codecs::png::{CompressionType, FilterType, PngEncoder};
 use modecap::detect::Detector;
+use modecap::kinematics::angles::chain_angles_rad;
 use modecap::rig::Rig;
 use modecap::synth::lab::LabScene;
-
-fn angles(p: &[[f64; 2]]) -> Vec<f64> {
-    let abs: Vec<f64> = p
-        .windows(2)
-        .map(|w| (w[1][1] - w[0][1]).atan2(w[1][0] - w[0][0]))
-        .collect();
-    let mut out = vec![abs[0]];
-    for w in abs.windows(2) {
-        let d = w[1] - w[0];
-        out.push(
-            (d + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI,
-        );
-    }
-    out
-}
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -101,7 +87,10 @@ fn main() {
             }
             false_t += a.targets.len() - matched.len();
             if matched.len() == truth.len() {
-                for (p, q) in angles(&matched).iter().zip(angles(&truth)) {
+                for (p, q) in chain_angles_rad(&matched)
+                    .iter()
+                    .zip(chain_angles_rad(&truth))
+                {
                     worst = worst.max((p - q).abs());
                 }
             }

@@ -6,6 +6,8 @@
 
 mod common;
 
+use modecap::kinematics::angles::chain_angles_rad;
+
 use common::frames::{detector, moving_disk, run_all};
 use common::modecap;
 use common::render::{render, Bar, Disk, Scene};
@@ -636,22 +638,6 @@ struct TwinScore {
     max_centre_err_px: f64,
 }
 
-/// Relative joint angles of a chain of image points (base first).
-fn chain_angles(p: &[[f64; 2]]) -> Vec<f64> {
-    let abs: Vec<f64> = p
-        .windows(2)
-        .map(|w| (w[1][1] - w[0][1]).atan2(w[1][0] - w[0][0]))
-        .collect();
-    let mut out = vec![abs[0]];
-    for w in abs.windows(2) {
-        let d = w[1] - w[0];
-        out.push(
-            (d + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI,
-        );
-    }
-    out
-}
-
 /// The twin scene of issue 12's grey conditions: the thesis 2-link arm
 /// (three targets) vibrating at 131 deg, 1000 px/m (links 277 px, disks
 /// 25.4 px), 640 x 480 px, noise 3, blur 1, six frames; `scene` changes the spec, `light`
@@ -726,7 +712,10 @@ fn twin_score_with(
             })
             .count();
         if matched.len() == truth.len() {
-            for (a, b) in chain_angles(&matched).iter().zip(chain_angles(truth)) {
+            for (a, b) in chain_angles_rad(&matched)
+                .iter()
+                .zip(chain_angles_rad(truth))
+            {
                 s.max_angle_err_rad = s.max_angle_err_rad.max((a - b).abs());
             }
         }
@@ -905,7 +894,10 @@ fn lab_score(scene: &modecap::synth::lab::LabScene, frames: usize) -> TwinScore 
             })
             .count();
         if matched.len() == truth.len() {
-            for (a, b) in chain_angles(&matched).iter().zip(chain_angles(&truth)) {
+            for (a, b) in chain_angles_rad(&matched)
+                .iter()
+                .zip(chain_angles_rad(&truth))
+            {
                 s.max_angle_err_rad = s.max_angle_err_rad.max((a - b).abs());
             }
         }
@@ -1060,7 +1052,10 @@ fn lab_colour_score(scene: &modecap::synth::lab::LabScene, frames: usize) -> Twi
             })
             .count();
         if matched.len() == truth.len() {
-            for (a, b) in chain_angles(&matched).iter().zip(chain_angles(&truth)) {
+            for (a, b) in chain_angles_rad(&matched)
+                .iter()
+                .zip(chain_angles_rad(&truth))
+            {
                 s.max_angle_err_rad = s.max_angle_err_rad.max((a - b).abs());
             }
         }
