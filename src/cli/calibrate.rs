@@ -4,6 +4,7 @@
 use anyhow::Context;
 use clap::Args;
 use modecap::camera::checkerboard::calibrate;
+use modecap::output::lens as lens_text;
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
@@ -60,29 +61,11 @@ pub fn run(a: CalibrateArgs) -> anyhow::Result<i32> {
         a.square_mm / 1000.0,
         a.fit_k3,
     )?;
-    for (p, found) in a.images.iter().zip(&c.board_found) {
-        if !found {
-            eprintln!("warning: {}: board not found, image skipped", p.display());
-        }
-    }
-    let text = c.lens.to_toml_string()?;
-    modecap::files::atomic::write_atomic(&a.out, text.as_bytes())?;
-    let l = &c.lens;
-    println!(
-        "{}: {} of {} images, RMS reprojection {:.4} px; fx {:.2} fy {:.2} cx {:.2} cy {:.2}; k1 {:.5} k2 {:.5} p1 {:.6} p2 {:.6} k3 {:.5}",
-        a.out.display(),
-        l.images.unwrap_or(0),
-        a.images.len(),
-        l.rms_reprojection_px.unwrap_or(f64::NAN),
-        l.fx_px,
-        l.fy_px,
-        l.cx_px,
-        l.cy_px,
-        l.k1,
-        l.k2,
-        l.p1,
-        l.p2,
-        l.k3
+    eprint!("{}", lens_text::skipped_text(&a.images, &c.board_found));
+    lens_text::write_lens(&a.out, &c.lens)?;
+    print!(
+        "{}",
+        lens_text::calibration_text(&a.out, &c.lens, a.images.len())
     );
     Ok(0)
 }

@@ -4,6 +4,7 @@
 use super::progress::TermProgress;
 use clap::Args;
 use modecap::analyze::{analyze, AnalyzeOptions};
+use modecap::output::demo as demo_text;
 use modecap::rig::Rig;
 use modecap::synth::{generate, SynthSpec};
 use std::path::PathBuf;
@@ -37,12 +38,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<i32> {
     spec.drop_fraction = 0.01;
     spec.seed = 7;
     let rec = a.out.join("recording");
-    eprintln!(
-        "recording {} s of the thesis arm at Q2 = {:.2} deg into {}",
-        a.duration_s,
-        q2.to_degrees(),
-        rec.display()
-    );
+    eprint!("{}", demo_text::recording_text(a.duration_s, q2, &rec));
     generate(&rig, &spec, &rec, &|_, _| {})?;
     let opts = AnalyzeOptions {
         input: rec.join("frames"),
@@ -54,10 +50,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<i32> {
     };
     let out = analyze(&opts, &TermProgress::new("analyze", a.quiet))?;
     super::analyze::print_summary(&out.report);
-    println!(
-        "truth: {}",
-        rec.join(modecap::files::names::TRUTH_JSON).display()
-    );
-    println!("report: {}", out.report_html.display());
+    let truth = rec.join(modecap::files::names::TRUTH_JSON);
+    print!("{}", demo_text::demo_paths_text(&truth, &out.report_html));
     Ok(0)
 }

@@ -101,7 +101,7 @@ fn modes(a: ModesArgs) -> anyhow::Result<i32> {
     let mut mm = modal_model(arm, &q)?;
     mm.posture_deg = a.posture_deg.clone(); // echo the input exactly
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&mm)?);
+        print!("{}", output::modes_json_text(&mm)?);
     } else {
         print!("{}", output::modes_text(&mm, &rig.name, &a.rig));
     }
@@ -119,11 +119,9 @@ fn sweep_cmd(a: SweepArgs) -> anyhow::Result<i32> {
     super::check_len("posture-deg", &posture, n)?;
     let rows = sweep(arm, &posture, a.joint - 1, a.from_deg, a.to_deg, a.step_deg)?;
     let svg_path = output::write_sweep(&a.out, &rows, &rig.name, a.joint)?;
-    eprintln!(
-        "wrote {} rows to {} and the plot to {}",
-        rows.len(),
-        a.out.display(),
-        svg_path.display()
+    eprint!(
+        "{}",
+        output::sweep_written_text(rows.len(), &a.out, &svg_path)
     );
     Ok(0)
 }
@@ -138,7 +136,7 @@ fn decouple_cmd(a: DecoupleArgs) -> anyhow::Result<i32> {
     };
     let d = decouple(arm, 0.0, solve)?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&d)?);
+        print!("{}", output::decouple_json_text(&d)?);
         return Ok(0);
     }
     let closed_form = two_link_decoupling_q2(arm).filter(|_| solve.is_none());
@@ -160,6 +158,9 @@ fn simulate_cmd(a: SimulateArgs) -> anyhow::Result<i32> {
     let resp = simulate(arm, &sim).context("simulation failed")?;
     let tips = resp.tip_m(arm, &posture);
     output::write_response(&a.out, &resp, &tips)?;
-    eprintln!("wrote {} samples to {}", resp.time_s.len(), a.out.display());
+    eprint!(
+        "{}",
+        output::response_written_text(resp.time_s.len(), &a.out)
+    );
     Ok(0)
 }

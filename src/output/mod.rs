@@ -12,6 +12,7 @@
 //! | `frame_NNNNNN.png`, `track_NNNNNN.png` (debug frames) | the pipeline, `track` | [`crate::files::png::write_png`] |
 //! | the sweep's CSV and its `.svg`, the simulated response's CSV (`model sweep --out F`, `model simulate --out F`: the user's names) | `model` (the CLI) | [`model::write_sweep`], [`model::write_response`] |
 //! | the spectrum's and the stabilization diagram's `.svg` (`modal --plot F`, `modal --stabilization F`: the user's names) | `modal` (the CLI) | [`modal::write_spectrum`], [`modal::write_stabilization`] |
+//! | the lens file (`calibrate --out F.toml`: the user's name) | `calibrate` (the CLI) | [`lens::write_lens`] |
 //! | `frames/`, `truth.csv`, `truth_angles.csv`, `timestamps.csv`, `truth.json` | `synth` | `truth` |
 //!
 //! Every name is spelled once, in [`crate::files::names`]. Every write is atomic
@@ -25,9 +26,11 @@
 
 pub mod angles;
 pub mod debug;
+pub mod demo;
 pub mod detections;
 pub mod inspect;
 pub(crate) mod json;
+pub mod lens;
 pub mod modal;
 pub mod model;
 pub mod report;

@@ -13,6 +13,38 @@ use crate::report::plots::{LinePlot, Series};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+/// `model modes --json`: the modal model pretty-printed, with a final
+/// newline.
+pub fn modes_json_text(mm: &ModalModel) -> Result<String> {
+    let mut s = super::json::json_text(mm, "model modes --json")?;
+    s.push('\n');
+    Ok(s)
+}
+
+/// `model decouple --json`: the decoupling postures pretty-printed, with a
+/// final newline.
+pub fn decouple_json_text(d: &Decoupling) -> Result<String> {
+    let mut s = super::json::json_text(d, "model decouple --json")?;
+    s.push('\n');
+    Ok(s)
+}
+
+/// What `model sweep` says on standard error when done: the rows written to
+/// `csv` and the plot `svg`.
+pub fn sweep_written_text(rows: usize, csv: &Path, svg: &Path) -> String {
+    format!(
+        "wrote {rows} rows to {} and the plot to {}\n",
+        csv.display(),
+        svg.display()
+    )
+}
+
+/// What `model simulate` says on standard error when done: the samples
+/// written to `csv`.
+pub fn response_written_text(samples: usize, csv: &Path) -> String {
+    format!("wrote {samples} samples to {}\n", csv.display())
+}
+
 /// `model modes` as text: the rig, the posture, M, K, C and one row a mode
 /// (natural, damped and pole frequencies, damping ratio, mass-normalised
 /// shape).
