@@ -11,6 +11,26 @@ use crate::output::summary::{Status, SummaryRow};
 use crate::report::Report;
 use std::path::{Path, PathBuf};
 
+/// The batch's own error: an argument it refuses (a bad manifest is
+/// [`crate::Error::Input`], with its path). It converts into the crate's
+/// [`crate::Error`] as [`crate::Error::Stage`] (no file), and
+/// [`crate::Error::stage_error`] gives it back typed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BatchError {
+    /// A `--shard` that is not `K/N` with 1 <= K <= N.
+    #[error("--shard {given:?}: expected K/N with 1 <= K <= N, e.g. 2/8")]
+    Shard {
+        /// The text given.
+        given: String,
+    },
+}
+
+impl From<BatchError> for Error {
+    fn from(e: BatchError) -> Self {
+        Error::stage(None, e)
+    }
+}
+
 /// One recording to analyse.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ManifestEntry {
@@ -188,11 +208,7 @@ impl ManifestColumns {
 
 /// Parse `K/N` (1 <= K <= N).
 pub fn parse_shard(s: &str) -> Result<(usize, usize)> {
-    let bad = || {
-        Error::invalid(format!(
-            "--shard {s:?}: expected K/N with 1 <= K <= N, e.g. 2/8"
-        ))
-    };
+    let bad = || -> Error { BatchError::Shard { given: s.into() }.into() };
     let (k, n) = s.split_once('/').ok_or_else(bad)?;
     let (k, n): (usize, usize) = (
         k.trim().parse().map_err(|_| bad())?,
@@ -295,6 +311,22 @@ mod tests {
     use super::*;
     use crate::files::names::{SUMMARY_CSV, SUMMARY_HTML};
     use crate::output::summary::{read_summary, write_summary};
+
+    #[test]
+    fn a_batch_error_keeps_its_text_and_comes_back_typed() {
+        let e = parse_shard("3/2").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            r#"--shard "3/2": expected K/N with 1 <= K <= N, e.g. 2/8"#
+        );
+        assert_eq!(
+            e.stage_error::<BatchError>(),
+            Some(&BatchError::Shard {
+                given: "3/2".into()
+            })
+        );
+        assert!(e.path().is_none());
+    }
 
     fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
         let p = dir.join(name);

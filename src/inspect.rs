@@ -35,6 +35,10 @@ pub enum InspectError {
     /// The input cannot be opened or the frame cannot be read.
     #[error(transparent)]
     Source(#[from] crate::Error),
+    /// The targets found cannot be put in a chain for the rig's arm
+    /// (tracking's chain order refused them).
+    #[error(transparent)]
+    ChainOrder(crate::track::TrackError),
     /// The input has no frame of that number.
     #[error("{}: no frame {frame} (the input ends before it)", path.display())]
     NoSuchFrame {
@@ -638,7 +642,7 @@ fn colour_order(
     let lengths: Vec<f64> = arm.links.iter().map(|l| l.length_m).collect();
     let scale = rig.and_then(Rig::nominal_scale_px_per_m);
     let idx = crate::track::identity::chain_order(&pts, &motion, &lengths, scale)
-        .map_err(|e| InspectError::Source(crate::Error::invalid(e.to_string())))?;
+        .map_err(InspectError::ChainOrder)?;
     let o = ColourOrder {
         names: idx.iter().map(|&i| colours[i].0).collect(),
         base: if moved {
@@ -945,6 +949,20 @@ fn changes(rig: &Rig, p: &Proposal) -> Vec<Change> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_chain_order_refusal_keeps_tracking_s_text_and_type() {
+        let t = crate::track::TrackError::ChainCount {
+            links: 2,
+            tracked: 4,
+        };
+        let e = InspectError::ChainOrder(t.clone());
+        assert_eq!(
+            e.to_string(),
+            "chain order: 2 links need 3 targets, 4 are tracked"
+        );
+        assert!(matches!(e, InspectError::ChainOrder(ref got) if *got == t));
+    }
 
     fn blob(d: f64, contrast: f64) -> Detection {
         Detection {

@@ -46,6 +46,32 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
+/// The pipeline's own error: what stops a detection run besides its
+/// frames' and its sink's errors. It converts into the crate's
+/// [`crate::Error`] as [`crate::Error::Stage`] (no file), and
+/// [`crate::Error::stage_error`] gives it back typed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PipelineError {
+    /// The detection workers' thread pool could not be started.
+    #[error("cannot start {threads} threads: {message}")]
+    Threads {
+        /// The threads asked for.
+        threads: usize,
+        /// What the thread pool's builder said.
+        message: String,
+    },
+    /// A detection worker ended without sending its frame's result (it
+    /// panicked).
+    #[error("a detection worker stopped unexpectedly")]
+    WorkerStopped,
+}
+
+impl From<PipelineError> for Error {
+    fn from(e: PipelineError) -> Self {
+        Error::stage(None, e)
+    }
+}
+
 /// Where and how often to write debug frames.
 #[derive(Debug, Clone)]
 pub struct DebugFrames {
@@ -227,7 +253,10 @@ fn worker_pool(threads: usize) -> Result<std::sync::Arc<rayon::ThreadPool>> {
         .num_threads(threads)
         .thread_name(|i| format!("modecap-detect-{i}"))
         .build()
-        .map_err(|e| Error::invalid(format!("cannot start {threads} threads: {e}")))?;
+        .map_err(|e| PipelineError::Threads {
+            threads,
+            message: e.to_string(),
+        })?;
     let pool = Arc::new(pool);
     pools.push((threads, Arc::clone(&pool)));
     Ok(pool)
@@ -291,7 +320,7 @@ pub fn run_detection(
                     break;
                 }
                 let Ok((k, r)) = rx.recv() else {
-                    result = Err(Error::invalid("a detection worker stopped unexpectedly"));
+                    result = Err(PipelineError::WorkerStopped.into());
                     break;
                 };
                 buffer.insert(k, r);
@@ -352,6 +381,26 @@ pub fn run_windowed(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_pipeline_error_keeps_its_text_and_comes_back_typed() {
+        let e: Error = PipelineError::Threads {
+            threads: 4,
+            message: "no memory".into(),
+        }
+        .into();
+        assert_eq!(e.to_string(), "cannot start 4 threads: no memory");
+        assert_eq!(
+            e.stage_error::<PipelineError>(),
+            Some(&PipelineError::Threads {
+                threads: 4,
+                message: "no memory".into()
+            })
+        );
+        let e: Error = PipelineError::WorkerStopped.into();
+        assert_eq!(e.to_string(), "a detection worker stopped unexpectedly");
+        assert!(e.path().is_none());
+    }
 
     /// Runs share their workers: the same pool (the same threads, so no
     /// new malloc arenas) for the same thread count, another for another.

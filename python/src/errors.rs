@@ -119,10 +119,18 @@ pub fn to_py(layer: Layer, e: Error) -> PyErr {
         Error::Stage { .. } if e.stage_error::<modecap::synth::SynthError>().is_some() => {
             Layer::Synth
         }
+        Error::Stage { .. } if e.stage_error::<modecap::analyze::AnalyzeError>().is_some() => {
+            Layer::Analyze
+        }
+        // the detection workers
+        Error::Stage { .. } if e.stage_error::<modecap::pipeline::PipelineError>().is_some() => {
+            Layer::Detect
+        }
         // the camera's scale and lens are the rig's
         Error::Stage { .. } if e.stage_error::<modecap::camera::CameraError>().is_some() => {
             Layer::Rig
         }
+        // the joint angles, the output layer, the batch: the call's layer
         Error::Stage { .. } => layer,
         Error::Invalid(_) | Error::Numerical(_) | Error::Cancelled => layer,
     };

@@ -11,6 +11,7 @@
 //! less the shift the velocity-squared terms give it at the measured
 //! amplitudes ([`crate::model::equilibrium`]).
 
+pub mod error;
 pub(crate) mod model_update;
 pub mod posture;
 pub mod predict;
@@ -32,6 +33,7 @@ use crate::report::figures::{figures, FigureInputs};
 use crate::report::{FrameStats, Report};
 use crate::rig::Rig;
 use crate::warning::Warning;
+pub use error::AnalyzeError;
 use predict::{
     measured_modes, observable_count, predict_at_amplitude, predicted_std_hz, prediction_warnings,
     sample_rate_hz, unobservable, unobservable_aliases,
@@ -281,10 +283,11 @@ fn prediction_posture(
             });
             Ok(p.iter().map(|v| v.to_radians()).collect())
         }
-        Some(p) => Err(Error::invalid(format!(
-            "posture_deg has {} angles, the arm has {n} joints",
-            p.len()
-        ))),
+        Some(p) => Err(AnalyzeError::PostureLength {
+            given: p.len(),
+            joints: n,
+        }
+        .into()),
         None => Ok(rest.rest_rad.clone()),
     }
 }
@@ -297,11 +300,8 @@ fn write_updated_rig(
     arm: &Arm,
     updated: Option<&crate::model::update::UpdatedModel>,
 ) -> Result<()> {
-    let u = updated.ok_or_else(|| {
-        Error::invalid(format!(
-            "--write-rig {}: no measured mode could be compared with the model, nothing to update",
-            path.display()
-        ))
+    let u = updated.ok_or_else(|| AnalyzeError::NothingToUpdate {
+        path: path.to_path_buf(),
     })?;
     let held: Vec<String> = (0..arm.dof())
         .flat_map(|i| {

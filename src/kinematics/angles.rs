@@ -26,8 +26,9 @@
 //! assert!((a[1] - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
 //! ```
 
+use super::KinematicsError;
 use crate::camera::{ImageToWorld, LensModel};
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::track::Tracks;
 use serde::Serialize;
 use std::f64::consts::PI;
@@ -132,20 +133,19 @@ pub fn joint_angles(
     chain_m: &[Vec<[f64; 2]>],
 ) -> Result<JointAngles> {
     if frames.len() != chain_m.len() || times_s.len() != chain_m.len() {
-        return Err(Error::invalid(
-            "joint angles: frames, times and points differ in length",
-        ));
+        return Err(KinematicsError::LengthMismatch {
+            frames: frames.len(),
+            times: times_s.len(),
+            points: chain_m.len(),
+        }
+        .into());
     }
     let npts = chain_m.first().map_or(0, |c| c.len());
     if npts < 2 {
-        return Err(Error::invalid(
-            "joint angles: a chain needs at least 2 targets (base pivot and tip)",
-        ));
+        return Err(KinematicsError::TooFewTargets { targets: npts }.into());
     }
     if chain_m.iter().any(|c| c.len() != npts) {
-        return Err(Error::invalid(
-            "joint angles: every frame needs the same number of targets",
-        ));
+        return Err(KinematicsError::UnevenTargets.into());
     }
     let nj = npts - 1;
     let mut angle_rad = vec![vec![f64::NAN; chain_m.len()]; nj];

@@ -3,3 +3,6 @@
 //! both this module and tracking.
 
 pub mod angles;
+pub mod error;
+
+pub use error::KinematicsError;

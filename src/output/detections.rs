@@ -5,6 +5,7 @@
 //! the thread count or wall time, so they are the same with any `--threads`.
 
 use super::json::write_json;
+use super::OutputError;
 use crate::detect::{DetectorConfig, FrameDetections};
 use crate::error::{Error, Result};
 use crate::files::atomic::write_atomic_with;
@@ -148,7 +149,7 @@ where
                 if let Err(e) = r {
                     let msg = e.to_string();
                     io_error = Some(e);
-                    return Err(Error::invalid(format!("writing the output: {msg}")));
+                    return Err(OutputError::Write(msg).into());
                 }
                 Ok(())
             };
@@ -161,7 +162,7 @@ where
         })
         .map_err(io_err)
     })?;
-    stats.ok_or_else(|| Error::invalid("the detection run produced no statistics"))
+    stats.ok_or_else(|| OutputError::NoStatistics.into())
 }
 
 #[derive(Serialize)]

@@ -1,6 +1,7 @@
 //! Pretty JSON written atomically; the error names the file.
 
-use crate::error::{Error, Result};
+use super::OutputError;
+use crate::error::Result;
 use crate::files::atomic::write_atomic;
 use serde::Serialize;
 use std::path::Path;
@@ -26,5 +27,11 @@ pub(crate) fn write_json<T: Serialize + ?Sized>(
 /// `value` as pretty JSON (NaN and infinities become null); an error names
 /// `what` (the file or the command).
 pub(crate) fn json_text<T: Serialize + ?Sized>(value: &T, what: &str) -> Result<String> {
-    serde_json::to_string_pretty(value).map_err(|e| Error::invalid(format!("{what}: {e}")))
+    serde_json::to_string_pretty(value).map_err(|e| {
+        OutputError::Json {
+            what: what.to_string(),
+            message: e.to_string(),
+        }
+        .into()
+    })
 }

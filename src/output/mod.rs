@@ -28,6 +28,7 @@ pub mod angles;
 pub mod debug;
 pub mod demo;
 pub mod detections;
+pub mod error;
 pub mod inspect;
 pub(crate) mod json;
 pub mod lens;
@@ -37,6 +38,8 @@ pub mod report;
 pub mod rig;
 pub mod summary;
 pub mod tracks;
+
+pub use error::OutputError;
 pub(crate) mod truth;
 
 /// Warnings as the terminal shows them, one `warning: ...` line each.

@@ -2,6 +2,7 @@
 //! per recording and mode, read back by `--merge`) and `summary.html` (the
 //! same as one self-contained table).
 
+use super::OutputError;
 use crate::error::{Error, Result};
 use crate::files::atomic::write_atomic;
 use crate::files::names::{REPORT_HTML, SUMMARY_CSV, SUMMARY_HTML};
@@ -62,11 +63,11 @@ pub fn write_summary(dir: &Path, rows: &[SummaryRow]) -> Result<()> {
     let mut w = csv::Writer::from_writer(Vec::new());
     for r in rows {
         w.serialize(r)
-            .map_err(|e| Error::invalid(format!("cannot write the summary: {e}")))?;
+            .map_err(|e| OutputError::Summary(e.to_string()))?;
     }
     let bytes = w
         .into_inner()
-        .map_err(|e| Error::invalid(format!("cannot write the summary: {e}")))?;
+        .map_err(|e| OutputError::Summary(e.to_string()))?;
     write_atomic(&dir.join(SUMMARY_CSV), &bytes)?;
     write_atomic(&dir.join(SUMMARY_HTML), summary_html(rows).as_bytes())
 }
