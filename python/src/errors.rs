@@ -110,6 +110,12 @@ pub fn to_py(layer: Layer, e: Error) -> PyErr {
         Error::Stage { .. } if e.stage_error::<modecap::modal::ModalError>().is_some() => {
             Layer::Modal
         }
+        Error::Stage { .. }
+            if e.stage_error::<modecap::modal::planner::PlannerError>()
+                .is_some() =>
+        {
+            Layer::Modal
+        }
         Error::Stage { .. } if e.stage_error::<modecap::track::TrackError>().is_some() => {
             Layer::Track
         }
@@ -123,7 +129,10 @@ pub fn to_py(layer: Layer, e: Error) -> PyErr {
             Layer::Analyze
         }
         // the detection workers
-        Error::Stage { .. } if e.stage_error::<modecap::pipeline::PipelineError>().is_some() => {
+        Error::Stage { .. }
+            if e.stage_error::<modecap::pipeline::PipelineError>()
+                .is_some() =>
+        {
             Layer::Detect
         }
         // the camera's scale and lens are the rig's

@@ -8,6 +8,29 @@ use super::pencil::Pole;
 use super::uncertainty::{crlb_covariance, modal_std};
 use crate::error::{Error, Result};
 
+/// What the planner refuses (it plans a record, it reads none: no
+/// [`super::ModalError`], which names a record). It converts into the
+/// crate's [`crate::Error`] as [`crate::Error::Stage`] (no file), and
+/// [`crate::Error::stage_error`] gives it back typed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlannerError {
+    /// A frequency, rate, amplitude or noise that is not positive.
+    #[error("planner: frequency, rate, amplitude and noise must be > 0")]
+    NotPositive,
+    /// A duration of fewer than 8 samples at the rate.
+    #[error("planner: {duration_s} s is under 8 samples")]
+    TooShort {
+        /// The duration asked for, s.
+        duration_s: f64,
+    },
+}
+
+impl From<PlannerError> for Error {
+    fn from(e: PlannerError) -> Self {
+        Error::stage(None, e)
+    }
+}
+
 /// Conditions of a record.
 #[derive(Debug, Clone, Copy, serde::Serialize)]
 pub struct Conditions {
@@ -32,15 +55,11 @@ pub struct Bound {
 /// The CRLB of natural frequency and damping ratio at `c` over `duration_s`.
 pub fn crlb(c: &Conditions, duration_s: f64) -> Result<Bound> {
     if !(c.frequency_hz > 0.0 && c.rate_hz > 0.0 && c.noise_std > 0.0 && c.amplitude > 0.0) {
-        return Err(Error::invalid(
-            "planner: frequency, rate, amplitude and noise must be > 0",
-        ));
+        return Err(PlannerError::NotPositive.into());
     }
     let n = (duration_s * c.rate_hz).floor() as usize + 1;
     if n < 8 {
-        return Err(Error::invalid(format!(
-            "planner: {duration_s} s is under 8 samples"
-        )));
+        return Err(PlannerError::TooShort { duration_s }.into());
     }
     let pole = Pole::from_modal(c.frequency_hz, c.damping_ratio);
     let t: Vec<f64> = (0..n).map(|i| i as f64 / c.rate_hz).collect();
@@ -97,6 +116,29 @@ pub fn cycles_needed(
 #[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_planner_error_keeps_its_text_and_comes_back_typed() {
+        let c = Conditions {
+            frequency_hz: 1.0,
+            damping_ratio: 0.01,
+            rate_hz: 30.0,
+            amplitude: 0.05,
+            noise_std: 1e-4,
+        };
+        let e = crlb(&c, 0.1).unwrap_err();
+        assert_eq!(e.to_string(), "planner: 0.1 s is under 8 samples");
+        assert_eq!(
+            e.stage_error::<PlannerError>(),
+            Some(&PlannerError::TooShort { duration_s: 0.1 })
+        );
+        let e = crlb(&Conditions { rate_hz: 0.0, ..c }, 10.0).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "planner: frequency, rate, amplitude and noise must be > 0"
+        );
+        assert!(e.path().is_none());
+    }
 
     #[test]
     fn thesis_conditions_bound_matches_the_issue() {
