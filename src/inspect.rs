@@ -317,19 +317,7 @@ pub fn inspect_frames(
         roi_px,
         order,
     };
-    let (analysis, image) = match ran {
-        Some(r) => r,
-        None => {
-            let det = Detector::new(search_config(
-                reading,
-                polarity,
-                roi_px,
-                Some(proposal.count),
-                Some(proposal.diameter_px),
-            ));
-            (det.detect(&image), image)
-        }
-    };
+    let (analysis, image) = ran.unwrap_or_else(|| proposed_analysis(&proposal, image));
     let changes = rig.map_or_else(Vec::new, |r| changes(r, &proposal));
     Ok(Inspection {
         path: input.to_path_buf(),
@@ -342,6 +330,19 @@ pub fn inspect_frames(
         image,
         changes,
     })
+}
+
+/// What the proposal's own detector finds in the chosen reading's `image`
+/// (the frame `inspect.png` annotates when no colour order was run).
+fn proposed_analysis(proposal: &Proposal, image: GrayImage) -> (Analysis, GrayImage) {
+    let det = Detector::new(search_config(
+        proposal.reading,
+        proposal.polarity,
+        proposal.roi_px,
+        Some(proposal.count),
+        Some(proposal.diameter_px),
+    ));
+    (det.detect(&image), image)
 }
 
 /// Every reading of frame `number`: the grey image, and with a colour

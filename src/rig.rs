@@ -846,6 +846,15 @@ fn order_has_colors(order: &Option<Vec<toml::Value>>) -> bool {
         .is_some_and(|o| o.iter().any(|v| !v.is_integer()))
 }
 
+/// `"#rrggbb"` as its red, green and blue bytes (None for anything else).
+fn hex_rgb(s: &str) -> Option<[u8; 3]> {
+    let h = s
+        .strip_prefix('#')
+        .filter(|h| h.len() == 6 && h.bytes().all(|c| c.is_ascii_hexdigit()))?;
+    let c = |i: usize| u8::from_str_radix(&h[i..i + 2], 16).unwrap_or(0);
+    Some([c(0), c(2), c(4)])
+}
+
 /// One colour: a name ([`NAMED_COLORS`]), `"#rrggbb"`, `[r, g, b]`, or
 /// (where `hue_number`) a hue in degrees.
 fn parse_color(
@@ -877,14 +886,8 @@ fn parse_color(
             if let Some((_, h)) = NAMED_COLORS.iter().find(|(n, _)| *n == s) {
                 return Ok(hue(*h));
             }
-            let hex = s
-                .strip_prefix('#')
-                .filter(|h| h.len() == 6 && h.bytes().all(|c| c.is_ascii_hexdigit()));
-            match hex {
-                Some(h) => {
-                    let c = |i: usize| u8::from_str_radix(&h[i..i + 2], 16).unwrap_or(0);
-                    from_rgb([c(0), c(2), c(4)])
-                }
+            match hex_rgb(&s) {
+                Some(rgb) => from_rgb(rgb),
                 None => Err(ctx.err(
                     key,
                     format!(

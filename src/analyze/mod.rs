@@ -434,6 +434,26 @@ fn assemble_report(opts: &AnalyzeOptions, p: ReportParts<'_>) -> Report {
     }
 }
 
+/// The measurement's files in `out`: `tracks.csv` (with the targets' world
+/// positions through the camera and the lens) and `angles.csv`.
+fn write_measurement(out: &Path, m: &Measurement, motion: &ArmMotion) -> Result<()> {
+    tracks::write_tracks(
+        &out.join(TRACKS_CSV),
+        &m.tracks,
+        Some(motion.camera),
+        m.lens.as_ref(),
+    )?;
+    angles::write_angles(&out.join(ANGLES_CSV), motion.angles)
+}
+
+/// `posture.json` in `out`: the posture measured, the motion's centre
+/// `centre_rad` (the modal fit's constant terms), in degrees.
+fn write_centre_posture(out: &Path, motion: &ArmMotion, centre_rad: &[f64]) -> Result<()> {
+    let mut posture = angles::PostureReport::new(motion.angles, motion.lengths);
+    posture.posture_deg = centre_rad.iter().map(|v| v.to_degrees()).collect();
+    angles::write_posture(&out.join(POSTURE_JSON), &posture)
+}
+
 /// Run the whole chain on one recording and write every output into
 /// `opts.out_dir` (atomically; `report.json` last, so its presence means the
 /// analysis is complete).
@@ -446,22 +466,14 @@ pub fn analyze(opts: &AnalyzeOptions, progress: &dyn Progress) -> Result<Analyze
     let m = measure_recording(opts, &rig, progress)?;
     let motion = arm_motion(&m, &rig, &opts.input, n)?;
     let out = &opts.out_dir;
-    tracks::write_tracks(
-        &out.join(TRACKS_CSV),
-        &m.tracks,
-        Some(motion.camera),
-        m.lens.as_ref(),
-    )?;
-    angles::write_angles(&out.join(ANGLES_CSV), motion.angles)?;
+    write_measurement(out, &m, &motion)?;
 
     let mut warnings = m.warnings.clone();
     let (n_modes, aliases) = modes_to_look_for(&arm, motion.angles);
     let id = identify(motion.angles, opts, n_modes, &aliases, &mut warnings)?;
     report_files::write_modes(out, &id.modal)?;
     warnings.extend(id.modal.warnings.iter().cloned());
-    let mut posture = angles::PostureReport::new(motion.angles, motion.lengths);
-    posture.posture_deg = id.centre_rad.iter().map(|v| v.to_degrees()).collect();
-    angles::write_posture(&out.join(POSTURE_JSON), &posture)?;
+    write_centre_posture(out, &motion, &id.centre_rad)?;
 
     let rest = rest_posture(&arm, &id, &mut warnings);
     let posture_rad = prediction_posture(opts, &rest, n, &mut warnings)?;
