@@ -178,15 +178,39 @@ pub const MAX_HOLE_FRACTION: f64 = 0.05;
 /// How deep inside a faint region a pixel must be to count as a hole, px.
 pub const HOLE_DEPTH_PX: usize = 2;
 
+/// The buffers of [`is_holed`], kept from region to region and from frame
+/// to frame (one set per thread).
+#[derive(Debug, Default)]
+struct HoleScratch {
+    mask: Vec<u8>,
+    core: Vec<u8>,
+    barrier: Vec<bool>,
+    open: Vec<bool>,
+    stack: Vec<usize>,
+    square: super::contrast::SquareScratch,
+}
+
+thread_local! {
+    static HOLE_SCRATCH: std::cell::RefCell<HoleScratch> =
+        std::cell::RefCell::new(HoleScratch::default());
+}
+
 /// The pixels of a `w` x `h` box that a 4-connected path of pixels not in
-/// `barrier` joins to the box's edge: the outside of the strict pixels. A
-/// non-strict pixel it does not reach is enclosed by them: a hole in the
-/// strict cut, not the rim between a solid strict disk and its wider
-/// faint region (a blurred edge puts the faint level 2 px and more
-/// outside the strict one).
-fn open_to_outside(barrier: &[bool], w: usize, h: usize) -> Vec<bool> {
-    let mut open = vec![false; w * h];
-    let mut stack: Vec<usize> = Vec::new();
+/// `barrier` joins to the box's edge, into `open` (`stack` the flood's):
+/// the outside of the strict pixels. A non-strict pixel it does not reach
+/// is enclosed by them: a hole in the strict cut, not the rim between a
+/// solid strict disk and its wider faint region (a blurred edge puts the
+/// faint level 2 px and more outside the strict one).
+fn open_to_outside(
+    barrier: &[bool],
+    w: usize,
+    h: usize,
+    open: &mut Vec<bool>,
+    stack: &mut Vec<usize>,
+) {
+    open.clear();
+    open.resize(w * h, false);
+    stack.clear();
     for i in 0..w * h {
         let (x, y) = (i % w, i / w);
         if (x == 0 || y == 0 || x + 1 == w || y + 1 == h) && !barrier[i] {
@@ -215,7 +239,6 @@ fn open_to_outside(barrier: &[bool], w: usize, h: usize) -> Vec<bool> {
             visit(i + w);
         }
     }
-    open
 }
 
 /// Whether the faint region `own` (its runs) is holed by its strict
@@ -223,7 +246,7 @@ fn open_to_outside(barrier: &[bool], w: usize, h: usize) -> Vec<bool> {
 /// its pixels at least [`HOLE_DEPTH_PX`] inside its edge (their square of
 /// 2 [`HOLE_DEPTH_PX`] + 1 wholly in the region) are not strict and are
 /// enclosed by strict pixels ([`open_to_outside`], in its box padded by
-/// the depth).
+/// the depth). Its buffers are the thread's [`HoleScratch`].
 fn is_holed(own: &[Run], strict: &[Run]) -> bool {
     let Some(y0) = own.iter().map(|r| r.y).min() else {
         return false;
@@ -235,23 +258,36 @@ fn is_holed(own: &[Run], strict: &[Run]) -> bool {
     // the box padded by the depth, so that the erosion sees its outside
     let (w, h) = (x1 - x0 + 2 * d, y1 - y0 as usize + 2 * d);
     let at = |x: u32, y: u32| (y as usize - y0 as usize + d) * w + x as usize - x0 + d;
-    let mut mask = vec![0u8; w * h];
-    for r in own {
-        mask[at(r.x0, r.y)..at(r.x1, r.y)].fill(1);
-    }
-    let core = super::contrast::square_extremum_2d(&mask, w, h, d, false);
-    let mut barrier = vec![false; w * h];
-    for r in strict {
-        if r.x0 < r.x1 {
-            barrier[at(r.x0, r.y)..at(r.x1, r.y)].fill(true);
+    HOLE_SCRATCH.with(|sc| {
+        let sc = &mut *sc.borrow_mut();
+        sc.mask.clear();
+        sc.mask.resize(w * h, 0);
+        for r in own {
+            sc.mask[at(r.x0, r.y)..at(r.x1, r.y)].fill(1);
         }
-    }
-    let open = open_to_outside(&barrier, w, h);
-    let holes = (0..w * h)
-        .filter(|&i| core[i] == 1 && !barrier[i] && !open[i])
-        .count();
-    let area: usize = own.iter().map(|r| (r.x1 - r.x0) as usize).sum();
-    holes as f64 > MAX_HOLE_FRACTION * area as f64
+        super::contrast::square_extremum_2d_into(
+            &sc.mask,
+            w,
+            h,
+            d,
+            false,
+            &mut sc.square,
+            &mut sc.core,
+        );
+        sc.barrier.clear();
+        sc.barrier.resize(w * h, false);
+        for r in strict {
+            if r.x0 < r.x1 {
+                sc.barrier[at(r.x0, r.y)..at(r.x1, r.y)].fill(true);
+            }
+        }
+        open_to_outside(&sc.barrier, w, h, &mut sc.open, &mut sc.stack);
+        let holes = (0..w * h)
+            .filter(|&i| sc.core[i] == 1 && !sc.barrier[i] && !sc.open[i])
+            .count();
+        let area: usize = own.iter().map(|r| (r.x1 - r.x0) as usize).sum();
+        holes as f64 > MAX_HOLE_FRACTION * area as f64
+    })
 }
 
 /// Labelled runs: the runs (row-major), their labels, the number of labels.

@@ -162,6 +162,60 @@ pub fn extract_runs(img: &GrayImage, levels: &Levels, rect: Rect, runs: &mut Vec
     }
 }
 
+/// The foreground runs of `img` at `levels` found among the pixels of
+/// `within` (row-major runs holding every foreground pixel of `levels`:
+/// the runs of a fainter level of the same surround, which
+/// [`super::contrast::faint_levels`]'s are), in row-major order: what
+/// [`extract_runs`] gives over the runs' rect, at a cost that follows
+/// `within`'s pixels instead of the frame's. [`extract_runs_naive`] is the
+/// reference.
+pub fn extract_runs_within(img: &GrayImage, levels: &Levels, within: &[Run], runs: &mut Vec<Run>) {
+    runs.clear();
+    let w = img.width();
+    let raw = img.as_raw();
+    let dark = levels.polarity == Polarity::Dark;
+    let mut col = Vec::with_capacity(levels.tiles_x as usize);
+    let mut row_y = None;
+    for r in within {
+        if row_y != Some(r.y) {
+            levels.row_columns(r.y, &mut col);
+            row_y = Some(r.y);
+        }
+        let row = &raw[(r.y * w) as usize..((r.y + 1) * w) as usize];
+        // the bound of the run's cells first: most faint pixels are not
+        // near the strict level, and pass without their own
+        let bound = levels.span_bound(&col, r.x0, r.x1);
+        let mut start: Option<u32> = None;
+        for x in r.x0..r.x1 {
+            let v = row[x as usize] as i16;
+            let fg = if dark {
+                v < bound && v < levels.level_in_row(&col, x)
+            } else {
+                v > bound && v > levels.level_in_row(&col, x)
+            };
+            match (fg, start) {
+                (true, None) => start = Some(x),
+                (false, Some(s)) => {
+                    runs.push(Run {
+                        y: r.y,
+                        x0: s,
+                        x1: x,
+                    });
+                    start = None;
+                }
+                _ => {}
+            }
+        }
+        if let Some(s) = start {
+            runs.push(Run {
+                y: r.y,
+                x0: s,
+                x1: r.x1,
+            });
+        }
+    }
+}
+
 /// Reference for [`extract_runs`]: every pixel against its exact level.
 pub fn extract_runs_naive(img: &GrayImage, levels: &Levels, rect: Rect, runs: &mut Vec<Run>) {
     runs.clear();
@@ -466,6 +520,29 @@ mod tests {
             let rect = Rect::from_xywh_clipped([rx, 0, rw, h], w, h);
             let (mut a, mut b) = (Vec::new(), Vec::new());
             extract_runs(&img, &lv, rect, &mut a);
+            extract_runs_naive(&img, &lv, rect, &mut b);
+            prop_assert_eq!(a, b);
+        }
+
+        /// The strict runs found among the faint level's runs equal the
+        /// strict level's runs over the whole rect (the faint level holds
+        /// every strict pixel).
+        #[test]
+        fn runs_within_the_faint_runs_match_naive(w in 1u32..300, h in 1u32..20, seed in any::<u64>(), light in any::<bool>(), d in 2.0f64..40.0) {
+            use rand::{Rng, SeedableRng};
+            let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+            let g: f64 = rng.gen_range(-1.5..1.5);
+            let img = GrayImage::from_fn(w, h, |x, _| {
+                let base = 128.0 + g * x as f64 + rng.gen_range(-90.0..90.0) * (rng.gen_bool(0.3) as u8 as f64);
+                image::Luma([base.clamp(0.0, 255.0) as u8])
+            });
+            let pol = if light { Polarity::Light } else { Polarity::Dark };
+            let lv = crate::detect::contrast::local_levels(&img, pol, Threshold::Auto, Some(d), 16);
+            let faint = crate::detect::contrast::faint_levels(&lv).unwrap();
+            let rect = Rect { x0: 0, y0: 0, x1: w, y1: h };
+            let (mut f, mut a, mut b) = (Vec::new(), Vec::new(), Vec::new());
+            extract_runs(&img, &faint, rect, &mut f);
+            extract_runs_within(&img, &lv, &f, &mut a);
             extract_runs_naive(&img, &lv, rect, &mut b);
             prop_assert_eq!(a, b);
         }

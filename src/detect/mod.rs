@@ -469,24 +469,7 @@ impl Detector {
         count: Option<usize>,
     ) -> Analysis {
         let pol = self.config.polarity;
-        let mut runs = Vec::new();
-        label::extract_runs(img, &levels, rect, &mut runs);
-        let (labels, n) = label::label_runs(&runs);
-        let (runs, labels, n) = match self.config.filter.expected_diameter_px {
-            Some(d) => {
-                let strict = split::separate(runs, labels, n, d);
-                match contrast::faint_levels(&levels) {
-                    Some(faint_levels) => {
-                        let mut faint = Vec::new();
-                        label::extract_runs(img, &faint_levels, rect, &mut faint);
-                        let (fl, fnum) = label::label_runs(&faint);
-                        faint::choose(strict, split::separate(faint, fl, fnum, d), d)
-                    }
-                    None => strict,
-                }
-            }
-            None => (runs, labels, n),
-        };
+        let (runs, labels, n) = self.candidates(img, &levels, rect);
         let blobs = label::blob_stats(img, &runs, &labels, n);
         let fcfg = filter::FilterConfig {
             count,
@@ -606,6 +589,40 @@ impl Detector {
             runs,
             radii_px: radii,
         }
+    }
+}
+
+impl Detector {
+    /// The candidate regions of `img` in `rect`: the labelled runs at the
+    /// levels, and with an expected diameter split ([`split`]) and merged
+    /// with the faint level's by shape ([`faint`]). The faint level's runs
+    /// are extracted first and the strict ones found among them
+    /// ([`label::extract_runs_within`]: the faint level holds every strict
+    /// pixel), one scan of the frame for both.
+    fn candidates(
+        &self,
+        img: &GrayImage,
+        levels: &threshold::Levels,
+        rect: Rect,
+    ) -> faint::Labelled {
+        let mut runs = Vec::new();
+        let Some(d) = self.config.filter.expected_diameter_px else {
+            label::extract_runs(img, levels, rect, &mut runs);
+            let (labels, n) = label::label_runs(&runs);
+            return (runs, labels, n);
+        };
+        let Some(faint_levels) = contrast::faint_levels(levels) else {
+            label::extract_runs(img, levels, rect, &mut runs);
+            let (labels, n) = label::label_runs(&runs);
+            return split::separate(runs, labels, n, d);
+        };
+        let mut faint = Vec::new();
+        label::extract_runs(img, &faint_levels, rect, &mut faint);
+        label::extract_runs_within(img, levels, &faint, &mut runs);
+        let (labels, n) = label::label_runs(&runs);
+        let strict = split::separate(runs, labels, n, d);
+        let (fl, fnum) = label::label_runs(&faint);
+        faint::choose(strict, split::separate(faint, fl, fnum, d), d)
     }
 }
 
