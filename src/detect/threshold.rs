@@ -290,11 +290,11 @@ impl Levels {
     fn interp(&self, map: &[f32], x: f32, y: f32) -> f32 {
         let t = self.tile_px as f32;
         let gy = ((y + 0.5) / t - 0.5).clamp(0.0, (self.tiles_y - 1) as f32);
-        let iy = (gy.floor() as u32).min(self.tiles_y.saturating_sub(2));
+        let iy = (gy as u32).min(self.tiles_y.saturating_sub(2));
         let fy = gy - iy as f32;
         let iy1 = (iy + 1).min(self.tiles_y - 1);
         let gx = ((x + 0.5) / t - 0.5).clamp(0.0, (self.tiles_x - 1) as f32);
-        let ix = (gx.floor() as u32).min(self.tiles_x.saturating_sub(2));
+        let ix = (gx as u32).min(self.tiles_x.saturating_sub(2));
         let fx = gx - ix as f32;
         let ix1 = (ix + 1).min(self.tiles_x - 1);
         let col = |i: u32| {
@@ -332,7 +332,7 @@ impl Levels {
         col.clear();
         let t = self.tile_px as f32;
         let gy = ((y as f32 + 0.5) / t - 0.5).clamp(0.0, (self.tiles_y - 1) as f32);
-        let iy = (gy.floor() as u32).min(self.tiles_y.saturating_sub(2));
+        let iy = (gy as u32).min(self.tiles_y.saturating_sub(2));
         let fy = gy - iy as f32;
         let iy1 = (iy + 1).min(self.tiles_y - 1);
         // the two tile rows zipped (the arithmetic of `interp`, vectorised)
@@ -360,8 +360,8 @@ impl Levels {
             }
         };
         match self.polarity {
-            Polarity::Dark => l.ceil().clamp(-1.0, 256.0) as i16,
-            Polarity::Light => l.floor().clamp(-1.0, 256.0) as i16,
+            Polarity::Dark => ceil_level(l),
+            Polarity::Light => floor_level(l),
         }
     }
 
@@ -372,7 +372,7 @@ impl Levels {
     fn tile_columns(&self, x: u32) -> (usize, usize, f32) {
         let t = self.tile_px as f32;
         let gx = ((x as f32 + 0.5) / t - 0.5).clamp(0.0, (self.tiles_x - 1) as f32);
-        let ix = (gx.floor() as u32).min(self.tiles_x.saturating_sub(2));
+        let ix = (gx as u32).min(self.tiles_x.saturating_sub(2));
         let fx = gx - ix as f32;
         let ix1 = (ix + 1).min(self.tiles_x - 1) as usize;
         (ix as usize, ix1, fx)
@@ -401,11 +401,11 @@ impl Levels {
         match self.polarity {
             Polarity::Dark => {
                 let m = col.iter().copied().fold(f32::MIN, f32::max);
-                m.ceil().clamp(-1.0, 256.0) as i16 + 1
+                ceil_level(m) + 1
             }
             Polarity::Light => {
                 let m = col.iter().copied().fold(f32::MAX, f32::min);
-                m.floor().clamp(-1.0, 256.0) as i16 - 1
+                floor_level(m) - 1
             }
         }
     }
@@ -436,6 +436,26 @@ impl Levels {
         }
         out
     }
+}
+
+/// `l.ceil().clamp(-1.0, 256.0) as i16`, by integers (no call to the
+/// library's `ceilf` a pixel: the build has no rounding instruction): the
+/// clamp first (ceil and a clamp to integer bounds commute), then the
+/// truncation toward zero raised by one where it lies below. NaN gives 0
+/// as the float form does. [`floor_level`] likewise.
+#[inline]
+fn ceil_level(l: f32) -> i16 {
+    let c = l.clamp(-1.0, 256.0);
+    let t = c as i32;
+    (if (t as f32) < c { t + 1 } else { t }) as i16
+}
+
+/// `l.floor().clamp(-1.0, 256.0) as i16`, by integers (see [`ceil_level`]).
+#[inline]
+fn floor_level(l: f32) -> i16 {
+    let c = l.clamp(-1.0, 256.0);
+    let t = c as i32;
+    (if (t as f32) > c { t - 1 } else { t }) as i16
 }
 
 #[cfg(test)]
@@ -564,6 +584,15 @@ mod tests {
     proptest! {
         #![proptest_config(ProptestConfig { rng_seed: proptest::test_runner::RngSeed::Fixed(4), ..ProptestConfig::default() })]
         /// The integer row levels agree with the float comparison.
+        /// The integer roundings equal the float forms they replace.
+        #[test]
+        fn integer_roundings_match_the_float_forms(a in any::<f32>(), b in -400.0f32..400.0) {
+            for l in [a, b, b.round(), b + 0.5] {
+                prop_assert_eq!(ceil_level(l), l.ceil().clamp(-1.0, 256.0) as i16);
+                prop_assert_eq!(floor_level(l), l.floor().clamp(-1.0, 256.0) as i16);
+            }
+        }
+
         #[test]
         fn row_levels_match_pointwise(seed in 0u64..1000, light in any::<bool>()) {
             use rand::{Rng, SeedableRng};
