@@ -397,12 +397,7 @@ fn light_targets_and_windows() {
         a.targets
     );
     // the tracker fast path: only inside a window
-    let frame = source::Frame {
-        frame: 3,
-        time_s: 0.1,
-        image: img,
-        colors: Vec::new(),
-    };
+    let frame = source::Frame::from_image(3, 0.1, img);
     let w = modecap::detect::label::Rect {
         x0: 20,
         y0: 30,
@@ -1014,14 +1009,8 @@ fn lab_colour_score(scene: &modecap::synth::lab::LabScene, frames: usize) -> Twi
             bytes_per_pixel: 3,
             rgb: [0, 1, 2],
         };
-        let (image, colour_images) =
-            frame_images(&planes, modecap::rig::ImageChannel::Gray, colors.as_ref());
-        let frame = modecap::source::Frame {
-            frame: k as u64,
-            time_s: 0.0,
-            image,
-            colors: colour_images,
-        };
+        let images = frame_images(&planes, modecap::rig::ImageChannel::Gray, colors.as_ref());
+        let frame = modecap::source::Frame::from_images(k as u64, 0.0, images);
         let found = det.analyse_frame(&frame).targets;
         s.frames += 1;
         let mut matched = vec![truth[0]];
@@ -1110,17 +1099,13 @@ fn lab_colour_disks_are_found_with_their_identities() {
 }
 
 /// The same scenes against the grey disks' bar (<= 0.03 px RMS, angles
-/// within 2e-4 rad): not met. Measured: 0.024-0.028 px RMS (within the
-/// bar), largest angle error 1.9e-4 to 4.6e-4 rad (two of the four scenes
-/// over), largest centre error 0.065-0.095 px. The centres are measured
-/// in the colour images, where the green disk's contrast is its chroma
-/// (25-38 grey levels) against a noise of about 3 there: its centre's
-/// Cramer-Rao bound is about 0.02-0.03 px per axis, against 0.005 px in
-/// the grey image (the disk is 130-170 grey levels below its link).
-/// Measuring the centres in the grey image, the colours naming them, is
-/// the step this needs.
+/// within 2e-4 rad). The disks are named by their colours and measured in
+/// the grey image (`modecap::detect::in_grey`), where they stand 130-170
+/// grey levels from their link, not in their colour images, where the
+/// green disk's contrast is its chroma (25-38 levels against a noise of
+/// about 3): measured 0.003-0.004 px RMS and 2.5e-5 to 4.0e-5 rad (in the
+/// colour images it was 0.024-0.028 px and up to 4.6e-4 rad).
 #[test]
-#[ignore = "not met: colour disks' centres are measured in their colour images (BENCHMARKS.md)"]
 fn lab_colour_disks_are_exact() {
     for (name, scene) in lab_colour_scenes() {
         assert_twin_exact(&name, &lab_colour_score(&scene, 6));

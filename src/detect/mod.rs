@@ -9,7 +9,9 @@
 //! a dark region is measured alone), [`faint`] (the same at a fainter
 //! level, a region taken from there where its shape is a target's and the
 //! strict level has none there), [`hue_level`] (the level of a colour
-//! image: half its brightest region's chroma), [`filter`] (size, shape,
+//! image: half its brightest region's chroma), [`in_grey`] (a target found
+//! in a colour image measured in the grey image where it stands out more
+//! there), [`filter`] (size, shape,
 //! contrast, ROI, count), [`centroid`] (blurred-disk least squares on the
 //! grey levels), [`debug_frame`] (annotated PNG frames).
 //!
@@ -33,6 +35,7 @@ pub mod debug_frame;
 pub mod faint;
 pub mod filter;
 pub mod hue_level;
+pub mod in_grey;
 pub mod label;
 pub mod ring;
 pub mod split;
@@ -305,13 +308,22 @@ impl Detector {
     pub fn analyse_frame(&self, frame: &Frame) -> Analysis {
         let n = self.config.per_target_colors;
         if n == 0 || frame.colors.len() != n {
-            return self.detect(&frame.image);
+            let mut a = self.detect(&frame.image);
+            if let (true, Some(grey)) = (self.config.hue_image, &frame.grey) {
+                self.measure_in_grey(&frame.image, grey, &mut a.targets);
+                a.radii_px = a.targets.iter().map(|t| 0.5 * t.diameter_px).collect();
+            }
+            return a;
         }
         let mut out: Option<Analysis> = None;
         for (k, img) in frame.colors.iter().enumerate() {
             let mut a = self.detect_counted(img, Some(1));
             for t in &mut a.targets {
                 t.color = Some(k);
+            }
+            if let Some(grey) = &frame.grey {
+                self.measure_in_grey(img, grey, &mut a.targets);
+                a.radii_px = a.targets.iter().map(|t| 0.5 * t.diameter_px).collect();
             }
             match out.as_mut() {
                 None => out = Some(a),
@@ -438,6 +450,9 @@ impl Detector {
                 ];
                 rejected.push(j);
             }
+        }
+        if let (true, Some(grey)) = (self.config.hue_image, &frame.grey) {
+            self.measure_in_grey(img, grey, &mut targets);
         }
         summary.accepted = targets.len();
         self.summarise(&targets, &mut summary);

@@ -316,13 +316,8 @@ impl FrameSource for ImageSequence {
         let expect = Some((self.info.width, self.info.height));
         let opts = self.opts.clone();
         Some(Pending::Decode(Box::new(move || {
-            let (image, colors) = decode_file(&path, frame, expect, &opts)?;
-            Ok(Frame {
-                frame,
-                time_s,
-                image,
-                colors,
-            })
+            let images = decode_file(&path, frame, expect, &opts)?;
+            Ok(Frame::from_images(frame, time_s, images))
         })))
     }
 }

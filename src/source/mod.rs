@@ -51,11 +51,38 @@ pub struct Frame {
     /// colour's image, in the order given (`image` is then their brightest);
     /// else empty.
     pub colors: Vec<image::GrayImage>,
+    /// With colour targets (`[targets] color` or an `order` of colours):
+    /// the frame's grey image (the channel), where the detector measures a
+    /// target found in a colour image when the target stands out more
+    /// there; else None.
+    pub grey: Option<image::GrayImage>,
 }
 
-/// A frame's images: what the detector reads and, with per-target colours,
-/// each colour's image ([`Frame::colors`]).
-pub(crate) type FrameImages = (image::GrayImage, Vec<image::GrayImage>);
+impl Frame {
+    /// A frame of one image (no colour images).
+    pub fn from_image(frame: u64, time_s: f64, image: image::GrayImage) -> Frame {
+        Frame {
+            frame,
+            time_s,
+            image,
+            colors: Vec::new(),
+            grey: None,
+        }
+    }
+
+    /// A frame of the images [`planes::frame_images`] read.
+    pub fn from_images(frame: u64, time_s: f64, images: FrameImages) -> Frame {
+        Frame {
+            frame,
+            time_s,
+            image: images.image,
+            colors: images.colors,
+            grey: images.grey,
+        }
+    }
+}
+
+pub use planes::FrameImages;
 
 /// How to read a source.
 #[derive(Debug, Clone)]
@@ -191,7 +218,7 @@ pub trait FrameSource: Send {
 ///
 /// ```
 /// use modecap::source::{Frame, FrameSource, IterSource};
-/// let frames = (0..3u64).map(|i| Frame { frame: i, time_s: i as f64 / 10.0, image: image::GrayImage::new(8, 8), colors: Vec::new() });
+/// let frames = (0..3u64).map(|i| Frame::from_image(i, i as f64 / 10.0, image::GrayImage::new(8, 8)));
 /// let mut src = IterSource::new(frames, 8, 8, Some(10.0));
 /// assert_eq!(src.next_pending().unwrap().resolve().unwrap().frame, 0);
 /// ```
@@ -311,7 +338,11 @@ pub use planes::rgb_channel as channel_value;
 /// targets their colour images ([`planes::frame_images`]).
 pub(crate) fn to_frame_images(img: image::DynamicImage, opts: &SourceOptions) -> FrameImages {
     match &opts.colors {
-        None => (to_channel(img, opts.channel), Vec::new()),
+        None => FrameImages {
+            image: to_channel(img, opts.channel),
+            colors: Vec::new(),
+            grey: None,
+        },
         Some(colors) => {
             let rgb = img.into_rgb8();
             let (w, h) = rgb.dimensions();

@@ -492,18 +492,41 @@ pub fn to_hue(planes: &Planes, hue: Hue) -> GrayImage {
     GrayImage::from_raw(w, h, out).unwrap_or_else(|| GrayImage::new(w, h))
 }
 
+/// What the detector reads of a frame ([`frame_images`]).
+#[derive(Debug, Clone)]
+pub struct FrameImages {
+    /// The image: the channel, or with colour targets the colour image
+    /// (with per-target colours the brightest of their colour images).
+    pub image: GrayImage,
+    /// With per-target colours, each colour's image in the order given;
+    /// else empty.
+    pub colors: Vec<GrayImage>,
+    /// With colour targets, the frame's grey image (the channel), where a
+    /// target found in a colour image is measured when it stands out more
+    /// there ([`crate::detect::Detector::analyse_frame`]); else None.
+    pub grey: Option<GrayImage>,
+}
+
 /// What the detector reads of a frame: the image (the channel, or with
 /// colour targets the colour image; with per-target colours the brightest
-/// of their colour images) and, with per-target colours, each colour's
-/// image in the order given.
+/// of their colour images), with per-target colours each colour's image in
+/// the order given, and with colour targets the channel's grey image.
 pub fn frame_images(
     planes: &Planes,
     channel: ImageChannel,
     colors: Option<&TargetColors>,
-) -> (GrayImage, Vec<GrayImage>) {
+) -> FrameImages {
     match colors {
-        None => (to_channel(planes, channel), Vec::new()),
-        Some(TargetColors::All(h)) => (to_hue(planes, *h), Vec::new()),
+        None => FrameImages {
+            image: to_channel(planes, channel),
+            colors: Vec::new(),
+            grey: None,
+        },
+        Some(TargetColors::All(h)) => FrameImages {
+            image: to_hue(planes, *h),
+            colors: Vec::new(),
+            grey: Some(to_channel(planes, channel)),
+        },
         Some(TargetColors::PerTarget(hues)) => {
             let images: Vec<GrayImage> = hues.iter().map(|h| to_hue(planes, *h)).collect();
             let (w, h) = planes.dimensions();
@@ -513,7 +536,11 @@ pub fn frame_images(
                     *m = (*m).max(*v);
                 }
             }
-            (max, images)
+            FrameImages {
+                image: max,
+                colors: images,
+                grey: Some(to_channel(planes, channel)),
+            }
         }
     }
 }
@@ -956,10 +983,19 @@ mod tests {
                 tolerance_deg: 30.0,
             },
         ];
-        let (img, each) = frame_images(
+        let FrameImages {
+            image: img,
+            colors: each,
+            grey,
+        } = frame_images(
             &packed,
             ImageChannel::Gray,
             Some(&TargetColors::PerTarget(hues)),
+        );
+        // and the grey image, where the centres are measured
+        assert_eq!(
+            grey.map(|g| g.into_raw()),
+            Some(to_channel(&packed, ImageChannel::Gray).into_raw())
         );
         assert_eq!(each.len(), 2);
         assert_eq!(each[0].as_raw(), &red);

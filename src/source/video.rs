@@ -323,14 +323,8 @@ impl VideoSource {
         let expect = ((self.info.width, self.info.height), "video's");
         let opts = self.opts.clone();
         Some(Pending::Decode(Box::new(move || {
-            let (image, colors) =
-                super::images::decode_bytes(&bytes, &path, frame, Some(expect), &opts)?;
-            Ok(Frame {
-                frame,
-                time_s,
-                image,
-                colors,
-            })
+            let images = super::images::decode_bytes(&bytes, &path, frame, Some(expect), &opts)?;
+            Ok(Frame::from_images(frame, time_s, images))
         })))
     }
 
@@ -437,12 +431,9 @@ impl VideoSource {
             return Pending::Ready(Err(e));
         }
         if planes_of(&self.frame).is_none() {
-            let r = self.convert_scaled(frame).map(|(image, colors)| Frame {
-                frame,
-                time_s,
-                image,
-                colors,
-            });
+            let r = self
+                .convert_scaled(frame)
+                .map(|images| Frame::from_images(frame, time_s, images));
             return Pending::Ready(r);
         }
         let decoded = std::mem::replace(&mut self.frame, AvFrame::empty());
@@ -454,13 +445,8 @@ impl VideoSource {
                 frame,
                 problem: FrameProblem::Buffer("pixel format changed".into()),
             })?;
-            let (image, colors) = channel_of(&planes, (channel, colors.as_ref()), &path, frame)?;
-            Ok(Frame {
-                frame,
-                time_s,
-                image,
-                colors,
-            })
+            let images = channel_of(&planes, (channel, colors.as_ref()), &path, frame)?;
+            Ok(Frame::from_images(frame, time_s, images))
         }))
     }
 }
