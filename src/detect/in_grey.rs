@@ -72,25 +72,14 @@ impl StandOut {
 /// image.
 pub fn stand_out(img: &GrayImage, x: f64, y: f64, r_px: f64, noise_sigma: f32) -> Option<StandOut> {
     let ring = ring::ring_level(img, x, y, r_px)?;
-    let rc = CORE_FRACTION * r_px;
-    let (w, h) = img.dimensions();
-    let xa = (x - rc).floor().max(0.0) as u32;
-    let ya = (y - rc).floor().max(0.0) as u32;
-    let xb = ((x + rc).ceil() as i64 + 1).clamp(0, w as i64) as u32;
-    let yb = ((y + rc).ceil() as i64 + 1).clamp(0, h as i64) as u32;
-    let mut v = Vec::new();
-    for py in ya..yb {
-        for px in xa..xb {
-            if (px as f64 - x).hypot(py as f64 - y) <= rc {
-                v.push(img.get_pixel(px, py)[0]);
-            }
-        }
-    }
-    if v.len() < 4 {
-        return None;
-    }
-    let mid = v.len() / 2;
-    let core = *v.select_nth_unstable(mid).1 as f32;
+    let core = f32::from(ring::annulus_median(
+        img,
+        x,
+        y,
+        0.0,
+        CORE_FRACTION * r_px,
+        4,
+    )?);
     Some(StandOut {
         contrast: core - ring,
         noise_sigma,
@@ -102,15 +91,13 @@ pub fn stand_out(img: &GrayImage, x: f64, y: f64, r_px: f64, noise_sigma: f32) -
 /// differences are the noise's; the edges of a disk and its link are a
 /// small fraction of a window's pairs, which the median ignores).
 pub fn difference_noise(img: &GrayImage) -> f32 {
-    let mut d: Vec<u8> = img
-        .rows()
-        .flat_map(|row| {
-            let row: Vec<u8> = row.map(|p| p[0]).collect();
-            (1..row.len())
-                .map(|i| row[i].abs_diff(row[i - 1]))
-                .collect::<Vec<u8>>()
-        })
-        .collect();
+    let w = img.width() as usize;
+    let mut d: Vec<u8> = Vec::with_capacity(img.as_raw().len());
+    if w > 0 {
+        for row in img.as_raw().chunks_exact(w) {
+            d.extend(row.windows(2).map(|p| p[1].abs_diff(p[0])));
+        }
+    }
     if d.is_empty() {
         return 0.0;
     }
@@ -191,17 +178,7 @@ impl Detector {
         config.filter.count = None;
         let det = Detector::new(config);
         let levels = contrast::local_levels(&sub, polarity, Threshold::Auto, Some(d), tile);
-        let a = det.detect_in(
-            &sub,
-            levels,
-            Rect {
-                x0: 0,
-                y0: 0,
-                x1: sw,
-                y1: sh,
-            },
-            None,
-        );
+        let a = det.detect_whole(&sub, levels);
         a.targets
             .iter()
             .filter(|g| (g.diameter_px / d - 1.0).abs() <= MAX_DIAMETER_CHANGE)

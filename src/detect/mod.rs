@@ -415,18 +415,7 @@ impl Detector {
                 image::imageops::crop_imm(img, r.x0, r.y0, r.x1 - r.x0, r.y1 - r.y0).to_image();
             let tile = (r.x1 - r.x0).max(r.y1 - r.y0);
             let levels = self.levels(&sub, tile);
-            let (sw, sh) = sub.dimensions();
-            let a = self.detect_in(
-                &sub,
-                levels,
-                Rect {
-                    x0: 0,
-                    y0: 0,
-                    x1: sw,
-                    y1: sh,
-                },
-                None,
-            );
+            let a = self.detect_whole(&sub, levels);
             summary.blobs += a.summary.blobs;
             summary.noise_sigma = summary.noise_sigma.max(a.summary.noise_sigma);
             for mut d in a.targets {
@@ -474,6 +463,19 @@ impl Detector {
                 .max_by(f64::total_cmp);
         }
         summary.min_circularity = targets.iter().map(|t| t.circularity).min_by(f64::total_cmp);
+    }
+
+    /// [`Detector::detect_in`] over the whole of `img` (a window cut from
+    /// a frame), with no count limit.
+    fn detect_whole(&self, img: &GrayImage, levels: threshold::Levels) -> Analysis {
+        let (w, h) = img.dimensions();
+        let whole = Rect {
+            x0: 0,
+            y0: 0,
+            x1: w,
+            y1: h,
+        };
+        self.detect_in(img, levels, whole, None)
     }
 
     fn detect_in(

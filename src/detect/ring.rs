@@ -36,8 +36,22 @@ pub const RING_DIFFERENCE: f32 = 0.25;
 /// The median grey level of the ring around a disk of radius `r_px` at
 /// (x, y); `None` with fewer than 8 pixels of it in the image.
 pub fn ring_level(img: &GrayImage, x: f64, y: f64, r_px: f64) -> Option<f32> {
+    annulus_median(img, x, y, r_px + RING_INNER_PX, r_px + RING_OUTER_PX, 8).map(f32::from)
+}
+
+/// The median grey level of the pixels whose centres lie from `r0_px` to
+/// `r1_px` (both included) from (x, y); `None` with fewer than
+/// `min_pixels` of them in the image. `r0_px` = 0: a disk's.
+pub fn annulus_median(
+    img: &GrayImage,
+    x: f64,
+    y: f64,
+    r0_px: f64,
+    r1_px: f64,
+    min_pixels: usize,
+) -> Option<u8> {
     let (w, h) = img.dimensions();
-    let (r0, r1) = (r_px + RING_INNER_PX, r_px + RING_OUTER_PX);
+    let (r0, r1) = (r0_px, r1_px);
     let xa = (x - r1).floor().max(0.0) as u32;
     let ya = (y - r1).floor().max(0.0) as u32;
     let xb = ((x + r1).ceil() as i64 + 1).clamp(0, w as i64) as u32;
@@ -51,11 +65,11 @@ pub fn ring_level(img: &GrayImage, x: f64, y: f64, r_px: f64) -> Option<f32> {
             }
         }
     }
-    if v.len() < 8 {
+    if v.len() < min_pixels {
         return None;
     }
     let mid = v.len() / 2;
-    Some(*v.select_nth_unstable(mid).1 as f32)
+    Some(*v.select_nth_unstable(mid).1)
 }
 
 /// The span from a grey level to black (dark targets) or white (light).
