@@ -228,7 +228,7 @@ fn no_function_in_src_is_longer_than_150_lines() {
 const SCREEN_FN_LINES: usize = 80;
 /// Functions over [`SCREEN_FN_LINES`] in library code (test modules left
 /// out) when the ratchet was last moved; lower it as functions are split.
-const MAX_FNS_OVER_A_SCREEN: usize = 19;
+const MAX_FNS_OVER_A_SCREEN: usize = 13;
 
 #[test]
 fn functions_over_a_screen_only_get_fewer() {

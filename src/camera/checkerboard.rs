@@ -82,36 +82,11 @@ pub fn calibrate(
     }
     let first = images.first().ok_or(CameraError::NoImages)?;
     let (w, h) = first.dimensions();
-    let board: Vector<Point3f> = (0..rows)
-        .flat_map(|r| (0..cols).map(move |c| (c, r)))
-        .map(|(c, r)| Point3f::new(c as f32 * square_m as f32, r as f32 * square_m as f32, 0.0))
-        .collect();
-    let mut object_points: Vector<Vector<Point3f>> = Vector::new();
-    let mut image_points: Vector<Vector<Point2f>> = Vector::new();
-    let mut board_found = Vec::with_capacity(images.len());
-    for img in images {
-        if img.dimensions() != (w, h) {
-            return Err(CameraError::ImageSizes {
-                width_px: w,
-                height_px: h,
-                other_width_px: img.width(),
-                other_height_px: img.height(),
-            }
-            .into());
-        }
-        match find_corners(img, cols, rows)? {
-            Some(c) => {
-                board_found.push(true);
-                object_points.push(board.clone());
-                image_points.push(
-                    c.iter()
-                        .map(|p| Point2f::new(p[0] as f32, p[1] as f32))
-                        .collect(),
-                );
-            }
-            None => board_found.push(false),
-        }
-    }
+    let BoardViews {
+        object_points,
+        image_points,
+        board_found,
+    } = board_views(images, cols, rows, square_m)?;
     let used = board_found.iter().filter(|b| **b).count();
     if used < 3 {
         return Err(CameraError::TooFewBoards {
@@ -148,23 +123,82 @@ pub fn calibrate(
         criteria,
     )
     .map_err(cv)?;
+    let lens = lens_model(&k, &dist, [w, h], rms, used)?;
+    Ok(Calibration { lens, board_found })
+}
+
+/// The views' corner lists, one per image where the board is found (with
+/// the board's corners in metres on its plane, z = 0), and for each image
+/// whether it was. An error when the images differ in size.
+fn board_views(images: &[GrayImage], cols: u32, rows: u32, square_m: f64) -> Result<BoardViews> {
+    let (w, h) = images.first().ok_or(CameraError::NoImages)?.dimensions();
+    let board: Vector<Point3f> = (0..rows)
+        .flat_map(|r| (0..cols).map(move |c| (c, r)))
+        .map(|(c, r)| Point3f::new(c as f32 * square_m as f32, r as f32 * square_m as f32, 0.0))
+        .collect();
+    let mut object_points: Vector<Vector<Point3f>> = Vector::new();
+    let mut image_points: Vector<Vector<Point2f>> = Vector::new();
+    let mut board_found = Vec::with_capacity(images.len());
+    for img in images {
+        if img.dimensions() != (w, h) {
+            return Err(CameraError::ImageSizes {
+                width_px: w,
+                height_px: h,
+                other_width_px: img.width(),
+                other_height_px: img.height(),
+            }
+            .into());
+        }
+        match find_corners(img, cols, rows)? {
+            Some(c) => {
+                board_found.push(true);
+                object_points.push(board.clone());
+                image_points.push(
+                    c.iter()
+                        .map(|p| Point2f::new(p[0] as f32, p[1] as f32))
+                        .collect(),
+                );
+            }
+            None => board_found.push(false),
+        }
+    }
+    Ok(BoardViews {
+        object_points,
+        image_points,
+        board_found,
+    })
+}
+
+/// The board as OpenCV's calibration takes it: its corners on its plane
+/// and in the image, one list per view where it was found.
+struct BoardViews {
+    object_points: Vector<Vector<Point3f>>,
+    image_points: Vector<Vector<Point2f>>,
+    board_found: Vec<bool>,
+}
+
+/// The lens model of OpenCV's camera matrix `k` and distortion row or
+/// column `dist` (k1, k2, p1, p2 and k3 where given), for images of
+/// `size_px`, with the calibration's RMS reprojection error and its number
+/// of views.
+fn lens_model(k: &Mat, dist: &Mat, size_px: [u32; 2], rms: f64, used: usize) -> Result<LensModel> {
     let at = |m: &Mat, r: i32, c: i32| -> Result<f64> { m.at_2d::<f64>(r, c).copied().map_err(cv) };
     let d: Vec<f64> = (0..dist.total() as i32)
         .map(|i| {
             if dist.rows() == 1 {
-                at(&dist, 0, i)
+                at(dist, 0, i)
             } else {
-                at(&dist, i, 0)
+                at(dist, i, 0)
             }
         })
         .collect::<Result<_>>()?;
     let dk = |i: usize| d.get(i).copied().unwrap_or(0.0);
     let lens = LensModel {
-        image_size_px: [w, h],
-        fx_px: at(&k, 0, 0)?,
-        fy_px: at(&k, 1, 1)?,
-        cx_px: at(&k, 0, 2)?,
-        cy_px: at(&k, 1, 2)?,
+        image_size_px: size_px,
+        fx_px: at(k, 0, 0)?,
+        fy_px: at(k, 1, 1)?,
+        cx_px: at(k, 0, 2)?,
+        cy_px: at(k, 1, 2)?,
         k1: dk(0),
         k2: dk(1),
         p1: dk(2),
@@ -173,5 +207,5 @@ pub fn calibrate(
         rms_reprojection_px: Some(rms),
         images: Some(used),
     };
-    Ok(Calibration { lens, board_found })
+    Ok(lens)
 }

@@ -495,40 +495,13 @@ impl Detector {
         let mut rejected = Vec::new();
         let mut passed: Vec<(usize, filter::Measures)> = Vec::new();
         for (i, b) in blobs.iter().enumerate() {
-            let (cx, cy) = b.centroid();
-            let bg = levels.background_at(cx, cy);
-            let contrast_rel = match pol {
-                Polarity::Dark => (bg - b.mean_grey()) / bg.max(1.0),
-                Polarity::Light => (b.mean_grey() - bg) / (255.0 - bg).max(1.0),
-            };
-            // touching the image (or ROI, or search window) border: possibly cut off
-            let touches = b.bbox.x0 <= rect.x0
-                || b.bbox.y0 <= rect.y0
-                || b.bbox.x1 >= rect.x1
-                || b.bbox.y1 >= rect.y1;
-            // cut off by the edge of the image itself: the blob reaches it and
-            // its centre lies within a target radius of it (a disk merged with
-            // something dark that runs to the edge keeps its centre far inside)
-            let r_target = fcfg
-                .expected_diameter_px
-                .map_or((b.area as f64 / std::f64::consts::PI).sqrt(), |d| 0.5 * d)
-                + 2.0;
-            let (iw, ih) = (img.width(), img.height());
-            let cut = (b.bbox.x0 == 0 && cx < r_target)
-                || (b.bbox.y0 == 0 && cy < r_target)
-                || (b.bbox.x1 >= iw && (iw as f64) - cx < r_target)
-                || (b.bbox.y1 >= ih && (ih as f64) - cy < r_target);
-            let m = filter::Measures {
-                area_px: b.area as f64,
-                circularity: b.circularity(),
-                contrast: contrast_rel,
-                touches_border: touches,
-                cut_by_image_edge: cut,
-            };
+            let m = blob_measures(b, &levels, pol, rect, img.dimensions(), &fcfg);
             match fcfg.check(&m) {
                 None => passed.push((i, m)),
                 Some(r) => {
                     if (b.area as f64) >= fcfg.min_area_px {
+                        let (cx, cy) = b.centroid();
+                        let bg = levels.background_at(cx, cy);
                         rejected.push(reject(b, &m, r, bg, pol));
                     }
                 }
@@ -538,21 +511,7 @@ impl Detector {
         // scale), not relative to their surround: a dim patch of a dark
         // table against its dim surround is as deep, relatively, as a
         // target against its light ring, but not in grey levels
-        let ranked: Vec<filter::Measures> = passed
-            .iter()
-            .map(|(i, m)| {
-                let (cx, cy) = blobs[*i].centroid();
-                let span = match pol {
-                    Polarity::Dark => levels.background_at(cx, cy),
-                    Polarity::Light => 255.0 - levels.background_at(cx, cy),
-                };
-                filter::Measures {
-                    contrast: m.contrast * span.max(1.0) / 255.0,
-                    ..*m
-                }
-            })
-            .collect();
-        let keep = fcfg.select(&ranked);
+        let keep = fcfg.select(&grey_contrast_measures(&passed, &blobs, &levels, pol));
         let rows = RowIndex::new(&runs);
         // label of each pixel's run, for "foreign" pixel tests in the fit
         let mut targets = Vec::new();
@@ -574,20 +533,7 @@ impl Detector {
             let (x, y, d, fell_back) = self.fit_blob(img, b, *i, bg, &levels, &lab);
             fallbacks += fell_back as usize;
             radii.push(d / 2.0);
-            targets.push(Detection {
-                x_px: x,
-                y_px: y,
-                area_px: b.area as f64,
-                diameter_px: d,
-                circularity: m.circularity,
-                contrast: (m.contrast
-                    * match pol {
-                        Polarity::Dark => bg,
-                        Polarity::Light => 255.0 - bg,
-                    })
-                .max(0.0),
-                color: None,
-            });
+            targets.push(fitted_detection(b, m, [x, y, d], bg, pol));
         }
         let mut summary = FrameSummary {
             blobs: blobs.len(),
@@ -606,6 +552,99 @@ impl Detector {
             runs,
             radii_px: radii,
         }
+    }
+}
+
+/// The detection of blob `b` fitted at `[x_px, y_px, diameter_px]`, its
+/// contrast (relative to the background level `bg`) turned into grey levels.
+fn fitted_detection(
+    b: &label::Blob,
+    m: &filter::Measures,
+    fit: [f64; 3],
+    bg: f64,
+    pol: Polarity,
+) -> Detection {
+    let span = match pol {
+        Polarity::Dark => bg,
+        Polarity::Light => 255.0 - bg,
+    };
+    Detection {
+        x_px: fit[0],
+        y_px: fit[1],
+        area_px: b.area as f64,
+        diameter_px: fit[2],
+        circularity: m.circularity,
+        contrast: (m.contrast * span).max(0.0),
+        color: None,
+    }
+}
+
+/// The measures of the `passed` blobs with their contrast in grey levels
+/// (a fraction of the full scale) instead of relative to the background,
+/// for ranking them.
+fn grey_contrast_measures(
+    passed: &[(usize, filter::Measures)],
+    blobs: &[label::Blob],
+    levels: &threshold::Levels,
+    pol: Polarity,
+) -> Vec<filter::Measures> {
+    passed
+        .iter()
+        .map(|(i, m)| {
+            let (cx, cy) = blobs[*i].centroid();
+            let span = match pol {
+                Polarity::Dark => levels.background_at(cx, cy),
+                Polarity::Light => 255.0 - levels.background_at(cx, cy),
+            };
+            filter::Measures {
+                contrast: m.contrast * span.max(1.0) / 255.0,
+                ..*m
+            }
+        })
+        .collect()
+}
+
+/// The filter's measures of blob `b` found in `rect` of an image of
+/// `image_size_px`: its area, circularity, contrast relative to the
+/// background level at its centre, and whether it touches `rect`'s border
+/// or is cut by the image's edge.
+fn blob_measures(
+    b: &label::Blob,
+    levels: &threshold::Levels,
+    pol: Polarity,
+    rect: Rect,
+    image_size_px: (u32, u32),
+    fcfg: &filter::FilterConfig,
+) -> filter::Measures {
+    let (cx, cy) = b.centroid();
+    let bg = levels.background_at(cx, cy);
+    let contrast_rel = match pol {
+        Polarity::Dark => (bg - b.mean_grey()) / bg.max(1.0),
+        Polarity::Light => (b.mean_grey() - bg) / (255.0 - bg).max(1.0),
+    };
+    // touching the image (or ROI, or search window) border: possibly cut off
+    let touches = b.bbox.x0 <= rect.x0
+        || b.bbox.y0 <= rect.y0
+        || b.bbox.x1 >= rect.x1
+        || b.bbox.y1 >= rect.y1;
+    // cut off by the edge of the image itself: the blob reaches it and
+    // its centre lies within a target radius of it (a disk merged with
+    // something dark that runs to the edge keeps its centre far inside)
+    let r_target = fcfg
+        .expected_diameter_px
+        .map_or((b.area as f64 / std::f64::consts::PI).sqrt(), |d| 0.5 * d)
+        + 2.0;
+    let (iw, ih) = image_size_px;
+    let cut = (b.bbox.x0 == 0 && cx < r_target)
+        || (b.bbox.y0 == 0 && cy < r_target)
+        || (b.bbox.x1 >= iw && (iw as f64) - cx < r_target)
+        || (b.bbox.y1 >= ih && (ih as f64) - cy < r_target);
+    filter::Measures {
+        area_px: b.area as f64,
+        circularity: b.circularity(),
+        contrast: contrast_rel,
+        touches_border: touches,
+        cut_by_image_edge: cut,
     }
 }
 

@@ -1,6 +1,7 @@
 //! Line plots as self-contained SVG (plotters), for reports and sweeps.
 
 use crate::error::{Error, Result};
+use plotters::coord::Shift;
 use plotters::prelude::*;
 
 /// One named series of (x, y) points.
@@ -121,92 +122,111 @@ impl LinePlot {
                 .chain(self.markers.iter().map(|m| m.x)),
         )
         .unwrap_or((0.0, 1.0));
-        let ys_iter = self
-            .series
-            .iter()
-            .flat_map(|s| s.points.iter().map(|p| p.1));
         let mut svg = String::new();
         {
             let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
             root.fill(&WHITE).map_err(plot_err)?;
             if self.log_y {
-                let (lo, hi) =
-                    range(ys_iter.filter(|v| *v > 0.0).map(|v| v.log10())).unwrap_or((-1.0, 0.0));
-                let mut chart = ChartBuilder::on(&root)
-                    .caption(&self.title, ("sans-serif", 16))
-                    .margin(8)
-                    .x_label_area_size(36)
-                    .y_label_area_size(64)
-                    .build_cartesian_2d(xs.0..xs.1, (10f64.powf(lo)..10f64.powf(hi)).log_scale())
-                    .map_err(plot_err)?;
-                chart
-                    .configure_mesh()
-                    .x_desc(&self.x_label)
-                    .y_desc(&self.y_label)
-                    .y_label_formatter(&|v| format!("{v:.0e}"))
-                    .draw()
-                    .map_err(plot_err)?;
-                for (i, s) in self.series.iter().enumerate() {
-                    let c = PALETTE[i % PALETTE.len()];
-                    chart
-                        .draw_series(LineSeries::new(
-                            s.points.iter().copied().filter(|p| p.1 > 0.0),
-                            c.stroke_width(1),
-                        ))
-                        .map_err(plot_err)?
-                        .label(&s.name)
-                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c));
-                }
-                draw_markers(
-                    &mut chart,
-                    &self.markers,
-                    (10f64.powf(lo), 10f64.powf(hi)),
-                    0.5,
-                )?;
-                if self.series.len() > 1 {
-                    chart
-                        .configure_series_labels()
-                        .background_style(WHITE.mix(0.8))
-                        .border_style(BLACK)
-                        .draw()
-                        .map_err(plot_err)?;
-                }
+                self.draw_log_y(&root, xs)?;
             } else {
-                let ys = range(ys_iter).unwrap_or((0.0, 1.0));
-                let mut chart = ChartBuilder::on(&root)
-                    .caption(&self.title, ("sans-serif", 16))
-                    .margin(8)
-                    .x_label_area_size(36)
-                    .y_label_area_size(64)
-                    .build_cartesian_2d(xs.0..xs.1, ys.0..ys.1)
-                    .map_err(plot_err)?;
-                chart
-                    .configure_mesh()
-                    .x_desc(&self.x_label)
-                    .y_desc(&self.y_label)
-                    .draw()
-                    .map_err(plot_err)?;
-                for (i, s) in self.series.iter().enumerate() {
-                    let c = PALETTE[i % PALETTE.len()];
-                    chart
-                        .draw_series(LineSeries::new(s.points.iter().copied(), c.stroke_width(1)))
-                        .map_err(plot_err)?
-                        .label(&s.name)
-                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c));
-                }
-                draw_markers(&mut chart, &self.markers, ys, 0.5)?;
-                if self.series.len() > 1 {
-                    chart
-                        .configure_series_labels()
-                        .background_style(WHITE.mix(0.8))
-                        .border_style(BLACK)
-                        .draw()
-                        .map_err(plot_err)?;
-                }
+                self.draw_linear_y(&root, xs)?;
             }
             root.present().map_err(plot_err)?;
         }
         Ok(svg)
+    }
+
+    /// The y values of every series.
+    fn ys(&self) -> impl Iterator<Item = f64> + '_ {
+        self.series
+            .iter()
+            .flat_map(|s| s.points.iter().map(|p| p.1))
+    }
+
+    /// Draw on a log y axis (only positive values, decades labelled).
+    fn draw_log_y(&self, root: &DrawingArea<SVGBackend<'_>, Shift>, xs: (f64, f64)) -> Result<()> {
+        let (lo, hi) =
+            range(self.ys().filter(|v| *v > 0.0).map(|v| v.log10())).unwrap_or((-1.0, 0.0));
+        let mut chart = ChartBuilder::on(root)
+            .caption(&self.title, ("sans-serif", 16))
+            .margin(8)
+            .x_label_area_size(36)
+            .y_label_area_size(64)
+            .build_cartesian_2d(xs.0..xs.1, (10f64.powf(lo)..10f64.powf(hi)).log_scale())
+            .map_err(plot_err)?;
+        chart
+            .configure_mesh()
+            .x_desc(&self.x_label)
+            .y_desc(&self.y_label)
+            .y_label_formatter(&|v| format!("{v:.0e}"))
+            .draw()
+            .map_err(plot_err)?;
+        for (i, s) in self.series.iter().enumerate() {
+            let c = PALETTE[i % PALETTE.len()];
+            chart
+                .draw_series(LineSeries::new(
+                    s.points.iter().copied().filter(|p| p.1 > 0.0),
+                    c.stroke_width(1),
+                ))
+                .map_err(plot_err)?
+                .label(&s.name)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c));
+        }
+        draw_markers(
+            &mut chart,
+            &self.markers,
+            (10f64.powf(lo), 10f64.powf(hi)),
+            0.5,
+        )?;
+        if self.series.len() > 1 {
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()
+                .map_err(plot_err)?;
+        }
+        Ok(())
+    }
+
+    /// Draw on a linear y axis spanning the values.
+    fn draw_linear_y(
+        &self,
+        root: &DrawingArea<SVGBackend<'_>, Shift>,
+        xs: (f64, f64),
+    ) -> Result<()> {
+        let ys = range(self.ys()).unwrap_or((0.0, 1.0));
+        let mut chart = ChartBuilder::on(root)
+            .caption(&self.title, ("sans-serif", 16))
+            .margin(8)
+            .x_label_area_size(36)
+            .y_label_area_size(64)
+            .build_cartesian_2d(xs.0..xs.1, ys.0..ys.1)
+            .map_err(plot_err)?;
+        chart
+            .configure_mesh()
+            .x_desc(&self.x_label)
+            .y_desc(&self.y_label)
+            .draw()
+            .map_err(plot_err)?;
+        for (i, s) in self.series.iter().enumerate() {
+            let c = PALETTE[i % PALETTE.len()];
+            chart
+                .draw_series(LineSeries::new(s.points.iter().copied(), c.stroke_width(1)))
+                .map_err(plot_err)?
+                .label(&s.name)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c));
+        }
+        draw_markers(&mut chart, &self.markers, ys, 0.5)?;
+        if self.series.len() > 1 {
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()
+                .map_err(plot_err)?;
+        }
+        Ok(())
     }
 }
 

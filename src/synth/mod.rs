@@ -571,8 +571,39 @@ pub fn generate(
     }
     let frames_dir = out_dir.join(names::FRAMES_DIR);
     std::fs::create_dir_all(&frames_dir).map_err(|e| Error::io(&frames_dir, e))?;
+    let video_codec = render_frames(spec, &sc, out_dir, progress)?;
 
-    let renderer = renderer_for(spec, &sc);
+    write_truth(spec, &sc, out_dir)?;
+    write_truth_json(rig, spec, &sc, &modes, video_codec.as_deref(), out_dir)?;
+
+    Ok(SynthSummary {
+        out_dir: out_dir.to_path_buf(),
+        frame_count: sc.targets_px.len(),
+        frames_written: sc.targets_px.len() - sc.dropped.len(),
+        dropped_frames: sc.dropped.clone(),
+        camera: sc.camera,
+        disk_radius_px: sc.disk_radius_px,
+        targets_outside_frame: sc.targets_outside_frame,
+        distractors: sc.distractors.clone(),
+        occluders: sc.occluders.clone(),
+        video: spec.video.clone(),
+        video_codec,
+        plane_marks: sc.plane_marks.clone(),
+    })
+}
+
+/// Render every frame of `sc` into `out_dir`'s frames folder (atomically,
+/// in parallel chunks of [`CHUNK_FRAMES`]) and into the spec's video if it
+/// names one: a dropped frame is absent from the folder and repeats the
+/// previous frame in the video. Returns the video's codec. Stops with
+/// [`Error::Cancelled`] when the caller's cancel token is set.
+fn render_frames(
+    spec: &SynthSpec,
+    sc: &Scenario,
+    out_dir: &Path,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> Result<Option<String>> {
+    let renderer = renderer_for(spec, sc);
 
     let total = sc.targets_px.len();
     let dropped: std::collections::HashSet<u64> = sc.dropped.iter().copied().collect();
@@ -611,7 +642,7 @@ pub fn generate(
                     progress(done.fetch_add(1, Ordering::Relaxed) + 1, total as u64);
                     return Ok(None);
                 }
-                let img = render_frame(&renderer, &sc, k, spec.seed);
+                let img = render_frame(&renderer, sc, k, spec.seed);
                 let path = frame_path(out_dir, frame, ext);
                 let bytes = encode(&img, spec, &path)?;
                 write_atomic(&path, &bytes)?;
@@ -620,18 +651,7 @@ pub fn generate(
             })
             .collect();
         #[cfg(feature = "opencv")]
-        for r in rendered {
-            let img = r?;
-            if let Some(v) = video.as_mut() {
-                // a dropped frame repeats the previous one (frame 0 is never dropped)
-                if let Some(img) = img {
-                    last_video_frame = Some(img);
-                }
-                if let Some(img) = &last_video_frame {
-                    v.write(img)?;
-                }
-            }
-        }
+        append_to_video(video.as_mut(), &mut last_video_frame, rendered)?;
         #[cfg(not(feature = "opencv"))]
         for r in rendered {
             r?;
@@ -647,14 +667,49 @@ pub fn generate(
         video_codec = Some(v.codec.clone());
         v.finish()?;
     }
+    Ok(video_codec)
+}
 
-    write_truth(spec, &sc, out_dir)?;
+/// Append a chunk's rendered frames to the video (if one is written): a
+/// dropped frame repeats the previous one (frame 0 is never dropped).
+/// The chunk's first error is returned.
+#[cfg(feature = "opencv")]
+fn append_to_video(
+    mut video: Option<&mut video::Video>,
+    last_video_frame: &mut Option<GrayImage>,
+    rendered: Vec<Result<Option<GrayImage>>>,
+) -> Result<()> {
+    for r in rendered {
+        let img = r?;
+        if let Some(v) = video.as_mut() {
+            if let Some(img) = img {
+                *last_video_frame = Some(img);
+            }
+            if let Some(img) = last_video_frame.as_ref() {
+                v.write(img)?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Write the twin's `truth.json`: the arm, its posture and modal model,
+/// the camera, the scene's extras and the spec, for the tests and the
+/// accuracy scripts to hold a measurement against.
+fn write_truth_json(
+    rig: &Rig,
+    spec: &SynthSpec,
+    sc: &Scenario,
+    modes: &ModalModel,
+    video_codec: Option<&str>,
+    out_dir: &Path,
+) -> Result<()> {
     let json = TruthJson {
         generator: format!("modecap {} synth", env!("CARGO_PKG_VERSION")),
         conventions: CONVENTIONS,
         rig_name: &rig.name,
         rig_path: &rig.path,
-        arm,
+        arm: rig.arm()?,
         posture_rad: &spec.motion.posture_rad,
         posture_deg: spec
             .motion
@@ -662,14 +717,14 @@ pub fn generate(
             .iter()
             .map(|v| v.to_degrees())
             .collect(),
-        model: &modes,
+        model: modes,
         camera: &sc.camera,
         width_px: spec.width_px,
         height_px: spec.height_px,
-        target_count: arm.dof() + 1,
+        target_count: rig.arm()?.dof() + 1,
         target_diameter_px: 2.0 * sc.disk_radius_px,
-        frame_count: total,
-        frames_pattern: names::twin_frames_pattern(ext),
+        frame_count: sc.targets_px.len(),
+        frames_pattern: names::twin_frames_pattern(spec.frame_extension()),
         dropped_frames: &sc.dropped,
         targets_outside_frame: sc.targets_outside_frame,
         gradient_angle_rad: sc.gradient_angle_rad,
@@ -682,25 +737,10 @@ pub fn generate(
         plane_points_m: sc.plane_marks.as_ref().map(|m| m.points_m.as_slice()),
         plane_points_px: sc.plane_marks.as_ref().map(|m| m.points_px.as_slice()),
         video: spec.video.as_deref(),
-        video_codec: video_codec.as_deref(),
+        video_codec,
         spec,
     };
-    write_json(&out_dir.join(names::TRUTH_JSON), &json, false)?;
-
-    Ok(SynthSummary {
-        out_dir: out_dir.to_path_buf(),
-        frame_count: total,
-        frames_written: total - sc.dropped.len(),
-        dropped_frames: sc.dropped.clone(),
-        camera: sc.camera,
-        disk_radius_px: sc.disk_radius_px,
-        targets_outside_frame: sc.targets_outside_frame,
-        distractors: sc.distractors.clone(),
-        occluders: sc.occluders.clone(),
-        video: spec.video.clone(),
-        video_codec,
-        plane_marks: sc.plane_marks.clone(),
-    })
+    write_json(&out_dir.join(names::TRUTH_JSON), &json, false)
 }
 
 /// The renderer of a scenario (its static scene precomputed).

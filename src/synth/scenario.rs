@@ -638,25 +638,124 @@ fn projection_for(
     })
 }
 
-/// Decide everything about the recording that `spec` describes.
-pub fn build(rig: &Rig, spec: &SynthSpec) -> Result<Scenario> {
-    spec.validate()?;
-    let arm = rig.arm()?;
-    let n = arm.dof();
+/// An error unless the spec gives one posture, initial angle and initial
+/// velocity per joint of the rig's arm (`joints` of them).
+fn check_joint_values(spec: &SynthSpec, joints: usize) -> Result<()> {
     for (name, v) in [
         ("posture", &spec.motion.posture_rad),
         ("initial angles", &spec.motion.initial_rad),
         ("initial velocities", &spec.motion.initial_rad_s),
     ] {
-        if v.len() != n {
+        if v.len() != joints {
             return Err(SynthError::JointValues {
                 what: name,
                 given: v.len(),
-                joints: n,
+                joints,
             }
             .into());
         }
     }
+    Ok(())
+}
+
+/// The frames dropped from a recording of `frames` frames: each frame
+/// after the first with probability `spec.drop_fraction`, from the spec's
+/// seed (frame 0 is never dropped).
+fn dropped_frames(spec: &SynthSpec, frames: usize) -> Vec<u64> {
+    let mut drops = ChaCha8Rng::seed_from_u64(stream_seed(spec.seed, Stream::Drops, 0));
+    (1..frames as u64)
+        .filter(|_| spec.drop_fraction > 0.0 && drops.gen::<f64>() < spec.drop_fraction)
+        .collect()
+}
+
+/// The spec's clutter, placed clear of the targets' paths, of the
+/// distractors and of the overlay's text.
+fn clutter_clear_of(
+    spec: &SynthSpec,
+    distractors: &[Distractor],
+    overlay: Option<&Overlay>,
+    targets_px: &[Vec<[f64; 2]>],
+    disk_radius_px: f64,
+) -> Result<Vec<Clutter>> {
+    let mut avoid: Vec<([f64; 2], f64)> = distractors
+        .iter()
+        .map(|d| ([d.x_px, d.y_px], d.extent_px()))
+        .collect();
+    for r in overlay.iter().flat_map(|o| o.regions_px()) {
+        let c = [0.5 * (r[0] + r[2]) as f64, 0.5 * (r[1] + r[3]) as f64];
+        avoid.push((c, 0.5 * ((r[2] - r[0]) as f64).hypot((r[3] - r[1]) as f64)));
+    }
+    let mut clutter_rng = ChaCha8Rng::seed_from_u64(stream_seed(spec.seed, Stream::Clutter, 0));
+    place_clutter(
+        spec.clutter,
+        &mut clutter_rng,
+        spec,
+        targets_px,
+        disk_radius_px,
+        &avoid,
+    )
+}
+
+/// How many target positions (over all frames) put part of their disk
+/// outside the frame.
+fn count_outside_frame(
+    spec: &SynthSpec,
+    targets_px: &[Vec<[f64; 2]>],
+    disk_radius_px: f64,
+) -> usize {
+    let (w, h) = (spec.width_px as f64, spec.height_px as f64);
+    targets_px
+        .iter()
+        .flatten()
+        .filter(|p| {
+            p[0] - disk_radius_px < -0.5
+                || p[1] - disk_radius_px < -0.5
+                || p[0] + disk_radius_px > w - 0.5
+                || p[1] + disk_radius_px > h - 0.5
+        })
+        .count()
+}
+
+/// The targets' image positions at [`MOTION_SUBSTEPS`] per frame (for
+/// motion blur and interlacing): the arm simulated again at that rate.
+fn substep_targets(
+    arm: &crate::model::Arm,
+    spec: &SynthSpec,
+    project: &impl Fn([f64; 2]) -> [f64; 2],
+) -> Result<Vec<Vec<[f64; 2]>>> {
+    let sub = simulate(
+        arm,
+        &simulation_for(spec, spec.fps * MOTION_SUBSTEPS as f64),
+    )?;
+    Ok(to_pixels(
+        project,
+        &world_points(arm, &spec.motion.posture_rad, &sub),
+    ))
+}
+
+/// The spec's occluders: hands passing over the targets, lighter than
+/// the targets and the links, darker than the table.
+fn hands(
+    spec: &SynthSpec,
+    targets_px: &[Vec<[f64; 2]>],
+    disk_radius_px: f64,
+) -> Result<Vec<Occluder>> {
+    let mut occ = ChaCha8Rng::seed_from_u64(stream_seed(spec.seed, Stream::Occlusions, 0));
+    let hand_grey = 0.5 * (spec.palette.link_grey + spec.palette.background_grey);
+    place_occluders(
+        spec.occlusions,
+        &mut occ,
+        targets_px,
+        disk_radius_px,
+        hand_grey,
+    )
+}
+
+/// Decide everything about the recording that `spec` describes.
+pub fn build(rig: &Rig, spec: &SynthSpec) -> Result<Scenario> {
+    spec.validate()?;
+    let arm = rig.arm()?;
+    check_joint_values(spec, arm.dof())?;
     let response = simulate(arm, &simulation_for(spec, spec.fps))?;
     let world = world_points(arm, &spec.motion.posture_rad, &response);
     let targets = rig.targets_or_default();
@@ -680,22 +779,12 @@ pub fn build(rig: &Rig, spec: &SynthSpec) -> Result<Scenario> {
 
     let exposure_half_substeps = (spec.motion_blur * MOTION_SUBSTEPS as f64 / 2.0).round() as usize;
     let substep_targets_px = if exposure_half_substeps > 0 || spec.interlace {
-        let sub = simulate(
-            arm,
-            &simulation_for(spec, spec.fps * MOTION_SUBSTEPS as f64),
-        )?;
-        Some(to_pixels(
-            &project,
-            &world_points(arm, &spec.motion.posture_rad, &sub),
-        ))
+        Some(substep_targets(arm, spec, &project)?)
     } else {
         None
     };
 
-    let mut drops = ChaCha8Rng::seed_from_u64(stream_seed(spec.seed, Stream::Drops, 0));
-    let dropped: Vec<u64> = (1..targets_px.len() as u64)
-        .filter(|_| spec.drop_fraction > 0.0 && drops.gen::<f64>() < spec.drop_fraction)
-        .collect();
+    let dropped = dropped_frames(spec, targets_px.len());
 
     let mut scene = ChaCha8Rng::seed_from_u64(stream_seed(spec.seed, Stream::Scene, 0));
     let gradient_angle_rad = scene.gen_range(0.0..std::f64::consts::TAU);
@@ -710,47 +799,17 @@ pub fn build(rig: &Rig, spec: &SynthSpec) -> Result<Scenario> {
     let overlay = spec
         .overlay
         .then(|| Overlay::for_frame_size(spec.width_px, spec.height_px));
-    // clutter keeps clear of the distractors and of the overlay's text
-    let mut avoid: Vec<([f64; 2], f64)> = distractors
-        .iter()
-        .map(|d| ([d.x_px, d.y_px], d.extent_px()))
-        .collect();
-    for r in overlay.iter().flat_map(|o| o.regions_px()) {
-        let c = [0.5 * (r[0] + r[2]) as f64, 0.5 * (r[1] + r[3]) as f64];
-        avoid.push((c, 0.5 * ((r[2] - r[0]) as f64).hypot((r[3] - r[1]) as f64)));
-    }
-    let mut clutter_rng = ChaCha8Rng::seed_from_u64(stream_seed(spec.seed, Stream::Clutter, 0));
-    let clutter = place_clutter(
-        spec.clutter,
-        &mut clutter_rng,
+    let clutter = clutter_clear_of(
         spec,
+        &distractors,
+        overlay.as_ref(),
         &targets_px,
         disk_radius_px,
-        &avoid,
     )?;
 
-    let mut occ = ChaCha8Rng::seed_from_u64(stream_seed(spec.seed, Stream::Occlusions, 0));
-    // a hand: lighter than the targets and the links, darker than the table
-    let hand_grey = 0.5 * (spec.palette.link_grey + spec.palette.background_grey);
-    let occluders = place_occluders(
-        spec.occlusions,
-        &mut occ,
-        &targets_px,
-        disk_radius_px,
-        hand_grey,
-    )?;
+    let occluders = hands(spec, &targets_px, disk_radius_px)?;
 
-    let (w, h) = (spec.width_px as f64, spec.height_px as f64);
-    let targets_outside_frame = targets_px
-        .iter()
-        .flatten()
-        .filter(|p| {
-            p[0] - disk_radius_px < -0.5
-                || p[1] - disk_radius_px < -0.5
-                || p[0] + disk_radius_px > w - 0.5
-                || p[1] + disk_radius_px > h - 0.5
-        })
-        .count();
+    let targets_outside_frame = count_outside_frame(spec, &targets_px, disk_radius_px);
 
     Ok(Scenario {
         camera,

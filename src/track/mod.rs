@@ -712,6 +712,42 @@ impl Tracker {
         self.finish_with_report().map(|(t, _)| t)
     }
 
+    /// Tracked smoothly (no colours, no chain identities): the chain order
+    /// `ids` checked against the rivals the targets' mean positions allow;
+    /// an error when the record cannot decide between them.
+    fn checked_chain_order(&self, ids: Vec<usize>) -> Result<Vec<usize>> {
+        let n = self.slots.len();
+        // tracked smoothly: check the chain order against the rivals
+        // the mean positions allow
+        let mean: Vec<[f64; 2]> = self.slots.iter().map(|s| s.mean).collect();
+        let positions: Vec<Vec<Option<[f64; 2]>>> = self
+            .history
+            .rows()
+            .filter(|row| row.len() == n)
+            .map(|row| {
+                row.iter()
+                    .map(|p| (p.flag == PointFlag::Measured).then_some([p.x_px, p.y_px]))
+                    .collect()
+            })
+            .collect();
+        match identity::settle_by_constancy(&ids, &mean, &positions, &self.cfg) {
+            identity::Constancy::Kept => Ok(ids),
+            identity::Constancy::Changed(v) => Ok(v),
+            identity::Constancy::Undecided => {
+                let first = self
+                    .history
+                    .rows()
+                    .position(|row| row.len() == n)
+                    .unwrap_or(0);
+                Err(TrackError::IdentitiesUndetermined {
+                    frames: positions.len(),
+                    first_frame: self.frames.get(first).copied().unwrap_or(0),
+                }
+                .into())
+            }
+        }
+    }
+
     /// [`Tracker::finish`], with what the chain found where motion
     /// prediction did not hold ([`IdentityReport`]): there, gaps are not
     /// interpolated, and points whose identity rested on a guess are
@@ -729,63 +765,11 @@ impl Tracker {
             && self.cfg.color_identities.is_none()
             && self.chain.as_ref().is_none_or(|c| c.identities().is_none())
         {
-            // tracked smoothly: check the chain order against the rivals
-            // the mean positions allow
-            let mean: Vec<[f64; 2]> = self.slots.iter().map(|s| s.mean).collect();
-            let positions: Vec<Vec<Option<[f64; 2]>>> = self
-                .history
-                .rows()
-                .filter(|row| row.len() == n)
-                .map(|row| {
-                    row.iter()
-                        .map(|p| (p.flag == PointFlag::Measured).then_some([p.x_px, p.y_px]))
-                        .collect()
-                })
-                .collect();
-            match identity::settle_by_constancy(&ids, &mean, &positions, &self.cfg) {
-                identity::Constancy::Kept => {}
-                identity::Constancy::Changed(v) => ids = v,
-                identity::Constancy::Undecided => {
-                    let first = self
-                        .history
-                        .rows()
-                        .position(|row| row.len() == n)
-                        .unwrap_or(0);
-                    return Err(TrackError::IdentitiesUndetermined {
-                        frames: positions.len(),
-                        first_frame: self.frames.get(first).copied().unwrap_or(0),
-                    }
-                    .into());
-                }
-            }
+            ids = self.checked_chain_order(ids)?;
         }
         let frames = self.frames;
-        let mut report = IdentityReport::default();
-        let mut breaks = vec![false; frames.len()];
-        let mut ambiguous: Vec<usize> = Vec::new();
-        if let Some(c) = &self.chain {
-            for &k in &c.unpredictable {
-                breaks[k] = true;
-                report.unpredictable_frames.push(frames[k]);
-            }
-            report.max_miss_spacings = c.max_miss_spacings;
-            ambiguous.extend(c.ambiguous.iter().map(|(k, _)| *k));
-            if let Some((before, slots)) = c.unverified() {
-                for &s in slots {
-                    for k in 0..before.min(self.history.len()) {
-                        if let Some(p) = self.history.row_mut(k).get_mut(s) {
-                            if p.flag == PointFlag::Measured {
-                                *p = TrackPoint::missing();
-                                ambiguous.push(k);
-                            }
-                        }
-                    }
-                }
-            }
-        }
-        ambiguous.sort_unstable();
-        ambiguous.dedup();
-        report.ambiguous_frames = ambiguous.iter().map(|&k| frames[k]).collect();
+        let (report, breaks, ambiguous) =
+            chain_report(self.chain.as_ref(), &mut self.history, &frames);
         let whole = self
             .history
             .rows()
@@ -820,6 +804,44 @@ impl Tracker {
         };
         Ok((tracks, report))
     }
+}
+
+/// What the chain tracker saw, for the identity report: the frames it
+/// could not predict (where a gap may not be bridged, `breaks` by history
+/// index) and the ambiguous ones (history indices, sorted, deduplicated),
+/// whose unverified points are set missing in `history`.
+fn chain_report(
+    chain: Option<&ChainIdentity>,
+    history: &mut History,
+    frames: &[u64],
+) -> (IdentityReport, Vec<bool>, Vec<usize>) {
+    let mut report = IdentityReport::default();
+    let mut breaks = vec![false; frames.len()];
+    let mut ambiguous: Vec<usize> = Vec::new();
+    if let Some(c) = chain {
+        for &k in &c.unpredictable {
+            breaks[k] = true;
+            report.unpredictable_frames.push(frames[k]);
+        }
+        report.max_miss_spacings = c.max_miss_spacings;
+        ambiguous.extend(c.ambiguous.iter().map(|(k, _)| *k));
+        if let Some((before, slots)) = c.unverified() {
+            for &s in slots {
+                for k in 0..before.min(history.len()) {
+                    if let Some(p) = history.row_mut(k).get_mut(s) {
+                        if p.flag == PointFlag::Measured {
+                            *p = TrackPoint::missing();
+                            ambiguous.push(k);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    ambiguous.sort_unstable();
+    ambiguous.dedup();
+    report.ambiguous_frames = ambiguous.iter().map(|&k| frames[k]).collect();
+    (report, breaks, ambiguous)
 }
 
 /// Smallest distance between two points (infinite for fewer than two).
