@@ -417,15 +417,14 @@ fn assemble_report(opts: &AnalyzeOptions, p: ReportParts<'_>) -> Report {
         updated_model: p.updated_model,
         warnings: p.warnings,
         link_length_spread_px: p.lengths.spread_px.clone(),
-        thesis_fft_peak_hz: modal
+        thesis: modal
             .modes
             .iter()
-            .map(|m| m.thesis_fft_peak_hz.unwrap_or(f64::NAN))
-            .collect(),
-        thesis_log_decrement_damping: modal
-            .modes
-            .iter()
-            .map(|m| m.thesis_damping_ratio.unwrap_or(f64::NAN))
+            .map(|m| crate::report::ThesisEstimate {
+                measured_hz: m.frequency_hz,
+                fft_peak_hz: m.thesis_fft_peak_hz.unwrap_or(f64::NAN),
+                log_decrement_damping: m.thesis_damping_ratio.unwrap_or(f64::NAN),
+            })
             .collect(),
         method: modal.method.clone(),
         estimator: modal.estimator,

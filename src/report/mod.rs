@@ -61,10 +61,9 @@ pub struct Report {
     pub warnings: Vec<crate::warning::Warning>,
     /// Spread (standard deviation) of each link's measured length, pixels.
     pub link_length_spread_px: Vec<f64>,
-    /// Thesis-style estimates beside modecap's, per channel: plain FFT peak (Hz).
-    pub thesis_fft_peak_hz: Vec<f64>,
-    /// Thesis-style log-decrement damping ratio per channel.
-    pub thesis_log_decrement_damping: Vec<f64>,
+    /// The thesis's own estimates beside modecap's, one row per measured
+    /// mode, in the modal fit's order (by frequency).
+    pub thesis: Vec<ThesisEstimate>,
     /// Modal identification method and analysed segment.
     pub method: String,
     /// The estimator used (free decay or output-only, never auto); it
@@ -75,6 +74,24 @@ pub struct Report {
     pub estimator_reason: String,
     /// The analysed segment: its first and last time (s).
     pub segment_s: [f64; 2],
+}
+
+/// The thesis's own estimates of one measured mode (A3.6), made on the
+/// mode's reference channel: the plain FFT peak and the logarithmic
+/// decrement, beside modecap's fit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ThesisEstimate {
+    /// modecap's natural frequency of the mode (Hz): which mode the row is.
+    #[serde(deserialize_with = "crate::numeric::json_nan::nan_if_null")]
+    pub measured_hz: f64,
+    /// The plain FFT peak nearest the mode (Hz); NaN (null in JSON) where
+    /// none was made.
+    #[serde(deserialize_with = "crate::numeric::json_nan::nan_if_null")]
+    pub fft_peak_hz: f64,
+    /// The log-decrement damping ratio (thesis 4.4, its formula corrected);
+    /// NaN (null in JSON) where none was made.
+    #[serde(deserialize_with = "crate::numeric::json_nan::nan_if_null")]
+    pub log_decrement_damping: f64,
 }
 
 /// Natural frequencies against one joint angle, with the measured angle.

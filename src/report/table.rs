@@ -250,21 +250,23 @@ pub(crate) fn residual_line(r: &Report) -> Option<String> {
     })
 }
 
-/// The thesis's own estimates per channel (plain FFT peak, logarithmic
-/// decrement), if any were made.
+/// The thesis's own estimates of each measured mode (plain FFT peak,
+/// logarithmic decrement), if any were made.
 pub fn thesis(r: &Report) -> Option<Table> {
-    let n = r
-        .thesis_fft_peak_hz
-        .len()
-        .max(r.thesis_log_decrement_damping.len());
-    (n > 0).then(|| Table {
-        header: vec!["channel", "plain FFT peak (Hz)", "log-decrement damping"],
-        rows: (0..n)
-            .map(|i| {
+    (!r.thesis.is_empty()).then(|| Table {
+        header: vec![
+            "measured (Hz)",
+            "plain FFT peak (Hz)",
+            "log-decrement damping",
+        ],
+        rows: r
+            .thesis
+            .iter()
+            .map(|t| {
                 vec![
-                    format!("q{}", i + 1),
-                    opt(r.thesis_fft_peak_hz.get(i).copied(), 4),
-                    opt(r.thesis_log_decrement_damping.get(i).copied(), 5),
+                    opt(Some(t.measured_hz), 4),
+                    opt(Some(t.fft_peak_hz), 4),
+                    opt(Some(t.log_decrement_damping), 5),
                 ]
             })
             .collect(),
@@ -417,13 +419,19 @@ mod tests {
     }
 
     #[test]
-    fn thesis_table_covers_the_longer_list_and_none_without_estimates() {
+    fn thesis_table_has_a_row_per_measured_mode_and_none_without_estimates() {
         let mut r = Report::default();
         assert!(thesis(&r).is_none());
-        r.thesis_fft_peak_hz = vec![0.9];
-        r.thesis_log_decrement_damping = vec![0.002, 0.003];
+        let row = |measured_hz, fft_peak_hz, log_decrement_damping| crate::report::ThesisEstimate {
+            measured_hz,
+            fft_peak_hz,
+            log_decrement_damping,
+        };
+        r.thesis = vec![row(0.9124, 0.9, 0.002), row(1.5861, f64::NAN, 0.003)];
         let t = thesis(&r).expect("a table");
         assert_eq!(t.rows.len(), 2);
-        assert_eq!(t.rows[1], vec!["q2", "-", "0.00300"]);
+        // each row names its mode by modecap's frequency, not a channel
+        assert_eq!(t.rows[0], vec!["0.9124", "0.9000", "0.00200"]);
+        assert_eq!(t.rows[1], vec!["1.5861", "-", "0.00300"]);
     }
 }
