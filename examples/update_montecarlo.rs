@@ -111,10 +111,10 @@ fn one(seed: u64, dir: &Path, true_posture: bool) -> Result<(String, Errors), St
         rest[1] - q2.to_degrees()
     );
     for (i, t) in truth.links.iter().enumerate() {
-        let k = u.joint_stiffness_nm_per_rad[i];
-        let sd = u.joint_stiffness_std_nm_per_rad[i];
-        let z = u.joint_damping_ratio[i];
-        let zsd = u.joint_damping_ratio_std[i];
+        let k = u.joints[i].stiffness_nm_per_rad;
+        let sd = u.joints[i].stiffness_std_nm_per_rad;
+        let z = u.joints[i].damping_ratio;
+        let zsd = u.joints[i].damping_ratio_std;
         let ek = (k - t.stiffness_nm_per_rad) / t.stiffness_nm_per_rad;
         let zk = (k - t.stiffness_nm_per_rad) / sd;
         let ez = (z - t.damping_ratio) / t.damping_ratio;

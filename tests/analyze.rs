@@ -397,11 +397,11 @@ fn the_model_is_updated_to_a_twin_whose_joints_are_off() {
     // the measured posture's error is in the sigma: its std is reported and
     // widens the stiffness std beyond the modes' alone
     for i in 0..2 {
-        let p = u["posture_std_deg"][i].as_f64().unwrap();
+        let p = u["joints"][i]["posture_std_deg"].as_f64().unwrap();
         assert!(p > 1e-4 && p < 0.01, "posture std {p} deg");
         let (sd, sd_modes) = (
-            u["joint_stiffness_std_nm_per_rad"][i].as_f64().unwrap(),
-            u["joint_stiffness_std_modes_only_nm_per_rad"][i]
+            u["joints"][i]["stiffness_std_nm_per_rad"].as_f64().unwrap(),
+            u["joints"][i]["stiffness_std_modes_only_nm_per_rad"]
                 .as_f64()
                 .unwrap(),
         );
@@ -409,9 +409,9 @@ fn the_model_is_updated_to_a_twin_whose_joints_are_off() {
     }
     for i in 0..2 {
         let t = &truth.links[i];
-        let k = u["joint_stiffness_nm_per_rad"][i].as_f64().unwrap();
-        let sd = u["joint_stiffness_std_nm_per_rad"][i].as_f64().unwrap();
-        let z = u["joint_damping_ratio"][i].as_f64().unwrap();
+        let k = u["joints"][i]["stiffness_nm_per_rad"].as_f64().unwrap();
+        let sd = u["joints"][i]["stiffness_std_nm_per_rad"].as_f64().unwrap();
+        let z = u["joints"][i]["damping_ratio"].as_f64().unwrap();
         let err = (k - t.stiffness_nm_per_rad) / t.stiffness_nm_per_rad;
         assert!(
             err.abs() < 5e-3,
@@ -451,7 +451,10 @@ fn the_model_is_updated_to_a_twin_whose_joints_are_off() {
         .unwrap()
     };
     let (up, down) = (at(1e-5), at(-1e-5));
-    let sd_q2_rad = u["posture_std_deg"][1].as_f64().unwrap().to_radians();
+    let sd_q2_rad = u["joints"][1]["posture_std_deg"]
+        .as_f64()
+        .unwrap()
+        .to_radians();
     for (i, m) in r["modes"].as_array().unwrap().iter().enumerate() {
         let sp = m["predicted_std_hz"].as_f64().unwrap();
         let want = ((up[i] - down[i]) / 2e-5).abs() * sd_q2_rad;
@@ -666,14 +669,14 @@ fn a_3_link_twin_shows_its_observable_modes_and_names_the_rest() {
     assert_eq!(w.0, 2);
     assert!(w.1.contains(&1) && w.2.contains(&1), "{w:?}");
     for i in 0..3 {
-        let held = !um.stiffness_determined[i];
+        let held = !um.joints[i].stiffness_determined;
         assert_eq!(held, w.1.contains(&(i + 1)));
         if held {
             assert_eq!(
-                um.joint_stiffness_nm_per_rad[i],
+                um.joints[i].stiffness_nm_per_rad,
                 arm.links[i].stiffness_nm_per_rad
             );
-            assert!(um.joint_stiffness_std_nm_per_rad[i].is_nan());
+            assert!(um.joints[i].stiffness_std_nm_per_rad.is_nan());
         }
     }
     // three stiffnesses, two frequencies: at least one held
@@ -866,22 +869,21 @@ fn a_3_link_twin_sees_its_aliased_mode_and_explains_the_record() {
     // within 3 sigma of the twin's (the rig's own)
     let um = r.updated_model.as_ref().unwrap();
     println!(
-        "updated: k {:?} +- {:?} (rig {:?}), targets {:?} Hz",
-        um.joint_stiffness_nm_per_rad,
-        um.joint_stiffness_std_nm_per_rad,
+        "updated: {:?} (rig {:?}), targets {:?}",
+        um.joints,
         arm.links
             .iter()
             .map(|l| l.stiffness_nm_per_rad)
             .collect::<Vec<_>>(),
-        um.measured_frequency_hz
+        um.modes
     );
-    assert_eq!(um.measured_frequency_hz.len(), 3, "{um:?}");
-    assert_eq!(um.measured_frequency_hz[2], a.implied_hz);
-    assert!(um.stiffness_determined.iter().all(|&d| d), "{um:?}");
+    assert_eq!(um.modes.len(), 3, "{um:?}");
+    assert_eq!(um.modes[2].measured_frequency_hz, a.implied_hz);
+    assert!(um.joints.iter().all(|j| j.stiffness_determined), "{um:?}");
     for (i, l) in arm.links.iter().enumerate() {
         let (k, sd) = (
-            um.joint_stiffness_nm_per_rad[i],
-            um.joint_stiffness_std_nm_per_rad[i],
+            um.joints[i].stiffness_nm_per_rad,
+            um.joints[i].stiffness_std_nm_per_rad,
         );
         assert!(
             (k - l.stiffness_nm_per_rad).abs() < 3.0 * sd && sd < 1e-2 * k,

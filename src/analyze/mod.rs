@@ -305,9 +305,10 @@ fn write_updated_rig(
     })?;
     let held: Vec<String> = (0..arm.dof())
         .flat_map(|i| {
-            let k = (!u.stiffness_determined.get(i).copied().unwrap_or(false))
+            let j = u.joints.get(i);
+            let k = (!j.is_some_and(|j| j.stiffness_determined))
                 .then(|| format!("joint {} stiffness", i + 1));
-            let z = (!u.damping_determined.get(i).copied().unwrap_or(false))
+            let z = (!j.is_some_and(|j| j.damping_determined))
                 .then(|| format!("joint {} damping ratio", i + 1));
             [k, z].into_iter().flatten()
         })

@@ -7,7 +7,9 @@ use super::predict::{predict_at_amplitude, Prediction};
 use crate::error::Result;
 use crate::modal::ModalResult;
 use crate::model::arm::Arm;
-use crate::model::update::{update_model, ModePrediction, ModeTarget, Posture, UpdatedModel};
+use crate::model::update::{
+    update_model, JointUpdate, ModePrediction, ModeTarget, Posture, UpdatedModel,
+};
 use crate::report::UnobservableMode;
 use crate::warning::Warning;
 use nalgebra::DMatrix;
@@ -73,16 +75,17 @@ pub fn updated_model(
     };
     match update_model(arm, &targets, &predict, posture) {
         Ok(u) => {
-            let joints = |d: &[bool]| -> Vec<usize> {
-                d.iter()
+            let held = |determined: fn(&JointUpdate) -> bool| -> Vec<usize> {
+                u.joints
+                    .iter()
                     .enumerate()
-                    .filter(|(_, d)| !**d)
+                    .filter(|(_, j)| !determined(j))
                     .map(|(i, _)| i + 1)
                     .collect()
             };
             let (stiffness, damping) = (
-                joints(&u.stiffness_determined),
-                joints(&u.damping_determined),
+                held(|j| j.stiffness_determined),
+                held(|j| j.damping_determined),
             );
             if !stiffness.is_empty() || !damping.is_empty() {
                 warnings.push(Warning::ParametersNotDetermined {

@@ -97,56 +97,69 @@ pub(crate) const POSTURE_STEP_RAD: f64 = 1e-5;
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct UpdatedModel {
-    /// Per joint, base first: updated where determined, else the rig's.
-    pub joint_stiffness_nm_per_rad: Vec<f64>,
-    /// NaN (null) where not determined.
-    #[serde(deserialize_with = "crate::numeric::json_nan::nan_vec_if_null")]
-    pub joint_stiffness_std_nm_per_rad: Vec<f64>,
-    /// Per joint, base first: updated where determined, else the rig's.
-    pub joint_damping_ratio: Vec<f64>,
-    /// NaN (null) where not determined.
-    #[serde(deserialize_with = "crate::numeric::json_nan::nan_vec_if_null")]
-    pub joint_damping_ratio_std: Vec<f64>,
-    /// Whether the measured modes determine each joint's stiffness.
-    pub stiffness_determined: Vec<bool>,
-    /// Whether the measured modes determine each joint's damping ratio.
-    pub damping_determined: Vec<bool>,
-    /// The rig's values, for the side-by-side table.
-    pub nominal_stiffness_nm_per_rad: Vec<f64>,
-    /// The rig's joint damping ratios.
-    pub nominal_damping_ratio: Vec<f64>,
-    /// The measured modes used, and the updated model's (at the measured
+    /// Per joint, base first: the rig's parameters and the updated ones.
+    pub joints: Vec<JointUpdate>,
+    /// The measured modes used and the updated model's (at the measured
     /// amplitude), one per measured mode.
-    pub measured_frequency_hz: Vec<f64>,
-    /// The updated model's frequency (Hz) for each measured mode.
-    pub frequency_hz: Vec<f64>,
-    /// The updated model's damping ratio for each measured mode.
-    pub damping_ratio: Vec<f64>,
-    /// Sum of squared weighted residuals at the solution, and its degrees
-    /// of freedom (residuals - determined parameters).
+    pub modes: Vec<ModeUpdate>,
+    /// Sum of squared weighted residuals at the solution.
     pub chi_square: f64,
     /// Residuals less the parameters fitted (the determined ones).
     pub degrees_of_freedom: i64,
-    /// The std of the posture the model was evaluated at, per joint (deg),
-    /// carried into the stds above (NaN (null) where none was given).
-    #[serde(deserialize_with = "crate::numeric::json_nan::nan_vec_if_null")]
-    pub posture_std_deg: Vec<f64>,
+}
+
+/// One joint's parameters, before and after the update.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JointUpdate {
+    /// Updated where determined, else the rig's.
+    pub stiffness_nm_per_rad: f64,
+    /// NaN (null in JSON) where not determined.
+    #[serde(deserialize_with = "crate::numeric::json_nan::nan_if_null")]
+    pub stiffness_std_nm_per_rad: f64,
     /// The stiffness std without the posture's error (the measured modes'
     /// sigma alone), for comparison.
-    #[serde(deserialize_with = "crate::numeric::json_nan::nan_vec_if_null")]
-    pub joint_stiffness_std_modes_only_nm_per_rad: Vec<f64>,
+    #[serde(deserialize_with = "crate::numeric::json_nan::nan_if_null")]
+    pub stiffness_std_modes_only_nm_per_rad: f64,
+    /// Whether the measured modes determine the joint's stiffness.
+    pub stiffness_determined: bool,
+    /// Updated where determined, else the rig's.
+    pub damping_ratio: f64,
+    /// NaN (null in JSON) where not determined.
+    #[serde(deserialize_with = "crate::numeric::json_nan::nan_if_null")]
+    pub damping_ratio_std: f64,
+    /// Whether the measured modes determine the joint's damping ratio.
+    pub damping_determined: bool,
+    /// The rig's stiffness, for the side-by-side table.
+    pub nominal_stiffness_nm_per_rad: f64,
+    /// The rig's damping ratio.
+    pub nominal_damping_ratio: f64,
+    /// The std of the joint's angle in the posture the model was evaluated
+    /// at (deg), carried into the stds above (NaN, null in JSON, where none
+    /// was given).
+    #[serde(deserialize_with = "crate::numeric::json_nan::nan_if_null")]
+    pub posture_std_deg: f64,
+}
+
+/// One measured mode beside the updated model's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModeUpdate {
+    /// The measured natural frequency (Hz).
+    pub measured_frequency_hz: f64,
+    /// The updated model's frequency (Hz) at the measured amplitude.
+    pub frequency_hz: f64,
+    /// The updated model's damping ratio.
+    pub damping_ratio: f64,
 }
 
 impl UpdatedModel {
     /// The one-based joints whose damping ratio is fitted but with a
     /// relative std over [`DAMPING_RELATIVE_STD_LIMIT`], and those stds.
     pub(crate) fn poorly_determined_damping(&self) -> (Vec<usize>, Vec<f64>) {
-        (0..self.joint_damping_ratio.len())
-            .filter(|&i| self.damping_determined.get(i).copied().unwrap_or(false))
-            .map(|i| {
-                let rel = self.joint_damping_ratio_std[i] / self.joint_damping_ratio[i].abs();
-                (i + 1, rel)
-            })
+        self.joints
+            .iter()
+            .enumerate()
+            .filter(|(_, j)| j.damping_determined)
+            .map(|(i, j)| (i + 1, j.damping_ratio_std / j.damping_ratio.abs()))
             .filter(|(_, rel)| rel.is_nan() || *rel > DAMPING_RELATIVE_STD_LIMIT)
             .unzip()
     }
@@ -154,13 +167,9 @@ impl UpdatedModel {
     /// The rig's arm with the updated joint parameters.
     pub(crate) fn apply(&self, arm: &Arm) -> Arm {
         let mut a = arm.clone();
-        for (i, l) in a.links.iter_mut().enumerate() {
-            if let Some(k) = self.joint_stiffness_nm_per_rad.get(i) {
-                l.stiffness_nm_per_rad = *k;
-            }
-            if let Some(z) = self.joint_damping_ratio.get(i) {
-                l.damping_ratio = *z;
-            }
+        for (l, j) in a.links.iter_mut().zip(&self.joints) {
+            l.stiffness_nm_per_rad = j.stiffness_nm_per_rad;
+            l.damping_ratio = j.damping_ratio;
         }
         a
     }
@@ -396,27 +405,37 @@ pub(crate) fn update_model(
             }
         })
         .collect();
+    let joints = (0..n)
+        .map(|i| JointUpdate {
+            stiffness_nm_per_rad: k[i],
+            stiffness_std_nm_per_rad: k[i] * sd[i],
+            stiffness_std_modes_only_nm_per_rad: k[i] * sd_modes[i],
+            stiffness_determined: det[i],
+            damping_ratio: z[i],
+            damping_ratio_std: z[i] * sd[n + i],
+            damping_determined: det[n + i],
+            nominal_stiffness_nm_per_rad: arm.links[i].stiffness_nm_per_rad,
+            nominal_damping_ratio: arm.links[i].damping_ratio,
+            posture_std_deg: match posture.covariance_rad2 {
+                Some(c) if i < posture.rad.len() => c[(i, i)].max(0.0).sqrt().to_degrees(),
+                _ => f64::NAN,
+            },
+        })
+        .collect();
+    let modes = targets
+        .iter()
+        .zip(&pred)
+        .map(|(t, p)| ModeUpdate {
+            measured_frequency_hz: t.frequency_hz,
+            frequency_hz: p.frequency_hz,
+            damping_ratio: p.damping_ratio,
+        })
+        .collect();
     Ok(UpdatedModel {
-        joint_stiffness_std_nm_per_rad: (0..n).map(|i| k[i] * sd[i]).collect(),
-        joint_stiffness_std_modes_only_nm_per_rad: (0..n).map(|i| k[i] * sd_modes[i]).collect(),
-        joint_damping_ratio_std: (0..n).map(|i| z[i] * sd[n + i]).collect(),
-        joint_stiffness_nm_per_rad: k,
-        joint_damping_ratio: z,
-        stiffness_determined: det[..n].to_vec(),
-        damping_determined: det[n..].to_vec(),
-        nominal_stiffness_nm_per_rad: arm.links.iter().map(|l| l.stiffness_nm_per_rad).collect(),
-        nominal_damping_ratio: arm.links.iter().map(|l| l.damping_ratio).collect(),
-        measured_frequency_hz: targets.iter().map(|t| t.frequency_hz).collect(),
-        frequency_hz: pred.iter().map(|p| p.frequency_hz).collect(),
-        damping_ratio: pred.iter().map(|p| p.damping_ratio).collect(),
+        joints,
+        modes,
         chi_square: r.norm_squared(),
         degrees_of_freedom: r.len() as i64 - problem.free.len() as i64,
-        posture_std_deg: (0..posture.rad.len())
-            .map(|i| match posture.covariance_rad2 {
-                Some(c) => c[(i, i)].max(0.0).sqrt().to_degrees(),
-                None => f64::NAN,
-            })
-            .collect(),
     })
 }
 
@@ -474,17 +493,17 @@ mod tests {
         let q = [0.0, 1.7];
         let t = targets(&truth, &q, &[0, 1]);
         let u = update_model(&nominal, &t, &|a, q| linear(a, q, &[0, 1]), exact(&q)).unwrap();
-        assert!(u.stiffness_determined.iter().all(|d| *d), "{u:?}");
-        assert!(u.damping_determined.iter().all(|d| *d), "{u:?}");
+        assert!(u.joints.iter().all(|j| j.stiffness_determined), "{u:?}");
+        assert!(u.joints.iter().all(|j| j.damping_determined), "{u:?}");
         for i in 0..2 {
             let (k, kt) = (
-                u.joint_stiffness_nm_per_rad[i],
+                u.joints[i].stiffness_nm_per_rad,
                 truth.links[i].stiffness_nm_per_rad,
             );
             assert!(((k - kt) / kt).abs() < 1e-6, "k{i}: {k} vs {kt}");
-            let (z, zt) = (u.joint_damping_ratio[i], truth.links[i].damping_ratio);
+            let (z, zt) = (u.joints[i].damping_ratio, truth.links[i].damping_ratio);
             assert!(((z - zt) / zt).abs() < 1e-4, "xi{i}: {z} vs {zt}");
-            assert!(u.joint_stiffness_std_nm_per_rad[i] > 0.0);
+            assert!(u.joints[i].stiffness_std_nm_per_rad > 0.0);
         }
         assert!(u.chi_square < 1e-6, "{}", u.chi_square);
     }
@@ -497,9 +516,12 @@ mod tests {
         let q = [0.0, 1.7];
         let t = targets(&truth, &q, &[0]);
         let u = update_model(&nominal, &t, &|a, q| linear(a, q, &[0]), exact(&q)).unwrap();
-        assert_eq!(u.stiffness_determined, vec![false, false], "{u:?}");
-        assert_eq!(u.joint_stiffness_nm_per_rad, u.nominal_stiffness_nm_per_rad);
-        assert!(u.joint_stiffness_std_nm_per_rad.iter().all(|v| v.is_nan()));
+        assert_eq!(u.joints.len(), 2, "{u:?}");
+        for j in &u.joints {
+            assert!(!j.stiffness_determined, "{u:?}");
+            assert_eq!(j.stiffness_nm_per_rad, j.nominal_stiffness_nm_per_rad);
+            assert!(j.stiffness_std_nm_per_rad.is_nan());
+        }
     }
 
     /// The posture's share of the stiffness std is the stiffness's
@@ -523,10 +545,10 @@ mod tests {
         let v = update_model(&nominal, &t, &predict, with).unwrap();
         for i in 0..2 {
             let moved =
-                (off.joint_stiffness_nm_per_rad[i] / truth.links[i].stiffness_nm_per_rad).ln();
-            let k = v.joint_stiffness_nm_per_rad[i];
-            let sd = v.joint_stiffness_std_nm_per_rad[i] / k;
-            let sd_modes = v.joint_stiffness_std_modes_only_nm_per_rad[i] / k;
+                (off.joints[i].stiffness_nm_per_rad / truth.links[i].stiffness_nm_per_rad).ln();
+            let k = v.joints[i].stiffness_nm_per_rad;
+            let sd = v.joints[i].stiffness_std_nm_per_rad / k;
+            let sd_modes = v.joints[i].stiffness_std_modes_only_nm_per_rad / k;
             let posture_part = (sd * sd - sd_modes * sd_modes).sqrt();
             assert!(
                 moved.abs() > 1e-6,
@@ -537,7 +559,7 @@ mod tests {
                 "joint {i}: moved {moved}, covariance says {posture_part}"
             );
         }
-        assert!((v.posture_std_deg[1] - 5e-5f64.to_degrees()).abs() < 1e-12);
+        assert!((v.joints[1].posture_std_deg - 5e-5f64.to_degrees()).abs() < 1e-12);
     }
 
     /// A damping ratio the modes pin only loosely is fitted but named: with
@@ -562,10 +584,10 @@ mod tests {
         for (j, r) in joints.iter().zip(&rel) {
             let i = j - 1;
             assert!(*r > DAMPING_RELATIVE_STD_LIMIT);
-            let want = u.joint_damping_ratio_std[i] / u.joint_damping_ratio[i];
+            let want = u.joints[i].damping_ratio_std / u.joints[i].damping_ratio;
             assert!((r - want).abs() < 1e-12);
         }
-        assert!(u.damping_determined.iter().all(|d| *d), "{u:?}");
+        assert!(u.joints.iter().all(|j| j.damping_determined), "{u:?}");
     }
 
     /// At the decoupling posture one mode is one joint: its stiffness is
@@ -577,12 +599,13 @@ mod tests {
         let q = [0.0, q2];
         let t = targets(&truth, &q, &[0]);
         let u = update_model(&nominal, &t, &|a, q| linear(a, q, &[0]), exact(&q)).unwrap();
-        assert_eq!(u.stiffness_determined, vec![true, false], "{u:?}");
-        let k = u.joint_stiffness_nm_per_rad[0];
+        let determined: Vec<bool> = u.joints.iter().map(|j| j.stiffness_determined).collect();
+        assert_eq!(determined, vec![true, false], "{u:?}");
+        let k = u.joints[0].stiffness_nm_per_rad;
         let kt = truth.links[0].stiffness_nm_per_rad;
         assert!(((k - kt) / kt).abs() < 1e-5, "{k} vs {kt}");
         assert_eq!(
-            u.joint_stiffness_nm_per_rad[1],
+            u.joints[1].stiffness_nm_per_rad,
             nominal.links[1].stiffness_nm_per_rad
         );
     }

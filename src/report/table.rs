@@ -100,15 +100,11 @@ pub fn modes(r: &Report) -> Table {
 /// modes; a parameter the modes do not determine says so.
 pub fn updated(r: &Report) -> Option<Table> {
     let u = r.updated_model.as_ref()?;
-    let cell = |det: Option<&bool>, v: Option<&f64>, sd: Option<&f64>, digits: usize| {
-        if det != Some(&true) {
+    let cell = |determined: bool, v: f64, sd: f64, digits: usize| {
+        if !determined {
             return ("not determined".to_string(), "-".to_string());
         }
-        let v = v.copied().unwrap_or(f64::NAN);
-        (
-            opt(Some(v), digits),
-            format!("{:.1e}", sd.copied().unwrap_or(f64::NAN)),
-        )
+        (opt(Some(v), digits), format!("{sd:.1e}"))
     };
     Some(Table {
         header: vec![
@@ -120,26 +116,29 @@ pub fn updated(r: &Report) -> Option<Table> {
             "updated",
             "σ",
         ],
-        rows: (0..u.nominal_stiffness_nm_per_rad.len())
-            .map(|i| {
+        rows: u
+            .joints
+            .iter()
+            .enumerate()
+            .map(|(i, j)| {
                 let (k, ks) = cell(
-                    u.stiffness_determined.get(i),
-                    u.joint_stiffness_nm_per_rad.get(i),
-                    u.joint_stiffness_std_nm_per_rad.get(i),
+                    j.stiffness_determined,
+                    j.stiffness_nm_per_rad,
+                    j.stiffness_std_nm_per_rad,
                     5,
                 );
                 let (z, zs) = cell(
-                    u.damping_determined.get(i),
-                    u.joint_damping_ratio.get(i),
-                    u.joint_damping_ratio_std.get(i),
+                    j.damping_determined,
+                    j.damping_ratio,
+                    j.damping_ratio_std,
                     5,
                 );
                 vec![
                     (i + 1).to_string(),
-                    opt(u.nominal_stiffness_nm_per_rad.get(i).copied(), 5),
+                    opt(Some(j.nominal_stiffness_nm_per_rad), 5),
                     k,
                     ks,
-                    opt(u.nominal_damping_ratio.get(i).copied(), 5),
+                    opt(Some(j.nominal_damping_ratio), 5),
                     z,
                     zs,
                 ]
@@ -160,20 +159,20 @@ pub(crate) fn updated_modes(r: &Report) -> Option<Table> {
             "updated damping",
         ],
         rows: u
-            .measured_frequency_hz
+            .modes
             .iter()
-            .enumerate()
-            .map(|(i, f)| {
+            .map(|m| {
+                let f = m.measured_frequency_hz;
                 let rig = r
                     .modes
                     .iter()
-                    .find(|m| m.measured_hz == *f)
-                    .map(|m| m.predicted_hz);
+                    .find(|c| c.measured_hz == f)
+                    .map(|c| c.predicted_hz);
                 vec![
-                    opt(Some(*f), 5),
+                    opt(Some(f), 5),
                     opt(rig, 5),
-                    opt(u.frequency_hz.get(i).copied(), 5),
-                    opt(u.damping_ratio.get(i).copied(), 5),
+                    opt(Some(m.frequency_hz), 5),
+                    opt(Some(m.damping_ratio), 5),
                 ]
             })
             .collect(),
