@@ -101,7 +101,8 @@ pub struct Proposal {
     pub polarity: Polarity,
     /// What the targets are read from: `channel` or `color`.
     pub reading: Reading,
-    /// Median fitted diameter of the group.
+    /// Median fitted diameter of the group, refined by the proposal's own
+    /// run where that fits the targets at a size the search did not see.
     pub diameter_px: f64,
     /// Kept from the rig (`[targets] roi_px`).
     pub roi_px: Option<[u32; 4]>,
@@ -220,6 +221,9 @@ pub struct Inspection {
     pub frames_seen: usize,
     /// The proposed `[targets]` section.
     pub proposal: Proposal,
+    /// The chosen group's median diameter in the search (px), before the
+    /// proposal's own run refined it ([`Proposal::diameter_px`]).
+    pub search_diameter_px: f64,
     /// Every reading and polarity searched, in the order tried.
     pub candidates: Vec<CandidateSummary>,
     /// The expected count the choice preferred (the rig's `[arm]`), if any.
@@ -309,7 +313,8 @@ pub fn inspect_frames(
             ran = Some((a, img));
         }
     }
-    let proposal = Proposal {
+    let search_diameter_px = diameter_px;
+    let mut proposal = Proposal {
         count,
         polarity,
         reading,
@@ -317,13 +322,17 @@ pub fn inspect_frames(
         roi_px,
         order,
     };
-    let (analysis, image) = ran.unwrap_or_else(|| proposed_analysis(&proposal, image));
+    let (analysis, image) = match ran {
+        Some(r) => r,
+        None => refined_analysis(&mut proposal, image),
+    };
     let changes = rig.map_or_else(Vec::new, |r| changes(r, &proposal));
     Ok(Inspection {
         path: input.to_path_buf(),
         frame: number,
         frames_seen: candidates.iter().map(|c| c.frames).max().unwrap_or(1),
         proposal,
+        search_diameter_px,
         candidates,
         expected_count: expected,
         analysis,
@@ -344,6 +353,40 @@ fn proposed_analysis(proposal: &Proposal, image: GrayImage) -> (Analysis, GrayIm
     ));
     (det.detect(&image), image)
 }
+
+/// The proposal run at its own size, its diameter then taken from that
+/// run's fits: the search ran with no size, at the frame's levels, where
+/// a dark disk inside a light link can be cut smaller than its edge; with
+/// a diameter the detector finds it by local contrast at that scale and
+/// fits its own edge. Where the run finds the proposed count and their
+/// median diameter differs from the search's by more than
+/// [`REFINE_RATIO`], the proposal takes it and runs once more; the second
+/// run is kept only when it finds the count too.
+fn refined_analysis(proposal: &mut Proposal, image: GrayImage) -> (Analysis, GrayImage) {
+    let (first, image) = proposed_analysis(proposal, image);
+    if first.targets.len() != proposal.count || first.targets.is_empty() {
+        return (first, image);
+    }
+    let d = median_diameter(&first.targets);
+    if !(d.is_finite() && (d / proposal.diameter_px).ln().abs() > REFINE_RATIO.ln()) {
+        return (first, image);
+    }
+    let refined = Proposal {
+        diameter_px: d,
+        ..proposal.clone()
+    };
+    let (second, image) = proposed_analysis(&refined, image);
+    if second.targets.len() == proposal.count {
+        *proposal = refined;
+        (second, image)
+    } else {
+        (first, image)
+    }
+}
+
+/// How far the fitted diameter of the proposal's run may differ from the
+/// search's before the proposal takes it ([`refined_analysis`]).
+const REFINE_RATIO: f64 = 1.02;
 
 /// Every reading of frame `number`: the grey image, and with a colour
 /// frame the red, green and blue channels and each named colour's image.

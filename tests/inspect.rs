@@ -409,12 +409,10 @@ fn overlay_twin_dark_disks_on_a_light_table_never_the_text() {
 }
 
 #[test]
-#[ignore = "needs the local-contrast detector (issue 24 point 1)"]
 fn overlay_twin_grey_disks_in_light_links_on_near_black_never_the_text() {
-    // measured with the old candidate stage: the grey dark reading finds
-    // 1 of the 3 disks in the first frame, so `inspect` proposes count = 1
-    // (dark, 25.3 px: not the text, whose 4.6 px glyphs are too small for
-    // a fit)
+    // the search (no size, the frame's levels) finds the three disks'
+    // cores at 20.9 px; the proposal's own run, by local contrast at that
+    // scale, fits their edges at 25.3 px (true 25.4), which is proposed
     // the scene class of issue 24: grey disks inside light links (a rim of
     // 0.3 diameter all round) over a near-black table, the light falling
     // to 0.65 in the corners, a timestamp, a frame counter and a logo
@@ -445,9 +443,11 @@ fn ibm_markers(real: &Path) -> Vec<[f64; 2]> {
 }
 
 #[test]
-#[ignore = "needs the local-contrast detector (issue 24 point 1)"]
+#[ignore = "fails: inspect proposes count = 2, light, red, 12.4 px (issue 24 point 3)"]
 fn real_ibm_double_pendulum_three_markers_within_a_pixel() {
-    // measured with the old candidate stage: each marker's blob is joined
+    // measured at session 16 (local-contrast detector, the proposal's
+    // diameter refined by its own run): unchanged, because the search
+    // itself finds no group of three; each marker's blob is joined
     // to the 2 px bright rods of the links (as bright as its coloured
     // quadrants), so no reading holds three round 25 px blobs; `inspect`
     // proposes count = 2, light, red channel, 12.4 px (parts of markers)

@@ -51,6 +51,13 @@ pub fn inspect_text(ins: &Inspection, png: &Path, rig_path: Option<&Path>) -> St
         ins.analysis.rejected.len(),
         png.display()
     );
+    if (p.diameter_px / ins.search_diameter_px).ln().abs() > 1e-9 {
+        let _ = writeln!(
+            s,
+            "inspect: fitted at their own scale the targets measure {:.1} px (the search's levels gave {:.1} px)",
+            p.diameter_px, ins.search_diameter_px
+        );
+    }
     if let Some(o) = &p.order {
         let how = match o.base {
             BaseBy::Motion { frames } => {
