@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 /// [`crate::Error`] as [`crate::Error::Stage`] (no file), and
 /// [`crate::Error::stage_error`] gives it back typed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum BatchError {
+pub(crate) enum BatchError {
     /// A `--shard` that is not `K/N` with 1 <= K <= N.
     #[error("--shard {given:?}: expected K/N with 1 <= K <= N, e.g. 2/8")]
     Shard {
@@ -35,7 +35,7 @@ impl From<BatchError> for Error {
 #[derive(Debug, Clone, PartialEq)]
 pub struct ManifestEntry {
     /// 1-based line in the manifest (the header is line 1).
-    pub line: usize,
+    pub(crate) line: usize,
     /// The recording (`input` column; relative to the manifest's directory).
     pub input: PathBuf,
     /// The rig file (`rig` column; relative to the manifest's directory).

@@ -90,7 +90,7 @@ impl Error {
     }
 
     /// Build an [`Error::Input`] for `path`.
-    pub fn input(path: impl Into<PathBuf>, message: impl Into<String>) -> Self {
+    pub(crate) fn input(path: impl Into<PathBuf>, message: impl Into<String>) -> Self {
         Error::Input {
             path: path.into(),
             message: message.into(),
@@ -99,7 +99,7 @@ impl Error {
 
     /// Wrap a stage's own error, with the file it concerns where there is
     /// one (see [`Error::Stage`]).
-    pub fn stage(
+    pub(crate) fn stage(
         path: Option<PathBuf>,
         source: impl std::error::Error + Send + Sync + 'static,
     ) -> Self {

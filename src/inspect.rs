@@ -59,7 +59,7 @@ pub enum InspectError {
 
 /// How the detector reads the frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Reading {
+pub(crate) enum Reading {
     /// A channel (`[targets] channel`), grey for a grey frame.
     ImageChannel(ImageChannel),
     /// A named colour's image (`[targets] color`).
@@ -81,7 +81,7 @@ impl Reading {
     }
 
     /// The TOML value's text (`"gray"`, `"red"`).
-    pub fn name(&self) -> &'static str {
+    pub(crate) fn name(&self) -> &'static str {
         match self {
             Reading::ImageChannel(ImageChannel::Gray) => "gray",
             Reading::ImageChannel(ImageChannel::Red) => "red",
@@ -96,34 +96,34 @@ impl Reading {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Proposal {
     /// `count`: how many targets (the chosen group's size).
-    pub count: usize,
+    pub(crate) count: usize,
     /// Light for colour readings (a colour's image is light where it is).
-    pub polarity: Polarity,
+    pub(crate) polarity: Polarity,
     /// What the targets are read from: `channel` or `color`.
-    pub reading: Reading,
+    pub(crate) reading: Reading,
     /// Median fitted diameter of the group.
-    pub diameter_px: f64,
+    pub(crate) diameter_px: f64,
     /// Kept from the rig (`[targets] roi_px`).
-    pub roi_px: Option<[u32; 4]>,
+    pub(crate) roi_px: Option<[u32; 4]>,
     /// When each target is a distinct colour: `[targets] order`, the
     /// colours' names base pivot first (`colour_order`); it replaces
     /// `color`, `channel` and `polarity`.
-    pub order: Option<ColourOrder>,
+    pub(crate) order: Option<ColourOrder>,
 }
 
 /// Per-target colours proposed as `[targets] order`.
 #[derive(Debug, Clone, PartialEq)]
-pub struct ColourOrder {
+pub(crate) struct ColourOrder {
     /// Colour names, base pivot first (chain order with an `[arm]`, else
     /// reading order).
-    pub names: Vec<&'static str>,
+    pub(crate) names: Vec<&'static str>,
     /// How the first was told to be the base pivot.
-    pub base: BaseBy,
+    pub(crate) base: BaseBy,
 }
 
 /// How a proposed `order` found its base pivot.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum BaseBy {
+pub(crate) enum BaseBy {
     /// The target that moves least over the following frames (chain order).
     Motion {
         /// The frames the motion was measured over.
@@ -174,62 +174,62 @@ fn polarity_name(p: Polarity) -> &'static str {
 
 /// One reading and polarity searched: what it held.
 #[derive(Debug, Clone, PartialEq)]
-pub struct CandidateSummary {
+pub(crate) struct CandidateSummary {
     /// The channel or colour searched.
-    pub reading: Reading,
+    pub(crate) reading: Reading,
     /// Dark or light blobs.
-    pub polarity: Polarity,
+    pub(crate) polarity: Polarity,
     /// Blobs that passed the hard tests (round, contrasted, inside).
-    pub round_blobs: usize,
+    pub(crate) round_blobs: usize,
     /// Of those, the ones set aside as text or a pattern: runs of
     /// [`CROWD_RUN`] or more blobs side by side (`uncrowded`).
-    pub crowded: usize,
+    pub(crate) crowded: usize,
     /// The best size group's size and median diameter.
-    pub group: usize,
+    pub(crate) group: usize,
     /// Its median fitted diameter (px).
-    pub diameter_px: f64,
+    pub(crate) diameter_px: f64,
     /// The group's mean contrast (grey levels) times circularity.
-    pub quality: f64,
+    pub(crate) quality: f64,
     /// Frames this reading was searched in (1 unless its group was among
     /// the best, looked for again in the frames after the inspected one).
-    pub frames: usize,
+    pub(crate) frames: usize,
     /// Of those, the frames whose best group had the same count and size.
-    pub consistent_frames: usize,
+    pub(crate) consistent_frames: usize,
 }
 
 /// A `[targets]` key the proposal changes in the given rig.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Change {
+pub(crate) struct Change {
     /// The key's name within `[targets]` (`count`, `diameter_px`).
-    pub key: &'static str,
+    pub(crate) key: &'static str,
     /// The rig's value (or what it leaves to the default), as TOML text.
-    pub from: String,
+    pub(crate) from: String,
     /// The proposed value, as text.
-    pub to: String,
+    pub(crate) to: String,
 }
 
 /// What `inspect` found in one frame.
 #[derive(Debug, Clone)]
 pub struct Inspection {
     /// The input.
-    pub path: PathBuf,
+    pub(crate) path: PathBuf,
     /// The frame inspected (its number).
-    pub frame: u64,
+    pub(crate) frame: u64,
     /// How many frames the best groups were looked for in (the inspected
     /// one and those after it).
     pub frames_seen: usize,
     /// The proposed `[targets]` section.
     pub proposal: Proposal,
     /// Every reading and polarity searched, in the order tried.
-    pub candidates: Vec<CandidateSummary>,
+    pub(crate) candidates: Vec<CandidateSummary>,
     /// The expected count the choice preferred (the rig's `[arm]`), if any.
-    pub expected_count: Option<usize>,
+    pub(crate) expected_count: Option<usize>,
     /// The proposal run as a rig would run it on this frame.
-    pub analysis: Analysis,
+    pub(crate) analysis: Analysis,
     /// The image it read (for the debug image).
-    pub image: GrayImage,
+    pub(crate) image: GrayImage,
     /// With a rig: the keys the proposal changes.
-    pub changes: Vec<Change>,
+    pub(crate) changes: Vec<Change>,
 }
 
 /// How many frames `inspect` looks at by default (the inspected one and
@@ -553,7 +553,7 @@ fn distinct_colours(
 }
 
 /// How many frames after the inspected one tell the base pivot by motion.
-pub const ORDER_MOTION_FRAMES: usize = 12;
+pub(crate) const ORDER_MOTION_FRAMES: usize = 12;
 
 /// The distinct colours in chain order (an `[arm]` of as many targets):
 /// the base pivot the one that moves least over the next
@@ -740,7 +740,7 @@ const GROUP_RATIO: f64 = 1.25;
 const OTHER_READING_FACTOR: f64 = 1.5;
 /// Smallest median diameter of a group that carries a sub-pixel fit (a
 /// disk edge of fewer pixels is text, a speck, a screw head).
-pub const MIN_FIT_DIAMETER_PX: f64 = 8.0;
+pub(crate) const MIN_FIT_DIAMETER_PX: f64 = 8.0;
 /// Targets on a structure lie apart (a link, a beam between them); the
 /// strokes of text, a timestamp or a logo lie side by side. Two round
 /// blobs are neighbours when their sizes are within a factor
@@ -748,11 +748,11 @@ pub const MIN_FIT_DIAMETER_PX: f64 = 8.0;
 /// diameters; a run of [`CROWD_RUN`] or more blobs linked by neighbours is
 /// set aside. (The blobs that are not round are left out: counted as
 /// neighbours, the ends of the links beside a disk set it aside.)
-pub const CROWD_SPACING: f64 = 2.5;
+pub(crate) const CROWD_SPACING: f64 = 2.5;
 const CROWD_SIZE_RATIO: f64 = 2.0;
 /// The fewest blobs of a run set aside as text: a pair (a dot beside a
 /// screw head, two targets close together) is kept.
-pub const CROWD_RUN: usize = 3;
+pub(crate) const CROWD_RUN: usize = 3;
 
 /// The round blobs of `a` not in a run of neighbours ([`CROWD_SPACING`]),
 /// and how many were.

@@ -82,7 +82,7 @@ pub struct Measurement {
 pub struct ArmMeasurement {
     /// The mean position of the base pivot target (undistorted px), when
     /// it was ever found.
-    pub base_px: Option<[f64; 2]>,
+    pub(crate) base_px: Option<[f64; 2]>,
     /// Joint angles (without a scale, pixels serve as world units: angles
     /// need none).
     pub angles: JointAngles,

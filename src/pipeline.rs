@@ -135,13 +135,13 @@ pub struct RunStats {
     /// The timing of the frames detected.
     pub timing: TimingReport,
     /// Debug frames written into [`DebugFrames::dir`].
-    pub debug_frames_written: u64,
+    pub(crate) debug_frames_written: u64,
     /// The source's notes (e.g. timestamps repaired, duplicate frame
     /// numbers).
     pub notes: Vec<Warning>,
     /// The run was stopped on request ([`Progress::cancelled`]) before the
     /// source's end: the totals cover the frames read until then.
-    pub cancelled: bool,
+    pub(crate) cancelled: bool,
 }
 
 type WorkResult = Result<(FrameDetections, bool)>;
@@ -343,7 +343,7 @@ pub fn run_detection(
 
 /// A consumer of [`run_windowed`]: says where to look in each frame (from
 /// what it has seen so far) and takes each frame's outcome.
-pub trait WindowedConsumer {
+pub(crate) trait WindowedConsumer {
     /// Where to look in frame `frame`; None: the whole frame.
     fn windows(&self, frame: u64) -> Option<Vec<Rect>>;
     /// The outcome of the frame just detected (or skipped).
@@ -353,7 +353,7 @@ pub trait WindowedConsumer {
 /// Sequential detection that looks only where `consumer` says, frame by
 /// frame (a tracker's search windows around its predictions): each frame
 /// depends on the outcome of the one before, so nothing runs in parallel.
-pub fn run_windowed(
+pub(crate) fn run_windowed(
     source: &mut dyn FrameSource,
     detector: &Detector,
     progress: &dyn Progress,

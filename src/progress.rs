@@ -90,7 +90,7 @@ impl Cancel {
     }
 
     /// The token current on this thread, to hand to worker threads.
-    pub fn current() -> Option<Cancel> {
+    pub(crate) fn current() -> Option<Cancel> {
         CURRENT.with(|c| c.borrow().clone())
     }
 }

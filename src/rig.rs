@@ -56,7 +56,7 @@ pub enum ImageChannel {
 /// What a target looks like in the image, for its sub-pixel centre.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
-pub enum TargetShape {
+pub(crate) enum TargetShape {
     /// A round disk (a camera square to the plane).
     Disk,
     /// An ellipse (a camera at an angle to the plane): its centre, moved to
@@ -72,22 +72,22 @@ pub enum TargetShape {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Hue {
     /// The colour's hue (deg, 0-360: 0 red, 120 green, 240 blue).
-    pub hue_deg: f64,
+    pub(crate) hue_deg: f64,
     /// Largest hue difference still counted as this colour (degrees,
     /// `[targets] color_tolerance_deg`, default
     /// [`DEFAULT_COLOR_TOLERANCE_DEG`]).
-    pub tolerance_deg: f64,
+    pub(crate) tolerance_deg: f64,
 }
 
 /// The default `[targets] color_tolerance_deg`.
-pub const DEFAULT_COLOR_TOLERANCE_DEG: f64 = 30.0;
+pub(crate) const DEFAULT_COLOR_TOLERANCE_DEG: f64 = 30.0;
 
 /// Below this chroma (grey levels in the opponent plane) a colour given as
 /// RGB has no hue to select by.
 pub(crate) const MIN_COLOR_CHROMA: f64 = 24.0;
 
 /// Named colours of `[targets] color` and `order` and their hues (deg).
-pub const NAMED_COLORS: [(&str, f64); 8] = [
+pub(crate) const NAMED_COLORS: [(&str, f64); 8] = [
     ("red", 0.0),
     ("orange", 30.0),
     ("yellow", 60.0),
@@ -125,20 +125,7 @@ pub enum TargetColors {
     PerTarget(Vec<Hue>),
 }
 
-impl TargetColors {
-    /// The colours to make a colour image of, one per image.
-    pub fn hues(&self) -> Vec<Hue> {
-        match self {
-            TargetColors::All(h) => vec![*h],
-            TargetColors::PerTarget(h) => h.clone(),
-        }
-    }
-
-    /// Whether each target has its own colour (which fixes its identity).
-    pub fn per_target(&self) -> bool {
-        matches!(self, TargetColors::PerTarget(_))
-    }
-}
+impl TargetColors {}
 
 /// Threshold: automatic (background-relative) or a fixed grey level.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
@@ -182,13 +169,14 @@ pub struct Camera {
 impl Camera {
     /// Whether `[camera]` gives a plane calibration (`plane_points_px` +
     /// `plane_points_m`).
-    pub fn has_plane_calibration(&self) -> bool {
+    #[cfg(test)]
+    pub(crate) fn has_plane_calibration(&self) -> bool {
         self.plane_points_px.is_some() && self.plane_points_m.is_some()
     }
 
     /// The image scale, from `pixels_per_meter` or from two points and their
     /// distance.
-    pub fn scale_px_per_m(&self) -> Option<f64> {
+    pub(crate) fn scale_px_per_m(&self) -> Option<f64> {
         if let Some(s) = self.pixels_per_meter {
             return Some(s);
         }
@@ -203,25 +191,25 @@ impl Camera {
 #[derive(Debug, Clone, PartialEq, Serialize, Default)]
 pub struct Targets {
     /// How many targets to keep (default with an `[arm]`: links + 1).
-    pub count: Option<usize>,
+    pub(crate) count: Option<usize>,
     /// Dark or light targets (`polarity`, default dark).
-    pub polarity: Polarity,
+    pub(crate) polarity: Polarity,
     /// The channel the detector reads (`channel`, default gray).
-    pub channel: ImageChannel,
+    pub(crate) channel: ImageChannel,
     /// Physical diameter of a target disk (default 25.4 mm, the thesis's).
-    pub diameter_m: f64,
+    pub(crate) diameter_m: f64,
     /// Optional expected diameter in pixels (overrides diameter_m x scale).
-    pub diameter_px: Option<f64>,
+    pub(crate) diameter_px: Option<f64>,
     /// `threshold`: `"auto"` (default) or a grey level 0-255.
-    pub threshold: Threshold,
+    pub(crate) threshold: Threshold,
     /// Region of interest `[x, y, width, height]` in pixels.
-    pub roi_px: Option<[u32; 4]>,
+    pub(crate) roi_px: Option<[u32; 4]>,
     /// Optional explicit identity order (see the tracker).
-    pub order: Option<Vec<usize>>,
+    pub(crate) order: Option<Vec<usize>>,
     /// Disk or ellipse (default: ellipse with a `[camera]` plane
     /// calibration, else disk).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub shape: Option<TargetShape>,
+    pub(crate) shape: Option<TargetShape>,
     /// Targets by colour (`color`, or an `order` of colours): then the
     /// detector reads a colour image per colour, where a target is light
     /// (`polarity` is then light).
@@ -373,7 +361,7 @@ impl Rig {
     /// fitted once when the rig was read, on the image points as given
     /// (`measure` fits it again only through a lens model, on the
     /// undistorted points). None without a plane calibration.
-    pub fn plane_fit(&self) -> Option<&HomographyFit> {
+    pub(crate) fn plane_fit(&self) -> Option<&HomographyFit> {
         self.plane_fit.as_ref()
     }
 
@@ -478,7 +466,7 @@ impl Rig {
     }
 
     /// The `[camera]` section, or an error naming the file.
-    pub fn camera(&self) -> Result<&Camera> {
+    pub(crate) fn camera(&self) -> Result<&Camera> {
         self.camera.as_ref().ok_or_else(|| Error::Rig {
             path: self.path.clone(),
             key: "camera".into(),
@@ -509,7 +497,7 @@ impl Rig {
     }
 
     /// Resolve a path given in the rig relative to the rig's directory.
-    pub fn resolve(&self, p: &Path) -> PathBuf {
+    pub(crate) fn resolve(&self, p: &Path) -> PathBuf {
         if p.is_absolute() {
             p.to_path_buf()
         } else {

@@ -239,7 +239,7 @@ pub enum Warning {
 
 impl Warning {
     /// Frame lists in warnings name at most this many frames.
-    pub const MAX_LISTED_FRAMES: usize = 20;
+    pub(crate) const MAX_LISTED_FRAMES: usize = 20;
 }
 
 impl fmt::Display for Warning {

@@ -11,9 +11,9 @@
 //! less the shift the velocity-squared terms give it at the measured
 //! amplitudes ([`crate::model::equilibrium`]).
 
-pub mod error;
+pub(crate) mod error;
 pub(crate) mod model_update;
-pub mod posture;
+pub(crate) mod posture;
 pub mod predict;
 
 use crate::camera::PlaneMap;
@@ -129,15 +129,15 @@ fn arm_motion<'a>(m: &'a Measurement, rig: &Rig, input: &Path, n: usize) -> Resu
 }
 
 /// The modal identification of the measured joint angles.
-pub struct Identified {
+pub(crate) struct Identified {
     /// The modal fit of the angles.
-    pub modal: ModalResult,
+    pub(crate) modal: ModalResult,
     /// The aliases handed to the modal stage as expected lines: (zero-based
     /// model mode above the Nyquist frequency, its alias in Hz).
-    pub aliases: Vec<(usize, f64)>,
+    pub(crate) aliases: Vec<(usize, f64)>,
     /// The motion's centre (rad): the measured posture plus the fit's
     /// constant term per joint.
-    pub centre_rad: Vec<f64>,
+    pub(crate) centre_rad: Vec<f64>,
 }
 
 /// Identify the modes of the joint angles (all joints jointly), with the
@@ -147,7 +147,7 @@ pub struct Identified {
 /// forward cannot be placed in time and are left out (with a warning);
 /// bridged (interpolated) points are a guess, not a measurement, and are
 /// left out of the fit.
-pub fn identify(
+pub(crate) fn identify(
     angles: &JointAngles,
     opts: &AnalyzeOptions,
     n_modes: usize,
@@ -220,16 +220,16 @@ pub fn identify(
 }
 
 /// The rest posture and the centre's shift from it.
-pub struct RestPosture {
+pub(crate) struct RestPosture {
     /// Q0 (rad): where the springs rest and the model is linearised.
-    pub rest_rad: Vec<f64>,
+    pub(crate) rest_rad: Vec<f64>,
     /// Motion centre - rest posture (rad), per joint.
-    pub centre_shift_rad: Vec<f64>,
+    pub(crate) centre_shift_rad: Vec<f64>,
 }
 
 /// The rest posture: the motion's centre less the shift the
 /// velocity-squared terms give it at the measured modal amplitudes.
-pub fn rest_posture(arm: &Arm, id: &Identified, warnings: &mut Vec<Warning>) -> RestPosture {
+pub(crate) fn rest_posture(arm: &Arm, id: &Identified, warnings: &mut Vec<Warning>) -> RestPosture {
     let n = arm.dof();
     let seg = id.modal.segment_s;
     let oscillations: Vec<Oscillation> = id

@@ -20,7 +20,7 @@ use nalgebra::DMatrix;
 /// do not determine, another the damping ratios fitted only loosely.
 /// `posture_cov_rad2`: the covariance of `posture_rad`'s error
 /// ([`super::posture`]), carried into the stds.
-pub fn updated_model(
+pub(crate) fn updated_model(
     arm: &Arm,
     posture_rad: &[f64],
     posture_cov_rad2: Option<&DMatrix<f64>>,

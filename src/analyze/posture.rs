@@ -37,7 +37,7 @@ use nalgebra::DMatrix;
 /// twins are off by rms 0.00054 deg (Q1) and 0.00099 deg (Q2), which this
 /// model explains with 0.0018 and 0.0028 px. The larger, rounded up. A
 /// lab's real disks (print, lighting) may carry more: a lower bound there.
-pub const CENTROID_BIAS_PX: f64 = 0.003;
+pub(crate) const CENTROID_BIAS_PX: f64 = 0.003;
 
 /// Each target's mean image position over the tracked frames
 /// (undistorted), NaN where a target was never found.

@@ -59,7 +59,7 @@ pub(crate) fn measured_modes(modal: &ModalResult) -> Vec<MeasuredMode> {
 /// |lambda| / 2 pi ([`crate::model::modes::Mode::pole_natural_frequency_hz`]),
 /// which a fit of the free decay measures; the undamped one differs from it
 /// at second order in the (non-proportional) joint damping.
-pub fn predict(arm: &Arm, posture_rad: &[f64]) -> Result<Vec<PredictedMode>> {
+pub(crate) fn predict(arm: &Arm, posture_rad: &[f64]) -> Result<Vec<PredictedMode>> {
     let model = modal_model(arm, posture_rad)?;
     Ok(model
         .modes
@@ -89,7 +89,7 @@ pub(crate) fn sample_rate_hz(times_s: &[f64]) -> Option<f64> {
 
 /// Which of the model's modes (in frequency order) lie below the Nyquist
 /// frequency of `rate_hz`.
-pub fn observable(modes: &[PredictedMode], rate_hz: f64) -> Vec<bool> {
+pub(crate) fn observable(modes: &[PredictedMode], rate_hz: f64) -> Vec<bool> {
     modes
         .iter()
         .map(|m| m.linear_frequency_hz < 0.5 * rate_hz)
@@ -112,7 +112,7 @@ pub struct Prediction {
     /// amplitude).
     pub modes: Vec<PredictedMode>,
     /// Which of `modes` the frame rate can show.
-    pub observable: Vec<bool>,
+    pub(crate) observable: Vec<bool>,
     /// (measured mode, model mode) pairs, observable model modes only.
     pub pairs: Vec<(usize, usize)>,
     /// Every model mode's amplitude history over the segment (zero for
@@ -123,28 +123,7 @@ pub struct Prediction {
     pub backbone: Backbone,
 }
 
-impl Prediction {
-    /// The largest |f(a) - f(0)| / f(0) of the measured modes.
-    pub fn largest_relative_shift(&self) -> f64 {
-        self.pairs
-            .iter()
-            .map(|&(_, j)| {
-                let m = &self.modes[j];
-                ((m.frequency_hz - m.linear_frequency_hz) / m.linear_frequency_hz).abs()
-            })
-            .fold(0.0, f64::max)
-    }
-
-    /// The largest joint amplitude (rad) of any measured mode at the
-    /// segment start.
-    pub fn largest_joint_amplitude_rad(&self) -> f64 {
-        self.amplitudes
-            .iter()
-            .enumerate()
-            .flat_map(|(j, a)| self.backbone.joint_amplitude_rad(j, a.modal_amplitude))
-            .fold(0.0, |m: f64, v| m.max(v.abs()))
-    }
-}
+impl Prediction {}
 
 /// The joint-space complex amplitude (rad) of measured mode `m` at the
 /// segment start.
@@ -236,7 +215,7 @@ pub fn predict_at_amplitude(
 /// ([`predict_at_amplitude`]) from the error of the posture it is made at,
 /// covariance `posture_cov_rad2` (rad², [`super::posture`]): J Σ Jᵀ, J the
 /// central-difference derivative over the posture.
-pub fn predicted_std_hz(
+pub(crate) fn predicted_std_hz(
     arm: &Arm,
     posture_rad: &[f64],
     modal: &ModalResult,
@@ -280,7 +259,7 @@ pub fn predicted_std_hz(
 
 /// Where a frequency `freq_hz` lands when sampled at `rate_hz`: |f - k fs|
 /// folded into [0, fs / 2].
-pub fn alias_hz(freq_hz: f64, rate_hz: f64) -> f64 {
+pub(crate) fn alias_hz(freq_hz: f64, rate_hz: f64) -> f64 {
     let r = freq_hz.rem_euclid(rate_hz);
     r.min(rate_hz - r)
 }
@@ -360,7 +339,7 @@ pub(crate) fn implied_by_alias(
 /// modal stage found at their aliases ((zero-based model mode, the expected
 /// frequency handed to it) and the modal result), each mode's alias
 /// measured where one was found.
-pub fn unobservable(
+pub(crate) fn unobservable(
     p: &Prediction,
     rate_hz: f64,
     seen: Option<(&[(usize, f64)], &ModalResult)>,

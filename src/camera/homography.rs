@@ -37,12 +37,14 @@
 
 use super::CameraModel;
 use crate::numeric::homography::to_m3;
-pub use crate::numeric::homography::{Homography, HomographyError, HomographyFit, MIN_CONDITION};
+#[cfg(test)]
+pub(crate) use crate::numeric::homography::HomographyError;
+pub use crate::numeric::homography::{Homography, HomographyFit};
 use nalgebra::Matrix3;
 
 impl Homography {
     /// The homography of a square camera's similarity.
-    pub fn from_similarity(c: &CameraModel) -> Homography {
+    pub(crate) fn from_similarity(c: &CameraModel) -> Homography {
         let (s, co) = c.rotation_rad.sin_cos();
         let k = c.scale_px_per_m;
         let h = [

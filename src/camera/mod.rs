@@ -30,12 +30,12 @@
 
 #[cfg(feature = "opencv")]
 pub mod checkerboard;
-pub mod error;
+pub(crate) mod error;
 pub mod homography;
 pub(crate) mod lens;
 
 pub use error::CameraError;
-pub use homography::{Homography, HomographyError, HomographyFit};
+pub(crate) use homography::{Homography, HomographyFit};
 pub use lens::LensModel;
 
 use crate::error::{Error, Result};
@@ -95,22 +95,6 @@ impl PlaneMap {
         }
     }
 
-    /// World (m) to image (undistorted px).
-    pub fn world_to_image(&self, w: [f64; 2]) -> [f64; 2] {
-        match self {
-            PlaneMap::Similarity(c) => c.world_to_image(w),
-            PlaneMap::Homography(h) => h.homography.world_to_image(w),
-        }
-    }
-
-    /// The similarity, for a square camera.
-    pub fn similarity(&self) -> Option<&CameraModel> {
-        match self {
-            PlaneMap::Similarity(c) => Some(c),
-            PlaneMap::Homography(_) => None,
-        }
-    }
-
     /// The plane calibration's fit, for a camera that is not square.
     pub fn plane_fit(&self) -> Option<&HomographyFit> {
         match self {
@@ -131,7 +115,7 @@ impl PlaneMap {
     /// (from [`plane_calibration`], fitted once a run), else the similarity
     /// of [`CameraModel::from_rig`]. None when the rig gives neither a scale
     /// nor a plane calibration.
-    pub fn from_rig(
+    pub(crate) fn from_rig(
         rig: &Rig,
         plane: Option<HomographyFit>,
         default_origin_px: [f64; 2],
@@ -148,7 +132,10 @@ impl PlaneMap {
 /// ([`Rig::plane_fit`]), or, through a lens model, the fit on the image
 /// points undistorted through it (the one fit a run makes). None without a
 /// plane calibration.
-pub fn plane_calibration(rig: &Rig, lens: Option<&LensModel>) -> Result<Option<HomographyFit>> {
+pub(crate) fn plane_calibration(
+    rig: &Rig,
+    lens: Option<&LensModel>,
+) -> Result<Option<HomographyFit>> {
     let (Some(fit), Some(camera)) = (rig.plane_fit(), rig.camera.as_ref()) else {
         return Ok(None);
     };
@@ -215,7 +202,7 @@ impl CameraModel {
 
     /// Pixels as "world" units (scale 1), for angles without a calibration:
     /// angles do not depend on the scale, only on the rotation.
-    pub fn unscaled(rotation_rad: f64, origin_px: [f64; 2]) -> CameraModel {
+    pub(crate) fn unscaled(rotation_rad: f64, origin_px: [f64; 2]) -> CameraModel {
         CameraModel {
             scale_px_per_m: 1.0,
             rotation_rad,

@@ -29,22 +29,22 @@ use nalgebra::{Const, SMatrix, SVector, U10, U8};
 /// The fitted disk.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct DiskFit {
-    pub x_px: f64,
-    pub y_px: f64,
-    pub radius_px: f64,
+    pub(crate) x_px: f64,
+    pub(crate) y_px: f64,
+    pub(crate) radius_px: f64,
     /// Edge blur sigma (includes the pixel's own extent, about 0.29 px).
-    pub edge_sigma_px: f64,
+    pub(crate) edge_sigma_px: f64,
     /// Depth: 1 - disk level / background (dark); negative for light disks.
-    pub depth: f64,
+    pub(crate) depth: f64,
     /// Background grey level at the centre.
-    pub background: f64,
+    pub(crate) background: f64,
     /// RMS residual of the fit, grey levels.
-    pub rms_residual: f64,
+    pub(crate) rms_residual: f64,
     /// Pixels used / window pixels.
-    pub used_fraction: f64,
+    pub(crate) used_fraction: f64,
     /// Number of 10-degree sectors left out (bars, neighbours).
-    pub excluded_sectors: u32,
-    pub iterations: u32,
+    pub(crate) excluded_sectors: u32,
+    pub(crate) iterations: u32,
 }
 
 /// Why a fit was not used.
@@ -61,14 +61,14 @@ const SECTORS: usize = 36;
 
 /// At most this many of the 36 sectors may be left out of a fit (the edge
 /// must be seen over a third of the circle or more).
-pub const MAX_EXCLUDED_SECTORS: u32 = 24;
+pub(crate) const MAX_EXCLUDED_SECTORS: u32 = 24;
 
 /// Where another blob would leave more than [`MAX_EXCLUDED_SECTORS`]
 /// sectors out (it surrounds the disk: a dark table beyond the light rim
 /// a disk is set in), only its pixels this close to the disk's initial
 /// edge (px) leave their sector out; further ones leave out only
 /// themselves and the pixels within 2 px of them.
-pub const FOREIGN_TOUCH_PX: f64 = 3.0;
+pub(crate) const FOREIGN_TOUCH_PX: f64 = 3.0;
 
 /// erfc with the Numerical Recipes Chebyshev approximation (relative error
 /// below 1.2e-7 everywhere).
@@ -106,7 +106,7 @@ const FRAC_1_SQRT_PI: f64 = 0.5 * std::f64::consts::FRAC_2_SQRT_PI;
 /// 255 contrast, far below any noise), whose factor exp(-u^2) is also the
 /// Gaussian the slope needs. [`erfc`] is the reference in the tests.
 #[inline]
-pub fn half_erfc_and_gauss(u: f64) -> (f64, f64) {
+pub(crate) fn half_erfc_and_gauss(u: f64) -> (f64, f64) {
     let z = u.abs();
     let g = (-z * z).exp();
     (half_erfc_from(u, erfc_t(z), g), g)
@@ -979,32 +979,32 @@ fn lm_fit(samples: &[Sample], req: &FitRequest, r_init: f64) -> Result<DiskFit, 
 
 /// The fitted ellipse (a disk seen at an angle).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
-pub struct EllipseFit {
+pub(crate) struct EllipseFit {
     /// The ellipse's centre (not the image of the disk's centre under
     /// perspective: see [`crate::camera::homography::projected_centre`]).
-    pub x_px: f64,
-    pub y_px: f64,
+    pub(crate) x_px: f64,
+    pub(crate) y_px: f64,
     /// Semi-axis matrix A, symmetric positive definite: the edge is the
     /// centre + A u for unit vectors u.
-    pub shape_px: [[f64; 2]; 2],
-    pub edge_sigma_px: f64,
-    pub depth: f64,
-    pub background: f64,
-    pub rms_residual: f64,
-    pub used_fraction: f64,
-    pub excluded_sectors: u32,
-    pub iterations: u32,
+    pub(crate) shape_px: [[f64; 2]; 2],
+    pub(crate) edge_sigma_px: f64,
+    pub(crate) depth: f64,
+    pub(crate) background: f64,
+    pub(crate) rms_residual: f64,
+    pub(crate) used_fraction: f64,
+    pub(crate) excluded_sectors: u32,
+    pub(crate) iterations: u32,
 }
 
 impl EllipseFit {
     /// The radius of the disk of the same area, sqrt(a b).
-    pub fn equivalent_radius_px(&self) -> f64 {
+    pub(crate) fn equivalent_radius_px(&self) -> f64 {
         let a = &self.shape_px;
         (a[0][0] * a[1][1] - a[0][1] * a[1][0]).abs().sqrt()
     }
 
     /// The semi-axes, major first.
-    pub fn semi_axes_px(&self) -> (f64, f64) {
+    pub(crate) fn semi_axes_px(&self) -> (f64, f64) {
         let a = &self.shape_px;
         let m = 0.5 * (a[0][0] + a[1][1]);
         let d = (0.25 * (a[0][0] - a[1][1]).powi(2) + a[0][1] * a[1][0]).sqrt();
@@ -1064,7 +1064,7 @@ impl EdgeFit for EllipseFit {
 /// `(mu_xx, mu_yy, mu_xy)` (a uniform ellipse of semi-axis matrix A has
 /// covariance A^2 / 4), scaled to the equivalent radius `r_px`. None for
 /// a degenerate blob.
-pub fn moment_shape(cov: (f64, f64, f64), r_px: f64) -> Option<[[f64; 2]; 2]> {
+pub(crate) fn moment_shape(cov: (f64, f64, f64), r_px: f64) -> Option<[[f64; 2]; 2]> {
     let (xx, yy, xy) = cov;
     let m = 0.5 * (xx + yy);
     let d = (0.25 * (xx - yy).powi(2) + xy * xy).sqrt();
@@ -1091,7 +1091,7 @@ pub fn moment_shape(cov: (f64, f64, f64), r_px: f64) -> Option<[[f64; 2]; 2]> {
 /// [`fit_disk`], in the elliptical radius of the initial ellipse; the
 /// checks use the equivalent radius and the ellipse's bounding box, and an
 /// ellipse thinner than 1:4 is refused.
-pub fn fit_ellipse(
+pub(crate) fn fit_ellipse(
     img: &GrayImage,
     req: &FitRequest,
     shape: [[f64; 2]; 2],
@@ -1283,7 +1283,7 @@ fn lm_fit_ellipse(
 /// Background-subtracted grey-weighted centroid over a disk of radius
 /// `radius_px` around (x, y): weights `max(0, background - v)` for dark
 /// targets. Simple, and biased where something else dark is in the window.
-pub fn weighted_centroid(
+pub(crate) fn weighted_centroid(
     img: &GrayImage,
     x: f64,
     y: f64,

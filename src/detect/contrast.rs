@@ -52,7 +52,7 @@ use image::GrayImage;
 /// candidate at this level. A disk lighter than half its ring (120 in a
 /// link of 190, 0.37 of the span) is a candidate at
 /// [`FAINT_CONTRAST_FRACTION`], where its shape decides ([`super::faint`]).
-pub const CONTRAST_FRACTION: f32 = 0.5;
+pub(crate) const CONTRAST_FRACTION: f32 = 0.5;
 
 /// The fainter candidate level's fraction of the span ([`faint_levels`]):
 /// a quarter, so that the lightest disk (120 in a link of 190,
@@ -60,24 +60,24 @@ pub const CONTRAST_FRACTION: f32 = 0.5;
 /// sigmas at 2.5), 15 where vignetting leaves 0.65 of the light, and the
 /// region is still inside the disk's half-depth contour (0.18 of the
 /// span), as the sub-pixel fit's extent test expects.
-pub const FAINT_CONTRAST_FRACTION: f32 = 0.25;
+pub(crate) const FAINT_CONTRAST_FRACTION: f32 = 0.25;
 
 /// The expected diameter when the rig gives none, px (the element is then
 /// [`element_px`] of it).
-pub const DEFAULT_DIAMETER_PX: f64 = 40.0;
+pub(crate) const DEFAULT_DIAMETER_PX: f64 = 40.0;
 
 /// The side of the closing's square element for targets of `diameter_px`:
 /// 3.5 diameters and 4 px, so that it fills the disk from its ring and a
 /// dark blob a few times a target's size (a distractor, which is then a
 /// candidate rejected as too large, not the caps a smaller square leaves
 /// of it).
-pub fn element_px(diameter_px: f64) -> f64 {
+pub(crate) fn element_px(diameter_px: f64) -> f64 {
     3.5 * diameter_px + 4.0
 }
 
 /// The side of a grid cell, px: a sixth of the diameter (at least 1, at
 /// most 16), so that the cells resolve a rim of a quarter diameter.
-pub fn cell_px(diameter_px: f64) -> u32 {
+pub(crate) fn cell_px(diameter_px: f64) -> u32 {
     ((diameter_px / 6.0).floor() as u32).clamp(1, 16)
 }
 
@@ -85,7 +85,8 @@ pub fn cell_px(diameter_px: f64) -> u32 {
 /// (the indices inside `src`), by van Herk / Gil-Werman: the window's
 /// extremum from a forward prefix and a backward suffix within blocks of
 /// the window's length, three comparisons per element whatever `half` is.
-pub fn running_extremum(src: &[u8], half: usize, max: bool, out: &mut Vec<u8>) {
+#[cfg(test)]
+pub(crate) fn running_extremum(src: &[u8], half: usize, max: bool, out: &mut Vec<u8>) {
     if max {
         extremum::<true>(src, half, out)
     } else {
@@ -100,6 +101,7 @@ pub fn running_extremum(src: &[u8], half: usize, max: bool, out: &mut Vec<u8>) {
 /// `[lo, hi]` (clamped to `src`) spans at most two blocks, so its
 /// extremum is `op(h[lo], g[hi])` across two blocks; within one, `g[hi]`
 /// from the block's start or `h[lo]` to its end.
+#[cfg(test)]
 fn extremum<const MAX: bool>(src: &[u8], half: usize, out: &mut Vec<u8>) {
     let (mut g, mut h) = (Vec::new(), Vec::new());
     extremum_with::<MAX>(src, half, out, &mut g, &mut h)
@@ -177,7 +179,13 @@ fn extremum_with<const MAX: bool>(
 /// blocks taken a whole row at a time (element-wise over rows, which the
 /// compiler vectorises; no column is gathered). [`square_extremum_naive`]
 /// is its reference.
-pub fn square_extremum_2d(src: &[u8], w: usize, h: usize, half: usize, max: bool) -> Vec<u8> {
+pub(crate) fn square_extremum_2d(
+    src: &[u8],
+    w: usize,
+    h: usize,
+    half: usize,
+    max: bool,
+) -> Vec<u8> {
     let mut out = Vec::new();
     square_extremum_2d_into(
         src,
@@ -193,7 +201,7 @@ pub fn square_extremum_2d(src: &[u8], w: usize, h: usize, half: usize, max: bool
 
 /// The buffers of [`square_extremum_2d_into`], kept from call to call.
 #[derive(Debug, Default)]
-pub struct SquareScratch {
+pub(crate) struct SquareScratch {
     rows: Vec<u8>,
     line: Vec<u8>,
     g: Vec<u8>,
@@ -203,7 +211,7 @@ pub struct SquareScratch {
 }
 
 /// [`square_extremum_2d`] into `out`, with its buffers in `scratch`.
-pub fn square_extremum_2d_into(
+pub(crate) fn square_extremum_2d_into(
     src: &[u8],
     w: usize,
     h: usize,
@@ -295,7 +303,14 @@ fn vertical<const MAX: bool>(
 
 /// The reference of [`square_extremum_2d`]: rows, then each column
 /// gathered, by [`running_extremum_naive`].
-pub fn square_extremum_naive(src: &[u8], w: usize, h: usize, half: usize, max: bool) -> Vec<u8> {
+#[cfg(test)]
+pub(crate) fn square_extremum_naive(
+    src: &[u8],
+    w: usize,
+    h: usize,
+    half: usize,
+    max: bool,
+) -> Vec<u8> {
     let mut rows = Vec::with_capacity(w * h);
     let mut line = Vec::new();
     for r in src[..w * h].chunks(w.max(1)) {
@@ -316,7 +331,8 @@ pub fn square_extremum_naive(src: &[u8], w: usize, h: usize, half: usize, max: b
 }
 
 /// The reference of [`running_extremum`]: each window scanned.
-pub fn running_extremum_naive(src: &[u8], half: usize, max: bool, out: &mut Vec<u8>) {
+#[cfg(test)]
+pub(crate) fn running_extremum_naive(src: &[u8], half: usize, max: bool, out: &mut Vec<u8>) {
     out.clear();
     let n = src.len();
     out.extend((0..n).map(|i| {
@@ -331,16 +347,16 @@ pub fn running_extremum_naive(src: &[u8], half: usize, max: bool, out: &mut Vec<
 
 /// A grid of `cols` x `rows` cells (row-major).
 #[derive(Debug, Clone, PartialEq)]
-pub struct Grid {
-    pub cols: usize,
-    pub rows: usize,
-    pub cells: Vec<u8>,
+pub(crate) struct Grid {
+    pub(crate) cols: usize,
+    pub(crate) rows: usize,
+    pub(crate) cells: Vec<u8>,
 }
 
 /// Each `cell` x `cell` block's maximum (`max`) or minimum: the block's
 /// rows folded element by element (a vector max or min), then each
 /// block's columns.
-pub fn pool(img: &GrayImage, cell: u32, max: bool) -> Grid {
+pub(crate) fn pool(img: &GrayImage, cell: u32, max: bool) -> Grid {
     let (w, h) = (img.width() as usize, img.height() as usize);
     let c = cell.max(1) as usize;
     let (cols, rows) = (w.div_ceil(c), h.div_ceil(c));
@@ -382,13 +398,13 @@ fn square_extremum(g: &Grid, half: usize, max: bool) -> Grid {
 
 /// The closing (dark targets) or opening (light) of the grid with a
 /// (2 half + 1)-cell square.
-pub fn close_grid(g: &Grid, half: usize, polarity: Polarity) -> Grid {
+pub(crate) fn close_grid(g: &Grid, half: usize, polarity: Polarity) -> Grid {
     let dark = polarity == Polarity::Dark;
     square_extremum(&square_extremum(g, half, dark), half, !dark)
 }
 
 /// The candidate level of a surround `s` (see [`CONTRAST_FRACTION`]).
-pub fn candidate_level(polarity: Polarity, s: f32, noise_sigma: f32) -> f32 {
+pub(crate) fn candidate_level(polarity: Polarity, s: f32, noise_sigma: f32) -> f32 {
     level_at_fraction(polarity, s, noise_sigma, CONTRAST_FRACTION)
 }
 
@@ -404,7 +420,7 @@ fn level_at_fraction(polarity: Polarity, s: f32, noise_sigma: f32, fraction: f32
 
 /// The same surround's levels at [`FAINT_CONTRAST_FRACTION`] (see
 /// [`super::faint`]); `None` for a fixed threshold.
-pub fn faint_levels(levels: &Levels) -> Option<Levels> {
+pub(crate) fn faint_levels(levels: &Levels) -> Option<Levels> {
     if levels.fixed.is_some() {
         return None;
     }

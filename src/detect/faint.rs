@@ -25,17 +25,17 @@ use super::label::Run;
 use std::f64::consts::PI;
 
 /// The smallest area of a target-shaped region, in expected disks.
-pub const MIN_AREA_DISKS: f64 = 0.4;
+pub(crate) const MIN_AREA_DISKS: f64 = 0.4;
 /// The largest area of a target-shaped region, in expected disks.
-pub const MAX_AREA_DISKS: f64 = 1.6;
+pub(crate) const MAX_AREA_DISKS: f64 = 1.6;
 /// The smallest moment circularity of a target-shaped region (that of
 /// [`super::filter::FilterConfig`]'s test without a count).
-pub const MIN_CIRCULARITY: f64 = 0.75;
+pub(crate) const MIN_CIRCULARITY: f64 = 0.75;
 
 /// Area and second-moment sums of one region (pixel centres).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct Moments {
-    pub area_px: f64,
+pub(crate) struct Moments {
+    pub(crate) area_px: f64,
     sx: f64,
     sy: f64,
     sxx: f64,
@@ -58,6 +58,7 @@ impl Moments {
     }
 
     /// Add one pixel.
+    #[cfg(test)]
     fn add_pixel(&mut self, x: u32, y: u32) {
         self.add_run(&Run {
             y,
@@ -69,7 +70,7 @@ impl Moments {
     /// Moment circularity, A^2 / (2 pi J) (J the polar moment about the
     /// centroid, each pixel's own 1/6 included), as
     /// [`super::label::Blob::circularity`]: 1 for a disk.
-    pub fn circularity(&self) -> f64 {
+    pub(crate) fn circularity(&self) -> f64 {
         let a = self.area_px;
         if a <= 0.0 {
             return 0.0;
@@ -86,7 +87,7 @@ impl Moments {
 /// Whether a region could be one target of `diameter_px`: its area
 /// [`MIN_AREA_DISKS`]-[`MAX_AREA_DISKS`] disks, its circularity at least
 /// [`MIN_CIRCULARITY`].
-pub fn is_target_shaped(m: &Moments, diameter_px: f64) -> bool {
+pub(crate) fn is_target_shaped(m: &Moments, diameter_px: f64) -> bool {
     let disk = PI * diameter_px * diameter_px / 4.0;
     m.area_px >= MIN_AREA_DISKS * disk
         && m.area_px <= MAX_AREA_DISKS * disk
@@ -173,10 +174,10 @@ fn subtract(runs: &[Run], labels: &[u32], cut: &[Run], out: &mut Vec<(Run, u32)>
 /// target-shaped. A disk the strict level finds has no such pixels (its
 /// strict region ends within 1-2 px of the faint one's edge, and its
 /// interior is several noise sigmas below the level).
-pub const MAX_HOLE_FRACTION: f64 = 0.05;
+pub(crate) const MAX_HOLE_FRACTION: f64 = 0.05;
 
 /// How deep inside a faint region a pixel must be to count as a hole, px.
-pub const HOLE_DEPTH_PX: usize = 2;
+pub(crate) const HOLE_DEPTH_PX: usize = 2;
 
 /// The buffers of [`is_holed`], kept from region to region and from frame
 /// to frame (one set per thread).
@@ -291,7 +292,7 @@ fn is_holed(own: &[Run], strict: &[Run]) -> bool {
 }
 
 /// Labelled runs: the runs (row-major), their labels, the number of labels.
-pub type Labelled = (Vec<Run>, Vec<u32>, usize);
+pub(crate) type Labelled = (Vec<Run>, Vec<u32>, usize);
 
 /// Which of the faint level's regions replace the strict level's (see the
 /// module's text), for targets of `diameter_px`. Returns the strict
@@ -299,7 +300,7 @@ pub type Labelled = (Vec<Run>, Vec<u32>, usize);
 /// regions less the chosen faint ones' pixels (a region left empty
 /// dropped), then the chosen faint regions, labelled 0.. in that order,
 /// runs row-major.
-pub fn choose(strict: Labelled, faint: Labelled, diameter_px: f64) -> Labelled {
+pub(crate) fn choose(strict: Labelled, faint: Labelled, diameter_px: f64) -> Labelled {
     let (s_runs, s_labels, s_n) = strict;
     let (f_runs, f_labels, f_n) = faint;
     let s_ok: Vec<bool> = moments(&s_runs, &s_labels, s_n)
@@ -379,7 +380,8 @@ pub fn choose(strict: Labelled, faint: Labelled, diameter_px: f64) -> Labelled {
 /// The reference of [`choose`], by pixels of a `w` x `h` box: each pixel's
 /// region in the result as `(false, strict label)` or `(true, faint
 /// label)`, `None` outside every region.
-pub fn choose_naive(
+#[cfg(test)]
+pub(crate) fn choose_naive(
     strict: &[Option<u32>],
     faint: &[Option<u32>],
     w: usize,
@@ -458,6 +460,7 @@ pub fn choose_naive(
 
 /// Each of the `n` regions' box (x0, y0, x1, y1, inclusive) in the label
 /// map `map` of width `w`.
+#[cfg(test)]
 fn boxes_naive(map: &[Option<u32>], w: usize, n: usize) -> Vec<(i64, i64, i64, i64)> {
     let mut bbox = vec![(i64::MAX, i64::MAX, i64::MIN, i64::MIN); n];
     for (i, f) in map.iter().enumerate() {
@@ -473,6 +476,7 @@ fn boxes_naive(map: &[Option<u32>], w: usize, n: usize) -> Vec<(i64, i64, i64, i
 /// [`choose_naive`]'s hole test: whether the pixel `at` of faint region
 /// `f` (box `bbox`, x0 y0 x1 y1) is cut off from the edge of its box padded
 /// by [`HOLE_DEPTH_PX`] by the region's strict pixels (4-connected flood).
+#[cfg(test)]
 fn enclosed_naive(
     strict: &[Option<u32>],
     faint: &[Option<u32>],

@@ -33,7 +33,7 @@ pub enum Reason {
 }
 
 impl Reason {
-    pub fn as_str(&self) -> &'static str {
+    pub(crate) fn as_str(&self) -> &'static str {
         match self {
             Reason::TooSmall => "too_small",
             Reason::TooLarge => "too_large",
@@ -52,16 +52,16 @@ pub struct FilterConfig {
     /// Expected target diameter in pixels (none: no size test beyond `min_area_px`).
     pub expected_diameter_px: Option<f64>,
     /// Blob area / expected area must lie in this range.
-    pub area_ratio: (f64, f64),
+    pub(crate) area_ratio: (f64, f64),
     /// ... and with a count (loose limits).
-    pub area_ratio_with_count: (f64, f64),
-    pub min_circularity: f64,
-    pub min_circularity_with_count: f64,
+    pub(crate) area_ratio_with_count: (f64, f64),
+    pub(crate) min_circularity: f64,
+    pub(crate) min_circularity_with_count: f64,
     /// Relative contrast (background - blob) / background (dark targets).
-    pub min_contrast: f64,
-    pub min_contrast_with_count: f64,
+    pub(crate) min_contrast: f64,
+    pub(crate) min_contrast_with_count: f64,
     /// Smallest blob considered at all, pixels.
-    pub min_area_px: f64,
+    pub(crate) min_area_px: f64,
     pub count: Option<usize>,
 }
 
@@ -104,13 +104,13 @@ pub fn score(m: &Measures, expected_area_px: Option<f64>) -> f64 {
 }
 
 impl FilterConfig {
-    pub fn expected_area_px(&self) -> Option<f64> {
+    pub(crate) fn expected_area_px(&self) -> Option<f64> {
         self.expected_diameter_px
             .map(|d| std::f64::consts::PI * d * d / 4.0)
     }
 
     /// The hard tests; `None` = passes.
-    pub fn check(&self, m: &Measures) -> Option<Reason> {
+    pub(crate) fn check(&self, m: &Measures) -> Option<Reason> {
         let counted = self.count.is_some();
         if m.area_px < self.min_area_px {
             return Some(Reason::TooSmall);
@@ -154,7 +154,7 @@ impl FilterConfig {
 
     /// Indices of the kept candidates (in their original order) among those
     /// that passed [`FilterConfig::check`]; the rest are surplus.
-    pub fn select(&self, passed: &[Measures]) -> Vec<bool> {
+    pub(crate) fn select(&self, passed: &[Measures]) -> Vec<bool> {
         let Some(count) = self.count else {
             return vec![true; passed.len()];
         };

@@ -37,13 +37,13 @@ use image::GrayImage;
 /// The least distance of a colour image's level from the neutral level,
 /// in noise sigmas (the grey levels' automatic threshold's,
 /// [`super::threshold::AUTO_NOISE_SIGMAS`]).
-pub const HUE_NOISE_SIGMAS: f64 = 6.0;
+pub(crate) const HUE_NOISE_SIGMAS: f64 = 6.0;
 
 /// The chroma of the image's brightest region of whole cells of a sixth
 /// of `diameter_px` (the rig's, else
 /// [`DEFAULT_DIAMETER_PX`]): the largest of the cells' minima, less the
 /// neutral level (0 when nothing is above it).
-pub fn peak_chroma(img: &GrayImage, diameter_px: Option<f64>) -> f64 {
+pub(crate) fn peak_chroma(img: &GrayImage, diameter_px: Option<f64>) -> f64 {
     let cell = cell_px(diameter_px.unwrap_or(DEFAULT_DIAMETER_PX).max(2.0));
     // cells cut by the image's edge are part-cells: their minimum is of
     // fewer pixels, as good a floor

@@ -29,14 +29,14 @@ use crate::rig::{Polarity, Threshold};
 use image::GrayImage;
 
 /// The disk's core: pixels within this fraction of its radius.
-pub const CORE_FRACTION: f64 = 0.6;
+pub(crate) const CORE_FRACTION: f64 = 0.6;
 /// The half-width of the grey image's search window around a colour
 /// centre, px: the disk's radius, half the local-contrast closing's
 /// element ([`contrast::element_px`]) and two of its grid cells, so that
 /// the surround the disk is measured against is the full frame's (a
 /// window of three diameters cuts the element: the centres in it were
 /// 0.06 px off, against 0.01 px in this one, on the lab colour twin).
-pub fn window_half_px(diameter_px: f64) -> f64 {
+pub(crate) fn window_half_px(diameter_px: f64) -> f64 {
     0.5 * diameter_px
         + 0.5 * contrast::element_px(diameter_px)
         + 2.0 * contrast::cell_px(diameter_px) as f64
@@ -44,25 +44,25 @@ pub fn window_half_px(diameter_px: f64) -> f64 {
 /// The grey centre is the same disk's when it lies within this fraction of
 /// a diameter of the colour centre (the colour centre's error is a few
 /// hundredths of a pixel; a neighbour's centre is a diameter or more away).
-pub const MAX_SHIFT_FRACTION: f64 = 0.1;
+pub(crate) const MAX_SHIFT_FRACTION: f64 = 0.1;
 /// ... and when its diameter is within this fraction of the colour fit's
 /// (a quartered disk's dark quarters, or the disk merged with its link's
 /// shadow, are not the disk).
-pub const MAX_DIAMETER_CHANGE: f64 = 0.15;
+pub(crate) const MAX_DIAMETER_CHANGE: f64 = 0.15;
 
 /// How a disk stands out in an image: its core's median less its ring's
 /// (signed: negative for a dark disk), over the image's noise.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct StandOut {
+pub(crate) struct StandOut {
     /// Core median less ring median, grey levels.
-    pub contrast: f32,
+    pub(crate) contrast: f32,
     /// The image's noise sigma, grey levels.
-    pub noise_sigma: f32,
+    pub(crate) noise_sigma: f32,
 }
 
 impl StandOut {
     /// |contrast| / noise.
-    pub fn snr(&self) -> f32 {
+    pub(crate) fn snr(&self) -> f32 {
         self.contrast.abs() / self.noise_sigma.max(0.5)
     }
 }
@@ -70,7 +70,13 @@ impl StandOut {
 /// The core and ring medians of a disk of radius `r_px` at (x, y) in
 /// `img` ([`StandOut`]); None where the disk's core or ring is not in the
 /// image.
-pub fn stand_out(img: &GrayImage, x: f64, y: f64, r_px: f64, noise_sigma: f32) -> Option<StandOut> {
+pub(crate) fn stand_out(
+    img: &GrayImage,
+    x: f64,
+    y: f64,
+    r_px: f64,
+    noise_sigma: f32,
+) -> Option<StandOut> {
     let ring = ring::ring_level(img, x, y, r_px)?;
     let core = f32::from(ring::annulus_median(
         img,
@@ -90,7 +96,7 @@ pub fn stand_out(img: &GrayImage, x: f64, y: f64, r_px: f64, noise_sigma: f32) -
 /// 1.4826 x their median absolute value / sqrt 2 (a flat region's
 /// differences are the noise's; the edges of a disk and its link are a
 /// small fraction of a window's pairs, which the median ignores).
-pub fn difference_noise(img: &GrayImage) -> f32 {
+pub(crate) fn difference_noise(img: &GrayImage) -> f32 {
     let w = img.width() as usize;
     let mut d: Vec<u8> = Vec::with_capacity(img.as_raw().len());
     if w > 0 {

@@ -40,7 +40,7 @@ pub struct Rect {
 
 impl Rect {
     /// `[x, y, width, height]` clipped to a `w` x `h` image.
-    pub fn from_xywh_clipped(r: [u32; 4], w: u32, h: u32) -> Rect {
+    pub(crate) fn from_xywh_clipped(r: [u32; 4], w: u32, h: u32) -> Rect {
         let x0 = r[0].min(w);
         let y0 = r[1].min(h);
         Rect {
@@ -51,7 +51,7 @@ impl Rect {
         }
     }
 
-    pub fn is_empty(&self) -> bool {
+    pub(crate) fn is_empty(&self) -> bool {
         self.x1 <= self.x0 || self.y1 <= self.y0
     }
 }
@@ -169,7 +169,12 @@ pub fn extract_runs(img: &GrayImage, levels: &Levels, rect: Rect, runs: &mut Vec
 /// [`extract_runs`] gives over the runs' rect, at a cost that follows
 /// `within`'s pixels instead of the frame's. [`extract_runs_naive`] is the
 /// reference.
-pub fn extract_runs_within(img: &GrayImage, levels: &Levels, within: &[Run], runs: &mut Vec<Run>) {
+pub(crate) fn extract_runs_within(
+    img: &GrayImage,
+    levels: &Levels,
+    within: &[Run],
+    runs: &mut Vec<Run>,
+) {
     runs.clear();
     let w = img.width();
     let raw = img.as_raw();
@@ -318,30 +323,30 @@ pub fn label_runs(runs: &[Run]) -> (Vec<u32>, usize) {
 /// Per-component statistics, accumulated over its runs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Blob {
-    pub area: u64,
+    pub(crate) area: u64,
     /// Bounding box (exclusive ends).
-    pub bbox: Rect,
+    pub(crate) bbox: Rect,
     /// Sums of x, y, x^2, y^2, xy over the pixel centres.
-    pub sx: f64,
-    pub sy: f64,
-    pub sxx: f64,
-    pub syy: f64,
-    pub sxy: f64,
+    pub(crate) sx: f64,
+    pub(crate) sy: f64,
+    pub(crate) sxx: f64,
+    pub(crate) syy: f64,
+    pub(crate) sxy: f64,
     /// Sum of grey levels over the blob's pixels.
-    pub grey_sum: f64,
+    pub(crate) grey_sum: f64,
     /// Indices of its runs in the run list.
-    pub runs: Vec<u32>,
+    pub(crate) runs: Vec<u32>,
 }
 
 impl Blob {
-    pub fn centroid(&self) -> (f64, f64) {
+    pub(crate) fn centroid(&self) -> (f64, f64) {
         let a = self.area as f64;
         (self.sx / a, self.sy / a)
     }
 
     /// Central second moments (pixel centres, plus 1/12 for the pixel's own
     /// extent): (mu_xx, mu_yy, mu_xy) per unit area.
-    pub fn covariance(&self) -> (f64, f64, f64) {
+    pub(crate) fn covariance(&self) -> (f64, f64, f64) {
         let a = self.area as f64;
         let (cx, cy) = self.centroid();
         (
@@ -354,7 +359,7 @@ impl Blob {
     /// Moment circularity: A^2 / (2 pi J), J the polar moment about the
     /// centroid. 1 for a disk (the shape of least J for its area), below 1
     /// for ellipses (2ab/(a^2+b^2)), rings, and disks with a bar attached.
-    pub fn circularity(&self) -> f64 {
+    pub(crate) fn circularity(&self) -> f64 {
         let (xx, yy, _) = self.covariance();
         let a = self.area as f64;
         let j = a * (xx + yy);
@@ -364,7 +369,7 @@ impl Blob {
         (a * a / (2.0 * std::f64::consts::PI * j)).min(1.0)
     }
 
-    pub fn mean_grey(&self) -> f64 {
+    pub(crate) fn mean_grey(&self) -> f64 {
         self.grey_sum / self.area as f64
     }
 }

@@ -32,13 +32,13 @@
 pub mod centroid;
 pub mod contrast;
 pub mod debug_frame;
-pub mod faint;
+pub(crate) mod faint;
 pub mod filter;
 pub mod hue_level;
-pub mod in_grey;
+pub(crate) mod in_grey;
 pub mod label;
-pub mod ring;
-pub mod split;
+pub(crate) mod ring;
+pub(crate) mod split;
 pub mod threshold;
 
 use crate::error::{Error, Result};
@@ -93,12 +93,12 @@ pub struct Rejected {
     /// Blob-moment centre.
     pub x_px: f64,
     pub y_px: f64,
-    pub area_px: f64,
-    pub circularity: f64,
-    pub contrast: f64,
+    pub(crate) area_px: f64,
+    pub(crate) circularity: f64,
+    pub(crate) contrast: f64,
     pub reason: Reason,
     /// Bounding box `[x0, y0, x1, y1]` (exclusive ends).
-    pub bbox_px: [u32; 4],
+    pub(crate) bbox_px: [u32; 4],
 }
 
 /// Everything detected in one frame.
@@ -116,7 +116,7 @@ pub struct FrameDetections {
 
 impl FrameDetections {
     /// One frame's detection result, stamped with the frame's number and time.
-    pub fn from_analysis(frame: &Frame, a: Analysis) -> Self {
+    pub(crate) fn from_analysis(frame: &Frame, a: Analysis) -> Self {
         FrameDetections {
             frame: frame.frame,
             time_s: frame.time_s,
@@ -125,40 +125,24 @@ impl FrameDetections {
             summary: a.summary,
         }
     }
-
-    /// Detections without rejected blobs or a summary (for tests and for
-    /// code that builds detections by other means).
-    pub fn new(frame: u64, time_s: f64, targets: Vec<Detection>) -> Self {
-        let summary = FrameSummary {
-            accepted: targets.len(),
-            ..FrameSummary::default()
-        };
-        FrameDetections {
-            frame,
-            time_s,
-            targets,
-            rejected: Vec::new(),
-            summary,
-        }
-    }
 }
 
 /// Per-frame summary.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
 pub struct FrameSummary {
     /// Connected components found (all sizes).
-    pub blobs: usize,
-    pub accepted: usize,
+    pub(crate) blobs: usize,
+    pub(crate) accepted: usize,
     /// Targets expected (`[targets] count`), if given.
-    pub expected: Option<usize>,
+    pub(crate) expected: Option<usize>,
     /// Largest |diameter / expected diameter - 1| among accepted targets.
     pub max_size_error: Option<f64>,
     /// Smallest circularity among accepted targets.
     pub min_circularity: Option<f64>,
     /// Accepted targets whose centre comes from the blob moments (fit failed).
-    pub moment_fallbacks: usize,
+    pub(crate) moment_fallbacks: usize,
     /// Threshold noise estimate, grey levels.
-    pub noise_sigma: f64,
+    pub(crate) noise_sigma: f64,
 }
 
 /// Settings of a [`Detector`].
@@ -206,7 +190,7 @@ fn is_false(b: &bool) -> bool {
 
 impl DetectorConfig {
     /// From a rig's `[targets]` and `[camera]` sections.
-    pub fn from_rig(rig: &Rig) -> Result<Self> {
+    pub(crate) fn from_rig(rig: &Rig) -> Result<Self> {
         let t = rig.targets_or_default();
         let scale = rig.nominal_scale_px_per_m();
         let plane = rig.plane_fit();
@@ -277,9 +261,9 @@ pub struct Analysis {
     pub rejected: Vec<Rejected>,
     pub summary: FrameSummary,
     pub levels: threshold::Levels,
-    pub runs: Vec<Run>,
+    pub(crate) runs: Vec<Run>,
     /// Fitted radius of each target (for drawing).
-    pub radii_px: Vec<f64>,
+    pub(crate) radii_px: Vec<f64>,
 }
 
 impl Detector {

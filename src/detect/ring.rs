@@ -20,29 +20,32 @@
 //! ring ([`levels`]) and fitted there, against the ring. A fit that works
 //! is never redone: today's scenes keep their results to the bit.
 
+#[cfg(test)]
 use super::threshold::{Levels, AUTO_NOISE_SIGMAS, AUTO_SPAN_FRACTION};
+#[cfg(test)]
 use crate::rig::Polarity;
 use image::GrayImage;
 
 /// Where the ring starts beyond the target's radius, px (past the edge's
 /// blur).
-pub const RING_INNER_PX: f64 = 1.5;
+pub(crate) const RING_INNER_PX: f64 = 1.5;
 /// Where it ends, px: within a rim of a few pixels.
-pub const RING_OUTER_PX: f64 = 3.5;
+pub(crate) const RING_OUTER_PX: f64 = 3.5;
 /// How far beyond the tile's background the ring must lie, as a fraction
 /// of the target's contrast against the ring.
-pub const RING_DIFFERENCE: f32 = 0.25;
+#[cfg(test)]
+pub(crate) const RING_DIFFERENCE: f32 = 0.25;
 
 /// The median grey level of the ring around a disk of radius `r_px` at
 /// (x, y); `None` with fewer than 8 pixels of it in the image.
-pub fn ring_level(img: &GrayImage, x: f64, y: f64, r_px: f64) -> Option<f32> {
+pub(crate) fn ring_level(img: &GrayImage, x: f64, y: f64, r_px: f64) -> Option<f32> {
     annulus_median(img, x, y, r_px + RING_INNER_PX, r_px + RING_OUTER_PX, 8).map(f32::from)
 }
 
 /// The median grey level of the pixels whose centres lie from `r0_px` to
 /// `r1_px` (both included) from (x, y); `None` with fewer than
 /// `min_pixels` of them in the image. `r0_px` = 0: a disk's.
-pub fn annulus_median(
+pub(crate) fn annulus_median(
     img: &GrayImage,
     x: f64,
     y: f64,
@@ -73,6 +76,7 @@ pub fn annulus_median(
 }
 
 /// The span from a grey level to black (dark targets) or white (light).
+#[cfg(test)]
 fn span(polarity: Polarity, v: f32) -> f32 {
     match polarity {
         Polarity::Dark => v,
@@ -82,6 +86,7 @@ fn span(polarity: Polarity, v: f32) -> f32 {
 
 /// The automatic level of a background `bg` (the rule of
 /// [`Levels::estimate`]'s automatic mode).
+#[cfg(test)]
 fn auto_level(polarity: Polarity, bg: f32, noise_sigma: f32) -> f32 {
     let d = (AUTO_SPAN_FRACTION * span(polarity, bg)).max(AUTO_NOISE_SIGMAS * noise_sigma);
     match polarity {
@@ -95,7 +100,8 @@ fn auto_level(polarity: Polarity, bg: f32, noise_sigma: f32) -> f32 {
 /// the far side of it from the target (lighter for dark targets, darker
 /// for light ones) by more than [`RING_DIFFERENCE`] of the target's
 /// contrast against the ring and by six noise sigmas.
-pub fn differs(
+#[cfg(test)]
+pub(crate) fn differs(
     polarity: Polarity,
     background: f64,
     ring: f32,
@@ -109,7 +115,8 @@ pub fn differs(
 /// Levels of one tile covering a window of `size_px`: the ring as the
 /// background, its automatic level (the rule of
 /// [`Levels::estimate`]'s automatic mode).
-pub fn levels(polarity: Polarity, ring: f32, noise_sigma: f32, size_px: u32) -> Levels {
+#[cfg(test)]
+pub(crate) fn levels(polarity: Polarity, ring: f32, noise_sigma: f32, size_px: u32) -> Levels {
     let level = auto_level(polarity, ring, noise_sigma);
     Levels {
         polarity,

@@ -24,11 +24,11 @@ use super::label::{label_runs, Run};
 /// up to a quarter diameter meets it over less than a tenth of its edge;
 /// the hole of a digit on a phone's dark screen in `building-frame` met the
 /// screen over 0.15-0.3 of its edge and was taken for a dot.
-pub const MAX_CONTACT_FRACTION: f64 = 0.15;
+pub(crate) const MAX_CONTACT_FRACTION: f64 = 0.15;
 
 /// The opening's radius for targets of `diameter_px`: an eighth of the
 /// diameter, at least 2 px.
-pub fn opening_radius_px(diameter_px: f64) -> usize {
+pub(crate) fn opening_radius_px(diameter_px: f64) -> usize {
     ((diameter_px / 8.0).round() as usize).max(2)
 }
 
@@ -535,7 +535,7 @@ fn pieces_naive(own: &[Run], e: &Extent, radius: usize, target_px: [f64; 2]) -> 
 /// `diameter_px` split into its opened pieces and their rest (see the
 /// module's text). Returns the runs (row-major), their labels and the
 /// number of components; unchanged when nothing is split.
-pub fn separate(
+pub(crate) fn separate(
     runs: Vec<Run>,
     labels: Vec<u32>,
     n: usize,

@@ -38,30 +38,30 @@ use image::GrayImage;
 /// Per-tile background, noise and threshold levels.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Levels {
-    pub polarity: Polarity,
+    pub(crate) polarity: Polarity,
     /// Tile size in pixels (the grid of tile centres).
-    pub tile_px: u32,
-    pub tiles_x: u32,
-    pub tiles_y: u32,
+    pub(crate) tile_px: u32,
+    pub(crate) tiles_x: u32,
+    pub(crate) tiles_y: u32,
     /// Background grey level per tile (row-major), at the tile centres.
-    pub background: Vec<f32>,
+    pub(crate) background: Vec<f32>,
     /// Threshold level per tile (row-major). Fixed mode: all equal.
-    pub level: Vec<f32>,
+    pub(crate) level: Vec<f32>,
     /// Robust noise sigma, grey levels.
-    pub noise_sigma: f32,
+    pub(crate) noise_sigma: f32,
     /// Fixed level (no interpolation needed).
-    pub fixed: Option<u8>,
+    pub(crate) fixed: Option<u8>,
 }
 
 /// Fraction of the span between the background and black (dark targets) or
 /// white (light targets) at which the automatic threshold sits.
-pub const AUTO_SPAN_FRACTION: f32 = 0.5;
+pub(crate) const AUTO_SPAN_FRACTION: f32 = 0.5;
 /// Minimum distance of the automatic threshold from the background, in noise
 /// sigmas.
-pub const AUTO_NOISE_SIGMAS: f32 = 6.0;
+pub(crate) const AUTO_NOISE_SIGMAS: f32 = 6.0;
 
 /// Quantile of the background: the surface the targets sit on.
-pub const BACKGROUND_QUANTILE: f64 = 0.9;
+pub(crate) const BACKGROUND_QUANTILE: f64 = 0.9;
 
 /// The histogram of the samples of `raw` (rows of `width`) in columns
 /// `xs` and rows `ys`, every `step`-th row and column from the first, and
@@ -143,42 +143,6 @@ fn median_of_hist(hist: &[u32; 256], n: u32) -> (u8, f32) {
     (med, mad)
 }
 
-/// Each tile's background, or where that is darker (dark targets; lighter
-/// for light ones) than the automatic level of its brightest (darkest)
-/// neighbour among the eight, that neighbour's: the surround of a target is
-/// the surface it sits on, even where that is a light link across a dark
-/// scene that fills most of the tiles around it (issue 12). Interpolating
-/// between the link's tile and a dark one would put the level between the
-/// two and lose the targets on the link. Tiles that differ by less (a
-/// gradient, vignetting, a patchy table) keep their own background.
-fn envelope(map: &[f32], tiles_x: u32, tiles_y: u32, polarity: Polarity) -> Vec<f32> {
-    let (tx, ty) = (tiles_x as usize, tiles_y as usize);
-    // the span from the background to black (dark) or white (light)
-    let span = |b: f32| match polarity {
-        Polarity::Dark => b,
-        Polarity::Light => 255.0 - b,
-    };
-    let mut out = map.to_vec();
-    for y in 0..ty {
-        for x in 0..tx {
-            let own = map[y * tx + x];
-            let mut best = own;
-            for yy in y.saturating_sub(1)..(y + 2).min(ty) {
-                for xx in x.saturating_sub(1)..(x + 2).min(tx) {
-                    let v = map[yy * tx + xx];
-                    if span(v) > span(best) {
-                        best = v;
-                    }
-                }
-            }
-            if span(own) < (1.0 - AUTO_SPAN_FRACTION) * span(best) {
-                out[y * tx + x] = best;
-            }
-        }
-    }
-    out
-}
-
 /// The automatic level of each tile's background.
 fn auto_levels(background: &[f32], polarity: Polarity, noise_sigma: f32) -> Vec<f32> {
     background
@@ -197,26 +161,6 @@ fn auto_levels(background: &[f32], polarity: Polarity, noise_sigma: f32) -> Vec<
 }
 
 impl Levels {
-    /// The automatic levels with each tile's surround taken from its
-    /// neighbours where they are much lighter (dark targets; darker for
-    /// light ones): see `envelope`. None where nothing changes (or with a
-    /// fixed level). The detector uses them when the tiles' own levels do
-    /// not find `[targets] count`.
-    pub fn with_surround(&self) -> Option<Levels> {
-        if self.fixed.is_some() {
-            return None;
-        }
-        let background = envelope(&self.background, self.tiles_x, self.tiles_y, self.polarity);
-        if background == self.background {
-            return None;
-        }
-        Some(Levels {
-            level: auto_levels(&background, self.polarity, self.noise_sigma),
-            background,
-            ..self.clone()
-        })
-    }
-
     /// Estimate the levels of `img`. `tile_px` is the background tile size
     /// (use a few target diameters).
     pub fn estimate(
@@ -305,12 +249,12 @@ impl Levels {
     }
 
     /// Local background grey level at (x, y).
-    pub fn background_at(&self, x: f64, y: f64) -> f64 {
+    pub(crate) fn background_at(&self, x: f64, y: f64) -> f64 {
         self.interp(&self.background, x as f32, y as f32) as f64
     }
 
     /// Threshold level at (x, y).
-    pub fn level_at(&self, x: u32, y: u32) -> f32 {
+    pub(crate) fn level_at(&self, x: u32, y: u32) -> f32 {
         match self.fixed {
             Some(l) => l as f32,
             None => self.interp(&self.level, x as f32, y as f32),
@@ -328,7 +272,7 @@ impl Levels {
 
     /// The levels of row `y` interpolated along y at every tile column (the
     /// first half of the bilinear interpolation; see [`Levels::level_in_row`]).
-    pub fn row_columns(&self, y: u32, col: &mut Vec<f32>) {
+    pub(crate) fn row_columns(&self, y: u32, col: &mut Vec<f32>) {
         col.clear();
         let t = self.tile_px as f32;
         let gy = ((y as f32 + 0.5) / t - 0.5).clamp(0.0, (self.tiles_y - 1) as f32);
@@ -351,7 +295,7 @@ impl Levels {
     /// (light). Dark uses ceil(level), light floor(level): for integer v
     /// that is the float comparison of [`Levels::is_foreground`].
     #[inline]
-    pub fn level_in_row(&self, col: &[f32], x: u32) -> i16 {
+    pub(crate) fn level_in_row(&self, col: &[f32], x: u32) -> i16 {
         let l = match self.fixed {
             Some(l) => return l as i16,
             None => {
@@ -382,7 +326,7 @@ impl Levels {
     /// whose [`Levels::row_columns`] are `col`: over the tile columns they
     /// interpolate between only, so a stretch of a row far from its
     /// darkest (lightest) targets' cells is passed over whole.
-    pub fn span_bound(&self, col: &[f32], x0: u32, x1: u32) -> i16 {
+    pub(crate) fn span_bound(&self, col: &[f32], x0: u32, x1: u32) -> i16 {
         if self.fixed.is_some() {
             return self.row_bound(col);
         }
@@ -394,7 +338,7 @@ impl Levels {
     /// A bound on a row's levels: no pixel with `v >= bound` (dark) or
     /// `v <= bound` (light) is foreground. One unit of slack covers the
     /// rounding of the interpolation.
-    pub fn row_bound(&self, col: &[f32]) -> i16 {
+    pub(crate) fn row_bound(&self, col: &[f32]) -> i16 {
         if let Some(l) = self.fixed {
             return l as i16;
         }
@@ -412,7 +356,7 @@ impl Levels {
 
     /// Fill `out[x - x0]` for x in x0..x1 of row y with the integer levels
     /// of [`Levels::level_in_row`].
-    pub fn row_levels(&self, y: u32, x0: u32, x1: u32, out: &mut Vec<i16>) {
+    pub(crate) fn row_levels(&self, y: u32, x0: u32, x1: u32, out: &mut Vec<i16>) {
         out.clear();
         let mut col = Vec::new();
         self.row_columns(y, &mut col);

@@ -30,7 +30,7 @@ pub(crate) const DETECT_JSON: &str = "detect.json";
 
 // ---- inspect ------------------------------------------------------------------
 /// `inspect`'s annotated frame: what it found and why other blobs were rejected.
-pub const INSPECT_PNG: &str = "inspect.png";
+pub(crate) const INSPECT_PNG: &str = "inspect.png";
 
 // ---- batch ------------------------------------------------------------------------
 /// `batch`'s summary: one row per recording and mode (read back by `--merge`).
@@ -63,7 +63,7 @@ pub(crate) fn twin_frames_pattern(extension: &str) -> String {
 }
 
 /// A detector debug frame (threshold, blobs, fits) in `dir`.
-pub fn detect_debug_frame(dir: &Path, frame: u64) -> PathBuf {
+pub(crate) fn detect_debug_frame(dir: &Path, frame: u64) -> PathBuf {
     dir.join(format!("frame_{frame:06}.png"))
 }
 

@@ -61,7 +61,7 @@ pub fn relative_angle_rad(prev: [f64; 2], joint: [f64; 2], next: [f64; 2]) -> f6
 
 /// Absolute angle of the vector from `from` to `to`, counter-clockwise from
 /// the world x axis, in (-pi, pi].
-pub fn absolute_angle_rad(from: [f64; 2], to: [f64; 2]) -> f64 {
+pub(crate) fn absolute_angle_rad(from: [f64; 2], to: [f64; 2]) -> f64 {
     (to[1] - from[1]).atan2(to[0] - from[0])
 }
 
@@ -82,7 +82,7 @@ pub fn chain_angles_rad(points: &[[f64; 2]]) -> Vec<f64> {
 
 /// Unwrap a series of angles in place across +-pi (NaN entries are skipped
 /// and do not break the unwrapping).
-pub fn unwrap_rad(v: &mut [f64]) {
+pub(crate) fn unwrap_rad(v: &mut [f64]) {
     let mut prev: Option<f64> = None;
     let mut offset = 0.0;
     for x in v.iter_mut() {
@@ -127,7 +127,7 @@ pub struct JointAngles {
 
 /// Joint angles from chain points per frame (`chain_m[k]` = the n + 1 world
 /// points of frame k, base first; NaN for unknown points).
-pub fn joint_angles(
+pub(crate) fn joint_angles(
     frames: &[u64],
     times_s: &[f64],
     chain_m: &[Vec<[f64; 2]>],

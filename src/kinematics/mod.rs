@@ -3,6 +3,6 @@
 //! both this module and tracking.
 
 pub mod angles;
-pub mod error;
+pub(crate) mod error;
 
-pub use error::KinematicsError;
+pub(crate) use error::KinematicsError;

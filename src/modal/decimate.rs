@@ -43,15 +43,15 @@ use super::segment::Segment;
 use std::f64::consts::PI;
 
 /// The Butterworth filter's order (even: second-order sections only).
-pub const ORDER: usize = 10;
+pub(crate) const ORDER: usize = 10;
 /// The kept band's top over the highest line.
-pub const BAND_MARGIN: f64 = 1.25;
+pub(crate) const BAND_MARGIN: f64 = 1.25;
 /// The filter's cutoff (-3 dB) over the kept band's top.
-pub const CUTOFF_OVER_BAND: f64 = 1.5;
+pub(crate) const CUTOFF_OVER_BAND: f64 = 1.5;
 /// Attenuation (dB) of whatever folds onto the kept band.
-pub const ALIAS_ATTENUATION_DB: f64 = 80.0;
+pub(crate) const ALIAS_ATTENUATION_DB: f64 = 80.0;
 /// Segments with fewer samples per channel are not decimated.
-pub const MIN_SAMPLES: usize = 20_000;
+pub(crate) const MIN_SAMPLES: usize = 20_000;
 
 /// One second-order section, b0 + b1 z^-1 + b2 z^-2 over 1 + a1 z^-1 + a2 z^-2.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -62,18 +62,18 @@ struct Biquad {
 
 /// A Butterworth low-pass and a decimation factor.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Decimator {
+pub(crate) struct Decimator {
     /// Every `factor`-th filtered sample is kept.
-    pub factor: usize,
+    pub(crate) factor: usize,
     /// Cutoff (-3 dB), cycles per input sample.
-    pub cutoff: f64,
+    pub(crate) cutoff: f64,
     sections: Vec<Biquad>,
 }
 
 impl Decimator {
     /// Decimation by `factor` (>= 1) with a Butterworth low-pass of order
     /// [`ORDER`] and cutoff `cutoff` cycles per input sample (< 0.5).
-    pub fn new(factor: usize, cutoff: f64) -> Self {
+    pub(crate) fn new(factor: usize, cutoff: f64) -> Self {
         let k = (PI * cutoff.clamp(1e-9, 0.499)).tan();
         let sections = (0..ORDER / 2)
             .map(|i| {
@@ -98,7 +98,7 @@ impl Decimator {
     /// 0 ..= `band_hz`: cutoff [`CUTOFF_OVER_BAND`] x the band, and the
     /// largest factor that keeps what folds onto the band
     /// [`ALIAS_ATTENUATION_DB`] down. None where that factor is 1.
-    pub fn for_band(rate_hz: f64, band_hz: f64) -> Option<Self> {
+    pub(crate) fn for_band(rate_hz: f64, band_hz: f64) -> Option<Self> {
         let fc = CUTOFF_OVER_BAND * band_hz;
         if !(fc > 0.0 && fc < 0.4 * rate_hz) {
             return None;
@@ -112,14 +112,16 @@ impl Decimator {
     }
 
     /// |H(f)|, `f` in cycles per input sample.
-    pub fn response(&self, f: f64) -> f64 {
+    #[cfg(test)]
+    pub(crate) fn response(&self, f: f64) -> f64 {
         self.transfer(nalgebra::Complex::from_polar(1.0, 2.0 * PI * f))
             .norm()
     }
 
     /// The transfer function H(z) = prod (b0 + b1 z^-1 + b2 z^-2) / (1 +
     /// a1 z^-1 + a2 z^-2).
-    pub fn transfer(&self, z: nalgebra::Complex<f64>) -> nalgebra::Complex<f64> {
+    #[cfg(test)]
+    pub(crate) fn transfer(&self, z: nalgebra::Complex<f64>) -> nalgebra::Complex<f64> {
         let z1 = z.inv();
         let z2 = z1 * z1;
         self.sections
@@ -131,7 +133,7 @@ impl Decimator {
     /// Samples at the end dropped for the start-up transient: the slowest
     /// pole's envelope down by 1e-9 (the poles of the analog prototype at
     /// |Re s| = 2 pi fc sin(pi / (2 n)) at the least).
-    pub fn settle_samples(&self) -> usize {
+    pub(crate) fn settle_samples(&self) -> usize {
         let slowest = 2.0 * PI * self.cutoff * (PI / (2 * ORDER) as f64).sin();
         (9.0 * 10f64.ln() / slowest).ceil() as usize
     }
@@ -139,7 +141,7 @@ impl Decimator {
     /// `x` filtered backwards (from its last sample, zero state) and every
     /// `factor`-th sample from the first kept, the last
     /// [`Decimator::settle_samples`] not: output m is input sample m D.
-    pub fn apply(&self, x: &[f64]) -> Vec<f64> {
+    pub(crate) fn apply(&self, x: &[f64]) -> Vec<f64> {
         let mut y = x.to_vec();
         for s in &self.sections {
             // transposed direct form II, run from the end
@@ -158,14 +160,14 @@ impl Decimator {
 
 /// The band of interest of a segment whose spectrum shows lines at
 /// `lines_hz`: 0 to [`BAND_MARGIN`] times the highest.
-pub fn band_hz(lines_hz: &[f64]) -> f64 {
+pub(crate) fn band_hz(lines_hz: &[f64]) -> f64 {
     BAND_MARGIN * lines_hz.iter().copied().fold(0.0, f64::max)
 }
 
 /// `seg` decimated to 0 ..= `band_hz` (see the module documentation), or
 /// None where it is not decimated (too short, missing samples, or no
 /// factor of 2 or more).
-pub fn segment(seg: &Segment, band_hz: f64) -> Option<(Segment, Decimator)> {
+pub(crate) fn segment(seg: &Segment, band_hz: f64) -> Option<(Segment, Decimator)> {
     let n = seg.grid_s.len();
     // uniform and complete: one sample per grid point (the grid may end a
     // sample short of the record where its span rounds down)
@@ -229,7 +231,7 @@ fn lines_hz(l: &Lines) -> Vec<f64> {
 /// the decimated segment where [`segment`] makes one and moved back onto
 /// every sample ([`fit::at_full_rate`]), else on `seg`; and the words the
 /// result's method gets for it (empty when not decimated).
-pub fn estimate(
+pub(crate) fn estimate(
     seg: &Segment,
     l: &Lines,
     targets: &LineTargets,

@@ -29,18 +29,18 @@ use rustfft::num_complex::Complex64;
 
 /// The diagnosed result of an estimate.
 #[derive(Debug, Clone)]
-pub struct Diagnostics {
+pub(crate) struct Diagnostics {
     /// Sorted by frequency; lines that were gap artifacts dropped.
-    pub modes: Vec<ModeEstimate>,
+    pub(crate) modes: Vec<ModeEstimate>,
     /// The fitted products, their combinations in the order of `modes`.
-    pub products: Vec<ProductLine>,
+    pub(crate) products: Vec<ProductLine>,
     /// The expected lines fitted, in the order asked for.
-    pub expected_lines: Vec<ExpectedLine>,
+    pub(crate) expected_lines: Vec<ExpectedLine>,
     /// Per channel.
-    pub offsets: Vec<Offset>,
+    pub(crate) offsets: Vec<Offset>,
     /// Per channel, floored (see [`noise_std`]).
-    pub noise_std: Vec<f64>,
-    pub warnings: Vec<Warning>,
+    pub(crate) noise_std: Vec<f64>,
+    pub(crate) warnings: Vec<Warning>,
 }
 
 /// What every mode's diagnosis reads.
@@ -63,7 +63,7 @@ struct Context<'a> {
 
 /// Stage 5: the modes, products, offsets and warnings of `est` on `seg`;
 /// `asked` is the number of modes asked for, if any.
-pub fn diagnose(
+pub(crate) fn diagnose(
     seg: &Segment,
     lines: &Lines,
     est: &Estimate,
@@ -238,7 +238,7 @@ fn product_lines(cx: &Context, order: &[usize]) -> Vec<ProductLine> {
 /// the fit's residual std where a channel has no long run); a noise-free
 /// channel (a constant) is floored at 1e-6 of the largest, so the Fisher
 /// matrix stays finite.
-pub fn noise_std(seg: &Segment, fit: &fit::Fit) -> Vec<f64> {
+pub(crate) fn noise_std(seg: &Segment, fit: &fit::Fit) -> Vec<f64> {
     let noise: Vec<f64> = seg
         .record
         .channels

@@ -36,38 +36,42 @@ use super::spectrum::FftPlans;
 use std::f64::consts::PI;
 
 /// The high-pass's order (even: second-order sections only).
-pub const ORDER: usize = 4;
+pub(crate) const ORDER: usize = 4;
 /// A drift's wall: the lowest band's density over the wall's minimum.
-pub const WALL: f64 = 100.0;
+pub(crate) const WALL: f64 = 100.0;
 /// The wall ends before the first band this many times above its minimum.
-pub const RISE: f64 = 3.0;
+pub(crate) const RISE: f64 = 3.0;
 /// A drift holds at least this share of the power above its corner: a
 /// steep spectrum's leakage into the lowest bins (an acceleration record,
 /// falling as f^4 towards zero frequency) is a wall of density but holds
 /// no power, and a drift that small does not hurt.
-pub const POWER_SHARE: f64 = 0.1;
+pub(crate) const POWER_SHARE: f64 = 0.1;
 /// Welch segments: the largest power of two that leaves this many
 /// (non-overlapping) segments in the record, so each band's density is an
 /// average of many periodograms.
-pub const SEGMENTS: usize = 16;
+pub(crate) const SEGMENTS: usize = 16;
 /// Records shorter than this (samples per channel) are not looked at.
-pub const MIN_SAMPLES: usize = 4096;
+pub(crate) const MIN_SAMPLES: usize = 4096;
 
 /// A drift found in a record.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Drift {
+pub(crate) struct Drift {
     /// The high-pass's corner (-3 dB), Hz: the lower edge of the wall's
     /// minimum band.
-    pub corner_hz: f64,
+    pub(crate) corner_hz: f64,
     /// The pooled density of the lowest band over the wall's minimum.
-    pub wall_ratio: f64,
+    pub(crate) wall_ratio: f64,
     /// The pooled power below the corner over the power above it.
-    pub power_ratio: f64,
+    pub(crate) power_ratio: f64,
 }
 
 /// The drift of `grid_channels` (uniform at `rate_hz`, NaN-free), if it
 /// has one (see the module documentation).
-pub fn find(grid_channels: &[Vec<f64>], rate_hz: f64, plans: &mut FftPlans) -> Option<Drift> {
+pub(crate) fn find(
+    grid_channels: &[Vec<f64>],
+    rate_hz: f64,
+    plans: &mut FftPlans,
+) -> Option<Drift> {
     let n = grid_channels.iter().map(Vec::len).min().unwrap_or(0);
     if n < MIN_SAMPLES
         || grid_channels
@@ -173,7 +177,8 @@ fn sections(corner: f64) -> Vec<Biquad> {
 }
 
 /// |H(f)| of the high-pass at `corner_hz` for a record at `rate_hz`.
-pub fn response(corner_hz: f64, rate_hz: f64, f_hz: f64) -> f64 {
+#[cfg(test)]
+pub(crate) fn response(corner_hz: f64, rate_hz: f64, f_hz: f64) -> f64 {
     let z1 = nalgebra::Complex::from_polar(1.0, -2.0 * PI * f_hz / rate_hz);
     let z2 = z1 * z1;
     sections(corner_hz / rate_hz)
@@ -185,7 +190,7 @@ pub fn response(corner_hz: f64, rate_hz: f64, f_hz: f64) -> f64 {
 
 /// `grid_channels` (uniform at `rate_hz`) with the drift below
 /// `corner_hz` removed (see the module documentation).
-pub fn remove(grid_channels: &[Vec<f64>], rate_hz: f64, corner_hz: f64) -> Vec<Vec<f64>> {
+pub(crate) fn remove(grid_channels: &[Vec<f64>], rate_hz: f64, corner_hz: f64) -> Vec<Vec<f64>> {
     let secs = sections(corner_hz / rate_hz);
     grid_channels
         .iter()

@@ -162,7 +162,7 @@ fn bound(v: &Option<f64>, open: &str) -> String {
 
 impl ModalError {
     /// This error on the record at `path` (the crate error).
-    pub fn at(self, path: impl Into<std::path::PathBuf>) -> crate::Error {
+    pub(crate) fn at(self, path: impl Into<std::path::PathBuf>) -> crate::Error {
         crate::Error::stage(Some(path.into()), self)
     }
 }

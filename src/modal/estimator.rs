@@ -47,49 +47,49 @@ impl std::fmt::Display for Estimator {
 
 /// What an estimator found on a segment.
 #[derive(Debug, Clone)]
-pub struct Estimate {
+pub(crate) struct Estimate {
     /// The model: the modes' poles (and drifts), the products, offsets,
     /// amplitudes, covariance, residual std per channel.
-    pub fit: Fit,
+    pub(crate) fit: Fit,
     /// Per fitted mode (the fit's own poles, `fit.layout.modes` of them):
     /// whether it is an expected line ([`LineTargets::expected_hz`]) rather
     /// than a mode. Expected lines have free poles like modes, but form no
     /// products and no drift.
-    pub expected: Vec<bool>,
+    pub(crate) expected: Vec<bool>,
     /// Per fitted mode: whether it is a steady line ([`steady_lines`]: no
     /// decay in a record that decays, such as mains hum), fitted so that
     /// the residual is explained but no mode of the structure; it forms no
     /// products and no drift.
-    pub steady: Vec<bool>,
+    pub(crate) steady: Vec<bool>,
 }
 
 impl Estimate {
     /// Damped sinusoids with free poles in the model (the leading
     /// components): the modes and the expected lines.
-    pub fn modes(&self) -> usize {
+    pub(crate) fn modes(&self) -> usize {
         self.fit.layout.modes
     }
     /// Whether fitted mode `k` is an expected line.
-    pub fn is_expected(&self, k: usize) -> bool {
+    pub(crate) fn is_expected(&self, k: usize) -> bool {
         self.expected.get(k).copied().unwrap_or(false)
     }
     /// Expected lines in the model.
-    pub fn expected_count(&self) -> usize {
+    pub(crate) fn expected_count(&self) -> usize {
         self.expected.iter().filter(|e| **e).count()
     }
     /// Products in the model (the trailing components).
-    pub fn products(&self) -> &[Combination] {
+    pub(crate) fn products(&self) -> &[Combination] {
         &self.fit.layout.products
-    }
-    /// Components in the model (modes and products).
-    pub fn components(&self) -> usize {
-        self.fit.layout.component_count()
     }
 }
 
 impl Estimator {
     /// The free-decay estimate of the modes of `seg` at the lines `targets`.
-    pub fn estimate(&self, seg: &Segment, targets: &LineTargets) -> Result<Estimate, ModalError> {
+    pub(crate) fn estimate(
+        &self,
+        seg: &Segment,
+        targets: &LineTargets,
+    ) -> Result<Estimate, ModalError> {
         free_decay(seg, targets)
     }
 
@@ -103,7 +103,7 @@ impl Estimator {
     }
 
     /// One line for the free-decay result's `method`.
-    pub fn describe(&self, est: &Estimate, channels: usize) -> String {
+    pub(crate) fn describe(&self, est: &Estimate, channels: usize) -> String {
         let drifting = est.fit.layout.drift_count();
         let expected = est.expected_count();
         format!(
@@ -184,7 +184,7 @@ fn free_decay(seg: &Segment, targets: &LineTargets) -> Result<Estimate, ModalErr
 
 /// At most this many times the free-decay model is rebuilt without a mode
 /// that its full model shows to be a product (the free-decay estimator).
-pub const MAX_PRODUCT_REBUILDS: usize = 2;
+pub(crate) const MAX_PRODUCT_REBUILDS: usize = 2;
 
 /// The weakest mode of `est` (neither an expected nor a steady line) that
 /// is a product of the other such modes ([`product_of_others`], on the
@@ -294,7 +294,7 @@ pub const EXPECTED_FALSE_ALARM: f64 = 1e-4;
 /// f1, ..) is not kept: the line is taken for that product (the products
 /// step fits it, its pole tied to the modes'). Higher orders are left out:
 /// they are weak, and their many lines would bar a good part of the band.
-pub const EXPECTED_PRODUCT_ORDER: u32 = 3;
+pub(crate) const EXPECTED_PRODUCT_ORDER: u32 = 3;
 
 /// What an expected line at `hz` cannot be told apart from.
 #[derive(Debug, Clone, PartialEq)]
@@ -308,7 +308,7 @@ pub enum Masker {
 
 impl Masker {
     /// "mode 2" or "the product f1 + f2" (one-based).
-    pub fn describe(&self) -> String {
+    pub(crate) fn describe(&self) -> String {
         match self {
             Masker::Mode(i) => format!("mode {}", i + 1),
             Masker::Product(c) => format!("the product {}", c.label()),
@@ -414,7 +414,7 @@ fn with_expected(
 
 /// A line whose decay rate is within this many sigma of zero (or below
 /// zero) does not decay ([`steady_lines`]).
-pub const STEADY_Z: f64 = 3.0;
+pub(crate) const STEADY_Z: f64 = 3.0;
 
 /// Per mode of `f` (`expected` marks the expected lines, never steady):
 /// whether it is a steady line: its decay within [`STEADY_Z`] sigma of
@@ -452,14 +452,14 @@ fn steady_lines(f: &Fit, expected: &[bool], seg: &Segment) -> Vec<bool> {
 
 /// A fitted pole with a damping ratio above this is no mode (a noise pole,
 /// a transient, the fit's wide pole over a missed part of the record).
-pub const MAX_DAMPING: f64 = 0.2;
+pub(crate) const MAX_DAMPING: f64 = 0.2;
 
 /// A mode's pole and a combination of the other modes' agree when both
 /// their damped frequencies and their decays are within this many sigma
 /// (the fit's white covariance, the parents' combined as independent)
 /// plus the model error [`PRODUCT_MODEL_ERROR`]: then the line is a
 /// product of theirs, not a mode.
-pub const PRODUCT_Z: f64 = 5.0;
+pub(crate) const PRODUCT_Z: f64 = 5.0;
 
 /// The model error of a product's pole, as a fraction of the
 /// combination's decay rate (sum_i (|n_i| + 2 pairs_i) a_i, 1/s), allowed
@@ -482,7 +482,7 @@ pub const PRODUCT_Z: f64 = 5.0;
 /// linear structure's own-decay line at a combination frequency is far
 /// beyond it (`tests/modal_real.rs`' twin: its decay 84 % off the
 /// combination's).
-pub const PRODUCT_MODEL_ERROR: f64 = 0.25;
+pub(crate) const PRODUCT_MODEL_ERROR: f64 = 0.25;
 
 /// The modes of `f` that are physical, refitted by `fit_poles` when any
 /// is dropped: not one whose damping ratio exceeds [`MAX_DAMPING`], whose
@@ -548,7 +548,7 @@ fn mode_energy(f: &Fit, k: usize) -> f64 {
 /// with f3 = f1 + f2 also have f2 = f3 - f1, and f2's decay may sit near
 /// that combination's (`tests/modal_real.rs`, 1.90 /s against 1.78 /s,
 /// within [`PRODUCT_MODEL_ERROR`]) while f2 is stronger than f3.
-pub fn product_of_others(f: &Fit, k: usize, among: &[bool]) -> Option<Combination> {
+pub(crate) fn product_of_others(f: &Fit, k: usize, among: &[bool]) -> Option<Combination> {
     let others: Vec<usize> = (0..f.modes()).filter(|&i| i != k && among[i]).collect();
     if others.is_empty() {
         return None;

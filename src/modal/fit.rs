@@ -43,37 +43,37 @@ use std::ops::Range;
 #[derive(Debug, Clone)]
 pub struct Fit {
     /// Where each parameter sits in [`Fit::params`] and [`Fit::covariance`].
-    pub layout: Layout,
+    pub(crate) layout: Layout,
     /// The modes' poles (at the drift reference when a drift is fitted).
     pub poles: Vec<Pole>,
     /// Per mode: the drift g_i (rad/s; 0 where none is fitted).
-    pub drift_rad_s: Vec<f64>,
+    pub(crate) drift_rad_s: Vec<f64>,
     /// Per channel.
-    pub offsets: Vec<f64>,
+    pub(crate) offsets: Vec<f64>,
     /// Per channel, per component (modes, then products): (A, B).
     pub coeffs: Vec<Vec<(f64, f64)>>,
     /// Reference time of the coefficients (tau = 0).
-    pub t_ref_s: f64,
+    pub(crate) t_ref_s: f64,
     /// Covariance of all parameters (in [`Fit::layout`]), scaled by the
     /// weighted residual variance (white residuals).
-    pub covariance: DMatrix<f64>,
+    pub(crate) covariance: DMatrix<f64>,
     /// Residual standard deviation per channel (channel units).
-    pub residual_std: Vec<f64>,
+    pub(crate) residual_std: Vec<f64>,
     /// Finite samples per channel.
     pub samples: Vec<usize>,
     /// The channel weights 1 / sigma_c of the last pass.
-    pub weights: Vec<f64>,
-    pub iterations: usize,
+    pub(crate) weights: Vec<f64>,
+    pub(crate) iterations: usize,
 }
 
 impl Fit {
     /// The fitted parameter vector (in [`Fit::layout`]).
-    pub fn params(&self) -> Vec<f64> {
+    pub(crate) fn params(&self) -> Vec<f64> {
         self.layout
             .pack(&self.poles, &self.drift_rad_s, &self.offsets, &self.coeffs)
     }
     /// The pole of every component (modes, then products).
-    pub fn component_poles(&self) -> Vec<Pole> {
+    pub(crate) fn component_poles(&self) -> Vec<Pole> {
         self.layout
             .components()
             .iter()
@@ -81,7 +81,7 @@ impl Fit {
             .collect()
     }
     /// Modes in the model.
-    pub fn modes(&self) -> usize {
+    pub(crate) fn modes(&self) -> usize {
         self.layout.modes
     }
 }
@@ -95,14 +95,14 @@ impl Fit {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Layout {
     /// Modes (free poles).
-    pub modes: usize,
+    pub(crate) modes: usize,
     /// Per mode: whether its frequency drift is fitted.
-    pub drift: Vec<bool>,
+    pub(crate) drift: Vec<bool>,
     /// Lines at combinations of the modes, their poles tied to the modes'.
-    pub products: Vec<Combination>,
-    pub channels: usize,
+    pub(crate) products: Vec<Combination>,
+    pub(crate) channels: usize,
     /// tau_m: where a drifting mode's frequency is w_i (s after t_ref).
-    pub drift_ref_s: f64,
+    pub(crate) drift_ref_s: f64,
 }
 
 impl Layout {
@@ -122,47 +122,44 @@ impl Layout {
         self
     }
     /// The same with the drift of the flagged modes fitted about `ref_s`.
-    pub fn with_drift(mut self, drift: Vec<bool>, ref_s: f64) -> Self {
+    pub(crate) fn with_drift(mut self, drift: Vec<bool>, ref_s: f64) -> Self {
         self.drift = drift;
         self.drift_ref_s = ref_s;
         self
     }
     /// Every component's combination: the modes (unit vectors), then the products.
-    pub fn components(&self) -> Vec<Combination> {
+    pub(crate) fn components(&self) -> Vec<Combination> {
         (0..self.modes)
             .map(|i| Combination::unit(self.modes, i))
             .chain(self.products.iter().cloned())
             .collect()
     }
     /// Number of components (modes and products).
-    pub fn component_count(&self) -> usize {
+    pub(crate) fn component_count(&self) -> usize {
         self.modes + self.products.len()
     }
     /// Number of parameters.
-    pub fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         self.offset(self.channels)
     }
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
     /// Number of nonlinear parameters (poles and drifts; they lead the vector).
-    pub fn pole_params(&self) -> usize {
+    pub(crate) fn pole_params(&self) -> usize {
         2 * self.modes + self.drift_count()
     }
     /// Modes whose drift is fitted.
-    pub fn drift_count(&self) -> usize {
+    pub(crate) fn drift_count(&self) -> usize {
         self.drift.iter().filter(|&&d| d).count()
     }
     /// Index of the decay a_k of mode k.
-    pub fn decay(&self, k: usize) -> usize {
+    pub(crate) fn decay(&self, k: usize) -> usize {
         2 * k
     }
     /// Index of the damped angular frequency w_k of mode k.
-    pub fn omega(&self, k: usize) -> usize {
+    pub(crate) fn omega(&self, k: usize) -> usize {
         2 * k + 1
     }
     /// Index of mode k's drift g_k, if fitted.
-    pub fn drift_index(&self, k: usize) -> Option<usize> {
+    pub(crate) fn drift_index(&self, k: usize) -> Option<usize> {
         self.drift
             .get(k)
             .copied()
@@ -171,11 +168,11 @@ impl Layout {
     }
     /// Whether component k sits at zero frequency (a pair product
     /// f_i - f_i: one coefficient, no sine).
-    pub fn is_dc(&self, k: usize) -> bool {
+    pub(crate) fn is_dc(&self, k: usize) -> bool {
         k >= self.modes && self.products[k - self.modes].is_dc()
     }
     /// Coefficients of component k in each channel: 2 (A, B), 1 (A) at DC.
-    pub fn width(&self, k: usize) -> usize {
+    pub(crate) fn width(&self, k: usize) -> usize {
         if self.is_dc(k) {
             1
         } else {
@@ -183,25 +180,25 @@ impl Layout {
         }
     }
     /// Parameters of one channel: its offset and the components' coefficients.
-    pub fn channel_block(&self) -> usize {
+    pub(crate) fn channel_block(&self) -> usize {
         1 + (0..self.component_count())
             .map(|k| self.width(k))
             .sum::<usize>()
     }
     /// Index of the offset o_c of channel c (the start of its block).
-    pub fn offset(&self, c: usize) -> usize {
+    pub(crate) fn offset(&self, c: usize) -> usize {
         self.pole_params() + c * self.channel_block()
     }
     /// Index of the cosine coefficient A_ck.
-    pub fn cos_coeff(&self, c: usize, k: usize) -> usize {
+    pub(crate) fn cos_coeff(&self, c: usize, k: usize) -> usize {
         self.offset(c) + 1 + (0..k).map(|j| self.width(j)).sum::<usize>()
     }
     /// Index of the sine coefficient B_ck (None at DC).
-    pub fn sin_coeff(&self, c: usize, k: usize) -> Option<usize> {
+    pub(crate) fn sin_coeff(&self, c: usize, k: usize) -> Option<usize> {
         (!self.is_dc(k)).then(|| self.cos_coeff(c, k) + 1)
     }
     /// The coefficient indices of component k over all channels (A, B per channel).
-    pub fn coeff_indices(&self, k: usize) -> Vec<usize> {
+    pub(crate) fn coeff_indices(&self, k: usize) -> Vec<usize> {
         (0..self.channels)
             .flat_map(|c| std::iter::once(self.cos_coeff(c, k)).chain(self.sin_coeff(c, k)))
             .collect()
@@ -209,7 +206,7 @@ impl Layout {
     /// The vector of the modes' `poles` and `drift` (per mode, rad/s;
     /// ignored where not fitted; may be empty), per-channel `offsets` and
     /// `coeffs` (per channel, per component: (A, B)).
-    pub fn pack(
+    pub(crate) fn pack(
         &self,
         poles: &[Pole],
         drift: &[f64],
@@ -241,7 +238,7 @@ impl Layout {
         p
     }
     /// The modes' poles in `params`.
-    pub fn poles(&self, params: &[f64]) -> Vec<Pole> {
+    pub(crate) fn poles(&self, params: &[f64]) -> Vec<Pole> {
         (0..self.modes)
             .map(|k| Pole {
                 decay_per_s: params[self.decay(k)],
@@ -250,17 +247,17 @@ impl Layout {
             .collect()
     }
     /// The modes' drifts in `params` (0 where not fitted).
-    pub fn drifts(&self, params: &[f64]) -> Vec<f64> {
+    pub(crate) fn drifts(&self, params: &[f64]) -> Vec<f64> {
         (0..self.modes)
             .map(|k| self.drift_index(k).map_or(0.0, |i| params[i]))
             .collect()
     }
     /// The per-channel offsets in `params`.
-    pub fn offsets(&self, params: &[f64]) -> Vec<f64> {
+    pub(crate) fn offsets(&self, params: &[f64]) -> Vec<f64> {
         (0..self.channels).map(|c| params[self.offset(c)]).collect()
     }
     /// The (A, B) coefficients in `params`, per channel, per component.
-    pub fn coeffs(&self, params: &[f64]) -> Vec<Vec<(f64, f64)>> {
+    pub(crate) fn coeffs(&self, params: &[f64]) -> Vec<Vec<(f64, f64)>> {
         (0..self.channels)
             .map(|c| {
                 (0..self.component_count())
@@ -274,22 +271,17 @@ impl Layout {
     }
     /// The 2x2 block (cov_aa, cov_aw, cov_ww) of mode k's pole in a
     /// covariance matrix of this layout.
-    pub fn pole_covariance(&self, cov: &DMatrix<f64>, k: usize) -> (f64, f64, f64) {
+    pub(crate) fn pole_covariance(&self, cov: &DMatrix<f64>, k: usize) -> (f64, f64, f64) {
         let (a, w) = (self.decay(k), self.omega(k));
         (cov[(a, a)], cov[(a, w)], cov[(w, w)])
-    }
-    /// The variance of channel c's offset in a covariance matrix of this layout.
-    pub fn offset_variance(&self, cov: &DMatrix<f64>, c: usize) -> f64 {
-        let i = self.offset(c);
-        cov[(i, i)]
     }
 }
 
 /// Observations: (channel, tau, value) for every finite sample.
 pub struct Obs {
-    pub chan: Vec<usize>,
-    pub tau: Vec<f64>,
-    pub y: Vec<f64>,
+    pub(crate) chan: Vec<usize>,
+    pub(crate) tau: Vec<f64>,
+    pub(crate) y: Vec<f64>,
 }
 
 impl Obs {
@@ -310,15 +302,8 @@ impl Obs {
         }
         o
     }
-    pub fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         self.y.len()
-    }
-    pub fn is_empty(&self) -> bool {
-        self.y.is_empty()
-    }
-    /// Largest tau (the segment's span after t_ref).
-    pub fn span_s(&self) -> f64 {
-        self.tau.iter().cloned().fold(0.0, f64::max)
     }
 }
 
@@ -337,7 +322,7 @@ fn exp_integrals(c: f64, tau: f64) -> (f64, f64) {
 }
 
 /// G(a, tau) = int_0^tau (e^{-2 a (s - tau_m)} - 1) ds and dG/da.
-pub fn drift_phase(a: f64, tau: f64, tau_m: f64) -> (f64, f64) {
+pub(crate) fn drift_phase(a: f64, tau: f64, tau_m: f64) -> (f64, f64) {
     let c = 2.0 * a;
     let (g1, h) = exp_integrals(c, tau);
     let em = (c * tau_m).exp();
@@ -514,14 +499,19 @@ fn model_into_columns(
 }
 
 /// Model values at every observation.
-pub fn model(obs: &Obs, params: &[f64], layout: &Layout) -> Vec<f64> {
+pub(crate) fn model(obs: &Obs, params: &[f64], layout: &Layout) -> Vec<f64> {
     model_into(obs, params, layout, 0..obs.len(), None)
 }
 
 /// Model values and the whole Jacobian d model / d params (observations x
 /// parameters: for tests and short records; the fit itself works on
 /// blocks of it, [`for_each_block`]).
-pub fn model_and_jacobian(obs: &Obs, params: &[f64], layout: &Layout) -> (Vec<f64>, DMatrix<f64>) {
+#[cfg(test)]
+pub(crate) fn model_and_jacobian(
+    obs: &Obs,
+    params: &[f64],
+    layout: &Layout,
+) -> (Vec<f64>, DMatrix<f64>) {
     let mut jac = DMatrix::<f64>::zeros(obs.len(), layout.len());
     let m = model_into(obs, params, layout, 0..obs.len(), Some(&mut jac));
     (m, jac)
@@ -532,18 +522,10 @@ pub fn model_and_jacobian(obs: &Obs, params: &[f64], layout: &Layout) -> (Vec<f6
 /// its products), only one block of it and what it accumulates from the
 /// blocks (J^T J, J^T r, a few columns): its memory does not grow with the
 /// record's length beyond the observations themselves.
-pub const BLOCK_ROWS: usize = 2048;
-
-/// One block of the weighted problem: observations `first..first + n`,
-/// their residuals (y - model) w_c and Jacobian rows scaled by w_c.
-pub struct Block<'a> {
-    pub first: usize,
-    pub residual: &'a DVector<f64>,
-    pub jacobian: &'a DMatrix<f64>,
-}
+pub(crate) const BLOCK_ROWS: usize = 2048;
 
 /// The row ranges of the blocks of `n` observations.
-pub fn blocks(n: usize) -> impl Iterator<Item = Range<usize>> {
+pub(crate) fn blocks(n: usize) -> impl Iterator<Item = Range<usize>> {
     (0..n)
         .step_by(BLOCK_ROWS)
         .map(move |first| first..(first + BLOCK_ROWS).min(n))
@@ -551,7 +533,7 @@ pub fn blocks(n: usize) -> impl Iterator<Item = Range<usize>> {
 
 /// The weighted residuals (y - model) w_c and Jacobian rows (scaled by
 /// w_c) of the observations `rows`.
-pub fn weighted_block(
+pub(crate) fn weighted_block(
     obs: &Obs,
     params: &[f64],
     layout: &Layout,
@@ -568,31 +550,6 @@ pub fn weighted_block(
         col.component_mul_assign(&wr);
     }
     (residual, jac)
-}
-
-/// The weighted residuals and Jacobian of `obs` at `params`, channel
-/// weights `w`, handed to `visit` block by block ([`blocks`], in
-/// observation order).
-pub fn for_each_block(
-    obs: &Obs,
-    params: &[f64],
-    layout: &Layout,
-    w: &[f64],
-    mut visit: impl FnMut(Block<'_>),
-) {
-    for rows in blocks(obs.len()) {
-        // a cancelled call stops here; identify() returns Error::Cancelled
-        if crate::progress::cancel_requested() {
-            return;
-        }
-        let first = rows.start;
-        let (residual, jacobian) = weighted_block(obs, params, layout, w, rows);
-        visit(Block {
-            first,
-            residual: &residual,
-            jacobian: &jacobian,
-        });
-    }
 }
 
 /// The row ranges of blocks of at most [`BLOCK_ROWS`] observations of one
@@ -626,17 +583,16 @@ fn compact_columns(layout: &Layout, c: usize) -> Vec<usize> {
 /// `first..first + n` of `channel`, their residuals (y - model) w_c, and
 /// the Jacobian's columns `columns` (the poles, then the channel's own
 /// block) scaled by w_c.
-pub struct ChannelBlock<'a> {
-    pub first: usize,
-    pub channel: usize,
-    pub residual: &'a DVector<f64>,
-    pub jacobian: &'a DMatrix<f64>,
-    pub columns: &'a [usize],
+pub(crate) struct ChannelBlock<'a> {
+    pub(crate) first: usize,
+    pub(crate) residual: &'a DVector<f64>,
+    pub(crate) jacobian: &'a DMatrix<f64>,
+    pub(crate) columns: &'a [usize],
 }
 
 /// The weighted residuals and compact Jacobian blocks of `obs` at
 /// `params` ([`ChannelBlock`]), handed to `visit` in observation order.
-pub fn for_each_channel_block(
+pub(crate) fn for_each_channel_block(
     obs: &Obs,
     params: &[f64],
     layout: &Layout,
@@ -666,7 +622,6 @@ pub fn for_each_channel_block(
         jac *= wc;
         visit(ChannelBlock {
             first,
-            channel: c,
             residual: &residual,
             jacobian: &jac,
             columns: &columns[c],
@@ -680,7 +635,7 @@ pub fn for_each_channel_block(
 /// observation is (poles + one channel's block)^2 rather than (poles +
 /// every channel's block)^2: linear in samples x channels. The whole
 /// Jacobian's J^T J is the test's reference.
-pub fn normal_equations(
+pub(crate) fn normal_equations(
     obs: &Obs,
     params: &[f64],
     layout: &Layout,
@@ -706,7 +661,7 @@ pub fn normal_equations(
 }
 
 /// The weighted information matrix J_w^T J_w.
-pub fn information(obs: &Obs, params: &[f64], layout: &Layout, w: &[f64]) -> DMatrix<f64> {
+pub(crate) fn information(obs: &Obs, params: &[f64], layout: &Layout, w: &[f64]) -> DMatrix<f64> {
     normal_equations(obs, params, layout, w).0
 }
 
@@ -938,7 +893,8 @@ pub struct Start {
 
 /// Fit `start` poles (and everything linear) to the channels: a sum of
 /// damped sinusoids with free poles.
-pub fn fit_damped_sinusoids(
+#[cfg(test)]
+pub(crate) fn fit_damped_sinusoids(
     time_s: &[f64],
     channels: &[&[f64]],
     start: &[Pole],
@@ -1016,7 +972,7 @@ pub fn fit_model(
 /// the offsets and coefficients by linear least squares on `obs`, and the
 /// residual std, weights and white covariance recomputed there as
 /// [`fit_model`] leaves them.
-pub fn at_full_rate(fit: &Fit, obs: &Obs, t_ref_s: f64) -> Result<Fit, NumericalFailure> {
+pub(crate) fn at_full_rate(fit: &Fit, obs: &Obs, t_ref_s: f64) -> Result<Fit, NumericalFailure> {
     let mut layout = fit.layout.clone();
     layout.drift_ref_s += fit.t_ref_s - t_ref_s;
     let p0 = layout.pack(&fit.poles, &fit.drift_rad_s, &[], &[]);
@@ -1044,7 +1000,7 @@ pub fn at_full_rate(fit: &Fit, obs: &Obs, t_ref_s: f64) -> Result<Fit, Numerical
 
 /// Inverse of a symmetric positive (semi)definite matrix, by Cholesky with
 /// Jacobi scaling (the columns differ by orders of magnitude).
-pub fn invert_spd(a: &DMatrix<f64>) -> Result<DMatrix<f64>, NumericalFailure> {
+pub(crate) fn invert_spd(a: &DMatrix<f64>) -> Result<DMatrix<f64>, NumericalFailure> {
     if a.iter().any(|v| !v.is_finite()) {
         return Err(NumericalFailure(
             "covariance: non-finite information matrix".into(),

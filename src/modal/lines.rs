@@ -9,13 +9,13 @@ use super::spectrum::{self, FftPlans, Harmonic, Peak, Spectrum, SpectrumAnalyzer
 
 /// Bins below this are DC leakage (the detrended record's residual
 /// offset and slope): never a line.
-pub const DC_BINS: usize = 3;
+pub(crate) const DC_BINS: usize = 3;
 
 /// An expected line ([`super::ModalOptions::expected_hz`]) is searched for
 /// within this many main lobes (2 / T each, T the segment's length) of the
 /// frequency given: a model's alias is good to its frequency's error, about
 /// a lobe in the records `analyze` sees.
-pub const EXPECTED_WINDOW_LOBES: f64 = 2.0;
+pub(crate) const EXPECTED_WINDOW_LOBES: f64 = 2.0;
 
 /// An expected line is located in the spectrum where its peak stands this
 /// many times above the local floor of its channel
@@ -32,56 +32,56 @@ pub const EXPECTED_WINDOW_LOBES: f64 = 2.0;
 /// noise hold such a peak: the bar only keeps the fit from chasing lines
 /// below the floor. (A blind line needs 20 x the median and 1 % of the
 /// strongest line, `candidates`.)
-pub const EXPECTED_FLOOR_FACTOR: f64 = 2.0;
+pub(crate) const EXPECTED_FLOOR_FACTOR: f64 = 2.0;
 
 /// The local floor of an expected line: the median of its channel's
 /// spectrum within this many main lobes of the frequency given.
-pub const EXPECTED_FLOOR_LOBES: f64 = 25.0;
+pub(crate) const EXPECTED_FLOOR_LOBES: f64 = 25.0;
 
 /// The spectral lines of a segment.
 #[derive(Debug, Clone)]
-pub struct Lines {
+pub(crate) struct Lines {
     /// Lines that are modes, ascending in frequency.
-    pub fundamentals: Vec<Peak>,
+    pub(crate) fundamentals: Vec<Peak>,
     /// Lines explained as harmonics or combinations of the fundamentals.
-    pub harmonics: Vec<Harmonic>,
+    pub(crate) harmonics: Vec<Harmonic>,
     /// Expected lines found (`find_expected`), in the order asked for.
-    pub expected: Vec<ExpectedPeak>,
+    pub(crate) expected: Vec<ExpectedPeak>,
     /// Lines at a combination of the fundamentals that are mode-sized
     /// ([`AMBIGUOUS_FRACTION`]): a product or a mode, for the fit to say.
-    pub ambiguous: Vec<Peak>,
+    pub(crate) ambiguous: Vec<Peak>,
 }
 
 /// A line found where the caller expected one.
 #[derive(Debug, Clone, PartialEq)]
-pub struct ExpectedPeak {
+pub(crate) struct ExpectedPeak {
     /// The frequency the caller expected (Hz).
-    pub expected_hz: f64,
+    pub(crate) expected_hz: f64,
     /// The interpolated peak found near it (amplitude normalised to its
     /// channel's largest line).
-    pub peak: Peak,
+    pub(crate) peak: Peak,
     /// Its amplitude over its channel's local floor.
-    pub peak_to_floor: f64,
+    pub(crate) peak_to_floor: f64,
     /// The channel it stands highest in (index).
-    pub channel: usize,
+    pub(crate) channel: usize,
 }
 
 /// The lines to fit: the fundamentals (modes), then the expected lines.
 #[derive(Debug, Clone, PartialEq)]
-pub struct LineTargets {
+pub(crate) struct LineTargets {
     /// Interpolated spectral frequencies of the modes.
-    pub freq_hz: Vec<f64>,
+    pub(crate) freq_hz: Vec<f64>,
     /// How many modes (`freq_hz.len()`).
-    pub modes: usize,
+    pub(crate) modes: usize,
     /// Interpolated spectral frequencies of the expected lines found
     /// (fitted as further damped sinusoids after the modes, each with its
     /// own free pole).
-    pub expected_hz: Vec<f64>,
+    pub(crate) expected_hz: Vec<f64>,
     /// Interpolated spectral frequencies of the mode-sized lines at a
     /// combination of the modes ([`Lines::ambiguous`]): fitted with free
     /// poles after the modes, kept as modes unless their frequency and
     /// decay are the combination's.
-    pub ambiguous_hz: Vec<f64>,
+    pub(crate) ambiguous_hz: Vec<f64>,
 }
 
 /// Amplitude spectra of the channels: Hann-windowed, zero-padded (8x)
@@ -89,7 +89,7 @@ pub struct LineTargets {
 /// (With random dropped frames this beats a Lomb-Scargle spectrum of the
 /// raw samples, whose leakage floor from the random sampling is ~5 % of a
 /// line at 30 % missing; [`spectrum::lomb_scargle`] stays available.)
-pub fn spectra(grid_ch: &[Vec<f64>], rate_hz: f64, plans: &mut FftPlans) -> Vec<Spectrum> {
+pub(crate) fn spectra(grid_ch: &[Vec<f64>], rate_hz: f64, plans: &mut FftPlans) -> Vec<Spectrum> {
     let n = grid_ch.first().map(|c| c.len()).unwrap_or(0);
     let mut an = SpectrumAnalyzer::with_plans(plans, n, 8);
     grid_ch
@@ -133,16 +133,16 @@ fn combine(spectra: &[Spectrum], lo_bin: usize) -> (Spectrum, Vec<usize>) {
 
 /// A blind line must stand this many times above its local floor
 /// ([`local_floor`]).
-pub const LINE_FLOOR_FACTOR: f64 = 20.0;
+pub(crate) const LINE_FLOOR_FACTOR: f64 = 20.0;
 
 /// The local floor of a blind line: the median of its channel's
 /// normalised spectrum within this many main lobes of it (and no lower
 /// than the median over the whole band / [`FLOOR_SPAN`]: a stretch of
 /// spectrum emptied by a filter is no floor).
-pub const LINE_FLOOR_LOBES: f64 = 25.0;
+pub(crate) const LINE_FLOOR_LOBES: f64 = 25.0;
 
 /// See [`LINE_FLOOR_LOBES`].
-pub const FLOOR_SPAN: f64 = 1e3;
+pub(crate) const FLOOR_SPAN: f64 = 1e3;
 
 /// The median of `s`'s amplitude (normalised by `top`) within
 /// [`LINE_FLOOR_LOBES`] lobes of `f_hz`, above the DC bins.
@@ -240,7 +240,7 @@ fn candidates(
 /// combination of the fundamentals `f` (Hz): a multiple (2..=4), a sum or
 /// difference of two ([`spectrum::harmonic_label`]), or, with up to four
 /// fundamentals, any combination of order 3 (2 f1 - f2, f1 + f2 + f3, ..).
-pub fn combination_label(p_hz: f64, f: &[f64], tol_hz: f64) -> Option<String> {
+pub(crate) fn combination_label(p_hz: f64, f: &[f64], tol_hz: f64) -> Option<String> {
     if let Some(l) = spectrum::harmonic_label(p_hz, f, tol_hz) {
         return Some(l);
     }
@@ -264,7 +264,7 @@ pub fn combination_label(p_hz: f64, f: &[f64], tol_hz: f64) -> Option<String> {
 /// it is fitted with a free pole beside the modes, and the fit decides
 /// whether it is a product (its frequency and decay those of the
 /// combination, [`super::estimator`]) or a mode of its own.
-pub const AMBIGUOUS_FRACTION: f64 = 0.1;
+pub(crate) const AMBIGUOUS_FRACTION: f64 = 0.1;
 
 /// Split the candidates (strongest first) into fundamentals (at most
 /// `limit`, ascending) and the accepted lines that are not (sidelobes of a
@@ -305,7 +305,7 @@ fn classify(peaks: Vec<Peak>, lobe_hz: f64, tol_hz: f64, limit: usize) -> (Vec<P
 /// Spectral lines: per-channel spectra normalised to their largest line
 /// and combined by maximum; `want` modes (default: up to `max_modes`); and
 /// the lines found near the frequencies `expected_hz` (`find_expected`).
-pub fn pick(
+pub(crate) fn pick(
     spectra: Vec<Spectrum>,
     names: &[String],
     duration_s: f64,
@@ -463,7 +463,7 @@ fn expected_in(s: &Spectrum, lo_bin: usize, lobe_hz: f64, f_hz: f64) -> Option<(
 /// The lines to fit: every fundamental (the modes), and the expected lines
 /// found. Harmonic and combination lines are not targets: the estimator
 /// ties them to the modes ([`super::products`]).
-pub fn targets(lines: &Lines) -> LineTargets {
+pub(crate) fn targets(lines: &Lines) -> LineTargets {
     let freq_hz: Vec<f64> = lines.fundamentals.iter().map(|p| p.freq_hz).collect();
     LineTargets {
         modes: freq_hz.len(),

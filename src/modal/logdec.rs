@@ -8,14 +8,14 @@
 use std::f64::consts::PI;
 
 /// Damping ratio from a logarithmic decrement.
-pub fn damping_from_decrement(delta: f64) -> f64 {
+pub(crate) fn damping_from_decrement(delta: f64) -> f64 {
     delta / (4.0 * PI * PI + delta * delta).sqrt()
 }
 
 /// One positive peak per cycle of (t, y) (uniform or not; NaN skipped),
 /// after removing the mean: local maxima at least 0.6 periods apart.
 /// `interpolate` refines each by a parabola through its neighbours.
-pub fn peaks(time_s: &[f64], y: &[f64], freq_hz: f64, interpolate: bool) -> Vec<(f64, f64)> {
+pub(crate) fn peaks(time_s: &[f64], y: &[f64], freq_hz: f64, interpolate: bool) -> Vec<(f64, f64)> {
     let pts = super::spectrum::finite_points(time_s, y);
     if pts.len() < 3 || freq_hz.is_nan() || freq_hz <= 0.0 {
         return Vec::new();
@@ -59,7 +59,7 @@ pub fn peaks(time_s: &[f64], y: &[f64], freq_hz: f64, interpolate: bool) -> Vec<
 
 /// The thesis estimate: mean of xi over n = 25, 35, 50 cycles from the
 /// first peak (those that fit; if none fits, over all available cycles).
-pub fn thesis_damping(peaks: &[(f64, f64)]) -> Option<f64> {
+pub(crate) fn thesis_damping(peaks: &[(f64, f64)]) -> Option<f64> {
     if peaks.len() < 3 {
         return None;
     }
@@ -83,7 +83,8 @@ pub fn thesis_damping(peaks: &[(f64, f64)]) -> Option<f64> {
 
 /// A least-squares line through ln(peak) against cycle number, all peaks:
 /// the decrement is minus its slope.
-pub fn regression_damping(peaks: &[(f64, f64)]) -> Option<f64> {
+#[cfg(test)]
+pub(crate) fn regression_damping(peaks: &[(f64, f64)]) -> Option<f64> {
     let p: Vec<(f64, f64)> = peaks
         .iter()
         .enumerate()

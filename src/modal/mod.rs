@@ -75,29 +75,29 @@
 //! # Ok::<(), modecap::Error>(())
 //! ```
 
-pub mod decimate;
-pub mod diagnostics;
-pub mod drift;
-pub mod error;
+pub(crate) mod decimate;
+pub(crate) mod diagnostics;
+pub(crate) mod drift;
+pub(crate) mod error;
 pub mod estimator;
 pub mod fit;
-pub mod lines;
-pub mod logdec;
-pub mod output_only;
+pub(crate) mod lines;
+pub(crate) mod logdec;
+pub(crate) mod output_only;
 pub mod pencil;
 pub mod planner;
-pub mod poles;
+pub(crate) mod poles;
 pub mod products;
 pub mod records;
-pub mod sandwich;
-pub mod segment;
-pub mod select;
+pub(crate) mod sandwich;
+pub(crate) mod segment;
+pub(crate) mod select;
 pub mod shapes;
-pub mod spectrum;
-pub mod ssi;
+pub(crate) mod spectrum;
+pub(crate) mod ssi;
 pub mod stabilization;
-pub mod tones;
-pub mod uncertainty;
+pub(crate) mod tones;
+pub(crate) mod uncertainty;
 
 pub use error::{ModalError, NumericalFailure};
 pub use estimator::Estimator;
@@ -143,7 +143,7 @@ pub struct ModalOptions {
 
 /// Default cap on the number of modes when none is asked for: every
 /// physical mode in the band up to this many.
-pub const MAX_MODES: usize = 12;
+pub(crate) const MAX_MODES: usize = 12;
 
 impl Default for ModalOptions {
     fn default() -> Self {
@@ -182,7 +182,7 @@ pub struct ModeEstimate {
     pub decay_per_s: f64,
     /// 1 / frequency_hz and its std.
     pub period_s: f64,
-    pub period_std_s: f64,
+    pub(crate) period_std_s: f64,
     /// Q = 1 / (2 xi).
     pub quality_factor: f64,
     /// Where `frequency_hz` holds: the segment's middle (s). A drifting
@@ -193,7 +193,7 @@ pub struct ModeEstimate {
     /// constant-frequency fit's is a mean over the segment weighted by the
     /// mode's energy (for a mode that decays much over the segment, not its
     /// value at the middle: `model::backbone::chirp_fit_factor`).
-    pub reference_time_s: f64,
+    pub(crate) reference_time_s: f64,
     /// The mode's amplitude on the reference channel at `reference_time_s`
     /// (the amplitude at which `frequency_hz` holds).
     pub amplitude_at_reference: f64,
@@ -206,7 +206,7 @@ pub struct ModeEstimate {
     pub white_frequency_std_hz: f64,
     pub white_damping_ratio_std: f64,
     /// Interpolated peak of the Hann-windowed, zero-padded spectrum.
-    pub spectrum_peak_hz: f64,
+    pub(crate) spectrum_peak_hz: f64,
     /// The thesis' estimates on the same segment and channel: largest bin
     /// of the plain FFT, and the log decrement of sampled peaks
     /// (averaged over 25, 35, 50 cycles, corrected formula).
@@ -229,15 +229,15 @@ pub struct ModeEstimate {
 #[derive(Debug, Clone, Serialize)]
 pub struct FrequencyDrift {
     /// Natural frequency extrapolated to zero amplitude.
-    pub zero_amplitude_frequency_hz: f64,
-    pub zero_amplitude_frequency_std_hz: f64,
+    pub(crate) zero_amplitude_frequency_hz: f64,
+    pub(crate) zero_amplitude_frequency_std_hz: f64,
     /// `frequency_hz` - `zero_amplitude_frequency_hz`: the shift at the
     /// reference amplitude.
     pub shift_hz: f64,
     pub shift_std_hz: f64,
     /// shift / amplitude_at_reference^2 (Hz per unit^2 of the reference
     /// channel).
-    pub hz_per_amplitude_squared: f64,
+    pub(crate) hz_per_amplitude_squared: f64,
 }
 
 /// A line at an integer combination of the modes (a nonlinear product),
@@ -252,7 +252,7 @@ pub struct ProductLine {
     /// Further pairs lambda_i conj(lambda_i) per mode (f1 - f1: [1, 0] with
     /// `combination` [0, 0], the zero-frequency product: the motion's
     /// centre moving with mode 1's squared envelope).
-    pub conjugate_pairs: Vec<u32>,
+    pub(crate) conjugate_pairs: Vec<u32>,
     /// Damped frequency of the tied pole / 2 pi (at `reference_time_s` of
     /// drifting parents).
     pub frequency_hz: f64,
@@ -263,7 +263,7 @@ pub struct ProductLine {
     /// |A|, phase 0 or 180 deg by the sign of A.
     pub amplitude: Vec<f64>,
     pub amplitude_std: Vec<f64>,
-    pub phase_deg: Vec<f64>,
+    pub(crate) phase_deg: Vec<f64>,
     /// Chi-square of its coefficients over all channels (white residuals):
     /// how far it stands above the noise.
     pub chi2: f64,
@@ -274,27 +274,27 @@ pub struct ProductLine {
 #[derive(Debug, Clone, Serialize)]
 pub struct ExpectedLine {
     /// The frequency the caller expected (Hz), as given.
-    pub expected_hz: f64,
+    pub(crate) expected_hz: f64,
     /// The interpolated spectral peak found near it (Hz).
-    pub spectrum_peak_hz: f64,
+    pub(crate) spectrum_peak_hz: f64,
     /// The peak's amplitude over its channel's local spectral floor
     /// ([`lines::EXPECTED_FLOOR_FACTOR`] is the bar to locate it).
-    pub peak_to_floor: f64,
+    pub(crate) peak_to_floor: f64,
     /// Chi-square of its coefficients over all channels (white residuals)
     /// and the bar it had to pass (the 1 - [`estimator::EXPECTED_FALSE_ALARM`]
     /// quantile of its degrees of freedom; the statistic tested is first
     /// divided by the residual's colour near the line, floored at 0.25).
-    pub chi2: f64,
-    pub chi2_bar: f64,
+    pub(crate) chi2: f64,
+    pub(crate) chi2_bar: f64,
     /// The fitted line, diagnosed like a mode (frequency, damping, their
     /// std, shape, amplitude).
-    pub line: ModeEstimate,
+    pub(crate) line: ModeEstimate,
 }
 
 /// A channel's equilibrium (the constant the decay settles to).
 #[derive(Debug, Clone, Serialize)]
 pub struct Offset {
-    pub channel: String,
+    pub(crate) channel: String,
     pub value: f64,
     pub std: f64,
 }
@@ -338,7 +338,7 @@ pub struct ModalResult {
     /// their products explain the record down to its noise.
     pub residual_to_noise: Vec<f64>,
     /// Finite samples used (all channels).
-    pub samples: usize,
+    pub(crate) samples: usize,
     /// 1 / median sample interval.
     pub rate_hz: f64,
     /// Samples missing from the uniform grid in the segment (dropped
@@ -354,7 +354,7 @@ pub struct ModalResult {
 
 impl ModeEstimate {
     /// The shape as complex numbers, in channel order (for [`shapes::mac`]).
-    pub fn shape_complex(&self) -> Vec<Complex64> {
+    pub(crate) fn shape_complex(&self) -> Vec<Complex64> {
         self.shape
             .iter()
             .map(|z| Complex64::new(z[0], z[1]))
@@ -423,7 +423,7 @@ pub fn identify_channels(
 }
 
 /// Linear interpolation of (t, y) (NaN skipped) onto `grid`.
-pub fn resample(time_s: &[f64], y: &[f64], grid: &[f64]) -> Vec<f64> {
+pub(crate) fn resample(time_s: &[f64], y: &[f64], grid: &[f64]) -> Vec<f64> {
     let pts = spectrum::finite_points(time_s, y);
     if pts.is_empty() {
         return vec![0.0; grid.len()];
@@ -523,14 +523,14 @@ fn split_input(
 /// estimator without a free-decay fit. (A free decay loses far more: the
 /// pendulum exports, Q up to 360 over 140 s, about 0.25 and more; a hit on
 /// a beam, several.)
-pub const NO_DECAY_NEPERS: f64 = 0.1;
+pub(crate) const NO_DECAY_NEPERS: f64 = 0.1;
 
 /// Time blocks of the decay test ([`NO_DECAY_NEPERS`]).
-pub const DECAY_BLOCKS: usize = 16;
+pub(crate) const DECAY_BLOCKS: usize = 16;
 
 /// How much the segment's envelope falls ([`NO_DECAY_NEPERS`]): each
 /// channel scaled by its RMS, the block RMS pooled over channels.
-pub fn decay_nepers(grid_channels: &[Vec<f64>]) -> f64 {
+pub(crate) fn decay_nepers(grid_channels: &[Vec<f64>]) -> f64 {
     let n = grid_channels.iter().map(|c| c.len()).min().unwrap_or(0);
     if n < 2 * DECAY_BLOCKS {
         return f64::INFINITY;
@@ -736,7 +736,7 @@ fn not_a_free_decay(record: &Record, r: &ModalResult) -> Option<String> {
 /// whose modes decay by less than half over the segment and that holds a
 /// steady line goes to output-only, as every hit with hum did before the
 /// steady lines were exempt.
-pub const STEADY_HELD_MAX: f64 = 0.5;
+pub(crate) const STEADY_HELD_MAX: f64 = 0.5;
 
 /// The variance about the mean of each channel over `a..b`, summed.
 fn pooled_variance(record: &Record, a: f64, b: f64) -> f64 {
@@ -770,7 +770,7 @@ fn envelope_held(record: &Record, seg_s: [f64; 2]) -> f64 {
 
 /// The segment's first quarter and sixteenth, where the window holds
 /// them, are searched for lines too ([`early_lines`]).
-pub const EARLY_FRACTIONS: [usize; 2] = [4, 16];
+pub(crate) const EARLY_FRACTIONS: [usize; 2] = [4, 16];
 
 /// Add to `l` the modes that only the start of the segment shows: the
 /// Hann window of the whole segment weighs its middle, where a fast

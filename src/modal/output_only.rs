@@ -33,7 +33,7 @@ use crate::warning::Warning;
 use rustfft::num_complex::Complex64;
 
 /// Identify `record` with the output-only estimator.
-pub fn identify(
+pub(crate) fn identify(
     record: &Record,
     opts: &ModalOptions,
     plans: &mut FftPlans,

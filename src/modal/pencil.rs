@@ -22,11 +22,11 @@ pub struct Pole {
 
 impl Pole {
     /// Undamped natural frequency |s| / 2 pi.
-    pub fn natural_frequency_hz(&self) -> f64 {
+    pub(crate) fn natural_frequency_hz(&self) -> f64 {
         self.decay_per_s.hypot(self.omega_rad_s) / (2.0 * PI)
     }
     /// Damping ratio decay / |s|.
-    pub fn damping_ratio(&self) -> f64 {
+    pub(crate) fn damping_ratio(&self) -> f64 {
         let w = self.decay_per_s.hypot(self.omega_rad_s);
         if w > 0.0 {
             self.decay_per_s / w
@@ -47,7 +47,7 @@ impl Pole {
 /// Poles of uniformly sampled channels (`dt_s` apart, equal lengths, no
 /// NaN), with model order `order` (2 per oscillating mode, 1 per offset);
 /// returns the oscillating poles (omega > 0) found.
-pub fn matrix_pencil(
+pub(crate) fn matrix_pencil(
     channels: &[Vec<f64>],
     dt_s: f64,
     order: usize,
@@ -58,7 +58,7 @@ pub fn matrix_pencil(
 /// The signal subspace of the stacked Hankel matrices, computed once, from
 /// which the poles of every model order up to the one it was made for
 /// follow (for the stabilization diagram, [`super::stabilization`]).
-pub struct PencilBasis {
+pub(crate) struct PencilBasis {
     /// Eigenvectors of the Gram matrix, strongest first (columns).
     vectors: DMatrix<f64>,
     /// Pencil length L (the basis has L + 1 rows).
@@ -68,7 +68,7 @@ pub struct PencilBasis {
 
 impl PencilBasis {
     /// The basis for orders up to `max_order`.
-    pub fn new(
+    pub(crate) fn new(
         channels: &[Vec<f64>],
         dt_s: f64,
         max_order: usize,
@@ -109,7 +109,7 @@ impl PencilBasis {
 
     /// The oscillating poles (omega > 0) of model order `order` (at most
     /// the basis' order), sorted by frequency.
-    pub fn poles(&self, order: usize) -> Result<Vec<Pole>, NumericalFailure> {
+    pub(crate) fn poles(&self, order: usize) -> Result<Vec<Pole>, NumericalFailure> {
         let (l, m) = (self.l, order.min(self.vectors.ncols()));
         let v = self.vectors.columns(0, m);
         let v1 = v.rows(0, l).into_owned();

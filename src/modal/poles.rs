@@ -8,7 +8,7 @@ use super::pencil::{self, Pole};
 /// pencil's channels weigh alike whatever their units or sizes (one of
 /// order 1e-4 beside one of 1e-2), as the fit's own weights (1 / noise)
 /// make them.
-pub fn scaled_by_rms(c: Vec<f64>) -> Vec<f64> {
+pub(crate) fn scaled_by_rms(c: Vec<f64>) -> Vec<f64> {
     let n = c.len().max(1) as f64;
     let m = c.iter().sum::<f64>() / n;
     let rms = (c.iter().map(|v| (v - m).powi(2)).sum::<f64>() / n).sqrt();
@@ -23,7 +23,12 @@ pub fn scaled_by_rms(c: Vec<f64>) -> Vec<f64> {
 /// channel scaled by its RMS, [`scaled_by_rms`]), each
 /// spectral line matched to the nearest pencil pole; a line without a
 /// match starts at its interpolated frequency with xi = 0.005.
-pub fn start_poles(grid_ch: &[Vec<f64>], dt_s: f64, targets_hz: &[f64], lobe_hz: f64) -> Vec<Pole> {
+pub(crate) fn start_poles(
+    grid_ch: &[Vec<f64>],
+    dt_s: f64,
+    targets_hz: &[f64],
+    lobe_hz: f64,
+) -> Vec<Pole> {
     let f_max = targets_hz.iter().cloned().fold(0.0, f64::max);
     let n = grid_ch.first().map(|c| c.len()).unwrap_or(0);
     let rate = 1.0 / dt_s;

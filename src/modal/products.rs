@@ -24,26 +24,26 @@ use serde::Serialize;
 /// line).
 #[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize)]
 pub struct Combination {
-    pub n: Vec<i32>,
-    pub pairs: Vec<u32>,
+    pub(crate) n: Vec<i32>,
+    pub(crate) pairs: Vec<u32>,
 }
 
 impl Combination {
     /// The line at sum n_i f_i (no extra pairs).
-    pub fn new(n: Vec<i32>) -> Self {
+    pub(crate) fn new(n: Vec<i32>) -> Self {
         let pairs = vec![0; n.len()];
         Combination { n, pairs }
     }
 
     /// Mode `i` itself (of `modes`).
-    pub fn unit(modes: usize, i: usize) -> Self {
+    pub(crate) fn unit(modes: usize, i: usize) -> Self {
         let mut v = vec![0; modes];
         v[i] = 1;
         Combination::new(v)
     }
 
     /// f_i - f_i: the zero-frequency product of mode `i` (of `modes`).
-    pub fn dc(modes: usize, i: usize) -> Self {
+    pub(crate) fn dc(modes: usize, i: usize) -> Self {
         let mut c = Combination::new(vec![0; modes]);
         c.pairs[i] = 1;
         c
@@ -55,12 +55,14 @@ impl Combination {
     }
 
     /// sum |n_i| + 2 pairs_i: 2 for 2 f1, f1 + f2, f2 - f1, f1 - f1.
-    pub fn order(&self) -> u32 {
+    #[cfg(test)]
+    pub(crate) fn order(&self) -> u32 {
         self.n.iter().map(|k| k.unsigned_abs()).sum::<u32>() + 2 * self.pairs.iter().sum::<u32>()
     }
 
     /// Number of distinct modes involved.
-    pub fn parents(&self) -> usize {
+    #[cfg(test)]
+    pub(crate) fn parents(&self) -> usize {
         self.n
             .iter()
             .zip(&self.pairs)
@@ -69,12 +71,12 @@ impl Combination {
     }
 
     /// The weight of mode i's decay in the product's: |n_i| + 2 pairs_i.
-    pub fn decay_weight(&self, i: usize) -> f64 {
+    pub(crate) fn decay_weight(&self, i: usize) -> f64 {
         (self.n[i].unsigned_abs() + 2 * self.pairs[i]) as f64
     }
 
     /// Decay rate sum (|n_i| + 2 pairs_i) a_i (1/s).
-    pub fn decay_per_s(&self, poles: &[Pole]) -> f64 {
+    pub(crate) fn decay_per_s(&self, poles: &[Pole]) -> f64 {
         poles
             .iter()
             .enumerate()
@@ -83,7 +85,7 @@ impl Combination {
     }
 
     /// Angular frequency sum n_i w_i (rad/s, damped).
-    pub fn omega_rad_s(&self, poles: &[Pole]) -> f64 {
+    pub(crate) fn omega_rad_s(&self, poles: &[Pole]) -> f64 {
         self.n
             .iter()
             .zip(poles)
@@ -101,7 +103,7 @@ impl Combination {
 
     /// "2 f1", "f1 + f2", "f2 - f1", "2 f1 - f2": positive terms first;
     /// each pair appended as "+ f1 - f1".
-    pub fn label(&self) -> String {
+    pub(crate) fn label(&self) -> String {
         let term = |k: i32, i: usize| {
             if k.abs() == 1 {
                 format!("f{}", i + 1)
@@ -137,7 +139,7 @@ impl Combination {
     /// This combination oriented so that its frequency at `poles` is
     /// positive; None when it is zero without being a pure pair product
     /// (n != 0 with sum n_i w_i = 0).
-    pub fn oriented(mut self, poles: &[Pole]) -> Option<Self> {
+    pub(crate) fn oriented(mut self, poles: &[Pole]) -> Option<Self> {
         let w = self.omega_rad_s(poles);
         if w < 0.0 {
             self.n.iter_mut().for_each(|k| *k = -*k);

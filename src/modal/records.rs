@@ -22,9 +22,9 @@
 //! assert_eq!(r.time_s, vec![0.0, 0.1]);
 //! ```
 
-pub mod lvm;
-pub mod npy;
-pub mod uff;
+pub(crate) mod lvm;
+pub(crate) mod npy;
+pub(crate) mod uff;
 
 use super::error::ModalError;
 use crate::error::{Error, Result};
@@ -72,7 +72,7 @@ impl Record {
 
     /// Check times are finite and strictly increasing and every channel has
     /// one value per time (the error is on [`Record::source`]).
-    pub fn validate(&self) -> Result<(), ModalError> {
+    pub(crate) fn validate(&self) -> Result<(), ModalError> {
         if self.channels.is_empty() {
             return Err(ModalError::NoChannels);
         }
@@ -98,7 +98,7 @@ impl Record {
     }
 
     /// The sub-record with `from_s <= t <= to_s`.
-    pub fn slice(&self, from_s: f64, to_s: f64) -> Record {
+    pub(crate) fn slice(&self, from_s: f64, to_s: f64) -> Record {
         let idx: Vec<usize> = (0..self.time_s.len())
             .filter(|&i| self.time_s[i] >= from_s && self.time_s[i] <= to_s)
             .collect();
@@ -139,7 +139,7 @@ pub enum Format {
 
 impl Format {
     /// The format's name in messages.
-    pub fn name(self) -> &'static str {
+    pub(crate) fn name(self) -> &'static str {
         match self {
             Format::Csv => "CSV/TSV",
             Format::Lvm => "LabVIEW measurement (.lvm)",
@@ -151,7 +151,7 @@ impl Format {
     /// The format of `path`: by extension (`.lvm`, `.npy`, `.uff`/`.unv`/
     /// `.uf`), else by the first bytes (`LabVIEW Measurement`, the NumPy
     /// magic, a UFF `-1` delimiter line), else CSV.
-    pub fn of(path: &Path, head: &[u8]) -> Format {
+    pub(crate) fn of(path: &Path, head: &[u8]) -> Format {
         let ext = path
             .extension()
             .and_then(|e| e.to_str())
@@ -190,9 +190,9 @@ pub struct Loaded {
 #[derive(Debug, serde::Serialize)]
 pub struct ModalJson<'a> {
     #[serde(flatten)]
-    pub result: &'a super::ModalResult,
-    pub record_format: &'a str,
-    pub record_timing: &'a str,
+    pub(crate) result: &'a super::ModalResult,
+    pub(crate) record_format: &'a str,
+    pub(crate) record_timing: &'a str,
 }
 
 impl<'a> ModalJson<'a> {
@@ -269,7 +269,7 @@ fn at_rate(rec: Record, rate_hz: f64) -> Record {
 /// quarter interval from the uniform grid, the uniform grid t_first + k dt
 /// (rounding otherwise jitters every interval and biases a median
 /// interval); else None (gaps, a varying rate: the times as written).
-pub fn uniform_times(time_s: &[f64]) -> Option<Vec<f64>> {
+pub(crate) fn uniform_times(time_s: &[f64]) -> Option<Vec<f64>> {
     let n = time_s.len();
     if n < 3 {
         return None;

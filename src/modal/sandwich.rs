@@ -40,15 +40,15 @@ use rustfft::num_complex::Complex64;
 
 /// Bins within this many 1 / T of a fitted line or of DC are left out of
 /// the residual's spectrum (the fit removed the noise there).
-pub const EXCLUDE_LOBES: f64 = 1.0;
+pub(crate) const EXCLUDE_LOBES: f64 = 1.0;
 /// Half-width of the Daniell window over the residual's periodogram.
-pub const HALF_WIDTH_BINS: usize = 8;
+pub(crate) const HALF_WIDTH_BINS: usize = 8;
 /// With more channels than this, cross-spectra are left out.
-pub const MAX_CROSS_CHANNELS: usize = 8;
+pub(crate) const MAX_CROSS_CHANNELS: usize = 8;
 
 /// The parameters whose sandwich covariance is computed: the modes' poles
 /// and drifts, and the offsets.
-pub fn reported(fit: &Fit) -> Vec<usize> {
+pub(crate) fn reported(fit: &Fit) -> Vec<usize> {
     let l = &fit.layout;
     (0..l.pole_params())
         .chain((0..l.channels).map(|c| l.offset(c)))
@@ -57,7 +57,7 @@ pub fn reported(fit: &Fit) -> Vec<usize> {
 
 /// The sandwich covariance of [`reported`] (in that order), or None when
 /// the record is too short for a spectrum (under 32 grid points).
-pub fn covariance(
+pub(crate) fn covariance(
     seg: &Segment,
     obs: &Obs,
     fit: &Fit,
@@ -111,7 +111,7 @@ fn grid_indices(seg: &Segment, obs: &Obs) -> Vec<usize> {
 /// [`covariance`]) over its mean power: 1 everywhere for a white residual;
 /// where it is above 1 a white-residual test there is too eager. 1 for
 /// records too short for a spectrum.
-pub fn power_ratio(
+pub(crate) fn power_ratio(
     seg: &Segment,
     obs: &Obs,
     fit: &Fit,

@@ -20,36 +20,36 @@ use super::{median, resample};
 /// fit's data) and resampled onto the uniform grid of the record's median
 /// interval (the spectra's).
 #[derive(Debug, Clone)]
-pub struct Segment {
+pub(crate) struct Segment {
     /// The record's samples in the window (NaN where missing).
-    pub record: Record,
+    pub(crate) record: Record,
     /// Time of the first and the last sample in the window.
-    pub from_s: f64,
-    pub to_s: f64,
+    pub(crate) from_s: f64,
+    pub(crate) to_s: f64,
     /// Median sample interval of the whole record.
-    pub dt_s: f64,
+    pub(crate) dt_s: f64,
     /// `to_s - from_s + dt_s`.
-    pub duration_s: f64,
+    pub(crate) duration_s: f64,
     /// The uniform grid `from_s, from_s + dt_s, ..` up to `to_s`.
-    pub grid_s: Vec<f64>,
+    pub(crate) grid_s: Vec<f64>,
     /// Every channel linearly interpolated onto `grid_s`.
-    pub grid_channels: Vec<Vec<f64>>,
+    pub(crate) grid_channels: Vec<Vec<f64>>,
     /// Why the window starts where it does (asked for, a release, the end
     /// of a hit or of a force pulse, the envelope's peak), in words.
-    pub start_reason: String,
+    pub(crate) start_reason: String,
 }
 
 impl Segment {
     /// 1 / median sample interval.
-    pub fn rate_hz(&self) -> f64 {
+    pub(crate) fn rate_hz(&self) -> f64 {
         1.0 / self.dt_s
     }
     /// The width of a Hann window's main lobe on the segment, 2 / T.
-    pub fn lobe_hz(&self) -> f64 {
+    pub(crate) fn lobe_hz(&self) -> f64 {
         2.0 / self.duration_s
     }
     /// The channels' samples, in channel order.
-    pub fn channels(&self) -> Vec<&[f64]> {
+    pub(crate) fn channels(&self) -> Vec<&[f64]> {
         self.record
             .channels
             .iter()
@@ -57,7 +57,7 @@ impl Segment {
             .collect()
     }
     /// The channels' names, in channel order.
-    pub fn names(&self) -> Vec<String> {
+    pub(crate) fn names(&self) -> Vec<String> {
         self.record
             .channels
             .iter()
@@ -65,7 +65,7 @@ impl Segment {
             .collect()
     }
     /// Finite samples, all channels.
-    pub fn finite_samples(&self) -> usize {
+    pub(crate) fn finite_samples(&self) -> usize {
         self.record
             .channels
             .iter()
@@ -73,7 +73,7 @@ impl Segment {
             .sum()
     }
     /// Grid points without a sample (dropped frames, empty cells), all channels.
-    pub fn missing_samples(&self) -> usize {
+    pub(crate) fn missing_samples(&self) -> usize {
         let slots = self.grid_s.len() * self.record.channels.len();
         slots - self.finite_samples().min(slots)
     }
@@ -119,7 +119,7 @@ fn to_grid(rec: &Record, grid: &[f64]) -> Vec<Vec<f64>> {
 /// are written rounded, as LabVIEW's 6-decimal time column: 0.000605 and
 /// 0.000606 s for 0.00060547 s), the mean interval over the whole record,
 /// which the rounding does not bias.
-pub fn sample_interval(time_s: &[f64]) -> f64 {
+pub(crate) fn sample_interval(time_s: &[f64]) -> f64 {
     let med = median(time_s.windows(2).map(|w| w[1] - w[0]).collect());
     let n = time_s.len();
     if n < 3 || !med.is_finite() {
@@ -141,7 +141,7 @@ pub fn sample_interval(time_s: &[f64]) -> f64 {
 /// and the record before it is quieter than that response (at most half
 /// its RMS). A release from rest (largest at the start, about sqrt(2)
 /// to 3 x its RMS) or a forced build-up is no hit.
-pub const HIT_CREST: f64 = 5.0;
+pub(crate) const HIT_CREST: f64 = 5.0;
 
 /// Where the analysis starts when no `from_s` is given, and why: after a
 /// hit ([`hit_end`]), else the free-decay start of the record's dominant
@@ -204,19 +204,19 @@ fn analysis_start(
 
 /// A hit found in a record ([`HIT_CREST`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Hit {
+pub(crate) struct Hit {
     /// Time of the largest sample.
-    pub peak_s: f64,
+    pub(crate) peak_s: f64,
     /// The first sample after it from which the pooled response stays
     /// below [`HIT_CREST`] x the RMS of the next two periods.
-    pub end_s: f64,
+    pub(crate) end_s: f64,
     /// The largest sample over that RMS.
-    pub crest: f64,
+    pub(crate) crest: f64,
 }
 
 /// The hit in (t, channels) (uniform, NaN-free), given the dominant
 /// frequency `freq_hz`, if there is one ([`HIT_CREST`]).
-pub fn hit_end(time_s: &[f64], channels: &[&[f64]], freq_hz: f64) -> Option<Hit> {
+pub(crate) fn hit_end(time_s: &[f64], channels: &[&[f64]], freq_hz: f64) -> Option<Hit> {
     let n = time_s.len();
     if n < 8 || channels.is_empty() || freq_hz.is_nan() || freq_hz <= 0.0 {
         return None;
@@ -285,7 +285,7 @@ fn pooled_scaled(channels: &[&[f64]], n: usize) -> Vec<f64> {
 /// A force pulse ends where the force's distance from its median (its
 /// value at rest) falls below this fraction of its peak (or below 5 x its
 /// noise, from differences, where that is higher) for good.
-pub const FORCE_END_FRACTION: f64 = 0.02;
+pub(crate) const FORCE_END_FRACTION: f64 = 0.02;
 
 /// The end of the force channel `force`'s pulse (one value per sample of
 /// `record`, up to `t_end`) and why.
@@ -344,7 +344,7 @@ fn force_pulse_end(
 /// that is not analysed; with no `from_s` the window starts at the end of
 /// its pulse ([`force_pulse_end`]). `record` must be valid
 /// ([`Record::validate`]).
-pub fn choose(
+pub(crate) fn choose(
     record: &Record,
     from_s: Option<f64>,
     to_s: Option<f64>,
@@ -412,7 +412,8 @@ pub fn choose(
 
 /// Start time (s) of the free decay in (t, channels), given the dominant
 /// frequency `freq_hz`.
-pub fn free_decay_start(time_s: &[f64], channels: &[&[f64]], freq_hz: f64) -> f64 {
+#[cfg(test)]
+pub(crate) fn free_decay_start(time_s: &[f64], channels: &[&[f64]], freq_hz: f64) -> f64 {
     envelope_start(time_s, channels, freq_hz).0
 }
 

@@ -34,29 +34,29 @@ use std::ops::Range;
 /// A candidate product enters when its score statistic exceeds this tail
 /// probability's quantile (white residuals): a few percent of pure-noise
 /// records gain one spurious product over the 30 candidates of two modes.
-pub const PRODUCT_FALSE_ALARM: f64 = 1e-3;
+pub(crate) const PRODUCT_FALSE_ALARM: f64 = 1e-3;
 
 /// Products closer than this many 1 / T to another line (or to DC) are
 /// not tried: the two would be nearly collinear over the segment.
-pub const MIN_SEPARATION_LOBES: f64 = 0.7;
+pub(crate) const MIN_SEPARATION_LOBES: f64 = 0.7;
 
 /// A drift is kept when it stands this many sigma from zero.
-pub const DRIFT_Z: f64 = 4.0;
+pub(crate) const DRIFT_Z: f64 = 4.0;
 
 /// The score statistic is divided by the residual's power at the
 /// candidate's frequency over its mean ([`sandwich::power_ratio`]: a
 /// coloured residual, loud at low frequency, would otherwise pass for
 /// products there), that ratio floored at this.
-pub const MIN_COLOUR: f64 = 0.25;
+pub(crate) const MIN_COLOUR: f64 = 0.25;
 
 /// At most this many products in a model.
-pub const MAX_PRODUCTS: usize = 16;
+pub(crate) const MAX_PRODUCTS: usize = 16;
 
 /// At most this many rounds of product selection.
 const MAX_ROUNDS: usize = 8;
 
 /// Chi-square of component `k`'s 2 C coefficients against their covariance.
-pub fn component_chi2(f: &Fit, k: usize) -> f64 {
+pub(crate) fn component_chi2(f: &Fit, k: usize) -> f64 {
     let idx = f.layout.coeff_indices(k);
     let n = idx.len();
     let cov = nalgebra::DMatrix::from_fn(n, n, |i, j| f.covariance[(idx[i], idx[j])]);
@@ -70,7 +70,7 @@ pub fn component_chi2(f: &Fit, k: usize) -> f64 {
 
 /// The upper `p` quantile of the chi-square distribution with `dof`
 /// degrees of freedom.
-pub fn chi2_quantile(dof: usize, p: f64) -> f64 {
+pub(crate) fn chi2_quantile(dof: usize, p: f64) -> f64 {
     use statrs::distribution::{ChiSquared, ContinuousCDF};
     match ChiSquared::new(dof.max(1) as f64) {
         Ok(d) => d.inverse_cdf(1.0 - p.clamp(1e-300, 1.0)),
@@ -226,7 +226,7 @@ impl CandidateSums {
 /// Step 2 of the free-decay model: the products the record demands (see
 /// the module documentation), of the modes `tied` marks (all when it is
 /// shorter than the modes).
-pub fn add_products(obs: &Obs, fit: Fit, seg: &Segment, tied: &[bool]) -> Fit {
+pub(crate) fn add_products(obs: &Obs, fit: Fit, seg: &Segment, tied: &[bool]) -> Fit {
     if fit.modes() == 0 {
         return fit;
     }
@@ -296,7 +296,7 @@ fn refit(
 
 /// Step 3 of the free-decay model: the drifts the record demands, tried
 /// for the modes `tied` marks (all when it is shorter than the modes).
-pub fn add_drift(obs: &Obs, fit: Fit, seg: &Segment, tied: &[bool]) -> Fit {
+pub(crate) fn add_drift(obs: &Obs, fit: Fit, seg: &Segment, tied: &[bool]) -> Fit {
     let m = fit.modes();
     if m == 0 {
         return fit;

@@ -7,13 +7,14 @@
 use rustfft::num_complex::Complex64;
 
 /// Complex amplitude C = A - i B of one channel's term at tau = 0.
-pub fn complex_amplitude(a: f64, b: f64) -> Complex64 {
+pub(crate) fn complex_amplitude(a: f64, b: f64) -> Complex64 {
     Complex64::new(a, -b)
 }
 
 /// Scale `c` so its largest component is 1 + 0i (the phase of every
 /// other component is relative to it). A zero vector stays zero.
-pub fn normalise(c: &[Complex64]) -> Vec<Complex64> {
+#[cfg(test)]
+pub(crate) fn normalise(c: &[Complex64]) -> Vec<Complex64> {
     let big = c
         .iter()
         .copied()
@@ -43,7 +44,7 @@ pub fn mac(u: &[Complex64], v: &[Complex64]) -> f64 {
 }
 
 /// MAC of real shapes (e.g. the model's undamped modes).
-pub fn mac_real(u: &[f64], v: &[f64]) -> f64 {
+pub(crate) fn mac_real(u: &[f64], v: &[f64]) -> f64 {
     let c = |x: &[f64]| {
         x.iter()
             .map(|&r| Complex64::new(r, 0.0))
@@ -53,7 +54,8 @@ pub fn mac_real(u: &[f64], v: &[f64]) -> f64 {
 }
 
 /// MAC matrix: rows = `a` shapes, columns = `b` shapes.
-pub fn mac_matrix(a: &[Vec<Complex64>], b: &[Vec<Complex64>]) -> Vec<Vec<f64>> {
+#[cfg(test)]
+pub(crate) fn mac_matrix(a: &[Vec<Complex64>], b: &[Vec<Complex64>]) -> Vec<Vec<f64>> {
     a.iter()
         .map(|u| b.iter().map(|v| mac(u, v)).collect())
         .collect()

@@ -15,7 +15,7 @@ use std::f64::consts::PI;
 use std::sync::Arc;
 
 /// Remove the least-squares line through (t, y); NaNs are ignored (and kept).
-pub fn detrend(time_s: &[f64], y: &[f64]) -> Vec<f64> {
+pub(crate) fn detrend(time_s: &[f64], y: &[f64]) -> Vec<f64> {
     let (mut n, mut st, mut sy) = (0.0, 0.0, 0.0);
     for (&t, &v) in time_s.iter().zip(y) {
         if v.is_finite() {
@@ -44,7 +44,7 @@ pub fn detrend(time_s: &[f64], y: &[f64]) -> Vec<f64> {
 }
 
 /// The Hann window of length n (periodic = false: symmetric).
-pub fn hann(n: usize) -> Vec<f64> {
+pub(crate) fn hann(n: usize) -> Vec<f64> {
     if n < 2 {
         return vec![1.0; n];
     }
@@ -55,16 +55,16 @@ pub fn hann(n: usize) -> Vec<f64> {
 
 /// One-sided amplitude spectrum on a uniform frequency grid.
 #[derive(Debug, Clone, Serialize)]
-pub struct Spectrum {
-    pub freq_hz: Vec<f64>,
+pub(crate) struct Spectrum {
+    pub(crate) freq_hz: Vec<f64>,
     /// Amplitude of a sinusoid at that frequency (window gain corrected).
-    pub amplitude: Vec<f64>,
+    pub(crate) amplitude: Vec<f64>,
 }
 
 impl Spectrum {
     /// The largest amplitude from bin `lo_bin` on (0 if there is none): the
     /// spectrum's strongest line above the DC leakage of the first bins.
-    pub fn largest_above(&self, lo_bin: usize) -> f64 {
+    pub(crate) fn largest_above(&self, lo_bin: usize) -> f64 {
         self.amplitude
             .get(lo_bin..)
             .unwrap_or(&[])
@@ -76,9 +76,9 @@ impl Spectrum {
 
 /// A spectral peak.
 #[derive(Debug, Clone, Serialize, PartialEq)]
-pub struct Peak {
-    pub freq_hz: f64,
-    pub amplitude: f64,
+pub(crate) struct Peak {
+    pub(crate) freq_hz: f64,
+    pub(crate) amplitude: f64,
 }
 
 /// A zero-padded FFT of a fixed length, planned once; reuse it for
@@ -92,7 +92,7 @@ pub struct Peak {
 /// at a time instead of 2^19, 3 MB instead of 25 MB for the buffer, its
 /// scratch and its plan). The amplitudes are those of the whole padded
 /// transform to rounding (unit test `blocks_of_bins_are_the_padded_transform`).
-pub struct SpectrumAnalyzer {
+pub(crate) struct SpectrumAnalyzer {
     n_fft: usize,
     /// M: the sub-transform length, a power of two dividing `n_fft`
     m: usize,
@@ -106,18 +106,18 @@ pub struct SpectrumAnalyzer {
 /// record up to 131 072 samples padded 8x, and a longer record's lines are
 /// many bins wide already). Each spectrum holds N / 2 + 1 frequencies and
 /// amplitudes: an hour at 256 Hz padded 8x would be 67 MB per channel.
-pub const MAX_PADDED_BINS: usize = 1 << 20;
+pub(crate) const MAX_PADDED_BINS: usize = 1 << 20;
 
 impl SpectrumAnalyzer {
     /// An analyser for signals of up to `n_samples`, zero-padded by at least
     /// `pad` (up to [`MAX_PADDED_BINS`] bins, never below the record's own
     /// power of two).
-    pub fn new(n_samples: usize, pad: usize) -> Self {
+    pub(crate) fn new(n_samples: usize, pad: usize) -> Self {
         Self::with_plans(&mut FftPlans::new(), n_samples, pad)
     }
 
     /// As [`SpectrumAnalyzer::new`], planned by `plans`.
-    pub fn with_plans(plans: &mut FftPlans, n_samples: usize, pad: usize) -> Self {
+    pub(crate) fn with_plans(plans: &mut FftPlans, n_samples: usize, pad: usize) -> Self {
         let m = n_samples.max(2).next_power_of_two();
         let n_fft = (n_samples.max(2) * pad.max(1))
             .next_power_of_two()
@@ -133,13 +133,14 @@ impl SpectrumAnalyzer {
         }
     }
 
-    pub fn n_fft(&self) -> usize {
+    #[cfg(test)]
+    pub(crate) fn n_fft(&self) -> usize {
         self.n_fft
     }
 
     /// Amplitude spectrum of uniformly sampled `y` (NaNs count as zero) at
     /// `rate_hz`, after removing a line, with a Hann window if `window`.
-    pub fn amplitude(&mut self, y: &[f64], rate_hz: f64, window: bool) -> Spectrum {
+    pub(crate) fn amplitude(&mut self, y: &[f64], rate_hz: f64, window: bool) -> Spectrum {
         let n = y.len().min(self.n_fft);
         if n > self.m {
             // longer than planned for: a sub-transform that holds it
@@ -192,7 +193,12 @@ impl SpectrumAnalyzer {
 /// through the log amplitudes of the three bins (exact for a Gaussian
 /// main lobe, a few 1e-4 bins for a Hann lobe zero-padded 4x or more).
 /// Sorted by amplitude, largest first.
-pub fn find_peaks(s: &Spectrum, min_fraction: f64, min_sep_hz: f64, max_peaks: usize) -> Vec<Peak> {
+pub(crate) fn find_peaks(
+    s: &Spectrum,
+    min_fraction: f64,
+    min_sep_hz: f64,
+    max_peaks: usize,
+) -> Vec<Peak> {
     let a = &s.amplitude;
     if a.len() < 3 {
         return Vec::new();
@@ -221,7 +227,7 @@ pub fn find_peaks(s: &Spectrum, min_fraction: f64, min_sep_hz: f64, max_peaks: u
 }
 
 /// Log-parabolic interpolation of bin `k`.
-pub fn interpolate(s: &Spectrum, k: usize) -> Peak {
+pub(crate) fn interpolate(s: &Spectrum, k: usize) -> Peak {
     let a = &s.amplitude;
     if k == 0 || k + 1 >= a.len() || a[k - 1] <= 0.0 || a[k + 1] <= 0.0 {
         return Peak {
@@ -241,25 +247,26 @@ pub fn interpolate(s: &Spectrum, k: usize) -> Peak {
 
 /// The plain FFT peak the thesis read: largest bin of the un-windowed,
 /// un-padded FFT, no interpolation, within `[lo_hz, hi_hz]`.
-pub fn plain_fft_peak(y: &[f64], rate_hz: f64, lo_hz: f64, hi_hz: f64) -> Option<Peak> {
+#[cfg(test)]
+pub(crate) fn plain_fft_peak(y: &[f64], rate_hz: f64, lo_hz: f64, hi_hz: f64) -> Option<Peak> {
     FftPlans::new().plain_fft_peak(y, rate_hz, lo_hz, hi_hz)
 }
 
 /// A spectral line explained by others: `k x f_i`, `f_i + f_j` or `f_i - f_j`.
 #[derive(Debug, Clone, Serialize, PartialEq)]
-pub struct Harmonic {
-    pub freq_hz: f64,
-    pub amplitude: f64,
+pub(crate) struct Harmonic {
+    pub(crate) freq_hz: f64,
+    pub(crate) amplitude: f64,
     /// e.g. "2 x f1" (super-harmonic of mode 1), "f1 + f2".
-    pub label: String,
+    pub(crate) label: String,
     /// Channel where the line is strongest.
-    pub channel: String,
+    pub(crate) channel: String,
 }
 
 /// Label `p` against the fundamentals `f` (Hz, in mode order): returns the
 /// label if `p` lies within `tol_hz` of a multiple (2..=4) or a sum or
 /// difference of two of them.
-pub fn harmonic_label(p_hz: f64, f: &[f64], tol_hz: f64) -> Option<String> {
+pub(crate) fn harmonic_label(p_hz: f64, f: &[f64], tol_hz: f64) -> Option<String> {
     let mut best: Option<(f64, String)> = None;
     let mut consider = |v: f64, label: String| {
         let e = (p_hz - v).abs();
@@ -284,12 +291,13 @@ pub fn harmonic_label(p_hz: f64, f: &[f64], tol_hz: f64) -> Option<String> {
 
 /// Welch PSD (units^2 / Hz): Hann segments of `seg_len` samples, 50 %
 /// overlap, averaged periodograms, one-sided.
-pub fn welch_psd(y: &[f64], rate_hz: f64, seg_len: usize) -> Spectrum {
+#[cfg(test)]
+pub(crate) fn welch_psd(y: &[f64], rate_hz: f64, seg_len: usize) -> Spectrum {
     FftPlans::new().welch_psd(y, rate_hz, seg_len)
 }
 
 /// The (t, y) pairs whose y is finite (gaps are NaN in a record).
-pub fn finite_points(time_s: &[f64], y: &[f64]) -> Vec<(f64, f64)> {
+pub(crate) fn finite_points(time_s: &[f64], y: &[f64]) -> Vec<(f64, f64)> {
     time_s
         .iter()
         .zip(y)
@@ -301,7 +309,8 @@ pub fn finite_points(time_s: &[f64], y: &[f64]) -> Vec<(f64, f64)> {
 /// Lomb-Scargle periodogram of (t, y) (NaNs skipped) on `freq_hz`, returned
 /// as the amplitude of the best-fitting sinusoid at each frequency (the
 /// least-squares spectrum), so peaks compare with [`SpectrumAnalyzer`].
-pub fn lomb_scargle(time_s: &[f64], y: &[f64], freq_hz: &[f64]) -> Spectrum {
+#[cfg(test)]
+pub(crate) fn lomb_scargle(time_s: &[f64], y: &[f64], freq_hz: &[f64]) -> Spectrum {
     let pts = finite_points(time_s, y);
     let n = pts.len().max(1) as f64;
     let mean = pts.iter().map(|p| p.1).sum::<f64>() / n;
@@ -342,7 +351,8 @@ pub fn lomb_scargle(time_s: &[f64], y: &[f64], freq_hz: &[f64]) -> Spectrum {
 
 /// Keep only the band `[lo_hz, hi_hz]` of uniformly sampled `y` (mean
 /// removed, NaN as zero): FFT, zero the other bins, inverse FFT.
-pub fn bandpass(y: &[f64], rate_hz: f64, lo_hz: f64, hi_hz: f64) -> Vec<f64> {
+#[cfg(test)]
+pub(crate) fn bandpass(y: &[f64], rate_hz: f64, lo_hz: f64, hi_hz: f64) -> Vec<f64> {
     FftPlans::new().bandpass(y, rate_hz, lo_hz, hi_hz)
 }
 
@@ -350,7 +360,7 @@ pub fn bandpass(y: &[f64], rate_hz: f64, lo_hz: f64, hi_hz: f64) -> Vec<f64> {
 /// planned once (the planner caches its plans) and the scratch is reused,
 /// so an identification plans its spectra, its thesis-style peaks, its
 /// band-passes and its Welch PSDs once (RustFFT style: plan once, reuse).
-pub struct FftPlans {
+pub(crate) struct FftPlans {
     planner: FftPlanner<f64>,
     scratch: Vec<Complex64>,
 }
@@ -362,7 +372,7 @@ impl Default for FftPlans {
 }
 
 impl FftPlans {
-    pub fn new() -> Self {
+    pub(crate) fn new() -> Self {
         FftPlans {
             planner: FftPlanner::new(),
             scratch: Vec::new(),
@@ -370,12 +380,12 @@ impl FftPlans {
     }
 
     /// The forward FFT of length `n` (planned on first use).
-    pub fn forward(&mut self, n: usize) -> Arc<dyn Fft<f64>> {
+    pub(crate) fn forward(&mut self, n: usize) -> Arc<dyn Fft<f64>> {
         self.planner.plan_fft_forward(n)
     }
 
     /// The inverse (unnormalised) FFT of length `n` (planned on first use).
-    pub fn inverse(&mut self, n: usize) -> Arc<dyn Fft<f64>> {
+    pub(crate) fn inverse(&mut self, n: usize) -> Arc<dyn Fft<f64>> {
         self.planner.plan_fft_inverse(n)
     }
 
@@ -389,7 +399,7 @@ impl FftPlans {
     }
 
     /// See [`plain_fft_peak`].
-    pub fn plain_fft_peak(
+    pub(crate) fn plain_fft_peak(
         &mut self,
         y: &[f64],
         rate_hz: f64,
@@ -420,7 +430,7 @@ impl FftPlans {
     }
 
     /// See [`welch_psd`].
-    pub fn welch_psd(&mut self, y: &[f64], rate_hz: f64, seg_len: usize) -> Spectrum {
+    pub(crate) fn welch_psd(&mut self, y: &[f64], rate_hz: f64, seg_len: usize) -> Spectrum {
         let seg = seg_len.clamp(2, y.len().max(2));
         let step = (seg / 2).max(1);
         let fft = self.forward(seg);
@@ -458,7 +468,7 @@ impl FftPlans {
     }
 
     /// See [`bandpass`].
-    pub fn bandpass(&mut self, y: &[f64], rate_hz: f64, lo_hz: f64, hi_hz: f64) -> Vec<f64> {
+    pub(crate) fn bandpass(&mut self, y: &[f64], rate_hz: f64, lo_hz: f64, hi_hz: f64) -> Vec<f64> {
         let n = y.len();
         if n < 4 {
             return y.to_vec();

@@ -44,29 +44,29 @@ use crate::numeric::svd;
 use nalgebra::{Complex, DMatrix, DVector};
 
 /// Decimate to about this many samples per period of the highest line.
-pub const SAMPLES_PER_PERIOD: f64 = 10.0;
+pub(crate) const SAMPLES_PER_PERIOD: f64 = 10.0;
 /// Time blocks of the jackknife.
-pub const BLOCKS: usize = 12;
+pub(crate) const BLOCKS: usize = 12;
 /// Highest number of pole pairs (model order 2 MAX_PAIRS).
-pub const MAX_PAIRS: usize = stabilization::MAX_PAIRS;
+pub(crate) const MAX_PAIRS: usize = stabilization::MAX_PAIRS;
 /// A mode is a column with stable poles at no fewer than this many orders.
-pub const MIN_STABLE: usize = 5;
+pub(crate) const MIN_STABLE: usize = 5;
 /// At most this many rows of the block Toeplitz matrix.
-pub const MAX_ROWS: usize = 640;
+pub(crate) const MAX_ROWS: usize = 640;
 
 type C64 = Complex<f64>;
 
 /// The channels as the estimator uses them.
 #[derive(Debug, Clone)]
-pub struct Prepared {
+pub(crate) struct Prepared {
     /// Block-averaged, detrended channels.
-    pub y: Vec<Vec<f64>>,
+    pub(crate) y: Vec<Vec<f64>>,
     /// Their sample interval (s).
-    pub dt_s: f64,
+    pub(crate) dt_s: f64,
     /// Samples averaged into one.
-    pub decimation: usize,
+    pub(crate) decimation: usize,
     /// Block rows i of the Toeplitz matrix (lags 1 .. 2 i - 1).
-    pub block_rows: usize,
+    pub(crate) block_rows: usize,
 }
 
 /// Step 1 for `grid_channels` (uniform, `dt_s`, NaN-free), each divided
@@ -74,7 +74,7 @@ pub struct Prepared {
 /// made), lines between `f_low_hz` and `f_top_hz`. Err((samples,
 /// needed)): too few samples after decimation (4 [`BLOCKS`] block rows at
 /// least).
-pub fn prepare(
+pub(crate) fn prepare(
     grid_channels: &[Vec<f64>],
     scale: &[f64],
     dt_s: f64,
@@ -131,7 +131,7 @@ pub(crate) fn detrended(y: &[f64]) -> Vec<f64> {
 
 /// Lagged products y_{t+k} y_t^T summed over t in each time block.
 #[derive(Debug, Clone)]
-pub struct Covariances {
+pub(crate) struct Covariances {
     l: usize,
     max_lag: usize,
     /// [block][lag][a * l + c]
@@ -142,7 +142,7 @@ pub struct Covariances {
 
 impl Covariances {
     /// Sums for lags 0 ..= `max_lag` over `blocks` equal time blocks.
-    pub fn new(y: &[Vec<f64>], max_lag: usize, blocks: usize) -> Self {
+    pub(crate) fn new(y: &[Vec<f64>], max_lag: usize, blocks: usize) -> Self {
         let l = y.len();
         let n = y.iter().map(|c| c.len()).min().unwrap_or(0);
         let mut sums = vec![vec![vec![0.0; l * l]; max_lag + 1]; blocks];
@@ -173,7 +173,7 @@ impl Covariances {
     }
 
     /// R_0 .. R_max_lag from every block but `skip`.
-    pub fn lags(&self, skip: Option<usize>) -> Vec<DMatrix<f64>> {
+    pub(crate) fn lags(&self, skip: Option<usize>) -> Vec<DMatrix<f64>> {
         let l = self.l;
         (0..=self.max_lag)
             .map(|k| {
@@ -194,23 +194,23 @@ impl Covariances {
     }
 
     /// Time blocks.
-    pub fn blocks(&self) -> usize {
+    pub(crate) fn blocks(&self) -> usize {
         self.sums.len()
     }
 }
 
 /// One pole of an order, with its shape and variance shares.
 #[derive(Debug, Clone)]
-pub struct SsiPole {
-    pub pole: Pole,
+pub(crate) struct SsiPole {
+    pub(crate) pole: Pole,
     /// C psi: the complex shape over the channels.
-    pub shape: Vec<C64>,
+    pub(crate) shape: Vec<C64>,
     /// The mode's (pole pair's) share of each channel's variance.
-    pub variance: Vec<f64>,
+    pub(crate) variance: Vec<f64>,
 }
 
 /// The SVD of the block Toeplitz matrix, from which every order follows.
-pub struct Subspace {
+pub(crate) struct Subspace {
     u: DMatrix<f64>,
     s: DVector<f64>,
     v_t: DMatrix<f64>,
@@ -221,7 +221,7 @@ pub struct Subspace {
 
 impl Subspace {
     /// From R_0 .. R_{2i-1} (`lags`), `i` block rows.
-    pub fn new(lags: &[DMatrix<f64>], i: usize, dt_s: f64) -> Option<Self> {
+    pub(crate) fn new(lags: &[DMatrix<f64>], i: usize, dt_s: f64) -> Option<Self> {
         let l = lags.first()?.nrows();
         if lags.len() < 2 * i || i < 2 {
             return None;
@@ -244,12 +244,12 @@ impl Subspace {
     }
 
     /// Highest order the Toeplitz matrix supports.
-    pub fn max_order(&self) -> usize {
+    pub(crate) fn max_order(&self) -> usize {
         (self.l * (self.i - 1)).min(2 * MAX_PAIRS)
     }
 
     /// The oscillating poles (0 < omega < pi / dt) of order `n`.
-    pub fn poles(&self, n: usize) -> Vec<SsiPole> {
+    pub(crate) fn poles(&self, n: usize) -> Vec<SsiPole> {
         let (l, i) = (self.l, self.i);
         if n == 0 || n > self.max_order() {
             return Vec::new();
@@ -315,7 +315,7 @@ fn null_vector(m: &DMatrix<C64>, mu: C64) -> DVector<C64> {
 
 /// Poles of every order 2, 4, .. of `sub`, marked by
 /// [`stabilization::stability`].
-pub fn diagram(sub: &Subspace) -> (Stabilization, Vec<(usize, Vec<SsiPole>)>) {
+pub(crate) fn diagram(sub: &Subspace) -> (Stabilization, Vec<(usize, Vec<SsiPole>)>) {
     let mut out = Stabilization {
         max_frequency_hz: 0.5 / sub.dt_s,
         frequency_tolerance: stabilization::FREQ_TOL,
@@ -348,11 +348,11 @@ pub fn diagram(sub: &Subspace) -> (Stabilization, Vec<(usize, Vec<SsiPole>)>) {
 /// A mode chosen from the diagram: its pole at the median order of its
 /// column of stable poles.
 #[derive(Debug, Clone)]
-pub struct Column {
-    pub order: usize,
-    pub pole: SsiPole,
+pub(crate) struct Column {
+    pub(crate) order: usize,
+    pub(crate) pole: SsiPole,
     /// Orders at which the column is stable.
-    pub stable_orders: usize,
+    pub(crate) stable_orders: usize,
 }
 
 /// Step 4: columns of stable poles (consecutive in frequency within
@@ -361,7 +361,11 @@ pub struct Column {
 /// (a wider pole is noise or a filter's, never a mode), whose share of the
 /// (scaled) channels' variance, summed, is positive; the `max_modes`
 /// longest, by frequency.
-pub fn columns(d: &Stabilization, all: &[(usize, Vec<SsiPole>)], max_modes: usize) -> Vec<Column> {
+pub(crate) fn columns(
+    d: &Stabilization,
+    all: &[(usize, Vec<SsiPole>)],
+    max_modes: usize,
+) -> Vec<Column> {
     let mut stable: Vec<&StabilizationPole> = d
         .poles
         .iter()
@@ -417,7 +421,7 @@ pub fn columns(d: &Stabilization, all: &[(usize, Vec<SsiPole>)], max_modes: usiz
 
 /// The pole of `poles` nearest `f_hz` in natural frequency, within `tol`
 /// (relative).
-pub fn nearest(poles: &[SsiPole], f_hz: f64, tol: f64) -> Option<&SsiPole> {
+pub(crate) fn nearest(poles: &[SsiPole], f_hz: f64, tol: f64) -> Option<&SsiPole> {
     poles
         .iter()
         .min_by(|a, b| {
@@ -432,7 +436,11 @@ pub fn nearest(poles: &[SsiPole], f_hz: f64, tol: f64) -> Option<&SsiPole> {
 /// ratio) for each of `cols`, from `cov`'s blocks; NaN where fewer than
 /// three replicates found the mode. Also the number of replicates that
 /// found each.
-pub fn jackknife(cov: &Covariances, prep: &Prepared, cols: &[Column]) -> Vec<(f64, f64, usize)> {
+pub(crate) fn jackknife(
+    cov: &Covariances,
+    prep: &Prepared,
+    cols: &[Column],
+) -> Vec<(f64, f64, usize)> {
     let b = cov.blocks();
     let mut reps: Vec<Vec<(f64, f64)>> = vec![Vec::new(); cols.len()];
     for skip in 0..b {

@@ -21,15 +21,15 @@ use rustfft::num_complex::Complex64;
 use serde::Serialize;
 
 /// Relative frequency change allowed between consecutive orders.
-pub const FREQ_TOL: f64 = 0.01;
+pub(crate) const FREQ_TOL: f64 = 0.01;
 /// Relative damping-ratio change allowed between consecutive orders.
-pub const DAMPING_TOL: f64 = 0.05;
+pub(crate) const DAMPING_TOL: f64 = 0.05;
 /// Least MAC of the shapes between consecutive orders.
-pub const MAC_MIN: f64 = 0.98;
+pub(crate) const MAC_MIN: f64 = 0.98;
 /// Highest number of pole pairs (model order 2 MAX_PAIRS + 1).
-pub const MAX_PAIRS: usize = 15;
+pub(crate) const MAX_PAIRS: usize = 15;
 /// At most this many samples of the decimated grid.
-pub const MAX_SAMPLES: usize = 450;
+pub(crate) const MAX_SAMPLES: usize = 450;
 
 /// How a pole relates to the order below.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -51,9 +51,9 @@ pub enum Stability {
 #[derive(Debug, Clone, Serialize)]
 pub struct StabilizationPole {
     /// Model order (2 per pole pair, 1 for the offset).
-    pub order: usize,
+    pub(crate) order: usize,
     pub frequency_hz: f64,
-    pub damping_ratio: f64,
+    pub(crate) damping_ratio: f64,
     pub stability: Stability,
 }
 
@@ -64,10 +64,10 @@ pub struct Stabilization {
     pub poles: Vec<StabilizationPole>,
     /// The frequency range shown (Hz): up to the decimated grid's Nyquist
     /// frequency.
-    pub max_frequency_hz: f64,
-    pub frequency_tolerance: f64,
-    pub damping_tolerance: f64,
-    pub mac_min: f64,
+    pub(crate) max_frequency_hz: f64,
+    pub(crate) frequency_tolerance: f64,
+    pub(crate) damping_tolerance: f64,
+    pub(crate) mac_min: f64,
 }
 
 /// Complex amplitude of every pole on every channel (least squares with an
@@ -112,7 +112,7 @@ fn shapes_of(ch: &[Vec<f64>], dt_s: f64, poles: &[Pole]) -> Vec<Vec<Complex64>> 
 
 /// The stabilization diagram of `grid_channels` (uniform, `dt_s` apart,
 /// NaN-free) for lines up to about `f_top_hz`.
-pub fn diagram(grid_channels: &[Vec<f64>], dt_s: f64, f_top_hz: f64) -> Stabilization {
+pub(crate) fn diagram(grid_channels: &[Vec<f64>], dt_s: f64, f_top_hz: f64) -> Stabilization {
     let n = grid_channels.first().map_or(0, |c| c.len());
     let rate = 1.0 / dt_s;
     let by_alias = ((rate / (6.0 * f_top_hz.max(1e-9))).floor() as usize).max(1);
@@ -159,7 +159,7 @@ pub fn diagram(grid_channels: &[Vec<f64>], dt_s: f64, f_top_hz: f64) -> Stabiliz
 }
 
 /// `p` (shape `s`) against the nearest pole of the order below.
-pub fn stability(p: &Pole, s: &[Complex64], prev: &[(Pole, Vec<Complex64>)]) -> Stability {
+pub(crate) fn stability(p: &Pole, s: &[Complex64], prev: &[(Pole, Vec<Complex64>)]) -> Stability {
     let f = p.natural_frequency_hz();
     let Some((q, qs)) = prev.iter().min_by(|a, b| {
         (a.0.natural_frequency_hz() - f)

@@ -21,31 +21,31 @@ use super::spectrum::FftPlans;
 /// A band-passed pole with a kurtosis above this is no tone (halfway from
 /// a sinusoid's 1.5 to a Gaussian's 3: a sinusoid holding 71 % of its
 /// band's power, the rest Gaussian, has kurtosis 3 - 1.5 x 0.71^2 = 2.25).
-pub const TONE_KURTOSIS: f64 = 2.25;
+pub(crate) const TONE_KURTOSIS: f64 = 2.25;
 /// A tone's kurtosis stands this many of a mode's std below 3.
-pub const SIGMAS: f64 = 4.0;
+pub(crate) const SIGMAS: f64 = 4.0;
 /// The band around a pole: this many times its half-power half-width
 /// (xi f) each side, and at least this many bins of the record.
-pub const BAND_WIDTHS: f64 = 3.0;
+pub(crate) const BAND_WIDTHS: f64 = 3.0;
 /// The ends of the band-passed record left out of the kurtosis (a share
 /// each side: the FFT band-pass wraps around).
-pub const EDGE: f64 = 0.05;
+pub(crate) const EDGE: f64 = 0.05;
 
 /// What the kurtosis test says of one pole.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ToneTest {
+pub(crate) struct ToneTest {
     /// The kurtosis of the record band-passed around the pole.
-    pub kurtosis: f64,
+    pub(crate) kurtosis: f64,
     /// Independent envelopes in the record (T xi omega).
-    pub envelopes: f64,
+    pub(crate) envelopes: f64,
     /// True: a steady tone, not a mode.
-    pub tone: bool,
+    pub(crate) tone: bool,
 }
 
 /// The kurtosis test of the pole at `freq_hz`, damping ratio
 /// `damping_ratio`, on `y` (uniform at `rate_hz`, NaN-free). None when the
 /// pole's band holds no sample of the spectrum (outside 0 .. rate / 2).
-pub fn test(
+pub(crate) fn test(
     y: &[f64],
     rate_hz: f64,
     freq_hz: f64,
@@ -73,7 +73,7 @@ pub fn test(
 
 /// m4 / m2^2 of `y` about its mean; None for fewer than 2 samples or no
 /// spread.
-pub fn kurtosis(y: &[f64]) -> Option<f64> {
+pub(crate) fn kurtosis(y: &[f64]) -> Option<f64> {
     let n = y.len() as f64;
     if y.len() < 2 {
         return None;

@@ -13,7 +13,7 @@ use nalgebra::DMatrix;
 use std::f64::consts::PI;
 
 /// Standard deviations (f_n in Hz, xi) from the 2x2 covariance of (a, w).
-pub fn modal_std(pole: &Pole, cov_aa: f64, cov_aw: f64, cov_ww: f64) -> (f64, f64) {
+pub(crate) fn modal_std(pole: &Pole, cov_aa: f64, cov_aw: f64, cov_ww: f64) -> (f64, f64) {
     let (a, w) = (pole.decay_per_s, pole.omega_rad_s);
     let wn = a.hypot(w);
     // f = wn / 2 pi; xi = a / wn
@@ -32,7 +32,7 @@ pub fn modal_std(pole: &Pole, cov_aa: f64, cov_aw: f64, cov_ww: f64) -> (f64, f6
 /// its k-th differences, k = 2..=6: var(diff_k) = C(2k, k) sigma^2 for white
 /// noise, while a smooth signal's share falls as (w dt)^{2k}. The smallest
 /// estimate is the least contaminated.
-pub fn noise_std_from_differences(y: &[f64]) -> Option<f64> {
+pub(crate) fn noise_std_from_differences(y: &[f64]) -> Option<f64> {
     let mut best: Option<f64> = None;
     let mut d: Vec<f64> = y.to_vec();
     let mut binom = 1.0; // C(2k, k)
@@ -53,7 +53,7 @@ pub fn noise_std_from_differences(y: &[f64]) -> Option<f64> {
 
 /// Noise std of a channel with gaps: differences are taken only over runs
 /// of consecutive finite samples on the nominal grid `dt_s`.
-pub fn channel_noise_std(time_s: &[f64], y: &[f64], dt_s: f64) -> Option<f64> {
+pub(crate) fn channel_noise_std(time_s: &[f64], y: &[f64], dt_s: f64) -> Option<f64> {
     let mut runs: Vec<Vec<f64>> = vec![Vec::new()];
     for i in 0..y.len() {
         let contiguous = i > 0
@@ -86,7 +86,7 @@ pub fn channel_noise_std(time_s: &[f64], y: &[f64], dt_s: f64) -> Option<f64> {
 
 /// Inverse Fisher matrix of the damped-sinusoid model at `params` (in
 /// `layout`) with per-channel white noise `noise_std`.
-pub fn crlb_covariance(
+pub(crate) fn crlb_covariance(
     obs: &Obs,
     params: &[f64],
     layout: &Layout,
@@ -98,7 +98,7 @@ pub fn crlb_covariance(
 
 /// Per-channel noise stds floored at 1e-6 of the largest (a noise-free
 /// channel, a constant, keeps the Fisher matrix finite).
-pub fn floor_noise(noise: Vec<f64>) -> Vec<f64> {
+pub(crate) fn floor_noise(noise: Vec<f64>) -> Vec<f64> {
     let top = noise.iter().cloned().fold(0.0, f64::max);
     noise
         .into_iter()

@@ -62,9 +62,9 @@ type C = Complex64;
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Resonance {
     /// Zero-based mode the combination falls on.
-    pub mode: usize,
+    pub(crate) mode: usize,
     /// The integer combination k (frequency k·ω), one entry per mode.
-    pub combination: Vec<i32>,
+    pub(crate) combination: Vec<i32>,
     /// |ω_mode² - (k·ω)²| / ω_mode²: 0 at exact resonance.
     pub margin: f64,
 }
@@ -80,19 +80,9 @@ pub struct Resonance {
 /// 2e-5: the margin is conservative).
 pub(crate) const RESONANCE_MARGIN: f64 = 0.1;
 
-/// The largest joint amplitude (rad) the backbone is checked at against the
-/// nonlinear simulation.
-pub const CHECKED_AMPLITUDE_RAD: f64 = 0.05;
-
 impl Resonance {
-    /// |k|: 1 for two modes close together, 2 for the lines of q2, 3 for
-    /// the third-order lines.
-    pub fn order(&self) -> u32 {
-        self.combination.iter().map(|c| c.unsigned_abs()).sum()
-    }
-
     /// Whether it is close enough to invalidate the expansion.
-    pub fn is_near(&self) -> bool {
+    pub(crate) fn is_near(&self) -> bool {
         self.margin < RESONANCE_MARGIN
     }
 
@@ -140,12 +130,12 @@ pub struct Backbone {
     /// order in the damping (up to ~2e-5).
     pub pole_omega_rad_s: Vec<f64>,
     /// Mass-normalised shapes, one column per mode.
-    pub shapes: DMatrix<f64>,
+    pub(crate) shapes: DMatrix<f64>,
     /// M0 at the posture.
-    pub mass_matrix: DMatrix<f64>,
+    pub(crate) mass_matrix: DMatrix<f64>,
     /// κ: ω_i(a) - ω_i = Σ_j κ_ij a_j², a_j the modal amplitude of mode j
     /// (rad/s per unit modal amplitude squared; modal units kg^½ m).
-    pub shift_coefficient: DMatrix<f64>,
+    pub(crate) shift_coefficient: DMatrix<f64>,
     /// The combination tone nearest a mode's frequency (None for one mode).
     pub nearest_resonance: Option<Resonance>,
     /// Every internal resonance close enough to invalidate the expansion
@@ -168,13 +158,8 @@ pub struct DecayingAmplitude {
 
 impl Backbone {
     /// Number of modes.
-    pub fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         self.omega_rad_s.len()
-    }
-
-    /// True for an arm without joints.
-    pub fn is_empty(&self) -> bool {
-        self.omega_rad_s.is_empty()
     }
 
     /// The modal amplitude |φ_modeᵀ M0 Z| of the joint-space complex
@@ -191,13 +176,15 @@ impl Backbone {
 
     /// The joint-space amplitude (rad, real) of mode `mode` at modal
     /// amplitude `a`.
-    pub fn joint_amplitude_rad(&self, mode: usize, a: f64) -> Vec<f64> {
+    #[cfg(test)]
+    pub(crate) fn joint_amplitude_rad(&self, mode: usize, a: f64) -> Vec<f64> {
         self.shapes.column(mode).iter().map(|v| v * a).collect()
     }
 
     /// Instantaneous frequency shifts ω_i(a) - ω_i (rad/s) at constant
     /// modal amplitudes `a`.
-    pub fn shift_rad_s(&self, a: &[f64]) -> Vec<f64> {
+    #[cfg(test)]
+    pub(crate) fn shift_rad_s(&self, a: &[f64]) -> Vec<f64> {
         (0..self.len())
             .map(|i| {
                 (0..self.len())
@@ -252,7 +239,7 @@ impl Backbone {
     /// [`drift_fit_share`]. The mode's own shift is taken at the reference
     /// time ([`Backbone::omega_at_rad_s`] for it alone); the others' as the
     /// record weighted by the mode's energy sees them.
-    pub fn drift_fitted_omega_rad_s(
+    pub(crate) fn drift_fitted_omega_rad_s(
         &self,
         i: usize,
         amps: &[DecayingAmplitude],
@@ -268,7 +255,8 @@ impl Backbone {
     /// The instantaneous natural frequency (rad/s) of mode `i` at `at_s`
     /// after the record's start, every mode's amplitude decayed to then:
     /// what a fit with a frequency drift reports at its reference time.
-    pub fn omega_at_rad_s(&self, i: usize, amps: &[DecayingAmplitude], at_s: f64) -> f64 {
+    #[cfg(test)]
+    pub(crate) fn omega_at_rad_s(&self, i: usize, amps: &[DecayingAmplitude], at_s: f64) -> f64 {
         let shift: f64 = amps
             .iter()
             .enumerate()
@@ -287,7 +275,7 @@ impl Backbone {
 /// e^{-α t} reports. The fit regresses the phase ∫δω on (1, t) with the
 /// mode's energy e^{-2 α t} as weights: G = Σ w (t - t̄) Ψ / Σ w (t - t̄)²,
 /// Ψ(t) = (1 - e^{-2 β t}) / (2 β). 1 for β = 0 or T = 0.
-pub fn chirp_fit_factor(fit_decay_per_s: f64, amp_decay_per_s: f64, duration_s: f64) -> f64 {
+pub(crate) fn chirp_fit_factor(fit_decay_per_s: f64, amp_decay_per_s: f64, duration_s: f64) -> f64 {
     phase_slope_share(fit_decay_per_s, amp_decay_per_s, duration_s, None)
 }
 
@@ -300,7 +288,7 @@ pub fn chirp_fit_factor(fit_decay_per_s: f64, amp_decay_per_s: f64, duration_s: 
 /// the drift model's span, and the regression returns what the record
 /// weighted by the mode's energy says of it: for a strongly decaying mode,
 /// the shift where the mode is seen, not at t_m.
-pub fn drift_fit_share(
+pub(crate) fn drift_fit_share(
     fit_decay_per_s: f64,
     amp_decay_per_s: f64,
     duration_s: f64,
@@ -757,7 +745,8 @@ pub fn backbone(arm: &Arm, posture_rad: &[f64]) -> Result<Backbone> {
 /// The constant part of q2 at modal amplitudes `a` (rad per joint): the
 /// centre shift of the motion, for checking against
 /// [`super::equilibrium::centre_offset_rad`].
-pub fn centre_shift_rad(arm: &Arm, posture_rad: &[f64], a: &[f64]) -> Result<Vec<f64>> {
+#[cfg(test)]
+pub(crate) fn centre_shift_rad(arm: &Arm, posture_rad: &[f64], a: &[f64]) -> Result<Vec<f64>> {
     let e = Expansion::new(arm, posture_rad)?;
     let q1 = e.first_order(a);
     let (q2, _) = e.second_order(&q1)?;

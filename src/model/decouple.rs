@@ -11,7 +11,7 @@ use nalgebra::{DMatrix, DVector, Dyn};
 use serde::Serialize;
 
 /// Residual normalised off-diagonal terms below this count as "diagonal".
-pub const DIAGONAL_TOLERANCE: f64 = 1e-9;
+pub(crate) const DIAGONAL_TOLERANCE: f64 = 1e-9;
 
 /// What the decoupling solver found.
 #[derive(Debug, Clone, Serialize)]
@@ -20,7 +20,7 @@ pub struct Decoupling {
     /// when none decouples, the single best posture.
     pub postures_deg: Vec<Vec<f64>>,
     /// Largest |M_ij| (kg m^2, i != j) over the reported postures.
-    pub max_offdiagonal: f64,
+    pub(crate) max_offdiagonal: f64,
     /// Largest |M_ij| / sqrt(M_ii M_jj) over the reported postures.
     pub coupling_index: f64,
     /// The solved link length when a length was freed.
@@ -28,7 +28,7 @@ pub struct Decoupling {
     /// Whether the reported postures make M diagonal (to DIAGONAL_TOLERANCE).
     pub decoupled: bool,
     /// One sentence for people.
-    pub message: String,
+    pub(crate) message: String,
 }
 
 /// The closed form for two links: M12 = M22 + B cos Q2 = 0, so

@@ -29,14 +29,14 @@ use rustfft::num_complex::Complex64;
 /// every joint (rad) at some time, with the factor that turns |Z|² there
 /// into the mean over the record.
 #[derive(Debug, Clone)]
-pub struct Oscillation {
+pub(crate) struct Oscillation {
     /// The mode's angular frequency w (rad/s).
-    pub omega_rad_s: f64,
+    pub(crate) omega_rad_s: f64,
     /// Z: each joint's complex amplitude (rad), q = Q̄ + Re(Z e^{i w t}).
-    pub amplitude_rad: Vec<Complex64>,
+    pub(crate) amplitude_rad: Vec<Complex64>,
     /// The mean of |Z(t)|² over the record divided by |Z|² here (1 for a
     /// steady oscillation; see `decay_mean_square_factor`).
-    pub mean_square_factor: f64,
+    pub(crate) mean_square_factor: f64,
 }
 
 /// Mean of e^{-2 a t} over [0, T] (1 for no decay).
@@ -52,7 +52,7 @@ pub(crate) fn decay_mean_square_factor(decay_per_s: f64, duration_s: f64) -> f64
 /// Q̄ - Q0 (rad, per joint): how far the oscillations move the centre of
 /// the motion from the rest posture, evaluated at posture `q_rad` (Q̄ or
 /// Q0: they differ at second order, the result at fourth).
-pub fn centre_offset_rad(arm: &Arm, q_rad: &[f64], modes: &[Oscillation]) -> Vec<f64> {
+pub(crate) fn centre_offset_rad(arm: &Arm, q_rad: &[f64], modes: &[Oscillation]) -> Vec<f64> {
     let n = arm.dof();
     let dm = mass_matrix_derivatives(arm, q_rad);
     let mut force = vec![0.0; n];

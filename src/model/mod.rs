@@ -12,13 +12,13 @@ pub mod arm;
 pub mod backbone;
 pub mod coriolis;
 pub mod decouple;
-pub mod equilibrium;
-pub mod error;
+pub(crate) mod equilibrium;
+pub(crate) mod error;
 pub mod inertia;
 pub mod modes;
 pub mod simulate;
 pub mod sweep;
-pub mod update;
+pub(crate) mod update;
 
 pub use arm::{Arm, Link};
 pub use error::ModelError;

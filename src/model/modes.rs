@@ -18,7 +18,7 @@ pub struct Mode {
     /// The same, rad/s.
     pub natural_frequency_rad_s: f64,
     /// Imaginary part of the state-matrix eigenvalue / 2 pi.
-    pub damped_frequency_hz: f64,
+    pub(crate) damped_frequency_hz: f64,
     /// |lambda| / 2 pi of the state-matrix eigenvalue: the natural
     /// frequency a damped-sinusoid fit of a free decay measures
     /// (hypot(decay, damped angular frequency)). It equals
@@ -50,7 +50,7 @@ pub struct ModalModel {
 }
 
 /// K = diag(k_i).
-pub fn stiffness_matrix(arm: &Arm) -> DMatrix<f64> {
+pub(crate) fn stiffness_matrix(arm: &Arm) -> DMatrix<f64> {
     DMatrix::from_diagonal(&DVector::from_iterator(
         arm.dof(),
         arm.links.iter().map(|l| l.stiffness_nm_per_rad),
@@ -59,7 +59,7 @@ pub fn stiffness_matrix(arm: &Arm) -> DMatrix<f64> {
 
 /// C = diag(2 xi_i sqrt(M_ii(Q) K_ii)), evaluated at the posture and held
 /// constant (thesis 2.17).
-pub fn damping_matrix(arm: &Arm, m: &DMatrix<f64>) -> DMatrix<f64> {
+pub(crate) fn damping_matrix(arm: &Arm, m: &DMatrix<f64>) -> DMatrix<f64> {
     DMatrix::from_diagonal(&DVector::from_iterator(
         arm.dof(),
         arm.links

@@ -85,7 +85,8 @@ impl RandomTorque {
     }
 
     /// The torque sampled at `time_s` (for tests and plots).
-    pub fn sample(&self, duration_s: f64, time_s: &[f64]) -> Vec<f64> {
+    #[cfg(test)]
+    pub(crate) fn sample(&self, duration_s: f64, time_s: &[f64]) -> Vec<f64> {
         let k = self.knots(duration_s);
         time_s.iter().map(|&t| self.at(&k, t)).collect()
     }
@@ -114,7 +115,7 @@ pub struct Simulation {
     pub duration_s: f64,
     /// Output samples at t = k / rate_hz, k = 0 .. floor(duration * rate).
     #[serde(skip)]
-    pub rate_hz: f64,
+    pub(crate) rate_hz: f64,
     /// Integrator tolerances (relative, absolute).
     #[serde(skip)]
     pub rtol: f64,
@@ -517,7 +518,7 @@ pub(crate) type SampleSink<'a> = dyn FnMut(f64, &[f64], &[f64]) + 'a;
 /// Cancellable: under a cancelled [`crate::progress::Cancel`] token
 /// (current on the calling thread) the integrator stops after its step and
 /// this returns [`Error::Cancelled`].
-pub fn simulate_each(arm: &Arm, sim: &Simulation, sample: &mut SampleSink) -> Result<()> {
+pub(crate) fn simulate_each(arm: &Arm, sim: &Simulation, sample: &mut SampleSink) -> Result<()> {
     let n = arm.dof();
     validate(arm, sim)?;
     let m0 = mass_matrix(arm, &sim.posture_rad);

@@ -50,13 +50,13 @@ use serde::{Deserialize, Serialize};
 /// with share s moves by at most sqrt(s / (1 - s)) (here 1e-3) of a held
 /// parameter's error (both in ln): 1e-4 for a held stiffness 10 % off,
 /// under the measurement's sigma of a well-measured mode.
-pub const UNDETERMINED_SHARE: f64 = 1e-6;
+pub(crate) const UNDETERMINED_SHARE: f64 = 1e-6;
 
 /// A determined damping ratio whose std exceeds this share of its value is
 /// said to be poorly determined (`Warning::DampingPoorlyDetermined`): the
 /// 2-sigma interval then reaches past 10 % of the value, the accuracy a lab
 /// quotes a damping ratio to.
-pub const DAMPING_RELATIVE_STD_LIMIT: f64 = 0.05;
+pub(crate) const DAMPING_RELATIVE_STD_LIMIT: f64 = 0.05;
 
 /// Relative step of the central-difference Jacobian (in ln of a parameter).
 const STEP: f64 = 1e-6;
@@ -64,17 +64,17 @@ const STEP: f64 = 1e-6;
 /// A measured mode the model is updated to.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct ModeTarget {
-    pub frequency_hz: f64,
-    pub frequency_std_hz: f64,
-    pub damping_ratio: f64,
-    pub damping_ratio_std: f64,
+    pub(crate) frequency_hz: f64,
+    pub(crate) frequency_std_hz: f64,
+    pub(crate) damping_ratio: f64,
+    pub(crate) damping_ratio_std: f64,
 }
 
 /// The model's value for one [`ModeTarget`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct ModePrediction {
-    pub frequency_hz: f64,
-    pub damping_ratio: f64,
+    pub(crate) frequency_hz: f64,
+    pub(crate) damping_ratio: f64,
 }
 
 /// The model's modes for a candidate arm at a posture (rad), one per
@@ -85,9 +85,9 @@ pub(crate) type Predictor<'a> = &'a dyn Fn(&Arm, &[f64]) -> Result<Vec<ModePredi
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Posture<'a> {
     /// Joint angles (rad), base first.
-    pub rad: &'a [f64],
+    pub(crate) rad: &'a [f64],
     /// rad², n x n; None: the posture is taken as exact.
-    pub covariance_rad2: Option<&'a DMatrix<f64>>,
+    pub(crate) covariance_rad2: Option<&'a DMatrix<f64>>,
 }
 
 /// Posture step of the central-difference posture Jacobian (rad).
@@ -110,31 +110,31 @@ pub struct UpdatedModel {
     /// Whether the measured modes determine each joint's stiffness.
     pub stiffness_determined: Vec<bool>,
     /// Whether the measured modes determine each joint's damping ratio.
-    pub damping_determined: Vec<bool>,
+    pub(crate) damping_determined: Vec<bool>,
     /// The rig's values, for the side-by-side table.
-    pub nominal_stiffness_nm_per_rad: Vec<f64>,
+    pub(crate) nominal_stiffness_nm_per_rad: Vec<f64>,
     /// The rig's joint damping ratios.
-    pub nominal_damping_ratio: Vec<f64>,
+    pub(crate) nominal_damping_ratio: Vec<f64>,
     /// The measured modes used, and the updated model's (at the measured
     /// amplitude), one per measured mode.
     pub measured_frequency_hz: Vec<f64>,
     /// The updated model's frequency (Hz) for each measured mode.
-    pub frequency_hz: Vec<f64>,
+    pub(crate) frequency_hz: Vec<f64>,
     /// The updated model's damping ratio for each measured mode.
-    pub damping_ratio: Vec<f64>,
+    pub(crate) damping_ratio: Vec<f64>,
     /// Sum of squared weighted residuals at the solution, and its degrees
     /// of freedom (residuals - determined parameters).
-    pub chi_square: f64,
+    pub(crate) chi_square: f64,
     /// Residuals less the parameters fitted (the determined ones).
-    pub degrees_of_freedom: i64,
+    pub(crate) degrees_of_freedom: i64,
     /// The std of the posture the model was evaluated at, per joint (deg),
     /// carried into the stds above (NaN (null) where none was given).
     #[serde(deserialize_with = "crate::numeric::json_nan::nan_vec_if_null")]
-    pub posture_std_deg: Vec<f64>,
+    pub(crate) posture_std_deg: Vec<f64>,
     /// The stiffness std without the posture's error (the measured modes'
     /// sigma alone), for comparison.
     #[serde(deserialize_with = "crate::numeric::json_nan::nan_vec_if_null")]
-    pub joint_stiffness_std_modes_only_nm_per_rad: Vec<f64>,
+    pub(crate) joint_stiffness_std_modes_only_nm_per_rad: Vec<f64>,
 }
 
 impl UpdatedModel {
@@ -306,7 +306,7 @@ impl LeastSquares<Dyn> for Problem<'_> {
 }
 
 /// Which of the 2n parameters the weighted Jacobian `j` determines.
-pub fn determined(j: &DMatrix<f64>) -> Vec<bool> {
+pub(crate) fn determined(j: &DMatrix<f64>) -> Vec<bool> {
     let p = j.ncols();
     let eig = (j.transpose() * j).symmetric_eigen();
     let mut order: Vec<usize> = (0..p).collect();

@@ -77,9 +77,9 @@ pub struct Homography {
     /// World (m, homogeneous) -> image (px, homogeneous), scaled so that
     /// its Frobenius norm is 1 and points in front of the camera have a
     /// positive homogeneous weight.
-    pub world_to_image: [[f64; 3]; 3],
+    pub(crate) world_to_image: [[f64; 3]; 3],
     /// Its inverse, image -> world.
-    pub image_to_world: [[f64; 3]; 3],
+    pub(crate) image_to_world: [[f64; 3]; 3],
 }
 
 /// A fitted homography and how well it fits its points.
@@ -93,12 +93,12 @@ pub struct HomographyFit {
     /// plane points mapped through the fit, px (0 for exactly four points).
     pub rms_px: f64,
     /// The largest of those distances, px.
-    pub max_px: f64,
+    pub(crate) max_px: f64,
 }
 
 /// Smallest ratio of the DLT system's second-smallest to largest singular
 /// value (normalised coordinates) for a point set to fix a homography.
-pub const MIN_CONDITION: f64 = 1e-6;
+pub(crate) const MIN_CONDITION: f64 = 1e-6;
 
 pub(crate) fn to_m3(a: &[[f64; 3]; 3]) -> Matrix3<f64> {
     Matrix3::from_fn(|i, j| a[i][j])
@@ -156,7 +156,7 @@ impl Homography {
     /// A homography from its world -> image matrix (None if singular or
     /// not finite). The matrix's sign is kept: points in front of the
     /// camera have a positive [`Homography::depth`].
-    pub fn new(world_to_image: [[f64; 3]; 3]) -> Option<Homography> {
+    pub(crate) fn new(world_to_image: [[f64; 3]; 3]) -> Option<Homography> {
         let mut m = to_m3(&world_to_image);
         let norm = m.norm();
         if !(norm.is_finite() && norm > 0.0) {
@@ -174,7 +174,7 @@ impl Homography {
     }
 
     /// World (m) to image (px).
-    pub fn world_to_image(&self, w: [f64; 2]) -> [f64; 2] {
+    pub(crate) fn world_to_image(&self, w: [f64; 2]) -> [f64; 2] {
         apply(&self.world_to_image, w)
     }
 
@@ -185,7 +185,7 @@ impl Homography {
 
     /// The homogeneous weight of a world point (its depth, up to a common
     /// positive factor): positive in front of the camera.
-    pub fn depth(&self, w: [f64; 2]) -> f64 {
+    pub(crate) fn depth(&self, w: [f64; 2]) -> f64 {
         let h = &self.world_to_image;
         h[2][0] * w[0] + h[2][1] * w[1] + h[2][2]
     }
@@ -207,7 +207,7 @@ impl Homography {
 
     /// The local image scale at world point `w`: the square root of the
     /// area ratio (px per m).
-    pub fn scale_px_per_m(&self, w: [f64; 2]) -> f64 {
+    pub(crate) fn scale_px_per_m(&self, w: [f64; 2]) -> f64 {
         let j = self.jacobian(w);
         (j[0][0] * j[1][1] - j[0][1] * j[1][0]).abs().sqrt()
     }
@@ -216,7 +216,7 @@ impl Homography {
     /// homogeneous `[a, b, c]` with `a x + b y + c = 0`, scaled so that
     /// `a^2 + b^2 = 1` and `a x + b y + c` is positive on the side the
     /// plane is seen on. `[0, 0, 1]` for a square camera (no horizon).
-    pub fn vanishing_line_px(&self) -> [f64; 3] {
+    pub(crate) fn vanishing_line_px(&self) -> [f64; 3] {
         // l = H^-T (0, 0, 1): the third row of H^-1
         let g = &self.image_to_world;
         let l = [g[2][0], g[2][1], g[2][2]];

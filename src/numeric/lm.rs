@@ -53,14 +53,14 @@ where
     DefaultAllocator: Allocator<D, D> + Allocator<D>,
 {
     /// J^T J (weighted, if the problem is).
-    pub jtj: OMatrix<f64, D, D>,
+    pub(crate) jtj: OMatrix<f64, D, D>,
     /// The right-hand side (see the type's documentation for the sign).
-    pub rhs: OVector<f64, D>,
+    pub(crate) rhs: OVector<f64, D>,
 }
 
 /// What is added to the diagonal of J^T J, given lambda.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Damping {
+pub(crate) enum Damping {
     /// Marquardt's scaling: `lambda * max(jtj_dd, floor)`.
     Scaled {
         /// The least diagonal entry used (keeps an unknown the cost does
@@ -74,7 +74,7 @@ pub enum Damping {
 /// How the damped normal equations are solved; a failed factorisation
 /// counts as a rejected trial.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Factorization {
+pub(crate) enum Factorization {
     /// Cholesky (the damped matrix must be positive definite).
     Cholesky,
     /// LU with partial pivoting.
@@ -84,7 +84,7 @@ pub enum Factorization {
 /// How an accepted step lowers lambda (division and multiplication by the
 /// reciprocal round differently, so both are kept).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Relax {
+pub(crate) enum Relax {
     /// `lambda / factor`.
     DivideBy(f64),
     /// `lambda * factor`.
@@ -93,7 +93,7 @@ pub enum Relax {
 
 /// When a trial point replaces the current one.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Acceptance {
+pub(crate) enum Acceptance {
     /// Its cost is finite and not above the current cost.
     NotWorse,
     /// Its cost is below the current cost.
@@ -104,25 +104,25 @@ pub enum Acceptance {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Schedule {
     /// Lambda at the start.
-    pub initial_lambda: f64,
+    pub(crate) initial_lambda: f64,
     /// Lambda is multiplied by this after every failed trial.
-    pub raise: f64,
+    pub(crate) raise: f64,
     /// How lambda is lowered after an accepted trial ...
-    pub relax: Relax,
+    pub(crate) relax: Relax,
     /// ... but not below this.
-    pub min_lambda: f64,
+    pub(crate) min_lambda: f64,
     /// Most iterations (linearisations).
-    pub max_iterations: usize,
+    pub(crate) max_iterations: usize,
     /// Most trials (lambda values) per iteration; when all fail, the solver stops.
-    pub max_trials: usize,
+    pub(crate) max_trials: usize,
     /// What lambda is scaled by on the diagonal.
-    pub damping: Damping,
+    pub(crate) damping: Damping,
     /// How the damped normal equations are solved.
-    pub factorization: Factorization,
+    pub(crate) factorization: Factorization,
     /// When a trial point is accepted.
-    pub acceptance: Acceptance,
+    pub(crate) acceptance: Acceptance,
     /// Stop before an iteration when the cost is below this.
-    pub cost_target: Option<f64>,
+    pub(crate) cost_target: Option<f64>,
 }
 
 impl Default for Schedule {

@@ -22,19 +22,19 @@ use nalgebra::{Complex, ComplexField, DMatrix, DVector, Dyn, SVD};
 
 /// Largest |U S V^H - A|_F / |A|_F accepted (a correct decomposition
 /// is within ~1e-15 of it at the sizes used here).
-pub const RECOMPOSE_TOL: f64 = 1e-10;
+pub(crate) const RECOMPOSE_TOL: f64 = 1e-10;
 
 /// A decomposition that failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("singular value decomposition of a {rows} x {cols} matrix: {what}")]
-pub struct SvdFailure {
-    pub rows: usize,
-    pub cols: usize,
-    pub what: String,
+pub(crate) struct SvdFailure {
+    pub(crate) rows: usize,
+    pub(crate) cols: usize,
+    pub(crate) what: String,
 }
 
 /// The scalars decomposed here (real and complex f64).
-pub trait SvdScalar: ComplexField<RealField = f64> + Copy {
+pub(crate) trait SvdScalar: ComplexField<RealField = f64> + Copy {
     /// faer's thin decomposition of `a`, as (U, S, V^H).
     fn faer_thin_svd(a: &DMatrix<Self>) -> Option<(DMatrix<Self>, DVector<f64>, DMatrix<Self>)>;
 }
@@ -79,7 +79,7 @@ pub(crate) fn recompose_error<T: SvdScalar>(svd: &SVD<T, Dyn, Dyn>, a: &DMatrix<
 
 /// The thin SVD of `a` (U, singular values largest first, V^H), checked
 /// (see the module documentation).
-pub fn svd<T: SvdScalar>(a: &DMatrix<T>) -> Result<SVD<T, Dyn, Dyn>, SvdFailure> {
+pub(crate) fn svd<T: SvdScalar>(a: &DMatrix<T>) -> Result<SVD<T, Dyn, Dyn>, SvdFailure> {
     let fail = |what: &str| SvdFailure {
         rows: a.nrows(),
         cols: a.ncols(),
@@ -108,7 +108,11 @@ pub fn svd<T: SvdScalar>(a: &DMatrix<T>) -> Result<SVD<T, Dyn, Dyn>, SvdFailure>
 
 /// Least squares min |A x - b| (singular values below `eps` taken as
 /// zero) by the checked [`svd`].
-pub fn solve(a: &DMatrix<f64>, b: &DMatrix<f64>, eps: f64) -> Result<DMatrix<f64>, SvdFailure> {
+pub(crate) fn solve(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    eps: f64,
+) -> Result<DMatrix<f64>, SvdFailure> {
     let d = svd(a)?;
     d.solve(b, eps).map_err(|e| SvdFailure {
         rows: a.nrows(),
@@ -119,7 +123,7 @@ pub fn solve(a: &DMatrix<f64>, b: &DMatrix<f64>, eps: f64) -> Result<DMatrix<f64
 
 /// The pseudo-inverse of `a` (singular values below `eps` taken as zero)
 /// by the checked [`svd`].
-pub fn pseudo_inverse(a: &DMatrix<f64>, eps: f64) -> Result<DMatrix<f64>, SvdFailure> {
+pub(crate) fn pseudo_inverse(a: &DMatrix<f64>, eps: f64) -> Result<DMatrix<f64>, SvdFailure> {
     let d = svd(a)?;
     d.pseudo_inverse(eps).map_err(|e| SvdFailure {
         rows: a.nrows(),

@@ -46,17 +46,17 @@ pub fn write_angles(path: &Path, angles: &JointAngles) -> Result<()> {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PostureReport {
     /// Q, degrees, base first.
-    pub posture_deg: Vec<f64>,
+    pub(crate) posture_deg: Vec<f64>,
     /// Standard deviation of each link's length, px (base link first).
-    pub link_length_spread_px: Vec<f64>,
+    pub(crate) link_length_spread_px: Vec<f64>,
     /// Mean of each link's length, px (base link first).
-    pub link_length_mean_px: Vec<f64>,
+    pub(crate) link_length_mean_px: Vec<f64>,
     /// Frames where a link length jumps (a bad centroid or a swap).
-    pub link_length_jump_frames: Vec<u64>,
+    pub(crate) link_length_jump_frames: Vec<u64>,
     /// Frames with every joint angle known / all frames.
-    pub frames_with_angles: usize,
+    pub(crate) frames_with_angles: usize,
     /// All frames (of the angles).
-    pub frames: usize,
+    pub(crate) frames: usize,
 }
 
 impl PostureReport {

@@ -21,26 +21,26 @@ use std::path::Path;
 #[derive(Debug, Clone, Serialize, Default)]
 pub struct TargetSummary {
     /// Targets expected per frame (`[targets] count`), if given.
-    pub expected_per_frame: Option<usize>,
+    pub(crate) expected_per_frame: Option<usize>,
     /// The expected diameter (px), if known.
-    pub expected_diameter_px: Option<f64>,
+    pub(crate) expected_diameter_px: Option<f64>,
     /// Targets accepted, over all frames.
-    pub detections: u64,
+    pub(crate) detections: u64,
     /// Frames with exactly the expected count (0 without one).
-    pub frames_with_expected_count: u64,
+    pub(crate) frames_with_expected_count: u64,
     /// Frames with fewer targets than expected.
-    pub frames_with_fewer: u64,
+    pub(crate) frames_with_fewer: u64,
     /// Frames with more targets than expected.
-    pub frames_with_more: u64,
+    pub(crate) frames_with_more: u64,
     /// Largest |diameter / expected - 1| over all accepted targets.
-    pub max_size_error: Option<f64>,
+    pub(crate) max_size_error: Option<f64>,
     /// Smallest circularity over all accepted targets.
-    pub min_circularity: Option<f64>,
+    pub(crate) min_circularity: Option<f64>,
     /// Accepted targets whose centre comes from the blob moments (the
     /// disk fit failed).
-    pub moment_fallbacks: u64,
+    pub(crate) moment_fallbacks: u64,
     /// Blobs rejected, counted by reason (`too_small`, `not_round`, ...).
-    pub rejected_by_reason: BTreeMap<String, u64>,
+    pub(crate) rejected_by_reason: BTreeMap<String, u64>,
 }
 
 impl TargetSummary {

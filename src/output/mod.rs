@@ -28,18 +28,18 @@ pub mod angles;
 pub mod debug;
 pub mod demo;
 pub mod detections;
-pub mod error;
+pub(crate) mod error;
 pub mod inspect;
 pub(crate) mod json;
 pub mod lens;
 pub mod modal;
 pub mod model;
 pub mod report;
-pub mod rig;
+pub(crate) mod rig;
 pub mod summary;
 pub mod tracks;
 
-pub use error::OutputError;
+pub(crate) use error::OutputError;
 pub(crate) mod truth;
 
 /// Warnings as the terminal shows them, one `warning: ...` line each.

@@ -11,13 +11,13 @@ use crate::report::{Figures, Report};
 use std::path::{Path, PathBuf};
 
 /// Write `out_dir/modes.json` atomically.
-pub fn write_modes(out_dir: &Path, modal: &ModalResult) -> Result<()> {
+pub(crate) fn write_modes(out_dir: &Path, modal: &ModalResult) -> Result<()> {
     write_json(&out_dir.join(MODES_JSON), modal, true)
 }
 
 /// Write the report as Markdown, HTML (with `figures`) and JSON into
 /// `out_dir`, each atomically, JSON last. Returns the HTML page's path.
-pub fn write_report(out_dir: &Path, report: &Report, figures: &Figures) -> Result<PathBuf> {
+pub(crate) fn write_report(out_dir: &Path, report: &Report, figures: &Figures) -> Result<PathBuf> {
     let md = crate::report::markdown::render(report);
     write_atomic(&out_dir.join(REPORT_MD), md.as_bytes())?;
     let html = crate::report::html::render(report, figures);

@@ -26,36 +26,36 @@ pub enum Status {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SummaryRow {
     /// The recording's label: its output sub-directory's name.
-    pub label: String,
+    pub(crate) label: String,
     /// The recording's path (a relative one joined to the manifest's
     /// directory).
-    pub input: String,
+    pub(crate) input: String,
     /// How its analysis ended.
-    pub status: Status,
+    pub(crate) status: Status,
     /// Why it failed or was skipped; empty when analysed.
-    pub reason: String,
+    pub(crate) reason: String,
     /// The mode, one-based in the report's order; `None` in a
     /// recording's single row without modes.
-    pub mode: Option<usize>,
+    pub(crate) mode: Option<usize>,
     /// Measured frequency (Hz); `None` where not finite or no mode.
-    pub measured_hz: Option<f64>,
+    pub(crate) measured_hz: Option<f64>,
     /// Its std (Hz).
-    pub measured_std_hz: Option<f64>,
+    pub(crate) measured_std_hz: Option<f64>,
     /// The model's frequency at the measured amplitude (Hz).
-    pub predicted_hz: Option<f64>,
+    pub(crate) predicted_hz: Option<f64>,
     /// (predicted - measured) / predicted x 100 %.
-    pub error_percent: Option<f64>,
+    pub(crate) error_percent: Option<f64>,
     /// Measured damping ratio.
-    pub damping_ratio: Option<f64>,
+    pub(crate) damping_ratio: Option<f64>,
     /// Its std.
-    pub damping_ratio_std: Option<f64>,
+    pub(crate) damping_ratio_std: Option<f64>,
     /// The model's damping ratio for the mode.
-    pub predicted_damping_ratio: Option<f64>,
+    pub(crate) predicted_damping_ratio: Option<f64>,
     /// Modal assurance criterion between the measured and the model's
     /// shape (0-1).
-    pub mac: Option<f64>,
+    pub(crate) mac: Option<f64>,
     /// How many warnings the recording's report holds (0 without one).
-    pub warnings: usize,
+    pub(crate) warnings: usize,
 }
 
 /// Write `summary.csv` and `summary.html` into `dir` (atomically).

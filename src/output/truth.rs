@@ -13,9 +13,9 @@ use std::path::Path;
 /// One recorded frame of the twin: its number, time and true target
 /// positions (px, base first).
 pub(crate) struct TruthFrame<'a> {
-    pub frame: u64,
-    pub time_s: f64,
-    pub targets_px: &'a [[f64; 2]],
+    pub(crate) frame: u64,
+    pub(crate) time_s: f64,
+    pub(crate) targets_px: &'a [[f64; 2]],
 }
 
 /// Write `truth.csv`: `frame,time_s,target,x_px,y_px`.

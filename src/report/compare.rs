@@ -7,13 +7,13 @@ use serde::{Deserialize, Serialize};
 
 /// A measured mode as the modal stage reports it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct MeasuredMode {
-    pub frequency_hz: f64,
-    pub frequency_std_hz: f64,
-    pub damping_ratio: f64,
-    pub damping_ratio_std: f64,
+pub(crate) struct MeasuredMode {
+    pub(crate) frequency_hz: f64,
+    pub(crate) frequency_std_hz: f64,
+    pub(crate) damping_ratio: f64,
+    pub(crate) damping_ratio_std: f64,
     /// Real, normalised shape over the joint channels (may be empty).
-    pub shape: Vec<f64>,
+    pub(crate) shape: Vec<f64>,
 }
 
 /// A predicted mode of the model at the measured posture.
@@ -27,8 +27,8 @@ pub struct PredictedMode {
     /// |lambda| / 2 pi of its pole (what a fit of a vanishing free decay
     /// measures).
     pub linear_frequency_hz: f64,
-    pub damping_ratio: f64,
-    pub shape: Vec<f64>,
+    pub(crate) damping_ratio: f64,
+    pub(crate) shape: Vec<f64>,
 }
 
 /// One row of the measured-vs-predicted table.
@@ -49,25 +49,25 @@ pub struct ModeComparison {
     /// is made at (NaN, null in JSON: a posture given as exact, or none
     /// known).
     #[serde(default = "nan", deserialize_with = "nan_if_null")]
-    pub predicted_std_hz: f64,
+    pub(crate) predicted_std_hz: f64,
     /// (predicted_hz - measured) / predicted_hz x 100 %.
     #[serde(deserialize_with = "nan_if_null")]
-    pub error_percent: f64,
+    pub(crate) error_percent: f64,
     /// (measured - predicted_hz) over the combined std of the measurement
     /// and (where known) the prediction.
     #[serde(default = "nan", deserialize_with = "nan_if_null")]
-    pub error_sigma: f64,
+    pub(crate) error_sigma: f64,
     #[serde(deserialize_with = "nan_if_null")]
     pub damping_ratio: f64,
     #[serde(deserialize_with = "nan_if_null")]
-    pub damping_ratio_std: f64,
+    pub(crate) damping_ratio_std: f64,
     #[serde(deserialize_with = "nan_if_null")]
-    pub predicted_damping_ratio: f64,
+    pub(crate) predicted_damping_ratio: f64,
     /// Modal assurance criterion between the shapes (NaN, null in JSON, without shapes).
     #[serde(deserialize_with = "nan_if_null")]
     pub mac: f64,
-    pub shape_measured: Vec<f64>,
-    pub shape_predicted: Vec<f64>,
+    pub(crate) shape_measured: Vec<f64>,
+    pub(crate) shape_predicted: Vec<f64>,
 }
 
 impl ModeComparison {
@@ -132,7 +132,10 @@ impl Search<'_> {
 /// total cost (exhaustive over assignments: a handful of modes); pairs
 /// `(measured index, predicted index)` in measured order. Measured modes
 /// left over (more measured than predicted) are not paired.
-pub fn pair_modes(measured: &[MeasuredMode], predicted: &[PredictedMode]) -> Vec<(usize, usize)> {
+pub(crate) fn pair_modes(
+    measured: &[MeasuredMode],
+    predicted: &[PredictedMode],
+) -> Vec<(usize, usize)> {
     let (nm, np) = (measured.len(), predicted.len());
     if nm == 0 || np == 0 {
         return Vec::new();
@@ -158,7 +161,7 @@ pub fn pair_modes(measured: &[MeasuredMode], predicted: &[PredictedMode]) -> Vec
 }
 
 /// The table row of one pair.
-pub fn compare(m: &MeasuredMode, p: &PredictedMode) -> ModeComparison {
+pub(crate) fn compare(m: &MeasuredMode, p: &PredictedMode) -> ModeComparison {
     ModeComparison {
         measured_hz: m.frequency_hz,
         measured_std_hz: m.frequency_std_hz,

@@ -23,7 +23,7 @@ pub(crate) const PATH_POINTS: usize = 4000;
 
 /// The column of `x` among `columns` equal columns of [x0, x1] (the last
 /// column closed), clamped to the range.
-pub fn column(x: f64, x0: f64, x1: f64, columns: usize) -> usize {
+pub(crate) fn column(x: f64, x0: f64, x1: f64, columns: usize) -> usize {
     let span = x1 - x0;
     if span.is_nan() || span <= 0.0 || columns == 0 {
         return 0;
@@ -89,7 +89,7 @@ impl Run {
 /// last finite point of each run of points in one column, and leaves out
 /// points whose x or y is not finite (they cannot be drawn).
 #[derive(Debug, Clone)]
-pub struct ColumnDecimator {
+pub(crate) struct ColumnDecimator {
     range: Option<(f64, f64)>,
     columns: usize,
     next: usize,
@@ -99,7 +99,7 @@ pub struct ColumnDecimator {
 
 impl ColumnDecimator {
     /// For `len` points with x in [x0, x1], to `columns` columns.
-    pub fn new(len: usize, x0: f64, x1: f64, columns: usize) -> Self {
+    pub(crate) fn new(len: usize, x0: f64, x1: f64, columns: usize) -> Self {
         let keep_all = len <= 4 * columns;
         ColumnDecimator {
             range: (!keep_all).then_some((x0, x1)),
@@ -110,7 +110,7 @@ impl ColumnDecimator {
         }
     }
 
-    pub fn push(&mut self, x: f64, y: f64) {
+    pub(crate) fn push(&mut self, x: f64, y: f64) {
         let i = self.next;
         self.next += 1;
         let Some((x0, x1)) = self.range else {
@@ -132,7 +132,7 @@ impl ColumnDecimator {
     }
 
     /// The points kept, in their order.
-    pub fn finish(mut self) -> Vec<(f64, f64)> {
+    pub(crate) fn finish(mut self) -> Vec<(f64, f64)> {
         if let Some(r) = self.run.take() {
             r.emit(&mut self.out);
         }
@@ -163,7 +163,7 @@ where
 
 /// Every k-th of `len` points, k = ceil(len / max): all of them when
 /// there are at most `max`.
-pub fn thin<T>(points: impl Iterator<Item = T>, len: usize, max: usize) -> Vec<T> {
+pub(crate) fn thin<T>(points: impl Iterator<Item = T>, len: usize, max: usize) -> Vec<T> {
     points.step_by(thin_step(len, max)).collect()
 }
 

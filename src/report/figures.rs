@@ -21,18 +21,18 @@ use crate::warning::Warning;
 use std::path::{Path, PathBuf};
 
 /// Everything the figures are drawn from.
-pub struct FigureInputs<'a> {
-    pub arm: &'a Arm,
-    pub angles: &'a JointAngles,
-    pub modal: &'a ModalResult,
+pub(crate) struct FigureInputs<'a> {
+    pub(crate) arm: &'a Arm,
+    pub(crate) angles: &'a JointAngles,
+    pub(crate) modal: &'a ModalResult,
     /// The motion's centre (rad).
-    pub centre_rad: &'a [f64],
+    pub(crate) centre_rad: &'a [f64],
     /// The rest posture (rad) and the centre's shift from it.
-    pub rest_rad: &'a [f64],
-    pub centre_shift_rad: &'a [f64],
-    pub predicted: &'a [PredictedMode],
+    pub(crate) rest_rad: &'a [f64],
+    pub(crate) centre_shift_rad: &'a [f64],
+    pub(crate) predicted: &'a [PredictedMode],
     /// Where the debug frames went (the thumbnail is the middle one).
-    pub debug_frames: Option<&'a Path>,
+    pub(crate) debug_frames: Option<&'a Path>,
 }
 
 /// 1 / the median positive sample interval.
@@ -223,7 +223,7 @@ fn thumbnail(dir: &Path) -> Option<Vec<u8>> {
 
 /// Every figure of the report. What cannot be drawn is left out, with a
 /// warning where the reader should know (the model's response).
-pub fn figures(inp: &FigureInputs, warnings: &mut Vec<Warning>) -> Figures {
+pub(crate) fn figures(inp: &FigureInputs, warnings: &mut Vec<Warning>) -> Figures {
     let n = inp.arm.dof();
     let t = &inp.angles.times_s;
     let seg = inp.modal.segment_s;

@@ -164,7 +164,7 @@ fn stabilization_section(s: &mut String, fig: &Figures) {
 }
 
 /// Render the page.
-pub fn render(r: &Report, fig: &Figures) -> String {
+pub(crate) fn render(r: &Report, fig: &Figures) -> String {
     let mut s = String::new();
     let _ = write!(
         s,

@@ -4,7 +4,7 @@ use super::{table, Report};
 use std::fmt::Write;
 
 /// Render the Markdown report.
-pub fn render(r: &Report) -> String {
+pub(crate) fn render(r: &Report) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# modecap report\n");
     let _ = writeln!(s, "- input: `{}`", r.input);

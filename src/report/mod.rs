@@ -6,28 +6,28 @@ pub(crate) mod decimate;
 pub(crate) mod figures;
 pub(crate) mod html;
 pub(crate) mod markdown;
-pub mod plots;
+pub(crate) mod plots;
 pub mod table;
 pub(crate) mod unobservable;
 
 use compare::ModeComparison;
 use serde::{Deserialize, Serialize};
-pub use unobservable::{MeasuredAlias, UnobservableMode};
+pub(crate) use unobservable::{MeasuredAlias, UnobservableMode};
 
 /// Frame accounting and timing of the recording.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct FrameStats {
     /// Frames the source handed out (decoded or not).
-    pub read: u64,
+    pub(crate) read: u64,
     /// Frames not used (unreadable, wrong size, cut off).
     pub skipped: u64,
     /// Frames missing from the recording (gaps in the frame numbers or
     /// times).
-    pub dropped: u64,
+    pub(crate) dropped: u64,
     /// The source's nominal rate (frames/s), when known.
-    pub fps_nominal: Option<f64>,
+    pub(crate) fps_nominal: Option<f64>,
     /// The rate the frames' own times give (frames/s).
-    pub fps_measured: Option<f64>,
+    pub(crate) fps_measured: Option<f64>,
 }
 
 /// The report's machine-readable part (`report.json`).
@@ -35,7 +35,7 @@ pub struct FrameStats {
 #[serde(default)]
 pub struct Report {
     /// The recording's path, as given.
-    pub input: String,
+    pub(crate) input: String,
     /// The rig file's path, as given.
     pub rig: String,
     /// Frame accounting and timing of the recording.
@@ -60,56 +60,56 @@ pub struct Report {
     /// its text).
     pub warnings: Vec<crate::warning::Warning>,
     /// Spread (standard deviation) of each link's measured length, pixels.
-    pub link_length_spread_px: Vec<f64>,
+    pub(crate) link_length_spread_px: Vec<f64>,
     /// Thesis-style estimates beside modecap's, per channel: plain FFT peak (Hz).
-    pub thesis_fft_peak_hz: Vec<f64>,
+    pub(crate) thesis_fft_peak_hz: Vec<f64>,
     /// Thesis-style log-decrement damping ratio per channel.
-    pub thesis_log_decrement_damping: Vec<f64>,
+    pub(crate) thesis_log_decrement_damping: Vec<f64>,
     /// Modal identification method and analysed segment.
     pub method: String,
     /// The estimator used (free decay or output-only, never auto); it
     /// serialises as its `--method` name.
-    pub estimator: crate::modal::Estimator,
+    pub(crate) estimator: crate::modal::Estimator,
     /// Why: "asked for" (`analyze --method`), or what the automatic choice
     /// saw in the record.
-    pub estimator_reason: String,
+    pub(crate) estimator_reason: String,
     /// The analysed segment: its first and last time (s).
     pub segment_s: [f64; 2],
 }
 
 /// Natural frequencies against one joint angle, with the measured angle.
 #[derive(Debug, Clone, Default)]
-pub struct SweepFigure {
+pub(crate) struct SweepFigure {
     /// Joint number, from 1.
-    pub joint: usize,
+    pub(crate) joint: usize,
     /// (angle_deg, frequencies_hz)
-    pub rows: Vec<(f64, Vec<f64>)>,
+    pub(crate) rows: Vec<(f64, Vec<f64>)>,
     /// The joint's measured angle (deg), marked on the sweep.
-    pub measured_deg: f64,
+    pub(crate) measured_deg: f64,
 }
 
 /// Everything the HTML page draws besides the report itself. The series
 /// are already made light for plotting (`decimate`): at most a few
 /// thousand points each, whatever the record's length.
 #[derive(Debug, Clone, Default)]
-pub struct Figures {
+pub(crate) struct Figures {
     /// Measured joint angles q(t) about the motion's centre, one series a
     /// joint named q1, q2, ... (thesis Fig. 4.4).
-    pub angles: Vec<plots::Series>,
+    pub(crate) angles: Vec<plots::Series>,
     /// The model's response from the measured initial conditions, named
     /// like `angles` (Figs. 5.6-5.7); empty when not simulated.
-    pub simulated: Vec<plots::Series>,
+    pub(crate) simulated: Vec<plots::Series>,
     /// Tip traces, measured and simulated, metres (Fig. 4.6).
-    pub tip_measured_m: Vec<[f64; 2]>,
+    pub(crate) tip_measured_m: Vec<[f64; 2]>,
     /// The simulated tip trace (m, plane coordinates); empty when not
     /// simulated.
-    pub tip_simulated_m: Vec<[f64; 2]>,
+    pub(crate) tip_simulated_m: Vec<[f64; 2]>,
     /// Amplitude spectra per channel: (name, [(freq_hz, amplitude)]) (Figs. 5.8-5.11).
-    pub spectra: Vec<(String, Vec<(f64, f64)>)>,
+    pub(crate) spectra: Vec<(String, Vec<(f64, f64)>)>,
     /// Natural frequencies against one joint angle with the measured point (Fig. 2.5).
-    pub sweep: Option<SweepFigure>,
+    pub(crate) sweep: Option<SweepFigure>,
     /// The modal fit's stabilization diagram ([`plots::stabilization_plot`]).
-    pub stabilization: Option<plots::ScatterPlot>,
+    pub(crate) stabilization: Option<plots::ScatterPlot>,
     /// A debug frame as PNG bytes.
-    pub thumbnail_png: Option<Vec<u8>>,
+    pub(crate) thumbnail_png: Option<Vec<u8>>,
 }

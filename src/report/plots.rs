@@ -5,42 +5,42 @@ use plotters::prelude::*;
 
 /// One named series of (x, y) points.
 #[derive(Debug, Clone)]
-pub struct Series {
+pub(crate) struct Series {
     /// The legend's entry (a line plot draws a legend from two series on).
-    pub name: String,
+    pub(crate) name: String,
     /// (x, y) in the axes' units, drawn in order; non-finite values are
     /// left out of the axis ranges.
-    pub points: Vec<(f64, f64)>,
+    pub(crate) points: Vec<(f64, f64)>,
 }
 
 /// A vertical marker line with a label (a predicted frequency, a posture).
 #[derive(Debug, Clone)]
-pub struct Marker {
+pub(crate) struct Marker {
     /// Where the line stands, in x units.
-    pub x: f64,
+    pub(crate) x: f64,
     /// Text drawn at its top.
-    pub label: String,
+    pub(crate) label: String,
 }
 
 /// What to draw.
 #[derive(Debug, Clone, Default)]
-pub struct LinePlot {
+pub(crate) struct LinePlot {
     /// Caption above the plot.
-    pub title: String,
+    pub(crate) title: String,
     /// The x axis' description (with its unit).
-    pub x_label: String,
+    pub(crate) x_label: String,
     /// The y axis' description (with its unit).
-    pub y_label: String,
+    pub(crate) y_label: String,
     /// The lines, one colour each (the palette repeats after six).
-    pub series: Vec<Series>,
+    pub(crate) series: Vec<Series>,
     /// Vertical marker lines.
-    pub markers: Vec<Marker>,
+    pub(crate) markers: Vec<Marker>,
     /// A logarithmic y axis (points with y <= 0 are not drawn).
-    pub log_y: bool,
+    pub(crate) log_y: bool,
     /// SVG width; 0: 720 px.
-    pub width_px: u32,
+    pub(crate) width_px: u32,
     /// SVG height; 0: 360 px.
-    pub height_px: u32,
+    pub(crate) height_px: u32,
 }
 
 const PALETTE: [RGBColor; 6] = [
@@ -101,7 +101,7 @@ fn plot_err<E: std::fmt::Debug>(e: E) -> Error {
 
 impl LinePlot {
     /// Render to an SVG document.
-    pub fn to_svg(&self) -> Result<String> {
+    pub(crate) fn to_svg(&self) -> Result<String> {
         let (w, h) = (
             if self.width_px == 0 {
                 720
@@ -212,31 +212,31 @@ impl LinePlot {
 
 /// Points in groups, one colour and mark each (the stabilization diagram).
 #[derive(Debug, Clone, Default)]
-pub struct ScatterPlot {
+pub(crate) struct ScatterPlot {
     /// Caption above the plot.
-    pub title: String,
+    pub(crate) title: String,
     /// The x axis' description (with its unit).
-    pub x_label: String,
+    pub(crate) x_label: String,
     /// The y axis' description (with its unit).
-    pub y_label: String,
+    pub(crate) y_label: String,
     /// Each group's points; the first groups are drawn small and hollow,
     /// the last (`filled` of them) filled.
-    pub groups: Vec<Series>,
+    pub(crate) groups: Vec<Series>,
     /// How many of the last groups are drawn filled.
-    pub filled: usize,
+    pub(crate) filled: usize,
     /// Vertical marker lines.
-    pub markers: Vec<Marker>,
+    pub(crate) markers: Vec<Marker>,
     /// The x range; None: from the points.
-    pub x_range: Option<(f64, f64)>,
+    pub(crate) x_range: Option<(f64, f64)>,
     /// SVG width; 0: 720 px.
-    pub width_px: u32,
+    pub(crate) width_px: u32,
     /// SVG height; 0: 400 px.
-    pub height_px: u32,
+    pub(crate) height_px: u32,
 }
 
 impl ScatterPlot {
     /// Render to an SVG document.
-    pub fn to_svg(&self) -> Result<String> {
+    pub(crate) fn to_svg(&self) -> Result<String> {
         let w = if self.width_px == 0 {
             720
         } else {
@@ -308,7 +308,7 @@ impl ScatterPlot {
 
 /// The stabilization diagram of a modal result (frequency against model
 /// order, poles marked by their stability), the identified modes marked.
-pub fn stabilization_plot(r: &crate::modal::ModalResult) -> ScatterPlot {
+pub(crate) fn stabilization_plot(r: &crate::modal::ModalResult) -> ScatterPlot {
     use crate::modal::stabilization::Stability;
     let st = &r.stabilization;
     let f_top = r.modes.iter().map(|m| m.frequency_hz).fold(0.0, f64::max);

@@ -7,11 +7,11 @@ use super::Report;
 
 /// A table of plain-text cells (not escaped; each renderer escapes).
 #[derive(Debug, Clone, PartialEq)]
-pub struct Table {
+pub(crate) struct Table {
     /// The column titles.
-    pub header: Vec<&'static str>,
+    pub(crate) header: Vec<&'static str>,
     /// The rows, one cell per column (`-` for a value not known).
-    pub rows: Vec<Vec<String>>,
+    pub(crate) rows: Vec<Vec<String>>,
 }
 
 fn opt(v: Option<f64>, digits: usize) -> String {
@@ -52,7 +52,7 @@ pub fn summary_text(r: &Report) -> String {
 }
 
 /// Measured vs predicted modes (thesis A3.4's error convention).
-pub fn modes(r: &Report) -> Table {
+pub(crate) fn modes(r: &Report) -> Table {
     Table {
         header: vec![
             "mode",
@@ -98,7 +98,7 @@ pub fn modes(r: &Report) -> Table {
 
 /// The rig's joint parameters beside the ones fitted to the measured
 /// modes; a parameter the modes do not determine says so.
-pub fn updated(r: &Report) -> Option<Table> {
+pub(crate) fn updated(r: &Report) -> Option<Table> {
     let u = r.updated_model.as_ref()?;
     let cell = |det: Option<&bool>, v: Option<&f64>, sd: Option<&f64>, digits: usize| {
         if det != Some(&true) {
@@ -183,7 +183,7 @@ pub(crate) fn updated_modes(r: &Report) -> Option<Table> {
 /// Model modes the recording cannot show directly (above its Nyquist
 /// frequency): the rate they need, where they alias to, and, where a line
 /// stands at the alias, the mode it maps back to.
-pub fn unobservable(r: &Report) -> Option<Table> {
+pub(crate) fn unobservable(r: &Report) -> Option<Table> {
     (!r.unobservable_modes.is_empty()).then(|| Table {
         header: vec![
             "model mode",
@@ -252,7 +252,7 @@ pub(crate) fn residual_line(r: &Report) -> Option<String> {
 
 /// The thesis's own estimates per channel (plain FFT peak, logarithmic
 /// decrement), if any were made.
-pub fn thesis(r: &Report) -> Option<Table> {
+pub(crate) fn thesis(r: &Report) -> Option<Table> {
     let n = r
         .thesis_fft_peak_hz
         .len()
@@ -272,7 +272,7 @@ pub fn thesis(r: &Report) -> Option<Table> {
 }
 
 /// Frame accounting and timing of the recording.
-pub fn recording(r: &Report) -> Table {
+pub(crate) fn recording(r: &Report) -> Table {
     let f = &r.frames;
     Table {
         header: vec![
@@ -323,7 +323,7 @@ impl Table {
     }
 
     /// An HTML `<table>` (cells escaped).
-    pub fn html(&self) -> String {
+    pub(crate) fn html(&self) -> String {
         let mut s = String::from("<table><tr>");
         for h in &self.header {
             s.push_str(&format!("<th>{}</th>", esc(h)));
@@ -341,7 +341,7 @@ impl Table {
     }
 
     /// Right-aligned columns for a terminal, one line per row.
-    pub fn text(&self) -> String {
+    pub(crate) fn text(&self) -> String {
         let width = |i: usize| {
             self.rows
                 .iter()

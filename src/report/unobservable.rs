@@ -8,7 +8,7 @@ pub struct UnobservableMode {
     /// One-based model mode.
     pub mode: usize,
     /// Its small-amplitude natural frequency.
-    pub predicted_hz: f64,
+    pub(crate) predicted_hz: f64,
     /// The model's damping ratio of the mode.
     #[serde(default)]
     pub predicted_damping_ratio: f64,
@@ -51,9 +51,9 @@ pub struct MeasuredAlias {
     /// Std of `alias_hz` (Hz).
     pub alias_std_hz: f64,
     /// Its damped frequency (Hz).
-    pub alias_damped_hz: f64,
+    pub(crate) alias_damped_hz: f64,
     /// Its decay rate sigma (1/s), the mode's own.
-    pub decay_per_s: f64,
+    pub(crate) decay_per_s: f64,
     /// The natural frequency the alias maps back to and its std (Hz).
     pub implied_hz: f64,
     /// Std of `implied_hz` (Hz).
@@ -67,7 +67,7 @@ pub struct MeasuredAlias {
     /// Std of `damping_ratio`.
     pub damping_ratio_std: f64,
     /// (implied - model) / implied std.
-    pub error_sigma: f64,
+    pub(crate) error_sigma: f64,
     /// The line's largest channel amplitude at the segment start, on
     /// `reference_channel` (rad for joint angles).
     pub amplitude: f64,

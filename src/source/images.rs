@@ -111,7 +111,7 @@ fn list(path: &Path) -> Result<Vec<PathBuf>> {
 }
 
 impl ImageSequence {
-    pub fn open(path: &Path, opts: &SourceOptions) -> Result<Self> {
+    pub(crate) fn open(path: &Path, opts: &SourceOptions) -> Result<Self> {
         let mut files = list(path)?;
         if files.is_empty() {
             return Err(Error::input(
@@ -221,7 +221,7 @@ fn jpeg_is_truncated(bytes: &[u8]) -> bool {
 }
 
 /// Decode one file into the chosen channel, checking its size first.
-pub(crate) fn decode_file(
+pub fn decode_file(
     p: &Path,
     frame: u64,
     expect: Option<(u32, u32)>,

@@ -50,12 +50,12 @@ pub struct Frame {
     /// With per-target colours (`[targets] order` of colours): each
     /// colour's image, in the order given (`image` is then their brightest);
     /// else empty.
-    pub colors: Vec<image::GrayImage>,
+    pub(crate) colors: Vec<image::GrayImage>,
     /// With colour targets (`[targets] color` or an `order` of colours):
     /// the frame's grey image (the channel), where the detector measures a
     /// target found in a colour image when the target stands out more
     /// there; else None.
-    pub grey: Option<image::GrayImage>,
+    pub(crate) grey: Option<image::GrayImage>,
 }
 
 impl Frame {
@@ -82,7 +82,7 @@ impl Frame {
     }
 }
 
-pub use planes::FrameImages;
+pub(crate) use planes::FrameImages;
 
 /// How to read a source.
 #[derive(Debug, Clone)]
@@ -166,7 +166,7 @@ pub enum TimeSource {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SourceInfo {
     /// The path the source was opened from.
-    pub path: PathBuf,
+    pub(crate) path: PathBuf,
     /// Image sequence or video.
     pub kind: SourceKind,
     /// Frame width (px); every frame must have it.
@@ -178,7 +178,7 @@ pub struct SourceInfo {
     /// The rate used or announced, frames/s.
     pub nominal_fps: Option<f64>,
     /// Where the frames' `time_s` come from.
-    pub time_source: TimeSource,
+    pub(crate) time_source: TimeSource,
     /// Decoder used (e.g. "image-rs", "ffmpeg/h264").
     pub decoder: String,
 }
@@ -332,7 +332,8 @@ pub(crate) fn check_dimensions(
 
 /// Luma (BT.601, integer weights 77/150/29 that sum to 256, so a grey
 /// pixel stays exactly itself) or one channel of an RGB pixel.
-pub use planes::rgb_channel as channel_value;
+#[cfg(test)]
+pub(crate) use planes::rgb_channel as channel_value;
 
 /// A decoded image's frame images: the chosen channel, or with colour
 /// targets their colour images ([`planes::frame_images`]).

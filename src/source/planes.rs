@@ -51,6 +51,7 @@ impl<'a> Plane<'a> {
     }
 
     /// Is `data` long enough for `height` rows of `width` samples?
+    #[cfg(any(test, feature = "ffmpeg"))]
     fn is_complete(&self, samples_per_pixel: usize) -> bool {
         let row = self.width as usize * samples_per_pixel;
         self.height == 0
@@ -115,7 +116,7 @@ pub enum Planes<'a> {
 
 impl Planes<'_> {
     /// The picture's size (that of its luma or only plane).
-    pub fn dimensions(&self) -> (u32, u32) {
+    pub(crate) fn dimensions(&self) -> (u32, u32) {
         let p = match self {
             Planes::Yuv { y, .. } => y,
             Planes::Gray(p) | Planes::Packed { plane: p, .. } => p,
@@ -125,7 +126,8 @@ impl Planes<'_> {
 
     /// Are all planes as long as their sizes say (and the chroma planes
     /// large enough for the luma plane)?
-    pub fn is_consistent(&self) -> bool {
+    #[cfg(any(test, feature = "ffmpeg"))]
+    pub(crate) fn is_consistent(&self) -> bool {
         match self {
             Planes::Yuv {
                 y,
@@ -299,7 +301,7 @@ fn chroma_table(k: f64) -> [i16; 256] {
 /// BT.601 luma with integer weights 77/150/29 that sum to 256, so that a
 /// grey pixel stays exactly itself, or one channel of an RGB pixel.
 #[inline]
-pub fn rgb_channel(r: u8, g: u8, b: u8, ch: ImageChannel) -> u8 {
+pub(crate) fn rgb_channel(r: u8, g: u8, b: u8, ch: ImageChannel) -> u8 {
     match ch {
         ImageChannel::Gray => ((77 * r as u32 + 150 * g as u32 + 29 * b as u32 + 128) >> 8) as u8,
         ImageChannel::Red => r,
@@ -403,11 +405,11 @@ fn channel_image(planes: &Planes, channel: ImageChannel) -> GrayImage {
 }
 
 /// The level of a neutral (grey, white or black) pixel in a colour image.
-pub const HUE_IMAGE_OFFSET: f64 = 32.0;
+pub(crate) const HUE_IMAGE_OFFSET: f64 = 32.0;
 
 /// The detector's automatic threshold on a colour image: this chroma
 /// (grey levels towards the hue) above [`HUE_IMAGE_OFFSET`].
-pub const HUE_THRESHOLD_CHROMA: f64 = 40.0;
+pub(crate) const HUE_THRESHOLD_CHROMA: f64 = 40.0;
 
 /// Weights of R', G', B' in the hue image's two parts: `along` (the chroma
 /// towards the hue) and `across` (the chroma perpendicular to it); each
@@ -425,7 +427,7 @@ fn hue_weights(h: Hue) -> ([f64; 3], [f64; 3]) {
 /// noise's, so that a pixel of the target's own hue is not made noisier by
 /// the penalty (a rectified noise) while another hue, of any real chroma,
 /// still is.
-pub const HUE_ACROSS_DEAD_ZONE: f64 = 10.0;
+pub(crate) const HUE_ACROSS_DEAD_ZONE: f64 = 10.0;
 
 /// One colour-image value from its two chroma parts: along - (|across| -
 /// [`HUE_ACROSS_DEAD_ZONE`]) / tan(tolerance), offset and clamped to
@@ -439,7 +441,7 @@ fn hue_value(along: f64, across: f64, k: f64) -> u8 {
 
 /// The colour image of `hue` of a decoded frame (see the module
 /// documentation), the size of the picture. The planes must be consistent.
-pub fn to_hue(planes: &Planes, hue: Hue) -> GrayImage {
+pub(crate) fn to_hue(planes: &Planes, hue: Hue) -> GrayImage {
     let (w, h) = planes.dimensions();
     let (wu, hu) = (w as usize, h as usize);
     let (along, across) = hue_weights(hue);
@@ -497,14 +499,14 @@ pub fn to_hue(planes: &Planes, hue: Hue) -> GrayImage {
 pub struct FrameImages {
     /// The image: the channel, or with colour targets the colour image
     /// (with per-target colours the brightest of their colour images).
-    pub image: GrayImage,
+    pub(crate) image: GrayImage,
     /// With per-target colours, each colour's image in the order given;
     /// else empty.
-    pub colors: Vec<GrayImage>,
+    pub(crate) colors: Vec<GrayImage>,
     /// With colour targets, the frame's grey image (the channel), where a
     /// target found in a colour image is measured when it stands out more
     /// there ([`crate::detect::Detector::analyse_frame`]); else None.
-    pub grey: Option<GrayImage>,
+    pub(crate) grey: Option<GrayImage>,
 }
 
 /// What the detector reads of a frame: the image (the channel, or with

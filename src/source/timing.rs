@@ -30,19 +30,19 @@ pub struct Gap {
 #[derive(Debug, Clone, PartialEq, Serialize, Default)]
 pub struct TimingReport {
     /// Frames timed.
-    pub frames: u64,
+    pub(crate) frames: u64,
     /// The source's nominal rate (frames/s), when known
     /// ([`crate::source::SourceInfo::nominal_fps`]).
-    pub nominal_fps: Option<f64>,
+    pub(crate) nominal_fps: Option<f64>,
     /// (frames - 1) / (last time - first time), from the frames' own times
     /// and numbers: (last frame - first frame) / duration.
     pub measured_fps: Option<f64>,
     /// Median time step, seconds.
-    pub median_step_s: Option<f64>,
+    pub(crate) median_step_s: Option<f64>,
     /// Time of the first frame (s); `None` without frames.
-    pub first_time_s: Option<f64>,
+    pub(crate) first_time_s: Option<f64>,
     /// Time of the last frame (s); `None` without frames.
-    pub last_time_s: Option<f64>,
+    pub(crate) last_time_s: Option<f64>,
     /// Frames with the same time as the previous one.
     pub duplicates: u64,
     /// Frames whose time is before the previous one's.

@@ -181,7 +181,7 @@ fn open_decoder(path: &Path, stream: &ff::format::stream::Stream) -> Result<ff::
 }
 
 impl VideoSource {
-    pub fn open(path: &Path, opts: &SourceOptions) -> Result<Self> {
+    pub(crate) fn open(path: &Path, opts: &SourceOptions) -> Result<Self> {
         init();
         let input = ff::format::input(path).map_err(|e| {
             Error::input(

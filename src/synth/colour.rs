@@ -43,7 +43,7 @@ impl Default for ColourScene {
 /// The twin's RGB for each of `[targets]`'s named colours
 /// ([`crate::rig::NAMED_COLORS`]): saturated, each within 10 degrees of
 /// its name's hue, chroma 139-178.
-pub const NAMED_RGB: [(&str, [u8; 3]); 8] = [
+pub(crate) const NAMED_RGB: [(&str, [u8; 3]); 8] = [
     ("red", [215, 40, 35]),
     ("orange", [230, 130, 30]),
     ("yellow", [215, 205, 40]),
@@ -116,7 +116,7 @@ pub fn write_colour_frames(
 }
 
 /// One RGB frame of `pose` (target centres, px).
-pub fn render_rgb(
+pub(crate) fn render_rgb(
     spec: &SynthSpec,
     radius_px: f64,
     pose: &[[f64; 2]],

@@ -31,28 +31,28 @@ use image::{GrayImage, RgbImage};
 use rand::{Rng, SeedableRng};
 
 /// The glyphs' grey.
-pub const GLYPH_GREY: u8 = 235;
+pub(crate) const GLYPH_GREY: u8 = 235;
 
 /// One scene of the class: its size, disk, greys, seam and seed.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LabScene {
-    pub width_px: u32,
-    pub height_px: u32,
+    pub(crate) width_px: u32,
+    pub(crate) height_px: u32,
     pub diameter_px: f64,
     /// Each link's length (centre to centre), px.
     pub link_px: f64,
     pub disk_grey: f32,
     pub link_grey: f32,
-    pub background_grey: f32,
-    pub blur_px: f64,
-    pub noise_grey: f64,
+    pub(crate) background_grey: f32,
+    pub(crate) blur_px: f64,
+    pub(crate) noise_grey: f64,
     /// Fraction of the light lost in the corners.
-    pub vignetting: f64,
+    pub(crate) vignetting: f64,
     /// Width of the elbow's seam, px (0 = none).
     pub seam_px: f64,
     /// Burn the glyph block into the top-left corner.
-    pub glyphs: bool,
-    pub seed: u64,
+    pub(crate) glyphs: bool,
+    pub(crate) seed: u64,
     /// The colour variant's disks (R, G, B, 0-255; base, elbow, tip) for
     /// [`LabScene::rgb_frame`]; `None`: each `disk_grey` in every channel.
     pub disk_rgb: Option<[[f32; 3]; 3]>,
@@ -137,7 +137,7 @@ impl LabScene {
 
     /// The glyph block: 2 rows of 6 rectangles (a third by half a disk
     /// diameter each, 3 px apart) from 8 px off the top-left corner.
-    pub fn glyph_rects(&self) -> Vec<[u32; 4]> {
+    pub(crate) fn glyph_rects(&self) -> Vec<[u32; 4]> {
         let gw = ((self.diameter_px / 3.0).round() as u32).max(3);
         let gh = ((self.diameter_px / 2.0).round() as u32).max(5);
         (0..12)
@@ -153,7 +153,7 @@ impl LabScene {
     /// angle to it 35 to 145 degrees either way; poses that would put a
     /// link's rim within 4 px of the frame's edge or near the glyph block
     /// are drawn again.
-    pub fn pose(&self, k: usize) -> Vec<[f64; 2]> {
+    pub(crate) fn pose(&self, k: usize) -> Vec<[f64; 2]> {
         let mut rng =
             rand::rngs::StdRng::seed_from_u64(self.seed ^ (k as u64).wrapping_mul(0x9E37));
         let (w, h) = (self.width_px as f64, self.height_px as f64);

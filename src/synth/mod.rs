@@ -44,9 +44,9 @@
 //! ```
 
 pub mod colour;
-pub mod error;
+pub(crate) mod error;
 pub mod lab;
-pub mod noise;
+pub(crate) mod noise;
 pub mod overlay;
 pub mod render;
 pub mod scenario;
@@ -99,10 +99,10 @@ impl FrameFormat {
 
 /// Largest frame rendered (pixels): a few float copies of it stay in memory
 /// per rendering thread.
-pub const MAX_PIXELS: u64 = 40_000_000;
+pub(crate) const MAX_PIXELS: u64 = 40_000_000;
 
 /// JPEG quality when the format is JPEG and no quality is given.
-pub const DEFAULT_JPEG_QUALITY: u8 = 90;
+pub(crate) const DEFAULT_JPEG_QUALITY: u8 = 90;
 
 /// What to record.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -219,7 +219,7 @@ impl SynthSpec {
     }
 
     /// Check every value; errors name the option.
-    pub fn validate(&self) -> Result<()> {
+    pub(crate) fn validate(&self) -> Result<()> {
         self.check_timing_and_size()?;
         self.check_image()?;
         self.check_events()?;
@@ -390,7 +390,7 @@ impl SynthSpec {
     }
 
     /// The frame format in effect: JPEG when a quality is given.
-    pub fn frame_format(&self) -> FrameFormat {
+    pub(crate) fn frame_format(&self) -> FrameFormat {
         if self.jpeg_quality.is_some() {
             FrameFormat::Jpeg
         } else {
@@ -399,20 +399,20 @@ impl SynthSpec {
     }
 
     /// File extension of the frames.
-    pub fn frame_extension(&self) -> &'static str {
+    pub(crate) fn frame_extension(&self) -> &'static str {
         self.frame_format().extension()
     }
 }
 
 /// The path of frame `frame` under `out_dir`.
-pub fn frame_path(out_dir: &Path, frame: u64, extension: &str) -> PathBuf {
+pub(crate) fn frame_path(out_dir: &Path, frame: u64, extension: &str) -> PathBuf {
     names::twin_frame_path(out_dir, frame, extension)
 }
 
 /// What [`generate`] did.
 #[derive(Debug, Clone, Serialize)]
 pub struct SynthSummary {
-    pub out_dir: PathBuf,
+    pub(crate) out_dir: PathBuf,
     /// Simulated frames (recorded + dropped).
     pub frame_count: usize,
     /// Frame files written.
@@ -805,10 +805,10 @@ mod video {
     use std::path::{Path, PathBuf};
 
     /// A video written under a temporary name and renamed when finished.
-    pub struct Video {
+    pub(crate) struct Video {
         writer: videoio::VideoWriter,
         /// The fourcc in use.
-        pub codec: String,
+        pub(crate) codec: String,
         tmp: PathBuf,
         path: PathBuf,
         bgr: Mat,
@@ -838,7 +838,7 @@ mod video {
     }
 
     impl Video {
-        pub fn create(path: &Path, fps: f64, w: u32, h: u32) -> Result<Video> {
+        pub(crate) fn create(path: &Path, fps: f64, w: u32, h: u32) -> Result<Video> {
             let (ext, codecs) = codecs_for(path)?;
             if let Some(dir) = path.parent() {
                 if !dir.as_os_str().is_empty() {
@@ -881,7 +881,7 @@ mod video {
             ))
         }
 
-        pub fn write(&mut self, img: &GrayImage) -> Result<()> {
+        pub(crate) fn write(&mut self, img: &GrayImage) -> Result<()> {
             let grey =
                 Mat::new_rows_cols_with_data(img.height() as i32, img.width() as i32, img.as_raw())
                     .map_err(|e| cv(&self.path, e))?;
@@ -890,7 +890,7 @@ mod video {
             self.writer.write(&self.bgr).map_err(|e| cv(&self.path, e))
         }
 
-        pub fn finish(mut self) -> Result<()> {
+        pub(crate) fn finish(mut self) -> Result<()> {
             self.writer.release().map_err(|e| cv(&self.path, e))?;
             let f = std::fs::File::open(&self.tmp).map_err(|e| Error::io(&self.tmp, e))?;
             f.sync_all().map_err(|e| Error::io(&self.tmp, e))?;

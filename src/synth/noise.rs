@@ -14,12 +14,12 @@ use std::sync::OnceLock;
 
 /// xoshiro256++ (Blackman and Vigna), seeded through SplitMix64.
 #[derive(Debug, Clone)]
-pub struct Xoshiro256pp {
+pub(crate) struct Xoshiro256pp {
     s: [u64; 4],
 }
 
 impl Xoshiro256pp {
-    pub fn seed_from_u64(seed: u64) -> Self {
+    pub(crate) fn seed_from_u64(seed: u64) -> Self {
         let mut z = seed;
         let mut next = || {
             z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
@@ -34,7 +34,7 @@ impl Xoshiro256pp {
     }
 
     #[inline]
-    pub fn next_u64(&mut self) -> u64 {
+    pub(crate) fn next_u64(&mut self) -> u64 {
         let s = &mut self.s;
         let result = s[0].wrapping_add(s[3]).rotate_left(23).wrapping_add(s[0]);
         let t = s[1] << 17;
@@ -51,7 +51,7 @@ impl Xoshiro256pp {
 /// Inverse of the standard normal CDF (Wichura's AS 241, PPND16: about
 /// 1e-16 relative accuracy) for 0 < p < 1.
 #[allow(clippy::excessive_precision, clippy::unreadable_literal)]
-pub fn normal_quantile(p: f64) -> f64 {
+pub(crate) fn normal_quantile(p: f64) -> f64 {
     let q = p - 0.5;
     if q.abs() <= 0.425 {
         let r = 0.180625 - q * q;
@@ -141,7 +141,7 @@ pub fn normal_quantile(p: f64) -> f64 {
 const TABLE_BITS: u32 = 16;
 
 /// The 2^16 quantiles, scaled to unit variance.
-pub fn normal_table() -> &'static [f32] {
+pub(crate) fn normal_table() -> &'static [f32] {
     static TABLE: OnceLock<Vec<f32>> = OnceLock::new();
     TABLE.get_or_init(|| {
         let n = 1usize << TABLE_BITS;
@@ -156,7 +156,7 @@ pub fn normal_table() -> &'static [f32] {
 
 /// Add noise of sigma `sigma` to `radiance` and quantise to 8 bits (round
 /// half up, clip to 0-255) into `out`.
-pub fn add_noise_and_quantise(radiance: &[f32], out: &mut [u8], sigma: f32, seed: u64) {
+pub(crate) fn add_noise_and_quantise(radiance: &[f32], out: &mut [u8], sigma: f32, seed: u64) {
     let table = normal_table();
     let mut rng = Xoshiro256pp::seed_from_u64(seed);
     let mask = (1u64 << TABLE_BITS) - 1;

@@ -21,8 +21,8 @@ use image::GrayImage;
 use serde::Serialize;
 
 /// Grey level of the strokes and of their outline.
-pub const STROKE_GREY: u8 = 245;
-pub const OUTLINE_GREY: u8 = 10;
+pub(crate) const STROKE_GREY: u8 = 245;
+pub(crate) const OUTLINE_GREY: u8 = 10;
 
 /// A 5 x 7 glyph: 7 rows, 5 bits each (most significant bit left).
 fn glyph(c: char) -> [u8; 7] {
@@ -107,7 +107,14 @@ fn text_mask(text: &str, scale: u32) -> (Vec<bool>, u32, u32) {
 
 /// Draw `text` with its top-left corner at (x0, y0): the strokes in
 /// [`STROKE_GREY`], with an outline of `outline` px in [`OUTLINE_GREY`].
-pub fn draw_text(img: &mut GrayImage, text: &str, x0: i64, y0: i64, scale: u32, outline: u32) {
+pub(crate) fn draw_text(
+    img: &mut GrayImage,
+    text: &str,
+    x0: i64,
+    y0: i64,
+    scale: u32,
+    outline: u32,
+) {
     let (mask, w, h) = text_mask(text, scale);
     let o = outline as i64;
     let (iw, ih) = (img.width() as i64, img.height() as i64);
@@ -140,14 +147,14 @@ pub fn draw_text(img: &mut GrayImage, text: &str, x0: i64, y0: i64, scale: u32, 
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Overlay {
     /// Glyph pixel size of the corner text (the logo's is 1.5 times it).
-    pub scale: u32,
+    pub(crate) scale: u32,
     /// Outline width, px.
-    pub outline_px: u32,
+    pub(crate) outline_px: u32,
     /// Top-left corner of the text block.
-    pub text_xy_px: [u32; 2],
+    pub(crate) text_xy_px: [u32; 2],
     /// The logo's word and its top-left corner.
-    pub logo: String,
-    pub logo_xy_px: [u32; 2],
+    pub(crate) logo: String,
+    pub(crate) logo_xy_px: [u32; 2],
 }
 
 /// Seconds of the clock the overlay shows at frame time 0 (10:00:00).
@@ -172,7 +179,7 @@ impl Overlay {
     }
 
     /// The two lines of corner text at `time_s`.
-    pub fn lines(&self, frame: u64, time_s: f64) -> [String; 2] {
+    pub(crate) fn lines(&self, frame: u64, time_s: f64) -> [String; 2] {
         let ms_total = ((CLOCK_START_S + time_s.max(0.0)) * 1000.0).round() as u64;
         let (ms, s) = (ms_total % 1000, ms_total / 1000);
         [

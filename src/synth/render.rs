@@ -36,12 +36,12 @@ use serde::Serialize;
 /// quadrilaterals the plane's rectangles project to; the poses stay the
 /// images of the target centres.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Projection {
-    pub homography: crate::camera::Homography,
+pub(crate) struct Projection {
+    pub(crate) homography: crate::camera::Homography,
     /// Disk radius on the plane, m.
-    pub disk_radius_m: f64,
+    pub(crate) disk_radius_m: f64,
     /// Half the width of a link bar on the plane, m.
-    pub link_half_width_m: f64,
+    pub(crate) link_half_width_m: f64,
 }
 
 /// Grey levels (reflectance under uniform light, 0-255) of the scene.
@@ -97,15 +97,15 @@ const SMUDGE_EXTENT: f64 = 1.6;
 /// A static distractor, placed away from every target at every frame.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Distractor {
-    pub kind: DistractorKind,
+    pub(crate) kind: DistractorKind,
     pub x_px: f64,
     pub y_px: f64,
     /// Semi-axes of the ellipse.
-    pub semi_major_px: f64,
-    pub semi_minor_px: f64,
-    pub angle_rad: f64,
+    pub(crate) semi_major_px: f64,
+    pub(crate) semi_minor_px: f64,
+    pub(crate) angle_rad: f64,
     /// Grey level at the centre (Blob, Speck) or darkening depth (Smudge).
-    pub grey: f32,
+    pub(crate) grey: f32,
 }
 
 impl Distractor {
@@ -123,10 +123,10 @@ impl Distractor {
 /// arm, so that the targets under it are hidden.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Occluder {
-    pub x_px: f64,
-    pub y_px: f64,
-    pub radius_px: f64,
-    pub grey: f32,
+    pub(crate) x_px: f64,
+    pub(crate) y_px: f64,
+    pub(crate) radius_px: f64,
+    pub(crate) grey: f32,
     /// First and last frame (inclusive) it is there.
     pub first_frame: u64,
     pub last_frame: u64,
@@ -410,11 +410,11 @@ fn below_integral(a: f64, b: f64, yl: f64, r: f64) -> f64 {
 
 /// An axis-aligned pixel rectangle, half-open: [x0, x1) x [y0, y1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct PaintRect {
-    pub x0: usize,
-    pub y0: usize,
-    pub x1: usize,
-    pub y1: usize,
+pub(crate) struct PaintRect {
+    pub(crate) x0: usize,
+    pub(crate) y0: usize,
+    pub(crate) x1: usize,
+    pub(crate) y1: usize,
 }
 
 impl PaintRect {
@@ -550,7 +550,7 @@ pub struct Renderer {
 }
 
 /// One pose of the arm in the image: target centres, base pivot first.
-pub type Pose = [[f64; 2]];
+pub(crate) type Pose = [[f64; 2]];
 
 impl Renderer {
     /// Precompute the static scene.
@@ -589,13 +589,9 @@ impl Renderer {
     }
 
     /// The same scene seen by a camera not square to the plane.
-    pub fn with_projection(mut self, projection: Projection) -> Renderer {
+    pub(crate) fn with_projection(mut self, projection: Projection) -> Renderer {
         self.projection = Some(projection);
         self
-    }
-
-    pub fn params(&self) -> &RenderParams {
-        &self.params
     }
 
     /// How far (px) a target's disk (or the round end of a link wider than
@@ -634,7 +630,7 @@ impl Renderer {
     }
 
     /// [`Renderer::radiance`] with occluders in front of the arm.
-    pub fn radiance_with(&self, poses: &[&Pose], occluders: &[Occluder]) -> Vec<f32> {
+    pub(crate) fn radiance_with(&self, poses: &[&Pose], occluders: &[Occluder]) -> Vec<f32> {
         let w = self.params.width_px as usize;
         let h = self.params.height_px as usize;
         let mut out = self.static_blurred.clone();
@@ -722,7 +718,7 @@ impl Renderer {
     }
 
     /// [`Renderer::render`] with occluders in front of the arm.
-    pub fn render_with(
+    pub(crate) fn render_with(
         &self,
         poses: &[&Pose],
         occluders: &[Occluder],
@@ -741,7 +737,7 @@ impl Renderer {
     /// An interlaced frame: even rows (0, 2, ...) from the exposure of
     /// `even_poses`, odd rows from `odd_poses` (the two video fields), then
     /// noise and quantisation.
-    pub fn render_interlaced(
+    pub(crate) fn render_interlaced(
         &self,
         even_poses: &[&Pose],
         odd_poses: &[&Pose],
@@ -1037,7 +1033,7 @@ fn paint_quad(patch: &mut Patch, quad: &[[f64; 2]; 4], grey: f32) {
 
 /// Add sensor noise (sigma `noise_grey`, from a generator seeded with `seed`)
 /// and quantise to 8 bits (round half up, clip to 0-255).
-pub fn quantise(radiance: &[f32], w: u32, h: u32, noise_grey: f64, seed: u64) -> GrayImage {
+pub(crate) fn quantise(radiance: &[f32], w: u32, h: u32, noise_grey: f64, seed: u64) -> GrayImage {
     let mut buf = vec![0u8; radiance.len()];
     if noise_grey > 0.0 {
         super::noise::add_noise_and_quantise(radiance, &mut buf, noise_grey as f32, seed);

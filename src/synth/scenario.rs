@@ -19,7 +19,7 @@ use rand_chacha::ChaCha8Rng;
 
 /// Fraction of the frame the arm's motion envelope fills when the rig gives
 /// no scale.
-pub const DEFAULT_FILL: f64 = 0.8;
+pub(crate) const DEFAULT_FILL: f64 = 0.8;
 
 /// Sub-steps per frame interval used to sample the exposure for motion blur.
 pub const MOTION_SUBSTEPS: usize = 16;
@@ -61,34 +61,34 @@ pub struct PlaneMarks {
 pub struct Scenario {
     /// The square camera (with a tilt: the one the tilted camera is turned
     /// from; its scale holds at the aim point across the tilt axis).
-    pub camera: CameraModel,
+    pub(crate) camera: CameraModel,
     /// A tilted camera: the plane -> image homography and the arm's sizes
     /// on the plane.
-    pub projection: Option<Projection>,
+    pub(crate) projection: Option<Projection>,
     /// With a tilt: calibration marks on the plane (m) and their images
     /// (px), the corners and edge midpoints of the motion's envelope grown
     /// by two disk diameters.
-    pub plane_marks: Option<PlaneMarks>,
+    pub(crate) plane_marks: Option<PlaneMarks>,
     /// The disk radius at the square camera's scale (the tilted camera's
     /// ellipses differ across the image).
     pub disk_radius_px: f64,
     /// The simulated response at the frame rate: sample k is frame k.
-    pub response: Response,
+    pub(crate) response: Response,
     /// Target centres in pixels per frame (base pivot, joints, tip).
     pub targets_px: Vec<Vec<[f64; 2]>>,
     /// Frame numbers the "capture card" dropped (never frame 0).
-    pub dropped: Vec<u64>,
-    pub distractors: Vec<Distractor>,
+    pub(crate) dropped: Vec<u64>,
+    pub(crate) distractors: Vec<Distractor>,
     /// Occlusion events (a hand over a target for a few frames).
-    pub occluders: Vec<Occluder>,
-    pub gradient_angle_rad: f64,
+    pub(crate) occluders: Vec<Occluder>,
+    pub(crate) gradient_angle_rad: f64,
     /// With motion blur: target centres at `MOTION_SUBSTEPS` sub-steps per
     /// frame interval (sample k * MOTION_SUBSTEPS is frame k).
-    pub substep_targets_px: Option<Vec<Vec<[f64; 2]>>>,
+    pub(crate) substep_targets_px: Option<Vec<Vec<[f64; 2]>>>,
     /// Half-width of the exposure in sub-steps (exposure = 2 n + 1 samples).
-    pub exposure_half_substeps: usize,
+    pub(crate) exposure_half_substeps: usize,
     /// Interlaced fields at -+ MOTION_SUBSTEPS / 4 sub-steps.
-    pub interlace: bool,
+    pub(crate) interlace: bool,
     /// Number of (frame, target) pairs whose disk is not wholly inside the image.
     pub targets_outside_frame: usize,
     /// Static lab clutter (cables, a stopwatch), away from the arm.
@@ -99,7 +99,7 @@ pub struct Scenario {
 
 impl Scenario {
     /// The occluders in front of the arm at frame `k`.
-    pub fn occluders_at(&self, k: usize) -> Vec<Occluder> {
+    pub(crate) fn occluders_at(&self, k: usize) -> Vec<Occluder> {
         self.occluders
             .iter()
             .filter(|o| o.active_at(k as u64))
@@ -139,7 +139,7 @@ impl Scenario {
 }
 
 /// The simulation `spec` asks for, at `rate_hz`.
-pub fn simulation_for(spec: &SynthSpec, rate_hz: f64) -> Simulation {
+pub(crate) fn simulation_for(spec: &SynthSpec, rate_hz: f64) -> Simulation {
     Simulation {
         rate_hz,
         ..spec.motion.clone()
@@ -251,7 +251,7 @@ fn rotate(v: [f64; 3], k: [f64; 3], angle: f64) -> [f64; 3] {
 /// the square camera `cam` (see [`Tilt`]): principal point at the image
 /// centre, f = scale x distance, square pixels, no distortion. At zero
 /// tilt it is `cam`'s similarity.
-pub fn tilted_homography(
+pub(crate) fn tilted_homography(
     cam: &CameraModel,
     width_px: u32,
     height_px: u32,

@@ -28,21 +28,21 @@ type Result<T> = std::result::Result<T, TrackError>;
 /// A dense `rows x cols` row-major cost matrix of targets (rows) against
 /// candidate detections (columns).
 #[derive(Debug, Clone, PartialEq)]
-pub struct CostMatrix {
+pub(crate) struct CostMatrix {
     /// Targets (predictions), one row each.
-    pub rows: usize,
+    pub(crate) rows: usize,
     /// Candidate detections, one column each.
-    pub cols: usize,
+    pub(crate) cols: usize,
     /// `cost[i * cols + j]`: target i with column j.
-    pub cost: Vec<f64>,
+    pub(crate) cost: Vec<f64>,
     /// The detection index of each column.
-    pub candidates: Vec<usize>,
+    pub(crate) candidates: Vec<usize>,
 }
 
 impl CostMatrix {
     /// Squared distances (px^2) from each prediction to each detection that
     /// lies within `reach_px` of some prediction.
-    pub fn squared_distances(
+    pub(crate) fn squared_distances(
         preds_px: &[[f64; 2]],
         detections: &[Detection],
         reach_px: f64,
@@ -75,7 +75,7 @@ impl CostMatrix {
     }
 
     /// The cost of target `row` with column `col`.
-    pub fn at(&self, row: usize, col: usize) -> f64 {
+    pub(crate) fn at(&self, row: usize, col: usize) -> f64 {
         self.cost[row * self.cols + col]
     }
 }
@@ -83,7 +83,12 @@ impl CostMatrix {
 /// Minimum-cost assignment of a `rows x cols` row-major cost matrix: returns,
 /// for each row, the column it gets. Exactly min(rows, cols) rows are matched.
 /// Costs must be finite.
-pub fn linear_assignment(cost: &[f64], rows: usize, cols: usize) -> Result<Vec<Option<usize>>> {
+#[cfg(test)]
+pub(crate) fn linear_assignment(
+    cost: &[f64],
+    rows: usize,
+    cols: usize,
+) -> Result<Vec<Option<usize>>> {
     check(cost, rows, cols)?;
     if rows == 0 || cols == 0 {
         return Ok(vec![None; rows]);

@@ -189,7 +189,7 @@ impl TrackerConfig {
     /// plane calibration (undistorted through `lens` first), else pixels;
     /// and the scale from metres to those units (1 on the plane, the image
     /// scale if known, else None: fitted).
-    pub fn chain_points(&self, px: &[[f64; 2]]) -> (Vec<[f64; 2]>, Option<f64>) {
+    pub(crate) fn chain_points(&self, px: &[[f64; 2]]) -> (Vec<[f64; 2]>, Option<f64>) {
         match &self.plane {
             Some(h) => (
                 px.iter()

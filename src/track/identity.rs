@@ -57,19 +57,19 @@ pub(crate) const EXHAUSTIVE_CHAIN_MAX_LINKS: usize = 7;
 
 /// The subset search ([`best_chain_subset`], [`chain_fit_error`]) gives up
 /// beyond this many orderings.
-pub const MAX_CHAIN_ORDERINGS: f64 = 200_000.0;
+pub(crate) const MAX_CHAIN_ORDERINGS: f64 = 200_000.0;
 
 /// A rigid link between two tracker slots and its first-frame length, in
 /// the chain's units ([`TrackerConfig::chain_points`]: px, or plane metres
 /// with a plane calibration).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ChainLink {
+pub(crate) struct ChainLink {
     /// The slot at its end nearer the base.
-    pub a: usize,
+    pub(crate) a: usize,
     /// The slot at its end nearer the tip.
-    pub b: usize,
+    pub(crate) b: usize,
     /// The distance between them in the first frame, in chain units.
-    pub length: f64,
+    pub(crate) length: f64,
 }
 
 /// Indices of `points` (px, y down) in reading order.
@@ -96,7 +96,7 @@ pub fn reading_order(points: &[[f64; 2]], row_tolerance_px: f64) -> Vec<usize> {
 /// colour i, the one nearest `predicted_px[i]` when there are several (the
 /// highest contrast without a prediction); an identity whose colour is not
 /// seen stays unmatched.
-pub fn by_color(
+pub(crate) fn by_color(
     n: usize,
     detections: &[Detection],
     predicted_px: Option<&[[f64; 2]]>,
@@ -143,7 +143,7 @@ pub(crate) fn apply_order(reading: &[usize], order: &[usize]) -> Result<Vec<usiz
 /// much each moves (e.g. RMS distance from its mean); `scale_px_per_m` the
 /// image scale if known. Returns the target index of identity 0 (base),
 /// 1, ..., n (tip).
-pub fn chain_order(
+pub(crate) fn chain_order(
     mean_px: &[[f64; 2]],
     motion_px: &[f64],
     link_lengths_m: &[f64],
@@ -217,7 +217,7 @@ pub fn chain_order(
 /// lengths best (scale as in [`chain_order`]); None when the search would
 /// be too large (more than [`MAX_CHAIN_ORDERINGS`]) or there are too few
 /// points.
-pub fn best_chain_subset(
+pub(crate) fn best_chain_subset(
     points_px: &[[f64; 2]],
     link_lengths_m: &[f64],
     scale_px_per_m: Option<f64>,
@@ -231,7 +231,7 @@ pub fn best_chain_subset(
 /// How well `points_px` (exactly n + 1 of them) can form the chain: the
 /// largest relative link-length error of their best ordering (scale as in
 /// [`chain_order`]). None for a wrong count or a search too large.
-pub fn chain_fit_error(
+pub(crate) fn chain_fit_error(
     points_px: &[[f64; 2]],
     link_lengths_m: &[f64],
     scale_px_per_m: Option<f64>,
@@ -297,7 +297,7 @@ fn best_chain_subset_order(
 /// links): do these detections make the chain, every link within
 /// `cfg.chain_fit_tolerance` of its length? A search too large counts as
 /// yes. Without an arm, or for another count: yes.
-pub fn fits_the_chain(detections: &[Detection], cfg: &TrackerConfig) -> bool {
+pub(crate) fn fits_the_chain(detections: &[Detection], cfg: &TrackerConfig) -> bool {
     match &cfg.link_lengths_m {
         Some(l) if l.len() + 1 == detections.len() => {
             let px: Vec<[f64; 2]> = detections.iter().map(|t| [t.x_px, t.y_px]).collect();
@@ -312,7 +312,7 @@ pub fn fits_the_chain(detections: &[Detection], cfg: &TrackerConfig) -> bool {
 /// more than `want` persistent candidates (`persistent_px`), the indices of
 /// the `want` that make the chain best (sorted). None without an arm, when
 /// the count does not call for a choice, or when the search is too large.
-pub fn choose_chain(
+pub(crate) fn choose_chain(
     persistent_px: &[[f64; 2]],
     want: usize,
     cfg: &TrackerConfig,
@@ -330,7 +330,7 @@ pub fn choose_chain(
 /// per slot) the links of `cfg.link_lengths_m` join, by the best chain
 /// ordering, and how long they are. Empty without an arm or for another
 /// count.
-pub fn first_frame_links(slot_px: &[[f64; 2]], cfg: &TrackerConfig) -> Vec<ChainLink> {
+pub(crate) fn first_frame_links(slot_px: &[[f64; 2]], cfg: &TrackerConfig) -> Vec<ChainLink> {
     let mut links = Vec::new();
     if let Some(l) = &cfg.link_lengths_m {
         if l.len() + 1 == slot_px.len() {
@@ -357,7 +357,7 @@ pub fn first_frame_links(slot_px: &[[f64; 2]], cfg: &TrackerConfig) -> Vec<Chain
 /// (then the larger assignment cost) is left unmatched, until no link is
 /// broken. `assignment[i]` is target i's column of `cost`, whose
 /// `candidates` index `detections`.
-pub fn enforce_links(
+pub(crate) fn enforce_links(
     assignment: &mut [Option<usize>],
     cost: &CostMatrix,
     detections: &[Detection],
@@ -417,7 +417,7 @@ pub fn enforce_links(
 /// needs the chain, nothing here changes the motion tracker's result: smooth
 /// footage is tracked exactly as without it.
 #[derive(Debug, Clone)]
-pub struct ChainIdentity {
+pub(crate) struct ChainIdentity {
     links_m: Vec<f64>,
     /// Metres to chain units, fixed at the first frame.
     scale: f64,
@@ -438,12 +438,12 @@ pub struct ChainIdentity {
     unverified_before: Option<usize>,
     last_unpredictable: Option<usize>,
     /// Frame indices where motion prediction did not hold.
-    pub unpredictable: Vec<usize>,
+    pub(crate) unpredictable: Vec<usize>,
     /// The largest prediction miss, spacings.
-    pub max_miss_spacings: f64,
+    pub(crate) max_miss_spacings: f64,
     /// Frame indices where some targets were left unidentified, and which
     /// slots.
-    pub ambiguous: Vec<(usize, Vec<usize>)>,
+    pub(crate) ambiguous: Vec<(usize, Vec<usize>)>,
 }
 
 /// Every chain order of `points` that starts at `base` (an index, or any
@@ -536,26 +536,26 @@ fn best_within(mut fits: Vec<(f64, Vec<usize>)>, margin: f64) -> Vec<Vec<usize>>
 }
 
 /// What the motion tracker made of a frame, for [`ChainIdentity::review`].
-pub struct FrameView<'a> {
+pub(crate) struct FrameView<'a> {
     /// Index of the frame among those received.
-    pub index: usize,
+    pub(crate) index: usize,
     /// The frame's detections.
-    pub detections: &'a [Detection],
+    pub(crate) detections: &'a [Detection],
     /// The detections in chain units ([`TrackerConfig::chain_points`]).
-    pub chain_pts: &'a [[f64; 2]],
+    pub(crate) chain_pts: &'a [[f64; 2]],
     /// The slots' constant-velocity predictions, px.
-    pub predicted_px: &'a [[f64; 2]],
+    pub(crate) predicted_px: &'a [[f64; 2]],
     /// Whether each slot was measured in the frame before: only those
     /// predictions say whether motion prediction holds (a target back from
     /// a gap is predicted from an old velocity).
-    pub fresh: &'a [bool],
+    pub(crate) fresh: &'a [bool],
 }
 
 impl ChainIdentity {
     /// The chain identity of a tracker whose slots start at `slot_px` (in
     /// first-frame reading order). None without an arm of
     /// `slot_px.len() - 1` links, or when the first frame fits no chain.
-    pub fn new(slot_px: &[[f64; 2]], spacing_px: f64, cfg: &TrackerConfig) -> Option<Self> {
+    pub(crate) fn new(slot_px: &[[f64; 2]], spacing_px: f64, cfg: &TrackerConfig) -> Option<Self> {
         let l = cfg.link_lengths_m.as_ref()?;
         if l.len() + 1 != slot_px.len() || !(spacing_px.is_finite() && spacing_px > 0.0) {
             return None;
@@ -599,7 +599,7 @@ impl ChainIdentity {
 
     /// The slot of each chain position, once the chain has named some
     /// frame and the map is settled.
-    pub fn identities(&self) -> Option<&[usize]> {
+    pub(crate) fn identities(&self) -> Option<&[usize]> {
         (self.started.is_some() && self.maps.len() == 1).then(|| self.maps[0].as_slice())
     }
 
@@ -612,7 +612,7 @@ impl ChainIdentity {
 
     /// Slots whose points before a frame index are unverified (see
     /// [`ChainIdentity::review`]), with that index.
-    pub fn unverified(&self) -> Option<(usize, &[usize])> {
+    pub(crate) fn unverified(&self) -> Option<(usize, &[usize])> {
         match self.unverified_before {
             Some(k) if !self.unverified.is_empty() => Some((k, &self.unverified)),
             _ => None,
@@ -648,7 +648,12 @@ impl ChainIdentity {
     /// Review the motion tracker's choice for one frame (`chosen[slot]`: a
     /// detection index) and replace it by the chain's where motion
     /// prediction does not hold. See the type's documentation.
-    pub fn review(&mut self, chosen: &mut [Option<usize>], f: &FrameView, cfg: &TrackerConfig) {
+    pub(crate) fn review(
+        &mut self,
+        chosen: &mut [Option<usize>],
+        f: &FrameView,
+        cfg: &TrackerConfig,
+    ) {
         let k = f.index;
         let complete = chosen.iter().all(|c| c.is_some());
         let mut miss = self.miss(chosen, f);
@@ -879,7 +884,7 @@ impl ChainIdentity {
 /// What the link lengths' constancy says about a smoothly tracked chain
 /// ([`settle_by_constancy`]).
 #[derive(Debug, Clone, PartialEq)]
-pub enum Constancy {
+pub(crate) enum Constancy {
     /// The order of the mean positions has no rival: keep it.
     Kept,
     /// Another order from the same base keeps its link lengths steadier.
@@ -898,7 +903,7 @@ pub enum Constancy {
 /// it does not join changes as the joint between them moves): `positions`
 /// are the slots' measured positions per frame (px, None where not
 /// measured).
-pub fn settle_by_constancy(
+pub(crate) fn settle_by_constancy(
     ids: &[usize],
     mean_px: &[[f64; 2]],
     positions: &[Vec<Option<[f64; 2]>>],

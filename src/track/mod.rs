@@ -118,9 +118,9 @@ impl TrackPoint {
 /// A window where a detector may look for a target in the next frame.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub(crate) struct SearchWindow {
-    pub x_px: f64,
-    pub y_px: f64,
-    pub radius_px: f64,
+    pub(crate) x_px: f64,
+    pub(crate) y_px: f64,
+    pub(crate) radius_px: f64,
 }
 
 /// What goes wrong in tracking. Wrapped as [`crate::Error::Stage`] (no
@@ -230,7 +230,7 @@ pub struct FlagCounts {
 
 impl FlagCounts {
     /// All points.
-    pub fn total(&self) -> usize {
+    pub(crate) fn total(&self) -> usize {
         self.measured + self.bridged + self.missing
     }
 }
@@ -403,7 +403,7 @@ impl Tracker {
     /// Make room for `frames` frames (a source's frame count), so the
     /// record does not grow by doubling (up to twice its size). A hint:
     /// more frames still fit, and room past 2^22 frames is not made.
-    pub fn reserve_frames(&mut self, frames: u64) {
+    pub(crate) fn reserve_frames(&mut self, frames: u64) {
         let n = frames.min(1 << 22) as usize;
         self.frames
             .reserve_exact(n.saturating_sub(self.frames.len()));
@@ -682,7 +682,7 @@ impl Tracker {
     /// The slot of each identity, from what has been seen so far. With an
     /// arm the base is the target that moves least, so the chain order may
     /// change during the first frames; [`Tracker::finish`] uses all frames.
-    pub fn identities(&self) -> Result<Vec<usize>> {
+    pub(crate) fn identities(&self) -> Result<Vec<usize>> {
         let n = self.slots.len();
         let reading: Vec<usize> = (0..n).collect();
         if self.cfg.color_identities.is_some() {

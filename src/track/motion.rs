@@ -25,7 +25,7 @@ use crate::detect::Detection;
 
 /// How many frames a missing target's velocity is extrapolated (the default
 /// of [`TrackerConfig::max_extrapolated_frames`]).
-pub const MAX_EXTRAPOLATED_FRAMES: u64 = 3;
+pub(crate) const MAX_EXTRAPOLATED_FRAMES: u64 = 3;
 
 /// Two consensus costs (px^2) closer than this are a tie, broken by the
 /// smaller change from the target's own constant-velocity step.
@@ -35,11 +35,11 @@ const COST_TIE_PX2: f64 = 1e-9;
 #[derive(Debug, Clone, PartialEq)]
 pub struct ConstantVelocity {
     /// Last measured position, px.
-    pub position_px: [f64; 2],
+    pub(crate) position_px: [f64; 2],
     /// Velocity estimate, px per frame.
-    pub velocity_px_per_frame: [f64; 2],
+    pub(crate) velocity_px_per_frame: [f64; 2],
     /// Frame of the last measurement.
-    pub last_frame: u64,
+    pub(crate) last_frame: u64,
     beta: f64,
     updates: u64,
     max_extrapolated_frames: u64,
@@ -124,7 +124,7 @@ impl ConstantVelocity {
 /// a regular row of dots) leaves the end of the row without a detection, so
 /// it loses to the true displacement. With fewer than two targets, no
 /// detection or no usable spacing: the constant-velocity predictions.
-pub fn consensus_predictions(
+pub(crate) fn consensus_predictions(
     last_px: &[[f64; 2]],
     cv_px: &[[f64; 2]],
     spacing_px: f64,

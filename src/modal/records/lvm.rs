@@ -200,7 +200,7 @@ fn segments(lines: &[&str], start: usize, lay: &Layout) -> Result<Data, ModalErr
 
 /// Parse the text of a `.lvm` file: the record and how its times were
 /// taken.
-pub fn parse(text: &str, opts: &ReadOptions) -> Result<(Record, String), ModalError> {
+pub(crate) fn parse(text: &str, opts: &ReadOptions) -> Result<(Record, String), ModalError> {
     let lines: Vec<&str> = text.lines().map(|l| l.trim_end_matches('\r')).collect();
     if !lines
         .first()

@@ -97,7 +97,7 @@ fn columns(bytes: &[u8]) -> Result<(Vec<Vec<f64>>, bool), ModalError> {
 
 /// Parse the bytes of a `.npy` file: the record and how its times were
 /// taken.
-pub fn parse(
+pub(crate) fn parse(
     bytes: &[u8],
     opts: &ReadOptions,
     rate_hz: Option<f64>,

@@ -27,7 +27,7 @@ fn err(at: impl Into<String>, what: impl Into<String>) -> ModalError {
 }
 
 /// Does the file start like a UFF file (a `-1` line, then a dataset number)?
-pub fn looks_like_uff(head: &[u8]) -> bool {
+pub(crate) fn looks_like_uff(head: &[u8]) -> bool {
     let text = String::from_utf8_lossy(head);
     let mut lines = text.lines().filter(|l| !l.trim().is_empty());
     lines.next().is_some_and(|l| l.trim() == "-1")
@@ -306,7 +306,7 @@ fn datasets(bytes: &[u8]) -> Result<(Vec<TimeRecord>, usize), ModalError> {
 }
 
 /// Parse the bytes of a UFF file: the record and how its times were taken.
-pub fn parse(bytes: &[u8], opts: &ReadOptions) -> Result<(Record, String), ModalError> {
+pub(crate) fn parse(bytes: &[u8], opts: &ReadOptions) -> Result<(Record, String), ModalError> {
     let (recs, others) = datasets(bytes)?;
     let Some(first) = recs.first() else {
         return Err(err(
