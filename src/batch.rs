@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 /// [`crate::Error`] as [`crate::Error::Stage`] (no file), and
 /// [`crate::Error::stage_error`] gives it back typed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub(crate) enum BatchError {
+pub enum BatchError {
     /// A `--shard` that is not `K/N` with 1 <= K <= N.
     #[error("--shard {given:?}: expected K/N with 1 <= K <= N, e.g. 2/8")]
     Shard {

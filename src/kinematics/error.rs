@@ -5,7 +5,7 @@
 
 /// What the kinematics stage refuses.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub(crate) enum KinematicsError {
+pub enum KinematicsError {
     /// The frames, their times and their chain points are not as many.
     #[error("joint angles: frames, times and points differ in length")]
     LengthMismatch {

@@ -5,4 +5,4 @@
 pub mod angles;
 pub(crate) mod error;
 
-pub(crate) use error::KinematicsError;
+pub use error::KinematicsError;

@@ -5,7 +5,7 @@
 
 /// What the output layer fails at.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub(crate) enum OutputError {
+pub enum OutputError {
     /// A detection's row could not be written; the detection run is
     /// stopped (the write's own error is what the run returns).
     #[error("writing the output: {0}")]

@@ -39,7 +39,7 @@ pub(crate) mod rig;
 pub mod summary;
 pub mod tracks;
 
-pub(crate) use error::OutputError;
+pub use error::OutputError;
 pub(crate) mod truth;
 
 /// Warnings as the terminal shows them, one `warning: ...` line each.
