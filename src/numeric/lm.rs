@@ -53,9 +53,9 @@ where
     DefaultAllocator: Allocator<D, D> + Allocator<D>,
 {
     /// J^T J (weighted, if the problem is).
-    pub(crate) jtj: OMatrix<f64, D, D>,
+    pub jtj: OMatrix<f64, D, D>,
     /// The right-hand side (see the type's documentation for the sign).
-    pub(crate) rhs: OVector<f64, D>,
+    pub rhs: OVector<f64, D>,
 }
 
 /// What is added to the diagonal of J^T J, given lambda.
