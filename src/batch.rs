@@ -35,7 +35,7 @@ impl From<BatchError> for Error {
 #[derive(Debug, Clone, PartialEq)]
 pub struct ManifestEntry {
     /// 1-based line in the manifest (the header is line 1).
-    pub line: usize,
+    pub(crate) line: usize,
     /// The recording (`input` column; relative to the manifest's directory).
     pub input: PathBuf,
     /// The rig file (`rig` column; relative to the manifest's directory).
