@@ -55,9 +55,76 @@ pub const MIN_SAMPLES: usize = 20_000;
 
 /// One second-order section, b0 + b1 z^-1 + b2 z^-2 over 1 + a1 z^-1 + a2 z^-2.
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct Biquad {
+pub struct Biquad {
     b: [f64; 3],
     a: [f64; 2],
+}
+
+/// A Butterworth filter of even order `order` with cutoff (-3 dB) `cutoff`
+/// cycles per sample (clamped below 0.499), low-pass or (`high_pass`)
+/// high-pass, as second-order sections by the bilinear transform.
+pub fn butterworth(order: usize, cutoff: f64, high_pass: bool) -> Vec<Biquad> {
+    let k = (PI * cutoff.clamp(1e-9, 0.499)).tan();
+    (0..order / 2)
+        .map(|i| {
+            // the analog prototype's pole pair at angle (2 i + 1) pi / (2 n)
+            let q = 1.0 / (2.0 * ((2 * i + 1) as f64 * PI / (2 * order) as f64).sin());
+            let norm = 1.0 / (1.0 + k / q + k * k);
+            let a = [2.0 * (k * k - 1.0) * norm, (1.0 - k / q + k * k) * norm];
+            if high_pass {
+                Biquad {
+                    b: [norm, -2.0 * norm, norm],
+                    a,
+                }
+            } else {
+                let b0 = k * k * norm;
+                Biquad {
+                    b: [b0, 2.0 * b0, b0],
+                    a,
+                }
+            }
+        })
+        .collect()
+}
+
+/// `y` filtered in place by `sections`, run backwards in time (from its
+/// last sample, zero state): each output depends only on the samples at
+/// and after it.
+pub fn filter_backwards(sections: &[Biquad], y: &mut [f64]) {
+    for s in sections {
+        // transposed direct form II, run from the end
+        let (mut z1, mut z2) = (0.0, 0.0);
+        for v in y.iter_mut().rev() {
+            let out = s.b[0] * *v + z1;
+            z1 = s.b[1] * *v - s.a[0] * out + z2;
+            z2 = s.b[2] * *v - s.a[1] * out;
+            *v = out;
+        }
+    }
+}
+
+/// The transfer function H(z) = prod (b0 + b1 z^-1 + b2 z^-2) / (1 + a1
+/// z^-1 + a2 z^-2) of `sections`.
+pub fn sections_transfer(sections: &[Biquad], z: nalgebra::Complex<f64>) -> nalgebra::Complex<f64> {
+    let z1 = z.inv();
+    let z2 = z1 * z1;
+    sections
+        .iter()
+        .map(|s| (z1 * s.b[1] + z2 * s.b[2] + s.b[0]) / (z1 * s.a[0] + z2 * s.a[1] + 1.0))
+        .product()
+}
+
+/// |H(f)| of `sections` at `f` cycles per sample.
+pub fn sections_response(sections: &[Biquad], f: f64) -> f64 {
+    sections_transfer(sections, nalgebra::Complex::from_polar(1.0, 2.0 * PI * f)).norm()
+}
+
+/// Samples for the start-up transient of a Butterworth of order `order`
+/// at `cutoff` cycles per sample (low- or high-pass alike) to die down by
+/// 1e-9: its slowest analog pole has |Re s| = 2 pi fc sin(pi / (2 n)).
+pub fn settle_samples(order: usize, cutoff: f64) -> usize {
+    let slowest = 2.0 * PI * cutoff * (PI / (2 * order) as f64).sin();
+    (9.0 * 10f64.ln() / slowest).ceil() as usize
 }
 
 /// A Butterworth low-pass and a decimation factor.
@@ -74,19 +141,7 @@ impl Decimator {
     /// Decimation by `factor` (>= 1) with a Butterworth low-pass of order
     /// [`ORDER`] and cutoff `cutoff` cycles per input sample (< 0.5).
     pub fn new(factor: usize, cutoff: f64) -> Self {
-        let k = (PI * cutoff.clamp(1e-9, 0.499)).tan();
-        let sections = (0..ORDER / 2)
-            .map(|i| {
-                // the analog prototype's pole pair at angle (2 i + 1) pi / (2 n)
-                let q = 1.0 / (2.0 * ((2 * i + 1) as f64 * PI / (2 * ORDER) as f64).sin());
-                let norm = 1.0 / (1.0 + k / q + k * k);
-                let b0 = k * k * norm;
-                Biquad {
-                    b: [b0, 2.0 * b0, b0],
-                    a: [2.0 * (k * k - 1.0) * norm, (1.0 - k / q + k * k) * norm],
-                }
-            })
-            .collect();
+        let sections = butterworth(ORDER, cutoff, false);
         Decimator {
             factor: factor.max(1),
             cutoff,
@@ -120,20 +175,14 @@ impl Decimator {
     /// The transfer function H(z) = prod (b0 + b1 z^-1 + b2 z^-2) / (1 +
     /// a1 z^-1 + a2 z^-2).
     pub fn transfer(&self, z: nalgebra::Complex<f64>) -> nalgebra::Complex<f64> {
-        let z1 = z.inv();
-        let z2 = z1 * z1;
-        self.sections
-            .iter()
-            .map(|s| (z1 * s.b[1] + z2 * s.b[2] + s.b[0]) / (z1 * s.a[0] + z2 * s.a[1] + 1.0))
-            .product()
+        sections_transfer(&self.sections, z)
     }
 
     /// Samples at the end dropped for the start-up transient: the slowest
     /// pole's envelope down by 1e-9 (the poles of the analog prototype at
     /// |Re s| = 2 pi fc sin(pi / (2 n)) at the least).
     pub fn settle_samples(&self) -> usize {
-        let slowest = 2.0 * PI * self.cutoff * (PI / (2 * ORDER) as f64).sin();
-        (9.0 * 10f64.ln() / slowest).ceil() as usize
+        settle_samples(ORDER, self.cutoff)
     }
 
     /// `x` filtered backwards (from its last sample, zero state) and every
@@ -141,16 +190,7 @@ impl Decimator {
     /// [`Decimator::settle_samples`] not: output m is input sample m D.
     pub fn apply(&self, x: &[f64]) -> Vec<f64> {
         let mut y = x.to_vec();
-        for s in &self.sections {
-            // transposed direct form II, run from the end
-            let (mut z1, mut z2) = (0.0, 0.0);
-            for v in y.iter_mut().rev() {
-                let out = s.b[0] * *v + z1;
-                z1 = s.b[1] * *v - s.a[0] * out + z2;
-                z2 = s.b[2] * *v - s.a[1] * out;
-                *v = out;
-            }
-        }
+        filter_backwards(&self.sections, &mut y);
         let keep = x.len().saturating_sub(self.settle_samples());
         y[..keep].iter().step_by(self.factor).copied().collect()
     }
@@ -186,6 +226,18 @@ pub fn segment(seg: &Segment, band_hz: f64) -> Option<(Segment, Decimator)> {
         .copied()
         .collect();
     let dt = seg.dt_s * dec.factor as f64;
+    Some((uniform_segment(seg, grid, channels, dt), dec))
+}
+
+/// A segment of `seg`'s channels (names, source, start reason) on the
+/// uniform grid `grid` (interval `dt_s`, not empty) with the values
+/// `channels`, complete: the record is the grid itself.
+pub fn uniform_segment(
+    seg: &Segment,
+    grid: Vec<f64>,
+    channels: Vec<Vec<f64>>,
+    dt_s: f64,
+) -> Segment {
     let record = Record::new(
         seg.record.source.clone(),
         grid.clone(),
@@ -199,18 +251,17 @@ pub fn segment(seg: &Segment, band_hz: f64) -> Option<(Segment, Decimator)> {
             })
             .collect(),
     );
-    let (from, to) = (grid[0], grid[m - 1]);
-    let low = Segment {
+    let (from, to) = (grid[0], grid[grid.len() - 1]);
+    Segment {
         record,
         from_s: from,
         to_s: to,
-        dt_s: dt,
-        duration_s: to - from + dt,
+        dt_s,
+        duration_s: to - from + dt_s,
         grid_s: grid,
         grid_channels: channels,
         start_reason: seg.start_reason.clone(),
-    };
-    Some((low, dec))
+    }
 }
 
 /// Every line of `l`: the modes, their harmonics and combinations, the

@@ -75,6 +75,7 @@
 //! # Ok::<(), modecap::Error>(())
 //! ```
 
+pub mod bands;
 pub mod decimate;
 pub mod diagnostics;
 pub mod drift;
@@ -895,8 +896,20 @@ fn identify_stages(
         });
     }
     let targets = lines::targets(&l);
-    // a long segment is fitted decimated to the band of its lines
-    let (est, decimated) = decimate::estimate(seg, &l, &targets, opts.estimator)?;
+    // a long segment whose bands die out at very different times is fitted
+    // band by band; else a long segment is fitted decimated to the band of
+    // its lines
+    let band_lines: Vec<f64> = targets
+        .freq_hz
+        .iter()
+        .chain(&targets.ambiguous_hz)
+        .chain(&targets.expected_hz)
+        .copied()
+        .collect();
+    let (est, decimated) = match bands::estimate(seg, &band_lines, opts, plans)? {
+        Some(banded) => banded,
+        None => decimate::estimate(seg, &l, &targets, opts.estimator)?,
+    };
     let mut d = diagnostics::diagnose(seg, &l, &est, opts.modes, plans)?;
     let steady_lines = split_steady(&mut d, &est);
     Ok(ModalResult {
