@@ -210,7 +210,9 @@ impl BandSegment {
 
 /// Where the envelope of `x` (band-passed, its first `usable` samples
 /// valid) sinks into its floor ([`END_FACTOR`]): the end of the last block
-/// above it, in samples; `usable` where it never does.
+/// above it, in samples; 0 where no block is (noise alone, or a line of
+/// constant amplitude: nothing decays into the floor); `usable` where the
+/// segment is too short for a floor (fewer than 4 blocks).
 pub fn envelope_end(x: &[f64], usable: usize) -> usize {
     let len = (usable / END_BLOCKS).max(1);
     let rms: Vec<f64> = x[..usable.min(x.len())]
@@ -223,7 +225,7 @@ pub fn envelope_end(x: &[f64], usable: usize) -> usize {
     let floor = super::median(rms[rms.len() - rms.len() / 4..].to_vec());
     rms.iter()
         .rposition(|&r| r > END_FACTOR * floor)
-        .map_or(usable, |b| ((b + 1) * len).min(usable))
+        .map_or(0, |b| ((b + 1) * len).min(usable))
 }
 
 /// The bands of `seg` whose spectrum shows lines at `lines_hz`, each with
@@ -716,19 +718,38 @@ mod tests {
     }
 
     #[test]
-    #[ignore = "fails (session 15): the 1e-6 bound on 31 Hz is wrong, (31 / 53.7)^20 = 1.7e-5 is the Butterworth's own; measured 1.49e-5"]
     fn a_band_pass_keeps_its_line_and_holds_the_neighbours_down() {
+        // The bilinear Butterworth of order n at fc: |H|^2 = 1 / (1 + r^2n),
+        // r = tan(pi f / fs) / tan(pi fc / fs) for the low-pass, 1 / r for
+        // the high-pass. tan is convex on (0, pi / 2), so r < f / fc below
+        // fc and r > f / fc above: each edge holds a neighbour at least as
+        // far down as the analog prototype, (f / fc)^n. The edges lie at
+        // the geometric means of the neighbours: 31 Hz is (31 / 93)^(n / 2)
+        // = 3^-10 = 1.69e-5 from the high-pass, 172 Hz (93 / 172)^10 =
+        // 2.1e-3 from the low-pass.
         let rate = 1000.0;
         let b = &plan(&[31.0, 93.0, 172.0], 500.0)[1];
         let s = b.sections(rate);
         let h = |f: f64| decimate::sections_response(&s, f / rate);
+        let n = ORDER as i32;
+        let tan = |f: f64| (std::f64::consts::PI * f / rate).tan();
+        let exact = |f: f64| {
+            let hp = 1.0 / (1.0 + (tan(b.lo_hz) / tan(f)).powi(2 * n)).sqrt();
+            let lp = 1.0 / (1.0 + (tan(f) / tan(b.hi_hz)).powi(2 * n)).sqrt();
+            hp * lp
+        };
+        for f in [31.0, 60.0, 93.0, 120.0, 172.0] {
+            assert!(
+                (h(f) / exact(f) - 1.0).abs() < 1e-6,
+                "{f}: {} {}",
+                h(f),
+                exact(f)
+            );
+        }
         assert!((h(93.0) - 1.0).abs() < 3e-3, "{}", h(93.0));
-        assert!(
-            h(31.0) < 1e-6 && h(172.0) < 1e-3,
-            "{} {}",
-            h(31.0),
-            h(172.0)
-        );
+        let analog = |near: f64, far: f64| (near / far).powi(n / 2);
+        assert!(h(31.0) <= analog(31.0, 93.0), "{}", h(31.0));
+        assert!(h(172.0) <= analog(93.0, 172.0), "{}", h(172.0));
         // what folds onto the band after decimation is 80 dB down
         let d = b.factor(rate);
         assert!(d >= 2);
@@ -736,7 +757,6 @@ mod tests {
     }
 
     #[test]
-    #[ignore = "fails (session 15): envelope_end returns the whole segment for noise alone (rposition None -> usable); it should return 0"]
     fn an_envelope_ends_where_it_sinks_into_its_floor() {
         // a 50 Hz line decaying 1 /s from amplitude 1 over white noise
         // 1e-3: sqrt(2) x 3 x 1e-3 RMS is reached at ln(1 / (3 sqrt 2 e-3)) = 5.45 s
