@@ -485,7 +485,8 @@ fn band_fit(bs: &Segment, band: &Band, l: &lines::Lines) -> Result<Option<BandFi
 /// mode): the tail's lines ([`super::lines::pick`]) in the band and more
 /// than `lobe_hz` (the band segment's lobe) from its decaying lines
 /// `decay_hz`, fitted on the tail by the free-decay estimator, those that
-/// do not decay ([`steady`]) kept. None where the tail is short or holds
+/// do not decay ([`steady`]) and stand out of the tail's noise
+/// ([`tail_significant`]) kept. None where the tail is short or holds
 /// none.
 fn tail_fit(
     tail: &Segment,
@@ -524,8 +525,13 @@ fn tail_fit(
     };
     let est = Estimator::FreeDecay.estimate(tail, &targets)?;
     let steady: Vec<bool> = (0..est.modes()).map(|k| steady(&est.fit, k)).collect();
+    let significant = tail_significant(tail, band, &est.fit, plans);
     let own: Vec<usize> = (0..est.modes())
-        .filter(|&k| steady[k] && band.holds(est.fit.poles[k].omega_rad_s / std::f64::consts::TAU))
+        .filter(|&k| {
+            steady[k]
+                && significant[k]
+                && band.holds(est.fit.poles[k].omega_rad_s / std::f64::consts::TAU)
+        })
         .collect();
     Ok((!own.is_empty()).then_some(BandFit {
         est,
@@ -533,6 +539,51 @@ fn tail_fit(
         steady,
         tail: true,
     }))
+}
+
+/// False-alarm probability per band of a steady line on its tail
+/// ([`tail_significant`]): at most one band in a thousand of pure noise
+/// gains a spurious steady line.
+pub const TAIL_FALSE_ALARM: f64 = 1e-3;
+
+/// Per mode of `f` (fitted on the band's tail `tail`): whether its
+/// amplitude stands out of the tail's residual noise. The chi-square of
+/// its 2 C coefficients against their covariance (white residuals,
+/// [`super::select::component_chi2`]), divided by the residual's power near
+/// it over its mean ([`super::sandwich::power_ratio`], floored at
+/// [`super::select::MIN_COLOUR`]: the band-passed tail's residual is not
+/// white over the decimated band), must exceed the 1 - p quantile of 2 C
+/// degrees of freedom, p = [`TAIL_FALSE_ALARM`] / m. The tail's lines were
+/// found as the highest peaks of its spectrum in the band and each line's
+/// frequency is free in the fit, so a noise peak is the largest of every
+/// independent bin searched, not of the few candidates: m (Bonferroni) is
+/// the band's independent bins on the tail, its width times the tail's
+/// duration (at least the candidates' count).
+fn tail_significant(tail: &Segment, band: &Band, f: &Fit, plans: &mut FftPlans) -> Vec<bool> {
+    let chans = tail.channels();
+    let obs = Obs::new(&tail.record.time_s, &chans, tail.from_s);
+    let hz: Vec<f64> = f
+        .poles
+        .iter()
+        .map(|p| p.omega_rad_s / std::f64::consts::TAU)
+        .collect();
+    let colour = super::sandwich::power_ratio(tail, &obs, f, &hz, plans);
+    let top = band.hi_hz.min(0.5 * tail.rate_hz());
+    let bins = ((top - band.lo_hz) * tail.duration_s)
+        .max(hz.len() as f64)
+        .max(1.0);
+    let p = TAIL_FALSE_ALARM / bins;
+    (0..f.modes())
+        .map(|k| {
+            let c = colour
+                .get(k)
+                .copied()
+                .unwrap_or(1.0)
+                .max(super::select::MIN_COLOUR);
+            let dof = f.layout.coeff_indices(k).len();
+            super::select::component_chi2(f, k) / c > super::select::chi2_quantile(dof, p)
+        })
+        .collect()
 }
 
 /// Mode `k`'s pole and drift of `f` moved to the drift reference `ref_s`
@@ -839,7 +890,6 @@ mod tests {
     }
 
     #[test]
-    #[ignore = "fails (session 15): the tails' noise peaks pass the pick and come back as 18 extra steady lines beside 100 Hz"]
     fn a_hammer_hit_is_identified_band_by_band_with_its_mains_apart() {
         let r = identify(&hammer(), &ModalOptions::default()).unwrap();
         let found: Vec<(f64, f64)> = r
