@@ -353,7 +353,14 @@ fn mode_estimate(cx: &Context, k: usize, plans: &mut FftPlans) -> ModeEstimate {
     };
     let f = pole.natural_frequency_hz();
     let xi = pole.damping_ratio();
-    let tau_m = 0.5 * (seg.to_s - seg.from_s);
+    // where the frequency holds: a drifting mode's pole is its frequency
+    // at the fit's drift reference (the segment's middle, or a band's,
+    // [`super::bands`]); a constant one's is labelled at the middle
+    let tau_m = if fit.layout.drift.get(k).copied().unwrap_or(false) {
+        fit.t_ref_s + fit.layout.drift_ref_s - seg.from_s
+    } else {
+        0.5 * (seg.to_s - seg.from_s)
+    };
     let amplitude_ref = amps[rc].norm() * (-pole.decay_per_s * tau_m).exp();
     let thesis = thesis_estimates(cx, k, rc, f, plans);
     let power_ratio = residual_power_ratio(&cx.resid_grid[rc], seg, f, plans);
