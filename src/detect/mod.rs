@@ -9,7 +9,9 @@
 //! a dark region is measured alone), [`faint`] (the same at a fainter
 //! level, a region taken from there where its shape is a target's and the
 //! strict level has none there), [`hue_level`] (the level of a colour
-//! image: half its brightest region's chroma), [`filter`] (size, shape,
+//! image: half its brightest region's chroma), [`in_grey`] (a target found
+//! in a colour image measured in the grey image where it stands out more
+//! there), [`filter`] (size, shape,
 //! contrast, ROI, count), [`centroid`] (blurred-disk least squares on the
 //! grey levels), [`debug_frame`] (annotated PNG frames).
 //!
@@ -33,6 +35,7 @@ pub mod debug_frame;
 pub mod faint;
 pub mod filter;
 pub mod hue_level;
+pub mod in_grey;
 pub mod label;
 pub mod ring;
 pub mod split;
@@ -305,13 +308,22 @@ impl Detector {
     pub fn analyse_frame(&self, frame: &Frame) -> Analysis {
         let n = self.config.per_target_colors;
         if n == 0 || frame.colors.len() != n {
-            return self.detect(&frame.image);
+            let mut a = self.detect(&frame.image);
+            if let (true, Some(grey)) = (self.config.hue_image, &frame.grey) {
+                self.measure_in_grey(&frame.image, grey, &mut a.targets);
+                a.radii_px = a.targets.iter().map(|t| 0.5 * t.diameter_px).collect();
+            }
+            return a;
         }
         let mut out: Option<Analysis> = None;
         for (k, img) in frame.colors.iter().enumerate() {
             let mut a = self.detect_counted(img, Some(1));
             for t in &mut a.targets {
                 t.color = Some(k);
+            }
+            if let Some(grey) = &frame.grey {
+                self.measure_in_grey(img, grey, &mut a.targets);
+                a.radii_px = a.targets.iter().map(|t| 0.5 * t.diameter_px).collect();
             }
             match out.as_mut() {
                 None => out = Some(a),
@@ -403,18 +415,7 @@ impl Detector {
                 image::imageops::crop_imm(img, r.x0, r.y0, r.x1 - r.x0, r.y1 - r.y0).to_image();
             let tile = (r.x1 - r.x0).max(r.y1 - r.y0);
             let levels = self.levels(&sub, tile);
-            let (sw, sh) = sub.dimensions();
-            let a = self.detect_in(
-                &sub,
-                levels,
-                Rect {
-                    x0: 0,
-                    y0: 0,
-                    x1: sw,
-                    y1: sh,
-                },
-                None,
-            );
+            let a = self.detect_whole(&sub, levels);
             summary.blobs += a.summary.blobs;
             summary.noise_sigma = summary.noise_sigma.max(a.summary.noise_sigma);
             for mut d in a.targets {
@@ -439,6 +440,9 @@ impl Detector {
                 rejected.push(j);
             }
         }
+        if let (true, Some(grey)) = (self.config.hue_image, &frame.grey) {
+            self.measure_in_grey(img, grey, &mut targets);
+        }
         summary.accepted = targets.len();
         self.summarise(&targets, &mut summary);
         FrameDetections {
@@ -461,6 +465,19 @@ impl Detector {
         summary.min_circularity = targets.iter().map(|t| t.circularity).min_by(f64::total_cmp);
     }
 
+    /// [`Detector::detect_in`] over the whole of `img` (a window cut from
+    /// a frame), with no count limit.
+    fn detect_whole(&self, img: &GrayImage, levels: threshold::Levels) -> Analysis {
+        let (w, h) = img.dimensions();
+        let whole = Rect {
+            x0: 0,
+            y0: 0,
+            x1: w,
+            y1: h,
+        };
+        self.detect_in(img, levels, whole, None)
+    }
+
     fn detect_in(
         &self,
         img: &GrayImage,
@@ -469,24 +486,7 @@ impl Detector {
         count: Option<usize>,
     ) -> Analysis {
         let pol = self.config.polarity;
-        let mut runs = Vec::new();
-        label::extract_runs(img, &levels, rect, &mut runs);
-        let (labels, n) = label::label_runs(&runs);
-        let (runs, labels, n) = match self.config.filter.expected_diameter_px {
-            Some(d) => {
-                let strict = split::separate(runs, labels, n, d);
-                match contrast::faint_levels(&levels) {
-                    Some(faint_levels) => {
-                        let mut faint = Vec::new();
-                        label::extract_runs(img, &faint_levels, rect, &mut faint);
-                        let (fl, fnum) = label::label_runs(&faint);
-                        faint::choose(strict, split::separate(faint, fl, fnum, d), d)
-                    }
-                    None => strict,
-                }
-            }
-            None => (runs, labels, n),
-        };
+        let (runs, labels, n) = self.candidates(img, &levels, rect);
         let blobs = label::blob_stats(img, &runs, &labels, n);
         let fcfg = filter::FilterConfig {
             count,
@@ -606,6 +606,40 @@ impl Detector {
             runs,
             radii_px: radii,
         }
+    }
+}
+
+impl Detector {
+    /// The candidate regions of `img` in `rect`: the labelled runs at the
+    /// levels, and with an expected diameter split ([`split`]) and merged
+    /// with the faint level's by shape ([`faint`]). The faint level's runs
+    /// are extracted first and the strict ones found among them
+    /// ([`label::extract_runs_within`]: the faint level holds every strict
+    /// pixel), one scan of the frame for both.
+    fn candidates(
+        &self,
+        img: &GrayImage,
+        levels: &threshold::Levels,
+        rect: Rect,
+    ) -> faint::Labelled {
+        let mut runs = Vec::new();
+        let Some(d) = self.config.filter.expected_diameter_px else {
+            label::extract_runs(img, levels, rect, &mut runs);
+            let (labels, n) = label::label_runs(&runs);
+            return (runs, labels, n);
+        };
+        let Some(faint_levels) = contrast::faint_levels(levels) else {
+            label::extract_runs(img, levels, rect, &mut runs);
+            let (labels, n) = label::label_runs(&runs);
+            return split::separate(runs, labels, n, d);
+        };
+        let mut faint = Vec::new();
+        label::extract_runs(img, &faint_levels, rect, &mut faint);
+        label::extract_runs_within(img, levels, &faint, &mut runs);
+        let (labels, n) = label::label_runs(&runs);
+        let strict = split::separate(runs, labels, n, d);
+        let (fl, fnum) = label::label_runs(&faint);
+        faint::choose(strict, split::separate(faint, fl, fnum, d), d)
     }
 }
 
