@@ -188,7 +188,9 @@ fn honest_cov(cx: &Context, i: usize, j: usize) -> f64 {
 fn product_lines(cx: &Context, order: &[usize]) -> Vec<ProductLine> {
     let fit = &cx.est.fit;
     let l = &fit.layout;
-    let poles = &fit.poles;
+    // the parents' poles as reported (a drifting one's at its reference
+    // time, [`at_reference`])
+    let poles: Vec<Pole> = (0..l.modes).map(|i| at_reference(cx, i).pole).collect();
     let mut out = Vec::new();
     for (p, comb) in l.products.iter().enumerate() {
         let k = l.modes + p;
@@ -199,7 +201,7 @@ fn product_lines(cx: &Context, order: &[usize]) -> Vec<ProductLine> {
             n: order.iter().map(|&i| comb.n[i]).collect(),
             pairs: order.iter().map(|&i| comb.pairs[i]).collect(),
         };
-        let pole = comb.pole(poles);
+        let pole = comb.pole(&poles);
         let (mut amp, mut sd, mut ph) = (Vec::new(), Vec::new(), Vec::new());
         for c in 0..l.channels {
             let (a, b) = fit.coeffs[c][k];
@@ -267,54 +269,160 @@ fn residual_grid(seg: &Segment, obs: &Obs, params: &[f64], est: &Estimate) -> Ve
         .collect()
 }
 
-/// Mode `k`'s (f_n, xi) std from the (a, w) block of a covariance given
-/// as a function of two parameter indices.
-fn pole_std(cx: &Context, k: usize, cov: impl Fn(usize, usize) -> f64) -> (f64, f64) {
+/// Where a drifting mode's frequency is reported (s after the start of a
+/// segment of `duration_s` over which the mode decays at `decay_per_s`):
+/// the time tau* at which its instantaneous frequency equals what the
+/// segment's spectrum measures.
+///
+/// The drift model's instantaneous frequency is linear in the squared
+/// envelope, w(t) = w0 + c e^{-2 a t} ([`super::fit`]). The spectrum's
+/// centroid (its power-weighted mean frequency) is, for any signal, the
+/// instantaneous frequency weighted by the signal's power |x(t)|^2 =
+/// A^2 e^{-2 a t}; so it is w0 + c <e^{-2 a t}>, the mean taken with the
+/// weights e^{-2 a t} over [0, T]: (1 - e^{-4 a T}) / (1 - e^{-2 a T}) / 2
+/// = (1 + e^{-2 a T}) / 2. That is w(tau*) where e^{-2 a tau*} = (1 +
+/// e^{-2 a T}) / 2: tau* = -ln((1 + e^{-2 a T}) / 2) / (2 a), ln 2 / (2 a)
+/// for a segment the mode dies out in (where its squared envelope has
+/// halved), T / 2 where it does not decay.
+pub fn spectral_reference_s(decay_per_s: f64, duration_s: f64) -> f64 {
+    let x = 2.0 * decay_per_s * duration_s;
+    let tau = -(0.5 * (-x).exp_m1()).ln_1p() / (2.0 * decay_per_s);
+    if x.abs() < 1e-9 || !tau.is_finite() {
+        0.5 * duration_s
+    } else {
+        tau
+    }
+}
+
+/// Mode `k`'s pole where its frequency is reported, and how it follows
+/// from the fitted parameters.
+struct AtReference {
+    /// The pole there: a drifting mode's instantaneous frequency at
+    /// [`spectral_reference_s`] (the fit's (a, w, g) moved there,
+    /// [`super::bands::drift_at`]); a constant one's fitted pole.
+    pole: Pole,
+    /// s after the segment's start: tau* for a drifting mode, the
+    /// segment's middle (a label) for a constant one.
+    tau_s: f64,
+    /// d w' / d a and d w' / d g of the reported damped frequency w' = w -
+    /// g + g e^{2 a (tau_m - tau*)} (tau* held: the frequency at the
+    /// reported time); 0 for a constant mode.
+    dw_da: f64,
+    dw_dg: f64,
+}
+
+fn at_reference(cx: &Context, k: usize) -> AtReference {
+    let (seg, fit) = (cx.seg, &cx.est.fit);
+    let pole = fit.poles[k];
+    let duration = seg.to_s - seg.from_s;
+    let g = fit.drift_rad_s.get(k).copied().unwrap_or(0.0);
+    if !fit.layout.drift.get(k).copied().unwrap_or(false) || g == 0.0 {
+        return AtReference {
+            pole,
+            tau_s: 0.5 * duration,
+            dw_da: 0.0,
+            dw_dg: 0.0,
+        };
+    }
+    let tau = spectral_reference_s(pole.decay_per_s, duration);
+    let tau_m = fit.t_ref_s + fit.layout.drift_ref_s - seg.from_s;
+    let (moved, _) = super::bands::drift_at(fit, k, seg.from_s + tau - fit.t_ref_s);
+    let e = (2.0 * pole.decay_per_s * (tau_m - tau)).exp();
+    AtReference {
+        pole: moved,
+        tau_s: tau,
+        dw_da: 2.0 * (tau_m - tau) * g * e,
+        dw_dg: e - 1.0,
+    }
+}
+
+/// The std of a function of the fit's parameters whose gradient is
+/// `grad` ((parameter index, derivative) pairs), under the covariance
+/// `cov` given as a function of two parameter indices.
+fn linear_std(grad: &[(usize, f64)], cov: &dyn Fn(usize, usize) -> f64) -> f64 {
+    let mut v = 0.0;
+    for &(i, gi) in grad {
+        for &(j, gj) in grad {
+            v += gi * gj * cov(i, j);
+        }
+    }
+    v.max(0.0).sqrt()
+}
+
+/// Mode `k`'s reported (f_n, xi) std ([`AtReference`]) under a covariance
+/// given as a function of two parameter indices: from the (a, w) block,
+/// and for a drifting mode the drift's too.
+fn pole_std(
+    cx: &Context,
+    k: usize,
+    at: &AtReference,
+    cov: impl Fn(usize, usize) -> f64,
+) -> (f64, f64) {
     let l = &cx.est.fit.layout;
-    let (a, w) = (l.decay(k), l.omega(k));
-    uncertainty::modal_std(&cx.est.fit.poles[k], cov(a, a), cov(a, w), cov(w, w))
+    let (a, w) = (at.pole.decay_per_s, at.pole.omega_rad_s);
+    let wn = a.hypot(w);
+    let wn3 = wn * wn * wn;
+    let tau = std::f64::consts::TAU;
+    // f = wn / 2 pi and xi = a / wn of (a, w'), w' = w + dw_da da + dw_dg dg
+    let (df_da, df_dw) = (a / (tau * wn), w / (tau * wn));
+    let (dx_da, dx_dw) = (w * w / wn3, -a * w / wn3);
+    let grad = |d_da: f64, d_dw: f64| -> Vec<(usize, f64)> {
+        let mut g = vec![(l.decay(k), d_da + d_dw * at.dw_da), (l.omega(k), d_dw)];
+        if let Some(gi) = l
+            .drift_index(k)
+            .filter(|_| at.dw_dg != 0.0 || at.dw_da != 0.0)
+        {
+            g.push((gi, d_dw * at.dw_dg));
+        }
+        g
+    };
+    (
+        linear_std(&grad(df_da, df_dw), &cov),
+        linear_std(&grad(dx_da, dx_dw), &cov),
+    )
 }
 
 /// Mode `k`'s drift, if fitted: the zero-amplitude frequency (the pole
-/// with w - g) and the shift, their std by the delta method on (a, w, g).
-fn drift_of(cx: &Context, k: usize, amplitude_ref: f64) -> Option<FrequencyDrift> {
+/// with w - g, the same at any reference) and the shift at the reported
+/// time ([`AtReference`]), their std by the delta method on (a, w, g).
+fn drift_of(
+    cx: &Context,
+    k: usize,
+    at: &AtReference,
+    amplitude_ref: f64,
+) -> Option<FrequencyDrift> {
     let fit = &cx.est.fit;
     let l = &fit.layout;
     let gi = l.drift_index(k)?;
-    let pole = fit.poles[k];
     let g = fit.drift_rad_s[k];
     let zero = Pole {
-        omega_rad_s: pole.omega_rad_s - g,
-        ..pole
+        omega_rad_s: fit.poles[k].omega_rad_s - g,
+        ..fit.poles[k]
     };
+    let pole = at.pole;
     let (f, f0) = (pole.natural_frequency_hz(), zero.natural_frequency_hz());
-    let idx = [l.decay(k), l.omega(k), gi];
     let tau = std::f64::consts::TAU;
     let wn0 = zero.decay_per_s.hypot(zero.omega_rad_s);
-    // gradients of f0 and of f - f0 with respect to (a, w, g)
     let wn = pole.decay_per_s.hypot(pole.omega_rad_s);
+    // gradients of f0 and of f with respect to (a, w, g); f's w' = w +
+    // dw_da da + dw_dg dg
     let g0 = [
         zero.decay_per_s / (tau * wn0),
         zero.omega_rad_s / (tau * wn0),
         -zero.omega_rad_s / (tau * wn0),
     ];
+    let df_dw = pole.omega_rad_s / (tau * wn);
     let gf = [
-        pole.decay_per_s / (tau * wn),
-        pole.omega_rad_s / (tau * wn),
-        0.0,
+        pole.decay_per_s / (tau * wn) + df_dw * at.dw_da,
+        df_dw,
+        df_dw * at.dw_dg,
     ];
     let gs: Vec<f64> = (0..3).map(|i| gf[i] - g0[i]).collect();
+    let idx = [l.decay(k), l.omega(k), gi];
     let var = |grad: &[f64]| {
-        let quad = |cov: &dyn Fn(usize, usize) -> f64| {
-            let mut v = 0.0;
-            for i in 0..3 {
-                for j in 0..3 {
-                    v += grad[i] * grad[j] * cov(idx[i], idx[j]);
-                }
-            }
-            v.max(0.0).sqrt()
-        };
-        quad(&|i, j| honest_cov(cx, i, j)).max(quad(&|i, j| fit.covariance[(i, j)]))
+        let pairs: Vec<(usize, f64)> = idx.iter().copied().zip(grad.iter().copied()).collect();
+        linear_std(&pairs, &|i, j| honest_cov(cx, i, j))
+            .max(linear_std(&pairs, &|i, j| fit.covariance[(i, j)]))
     };
     Some(FrequencyDrift {
         zero_amplitude_frequency_hz: f0,
@@ -328,10 +436,11 @@ fn drift_of(cx: &Context, k: usize, amplitude_ref: f64) -> Option<FrequencyDrift
 /// Mode `k` of the estimate, diagnosed.
 fn mode_estimate(cx: &Context, k: usize, plans: &mut FftPlans) -> ModeEstimate {
     let (seg, fit) = (cx.seg, &cx.est.fit);
-    let pole = fit.poles[k];
-    let (wf, wx) = pole_std(cx, k, |i, j| fit.covariance[(i, j)]);
-    let (hf, hx) = pole_std(cx, k, |i, j| honest_cov(cx, i, j));
-    let (crlb_f, crlb_xi) = pole_std(cx, k, |i, j| cx.crlb[(i, j)]);
+    let at = at_reference(cx, k);
+    let pole = at.pole;
+    let (wf, wx) = pole_std(cx, k, &at, |i, j| fit.covariance[(i, j)]);
+    let (hf, hx) = pole_std(cx, k, &at, |i, j| honest_cov(cx, i, j));
+    let (crlb_f, crlb_xi) = pole_std(cx, k, &at, |i, j| cx.crlb[(i, j)]);
     // never below the white-residual sigma (see the module documentation)
     let (sf, sx) = (wf.max(hf), wx.max(hx));
     let n_chan = seg.record.channels.len();
@@ -353,14 +462,10 @@ fn mode_estimate(cx: &Context, k: usize, plans: &mut FftPlans) -> ModeEstimate {
     };
     let f = pole.natural_frequency_hz();
     let xi = pole.damping_ratio();
-    // where the frequency holds: a drifting mode's pole is its frequency
-    // at the fit's drift reference (the segment's middle, or a band's,
-    // [`super::bands`]); a constant one's is labelled at the middle
-    let tau_m = if fit.layout.drift.get(k).copied().unwrap_or(false) {
-        fit.t_ref_s + fit.layout.drift_ref_s - seg.from_s
-    } else {
-        0.5 * (seg.to_s - seg.from_s)
-    };
+    // where the frequency holds: a drifting mode's is its instantaneous
+    // frequency where the segment's spectrum measures it
+    // ([`spectral_reference_s`]); a constant one's is labelled at the middle
+    let tau_m = at.tau_s;
     let amplitude_ref = amps[rc].norm() * (-pole.decay_per_s * tau_m).exp();
     let thesis = thesis_estimates(cx, k, rc, f, plans);
     let power_ratio = residual_power_ratio(&cx.resid_grid[rc], seg, f, plans);
@@ -381,7 +486,7 @@ fn mode_estimate(cx: &Context, k: usize, plans: &mut FftPlans) -> ModeEstimate {
         quality_factor: if xi > 0.0 { 0.5 / xi } else { f64::INFINITY },
         reference_time_s: seg.from_s + tau_m,
         amplitude_at_reference: amplitude_ref,
-        drift: drift_of(cx, k, amplitude_ref),
+        drift: drift_of(cx, k, &at, amplitude_ref),
         white_frequency_std_hz: wf,
         white_damping_ratio_std: wx,
         spectrum_peak_hz: nearest(cx.fundamentals, f),
@@ -559,4 +664,144 @@ fn mode_warnings(modes: &[ModeEstimate]) -> Vec<Warning> {
             damping_ratio: m.damping_ratio,
         })
         .collect()
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::modal::records::{Channel, Record};
+    use crate::modal::{identify, ModalOptions};
+    use std::f64::consts::TAU;
+
+    /// Simpson's rule on 20000 intervals.
+    fn simpson(f: &dyn Fn(f64) -> f64, t_end: f64) -> f64 {
+        let n = 20_000;
+        let h = t_end / n as f64;
+        let mut s = f(0.0) + f(t_end);
+        for k in 1..n {
+            s += f(k as f64 * h) * if k % 2 == 1 { 4.0 } else { 2.0 };
+        }
+        s * h / 3.0
+    }
+
+    #[test]
+    fn the_spectral_reference_is_where_the_power_weighted_squared_envelope_is() {
+        // <e^{-2 a t}> with the weights e^{-2 a t} over [0, T], by
+        // quadrature, against e^{-2 a tau*}
+        for (a, t_end) in [(0.145, 40.0), (0.145, 3.0), (0.0349, 81.7), (2.0, 0.1)] {
+            let w = |t: f64| (-2.0 * a * t).exp();
+            let mean = simpson(&|t| w(t) * w(t), t_end) / simpson(&w, t_end);
+            let tau = spectral_reference_s(a, t_end);
+            assert!(
+                ((-2.0 * a * tau).exp() / mean - 1.0).abs() < 1e-9,
+                "{a} {t_end}: {tau}"
+            );
+        }
+        // a segment the mode dies out in: where the squared envelope has
+        // halved; one it does not decay over: the middle
+        let a = 0.145;
+        assert!((spectral_reference_s(a, 400.0) - 2f64.ln() / (2.0 * a)).abs() < 1e-12);
+        assert_eq!(spectral_reference_s(0.0, 10.0), 5.0);
+        assert!((spectral_reference_s(1e-7, 10.0) - 5.0).abs() < 1e-5);
+    }
+
+    /// A drifting free decay like the cantilever's first mode: 6.63 Hz at
+    /// zero amplitude, decaying at 0.145 /s over 40 s (100 samples/s, noise
+    /// 1e-4 on an amplitude of 1), its damped frequency lower by 0.03 Hz
+    /// at the start, the shift falling as the squared envelope: w(t) = w0 +
+    /// c e^{-2 a t}.
+    #[test]
+    fn a_drifting_mode_is_reported_where_its_spectrum_measures_it() {
+        let (f0, a, c_hz, rate, t_end) = (6.63, 0.145, -0.03, 100.0, 40.0);
+        let (w0, c) = (TAU * f0, TAU * c_hz);
+        let omega = |t: f64| w0 + c * (-2.0 * a * t).exp();
+        let phase = |t: f64| w0 * t + c * (-(-2.0 * a * t).exp_m1()) / (2.0 * a);
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(7);
+        let noise = rand_distr::Normal::new(0.0, 1e-4).unwrap();
+        let time_s: Vec<f64> = (0..(t_end * rate) as usize)
+            .map(|k| k as f64 / rate)
+            .collect();
+        let values: Vec<f64> = time_s
+            .iter()
+            .map(|&t| {
+                (-a * t).exp() * (phase(t) + 0.3).cos()
+                    + rand_distr::Distribution::sample(&noise, &mut rng)
+            })
+            .collect();
+        let rec = Record::new(
+            "drift.csv",
+            time_s.clone(),
+            vec![Channel {
+                name: "acc".into(),
+                values: values.clone(),
+            }],
+        );
+        let r = identify(&rec, &ModalOptions::default()).unwrap();
+        assert_eq!(r.modes.len(), 1, "{:?}", r.modes);
+        let m = &r.modes[0];
+        assert!(m.drift.is_some(), "{m:?}");
+        let (from, to) = (r.segment_s[0], r.segment_s[1]);
+        let tau = m.reference_time_s - from;
+        assert!(
+            (tau - spectral_reference_s(m.decay_per_s, to - from)).abs() < 1e-9,
+            "{tau}"
+        );
+        // the exact instantaneous (natural) frequency at the reported time
+        let exact = |t: f64| omega(t).hypot(a) / TAU;
+        let at_ref = exact(m.reference_time_s);
+        assert!(
+            (m.frequency_hz - at_ref).abs() < 3.0 * m.frequency_std_hz.max(1e-5),
+            "{} vs {at_ref} ({})",
+            m.frequency_hz,
+            m.frequency_std_hz
+        );
+        // the peak of the segment's spectrum (no window: the decay is its
+        // own; the DFT on a 1e-5 Hz grid around the line) is not the
+        // centroid: X = 1 / s - i c / (s (s + 2 a)), s = a + i (w - w(inf)),
+        // peaks at w(inf) + c / 9 to first order in c / (3 a) (here 0.43),
+        // where the squared envelope is 1 / 9 of the start's
+        let seg: Vec<(f64, f64)> = time_s
+            .iter()
+            .zip(&values)
+            .filter(|(t, _)| **t >= from && **t <= to)
+            .map(|(t, v)| (*t, *v))
+            .collect();
+        let power = |f: f64| {
+            let (re, im) = seg.iter().fold((0.0, 0.0), |(re, im), &(t, v)| {
+                let p = TAU * f * t;
+                (re + v * p.cos(), im - v * p.sin())
+            });
+            re * re + im * im
+        };
+        let peak = (0..4000)
+            .map(|i| f0 - 0.03 + i as f64 * 1e-5)
+            .max_by(|x, y| power(*x).total_cmp(&power(*y)))
+            .unwrap();
+        let span = exact(to) - exact(from);
+        let middle = exact(0.5 * (from + to));
+        println!(
+            "reported {:.5} Hz at {tau:.3} s, exact there {at_ref:.5}, spectrum peak {peak:.5} (first order {:.5}), middle {middle:.5}, drift over the segment {span:.5}",
+            m.frequency_hz,
+            exact(f64::INFINITY) + c_hz / 9.0
+        );
+        assert!(
+            (peak - (exact(f64::INFINITY) + c_hz / 9.0)).abs() < 0.15 * (c_hz / 9.0).abs(),
+            "{peak}"
+        );
+        // the shift at the reported amplitude, and its coefficient (the same
+        // at any reference)
+        let d = m.drift.as_ref().unwrap();
+        let amp = (-a * m.reference_time_s).exp();
+        assert!(
+            (m.amplitude_at_reference / amp - 1.0).abs() < 0.02,
+            "{} vs {amp}",
+            m.amplitude_at_reference
+        );
+        let want = exact(m.reference_time_s) - w0.hypot(a) / TAU;
+        assert!(
+            (d.shift_hz - want).abs() < 3.0 * d.shift_std_hz.max(1e-5),
+            "{d:?} vs {want}"
+        );
+    }
 }

@@ -940,7 +940,16 @@ mod tests {
             (seen - 1.0).abs() < 0.05,
             "seen {seen} of the predicted shift"
         );
-        assert!(((at_ref_hz - nat0_hz) / (want_hz - nat0_hz) - 1.0).abs() > 0.15);
+        // the frequency is reported where the spectrum measures it, early
+        // in the decay, where both shifts at that time are near what the
+        // regression sees (session 16: -3.598e-5 against -3.667e-5; at the
+        // segment's middle they differed by more than 15 %); the drift
+        // model's prediction is still the closer by far
+        assert!(
+            (m.frequency_hz - at_ref_hz).abs() > 5.0 * (m.frequency_hz - want_hz).abs(),
+            "reported {} Hz, prediction {want_hz} Hz, both shifts at the reference time {at_ref_hz} Hz",
+            m.frequency_hz
+        );
     }
 
     /// A one-channel free decay 0.03 e^{-alpha t} cos(phase(t) + 0.3) at 60
