@@ -190,6 +190,16 @@ impl BandSegment {
     pub fn tail(&self, seg: &Segment) -> Segment {
         self.part(seg, self.samples, self.usable)
     }
+    /// Whether the band's tail holds [`MIN_BAND_SAMPLES`] decimated
+    /// samples or more (a band segment cut at its usable end has none: the
+    /// footbridge hammer record's, which panicked on the empty tail).
+    pub fn has_tail(&self) -> bool {
+        let (a, b) = (
+            self.samples.div_ceil(self.factor),
+            self.usable.div_ceil(self.factor),
+        );
+        b.saturating_sub(a) >= MIN_BAND_SAMPLES
+    }
     /// The band-passed whole-rate samples `from..to` of `seg`, decimated.
     fn part(&self, seg: &Segment, from: usize, to: usize) -> Segment {
         let (a, b) = (from.div_ceil(self.factor), to.div_ceil(self.factor));
@@ -381,6 +391,10 @@ pub fn estimate(
             .collect();
         let lobe_hz = bs.lobe_hz();
         fits.push(f);
+        // a band whose segment runs to its usable end has no tail
+        if !b.has_tail() {
+            continue;
+        }
         if let Some(t) = tail_fit(&b.tail(seg), &b.band, &decay_hz, lobe_hz, opts, plans)? {
             words.push(format!(
                 "its tail {:.3}-{:.3} s: {} steady line(s)",
