@@ -221,8 +221,13 @@ fn read_lvm(path: &std::path::Path, names: &[&str]) -> Record {
 /// by the Euler-Bernoulli ratios from 6.62 Hz: 227.7, 376.4, 562.2, 785 Hz;
 /// 578.0 Hz is a decaying line without such a counterpart, perhaps
 /// torsion). Unpublished lines, but real ones: a mode there is no mode
-/// that is not in the record.
-const CANTILEVER_LINES_HZ: [f64; 8] = [6.625, 41.38, 116.9, 229.8, 380.5, 568.6, 578.0, 796.4];
+/// that is not in the record. 192.2 Hz (session 16) stands below the
+/// 1500 x test (1108 x its +-30 Hz floor in a DFT of the first 2 s) but
+/// decays 130 x in those 2 s (xi 0.0020): a line of the structure, three
+/// times it near 578.0 Hz (perhaps the first torsion mode and its third).
+const CANTILEVER_LINES_HZ: [f64; 9] = [
+    6.625, 41.38, 116.9, 192.2, 229.8, 380.5, 568.6, 578.0, 796.4,
+];
 
 /// The published modes of the impact record found by the defaults. Minutes
 /// even in release (the record: 81920 samples, eight decaying lines up to
