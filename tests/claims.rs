@@ -13,8 +13,11 @@ use common::modecap;
 /// through every frame at 22.67 frames/s; then `modecap modal
 /// out/bf/tracks.csv --columns x_px --modes 3 --method free-decay` fits the
 /// 28 channels jointly as a free decay (auto sends it to output-only):
-/// the frame sways at 0.302 Hz with a damping ratio of -0.009
-/// (BENCHMARKS.md: 0.30199 Hz, -0.0092). Each figure is asserted to half a
+/// the frame sways at 0.303 Hz with a damping ratio of -0.009
+/// (BENCHMARKS.md: 0.30309 Hz, -0.0091). Since session 16 the fit's
+/// drifting sway is reported at its power-weighted time (0.30199 Hz,
+/// -0.0092 at the segment's middle before): a detrended spectrum of the
+/// channels peaks at 0.30294 Hz (BENCHMARKS.md). Each figure is asserted to half a
 /// unit of its last quoted digit: the measured value rounds to the quoted one.
 /// The pin was 0.30195 Hz before the local-contrast detector (issue 24),
 /// whose centres moved by 0.19 px on average. They are the better ones
@@ -24,7 +27,7 @@ use common::modecap;
 /// bound 3.88e-5 Hz against 4.00e-5. The shift, 3.7e-5 Hz, is 0.19 of the
 /// frequency's standard deviation (1.95e-4 Hz).
 #[test]
-fn real_building_frame_sways_at_0_302_hz_with_damping_ratio_minus_0_009() {
+fn real_building_frame_sways_at_0_303_hz_with_damping_ratio_minus_0_009() {
     let Some(real) = common::real_data() else {
         return;
     };
@@ -86,11 +89,11 @@ fn real_building_frame_sways_at_0_302_hz_with_damping_ratio_minus_0_009() {
     assert_eq!(modes.len(), 1, "{modes:?}");
     let f_hz = modes[0]["frequency_hz"].as_f64().unwrap();
     let xi = modes[0]["damping_ratio"].as_f64().unwrap();
-    // README 0.302 Hz (+-0.0005), BENCHMARKS.md 0.30199 Hz (+-0.000005)
-    assert!((f_hz - 0.302).abs() <= 0.0005, "{f_hz} Hz");
-    assert!((f_hz - 0.30199).abs() <= 0.000005, "{f_hz} Hz");
-    // README -0.009 (+-0.0005), BENCHMARKS.md -0.0092 (+-0.00005): negative,
+    // README 0.303 Hz (+-0.0005), BENCHMARKS.md 0.30309 Hz (+-0.000005)
+    assert!((f_hz - 0.303).abs() <= 0.0005, "{f_hz} Hz");
+    assert!((f_hz - 0.30309).abs() <= 0.000005, "{f_hz} Hz");
+    // README -0.009 (+-0.0005), BENCHMARKS.md -0.0091 (+-0.00005): negative,
     // the motion grows (forced by the hand), no free decay
     assert!((xi - -0.009).abs() <= 0.0005, "damping ratio {xi}");
-    assert!((xi - -0.0092).abs() <= 0.00005, "damping ratio {xi}");
+    assert!((xi - -0.0091).abs() <= 0.00005, "damping ratio {xi}");
 }
