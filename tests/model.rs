@@ -492,13 +492,38 @@ proptest! {
                 }
             }
         }
+        // the exact damped poles, independently: the eigenvalues of the
+        // modal-coordinate companion matrix [[0, I], [-W^2, -C']]
+        let mut a = DMatrix::<f64>::zeros(2 * n, 2 * n);
+        for r in 0..n {
+            a[(r, n + r)] = 1.0;
+            a[(n + r, r)] = -w[r] * w[r];
+            for k in 0..n {
+                a[(n + r, n + k)] = -cm[(r, k)];
+            }
+        }
+        let moduli: Vec<f64> = a.complex_eigenvalues().iter().map(|z| z.norm()).collect();
         for i in 0..n {
-            let want = 0.5 * (0..n)
+            let terms: Vec<f64> = (0..n)
                 .filter(|&j| j != i)
-                .map(|j| cm[(i, j)].powi(2) / (w[j] * w[j] - w[i] * w[i]))
-                .sum::<f64>();
+                .map(|j| 0.5 * cm[(i, j)].powi(2) / (w[j] * w[j] - w[i] * w[i]))
+                .collect();
+            let want: f64 = terms.iter().sum();
             let got = mm.modes[i].pole_natural_frequency_hz / mm.modes[i].natural_frequency_hz - 1.0;
-            prop_assert!((got - want).abs() <= 0.1 * want.abs() + 1e-11, "mode {}: {got:e} vs {want:e}", i + 1);
+            let exact = moduli
+                .iter()
+                .map(|m| m / w[i] - 1.0)
+                .min_by(|x, y| x.abs().total_cmp(&y.abs()))
+                .unwrap();
+            prop_assert!((got - exact).abs() <= 1e-11, "mode {}: {got:e} vs the companion's {exact:e}", i + 1);
+            // the second order is the leading term only where its terms do
+            // not cancel: the O(C'^3) remainder scales with each term (times
+            // C'/w), not with their sum (a failing case: terms -1.50662e-5
+            // and +1.50706e-5, sum 4.3e-9, exact 1.16e-9)
+            let size: f64 = terms.iter().map(|t| t.abs()).sum();
+            if want.abs() >= 0.5 * size {
+                prop_assert!((got - want).abs() <= 0.1 * want.abs() + 1e-11, "mode {}: {got:e} vs {want:e}", i + 1);
+            }
         }
     }
 

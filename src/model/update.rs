@@ -390,38 +390,7 @@ pub(crate) fn update_model(
     let updated = problem.arm_at(&x);
     let r = problem.residuals(&x)?;
     let pred = predict(&updated, posture.rad)?;
-    let k: Vec<f64> = updated
-        .links
-        .iter()
-        .map(|l| l.stiffness_nm_per_rad)
-        .collect();
-    // a damping parameter held keeps the rig's value exactly (even 0)
-    let z: Vec<f64> = (0..n)
-        .map(|i| {
-            if det[n + i] {
-                updated.links[i].damping_ratio
-            } else {
-                arm.links[i].damping_ratio
-            }
-        })
-        .collect();
-    let joints = (0..n)
-        .map(|i| JointUpdate {
-            stiffness_nm_per_rad: k[i],
-            stiffness_std_nm_per_rad: k[i] * sd[i],
-            stiffness_std_modes_only_nm_per_rad: k[i] * sd_modes[i],
-            stiffness_determined: det[i],
-            damping_ratio: z[i],
-            damping_ratio_std: z[i] * sd[n + i],
-            damping_determined: det[n + i],
-            nominal_stiffness_nm_per_rad: arm.links[i].stiffness_nm_per_rad,
-            nominal_damping_ratio: arm.links[i].damping_ratio,
-            posture_std_deg: match posture.covariance_rad2 {
-                Some(c) if i < posture.rad.len() => c[(i, i)].max(0.0).sqrt().to_degrees(),
-                _ => f64::NAN,
-            },
-        })
-        .collect();
+    let joints = joint_rows(arm, &updated, &det, &sd, &sd_modes, &posture);
     let modes = targets
         .iter()
         .zip(&pred)
@@ -437,6 +406,53 @@ pub(crate) fn update_model(
         chi_square: r.norm_squared(),
         degrees_of_freedom: r.len() as i64 - problem.free.len() as i64,
     })
+}
+
+/// The joints' rows of an update: `updated`'s stiffnesses and (where
+/// determined, `det[n + i]`) damping ratios, their stds from the relative
+/// stds `sd` (of ln k then ln xi) and `sd_modes` (the modes' sigma alone),
+/// beside the rig's `arm`, with the posture's std per joint.
+fn joint_rows(
+    arm: &Arm,
+    updated: &Arm,
+    det: &[bool],
+    sd: &[f64],
+    sd_modes: &[f64],
+    posture: &Posture<'_>,
+) -> Vec<JointUpdate> {
+    let n = arm.dof();
+    let k: Vec<f64> = updated
+        .links
+        .iter()
+        .map(|l| l.stiffness_nm_per_rad)
+        .collect();
+    // a damping parameter held keeps the rig's value exactly (even 0)
+    let z: Vec<f64> = (0..n)
+        .map(|i| {
+            if det[n + i] {
+                updated.links[i].damping_ratio
+            } else {
+                arm.links[i].damping_ratio
+            }
+        })
+        .collect();
+    (0..n)
+        .map(|i| JointUpdate {
+            stiffness_nm_per_rad: k[i],
+            stiffness_std_nm_per_rad: k[i] * sd[i],
+            stiffness_std_modes_only_nm_per_rad: k[i] * sd_modes[i],
+            stiffness_determined: det[i],
+            damping_ratio: z[i],
+            damping_ratio_std: z[i] * sd[n + i],
+            damping_determined: det[n + i],
+            nominal_stiffness_nm_per_rad: arm.links[i].stiffness_nm_per_rad,
+            nominal_damping_ratio: arm.links[i].damping_ratio,
+            posture_std_deg: match posture.covariance_rad2 {
+                Some(c) if i < posture.rad.len() => c[(i, i)].max(0.0).sqrt().to_degrees(),
+                _ => f64::NAN,
+            },
+        })
+        .collect()
 }
 
 #[cfg(test)]
