@@ -70,6 +70,18 @@ fn range(vals: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
     Some((lo - pad, hi + pad))
 }
 
+/// The series' legend, in a white box with a black border.
+fn draw_legend<'a, DB: DrawingBackend + 'a, Y: Ranged<ValueType = f64>>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, Y>>,
+) -> Result<()> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(plot_err)
+}
+
 /// Vertical lines at the markers across `ys` (black at opacity `shade`),
 /// each labelled at its top.
 fn draw_markers<DB: DrawingBackend, Y: Ranged<ValueType = f64>>(
@@ -179,12 +191,7 @@ impl LinePlot {
             0.5,
         )?;
         if self.series.len() > 1 {
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .draw()
-                .map_err(plot_err)?;
+            draw_legend(&mut chart)?;
         }
         Ok(())
     }
@@ -219,12 +226,7 @@ impl LinePlot {
         }
         draw_markers(&mut chart, &self.markers, ys, 0.5)?;
         if self.series.len() > 1 {
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .draw()
-                .map_err(plot_err)?;
+            draw_legend(&mut chart)?;
         }
         Ok(())
     }
@@ -314,12 +316,7 @@ impl ScatterPlot {
                     .legend(move |(x, y)| Circle::new((x + 8, y), 3, style));
             }
             draw_markers(&mut chart, &self.markers, ys, 0.4)?;
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .draw()
-                .map_err(plot_err)?;
+            draw_legend(&mut chart)?;
             root.present().map_err(plot_err)?;
         }
         Ok(svg)
